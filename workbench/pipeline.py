@@ -1,0 +1,211 @@
+"""Design → P → K → implementable K → analysis → validation, as one function.
+
+Both ``python -m workbench.synthesize`` and ``python -m workbench.check``
+call :func:`run`, so no CLI imports another. Each stage returns a result
+object carrying its status; :func:`run` stops at the first stage that
+fails and says which, with the reason, in :attr:`PipelineResult.failure`.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .design import Design
+from .interconnect import NCON, NMEAS, generalized_plant
+
+__all__ = ["PipelineResult", "run", "EXIT_OK", "EXIT_DESIGN", "EXIT_INFEASIBLE", "EXIT_FAILURE"]
+
+EXIT_OK, EXIT_DESIGN, EXIT_INFEASIBLE, EXIT_FAILURE = 0, 2, 3, 4
+
+
+@dataclass
+class PipelineResult:
+    """Everything one synthesis run produced.
+
+    ``exit_code`` is 0 on success, 3 when the H∞ problem is infeasible, 4 on
+    solver or verification failure (the CLI maps it to its exit status);
+    ``failure`` is the one-line reason when ``exit_code != 0``.
+    """
+
+    design: Design
+    P: Any = None
+    hinf: Any = None
+    riccati: Any = None
+    reduction: Any = None
+    discretization: Any = None
+    analysis: dict = field(default_factory=dict)
+    validation: dict = field(default_factory=dict)
+    timings_s: dict = field(default_factory=dict)
+    exit_code: int = EXIT_OK
+    failure: str = ""
+
+    @property
+    def K_implementable(self):
+        """The reduced, discretized controller (what the simulator runs)."""
+        return None if self.discretization is None else self.discretization.Kd
+
+    def report(self) -> dict:
+        """The content of ``report.json`` (JSON-safe after
+        :func:`workbench.report.to_jsonable`)."""
+        h, r, red, dis = self.hinf, self.riccati, self.reduction, self.discretization
+        rep = {
+            "design": self.design.name,
+            "design_file": self.design.source_path,
+            "status": "ok" if self.exit_code == EXIT_OK else "failed",
+            "failure": self.failure or None,
+            "exit_code": self.exit_code,
+            "plant_order": None if self.P is None else int(self.P.nstates),
+            "sample_rate_hz": self.design.implementation.sample_rate_hz,
+            "timings_s": self.timings_s,
+        }
+        if h is not None:
+            rep.update({
+                "method": h.method,
+                "gamma": h.gamma,
+                "gamma_lmi": h.gamma_lmi,
+                "gamma_opt": h.gamma_opt,
+                "backoff": h.backoff,
+                "controller_order": h.controller_order,
+                "controller_fastest_pole_rad_s": h.controller_fastest_pole,
+                "closed_loop_max_real_pole": h.closed_loop_max_real_pole,
+                "solver_status": h.status,
+                "solver_reason": h.reason,
+                "solve_time_s": h.solve_time_s,
+                "solver_stats": h.solver_stats,
+                "preconditioning": h.preconditioning,
+            })
+        if r is not None:
+            rep["gamma_riccati"] = r.gamma if r.ok else None
+            rep["riccati_status"] = r.status
+            rep["riccati_reason"] = r.reason
+            rep["riccati_gamma_reported"] = r.gamma_lmi
+            rep["riccati_controller_fastest_pole_rad_s"] = r.controller_fastest_pole if r.K is not None else None
+            if r.ok and h is not None and h.ok:
+                rep["gamma_ratio_lmi_to_riccati"] = h.gamma / r.gamma
+        if red is not None:
+            rep.update({"reduced_order": red.order, "gamma_reduced": red.gamma,
+                        "reduction_status": red.status, "reduction_reason": red.reason})
+        if dis is not None:
+            rep.update({"gamma_discrete": dis.gamma_discrete, "discretization_status": dis.status,
+                        "discretization_reason": dis.reason, "discretization_method": getattr(dis, "method", None)})
+        rep.update(self.analysis)
+        if self.validation:
+            rep["validation"] = self.validation
+        return rep
+
+
+def _stage(result: PipelineResult, name: str, fn, progress):
+    t0 = time.perf_counter()
+    if progress is not None:
+        progress.set_description(name)
+    out = fn()
+    result.timings_s[name] = time.perf_counter() - t0
+    if progress is not None:
+        progress.update(1)
+    return out
+
+
+def run(design: Design, *, method: str | None = None, riccati: bool = True, analysis: bool = True,
+        validate: bool = True, dk: bool = False, progress: bool = False) -> PipelineResult:
+    """Synthesize, verify, reduce, discretize, analyse and validate.
+
+    Parameters
+    ----------
+    design : Design
+    method : {"lmi", "riccati"}, optional
+        Synthesis method; default ``design.synthesis.method``.
+    riccati : bool
+        Also run the Riccati (SLICOT) synthesis as a cross-check when slycot
+        is installed.
+    analysis : bool
+        μ bounds and loop margins (when :mod:`workbench.analysis` is present).
+    validate : bool
+        Run the implementable controller through the design's validation
+        scenarios in the shared simulator (when :mod:`workbench.sim` is present).
+    dk : bool
+        Also run μ-synthesis by D-K iteration.
+    progress : bool
+        Show a tqdm progress bar over the stages.
+
+    Returns
+    -------
+    PipelineResult
+    """
+    from . import hinf, reduce
+
+    method = method or design.synthesis.method
+    stages = 4 + int(analysis) + int(validate)
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=stages, unit="stage", leave=False, mininterval=1.0, delay=1.0)
+    res = PipelineResult(design=design)
+    try:
+        res.P = _stage(res, "interconnect", lambda: generalized_plant(design), bar)
+        res.hinf = _stage(res, "hinfsyn", lambda: hinf.hinfsyn(res.P, NMEAS, NCON, method=method,
+                                                                 backoff=design.synthesis.backoff), bar)
+        if riccati and method != "riccati":
+            res.riccati = _stage(res, "riccati", lambda: hinf.hinfsyn_riccati(res.P, NMEAS, NCON), bar)
+        elif bar is not None:
+            bar.update(1)
+        h = res.hinf
+        if not h.ok:
+            res.exit_code = EXIT_INFEASIBLE if h.status == "infeasible" else EXIT_FAILURE
+            res.failure = f"H-infinity synthesis: {h.status}: {h.reason}"
+            return res
+        res.reduction = _stage(res, "reduce", lambda: reduce.reduce_controller(
+            h.K, res.P, NMEAS, NCON, gamma_tol=design.synthesis.reduce_gamma_tol), bar)
+        if res.reduction.status not in ("ok", "optimal"):
+            res.exit_code = EXIT_FAILURE
+            res.failure = f"order reduction: {res.reduction.status}: {res.reduction.reason}"
+            return res
+        res.discretization = reduce.discretize_controller(
+            res.reduction.K, res.P, NMEAS, NCON, design.implementation.sample_rate_hz)
+        if res.discretization.status not in ("ok", "optimal"):
+            res.exit_code = EXIT_FAILURE
+            res.failure = f"discretization: {res.discretization.status}: {res.discretization.reason}"
+            return res
+        if analysis:
+            res.analysis = _stage(res, "analysis", lambda: _analysis(design, res, dk=dk), bar)
+        if validate:
+            res.validation = _stage(res, "validation", lambda: _validation(design, res), bar)
+            bad = {k: v for k, v in res.validation.items() if isinstance(v, dict) and v.get("status") != "ok"}
+            if bad:
+                name, v = next(iter(bad.items()))
+                res.exit_code = EXIT_FAILURE
+                res.failure = f"validation scenario {name!r}: {v.get('status')}"
+        return res
+    finally:
+        if bar is not None:
+            bar.close()
+
+
+def _analysis(design: Design, res: PipelineResult, *, dk: bool) -> dict:
+    """μ bounds and margins, if the analysis module is available."""
+    try:
+        from . import analysis as _an
+    except ModuleNotFoundError as exc:
+        if exc.name and exc.name.startswith("workbench"):
+            return {}
+        raise
+    return _an.analyze(design, res.P, res.hinf.K, res.reduction.K, dk=dk)
+
+
+def _validation(design: Design, res: PipelineResult) -> dict:
+    try:
+        from .sim import validate_controller
+    except (ModuleNotFoundError, ImportError) as exc:
+        if getattr(exc, "name", None) and exc.name.startswith("workbench"):
+            return {}
+        raise
+    return validate_controller(design, res.K_implementable)
+
+
+def closed_loop_summary(sys) -> dict:
+    poles = np.linalg.eigvals(np.asarray(sys.A)) if sys.nstates else np.array([])
+    return {"order": int(sys.nstates), "max_real_pole": float(np.max(poles.real)) if poles.size else None}
