@@ -1185,3 +1185,361 @@ def mu_bounds(system_or_response, blocks, omega=None, *, rtol: float = 1e-4, ada
                     peak_lower_omega=float(omega[kl]), certificate_residual=data["resid"],
                     method=np.asarray(data["method"]), status=status, grid_converged=converged,
                     n_refinements=n_ref, structure=bs, notes=tuple(notes))
+
+
+# ---------------------------------------------------------------------------
+# D-scale fitting
+# ---------------------------------------------------------------------------
+@dataclass(frozen=True)
+class DScaleFit:
+    r"""A stable, minimum-phase magnitude fit of a D-scale.
+
+    Attributes
+    ----------
+    tf : control.StateSpace
+        ``d(s) = k Π (s + z_i) / Π (s + p_i)`` with all ``z_i, p_i > 0``
+        (stable and minimum phase by construction, so ``1/d(s)`` is stable).
+    inverse : control.StateSpace
+        ``1/d(s)``.
+    order : int
+    gain : float
+    zeros, poles : ndarray
+        ``-z_i`` and ``-p_i`` (the roots, all in the open left half plane).
+    max_log_error : float
+        ``max_ω |log|d(jω)| − log d_ω|`` on the fitting grid.
+    orders_tried : tuple of (order, max_log_error)
+    """
+
+    tf: object
+    inverse: object
+    order: int
+    gain: float
+    zeros: np.ndarray
+    poles: np.ndarray
+    max_log_error: float
+    orders_tried: tuple
+
+    def magnitude(self, omega) -> np.ndarray:
+        """|d(jω)| of the fitted scale."""
+        w2 = np.asarray(omega, float) ** 2
+        out = np.full(w2.shape, self.gain)
+        for z in -self.zeros:
+            out = out * np.sqrt(w2 + z * z)
+        for p in -self.poles:
+            out = out / np.sqrt(w2 + p * p)
+        return out
+
+
+def _zp_ss(gain, zs, ps):
+    """State space of k Π(s+z)/Π(s+p) as a cascade of first-order sections."""
+    import control
+    sys = control.ss([], [], [], [[gain]])
+    for z, p in zip(zs, ps):
+        sys = sys * control.ss([[-p]], [[1.0]], [[z - p]], [[1.0]])
+    return sys
+
+
+def _fit_order(w, logd, n, rng, n_starts=4):
+    from scipy.optimize import least_squares
+    if n == 0:
+        k = 0.5 * (logd.max() + logd.min())
+        return np.array([k]), float(np.abs(logd - k).max())
+    lw = np.log(w)
+    lo, hi = lw.min(), lw.max()
+    w2 = w * w
+
+    def model(th):
+        k, tz, tp = th[0], th[1:1 + n], th[1 + n:]
+        z2, p2 = np.exp(2 * np.clip(tz, -60, 60)), np.exp(2 * np.clip(tp, -60, 60))
+        return k + 0.5 * (np.log(w2[:, None] + z2[None]).sum(1) - np.log(w2[:, None] + p2[None]).sum(1))
+
+    best = (None, np.inf)
+    base = np.linspace(lo, hi, n + 2)[1:-1]
+    starts = [(base - 0.5, base + 0.5), (base + 0.5, base - 0.5)]
+    for _ in range(n_starts):
+        starts.append((rng.uniform(lo, hi, n), rng.uniform(lo, hi, n)))
+    for tz, tp in starts:
+        th0 = np.concatenate([[0.0], tz, tp])
+        th0[0] = np.mean(logd - model(th0))
+        sol = least_squares(lambda th: model(th) - logd, th0, method="lm", max_nfev=400 * (2 * n + 1))
+        # a Chebyshev-like polish: reweight the largest residuals
+        th = sol.x
+        for _ in range(3):
+            r = model(th) - logd
+            wgt = 1.0 + 4.0 * (np.abs(r) / max(np.abs(r).max(), 1e-300)) ** 2
+            sol = least_squares(lambda t: wgt * (model(t) - logd), th, method="lm", max_nfev=200 * (2 * n + 1))
+            if np.abs(model(sol.x) - logd).max() < np.abs(r).max():
+                th = sol.x
+        err = float(np.abs(model(th) - logd).max())
+        if err < best[1]:
+            best = (th, err)
+    return best
+
+
+def fit_dscale(omega, d, order=None, *, tol: float = 0.05, max_order: int = 4, seed: int = 0) -> DScaleFit:
+    r"""Fit a positive D-scale ``d(ω)`` by a stable minimum-phase transfer function.
+
+    Parameters
+    ----------
+    omega : (n,) array, rad/s (positive)
+    d : (n,) array of positive magnitudes
+    order : int, optional
+        Fixed order; default: the smallest order ``0..max_order`` with
+        ``max |log|d_fit| − log d| ≤ log(1 + tol)`` (else the best one tried).
+    tol : float
+        Relative magnitude tolerance of the automatic order selection.
+
+    Returns
+    -------
+    DScaleFit
+
+    Notes
+    -----
+    ``log|d(jω)| = log k + ½ Σ log(ω² + z_i²) − ½ Σ log(ω² + p_i²)`` is fitted
+    in least squares (Levenberg–Marquardt on ``log z_i, log p_i``, then
+    residual reweighting towards a minimax fit).  Only real poles and zeros
+    are used; the phase of d(jω) is irrelevant because ``D M D^{-1}`` only
+    needs ``|d|`` at each frequency and any minimum-phase d with that
+    magnitude yields a stable ``D^{-1}``.
+    """
+    omega = np.asarray(omega, float).ravel()
+    d = np.asarray(d, float).ravel()
+    if omega.shape != d.shape or omega.size == 0:
+        raise SystemShapeError(f"omega and d must be equal-length 1-D arrays, got {omega.shape} and {d.shape}")
+    ok = np.isfinite(d) & (d > 0) & np.isfinite(omega) & (omega > 0)
+    if ok.sum() < 1:
+        raise SystemShapeError("fit_dscale needs at least one positive, finite d at a positive frequency")
+    w, logd = omega[ok], np.log(d[ok])
+    rng = np.random.default_rng(seed)
+    lim = np.log1p(tol)
+    orders = [int(order)] if order is not None else list(range(0, max_order + 1))
+    tried = []
+    chosen = None
+    for n in orders:
+        if n < 0:
+            raise SystemShapeError(f"fit order must be >= 0, got {n}")
+        th, err = _fit_order(w, logd, n, rng)
+        tried.append((n, err))
+        if chosen is None or err < chosen[2] - 1e-12:
+            chosen = (n, th, err)
+        if order is None and err <= lim:
+            chosen = (n, th, err)
+            break
+    n, th, err = chosen
+    gain = float(np.exp(th[0]))
+    zs = np.exp(th[1:1 + n]) if n else np.zeros(0)
+    ps = np.exp(th[1 + n:]) if n else np.zeros(0)
+    tf = _zp_ss(gain, zs, ps)
+    inv = _zp_ss(1.0 / gain, ps, zs)
+    return DScaleFit(tf=tf, inverse=inv, order=n, gain=gain, zeros=-zs, poles=-ps,
+                     max_log_error=float(err), orders_tried=tuple(tried))
+
+
+# ---------------------------------------------------------------------------
+# D-K iteration
+# ---------------------------------------------------------------------------
+@dataclass(frozen=True)
+class DKIteration:
+    """One D-K step: the controller for the scaled plant and its μ.
+
+    Attributes
+    ----------
+    index : int
+    gamma : float
+        H∞ norm of the *scaled* closed loop reported by the synthesis.
+    mu_peak : float
+        Peak μ upper bound of the *unscaled* closed loop on the DK grid.
+    mu_peak_lower : float
+    controller_order : int
+    fit_orders : tuple of int
+        Orders of the D-scale fits used to build this step's scaled plant
+        (empty for the first step).
+    synthesis_status : str
+    """
+
+    index: int
+    gamma: float
+    mu_peak: float
+    mu_peak_lower: float
+    controller_order: int
+    fit_orders: tuple
+    synthesis_status: str
+
+
+@dataclass(frozen=True)
+class DKResult:
+    """Outcome of :func:`dk_iteration`.
+
+    Attributes
+    ----------
+    K : control.StateSpace or None
+        Best controller found (smallest μ peak).
+    mu_peak : float
+        Its μ upper-bound peak on the final adaptive grid.
+    mu : MuResult or None
+        μ analysis of the best closed loop (adaptive grid).
+    iterations : tuple of DKIteration
+    best_iteration : int
+    status : str
+        ``"converged"`` (μ stopped improving), ``"max_iter"``,
+        ``"synthesis_failed"`` (first synthesis failed: K is None) or
+        ``"synthesis_failed_later"``.
+    wall_time_s : float
+    """
+
+    K: object
+    mu_peak: float
+    mu: MuResult | None
+    iterations: tuple
+    best_iteration: int
+    status: str
+    wall_time_s: float
+
+    @property
+    def ok(self) -> bool:
+        return self.K is not None
+
+
+def _fit_all(res, bs, N, fit_order, fit_tol, max_fit_order):
+    """Fit every block's D-scale; with automatic order, the smallest common order n
+    whose fitted scaling keeps ``max_ω σ̄(D_fit N D_fit^{-1}) ≤ (1 + fit_tol) μ̄_peak``."""
+    d = res.d_scales
+    m = len(bs.blocks)
+    orders = [fit_order] if fit_order is not None else list(range(0, max_fit_order + 1))
+    Ms = frequency_response(N, res.omega)
+    Prow, Pcol = _indicators(bs)
+    best = None
+    for n in orders:
+        fits = [None if i == m - 1 else fit_dscale(res.omega, d[:, i], order=n) for i in range(m)]
+        mags = np.ones((res.omega.size, m))
+        for i, f in enumerate(fits):
+            if f is not None:
+                mags[:, i] = f.magnitude(res.omega)
+        A = (mags @ Prow.T)[:, :, None] * Ms / (mags @ Pcol.T)[:, None, :]
+        peak = np.linalg.norm(A, 2, axis=(1, 2)).max()
+        if best is None or peak < best[0]:
+            best = (peak, fits)
+        if peak <= (1 + fit_tol) * res.peak_upper:
+            return fits
+    return best[1]
+
+
+def _scale_plant(P, fits, bs, nmeas, ncon):
+    """D_L(s) P D_R(s)^{-1} on the exogenous channels; fits[i] is None for d_i = 1."""
+    import control
+    nz, nw = bs.m_shape
+    left, right = [], []
+    for b, f in zip(bs.blocks, fits):
+        for _ in range(b.cols):
+            left.append(f.tf if f is not None else control.ss([], [], [], [[1.0]]))
+        for _ in range(b.rows):
+            right.append(f.inverse if f is not None else control.ss([], [], [], [[1.0]]))
+    one = control.ss([], [], [], [[1.0]])
+    left += [one] * nmeas
+    right += [one] * ncon
+    DL = control.append(*left)
+    DR = control.append(*right)
+    Ps = DL * control.ss(P) * DR
+    return Ps
+
+
+def dk_iteration(P, nmeas: int, ncon: int, blocks, *, max_iter: int = 6, fit_order=None, omega=None,
+                 fit_tol: float = 0.01, max_fit_order: int = 4, improve_rtol: float = 1e-3,
+                 synthesize: Callable | None = None, synth_options: dict | None = None,
+                 final_adaptive: bool = True) -> DKResult:
+    r"""μ-synthesis by D-K iteration.
+
+    Parameters
+    ----------
+    P : control.StateSpace
+        Generalized plant; inputs ``[w; u]``, outputs ``[z; y]`` with the last
+        ``ncon`` inputs controls and the last ``nmeas`` outputs measurements;
+        the exogenous part is ``Σc × Σr`` for ``blocks``.
+    nmeas, ncon : int
+    blocks : BlockStructure or mussv list
+        Uncertainty + performance structure of the exogenous channels.
+    max_iter : int
+        Maximum number of K steps.
+    fit_order : None or int
+        D-scale fit order (None: automatic, the smallest common order whose
+        fitted scalings keep ``max_ω σ̄(D_fit N D_fit^{-1})`` within
+        ``(1 + fit_tol)`` of the μ upper-bound peak).
+    omega : array, optional
+        Frequency grid of the D steps (default: from P's poles).
+    synthesize : callable, optional
+        ``synthesize(P, nmeas, ncon, **synth_options)`` returning an object
+        with ``.K``, ``.gamma``, ``.ok``, ``.status``; default
+        :func:`workbench.hinf.hinfsyn_lmi`.
+    improve_rtol : float
+        Stop when the μ peak decreases by less than this (relative).
+
+    Returns
+    -------
+    DKResult
+
+    Notes
+    -----
+    K step: ``K_k = argmin ‖F_l(D P D^{-1}, K)‖_∞``.  D step: per-frequency
+    optimal ``d_i(ω)`` from :func:`mu_bounds` (the last block normalised to
+    1), fitted by :func:`fit_dscale`, absorbed as
+    ``P ← diag(D_L, I) P diag(D_R^{-1}, I)``.  μ is always evaluated on the
+    unscaled closed loop ``F_l(P, K)``.
+    """
+    import time
+    import control
+    from .norms import lft_lower, is_stable
+    t0 = time.perf_counter()
+    bs = as_block_structure(blocks)
+    if not bs.all_full:
+        raise SystemShapeError("dk_iteration supports complex full (and 1x1 scalar) blocks only, got "
+                               f"{bs.mussv()}")
+    P = control.ss(P)
+    nz, nw = bs.m_shape
+    if P.noutputs != nz + nmeas or P.ninputs != nw + ncon:
+        raise SystemShapeError(f"P is {P.noutputs}x{P.ninputs} but blocks {bs.mussv()} with nmeas={nmeas}, "
+                               f"ncon={ncon} need {nz + nmeas}x{nw + ncon}")
+    if synthesize is None:
+        from .hinf import hinfsyn_lmi as synthesize
+    synth_options = dict(synth_options or {})
+    omega = _default_grid(P, 80) if omega is None else np.asarray(omega, float)
+    Ps = P
+    fits = [None] * len(bs.blocks)
+    iters = []
+    best = (np.inf, None, -1, None)
+    status = "max_iter"
+    prev = np.inf
+    for k in range(max_iter):
+        syn = synthesize(Ps, nmeas, ncon, **synth_options)
+        K = getattr(syn, "K", None)
+        if K is None or not getattr(syn, "ok", False):
+            iters.append(DKIteration(k, float(getattr(syn, "gamma", np.nan)), np.nan, np.nan, -1,
+                                     tuple(f.order if f is not None else 0 for f in fits),
+                                     str(getattr(syn, "status", "failed"))))
+            status = "synthesis_failed" if best[1] is None else "synthesis_failed_later"
+            break
+        N = lft_lower(P, K, nmeas, ncon)
+        if not is_stable(N):
+            mu_pk, mu_lo, res = np.inf, np.nan, None
+        else:
+            res = mu_bounds(N, bs, omega, adaptive=False)
+            mu_pk, mu_lo = res.peak_upper, res.peak_lower
+        iters.append(DKIteration(k, float(syn.gamma), float(mu_pk), float(mu_lo), int(control.ss(K).nstates),
+                                 tuple(f.order if f is not None else 0 for f in fits), str(syn.status)))
+        if mu_pk < best[0]:
+            best = (mu_pk, K, k, res)
+        if res is None or mu_pk > prev * (1 - improve_rtol):
+            status = "converged"
+            break
+        prev = mu_pk
+        if k == max_iter - 1:
+            break
+        # D step: fit each block's d_i(ω) (last block normalised to 1)
+        fits = _fit_all(res, bs, N, fit_order, fit_tol, max_fit_order)
+        Ps = _scale_plant(P, fits, bs, nmeas, ncon)
+    mu_final, Kb = best[0], best[1]
+    res_final = best[3]
+    if Kb is not None and final_adaptive and np.isfinite(mu_final):
+        res_final = mu_bounds(lft_lower(P, Kb, nmeas, ncon), bs, omega, adaptive=True)
+        mu_final = res_final.peak_upper
+    return DKResult(K=Kb, mu_peak=float(mu_final), mu=res_final, iterations=tuple(iters),
+                    best_iteration=int(best[2]), status=status, wall_time_s=time.perf_counter() - t0)
