@@ -1,0 +1,281 @@
+"""Batch execution of independent tasks; the ONLY module that imports dask.
+
+:func:`run_tasks` runs ``fn(payload)`` for every ``(task_id, payload)`` not
+yet in the :class:`~workbench.tune.store.ResultStore`, writes each result the
+moment it completes (one transaction per task), and shows a tqdm bar with
+an ETA. Where the tasks run:
+
+``scheduler=None`` or ``"local"``
+    an embedded ``dask.distributed.LocalCluster(n_workers, threads_per_worker=1,
+    processes=True)``, started for the call and closed after it;
+``scheduler="inprocess"``
+    a plain loop in this process (no dask; for small jobs and benchmarks);
+``scheduler="tcp://HOST:PORT"``
+    an existing cluster; the address is probed with a short timeout first,
+    so an unreachable scheduler is a clear :class:`SchedulerUnreachable`
+    before any work starts.
+
+BLAS threads are pinned to one per worker: ``OMP_NUM_THREADS``,
+``OPENBLAS_NUM_THREADS``, ``MKL_NUM_THREADS`` (and friends) are put in the
+environment of the LocalCluster's worker processes before they start, and
+a worker plugin sets them (and calls threadpoolctl, when installed) on the
+workers of an external cluster.
+
+``fn`` and the payloads must be picklable: module-level functions and
+plain data (numbers, strings, lists, dicts). Results must be JSON-safe.
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Iterable
+from urllib.parse import urlparse
+
+from ..errors import WorkbenchError
+
+__all__ = ["run_tasks", "BatchResult", "BatchError", "SchedulerUnreachable", "BLAS_ENV"]
+
+BLAS_ENV = {
+    "OMP_NUM_THREADS": "1",
+    "OPENBLAS_NUM_THREADS": "1",
+    "MKL_NUM_THREADS": "1",
+    "VECLIB_MAXIMUM_THREADS": "1",
+    "NUMEXPR_NUM_THREADS": "1",
+}
+
+
+class BatchError(WorkbenchError, RuntimeError):
+    """A task raised, or the cluster failed; finished results are kept."""
+
+
+class SchedulerUnreachable(BatchError, ConnectionError):
+    """The ``--scheduler`` address does not answer."""
+
+
+@dataclass
+class BatchResult:
+    """Outcome of :func:`run_tasks`.
+
+    Attributes
+    ----------
+    results : dict
+        ``task_id -> payload`` for every requested task (old and new).
+    computed : int
+        Tasks computed by this call (0 when everything was in the store).
+    skipped : int
+        Tasks found in the store and not recomputed.
+    elapsed_s : float
+        Wall time of the call, cluster start-up included.
+    compute_s : float
+        Sum of the tasks' own run times (as measured inside ``fn``'s wrapper).
+    """
+
+    results: dict = field(default_factory=dict)
+    computed: int = 0
+    skipped: int = 0
+    elapsed_s: float = 0.0
+    compute_s: float = 0.0
+
+
+def _call(fn, payload):
+    """Run one task and time it (module-level so it pickles by reference)."""
+    t0 = time.perf_counter()
+    out = fn(payload)
+    return out, time.perf_counter() - t0
+
+
+def _pin_blas_here() -> None:
+    for k, v in BLAS_ENV.items():
+        os.environ[k] = v
+    try:  # optional dependency
+        import threadpoolctl
+
+        threadpoolctl.threadpool_limits(1)
+    except Exception:  # noqa: BLE001 - not installed or nothing to limit
+        pass
+
+
+def _probe(address: str, timeout_s: float) -> None:
+    u = urlparse(address if "://" in address else "tcp://" + address)
+    if u.scheme not in ("tcp", "tls"):
+        raise SchedulerUnreachable(f"scheduler address {address!r}: expected tcp://HOST:PORT")
+    host, port = u.hostname, u.port or 8786
+    if not host:
+        raise SchedulerUnreachable(f"scheduler address {address!r}: no host name")
+    try:
+        with socket.create_connection((host, port), timeout=timeout_s):
+            pass
+    except OSError as exc:
+        raise SchedulerUnreachable(
+            f"cannot reach the dask scheduler at {address} within {timeout_s:g} s ({exc}); "
+            f"start it with `dask scheduler` or omit --scheduler to use a local cluster") from None
+
+
+def _bar(total: int, progress: bool, desc: str):
+    if not progress:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, unit="task", dynamic_ncols=True, smoothing=0.1)
+
+
+def run_tasks(tasks: Iterable, fn: Callable, store, *, scheduler: str | None = None, n_workers: int = 2,
+              progress: bool = True, connect_timeout_s: float = 5.0, desc: str = "tasks") -> BatchResult:
+    """Run every task not yet in ``store`` and record results as they finish.
+
+    Parameters
+    ----------
+    tasks : iterable of (str, object)
+        ``(task_id, payload)`` pairs; ids must be unique.
+    fn : callable
+        ``fn(payload) -> JSON-safe result``; a module-level function.
+    store : ResultStore
+        Where results go; tasks already present are skipped (resume).
+    scheduler : str, optional
+        ``None``/``"local"`` (embedded LocalCluster), ``"inprocess"``, or a
+        ``tcp://HOST:PORT`` address of a running scheduler.
+    n_workers : int
+        Worker processes of the embedded LocalCluster.
+    progress : bool
+        Show a tqdm progress bar (with ETA) on stderr.
+    connect_timeout_s : float
+        Timeout of the reachability probe and of the client connection.
+    desc : str
+        Label of the progress bar.
+
+    Returns
+    -------
+    BatchResult
+
+    Raises
+    ------
+    SchedulerUnreachable
+        Before any work, when ``scheduler`` does not answer.
+    BatchError
+        When a task raises; every result finished before that is stored.
+    """
+    t_start = time.perf_counter()
+    tasks = list(tasks)
+    ids = [t[0] for t in tasks]
+    if len(set(ids)) != len(ids):
+        raise ValueError("task ids must be unique")
+    done = store.done_ids()
+    todo = [(tid, p) for tid, p in tasks if tid not in done]
+    res = BatchResult(skipped=len(tasks) - len(todo))
+    client = None
+    if scheduler not in (None, "local", "inprocess"):
+        # fail fast, before any work and even with nothing to do
+        _probe(str(scheduler), connect_timeout_s)
+        client = _connect(str(scheduler), connect_timeout_s)
+    try:
+        if todo:
+            if scheduler == "inprocess":
+                _run_inprocess(todo, fn, store, res, progress, desc)
+            else:
+                _run_dask(todo, fn, store, res, client, n_workers, progress, connect_timeout_s, desc)
+    finally:
+        if client is not None:
+            client.close()
+    res.results = store.get_many(ids)
+    res.elapsed_s = time.perf_counter() - t_start
+    return res
+
+
+def _run_inprocess(todo, fn, store, res, progress, desc):
+    bar = _bar(len(todo), progress, desc)
+    try:
+        for tid, payload in todo:
+            try:
+                out, dt = _call(fn, payload)
+            except Exception as exc:  # noqa: BLE001 - reported with the task id
+                raise BatchError(f"task {tid} failed: {type(exc).__name__}: {exc}") from exc
+            store.put(tid, out, dt)
+            res.computed += 1
+            res.compute_s += dt
+            if bar is not None:
+                bar.update(1)
+    finally:
+        if bar is not None:
+            bar.close()
+
+
+def _connect(address: str, timeout_s: float):
+    """A client of an existing scheduler, or a clear :class:`SchedulerUnreachable`."""
+    import dask  # noqa: F401  (the one place dask is imported)
+    from distributed import Client
+
+    try:
+        return Client(address, timeout=timeout_s)
+    except Exception as exc:  # noqa: BLE001 - OSError/TimeoutError, or garbage from a non-dask port
+        raise SchedulerUnreachable(
+            f"cannot connect to a dask scheduler at {address} within {timeout_s:g} s "
+            f"({type(exc).__name__}: {str(exc)[:120]}); check the address, start one with "
+            f"`dask scheduler`, or omit --scheduler to use a local cluster") from None
+
+
+class _PinBlasPlugin:
+    """Factory of the worker plugin (distributed imported lazily)."""
+
+    @staticmethod
+    def make():
+        from distributed.diagnostics.plugin import WorkerPlugin
+
+        class PinBlas(WorkerPlugin):
+            """Pin BLAS / OpenMP threads to one on every worker."""
+
+            name = "workbench-pin-blas"
+
+            def setup(self, worker):
+                _pin_blas_here()
+
+        return PinBlas()
+
+
+def _run_dask(todo, fn, store, res, client, n_workers, progress, timeout_s, desc):
+    import dask  # noqa: F401  (the one place dask is imported)
+    from distributed import Client, LocalCluster, as_completed
+
+    cluster = None
+    own_client = client is None
+    if own_client:
+        try:
+            cluster = LocalCluster(n_workers=int(n_workers), threads_per_worker=1, processes=True,
+                                   env=dict(BLAS_ENV), dashboard_address=None, silence_logs=40)
+            client = Client(cluster, timeout=max(timeout_s, 30.0))
+        except Exception as exc:  # noqa: BLE001
+            if cluster is not None:
+                cluster.close()
+            raise BatchError(f"could not start the local dask cluster: {type(exc).__name__}: {exc}") from exc
+
+    bar = _bar(len(todo), progress, desc)
+    futures = {}
+    try:
+        try:
+            client.register_plugin(_PinBlasPlugin.make())
+        except Exception:  # noqa: BLE001 - older/newer API; env vars already set for LocalCluster
+            pass
+        for tid, payload in todo:
+            futures[client.submit(_call, fn, payload, pure=False)] = tid
+        for fut in as_completed(list(futures)):
+            tid = futures[fut]
+            try:
+                out, dt = fut.result()
+            except Exception as exc:  # noqa: BLE001
+                for f in futures:
+                    f.cancel()
+                raise BatchError(f"task {tid} failed: {type(exc).__name__}: {exc}") from exc
+            store.put(tid, out, dt)   # written as it completes
+            res.computed += 1
+            res.compute_s += dt
+            if bar is not None:
+                bar.update(1)
+    finally:
+        if bar is not None:
+            bar.close()
+        if own_client:
+            client.close()
+        if cluster is not None:
+            cluster.close()
