@@ -56,6 +56,7 @@ class ResultStore:
         self._conn = sqlite3.connect(str(self.path), timeout=30.0, isolation_level=None)
         self._conn.execute("PRAGMA journal_mode=WAL")
         self._conn.execute("PRAGMA synchronous=FULL")
+        mismatch = None
         with self._tx():
             self._conn.execute("CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL)")
             self._conn.execute("CREATE TABLE IF NOT EXISTS results (task_id TEXT PRIMARY KEY, "
@@ -66,12 +67,13 @@ class ResultStore:
                 self._conn.executemany("INSERT INTO meta VALUES (?, ?)", sorted(new.items()))
             elif old != new:
                 diff = sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))
-                detail = "; ".join(f"{k}: stored {old.get(k, '<absent>')}, now {new.get(k, '<absent>')}"
-                                   for k in diff[:4])
-                self._conn.close()
-                raise StoreMismatch(
-                    f"the result store {self.path} belongs to a different job ({detail}); "
-                    f"use a new --out directory or delete the store to start over")
+                mismatch = "; ".join(f"{k}: stored {old.get(k, '<absent>')}, now {new.get(k, '<absent>')}"
+                                     for k in diff[:4])
+        if mismatch is not None:
+            self._conn.close()
+            raise StoreMismatch(
+                f"the result store {self.path} belongs to a different job ({mismatch}); "
+                f"use a new --out directory or delete the store to start over")
         self.meta = {k: json.loads(v) for k, v in (old or new).items()}
 
     class _Tx:

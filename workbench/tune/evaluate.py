@@ -1,0 +1,126 @@
+"""Task functions run by the batch workers.
+
+A task payload is plain data::
+
+    {"design_path": str, "design_hash": str, "job_seed": int,
+     "split": "train" | "validate", "index": int,
+     "candidate": {"e1": float, "e2": float, "t_p": float},
+     "controller": statespace_to_dict(K) or None}
+
+The worker rebuilds the design (cached per process, checked against
+``design_hash``), the scenario (from the seeds, :mod:`workbench.scenarios`)
+and the controller (from its matrices, cached per process), runs the exact
+simulator and returns the cost breakdown of :mod:`workbench.tune.objective`.
+
+:func:`synthetic_task` is a cheap, deterministic stand-in with the same
+payload and result shape; tests and dry runs inject it instead of the
+simulator so that the batch/store/CLI machinery is tested on its own.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import json
+import math
+from dataclasses import replace
+
+import numpy as np
+
+from .. import scenarios as _scen
+from .objective import CostWeights, cost, metrics_from_result
+
+__all__ = ["evaluate_task", "synthetic_task", "simulate_candidate", "design_with", "load_cached"]
+
+
+@functools.lru_cache(maxsize=8)
+def load_cached(design_path: str, expected_hash: str | None = None):
+    """(Design, TuningSpec) of a design file, once per process."""
+    from ..design import design_hash
+    from .spec import load
+
+    design, tspec = load(design_path)
+    if expected_hash is not None and design_hash(design) != expected_hash:
+        raise RuntimeError(f"design file {design_path} changed during the job "
+                           f"(hash {design_hash(design)} != {expected_hash})")
+    return design, tspec
+
+
+@functools.lru_cache(maxsize=4)
+def _controller(key: str, text: str):
+    from ..report import statespace_from_dict
+
+    return statespace_from_dict(json.loads(text))
+
+
+def controller_from_payload(d):
+    if d is None:
+        return None
+    text = json.dumps(d, sort_keys=True)
+    return _controller(hashlib.sha256(text.encode()).hexdigest(), text)
+
+
+def design_with(design, e1: float, e2: float, t_p: float):
+    """The design with the supervisor's e1, e2, t_p replaced (Sec. 6.1)."""
+    return replace(design, supervisor=replace(design.supervisor, e1=float(e1), e2=float(e2), t_p=float(t_p)))
+
+
+def simulate_candidate(payload, *, series: bool = False):
+    """Run the exact simulator for one task payload; returns (SimResult, scenario, design)."""
+    from .. import sim
+
+    design, tspec = load_cached(payload["design_path"], payload.get("design_hash"))
+    sc = _scen.generate(tspec, design.plant, payload["job_seed"], payload["split"], payload["index"])
+    c = payload["candidate"]
+    d = design_with(design, c["e1"], c["e2"], c["t_p"])
+    K = controller_from_payload(payload.get("controller"))
+    scenario = sc
+    if hasattr(sim, "Scenario") and sim.Scenario is not type(sc):
+        try:
+            scenario = sim.Scenario.from_spec(sc) if hasattr(sim.Scenario, "from_spec") else sim.Scenario(sc)
+        except TypeError:
+            scenario = sc
+    res = sim.simulate(d, scenario, controller=K, mode="hybrid", bumpless=True)
+    return res, sc, d
+
+
+def evaluate_task(payload) -> dict:
+    """Cost of one (candidate, scenario) pair through the exact simulator."""
+    design, tspec = load_cached(payload["design_path"], payload.get("design_hash"))
+    w = CostWeights.from_spec(tspec, design)
+    try:
+        res, _, _ = simulate_candidate(payload)
+    except (FloatingPointError, np.linalg.LinAlgError, OverflowError) as exc:
+        return dict(cost(dict(status=f"failed: {type(exc).__name__}"), w), error=str(exc)[:200])
+    m = metrics_from_result(res, w)
+    out = cost(m, w)
+    out["switch_times_s"] = m.get("switch_times_s", [])
+    for k in ("mrac_unconverged_s", "hinf_converged_s"):
+        if k in m:
+            out[k] = m[k]
+    return out
+
+
+def synthetic_task(payload) -> dict:
+    """A cheap deterministic stand-in for :func:`evaluate_task` (tests, dry runs).
+
+    The cost is a smooth bowl in (log e1, log(e2/e1), t_p) whose minimum is
+    moved by a per-scenario offset drawn from the scenario's seeds, plus a
+    bump term growing with the number of jumps. It does not simulate
+    anything. ``payload["sleep_s"]`` (optional) makes each task that slow.
+    """
+    import time
+
+    if payload.get("sleep_s"):
+        time.sleep(float(payload["sleep_s"]))
+    rng = np.random.default_rng(np.random.SeedSequence(
+        int(payload["job_seed"]), spawn_key=(_scen.SPLIT_KEY[payload["split"]], int(payload["index"]))))
+    off = rng.normal(0.0, 0.15, size=3)
+    c = payload["candidate"]
+    x = math.log10(c["e1"] / 1.0e-5) - 0.2 - off[0]
+    y = math.log(c["e2"] / c["e1"]) - math.log(1.6) - off[1]
+    z = (c["t_p"] - 0.3 - 0.1 * off[2]) / 0.3
+    rms = 0.3 + 0.2 * x * x + 0.4 * y * y + 0.1 * z * z
+    bump = 0.02 * (1 + int(rng.integers(0, 3)))
+    return dict(cost=rms + bump, rms_ratio=rms, bump=bump, wrong_fraction=0.0, wrong_time_available=False,
+                n_switches=1, failed=False, status="ok")

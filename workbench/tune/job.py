@@ -1,0 +1,487 @@
+"""One tuning job: candidates × training scenarios, pick, held-out check, report.
+
+The derivative-free baseline implemented here (the casadi/IPOPT relaxed
+optimisation is a separate, optional ``workbench.tune.optimize`` module):
+
+1. candidates: the paper's (e1, e2, t_p) (Sec. 6.1), any ``[tuning].starts``,
+   and a Latin hypercube of ``[tuning].candidates`` points in
+   (log e1, e2/e1, t_p) over ``e1 × e2_ratio × t_p_s`` (e2 = ratio·e1 with
+   ratio in [1.5, 2] by default: the paper's 3.5e-5/2e-5 = 1.75 as a
+   start; e1 < e2 and t_p >= min_dwell_s hold by construction);
+2. every candidate on every training scenario through the exact simulator,
+   as batch tasks ``train/cNNN/sNNNN`` (durable; resumable);
+3. optionally, ``optimize.propose_candidates(design, train_results, ...)``
+   when that module exists: its proposals are evaluated the same way;
+4. best = lowest mean training cost (ties go to the paper's values);
+5. the paper's values and the best candidate on the held-out scenarios
+   (``val/<params-hash>/sNNNN``), which tuning never saw.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import re
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import DesignError, WorkbenchError
+
+__all__ = ["Candidate", "make_candidates", "run_job", "JobFailed", "plot_cost_landscape",
+           "plot_time_histories", "tuned_design_text", "IMPROVEMENT_TARGET"]
+
+IMPROVEMENT_TARGET = 0.10   # >= 10 % lower mean held-out cost, worst case no worse
+
+
+class JobFailed(WorkbenchError, RuntimeError):
+    """The job could not be completed (controller synthesis, simulator, cluster)."""
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """Supervisor parameters (Sec. 6.1: hysteresis e1 < e2, window t_p of Eq. 19)."""
+
+    e1: float
+    e2: float
+    t_p: float
+    origin: str = "lhs"
+
+    def as_dict(self) -> dict:
+        return {"e1": self.e1, "e2": self.e2, "t_p": self.t_p}
+
+    @property
+    def key(self) -> str:
+        txt = json.dumps([round(self.e1, 15), round(self.e2, 15), round(self.t_p, 12)])
+        return hashlib.sha256(txt.encode()).hexdigest()[:12]
+
+
+def make_candidates(design, tspec, seed: int) -> list:
+    """Paper's values first, then ``starts``, then a seeded Latin hypercube."""
+    sup = design.supervisor
+    out = [Candidate(sup.e1, sup.e2, sup.t_p, "paper")]
+    out += [Candidate(e1, e2, tp, "start") for e1, e2, tp in tspec.starts]
+    n = tspec.candidates
+    if n:
+        rng = np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(2,)))
+        u = np.empty((n, 3))
+        for j in range(3):
+            u[:, j] = (rng.permutation(n) + rng.uniform(size=n)) / n
+        le1 = np.log(tspec.e1_range[0]) + u[:, 0] * (np.log(tspec.e1_range[1]) - np.log(tspec.e1_range[0]))
+        ratio = tspec.e2_ratio[0] + u[:, 1] * (tspec.e2_ratio[1] - tspec.e2_ratio[0])
+        tp = tspec.t_p_range[0] + u[:, 2] * (tspec.t_p_range[1] - tspec.t_p_range[0])
+        tp = np.maximum(tp, tspec.min_dwell_s)
+        for a, r, t in zip(np.exp(le1), ratio, tp):
+            out.append(Candidate(float(a), float(a * r), float(t), "lhs"))
+    return out
+
+
+def _summ(costs: list) -> dict:
+    c = np.asarray(costs, dtype=float)
+    return {"mean_cost": float(np.mean(c)), "worst_cost": float(np.max(c)), "n": int(c.size)}
+
+
+def _components(rows: list) -> dict:
+    out = {}
+    for k in ("rms_ratio", "bump", "wrong_fraction"):
+        v = [r.get(k) for r in rows if r.get(k) is not None]
+        out[f"mean_{k}"] = float(np.mean(v)) if v else None
+    out["failed"] = int(sum(bool(r.get("failed")) for r in rows))
+    out["wrong_time_available"] = bool(rows) and all(r.get("wrong_time_available") for r in rows)
+    return out
+
+
+# ---------------------------------------------------------------------------
+# tuned design file
+# ---------------------------------------------------------------------------
+def _fmt(x: float) -> str:
+    return repr(float(x))
+
+
+def tuned_design_text(text: str, cand: Candidate, note: str = "") -> str:
+    """The design TOML with [supervisor] e1, e2, t_p replaced (comments kept)
+    and any [tuning] section removed, so that the file loads with
+    :func:`workbench.design.load` (and hence the synthesize/simulate CLIs)."""
+    lines = text.splitlines(keepends=True)
+    out, section = [], None
+    done = set()
+    for ln in lines:
+        m = re.match(r"\s*\[\s*([A-Za-z0-9_.\-]+)\s*\]\s*(#.*)?$", ln)
+        if m:
+            section = m.group(1)
+            if section == "tuning" or section.startswith("tuning."):
+                continue
+        if section is not None and (section == "tuning" or section.startswith("tuning.")):
+            continue
+        if section == "supervisor":
+            km = re.match(r"(\s*)(e1|e2|t_p)(\s*=\s*)([^#\n]*?)(\s*#.*)?(\r?\n)?$", ln)
+            if km:
+                key = km.group(2)
+                val = {"e1": cand.e1, "e2": cand.e2, "t_p": cand.t_p}[key]
+                comment = km.group(5) or ""
+                ln = f"{km.group(1)}{key}{km.group(3)}{_fmt(val)}{comment}{km.group(6) or ''}"
+                done.add(key)
+        out.append(ln)
+    if done != {"e1", "e2", "t_p"}:
+        raise DesignError("supervisor", f"could not find {sorted({'e1', 'e2', 't_p'} - done)} in the "
+                                        f"[supervisor] section to write the tuned design")
+    head = f"# Tuned by `python -m workbench.tune`: [supervisor] e1, e2, t_p replaced. {note}".rstrip() + "\n"
+    return head + "".join(out)
+
+
+# ---------------------------------------------------------------------------
+# plots (take ax=, return handles, never show)
+# ---------------------------------------------------------------------------
+def plot_cost_landscape(cands: list, mean_costs, *, ax=None, paper=None, best=None):
+    """Mean training cost of every evaluated candidate over (e1, e2), log axes.
+
+    Parameters
+    ----------
+    cands : list of Candidate
+    mean_costs : array-like
+        Mean training cost per candidate.
+    ax : matplotlib Axes, optional
+    paper, best : Candidate, optional
+        Marked with a star / a cross.
+
+    Returns
+    -------
+    dict of artists (``scatter``, ``colorbar``, ``paper``, ``best``, ``contour``).
+    """
+    import matplotlib.pyplot as plt
+
+    if ax is None:
+        _, ax = plt.subplots(figsize=(6, 4.5))
+    e1 = np.array([c.e1 for c in cands])
+    e2 = np.array([c.e2 for c in cands])
+    tp = np.array([c.t_p for c in cands])
+    mc = np.asarray(mean_costs, dtype=float)
+    h = {}
+    if len(cands) >= 6:
+        try:
+            h["contour"] = ax.tricontourf(np.log10(e1), np.log10(e2), mc, levels=12, alpha=0.35, cmap="viridis")
+        except (ValueError, RuntimeError):
+            pass
+    h["scatter"] = ax.scatter(np.log10(e1), np.log10(e2), c=mc, s=20 + 80 * tp / max(tp.max(), 1e-12),
+                              cmap="viridis", edgecolors="k", linewidths=0.5)
+    h["colorbar"] = ax.figure.colorbar(h["scatter"], ax=ax, label="mean training cost")
+    if paper is not None:
+        h["paper"] = ax.plot(np.log10(paper.e1), np.log10(paper.e2), "r*", ms=14, label="paper (Sec. 6.1)")[0]
+    if best is not None:
+        h["best"] = ax.plot(np.log10(best.e1), np.log10(best.e2), "wX", mec="k", ms=12, label="best (train)")[0]
+    ax.set_xlabel("log10 e1")
+    ax.set_ylabel("log10 e2")
+    ax.set_title("cost landscape (marker size ∝ t_p)")
+    ax.legend(loc="best", fontsize=8)
+    return h
+
+
+def plot_time_histories(series: dict, *, axes=None):
+    """Before/after time histories: σ(t), u(t), isolated acceleration.
+
+    Parameters
+    ----------
+    series : dict
+        ``label -> {"t", "sigma", "u", "accel", "base_accel"}`` (any of the
+        last four may be missing).
+    axes : sequence of 3 Axes, optional
+
+    Returns
+    -------
+    dict ``label -> list of Line2D``.
+    """
+    import matplotlib.pyplot as plt
+
+    if axes is None:
+        _, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
+    h = {}
+    for lab, s in series.items():
+        t = np.asarray(s["t"])
+        lines = []
+        for ax, key in zip(axes, ("sigma", "u", "accel")):
+            if s.get(key) is not None:
+                lines += ax.plot(t, np.asarray(s[key]), lw=0.8, label=lab)
+        h[lab] = lines
+    for ax, yl in zip(axes, ("σ (1 = MRAC)", "u [V]", "isolated accel [m/s²]")):
+        ax.set_ylabel(yl)
+        ax.legend(loc="upper right", fontsize=8)
+    axes[-1].set_xlabel("t [s]")
+    return h
+
+
+def _series_of(res) -> dict | None:
+    from .objective import _get
+
+    src = [_get(res, "series", "signals", "timeseries") or {}, res]
+
+    def ser(*names):
+        for s in src:
+            v = _get(s, *names)
+            if v is not None:
+                return v
+        return None
+
+    t = ser("t", "time", "t_s")
+    if t is None:
+        return None
+    return {"t": t, "sigma": ser("sigma", "active", "mode_index"), "u": ser("u", "control", "u_v"),
+            "accel": ser("accel", "x_ddot", "isolated_accel", "xdd")}
+
+
+# ---------------------------------------------------------------------------
+# the job
+# ---------------------------------------------------------------------------
+def _controller_dict(design):
+    from .. import pipeline
+    from ..report import statespace_to_dict
+
+    try:
+        res = pipeline.run(design, riccati=False, analysis=False, validate=False)
+    except Exception as exc:  # noqa: BLE001
+        raise JobFailed(f"H-infinity synthesis failed: {type(exc).__name__}: {exc}") from exc
+    K = res.K_implementable
+    if getattr(res, "exit_code", 0) != 0 or K is None:
+        raise JobFailed(f"H-infinity synthesis failed: {getattr(res, 'failure', '') or 'no implementable controller'}")
+    return statespace_to_dict(K)
+
+
+def _fn_name(fn) -> str:
+    return f"{getattr(fn, '__module__', '?')}.{getattr(fn, '__qualname__', repr(fn))}"
+
+
+def run_job(design_path, out, *, train=None, validate=None, seed=None, scheduler=None, n_workers=2,
+            progress=True, evaluate=None, payload_extra=None, plots=True, log=print) -> dict:
+    """Run (or resume) a tuning job and write ``out/tuning_report.json``.
+
+    Parameters
+    ----------
+    design_path : str or Path
+    out : str or Path
+        Job directory: result store, report, plots, tuned design.
+    train, validate, seed : int, optional
+        Override ``[tuning]`` sizes and seed.
+    scheduler, n_workers, progress
+        Passed to :func:`workbench.tune.batch.run_tasks`.
+    evaluate : callable, optional
+        Task function (default :func:`workbench.tune.evaluate.evaluate_task`,
+        the exact simulator); inject a stand-in for tests.
+    payload_extra : dict, optional
+        Extra keys merged into every payload (e.g. ``sleep_s`` for the stand-in).
+    plots : bool
+        Write the PNG plots.
+
+    Returns
+    -------
+    dict
+        The report (also written atomically to ``out/tuning_report.json``).
+
+    Raises
+    ------
+    DesignError, StoreMismatch, SchedulerUnreachable
+        Bad input, before any work.
+    JobFailed, BatchError
+        Failures during the job (finished tasks stay in the store).
+    """
+    from ..design import design_hash
+    from ..report import atomic_write_json, atomic_write_text
+    from .batch import run_tasks
+    from .evaluate import evaluate_task
+    from .spec import load, spec_hash
+    from .store import ResultStore
+
+    t0 = time.perf_counter()
+    design_path = str(Path(design_path).resolve())
+    design, tspec = load(design_path)
+    n_train = tspec.train if train is None else int(train)
+    n_val = tspec.validate if validate is None else int(validate)
+    job_seed = tspec.seed if seed is None else int(seed)
+    for name, v in (("--train", n_train), ("--validate", n_val)):
+        if v < 1:
+            raise DesignError(name, f"expected a positive number of scenarios, got {v}")
+    if job_seed < 0:
+        raise DesignError("--seed", f"expected a non-negative seed, got {job_seed}")
+    evaluate = evaluate or evaluate_task
+    cands = make_candidates(design, tspec, job_seed)
+    dh = design_hash(design)
+    meta = {"design_hash": dh, "tuning_hash": spec_hash(tspec), "seed": job_seed, "train": n_train,
+            "validate": n_val, "evaluator": _fn_name(evaluate),
+            "candidates": hashlib.sha256(json.dumps([c.as_dict() for c in cands]).encode()).hexdigest()[:12],
+            "payload_extra": payload_extra or {}}
+    out = Path(out)
+    store = ResultStore(out, meta)
+    try:
+        controller = _controller_dict(design) if evaluate is evaluate_task else None
+        base = {"design_path": design_path, "design_hash": dh, "job_seed": job_seed,
+                "controller": controller, **(payload_extra or {})}
+
+        def payload(c, split, i):
+            return dict(base, candidate=c.as_dict(), split=split, index=i)
+
+        computed, total = 0, 0
+        kw = dict(scheduler=scheduler, n_workers=n_workers, progress=progress)
+        # -- training grid -------------------------------------------------------
+        ids = {}
+        tasks = []
+        for ci, c in enumerate(cands):
+            for i in range(n_train):
+                tid = f"train/c{ci:03d}/s{i:04d}"
+                ids[(ci, i)] = tid
+                tasks.append((tid, payload(c, "train", i)))
+        r = run_tasks(tasks, evaluate, store, desc="train", **kw)
+        computed += r.computed
+        total += len(tasks)
+        train_rows = {ci: [r.results[ids[(ci, i)]] for i in range(n_train)] for ci in range(len(cands))}
+
+        # -- optional optimiser hook -------------------------------------------
+        optimizer_used = None
+        try:
+            from . import optimize  # noqa: F401  (another engineer's module, optional)
+        except ImportError:
+            optimize = None
+        if optimize is not None and hasattr(optimize, "propose_candidates"):
+            props = optimize.propose_candidates(design, {c: train_rows[i] for i, c in enumerate(cands)},
+                                                spec=tspec, seed=job_seed, n_train=n_train)
+            extra, seen = [], {c.key for c in cands}
+            for p in props or ():
+                pc = p if isinstance(p, Candidate) else Candidate(float(p[0]), float(p[1]), float(p[2]), "optimize")
+                if not (pc.e1 < pc.e2 and pc.t_p >= tspec.min_dwell_s) or pc.key in seen:
+                    continue
+                seen.add(pc.key)
+                extra.append(pc)
+            tasks = []
+            for pc in extra:
+                for i in range(n_train):
+                    tasks.append((f"train/x{pc.key}/s{i:04d}", payload(pc, "train", i)))
+            if tasks:
+                r = run_tasks(tasks, evaluate, store, desc="train (optimizer)", **kw)
+                computed += r.computed
+                total += len(tasks)
+                for pc in extra:
+                    cands.append(pc)
+                    train_rows[len(cands) - 1] = [r.results[f"train/x{pc.key}/s{i:04d}"] for i in range(n_train)]
+            optimizer_used = _fn_name(optimize.propose_candidates)
+
+        train_mean = np.array([np.mean([x["cost"] for x in train_rows[i]]) for i in range(len(cands))])
+        train_worst = np.array([np.max([x["cost"] for x in train_rows[i]]) for i in range(len(cands))])
+        best_i = int(np.argmin(train_mean))     # argmin returns the first minimum: ties -> paper
+        paper, best = cands[0], cands[best_i]
+
+        # -- held-out ----------------------------------------------------------
+        which = [paper] if best_i == 0 else [paper, best]
+        tasks = [(f"val/{c.key}/s{i:04d}", payload(c, "validate", i)) for c in which for i in range(n_val)]
+        r = run_tasks(tasks, evaluate, store, desc="held-out", **kw)
+        computed += r.computed
+        total += len(tasks)
+        val = {c.key: [r.results[f"val/{c.key}/s{i:04d}"] for i in range(n_val)] for c in which}
+    finally:
+        store.close()
+
+    gm = design.raw.get("mrac", {}).get("G_m")
+
+    def entry(c, ci):
+        rows = val[c.key]
+        s = _summ([x["cost"] for x in rows])
+        return {"mean_cost": s["mean_cost"], "worst_cost": s["worst_cost"], "e1": c.e1, "e2": c.e2,
+                "t_p": c.t_p, "reference_model": {"G_m": gm, "tuned": False, "source": "[mrac].G_m (Eq. 9)"},
+                "origin": c.origin, "train_mean_cost": float(train_mean[ci]),
+                "train_worst_cost": float(train_worst[ci]), **_components(rows)}
+
+    rep_paper, rep_tuned = entry(paper, 0), entry(best, best_i)
+    improvement = (rep_paper["mean_cost"] - rep_tuned["mean_cost"]) / rep_paper["mean_cost"] \
+        if rep_paper["mean_cost"] > 0 else 0.0
+    worst_ok = rep_tuned["worst_cost"] <= rep_paper["worst_cost"] * (1 + 1e-12)
+    met = improvement >= IMPROVEMENT_TARGET and worst_ok
+    # evidence on the paper's near-optimality: its rank among candidates on training data
+    rank = int(np.sum(train_mean < train_mean[0]))
+    if best_i == 0:
+        verdict = (f"tuning did not help: the paper's values (Sec. 6.1) had the lowest mean training "
+                   f"cost of all {len(cands)} candidates, so they are kept; held-out mean cost "
+                   f"{rep_paper['mean_cost']:.4g}")
+    elif met:
+        verdict = (f"tuning helped: held-out mean cost {rep_paper['mean_cost']:.4g} -> "
+                   f"{rep_tuned['mean_cost']:.4g} ({100 * improvement:.1f} % lower, target >= "
+                   f"{100 * IMPROVEMENT_TARGET:.0f} %), worst case {rep_paper['worst_cost']:.4g} -> "
+                   f"{rep_tuned['worst_cost']:.4g} (no worse)")
+    else:
+        verdict = (f"tuning did not meet the target: held-out mean cost {rep_paper['mean_cost']:.4g} -> "
+                   f"{rep_tuned['mean_cost']:.4g} ({100 * improvement:.1f} % lower; target >= "
+                   f"{100 * IMPROVEMENT_TARGET:.0f} %), worst case {rep_paper['worst_cost']:.4g} -> "
+                   f"{rep_tuned['worst_cost']:.4g} ({'no worse' if worst_ok else 'WORSE'}); the paper "
+                   f"ranked {rank + 1} of {len(cands)} candidates on training cost")
+    report = {
+        "paper": rep_paper, "tuned": rep_tuned, "improvement": float(improvement),
+        "target": {"min_improvement": IMPROVEMENT_TARGET, "worst_case_no_worse": True, "met": bool(met),
+                   "worst_case_ok": bool(worst_ok)},
+        "verdict": verdict,
+        "paper_training_rank": rank + 1,
+        "tasks_total": int(total), "tasks_computed_this_run": int(computed),
+        "design_file": design_path, "design_hash": dh, "seed": job_seed, "train": n_train,
+        "validate": n_val, "evaluator": meta["evaluator"],
+        "optimizer": optimizer_used or "none (derivative-free Latin-hypercube baseline; casadi/IPOPT "
+                                        "relaxed optimisation not available)",
+        "objective": {"bump_weight": tspec.bump_weight, "wrong_controller_weight": tspec.wrong_controller_weight,
+                      "failure_cost": tspec.failure_cost, "convergence_tol": tspec.convergence_tol,
+                      "definition": "rms_ratio + bump_weight * sum|du|/u_sat + wrong_controller_weight * "
+                                    "T_wrong/T (see workbench/tune/objective.py)"},
+        "candidates": [dict(c.as_dict(), origin=c.origin, train_mean_cost=float(train_mean[i]),
+                            train_worst_cost=float(train_worst[i])) for i, c in enumerate(cands)],
+        "artefacts": {},
+    }
+    # -- artefacts -----------------------------------------------------------
+    tuned_path = out / "tuned_design.toml"
+    text = Path(design_path).read_text(encoding="utf-8")
+    atomic_write_text(tuned_path, tuned_design_text(
+        text, best, note=f"Job seed {job_seed}, {n_train} training scenarios; see tuning_report.json."))
+    report["artefacts"]["tuned_design"] = str(tuned_path)
+    if plots:
+        report["artefacts"].update(_plots(out, cands, train_mean, paper, best, which, n_val, val,
+                                          base if evaluate is evaluate_task else None, log))
+    report["elapsed_s"] = time.perf_counter() - t0
+    atomic_write_json(out / "tuning_report.json", report)
+    return report
+
+
+def _plots(out, cands, train_mean, paper, best, which, n_val, val, base, log) -> dict:
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    from ..report import atomic_savefig
+
+    arts = {}
+    fig, ax = plt.subplots(figsize=(6.5, 4.8))
+    plot_cost_landscape(cands, train_mean, ax=ax, paper=paper, best=best)
+    fig.tight_layout()
+    arts["cost_landscape"] = str(atomic_savefig(fig, out / "cost_landscape.png", dpi=110))
+    plt.close(fig)
+    if base is None:
+        return arts
+    # before/after on the held-out scenario where the two differ most
+    if len(which) == 2:
+        d = [val[best.key][i]["cost"] - val[paper.key][i]["cost"] for i in range(n_val)]
+        idx = int(np.argmin(d))
+    else:
+        idx = 0
+    try:
+        from .evaluate import simulate_candidate
+
+        series = {}
+        for lab, c in (("paper", paper), ("tuned", best)):
+            res, _, _ = simulate_candidate(dict(base, candidate=c.as_dict(), split="validate", index=idx))
+            s = _series_of(res)
+            if s is not None:
+                series[lab] = s
+        if series:
+            fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
+            plot_time_histories(series, axes=axes)
+            axes[0].set_title(f"held-out scenario validate-{idx:04d}: paper vs tuned")
+            fig.tight_layout()
+            arts["time_histories"] = str(atomic_savefig(fig, out / "time_histories.png", dpi=110))
+            plt.close(fig)
+    except Exception as exc:  # noqa: BLE001 - a plot must not fail the job
+        log(f"warning: time-history plot skipped: {type(exc).__name__}: {exc}")
+    return arts
