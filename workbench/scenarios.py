@@ -35,7 +35,7 @@ import numpy as np
 
 from .scenario_spec import DisturbanceSpec, JumpSpec, ScenarioSpec
 
-__all__ = ["SPLIT_KEY", "generate", "generate_set", "to_dict", "from_dict", "scenario_key"]
+__all__ = ["SPLIT_KEY", "generate", "generate_set", "to_dict", "from_dict", "to_table", "scenario_key"]
 
 SPLIT_KEY = {"train": 0, "validate": 1}
 
@@ -168,3 +168,11 @@ def from_dict(d: dict) -> ScenarioSpec:
         if rest.get(k) is not None:
             rest[k] = tuple(rest[k])
     return ScenarioSpec(disturbance=dist, jumps=jumps, **rest)
+
+
+def to_table(sc: ScenarioSpec) -> dict:
+    """The ``[scenarios.NAME]`` table of a scenario (TOML-safe: no ``None``),
+    accepted by :func:`workbench.scenario_spec.parse_scenario`."""
+    d = to_dict(sc)
+    d.pop("name")
+    return {k: v for k, v in d.items() if v is not None}

@@ -1,0 +1,99 @@
+"""Seeded scenario generator: determinism, disjoint train/validate streams, ranges."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from workbench import scenarios
+from workbench.scenario_spec import ScenarioSpec, parse_scenario
+from workbench.tune.spec import parse_tuning
+
+
+@pytest.fixture(scope="module")
+def tspec(design):
+    return parse_tuning({"jumps": [0, 3], "jump_time_s": [0.5, 3.5], "disturbance_hz": [1.0, 20.0]},
+                        "tuning", {"plant": design.plant, "supervisor": design.supervisor})
+
+
+def test_deterministic(design, tspec):
+    a = scenarios.generate(tspec, design.plant, 7, "train", 3)
+    b = scenarios.generate(tspec, design.plant, 7, "train", 3)
+    assert a == b and isinstance(a, ScenarioSpec)
+    assert a.name == "train-0003"
+    assert scenarios.generate(tspec, design.plant, 8, "train", 3) != a
+    assert scenarios.generate(tspec, design.plant, 7, "train", 4) != a
+
+
+def test_index_independent_of_set_size(design, tspec):
+    """Scenario i does not depend on how many scenarios are drawn (workers rebuild one)."""
+    s5 = scenarios.generate_set(tspec, design.plant, 1, "validate", 5)
+    s9 = scenarios.generate_set(tspec, design.plant, 1, "validate", 9)
+    assert s5 == s9[:5]
+
+
+def test_train_and_validate_disjoint(design, tspec):
+    tr = scenarios.generate_set(tspec, design.plant, 0, "train", 60)
+    va = scenarios.generate_set(tspec, design.plant, 0, "validate", 60)
+    ktr = {scenarios.scenario_key(s) for s in tr}
+    kva = {scenarios.scenario_key(s) for s in va}
+    assert len(ktr) == 60 and len(kva) == 60
+    assert not ktr & kva
+    # not even the noise seeds or disturbance seeds coincide
+    assert not {s.noise_seed for s in tr} & {s.noise_seed for s in va}
+
+
+def test_bad_split_and_index(design, tspec):
+    with pytest.raises(ValueError, match="split"):
+        scenarios.generate(tspec, design.plant, 0, "test", 0)
+    with pytest.raises(ValueError, match="index"):
+        scenarios.generate(tspec, design.plant, 0, "train", -1)
+
+
+def _check_ranges(sc, tspec, plant):
+    lo, hi = tspec.jumps
+    assert lo <= len(sc.jumps) <= hi
+    times = [j.time_s for j in sc.jumps]
+    assert times == sorted(times)
+    for j in sc.jumps:
+        assert tspec.jump_time_s[0] <= j.time_s <= tspec.jump_time_s[1] < sc.duration_s
+        assert tspec.a1_range[0] <= j.a1 <= tspec.a1_range[1] and j.a1 > 0
+        assert tspec.a2_range[0] <= j.a2 <= tspec.a2_range[1] and j.a2 > 0
+        assert tspec.b_range[0] <= j.b <= tspec.b_range[1] and j.b * plant.b > 0
+    nom = np.array([plant.a1, plant.a2, plant.b])
+    err = np.abs(np.array(sc.theta0) / nom - 1.0)
+    assert np.all(err >= tspec.theta0_error[0] - 1e-12) and np.all(err <= tspec.theta0_error[1] + 1e-12)
+    d = sc.disturbance
+    f_lo, f_hi = tspec.disturbance_hz
+    assert d.kind in tspec.disturbance_kinds
+    if d.kind in ("sine", "multisine"):
+        assert all(f_lo <= f <= f_hi for f in d.frequency_hz)
+        rms = math.sqrt(sum(a * a for a in d.amplitude_m_s2) / 2.0)
+        assert rms == pytest.approx(d.rms_m_s2, rel=1e-9)
+    else:
+        assert f_lo <= d.band_hz[0] < d.band_hz[1] <= f_hi
+    assert tspec.disturbance_rms_m_s2[0] <= d.rms_m_s2 <= tspec.disturbance_rms_m_s2[1]
+    assert sc.step_s == tspec.step_s and sc.duration_s == tspec.duration_s
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2 ** 32 - 1), index=st.integers(0, 10 ** 6),
+       split=st.sampled_from(["train", "validate"]))
+def test_ranges_respected(design, tspec, seed, index, split):
+    _check_ranges(scenarios.generate(tspec, design.plant, seed, split, index), tspec, design.plant)
+
+
+def test_all_kinds_and_jump_counts_occur(design, tspec):
+    sc = scenarios.generate_set(tspec, design.plant, 3, "train", 80)
+    assert {s.disturbance.kind for s in sc} == {"sine", "multisine", "random"}
+    assert {len(s.jumps) for s in sc} == {0, 1, 2, 3}
+
+
+def test_plain_data_roundtrip_and_schema(design, tspec):
+    for i in range(10):
+        sc = scenarios.generate(tspec, design.plant, 5, "validate", i)
+        assert scenarios.from_dict(scenarios.to_dict(sc)) == sc
+        # the same scenario, written as a [scenarios.NAME] table, passes the schema
+        parsed = parse_scenario(scenarios.to_table(sc), f"scenarios.{sc.name}", sc.name)
+        assert parsed == sc
