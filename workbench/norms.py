@@ -354,7 +354,8 @@ def lft_lower(P, K, nmeas: int, ncon: int) -> control.StateSpace:
     D21, D22 = D[nz:, :nw], D[nz:, nw:]
     n, nk = A.shape[0], Ak.shape[0]
     L = np.block([[np.eye(ncon), -Dk], [-D22, np.eye(nmeas)]])
-    cond = np.linalg.cond(L)
+    # Well-posedness: det(L) = det(I - D22 Dk).
+    cond = np.linalg.cond(np.eye(nmeas) - D22 @ Dk) if np.any(D22) else 1.0
     if not np.isfinite(cond) or cond > 1e12:
         raise IllPosedInterconnectionError(
             f"I - D22*Dk is singular (condition number of the loop matrix {cond:.3g}); "

@@ -1,0 +1,815 @@
+"""H-infinity synthesis: a preconditioned LMI route and a verified Riccati route.
+
+Both routes return a :class:`HinfResult` whose ``gamma`` is *recomputed*
+independently (:func:`workbench.norms.hinf_norm` of
+:func:`workbench.norms.lft_lower`) and whose ``status`` is data, never an
+exception: bad *input* raises :class:`~workbench.errors.SystemShapeError`,
+solver trouble is reported.
+
+LMI route (Scherer, Gahinet & Chilali 1997, "Multiobjective output-feedback
+control via LMI optimization", IEEE TAC 42(7)): full order, no rank
+assumption on D12/D21, D11 != 0 allowed, plant poles on/near the imaginary
+axis allowed (only stabilizability/detectability is needed).  The problem is
+preconditioned before it is handed to cvxpy/Clarabel (see
+:func:`hinfsyn_lmi`) and all scalings are undone in the returned controller.
+
+For the paper's design (Zhang, Alleyne & Zheng 2005, Section 5, Fig. 7(b),
+weights Eqs. 10-16, plant Eq. 17, reference Eq. 18) the generalized plant has
+16 states, 5 disturbance inputs [w, d1..d4], 1 control, 3 performance
+outputs [z, e1, e2] and 2 measurements [y1, y2].
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import scipy.linalg as sla
+import control
+
+from .errors import SystemShapeError
+from .norms import hinf_norm, is_stable, lft_lower, max_real_pole, ss_data, IllPosedInterconnectionError
+
+__all__ = ["HinfResult", "hinfsyn", "hinfsyn_lmi", "hinfsyn_riccati", "partition_plant",
+           "VERIFY_NORM_RTOL", "VERIFY_STABILITY_RTOL"]
+
+#: A controller is verified only if the recomputed closed-loop norm is
+#: <= gamma_lmi * (1 + VERIFY_NORM_RTOL).
+VERIFY_NORM_RTOL = 1e-3
+#: ... and every closed-loop pole p satisfies Re p < -VERIFY_STABILITY_RTOL*|p| - 1e-12.
+VERIFY_STABILITY_RTOL = 1e-9
+
+_OK = ("optimal", "optimal_inaccurate")
+
+
+@dataclass(frozen=True)
+class HinfResult:
+    """Result of an H-infinity synthesis (LMI or Riccati), with its evidence.
+
+    Attributes
+    ----------
+    K : control.StateSpace or None
+        Controller from the ``nmeas`` measurements to the ``ncon`` controls.
+    gamma : float
+        Closed-loop H-infinity norm of ``lft_lower(P, K)``, recomputed with
+        :func:`workbench.norms.hinf_norm` (``inf`` if unstable, ``nan`` if no K).
+    gamma_lmi : float
+        The bound certified for the returned K by the solver (LMI: the
+        backed-off level ``backoff * gamma_opt``; Riccati: SB10AD's gamma).
+    gamma_opt : float
+        The minimized gamma before back-off.
+    backoff : float
+    closed_loop : control.StateSpace or None
+    closed_loop_poles : numpy.ndarray
+    closed_loop_max_real_pole : float
+    controller_fastest_pole : float
+        Largest ``|p|`` over the controller poles, rad/s (0 for a static K).
+    controller_order : int
+    status : str
+        "optimal", "optimal_inaccurate", "infeasible", "verification_failed",
+        "solver_error" or "unavailable".
+    reason : str
+        What happened and what to do next.
+    verified : bool
+        Closed loop stable and ``gamma <= gamma_lmi * (1 + VERIFY_NORM_RTOL)``.
+    method : str
+    solve_time_s : float
+        Wall time of the whole call.
+    solver_stats : dict
+    preconditioning : dict
+    """
+
+    K: Any
+    gamma: float
+    gamma_lmi: float
+    gamma_opt: float
+    backoff: float
+    closed_loop: Any
+    closed_loop_poles: np.ndarray
+    closed_loop_max_real_pole: float
+    controller_fastest_pole: float
+    controller_order: int
+    status: str
+    reason: str
+    verified: bool
+    method: str
+    solve_time_s: float
+    solver_stats: dict = field(default_factory=dict)
+    preconditioning: dict = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        """True iff the solve succeeded *and* the controller was verified."""
+        return self.status in _OK and self.verified
+
+
+# ---------------------------------------------------------------------------
+# Input handling
+# ---------------------------------------------------------------------------
+
+@dataclass
+class _Plant:
+    A: np.ndarray
+    B1: np.ndarray
+    B2: np.ndarray
+    C1: np.ndarray
+    C2: np.ndarray
+    D11: np.ndarray
+    D12: np.ndarray
+    D21: np.ndarray
+    D22: np.ndarray
+
+    @property
+    def dims(self):
+        return (self.A.shape[0], self.B1.shape[1], self.B2.shape[1], self.C1.shape[0], self.C2.shape[0])
+
+    def ss(self):
+        B = np.hstack([self.B1, self.B2])
+        C = np.vstack([self.C1, self.C2])
+        D = np.block([[self.D11, self.D12], [self.D21, self.D22]])
+        return control.ss(self.A, B, C, D)
+
+
+def partition_plant(P, nmeas, ncon) -> _Plant:
+    """Validate P and split it into the blocks of the standard problem.
+
+    Raises
+    ------
+    SystemShapeError
+        P not a continuous ``control.StateSpace``, non-finite entries, or
+        ``nmeas``/``ncon`` inconsistent with the size of P.
+    """
+    if not isinstance(P, control.StateSpace):
+        raise SystemShapeError(
+            f"P must be a control.StateSpace (generalized plant), got {type(P).__name__}; "
+            "convert transfer functions with control.ss first")
+    if P.dt not in (0, None):
+        raise SystemShapeError(f"P must be continuous-time (dt=0), got dt={P.dt}; "
+                               "synthesize in continuous time and use reduce.discretize_controller")
+    if isinstance(nmeas, bool) or isinstance(ncon, bool) or int(nmeas) != nmeas or int(ncon) != ncon:
+        raise SystemShapeError(f"nmeas and ncon must be integers, got {nmeas!r}, {ncon!r}")
+    nmeas, ncon = int(nmeas), int(ncon)
+    if nmeas < 1 or nmeas >= P.noutputs:
+        raise SystemShapeError(
+            f"nmeas={nmeas} is inconsistent with P: P has {P.noutputs} outputs, and nmeas must be in "
+            f"1..{P.noutputs - 1} (the last nmeas outputs are measurements, at least one output is z)")
+    if ncon < 1 or ncon >= P.ninputs:
+        raise SystemShapeError(
+            f"ncon={ncon} is inconsistent with P: P has {P.ninputs} inputs, and ncon must be in "
+            f"1..{P.ninputs - 1} (the last ncon inputs are controls, at least one input is w)")
+    A, B, C, D = ss_data(P)
+    for name, M in (("A", A), ("B", B), ("C", C), ("D", D)):
+        if not np.all(np.isfinite(M)):
+            raise SystemShapeError(f"P.{name} has non-finite entries (nan/inf)")
+    if A.shape[0] == 0:
+        raise SystemShapeError("P.A is empty: a static generalized plant needs no dynamic H-infinity synthesis")
+    nw, nz = P.ninputs - ncon, P.noutputs - nmeas
+    return _Plant(A, B[:, :nw].copy(), B[:, nw:].copy(), C[:nz].copy(), C[nz:].copy(),
+                  D[:nz, :nw].copy(), D[:nz, nw:].copy(), D[nz:, :nw].copy(), D[nz:, nw:].copy())
+
+
+# ---------------------------------------------------------------------------
+# Verification (shared by both routes)
+# ---------------------------------------------------------------------------
+
+def _controller_fastest_pole(K) -> float:
+    if K is None or K.nstates == 0:
+        return 0.0
+    return float(np.max(np.abs(np.linalg.eigvals(K.A))))
+
+
+def _verify(P, K, nmeas, ncon, gamma_bound):
+    """Return (closed_loop, poles, max_real, gamma, verified, why)."""
+    try:
+        CL = lft_lower(P, K, nmeas, ncon)
+    except IllPosedInterconnectionError as exc:
+        return None, np.array([]), np.nan, np.inf, False, f"closed loop is ill posed: {exc}"
+    poles = np.linalg.eigvals(CL.A) if CL.nstates else np.array([])
+    mrp = float(np.max(poles.real)) if poles.size else -np.inf
+    stable = is_stable(CL, rtol=VERIFY_STABILITY_RTOL)
+    if not stable:
+        return CL, poles, mrp, np.inf, False, (
+            f"closed loop is not stable (max real pole {mrp:.3e} with the stability tolerance "
+            f"Re p < -{VERIFY_STABILITY_RTOL:g}|p| - 1e-12)")
+    g = hinf_norm(CL).value
+    if not np.isfinite(gamma_bound):
+        return CL, poles, mrp, g, True, ""
+    if g > gamma_bound * (1.0 + VERIFY_NORM_RTOL):
+        return CL, poles, mrp, g, False, (
+            f"recomputed closed-loop norm {g:.6g} exceeds the certified bound {gamma_bound:.6g} "
+            f"by more than {VERIFY_NORM_RTOL:g} (relative)")
+    return CL, poles, mrp, g, True, ""
+
+
+def _result(P, K, nmeas, ncon, *, gamma_lmi, gamma_opt, backoff, status, reason, method, t0,
+            solver_stats, preconditioning):
+    """Verify K (if any) and build the HinfResult; demote status on failure."""
+    if K is None:
+        return HinfResult(None, np.nan, gamma_lmi, gamma_opt, backoff, None, np.array([]), np.nan, 0.0, 0,
+                          status, reason, False, method, time.perf_counter() - t0, solver_stats,
+                          preconditioning)
+    tv = time.perf_counter()
+    CL, poles, mrp, g, ok, why = _verify(P, K, nmeas, ncon, gamma_lmi)
+    solver_stats = dict(solver_stats)
+    solver_stats.setdefault("stage_times_s", {})["verify"] = time.perf_counter() - tv
+    if not ok and status in _OK:
+        status = "verification_failed"
+        reason = (f"{why}. The solver reported '{solver_stats.get('cvxpy_status', status)}' but the "
+                  "controller does not pass independent verification; do not use it. Try a larger "
+                  "backoff, a better-scaled realization of P, or check stabilizability/detectability.")
+    return HinfResult(K, float(g), float(gamma_lmi), float(gamma_opt), float(backoff), CL, poles, mrp,
+                      _controller_fastest_pole(K), int(K.nstates), status, reason,
+                      bool(ok and status in _OK), method, time.perf_counter() - t0, solver_stats,
+                      preconditioning)
+
+
+# ---------------------------------------------------------------------------
+# Preconditioning
+# ---------------------------------------------------------------------------
+
+def _auto_omega0(A) -> float:
+    """Geometric mean of the pole magnitudes, near-zero ones excluded."""
+    lam = np.abs(np.linalg.eigvals(A))
+    if lam.size == 0 or np.max(lam) == 0:
+        return 1.0
+    keep = lam[lam > 1e-3 * np.max(lam)]
+    return float(np.exp(np.mean(np.log(keep))))
+
+
+def _psd_factor(W):
+    """Return L with W ~= L L^T (eigenvalue floor keeps it invertible)."""
+    W = 0.5 * (W + W.T)
+    ev, V = np.linalg.eigh(W)
+    floor = max(ev.max(), 1e-300) * 1e-14
+    ev = np.maximum(ev, floor)
+    return V * np.sqrt(ev)
+
+
+def _balanced_transform(A, B, C):
+    """Square-root balancing of the shifted system (A - alpha I, B, C).
+
+    The shift only serves to define the Gramians for unstable or
+    near-integrating plants; any invertible T is a valid similarity.
+    Returns (T, Tinv).
+    """
+    n = A.shape[0]
+    lam = np.linalg.eigvals(A)
+    alpha = max(0.0, float(np.max(lam.real))) + 1.0  # A is frequency-scaled: O(1) poles
+    As = A - alpha * np.eye(n)
+    Wc = sla.solve_continuous_lyapunov(As, -B @ B.T)
+    Wo = sla.solve_continuous_lyapunov(As.T, -C.T @ C)
+    Lc = _psd_factor(Wc)
+    Lo = _psd_factor(Wo)
+    U, s, Vt = np.linalg.svd(Lo.T @ Lc)
+    s = np.maximum(s, s[0] * 1e-14)
+    T = Lc @ Vt.T / np.sqrt(s)
+    Tinv = (U / np.sqrt(s)).T @ Lo.T
+    return T, Tinv
+
+
+def _precondition(pl: _Plant, realization: str, omega0):
+    """Frequency scaling, state transform and u/y scaling (all undone later).
+
+    Returns the scaled plant and a dict describing what was done.
+    """
+    A, B1, B2, C1, C2 = pl.A, pl.B1, pl.B2, pl.C1, pl.C2
+    w0 = _auto_omega0(A) if omega0 in (None, "auto") else float(omega0)
+    if realization == "original":
+        w0 = 1.0 if omega0 in (None, "auto") else w0
+    sq = np.sqrt(w0)
+    # s -> w0 s:  (A/w0, B/sqrt(w0), C/sqrt(w0), D) realizes P(w0 s).
+    A = A / w0
+    B1, B2, C1, C2 = B1 / sq, B2 / sq, C1 / sq, C2 / sq
+    n = A.shape[0]
+    T = Tinv = np.eye(n)
+    used = realization
+    if realization == "balanced":
+        try:
+            T, Tinv = _balanced_transform(A, np.hstack([B1, B2]), np.vstack([C1, C2]))
+            if not (np.all(np.isfinite(T)) and np.linalg.cond(T) < 1e10):
+                raise np.linalg.LinAlgError("ill-conditioned balancing transform")
+        except (np.linalg.LinAlgError, ValueError, sla.LinAlgError):
+            used = "scaled"
+    if used == "scaled":
+        # Diagonal scaling of the whole system matrix [[A, B], [C, 0]].
+        Bf, Cf = np.hstack([B1, B2]), np.vstack([C1, C2])
+        q = n + max(Bf.shape[1], Cf.shape[0])
+        M = np.zeros((q, q))
+        M[:n, :n], M[:n, n:n + Bf.shape[1]], M[n:n + Cf.shape[0], :n] = A, Bf, Cf
+        _, (sca, _perm) = sla.matrix_balance(M, permute=False, separate=True)
+        d = sca[:n]
+        T, Tinv = np.diag(d), np.diag(1.0 / d)
+    A = Tinv @ A @ T
+    B1, B2 = Tinv @ B1, Tinv @ B2
+    C1, C2 = C1 @ T, C2 @ T
+    # u and y channel scaling: u = Su u~, y~ = Sy y (changes K, not the norm).
+    cu = np.linalg.norm(np.vstack([B2, pl.D12]), axis=0)
+    ry = np.linalg.norm(np.hstack([C2, pl.D21]), axis=1)
+    Su = np.where(cu > 0, 1.0 / np.where(cu > 0, cu, 1.0), 1.0)
+    Sy = np.where(ry > 0, 1.0 / np.where(ry > 0, ry, 1.0), 1.0)
+    B2 = B2 * Su
+    D12 = pl.D12 * Su
+    C2 = Sy[:, None] * C2
+    D21 = Sy[:, None] * pl.D21
+    scaled = _Plant(A, B1, B2, C1, C2, pl.D11.copy(), D12, D21, np.zeros_like(pl.D22))
+    info = {"omega0": w0, "realization": used, "u_scaling": Su.tolist(), "y_scaling": Sy.tolist(),
+            "state_transform_cond": float(np.linalg.cond(T))}
+    return scaled, info, Su, Sy
+
+
+def _unscale_controller(Ak, Bk, Ck, Dk, w0, Su, Sy):
+    """Undo u/y scaling and s -> w0 s: K(s) = Su K~(s/w0) Sy."""
+    sq = np.sqrt(w0)
+    return (w0 * Ak, sq * Bk * Sy[None, :], sq * Su[:, None] * Ck, Su[:, None] * Dk * Sy[None, :])
+
+
+# ---------------------------------------------------------------------------
+# The LMI (Scherer-Gahinet-Chilali change of variables)
+# ---------------------------------------------------------------------------
+
+def _build_lmi(pl: _Plant, gamma, eps):
+    import cvxpy as cp
+    n, nw, nu, nz, ny = pl.dims
+    A, B1, B2, C1, C2, D11, D12, D21 = pl.A, pl.B1, pl.B2, pl.C1, pl.C2, pl.D11, pl.D12, pl.D21
+    X = cp.Variable((n, n), symmetric=True, name="X")
+    Y = cp.Variable((n, n), symmetric=True, name="Y")
+    Ah = cp.Variable((n, n), name="Ahat")
+    Bh = cp.Variable((n, ny), name="Bhat")
+    Ch = cp.Variable((nu, n), name="Chat")
+    Dh = cp.Variable((nu, ny), name="Dhat")
+    M11 = A @ Y + B2 @ Ch
+    M11 = M11 + M11.T
+    M21 = Ah + (A + B2 @ Dh @ C2).T
+    M22 = X @ A + Bh @ C2
+    M22 = M22 + M22.T
+    M31 = (B1 + B2 @ Dh @ D21).T
+    M32 = (X @ B1 + Bh @ D21).T
+    M41 = C1 @ Y + D12 @ Ch
+    M42 = C1 + D12 @ Dh @ C2
+    M43 = D11 + D12 @ Dh @ D21
+    Iw, Iz, In = np.eye(nw), np.eye(nz), np.eye(n)
+    L = cp.bmat([
+        [M11, M21.T, M31.T, M41.T],
+        [M21, M22, M32.T, M42.T],
+        [M31, M32, -gamma * Iw, M43.T],
+        [M41, M42, M43, -gamma * Iz],
+    ])
+    L = 0.5 * (L + L.T)
+    Ntot = 2 * n + nw + nz
+    cons = [L << -eps * np.eye(Ntot)]
+    Pm = cp.bmat([[Y, In], [In, X]])
+    Pm = 0.5 * (Pm + Pm.T)
+    return dict(X=X, Y=Y, Ah=Ah, Bh=Bh, Ch=Ch, Dh=Dh, cons=cons, Pm=Pm, n=n)
+
+
+def _solve(prob, solver, verbose, options):
+    import cvxpy as cp
+    t = time.perf_counter()
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            prob.solve(solver=solver, verbose=verbose, **options)
+        st = prob.status
+        err = None
+    except cp.error.SolverError as exc:
+        st, err = "solver_error", str(exc)
+    except Exception as exc:  # noqa: BLE001 - solver trouble is a status
+        st, err = "solver_error", f"{type(exc).__name__}: {exc}"
+    dt = time.perf_counter() - t
+    iters = None
+    try:
+        iters = prob.solver_stats.num_iters if prob.solver_stats is not None else None
+    except Exception:  # pragma: no cover
+        pass
+    return st, err, dt, iters
+
+
+def _reconstruct(pl: _Plant, X, Y, Ah, Bh, Ch, Dh):
+    """Controller from the SGC variables (scaled coordinates).
+
+    With ``N M^T = I - X Y`` (SVD split ``N = U S^{1/2}``, ``M = V S^{1/2}``):
+    ``Dk = Dh``, ``Ck = (Ch - Dk C2 Y) M^{-T}``, ``Bk = N^{-1}(Bh - X B2 Dk)``,
+    ``Ak = N^{-1}(Ah - X(A + B2 Dk C2)Y - N Bk C2 Y - X B2 Ck M^T) M^{-T}``.
+    (The inverse of the change of variables ``Ah = N Ak M^T + N Bk C2 Y +
+    X B2 Ck M^T + X(A + B2 Dk C2)Y``, ``Bh = N Bk + X B2 Dk``,
+    ``Ch = Ck M^T + Dk C2 Y``, ``Dh = Dk``.)
+    """
+    n = X.shape[0]
+    X = 0.5 * (X + X.T)
+    Y = 0.5 * (Y + Y.T)
+    U, s, Vt = np.linalg.svd(np.eye(n) - X @ Y)
+    rs = np.sqrt(s)
+    N = U * rs
+    M = Vt.T * rs
+    Minv_T = Vt.T / rs         # M^{-T} = V S^{-1/2}
+    Ninv = (U / rs).T          # N^{-1} = S^{-1/2} U^T
+    Dk = Dh
+    Ck = (Ch - Dk @ pl.C2 @ Y) @ Minv_T
+    Bk = Ninv @ (Bh - X @ pl.B2 @ Dk)
+    Ak = Ninv @ (Ah - X @ (pl.A + pl.B2 @ Dk @ pl.C2) @ Y - N @ Bk @ pl.C2 @ Y
+                 - X @ pl.B2 @ Ck @ M.T) @ Minv_T
+    cond_IXY = float(s[0] / s[-1]) if s[-1] > 0 else np.inf
+    return Ak, Bk, Ck, Dk, cond_IXY
+
+
+def _map_status(st):
+    if st in ("optimal", "optimal_inaccurate"):
+        return st
+    if st in ("infeasible", "infeasible_inaccurate"):
+        return "infeasible"
+    return "solver_error"
+
+
+def _stage1(pl_s, bound, eps, solver, verbose, options):
+    """Minimize gamma subject to the SGC LMIs and the compactness bounds."""
+    import cvxpy as cp
+    n = pl_s.A.shape[0]
+    g = cp.Variable(name="gamma")
+    v = _build_lmi(pl_s, g, eps)
+    H = cp.bmat([[v["Ah"], v["Bh"]], [v["Ch"], v["Dh"]]])
+    cons = v["cons"] + [v["Pm"] >> eps * np.eye(2 * n), cp.trace(v["X"]) <= n * bound,
+                        cp.trace(v["Y"]) <= n * bound, cp.norm(H, "fro") <= bound ** 2]
+    prob = cp.Problem(cp.Minimize(g), cons)
+    st, err, t, it = _solve(prob, solver, verbose, options)
+    if _map_status(st) not in _OK or g.value is None or v["X"].value is None:
+        return None, st, err, t, it
+    sol = tuple(np.array(v[k].value) for k in ("X", "Y", "Ah", "Bh", "Ch", "Dh"))
+    hn = float(np.linalg.norm(np.block([[sol[2], sol[3]], [sol[4], sol[5]]])))
+    active = bool(np.trace(sol[0]) > 0.95 * n * bound or np.trace(sol[1]) > 0.95 * n * bound
+                  or hn > 0.95 * bound ** 2)
+    return (float(g.value), sol, hn, active), st, err, t, it
+
+
+def _stage2(pl_s, gb, gopt, beta, size_cap, xy1, hn1, eps, solver, verbose, options):
+    """Back-off stage: well-conditioned reconstruction at gamma <= gb.
+
+    minimize  g2/gopt + w_s ((tr X + tr Y)/(n xy1) + ||[Ah Bh; Ch Dh]||_F/hn1)
+    s.t.      LMI(g2),  g2 <= gb = backoff*gopt,
+              [[Y, beta I], [beta I, X]] >= 0,  tr X, tr Y <= n*size_cap.
+
+    ``[[Y, beta I], [beta I, X]] >= 0`` means ``X >= beta^2 Y^{-1}``, so the
+    eigenvalues of XY are >= beta^2 and ``I - XY`` (hence M, N) stays away
+    from singular - at gamma_opt itself this is generally infeasible, which
+    is why the back-off is needed.  The small size penalty (w_s = 1e-3,
+    sizes normalized by the stage-1 solution) keeps X, Y and the controller
+    variables from drifting to large values.
+    """
+    import cvxpy as cp
+    n = pl_s.A.shape[0]
+    g2 = cp.Variable(name="gamma2")
+    v = _build_lmi(pl_s, g2, eps)
+    In = np.eye(n)
+    H = cp.bmat([[v["Ah"], v["Bh"]], [v["Ch"], v["Dh"]]])
+    Pb = cp.bmat([[v["Y"], beta * In], [beta * In, v["X"]]])
+    Pb = 0.5 * (Pb + Pb.T)
+    cons = v["cons"] + [g2 <= gb, Pb >> eps * np.eye(2 * n), cp.trace(v["X"]) <= n * size_cap,
+                        cp.trace(v["Y"]) <= n * size_cap]
+    ws = 1e-3
+    obj = cp.Minimize(g2 / gopt + ws * ((cp.trace(v["X"]) + cp.trace(v["Y"])) / (n * max(xy1, 1e-12))
+                                        + cp.norm(H, "fro") / max(hn1, 1e-12)))
+    prob = cp.Problem(obj, cons)
+    st, err, t, it = _solve(prob, solver, verbose, options)
+    if _map_status(st) not in _OK or v["X"].value is None or g2.value is None:
+        return None, st, err, t, it
+    sol = tuple(np.array(v[k].value) for k in ("X", "Y", "Ah", "Bh", "Ch", "Dh"))
+    return (sol, float(min(g2.value, gb))), st, err, t, it
+
+
+#: Stage-1 compactness bounds tried in turn (scaled problem), and the stage-2
+#: coupling margins beta tried in turn.
+_BOUNDS = (1e4, 1e3, 1e2)
+_BETAS = (1.2, 1.05, 1.005)
+
+
+def _lmi_attempt(pl_s, *, backoff, solver, verbose, options, bound, eps):
+    """Stage 1 (minimize gamma) and stage 2 (fixed backed-off gamma, well
+    conditioned reconstruction) on an already preconditioned plant.
+
+    Returns ``(out, stats, status, err)`` with ``out = (sol, gamma_opt,
+    gamma_lmi)`` in the scaled problem's units (the caller undoes the
+    z/w normalization), or None.
+    """
+    stats = {"stage_times_s": {}, "iterations": {}, "cvxpy_status": {}}
+    bounds = [bound] + [b for b in _BOUNDS if b < bound] if bound is not None else list(_BOUNDS)
+    s1 = None
+    err = None
+    for i, b in enumerate(bounds):
+        s1, st, err, t, it = _stage1(pl_s, b, eps, solver, verbose, options)
+        stats["stage_times_s"][f"stage1_bound{b:g}"] = t
+        stats["iterations"][f"stage1_bound{b:g}"] = it
+        stats["cvxpy_status"][f"stage1_bound{b:g}"] = st
+        if s1 is not None:
+            stats["stage1_bound"] = b
+            stats["stage1_bound_active"] = s1[3]
+            break
+    if s1 is None:
+        return None, stats, _map_status(st), err
+    gopt, sol1, hn1, _active = s1
+    st1 = st
+    gb = backoff * gopt
+    n = pl_s.A.shape[0]
+    xy1 = (np.trace(sol1[0]) + np.trace(sol1[1])) / n
+    for beta in _BETAS:
+        out2, st2, err2, t2, it2 = _stage2(pl_s, gb, gopt, beta, stats["stage1_bound"], xy1, hn1, eps,
+                                          solver, verbose, options)
+        stats["stage_times_s"][f"stage2_beta{beta:g}"] = t2
+        stats["iterations"][f"stage2_beta{beta:g}"] = it2
+        stats["cvxpy_status"][f"stage2_beta{beta:g}"] = st2
+        if out2 is not None:
+            sol2, g2 = out2
+            stats["beta"] = beta
+            status = "optimal" if (st1 == "optimal" and st2 == "optimal") else "optimal_inaccurate"
+            return (sol2, gopt, g2), stats, status, None
+    stats["stage2_fallback"] = ("stage 2 failed for every coupling margin beta; using the stage-1 "
+                                "solution at gamma_opt (expect an ill-conditioned controller)")
+    return (sol1, gopt, gopt), stats, "optimal_inaccurate", err2
+
+
+def hinfsyn_lmi(P, nmeas, ncon, *, backoff=1.01, precondition=True, solver="CLARABEL", verbose=False,
+                **options) -> HinfResult:
+    """Full-order H-infinity synthesis by LMI, preconditioned and verified.
+
+    Parameters
+    ----------
+    P : control.StateSpace
+        Continuous generalized plant; the last ``nmeas`` outputs are
+        measurements, the last ``ncon`` inputs are controls.
+    nmeas, ncon : int
+    backoff : float, optional
+        After minimizing gamma (``gamma_opt``), the LMI is re-solved at the
+        fixed level ``gamma_lmi = backoff * gamma_opt`` (default 1.01, i.e.
+        1 % above the optimum) with an objective that makes the controller
+        reconstruction well conditioned.  Controllers at the optimum itself
+        have near-singular ``I - XY`` and hence very fast poles.
+    precondition : bool, optional
+        Frequency scaling ``s -> w0 s`` (w0 = geometric mean of the plant
+        pole magnitudes, those below 1e-3 of the largest excluded), a
+        balanced realization of the shifted plant, and unit-norm scaling of
+        the u and y channels.  All undone in the returned K.  If the solver
+        fails, a diagonally scaled and then the original realization are
+        tried.
+    solver : str
+        cvxpy solver name (default "CLARABEL").
+    verbose : bool
+    **options
+        ``omega0`` (float, overrides the automatic w0), ``bound`` (compactness
+        bound on X, Y in the scaled problem; default: 1e4, then 1e3, 1e2 if
+        the solver fails), ``eps`` (strictness
+        margin, default 1e-8), ``realizations`` (list to try), and any other
+        keyword is passed to ``cvxpy.Problem.solve`` (e.g. Clarabel's
+        ``tol_gap_rel``, ``max_iter``).
+
+    Returns
+    -------
+    HinfResult
+        ``method="lmi"``.
+
+    Notes
+    -----
+    With ``D22 = 0`` (a nonzero D22 is removed first and K is transformed
+    back, ``K = K0 (I + D22 K0)^{-1}``), the closed loop satisfies
+    ``||T_zw||_inf < gamma`` for some controller of order n iff there are
+    symmetric X, Y and matrices Ah, Bh, Ch, Dh with
+
+    .. math::
+
+        \\begin{bmatrix}
+        AY + YA^T + B_2\\hat C + (\\cdot)^T & * & * & * \\\\
+        \\hat A + (A + B_2 \\hat D C_2)^T & XA + A^TX + \\hat B C_2 + (\\cdot)^T & * & * \\\\
+        (B_1 + B_2 \\hat D D_{21})^T & (XB_1 + \\hat B D_{21})^T & -\\gamma I & * \\\\
+        C_1 Y + D_{12}\\hat C & C_1 + D_{12}\\hat D C_2 & D_{11} + D_{12}\\hat D D_{21} & -\\gamma I
+        \\end{bmatrix} \\prec 0, \\qquad
+        \\begin{bmatrix} Y & I \\\\ I & X \\end{bmatrix} \\succ 0 .
+
+    Strict inequalities are imposed with margin ``eps``; X, Y <= bound I and
+    ``||[Ah Bh; Ch Dh]||_F <= bound^2`` make the feasible set compact (singular
+    problems have an unattained infimum).  Stage 2 at the fixed level
+    maximizes ``beta`` in ``[[Y, beta I], [beta I, X]] >= 0`` (so that
+    ``eig(XY) >= beta^2`` keeps ``I - XY`` away from singular) while
+    penalizing the sizes of X, Y and the controller variables.  The
+    controller follows from ``N M^T = I - XY``:
+    ``Dk = Dh``, ``Ck = (Ch - Dk C2 Y) M^{-T}``, ``Bk = N^{-1}(Bh - X B2 Dk)``,
+    ``Ak = N^{-1}(Ah - X(A + B2 Dk C2)Y - N Bk C2 Y - X B2 Ck M^T) M^{-T}``.
+
+    The returned ``gamma`` is recomputed from ``lft_lower(P, K)`` and the
+    result is verified (stable closed loop, gamma <= gamma_lmi (1 + 1e-3)).
+    """
+    t0 = time.perf_counter()
+    pl = partition_plant(P, nmeas, ncon)
+    if not (np.isfinite(backoff) and backoff >= 1.0):
+        raise SystemShapeError(f"backoff must be a finite number >= 1, got {backoff!r}")
+    omega0 = options.pop("omega0", None)
+    bound = options.pop("bound", None)
+    bound = None if bound is None else float(bound)
+    eps = float(options.pop("eps", 1e-8))
+    realizations = options.pop("realizations", None)
+    try:
+        import cvxpy as cp  # noqa: F401
+    except ImportError as exc:  # pragma: no cover
+        return _result(P, None, nmeas, ncon, gamma_lmi=np.nan, gamma_opt=np.nan, backoff=backoff,
+                       status="unavailable", reason=f"cvxpy is not installed ({exc})", method="lmi",
+                       t0=t0, solver_stats={}, preconditioning={})
+    if realizations is None:
+        realizations = ["balanced", "scaled", "original"] if precondition else ["original"]
+    pl0 = _Plant(pl.A, pl.B1, pl.B2, pl.C1, pl.C2, pl.D11, pl.D12, pl.D21, np.zeros_like(pl.D22))
+    attempts = []
+    best = None
+    verified = []
+    for real in realizations:
+        tp = time.perf_counter()
+        pl_s, pinfo, Su, Sy = _precondition(pl0, real, omega0 if precondition else 1.0)
+        tprep = time.perf_counter() - tp
+        norms_to_try = [1.0]
+        while norms_to_try:
+            c = norms_to_try.pop(0)
+            # z/w normalization: z <- z/sqrt(c), w <- w/sqrt(c) divides the
+            # closed-loop norm by c exactly, so gamma ~ 1 in the solved problem.
+            sc = 1.0 / np.sqrt(c)
+            pl_c = _Plant(pl_s.A, pl_s.B1 * sc, pl_s.B2, pl_s.C1 * sc, pl_s.C2, pl_s.D11 / c,
+                          pl_s.D12 * sc, pl_s.D21 * sc, pl_s.D22)
+            out, stats, status, err = _lmi_attempt(pl_c, backoff=backoff, solver=solver, verbose=verbose,
+                                                   options=dict(options), bound=bound, eps=eps)
+            stats["stage_times_s"]["precondition"] = tprep
+            stats["solver"] = solver
+            attempts.append({"realization": pinfo["realization"], "gamma_normalization": c, "status": status,
+                             "error": err, "cvxpy_status": dict(stats["cvxpy_status"])})
+            if out is None:
+                continue
+            sol, gopt, glmi = out
+            gopt, glmi = gopt * c, glmi * c
+            if c == 1.0 and precondition and not (0.2 <= gopt <= 5.0) and gopt > 0:
+                norms_to_try.append(gopt)
+            Ak, Bk, Ck, Dk, cond_ixy = _reconstruct(pl_c, *sol)
+            stats["cond_I_minus_XY"] = cond_ixy
+            Ak, Bk, Ck, Dk = _unscale_controller(Ak, Bk, Ck, Dk, pinfo["omega0"], Su, Sy)
+            if not all(np.all(np.isfinite(M)) for M in (Ak, Bk, Ck, Dk)):
+                attempts[-1]["status"] = "solver_error"
+                attempts[-1]["error"] = "controller reconstruction produced non-finite entries"
+                continue
+            K = control.ss(Ak, Bk, Ck, Dk)
+            info = dict(pinfo, gamma_normalization=c)
+            if np.any(pl.D22 != 0):
+                # K0 was designed for y0 = y - D22 u:  u = K0 (y - D22 u).
+                K = control.feedback(K, control.ss(pl.D22), sign=-1)
+                info["d22_loop_shift"] = True
+            stats["attempts"] = list(attempts)
+            reason = (f"gamma_opt={gopt:.6g} minimized, re-solved at gamma_lmi={glmi:.6g} "
+                      f"(backoff {backoff:g}); realization '{pinfo['realization']}', "
+                      f"omega0={pinfo['omega0']:.4g}, gamma normalization {c:.4g}")
+            if stats.get("stage1_bound_active"):
+                reason += ("; the compactness bound was active in stage 1 (singular problem: the "
+                           "infimum is approached only by high-gain controllers)")
+            if "stage2_fallback" in stats:
+                reason += "; " + stats["stage2_fallback"]
+            res = _result(P, K, nmeas, ncon, gamma_lmi=glmi, gamma_opt=gopt, backoff=backoff,
+                          status=status, reason=reason, method="lmi", t0=t0, solver_stats=stats,
+                          preconditioning=info)
+            attempts[-1]["verified"] = res.verified
+            attempts[-1]["gamma"] = res.gamma
+            if res.ok:
+                verified.append(res)
+            elif best is None:
+                best = res
+        if verified:
+            break
+    if verified:
+        res = min(verified, key=lambda r: r.gamma)
+        stats = dict(res.solver_stats, attempts=attempts)
+        return HinfResult(**{**res.__dict__, "solver_stats": stats,
+                             "solve_time_s": time.perf_counter() - t0})
+    if best is not None:
+        return best
+    last = attempts[-1] if attempts else {"status": "solver_error", "error": "no attempt"}
+    status = "infeasible" if all(a["status"] == "infeasible" for a in attempts) else last["status"]
+    if status in _OK:
+        status = "solver_error"
+    what = "; ".join(f"{a['realization']}: {a['status']}" + (f" ({a['error']})" if a["error"] else "")
+                     for a in attempts)
+    reason = (f"LMI synthesis failed on every realization tried [{what}]. "
+              + ("The LMIs are infeasible: check that (A, B2) is stabilizable and (C2, A) detectable, "
+                 "or raise options bound=." if status == "infeasible"
+                 else "Try precondition=True, a different omega0=, or a better-scaled P."))
+    return _result(P, None, nmeas, ncon, gamma_lmi=np.nan, gamma_opt=np.nan, backoff=backoff,
+                   status=status, reason=reason, method="lmi", t0=t0,
+                   solver_stats={"solver": solver, "attempts": attempts}, preconditioning={})
+
+
+# ---------------------------------------------------------------------------
+# Riccati (SLICOT SB10AD through control.hinfsyn), verified
+# ---------------------------------------------------------------------------
+
+def _pencil_jaxis_zero(A, B, C, D, tol=1e-9):
+    """True if the pencil [[A - sI, B], [C, D]] (full column rank D assumed
+    tall) has an invariant zero on the imaginary axis (or is rank deficient)."""
+    n = A.shape[0]
+    p, m = D.shape
+    # Invariant zeros: generalized eigenvalues of ([[A, B],[C, D]], [[I,0],[0,0]])
+    # for square pencils; make it square by projecting with a random
+    # orthogonal matrix on the longer side.
+    if p > m:
+        Q = np.linalg.qr(np.random.default_rng(0).standard_normal((p, p)))[0][:, :m]
+        C, D = Q.T @ C, Q.T @ D
+    elif m > p:
+        Q = np.linalg.qr(np.random.default_rng(0).standard_normal((m, m)))[0][:, :p]
+        B, D = B @ Q, D @ Q
+    M = np.block([[A, B], [C, D]])
+    E = np.block([[np.eye(n), np.zeros((n, B.shape[1]))], [np.zeros((C.shape[0], n + B.shape[1]))]])
+    z = sla.eigvals(M, E)
+    z = z[np.isfinite(z)]
+    scale = max(1.0, np.linalg.norm(A, 2))
+    return bool(np.any(np.abs(z.real) < tol * np.maximum(1.0, np.abs(z)) * scale ** 0))
+
+
+def riccati_regularity(P, nmeas, ncon):
+    """Check the assumptions of SB10AD; return a list of violated conditions."""
+    pl = partition_plant(P, nmeas, ncon)
+    n, nw, nu, nz, ny = pl.dims
+    bad = []
+    tol = 1e-10
+    s12 = np.linalg.svd(pl.D12, compute_uv=False)
+    if nz < nu or s12.size < nu or s12[-1] <= tol * max(1.0, s12[0]):
+        bad.append(f"D12 ({nz}x{nu}) does not have full column rank {nu}")
+    s21 = np.linalg.svd(pl.D21, compute_uv=False)
+    if nw < ny or s21.size < ny or s21[-1] <= tol * max(1.0, s21[0]):
+        bad.append(f"D21 ({ny}x{nw}) does not have full row rank {ny}")
+    if not bad:
+        if _pencil_jaxis_zero(pl.A, pl.B2, pl.C1, pl.D12):
+            bad.append("the P12 pencil [[A - jwI, B2], [C1, D12]] loses column rank on the imaginary axis")
+        if _pencil_jaxis_zero(pl.A, pl.B1, pl.C2, pl.D21):
+            bad.append("the P21 pencil [[A - jwI, B1], [C2, D21]] loses row rank on the imaginary axis")
+    return bad
+
+
+def hinfsyn_riccati(P, nmeas, ncon, **options) -> HinfResult:
+    """H-infinity synthesis by ``control.hinfsyn`` (SLICOT SB10AD), verified.
+
+    Parameters
+    ----------
+    P : control.StateSpace
+    nmeas, ncon : int
+    **options
+        ``check_regularity`` (default True): refuse, with status
+        "solver_error", problems violating SB10AD's rank assumptions (D12
+        full column rank, D21 full row rank, no imaginary-axis zeros of the
+        P12/P21 pencils).  SB10AD has been seen never to return on exactly
+        zero D12/D21.
+
+    Returns
+    -------
+    HinfResult
+        ``method="riccati"``; ``gamma_lmi`` and ``gamma_opt`` hold SB10AD's
+        reported gamma, ``gamma`` the recomputed closed-loop norm.  SB10AD
+        has been seen to report gamma below the true optimum (COMPleib EB1,
+        EB2, EB4), so its controller is verified like any other.
+    """
+    t0 = time.perf_counter()
+    pl = partition_plant(P, nmeas, ncon)
+    check = options.pop("check_regularity", True)
+    try:
+        import slycot  # noqa: F401
+    except ImportError as exc:
+        return _result(P, None, nmeas, ncon, gamma_lmi=np.nan, gamma_opt=np.nan, backoff=1.0,
+                       status="unavailable", reason=f"slycot is not installed ({exc}); use method='lmi'",
+                       method="riccati", t0=t0, solver_stats={"solver": "SB10AD"}, preconditioning={})
+    if check:
+        bad = riccati_regularity(P, nmeas, ncon)
+        if bad:
+            return _result(P, None, nmeas, ncon, gamma_lmi=np.nan, gamma_opt=np.nan, backoff=1.0,
+                           status="solver_error",
+                           reason="refused: the Riccati route needs a regular problem, but "
+                                  + "; ".join(bad) + ". Use hinfsyn_lmi, which has no rank assumptions.",
+                           method="riccati", t0=t0, solver_stats={"solver": "SB10AD", "refused": bad},
+                           preconditioning={})
+    Pz = control.ss(P.A, P.B, P.C, np.block([[pl.D11, pl.D12], [pl.D21, np.zeros_like(pl.D22)]]))
+    ts = time.perf_counter()
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            K, _cl, gam, rcond = control.hinfsyn(Pz, nmeas, ncon)
+    except Exception as exc:  # noqa: BLE001 - solver trouble is a status
+        return _result(P, None, nmeas, ncon, gamma_lmi=np.nan, gamma_opt=np.nan, backoff=1.0,
+                       status="solver_error", reason=f"control.hinfsyn failed: {type(exc).__name__}: {exc}",
+                       method="riccati", t0=t0,
+                       solver_stats={"solver": "SB10AD", "stage_times_s": {"sb10ad": time.perf_counter() - ts}},
+                       preconditioning={})
+    tsb = time.perf_counter() - ts
+    K = control.ss(K.A, K.B, K.C, K.D)
+    if np.any(pl.D22 != 0):
+        K = control.feedback(K, control.ss(pl.D22), sign=-1)
+    stats = {"solver": "SB10AD", "rcond": [float(r) for r in np.ravel(rcond)],
+             "stage_times_s": {"sb10ad": tsb}, "cvxpy_status": "n/a"}
+    return _result(P, K, nmeas, ncon, gamma_lmi=float(gam), gamma_opt=float(gam), backoff=1.0,
+                   status="optimal", reason=f"SB10AD reported gamma={float(gam):.6g}", method="riccati",
+                   t0=t0, solver_stats=stats, preconditioning={})
+
+
+def hinfsyn(P, nmeas, ncon, method="lmi", **options) -> HinfResult:
+    """Dispatch to :func:`hinfsyn_lmi` (default) or :func:`hinfsyn_riccati`."""
+    if method == "lmi":
+        return hinfsyn_lmi(P, nmeas, ncon, **options)
+    if method == "riccati":
+        return hinfsyn_riccati(P, nmeas, ncon, **options)
+    raise SystemShapeError(f"method must be 'lmi' or 'riccati', got {method!r}")
