@@ -115,7 +115,7 @@ def break_loop(L, channel: int):
 
 def _disk_from_alpha(alpha, w, method):
     a = float(alpha)
-    gm = np.inf if a >= 2 else 20 * np.log10((1 + a / 2) / (1 - a / 2))
+    gm = np.inf if a >= 2 * (1 - 1e-9) else 20 * np.log10((1 + a / 2) / (1 - a / 2))
     pm = np.degrees(2 * np.arctan(a / 2)) if np.isfinite(a) else 180.0
     return DiskMargin(alpha=a, gain_margin_db=float(gm), phase_margin_deg=float(pm), frequency=float(w),
                       method=method)

@@ -294,6 +294,14 @@ def frequency_response(sys, omega) -> np.ndarray:
     return out
 
 
+def _resonances(sys, zeta_max=0.5):
+    """|p| of the lightly damped poles (ζ < zeta_max) of a system."""
+    import control
+    p = np.asarray(control.ss(sys).poles())
+    pk = p[(np.abs(p) > 1e-12) & (np.abs(p.imag) > 0)]
+    return np.unique(np.abs(pk[(-pk.real / np.abs(pk)) < zeta_max]))
+
+
 def _default_grid(sys, n=120):
     import control
     p = np.asarray(control.ss(sys).poles())
@@ -649,7 +657,10 @@ def _real_search(M, bs, rng, n_pairs=6, n_theta=48, seeds=()):
                 t = ta if lam is la else tb
                 D = np.cos(t) * D1 + np.sin(t) * D2
                 lam_r = complex(lam.real, 0.0)
-                val = abs(lam_r) / bs.norm(D)
+                nD = bs.norm(D)
+                if nD <= 0:
+                    continue
+                val = abs(lam_r) / nD
                 if val > best[0]:
                     best = (val, D, lam_r)
     return best
@@ -1026,7 +1037,7 @@ def _sqrtm_h(X):
 def mu_bounds(system_or_response, blocks, omega=None, *, rtol: float = 1e-4, adaptive: bool = True,
               method: str = "auto", n_restarts: int = 2, power_iters: int = 40, gap_tol: float = 1e-3,
               max_refine: int = 40, n_grid: int = 120, seed: int = 0, lmi_rtol: float = 1e-4,
-              solver: str = "CLARABEL") -> MuResult:
+              solver: str = "CLARABEL", include_resonances: bool = True) -> MuResult:
     r"""Certified upper and lower bounds of the structured singular value.
 
     Parameters
@@ -1043,7 +1054,15 @@ def mu_bounds(system_or_response, blocks, omega=None, *, rtol: float = 1e-4, ada
         Adaptive grid: refinement stops when the peak upper bound changes by
         less than ``rtol`` (relative) between two rounds.
     adaptive : bool
-        Refine around local maxima (systems only).
+        Refine around local maxima (systems only): each round adds, for the
+        four largest local maxima, the log-midpoints towards both neighbours
+        and the vertex of the parabola through the three points; the grid is
+        converged when the peak changed by less than ``rtol`` in the last
+        round *and* both neighbours of every refined maximum are within
+        ``rtol`` of it (the peak is resolved, not just unchanged).
+    include_resonances : bool
+        Add the natural frequencies of lightly damped poles (ζ < 0.5) of a
+        system that lie inside a user-given ``omega`` range.
     method : {"auto", "fast", "lmi"}
         ``"auto"``: fast BFGS on log D, plus the LMI when the structure has
         repeated scalar or real blocks; ``"lmi"`` always adds the LMI
@@ -1072,12 +1091,21 @@ def mu_bounds(system_or_response, blocks, omega=None, *, rtol: float = 1e-4, ada
     bs = as_block_structure(blocks)
     if method not in ("auto", "fast", "lmi"):
         raise SystemShapeError(f"method must be 'auto', 'fast' or 'lmi', got {method!r}")
+    import warnings
+    warnings.filterwarnings("ignore", message="Initializing a Constant with a nested list")
     stack, omega, sys = _as_stack(system_or_response, omega)
     if sys is not None:
         import control
         ss = control.ss(sys)
         bs.check_matrix_shape((ss.noutputs, ss.ninputs))
-        omega = _default_grid(ss, n_grid) if omega is None else np.unique(np.asarray(omega, float).ravel())
+        if omega is None:
+            omega = _default_grid(ss, n_grid)
+        else:
+            omega = np.unique(np.asarray(omega, float).ravel())
+            if include_resonances and omega.size:
+                res_w = _resonances(ss)
+                res_w = res_w[(res_w >= omega.min()) & (res_w <= omega.max())]
+                omega = np.unique(np.concatenate([omega, res_w]))
         if omega.size == 0 or np.any(omega < 0):
             raise SystemShapeError("omega must be a non-empty array of non-negative frequencies")
         stack = frequency_response(ss, omega)
@@ -1108,30 +1136,39 @@ def mu_bounds(system_or_response, blocks, omega=None, *, rtol: float = 1e-4, ada
                 if up[k] >= left and up[k] >= right and up[k] > 0:
                     cand.append(k)
             cand = sorted(cand, key=lambda k: -up[k])[:4]
+            lw = np.log(np.maximum(lo_sorted, 1e-300))
             new_w, warm = [], []
+            resolved = True
             for k in cand:
-                for j in (k - 1, k + 1):
-                    if 0 <= j < len(up):
-                        a, b = lo_sorted[min(j, k)], lo_sorted[max(j, k)]
-                        if a > 0 and (b - a) > 1e-12 * b:
-                            new_w.append(np.sqrt(a * b))
-                        elif (b - a) > 1e-12 * max(b, 1e-300):
-                            new_w.append(0.5 * (a + b))
-                        else:
-                            continue
-                        warm.append(k)
-                if k == len(up) - 1 and k > 0:  # peak at the top end: extend
-                    new_w.append(lo_sorted[k] * 2.0)
+                nb = [j for j in (k - 1, k + 1) if 0 <= j < len(up)]
+                if min(up[j] for j in nb) < up[k] * (1 - rtol):
+                    resolved = False
+                for j in nb:
+                    a, b = lo_sorted[min(j, k)], lo_sorted[max(j, k)]
+                    if (b - a) <= 1e-12 * max(b, 1e-300) or up[j] >= up[k] * (1 - 0.1 * rtol):
+                        continue
+                    new_w.append(np.sqrt(a * b) if a > 0 else 0.5 * (a + b))
                     warm.append(k)
-                if k == 0 and lo_sorted[0] > 0:
-                    new_w.append(lo_sorted[0] / 2.0)
-                    warm.append(k)
-            if not new_w:
+                if len(nb) == 2 and lo_sorted[k - 1] > 0:
+                    # vertex of the parabola through the three points (log ω)
+                    x0, x1, x2 = lw[k - 1], lw[k], lw[k + 1]
+                    y0, y1, y2 = up[k - 1], up[k], up[k + 1]
+                    den = (x1 - x0) * (y1 - y2) - (x1 - x2) * (y1 - y0)
+                    if den != 0:
+                        xv = x1 - 0.5 * ((x1 - x0) ** 2 * (y1 - y2) - (x1 - x2) ** 2 * (y1 - y0)) / den
+                        if x0 < xv < x2 and min(abs(xv - x0), abs(xv - x1), abs(xv - x2)) > 1e-12:
+                            new_w.append(float(np.exp(xv)))
+                            warm.append(k)
+            if resolved and calm >= 1:
                 converged = True
                 break
-            new_w = np.asarray(new_w)
+            if not new_w:
+                converged = resolved
+                break
+            new_w, first = np.unique(np.asarray(new_w), return_index=True)
+            warm = np.asarray(warm)[first]
             keep = ~np.isin(new_w, omega)
-            new_w, warm = new_w[keep], np.asarray(warm)[keep]
+            new_w, warm = new_w[keep], warm[keep]
             if new_w.size == 0:
                 converged = True
                 break
@@ -1151,11 +1188,10 @@ def mu_bounds(system_or_response, blocks, omega=None, *, rtol: float = 1e-4, ada
             change = abs(peak - prev_peak) / max(peak, 1e-300)
             prev_peak = peak
             calm = calm + 1 if change < rtol else 0
-            if calm >= 2:
-                converged = True
-                break
         if not converged:
             notes.append(f"adaptive grid stopped after max_refine={max_refine} rounds")
+        if int(np.argmax(data["upper"])) in (0, len(omega) - 1):
+            notes.append("the peak is at an end of the frequency grid: widen omega")
     upper, lower = data["upper"], data["lower"]
     viol = lower > upper * (1 + 1e-8) + 1e-12
     if np.any(viol):

@@ -1,0 +1,107 @@
+"""Tests of workbench.margins, cross-checked against python-control.
+
+Tolerances: classical margins come from control.stability_margins itself, so
+they are compared with control.margin to 1e-9; the disk margin is an
+independent computation (refined peak of |S − ½|) compared with
+control.disk_margins on a 4000-point grid to 2e-3 (the grid's resolution of
+a ζ ≈ 0.1 peak) and to 1e-7 on the same grid plus our peak frequency, and with the closed form for L = 1/s.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import control
+
+from workbench.errors import SystemShapeError
+from workbench.margins import break_loop, disk_margin, loop_margins, robust_report
+from workbench.mu import frequency_response
+
+
+LOOPS = [
+    control.tf([4.0], [1.0, 1.0, 0.0]),
+    control.tf([6.0], [1.0, 3.0, 3.0, 1.0]),            # finite gain margin (8/6)
+    control.tf([1.0, 2.0], [1.0, 0.5, 4.0, 0.0]) * 0.8,
+]
+
+
+@pytest.mark.parametrize("L", LOOPS)
+def test_classical_margins_match_control(L):
+    m = loop_margins(L)
+    gm, pm, wpc, wgc = control.margin(L)
+    assert m.closed_loop_stable
+    if np.isfinite(gm):
+        assert np.isclose(m.gain_margin_db, 20 * np.log10(gm), rtol=1e-9)
+        assert np.isclose(m.phase_crossover, wpc, rtol=1e-9)
+    else:
+        assert m.gain_margin_db == np.inf
+    assert np.isclose(m.phase_margin_deg, pm, rtol=1e-9)
+    assert np.isclose(m.gain_crossover, wgc, rtol=1e-9)
+
+
+@pytest.mark.parametrize("L", LOOPS)
+def test_disk_margin_matches_control_disk_margins(L):
+    w = np.logspace(-3, 3, 4000)
+    m = loop_margins(L, omega=w)
+    a, g, p = control.disk_margins(L, w)
+    assert np.isclose(m.disk.alpha, a, rtol=2e-3)       # grid spacing 0.35 %, peaks with ζ ≈ 0.1
+    assert m.disk.alpha <= a * (1 + 1e-9)  # refined peak is never smaller than the grid peak
+    # on a grid that contains our refined peak frequency the two agree to rounding
+    a2, g2, p2 = control.disk_margins(L, np.append(w, m.disk.frequency))
+    assert np.isclose(m.disk.alpha, a2, rtol=1e-7)
+    assert np.isclose(m.disk.gain_margin_db, g2, rtol=1e-6)
+    assert np.isclose(m.disk.phase_margin_deg, p2, rtol=1e-6)
+    # disk margins are never larger than classical ones (the disk includes pure gain/phase changes)
+    assert m.disk.gain_margin_db <= m.gain_margin_db + 1e-9
+    assert m.disk.phase_margin_deg <= m.phase_margin_deg + 1e-9
+
+
+def test_disk_margin_integrator_closed_form():
+    """L = 1/s: S = s/(s+1), |S − ½| = ½ everywhere → α = 2, DPM = 90°, DGM = ∞."""
+    d = disk_margin(control.tf([1.0], [1.0, 0.0]), np.logspace(-2, 2, 50))
+    assert np.isclose(d.alpha, 2.0, rtol=1e-9)
+    assert np.isclose(d.phase_margin_deg, 90.0, rtol=1e-9)
+    assert d.gain_margin_db == np.inf
+
+
+def test_mimo_disk_margin_and_loop_at_a_time():
+    P = control.ss([[0, 10], [-10, 0]], np.eye(2), [[1, 10], [-10, 1]], 0)
+    K = control.ss([], [], [], [[1, -2], [0, 1]])
+    L = P * K
+    w = np.logspace(-1, 3, 1001)
+    d = disk_margin(L, w)
+    a, _, _ = control.disk_margins(L, w)  # SLICOT AB13MD upper bound: same D-scaled bound
+    assert np.isclose(d.alpha, a, rtol=1e-4)
+    # loop-at-a-time on channel 0 equals the SISO loop built by closing channel 1 by hand
+    L0 = break_loop(L, 0)
+    I = control.ss([], [], [], [[1.0]])
+    ref = L[0, 0] - L[0, 1] * control.feedback(I, L[1, 1]) * L[1, 0]
+    ww = np.logspace(-1, 2, 30)
+    assert np.allclose(frequency_response(L0, ww), frequency_response(ref, ww), rtol=1e-7, atol=1e-9)
+    m = loop_margins(L, channel=0, omega=w)
+    assert m.channel == 0 and m.disk.alpha >= d.alpha * (1 - 1e-6)  # one loop is easier than all
+    with pytest.raises(SystemShapeError, match="channel"):
+        loop_margins(L)
+
+
+def test_robust_report_on_paper_shaped_loop():
+    rng = np.random.default_rng(3)
+    sys = control.rss(12, 3, 5, strictly_proper=False)
+    sys = control.ss(sys.A - (max(0, np.linalg.eigvals(sys.A).real.max()) + 0.5) * np.eye(12),
+                     sys.B, sys.C, sys.D)
+    kw = dict(perf_rows=[1, 2], perf_cols=[1, 2, 3, 4], unc_rows=[0], unc_cols=[0])
+    r1 = robust_report(sys, [(1, 1)], **kw)
+    r2 = robust_report(sys, [(1, 1), (4, 2)], **kw)
+    assert np.isclose(r1.rp_peak, r2.rp_peak, rtol=1e-6)
+    w = r1.omega
+    F = frequency_response(sys, w)
+    # RS of a 1x1 block is |N_00|; RP ≥ max(RS, NP) pointwise
+    assert np.allclose(r1.robust_stability.upper, np.abs(frequency_response(sys[0, 0], r1.robust_stability.omega)[:, 0, 0]),
+                       rtol=1e-9)
+    assert np.isclose(r1.stability_margin, 1 / r1.robust_stability.peak_upper)
+    assert np.allclose(r1.nominal_performance, np.linalg.norm(F[:, 1:3, 1:5], 2, axis=(1, 2)))
+    assert r1.rp_peak >= max(r1.nominal_performance_peak, r1.robust_stability.peak_upper) * (1 - 1e-9)
+    with pytest.raises(SystemShapeError):
+        robust_report(sys, [(2, 2)], **kw)
+    with pytest.raises(SystemShapeError, match="out of range"):
+        robust_report(sys, [(1, 1)], perf_rows=[1, 3], perf_cols=[1, 2, 3, 4], unc_rows=[0], unc_cols=[0])

@@ -1,0 +1,339 @@
+"""Tests of workbench.mu: block structures, certified μ bounds, D-scale fits, D-K iteration.
+
+Tolerances: the upper bound is an exact σ̄ at the returned D (so "equal to a
+known value" is asserted to 1e-6 relative where the optimum is attained by a
+smooth minimiser, 1e-3 where the problem is nonsmooth, the issue's accuracy
+target); lower bounds are certified, so "lower ≤ μ" is asserted exactly up
+to 1e-9 rounding.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import control
+from hypothesis import given, settings, strategies as st, HealthCheck
+
+from workbench.errors import SystemShapeError
+from workbench.mu import (Block, BlockStructure, as_block_structure, dk_iteration, fit_dscale,
+                          frequency_response, mu_bounds, mu_upper_lmi)
+
+
+def crandn(rng, *shape):
+    return rng.standard_normal(shape) + 1j * rng.standard_normal(shape)
+
+
+# ---------------------------------------------------------------------------
+# block structures
+# ---------------------------------------------------------------------------
+def test_mussv_compact_form():
+    bs = as_block_structure([(1, 1), (4, 2), (3, 0), (-2, 0)])
+    assert [b.kind for b in bs.blocks] == ["full", "full", "complex", "real"]
+    assert bs.n_delta_rows == 1 + 4 + 3 + 2 and bs.n_delta_cols == 1 + 2 + 3 + 2
+    assert bs.m_shape == (8, 10)
+    assert bs.mussv() == [(1, 1), (4, 2), (3, 0), (-2, 0)]
+
+
+@pytest.mark.parametrize("bad", [[], [(0, 1)], [(2, -1)], [(-1, 2)], [(1.5, 1)], ["ab"]])
+def test_bad_structures_raise(bad):
+    with pytest.raises(SystemShapeError):
+        as_block_structure(bad)
+
+
+def test_block_sizes_must_add_up():
+    M = np.ones((3, 5))
+    with pytest.raises(SystemShapeError, match=r"\(sum c, sum r\) = \(3, 4\).*3x5"):
+        mu_bounds(M, [(1, 1), (3, 2)])
+    with pytest.raises(SystemShapeError):
+        Block("real", 2, 3)
+
+
+def test_paper_structure_on_3x5():
+    """mu_bounds(N, [(1, 1), (4, 2)]) on a 3x5 matrix; 2 blocks => bound is exact."""
+    rng = np.random.default_rng(5)
+    N = crandn(rng, 3, 5)
+    r = mu_bounds(N, [(1, 1), (4, 2)])
+    assert r.upper[0] >= r.lower[0] > 0
+    assert r.gap[0] < 1e-3
+    # certificate: Δ is 5x3 block diagonal with ‖Δ‖ = 1/lower and det(I − NΔ) ≈ 0
+    D = r.delta_peak
+    assert D.shape == (5, 3)
+    assert np.allclose(D[0, 1:], 0) and np.allclose(D[1:, 0], 0)
+    assert np.isclose(r.structure.norm(D), 1 / r.lower[0], rtol=1e-9)
+    assert abs(np.linalg.det(np.eye(3) - N @ D)) < 1e-8
+
+
+# ---------------------------------------------------------------------------
+# known values
+# ---------------------------------------------------------------------------
+def test_diagonal_matrix_scalar_blocks():
+    m = np.array([0.3, 2 - 1j, -1.5j, 0.1])
+    r = mu_bounds(np.diag(m), [(1, 1)] * 4)
+    assert np.isclose(r.upper[0], np.abs(m).max(), rtol=1e-6)
+    assert np.isclose(r.lower[0], np.abs(m).max(), rtol=1e-6)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_rank_one_scalar_blocks(seed):
+    """M = a b^H: μ w.r.t. complex scalars is Σ|a_i b_i| (Doyle 1982); nonsmooth case."""
+    rng = np.random.default_rng(seed)
+    a, b = crandn(rng, 5), crandn(rng, 5)
+    M = np.outer(a, b.conj())
+    r = mu_bounds(M, [(1, 1)] * 5)
+    exact = np.sum(np.abs(a * b))
+    assert np.isclose(r.lower[0], exact, rtol=1e-6)
+    assert r.upper[0] <= exact * (1 + 1e-3)
+    assert r.upper[0] >= exact * (1 - 1e-9)
+
+
+def test_single_full_block_is_sigma_max():
+    rng = np.random.default_rng(1)
+    M = crandn(rng, 4, 6)
+    r = mu_bounds(M, [(6, 4)])
+    s = np.linalg.norm(M, 2)
+    assert np.isclose(r.upper[0], s, rtol=1e-12)
+    assert np.isclose(r.lower[0], s, rtol=1e-9)
+
+
+def test_repeated_complex_scalar_is_spectral_radius():
+    rng = np.random.default_rng(2)
+    M = crandn(rng, 4, 4)
+    rho = np.abs(np.linalg.eigvals(M)).max()
+    r = mu_bounds(M, [(4, 0)])
+    assert r.method[0] == "lmi"
+    assert np.isclose(r.lower[0], rho, rtol=1e-6)
+    # inf_D σ̄(D M D^{-1}) = ρ(M) for a full D; the bisection stops at rtol 1e-4
+    assert rho * (1 - 1e-9) <= r.upper[0] <= rho * (1 + 1e-3)
+
+
+def test_lmi_crosscheck_of_fast_path():
+    """The cvxpy LMI (verified β) and the BFGS bound agree on full blocks."""
+    rng = np.random.default_rng(3)
+    for _ in range(3):
+        M = crandn(rng, 3, 5)
+        fast = mu_bounds(M, [(1, 1), (4, 2)], method="fast")
+        beta, _, _ = mu_upper_lmi(M, [(1, 1), (4, 2)], beta_lo=fast.lower[0], rtol=1e-6)
+        assert fast.upper[0] <= beta * (1 + 1e-5)
+        assert beta <= fast.upper[0] * (1 + 1e-4)
+
+
+def test_real_block_bounds():
+    """A single real scalar: μ = max |λ| over real eigenvalues (0 if none)."""
+    M = np.array([[2.0 + 0j]])
+    r = mu_bounds(M, [(-1, 0)])
+    assert np.isclose(r.lower[0], 2.0) and np.isclose(r.upper[0], 2.0, rtol=1e-3)
+    r = mu_bounds(np.array([[1j]]), [(-1, 0)])  # det(1 − jδ) ≠ 0 for all real δ: μ = 0
+    assert r.lower[0] == 0.0 and r.upper[0] < 1e-2
+    assert r.G is not None
+
+
+# ---------------------------------------------------------------------------
+# exactness and bound ordering
+# ---------------------------------------------------------------------------
+@pytest.mark.parametrize("blocks", [[(2, 2), (1, 1)], [(1, 3), (2, 1)], [(2, 2), (1, 1), (2, 1)],
+                                    [(1, 1), (1, 1), (1, 1)], [(3, 2), (1, 2), (2, 2)]])
+def test_exact_for_three_full_blocks(blocks):
+    """≤ 3 complex full blocks: inf_D σ̄ = μ; the power iteration must close the gap to 1e-3."""
+    rng = np.random.default_rng(len(blocks) * 10 + blocks[0][0])
+    bs = as_block_structure(blocks)
+    Ms = crandn(rng, 40, *bs.m_shape)
+    r = mu_bounds(Ms, bs)
+    assert np.all(r.upper >= r.lower)
+    assert r.gap.max() < 1e-3, r.gap.max()
+
+
+@st.composite
+def structures(draw, real=True):
+    n = draw(st.integers(1, 4))
+    blocks = []
+    for _ in range(n):
+        kind = draw(st.sampled_from(["full", "complex", "real"] if real else ["full"]))
+        if kind == "full":
+            blocks.append((draw(st.integers(1, 3)), draw(st.integers(1, 3))))
+        else:
+            k = draw(st.integers(1, 2))
+            blocks.append((k if kind == "complex" else -k, 0))
+    return blocks
+
+
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(blocks=structures(), seed=st.integers(0, 2 ** 31 - 1), scale=st.sampled_from([1e-3, 1.0, 1e3]))
+def test_upper_ge_lower_random(blocks, seed, scale):
+    rng = np.random.default_rng(seed)
+    bs = as_block_structure(blocks)
+    M = scale * crandn(rng, *bs.m_shape)
+    if rng.random() < 0.3:
+        M = M.real + 0j  # real matrices make real-μ lower bounds non-trivial
+    r = mu_bounds(M, bs)
+    assert r.upper[0] >= r.lower[0] >= 0
+    assert r.upper[0] <= np.linalg.norm(M, 2) * (1 + 1e-9)  # D = I is in the admissible set
+    if r.lower[0] > 0:
+        D = r.delta_peak
+        assert bs.contains(D)
+        assert np.isclose(bs.norm(D), 1 / r.lower[0], rtol=1e-8)
+        smin = np.linalg.svd(np.eye(M.shape[0]) - M @ D, compute_uv=False)[-1]
+        assert smin <= 1e-6 * (1 + np.linalg.norm(M, 2) * np.linalg.norm(D, 2))
+
+
+# ---------------------------------------------------------------------------
+# systems, adaptive grid
+# ---------------------------------------------------------------------------
+def _lightly_damped():
+    """3x5 system with a ζ = 1e-4 resonance at 7.3 rad/s in the (0, 0) entry."""
+    rng = np.random.default_rng(11)
+    w0, z = 7.3, 1e-4
+    res = control.ss(control.tf([w0 ** 2], [1, 2 * z * w0, w0 ** 2]))
+    base = control.ss(np.diag([-1.0, -3.0, -20.0]), rng.standard_normal((3, 5)), rng.standard_normal((3, 3)),
+                      0.1 * rng.standard_normal((3, 5)))
+    sel_in = control.ss([], [], [], np.eye(5)[[0], :])
+    sel_out = control.ss([], [], [], np.eye(3)[:, [0]])
+    return base + sel_out * res * sel_in, w0, z
+
+
+def test_adaptive_grid_finds_sharp_resonance():
+    sys, w0, z = _lightly_damped()
+    grid = np.logspace(-1, 2, 40)  # spacing 19 %, peak half-width 0.01 %
+    coarse = mu_bounds(sys, [(1, 1), (4, 2)], grid, adaptive=False, include_resonances=False)
+    fine = mu_bounds(sys, [(1, 1), (4, 2)], grid, adaptive=True, rtol=1e-5, include_resonances=False)
+    dense = np.linspace(w0 * (1 - 5 * z), w0 * (1 + 5 * z), 2001)
+    ref = mu_bounds(frequency_response(sys, dense), [(1, 1), (4, 2)], dense)
+    assert coarse.peak_upper < 0.2 * ref.peak_upper      # the coarse grid misses it
+    assert fine.grid_converged and fine.status == "ok"
+    assert abs(fine.peak_omega - w0) < 2 * z * w0
+    assert fine.peak_upper >= ref.peak_upper * (1 - 1e-3)
+    assert np.all(np.diff(fine.omega) > 0)
+
+
+def test_default_grid_includes_resonances_and_tf_input():
+    sys, w0, _ = _lightly_damped()
+    r = mu_bounds(sys, [(1, 1), (4, 2)], adaptive=False)
+    assert np.any(np.isclose(r.omega, w0, rtol=1e-3))
+    tf = control.tf([1.0], [1.0, 0.2, 1.0])
+    r = mu_bounds(tf, [(1, 1)])
+    assert np.isclose(r.peak_upper, 1 / (0.2 * np.sqrt(1 - 0.01)), rtol=1e-4)  # |H| peak of ζ = 0.1
+
+
+def test_frequency_response_array_input_and_warm_start_shapes():
+    rng = np.random.default_rng(4)
+    Ms = crandn(rng, 7, 3, 5)
+    w = np.linspace(1, 7, 7)
+    r = mu_bounds(Ms, [(1, 1), (4, 2)], w)
+    assert r.omega.shape == (7,) and r.upper.shape == (7,) and r.d_scales.shape == (7, 2)
+    assert np.allclose(r.d_scales[:, 1], 1.0)
+    # D_left/D_right reproduce the upper bound
+    for k in range(7):
+        A = r.D_left[k] @ Ms[k] @ np.linalg.inv(r.D_right[k])
+        assert np.isclose(np.linalg.norm(A, 2), r.upper[k], rtol=1e-10)
+    with pytest.raises(SystemShapeError, match="omega has 3"):
+        mu_bounds(Ms, [(1, 1), (4, 2)], w[:3])
+
+
+# ---------------------------------------------------------------------------
+# D-scale fitting and D-K iteration
+# ---------------------------------------------------------------------------
+def test_fit_dscale_recovers_first_order_scale():
+    w = np.logspace(-2, 3, 200)
+    d = 3.0 * np.abs((1j * w + 1.0) / (1j * w + 10.0))
+    f = fit_dscale(w, d)
+    assert f.order == 1
+    assert f.max_log_error < np.log1p(1e-3)
+    assert np.all(f.poles < 0) and np.all(f.zeros < 0)
+    mag = np.abs(frequency_response(f.tf, w)[:, 0, 0])
+    assert np.allclose(mag, d, rtol=1e-3)
+    inv = np.abs(frequency_response(f.inverse, w)[:, 0, 0])
+    assert np.allclose(inv * mag, 1.0, rtol=1e-9)
+
+
+def test_fit_dscale_constant_and_bad_input():
+    f = fit_dscale(np.logspace(0, 1, 5), np.full(5, 2.0))
+    assert f.order == 0 and np.isclose(f.gain, 2.0)
+    with pytest.raises(SystemShapeError):
+        fit_dscale([1, 2], [1.0])
+
+
+def _small_rp_plant():
+    """SISO plant 1/(s+1) with input multiplicative uncertainty W_i and sensitivity weight W_p.
+
+    Inputs [w_Δ, d, u], outputs [z_Δ, e, y]:  z = W_i u, e = W_p (G (u + w) + d), y = −(G (u + w) + d).
+    """
+    # states [x_G, x_Wi, x_Wp]; G = 2/(s+1), W_i = 2 (s+0.4)/(s+4), W_p = 0.5 + 0.975/(s+0.05)
+    A = [[-1.0, 0, 0], [0, -4.0, 0], [1.0, 0, -0.05]]
+    B = [[2.0, 0, 2.0], [0, 0, 1.0], [0, 1.0, 0]]
+    C = [[0, -7.2, 0], [0.5, 0, 0.975], [-1.0, 0, 0]]
+    D = [[0, 0, 2.0], [0, 0.5, 0], [0, -1.0, 0]]
+    return control.ss(A, B, C, D)
+
+
+def test_dk_iteration_small_problem():
+    P = _small_rp_plant()
+    om = np.logspace(-3, 3, 60)
+    res = dk_iteration(P, 1, 1, [(1, 1), (1, 1)], omega=om, max_iter=4)  # workbench.hinf.hinfsyn_lmi
+    assert res.ok and res.K is not None
+    first = res.iterations[0]
+    assert first.fit_orders == (0, 0)
+    assert all(np.isfinite(it.mu_peak) for it in res.iterations)
+    # μ never exceeds the first (unscaled) H∞ design's μ and every step reports γ and order
+    assert res.mu_peak <= first.mu_peak * (1 + 1e-3)
+    assert min(it.mu_peak for it in res.iterations) <= first.mu_peak
+    assert all(it.controller_order >= 1 and it.gamma > 0 for it in res.iterations)
+    # two blocks: μ is exact, so lower ≈ upper at the peak
+    assert res.mu.peak_gap < 1e-3
+    assert res.status in ("converged", "max_iter")
+
+
+def _never(*_a, **_k):
+    raise AssertionError("synthesis must not be reached for a bad structure")
+
+
+def test_dk_iteration_rejects_bad_sizes():
+    P = _small_rp_plant()
+    with pytest.raises(SystemShapeError):
+        dk_iteration(P, 1, 1, [(1, 1)], synthesize=_never)
+    with pytest.raises(SystemShapeError):
+        dk_iteration(P, 1, 1, [(-1, 0), (1, 1)], synthesize=_never)
+
+
+def skogestad_p325():
+    """Distillation column robust-performance example, Skogestad & Postlethwaite (2006) Table 8.1."""
+    import scipy.linalg
+    G0 = np.array([[87.8, -86.4], [108.2, -109.6]])
+    lag = control.tf([1], [75, 1])
+    G = control.append(lag, lag) * control.tf(G0.reshape(2, 2, 1), np.ones((2, 2, 1)))
+    wp = control.tf([10, 1], [10, 1e-5])
+    Wp = 0.5 * control.append(wp, wp)
+    wi = control.tf([1, 0.2], [0.5, 1])
+    Wi = control.append(wi, wi)
+    G.name, Wp.name, Wi.name = "G", "Wp", "Wi"
+    sum_w = control.summing_junction(inputs=["u_w", "u_G"], dimension=2, name="sum_w")
+    sum_del = control.summing_junction(inputs=["u_del", "u_u"], dimension=2, name="sum_del")
+    split = control.summing_junction(inputs=["u"], dimension=2, name="split")
+    P = control.interconnect(
+        syslist=[G, Wp, Wi, sum_w, sum_del, split],
+        connections=[["G.u", "sum_del.y"], ["sum_del.u_u", "split.y"], ["sum_w.u_G", "G.y"],
+                     ["Wp.u", "sum_w.y"], ["Wi.u", "split.y"]],
+        inplist=["sum_del.u_del", "sum_w.u_w", "split.u"], outlist=["Wi.y", "Wp.y", "-sum_w.y"])
+    ki = control.tf([75, 1], [1, 1e-5])
+    K = 0.7 * control.append(ki, ki) * control.tf(scipy.linalg.inv(G0).reshape(2, 2, 1), np.ones((2, 2, 1)))
+    return control.ss(P), control.ss(K)
+
+
+def test_skogestad_inverse_controller_mu():
+    """The inverse-based controller has RP μ ≈ 5.77 (S&P 2006 §8.12.3 reports 5.78)."""
+    from workbench.norms import lft_lower
+    P, K = skogestad_p325()
+    N = lft_lower(P, K, 2, 2)
+    r = mu_bounds(N, [(1, 1), (1, 1), (2, 2)], np.logspace(-3, 3, 61))
+    assert 5.7 < r.peak_upper < 5.85
+    assert r.peak_gap < 1e-3
+
+
+@pytest.mark.slow
+def test_dk_iteration_skogestad():
+    """D-K on S&P p.325: μ drops from 1.18 (H∞ design) to ≈ 1.03–1.05 (S&P report 1.02 after 3 steps)."""
+    from workbench.hinf import hinfsyn_riccati
+    P, _ = skogestad_p325()
+    res = dk_iteration(P, 2, 2, [(1, 1), (1, 1), (2, 2)], omega=np.logspace(-3, 3, 61), max_iter=4,
+                       synthesize=hinfsyn_riccati)
+    assert res.K is not None
+    assert res.iterations[0].mu_peak > 1.1
+    assert res.mu_peak < 1.06
