@@ -1,0 +1,435 @@
+"""Tuning infrastructure: [tuning] spec, result store, dask batch, objective, CLI, kill/resume.
+
+The simulator is not needed here: a cheap deterministic stand-in
+(:func:`workbench.tune.evaluate.synthetic_task`, or the functions below) is
+injected, so the machinery is tested on its own.
+"""
+
+import json
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from workbench.errors import DesignError
+from workbench.tune import objective
+from workbench.tune.batch import SchedulerUnreachable, run_tasks
+from workbench.tune.evaluate import synthetic_task
+from workbench.tune.job import Candidate, make_candidates, tuned_design_text
+from workbench.tune.spec import TuningSpec, parse_tuning
+from workbench.tune.store import ResultStore, StoreMismatch
+
+ROOT = Path(__file__).resolve().parents[1]
+PY = sys.executable
+
+
+# -- cheap task functions (module level: the workers import them by reference) --
+def square_task(p):
+    time.sleep(p.get("sleep", 0.0))
+    return {"x": p["x"] ** 2, "omp": os.environ.get("OMP_NUM_THREADS"),
+            "openblas": os.environ.get("OPENBLAS_NUM_THREADS"), "mkl": os.environ.get("MKL_NUM_THREADS"),
+            "pid": os.getpid()}
+
+
+def failing_task(p):
+    if p["x"] == 3:
+        raise RuntimeError("boom")
+    return {"x": p["x"]}
+
+
+# ---------------------------------------------------------------------------
+# [tuning] spec
+# ---------------------------------------------------------------------------
+def _parse(design, raw):
+    return parse_tuning(raw, "tuning", {"plant": design.plant, "supervisor": design.supervisor})
+
+
+def test_spec_defaults_and_forms(design):
+    s = _parse(design, {})
+    assert isinstance(s, TuningSpec) and s.train >= 32 and s.validate >= 64
+    assert s.a1_range == pytest.approx((0.6 * 464.0, 1.4 * 464.0))
+    s = _parse(design, {"a1": {"absolute": [300.0, 600.0]}, "b": {"fraction": [0.5, 2.0]}, "jumps": 2})
+    assert s.a1_range == (300.0, 600.0) and s.b_range == pytest.approx((2387.5, 9550.0)) and s.jumps == (2, 2)
+
+
+@pytest.mark.parametrize("raw, path, words", [
+    ({"a1": [-0.1, 1.2]}, "tuning.a1", "unstable"),
+    ({"a1": [0.0, 1.2]}, "tuning.a1", "a1 must stay > 0"),
+    ({"a2": {"absolute": [0.0, 2.0e5]}}, "tuning.a2.absolute", "unstable"),
+    ({"b": [-0.5, 1.2]}, "tuning.b", "cross"),
+    ({"b": {"absolute": [-6000.0, -1000.0]}}, "tuning.b.absolute", "sign"),
+    ({"a1": {"relative": [0.5, 1.5]}}, "tuning.a1", "fraction"),
+    ({"a2": [1.4, 0.6]}, "tuning.a2", "lo <= hi"),
+    ({"starts": [[3.5e-5, 2.0e-5, 0.5]]}, "tuning.starts[0]", "e1 < e2"),
+    ({"starts": [[2.0e-5, 2.0e-5, 0.5]]}, "tuning.starts[0]", "e1 < e2"),
+    ({"e2_ratio": [1.0, 2.0]}, "tuning.e2_ratio", "ratio > 1"),
+    ({"e2_ratio": [0.5, 0.8]}, "tuning.e2_ratio", "e1 < e2"),
+    ({"t_p_s": [5.0e-5, 1.0], "min_dwell_s": 1.0e-4}, "tuning.t_p_s", "integration step"),
+    ({"starts": [[1e-5, 2e-5, 5e-5]], "min_dwell_s": 1.0e-4}, "tuning.starts[0][2]", "integration step"),
+    ({"min_dwell_s": 1.0e-5}, "tuning.min_dwell_s", "integration step"),
+    ({"t_p_s": [0.01, 1.0], "min_dwell_s": 0.05}, "tuning.t_p_s", "dwell"),
+    ({"step_s": 0.6, "disturbance_hz": [0.1, 0.5], "t_p_s": [0.7, 0.9], "min_dwell_s": 0.6},
+     "supervisor.t_p", "integration step"),
+    ({"jump_time_s": [1.0, 5.0]}, "tuning.jump_time_s", "inside the scenario"),
+    ({"disturbance_kinds": ["sine", "chirp"]}, "tuning.disturbance_kinds[1]", "one of"),
+    ({"theta0_error": [0.0, 1.5]}, "tuning.theta0_error", "sign"),
+    ({"train": 0}, "tuning.train", ">= 1"),
+    ({"train": 3.5}, "tuning.train", "integer"),
+    ({"jumps": [2, 1]}, "tuning.jumps", "min <= max"),
+    ({"bump_weight": -1.0}, "tuning.bump_weight", "non-negative"),
+    ({"colour": "red"}, "tuning.colour", "unknown key"),
+])
+def test_spec_rejects(design, raw, path, words):
+    with pytest.raises(DesignError) as ei:
+        _parse(design, raw)
+    assert ei.value.path == path
+    assert words in str(ei.value)
+    assert str(ei.value).startswith(path + ":")
+
+
+def test_spec_error_before_work_cli(tmp_path, design_path, capsys):
+    from workbench.tune.__main__ import main
+
+    bad = tmp_path / "bad.toml"
+    bad.write_text(design_path.read_text() + "\n[tuning]\nb = [-0.5, 1.5]\n")
+    out = tmp_path / "job"
+    t0 = time.perf_counter()
+    rc = main([str(bad), "--out", str(out), "--no-progress"], evaluate=synthetic_task)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and err[0].startswith("error: tuning.b:") and "cross" in err[0]
+    assert not out.exists()              # nothing started, no store created
+    assert time.perf_counter() - t0 < 5
+
+
+def test_cli_bad_arguments(tmp_path, design_path, capsys):
+    from workbench.tune.__main__ import main
+
+    assert main([str(design_path)]) == 2
+    assert "--out" in capsys.readouterr().err
+    assert main([str(design_path), "--out", str(tmp_path / "o"), "--train", "0"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--train" in err[0]
+    assert main([str(tmp_path / "missing.toml"), "--out", str(tmp_path / "o")]) == 2
+    assert "not found" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------------------
+# store
+# ---------------------------------------------------------------------------
+META = {"design_hash": "abc", "seed": 1, "train": 4, "validate": 8}
+
+
+def test_store_put_get_resume(tmp_path):
+    with ResultStore(tmp_path, META) as s:
+        assert s.put("a", {"cost": 1.5}) is True
+        assert s.put("a", {"cost": 99.0}) is False      # first result wins, never overwritten
+        s.put("b", {"cost": float("nan")})
+        assert len(s) == 2 and "a" in s and "c" not in s
+    with ResultStore(tmp_path, dict(META)) as s:          # same job: reopen and resume
+        assert s.get("a") == {"cost": 1.5} and s.done_ids() == {"a", "b"}
+        assert np.isnan(s.get("b")["cost"])
+        assert s.get_many(["a", "zz"]) == {"a": {"cost": 1.5}}
+
+
+@pytest.mark.parametrize("change", [{"design_hash": "def"}, {"seed": 2}, {"train": 5}, {"validate": 9}])
+def test_store_refuses_other_job(tmp_path, change):
+    ResultStore(tmp_path, META).close()
+    with pytest.raises(StoreMismatch) as ei:
+        ResultStore(tmp_path, dict(META, **change))
+    msg = str(ei.value)
+    assert "different job" in msg and "--out" in msg and "delete" in msg and next(iter(change)) in msg
+    with ResultStore(tmp_path, META) as s:   # the original job still opens
+        assert len(s) == 0
+
+
+def test_store_each_insert_is_committed(tmp_path):
+    """A row is visible to another connection as soon as put() returns."""
+    s = ResultStore(tmp_path, META)
+    s.put("t1", {"v": 1})
+    other = sqlite3.connect(str(s.path))
+    assert other.execute("SELECT payload FROM results WHERE task_id='t1'").fetchone()[0] == '{"v": 1}'
+    other.close()
+    s.close()
+
+
+def test_store_survives_sigkill_mid_stream(tmp_path):
+    """Kill a writer with SIGKILL: every row present is complete, and the store reopens."""
+    code = textwrap.dedent(f"""
+        import sys; sys.path.insert(0, {str(ROOT)!r})
+        from workbench.tune.store import ResultStore
+        s = ResultStore({str(tmp_path)!r}, {META!r})
+        i = 0
+        while True:
+            s.put(f"t{{i}}", {{"i": i, "blob": "x" * 5000}}); i += 1
+    """)
+    p = subprocess.Popen([PY, "-c", code])
+    deadline = time.time() + 20
+    while time.time() < deadline:
+        time.sleep(0.2)
+        if (tmp_path / "results.sqlite").exists():
+            try:
+                with sqlite3.connect(str(tmp_path / "results.sqlite"), timeout=5) as c:
+                    if c.execute("SELECT COUNT(*) FROM results").fetchone()[0] > 50:
+                        break
+            except sqlite3.Error:
+                pass
+    os.kill(p.pid, signal.SIGKILL)
+    p.wait()
+    with ResultStore(tmp_path, META) as s:
+        rows = s.all()
+        assert len(rows) > 50
+        assert all(v == {"i": int(k[1:]), "blob": "x" * 5000} for k, v in rows.items())
+
+
+# ---------------------------------------------------------------------------
+# batch
+# ---------------------------------------------------------------------------
+def test_run_tasks_inprocess_and_resume(tmp_path):
+    s = ResultStore(tmp_path, META)
+    tasks = [(f"t{i}", {"x": i}) for i in range(5)]
+    r = run_tasks(tasks[:3], square_task, s, scheduler="inprocess", progress=False)
+    assert r.computed == 3 and r.skipped == 0
+    r = run_tasks(tasks, square_task, s, scheduler="inprocess", progress=False)
+    assert r.computed == 2 and r.skipped == 3
+    assert {k: v["x"] for k, v in r.results.items()} == {f"t{i}": i * i for i in range(5)}
+    with pytest.raises(ValueError, match="unique"):
+        run_tasks([("a", {"x": 1}), ("a", {"x": 2})], square_task, s, scheduler="inprocess", progress=False)
+    s.close()
+
+
+def test_run_tasks_failure_keeps_finished(tmp_path):
+    from workbench.tune.batch import BatchError
+
+    s = ResultStore(tmp_path, META)
+    with pytest.raises(BatchError, match="task t3 failed: RuntimeError: boom"):
+        run_tasks([(f"t{i}", {"x": i}) for i in range(6)], failing_task, s, scheduler="inprocess",
+                  progress=False)
+    assert s.done_ids() == {"t0", "t1", "t2"}
+    s.close()
+
+
+def test_run_tasks_real_localcluster(tmp_path):
+    """2 worker processes, BLAS pinned to one thread, results stored as they complete."""
+    s = ResultStore(tmp_path, META)
+    tasks = [(f"t{i}", {"x": i, "sleep": 0.3}) for i in range(8)]
+    r = run_tasks(tasks, square_task, s, n_workers=2, progress=False)
+    assert r.computed == 8
+    assert {k: v["x"] for k, v in r.results.items()} == {f"t{i}": i * i for i in range(8)}
+    assert {v["omp"] for v in r.results.values()} == {"1"}
+    assert {v["openblas"] for v in r.results.values()} == {"1"}
+    assert {v["mkl"] for v in r.results.values()} == {"1"}
+    pids = {v["pid"] for v in r.results.values()}
+    assert os.getpid() not in pids and len(pids) == 2      # two separate worker processes
+    s.close()
+
+
+def test_unreachable_scheduler_fails_fast(tmp_path):
+    s = ResultStore(tmp_path, META)
+    t0 = time.perf_counter()
+    with pytest.raises(SchedulerUnreachable, match="cannot reach the dask scheduler at tcp://127.0.0.1:1"):
+        run_tasks([("t0", {"x": 1})], square_task, s, scheduler="tcp://127.0.0.1:1",
+                  connect_timeout_s=1.0, progress=False)
+    assert time.perf_counter() - t0 < 5
+    assert len(s) == 0
+    s.close()
+
+
+def test_cli_unreachable_scheduler(tmp_path, design_path, capsys):
+    from workbench.tune.__main__ import main
+
+    t0 = time.perf_counter()
+    rc = main([str(design_path), "--out", str(tmp_path / "o"), "--train", "1", "--validate", "1",
+               "--scheduler", "tcp://127.0.0.1:1", "--no-progress"], evaluate=synthetic_task)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "dask scheduler" in err[0]
+    assert time.perf_counter() - t0 < 10
+
+
+# ---------------------------------------------------------------------------
+# objective
+# ---------------------------------------------------------------------------
+def test_wrong_controller_time():
+    t = np.linspace(0.0, 4.0, 4001)
+    theta = np.tile([464.0, 119360.0, 4775.0], (t.size, 1))
+    est = theta.copy()
+    est[t < 1.0] *= 1.5                       # unconverged until t = 1
+    sigma = (t >= 1.5).astype(int)            # MRAC from t = 1.5 ...
+    sigma[(t >= 2.0) & (t < 2.2)] = 0         # ... except a 0.2 s H-inf spell
+    w = objective.wrong_controller_time(t, sigma, est, theta, tol=0.1)
+    assert w["mrac_unconverged_s"] == pytest.approx(0.0, abs=2e-3)
+    assert w["hinf_converged_s"] == pytest.approx(0.5 + 0.2, abs=2e-3)
+    assert w["wrong_fraction"] == pytest.approx(0.7 / 4.0, abs=1e-3)
+    sigma2 = np.ones_like(sigma)              # MRAC all the time: wrong while unconverged
+    w2 = objective.wrong_controller_time(t, sigma2, est, theta, tol=0.1)
+    assert w2["mrac_unconverged_s"] == pytest.approx(1.0, abs=2e-3) and w2["hinf_converged_s"] == 0.0
+
+
+def test_cost_terms_and_failure():
+    w = objective.CostWeights(bump_weight=2.0, wrong_controller_weight=0.5, failure_cost=10.0, saturation_v=5.0)
+    c = objective.cost({"status": "ok", "rms_ratio": 0.4, "control_jumps_v": [1.0, -0.5],
+                        "wrong_fraction": 0.2}, w)
+    assert c["cost"] == pytest.approx(0.4 + 2.0 * 1.5 / 5.0 + 0.5 * 0.2)
+    assert c["n_switches"] == 2 and not c["failed"] and c["wrong_time_available"]
+    assert objective.cost({"status": "diverged", "rms_ratio": 0.1}, w)["cost"] == 10.0
+    assert objective.cost({"status": "ok", "rms_ratio": float("nan")}, w)["failed"]
+    c = objective.cost({"status": "ok", "rms_ratio": 0.4}, w)
+    assert c["cost"] == 0.4 and not c["wrong_time_available"]
+
+
+def test_metrics_from_result_shapes():
+    class R:
+        metrics = {"rms_ratio": 0.3, "status": "ok", "switch_times_s": [1.0], "control_jumps_v": [0.2]}
+        t = np.linspace(0, 1, 11)
+        sigma = np.r_[np.zeros(5), np.ones(6)]
+        theta_hat = np.tile([1.0, 2.0, 3.0], (11, 1))
+        theta_true = np.tile([1.0, 2.0, 3.0], (11, 1))
+
+    m = objective.metrics_from_result(R(), objective.CostWeights())
+    assert m["rms_ratio"] == 0.3 and m["control_jumps_v"] == [0.2]
+    assert m["hinf_converged_s"] == pytest.approx(0.5) and m["wrong_fraction"] == pytest.approx(0.5)
+
+
+# ---------------------------------------------------------------------------
+# candidates, tuned design
+# ---------------------------------------------------------------------------
+def test_candidates_respect_constraints(design):
+    s = _parse(design, {"candidates": 40, "starts": [[1e-5, 2e-5, 0.3]]})
+    c = make_candidates(design, s, 0)
+    assert c[0] == Candidate(2.0e-5, 3.5e-5, 0.5, "paper") and c[1].origin == "start" and len(c) == 42
+    for x in c:
+        assert x.e1 < x.e2 and x.t_p >= s.min_dwell_s
+    for x in c[2:]:
+        assert s.e1_range[0] <= x.e1 <= s.e1_range[1]
+        assert s.e2_ratio[0] <= x.e2 / x.e1 <= s.e2_ratio[1] + 1e-12
+        assert s.t_p_range[0] <= x.t_p <= s.t_p_range[1]
+    assert make_candidates(design, s, 0) == c and make_candidates(design, s, 1) != c
+
+
+def test_tuned_design_loads(design_path, tmp_path):
+    from workbench.design import load
+
+    text = design_path.read_text() + "\n[tuning]\ntrain = 3\n[tuning.extra]\n"
+    out = tuned_design_text(text, Candidate(1.25e-5, 2.5e-5, 0.3))
+    assert "[tuning" not in out
+    p = tmp_path / "t.toml"
+    p.write_text(out)
+    d = load(p)
+    assert (d.supervisor.e1, d.supervisor.e2, d.supervisor.t_p) == (1.25e-5, 2.5e-5, 0.3)
+    assert d.supervisor.error_filter_hz == 100.0 and d.plant == load(design_path).plant
+
+
+# ---------------------------------------------------------------------------
+# CLI end to end with the stand-in evaluator; kill and resume
+# ---------------------------------------------------------------------------
+SMALL = ["--train", "4", "--validate", "8", "--no-progress"]
+
+
+def _write_design(tmp_path, design_path, extra=""):
+    p = tmp_path / "d.toml"
+    p.write_text(design_path.read_text() + "\n[tuning]\ncandidates = 12\n" + extra)
+    return p
+
+
+def test_cli_end_to_end_and_rerun(tmp_path, design_path, capsys):
+    from workbench.tune.__main__ import main
+
+    d = _write_design(tmp_path, design_path)
+    out = tmp_path / "job"
+    assert main([str(d), "--out", str(out), "--scheduler", "inprocess", *SMALL], evaluate=synthetic_task) == 0
+    rep = json.loads((out / "tuning_report.json").read_text())
+    for k in ("paper", "tuned"):
+        assert set(rep[k]) >= {"mean_cost", "worst_cost", "e1", "e2", "t_p", "reference_model"}
+    assert rep["tasks_total"] == 13 * 4 + 2 * 8 == rep["tasks_computed_this_run"]
+    assert rep["paper"]["e1"] == 2.0e-5 and rep["tuned"]["e1"] < rep["tuned"]["e2"]
+    assert rep["improvement"] == pytest.approx(1 - rep["tuned"]["mean_cost"] / rep["paper"]["mean_cost"])
+    assert "tuning" in rep["verdict"] and "casadi" in rep["optimizer"]
+    assert (out / "cost_landscape.png").stat().st_size > 1000
+    assert (out / "tuned_design.toml").exists()
+    capsys.readouterr()
+    # rerun: nothing recomputed, same numbers
+    assert main([str(d), "--out", str(out), "--scheduler", "inprocess", *SMALL], evaluate=synthetic_task) == 0
+    rep2 = json.loads((out / "tuning_report.json").read_text())
+    assert rep2["tasks_computed_this_run"] == 0 and rep2["tasks_total"] == rep["tasks_total"]
+    for k in ("paper", "tuned", "improvement", "candidates"):
+        assert rep2[k] == rep[k]
+    # another seed into the same directory is refused
+    assert main([str(d), "--out", str(out), "--seed", "5", "--scheduler", "inprocess", *SMALL],
+                evaluate=synthetic_task) == 2
+    assert "different job" in capsys.readouterr().err
+
+
+_RUNNER = """
+import sys
+sys.path.insert(0, {root!r})
+from workbench.tune.__main__ import main
+from workbench.tune.evaluate import synthetic_task
+if __name__ == "__main__":   # guard: dask's worker processes are spawned and re-import this file
+    sys.exit(main(sys.argv[1:], evaluate=synthetic_task, payload_extra={{"sleep_s": {sleep}}}))
+"""
+
+
+def _runner(tmp_path, sleep):
+    r = tmp_path / "runner.py"
+    r.write_text(_RUNNER.format(root=str(ROOT), sleep=sleep))
+    return r
+
+
+def _count(db):
+    try:
+        with sqlite3.connect(str(db), timeout=5) as c:
+            return c.execute("SELECT COUNT(*) FROM results").fetchone()[0]
+    except sqlite3.Error:
+        return 0
+
+
+def _kill_and_resume(tmp_path, design_path, scheduler, min_done):
+    d = _write_design(tmp_path, design_path)
+    runner = _runner(tmp_path, 0.05)
+    out = tmp_path / "job"
+    args = [PY, str(runner), str(d), "--out", str(out), "--scheduler", scheduler, *SMALL, "--no-plots"]
+    p = subprocess.Popen(args, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 60
+    while time.time() < deadline and _count(out / "results.sqlite") < min_done:
+        time.sleep(0.05)
+    done_before = _count(out / "results.sqlite")
+    os.killpg(p.pid, signal.SIGKILL)      # the runner and any worker processes it started
+    p.wait()
+    assert min_done <= done_before < 13 * 4 + 16
+    with sqlite3.connect(str(out / "results.sqlite")) as c:
+        rows_before = dict(c.execute("SELECT task_id, payload FROM results").fetchall())
+    assert len(rows_before) >= done_before
+    # resume
+    r = subprocess.run(args, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    rep = json.loads((out / "tuning_report.json").read_text())
+    assert rep["tasks_computed_this_run"] == rep["tasks_total"] - len(rows_before)
+    assert rep["tasks_computed_this_run"] < rep["tasks_total"]
+    with sqlite3.connect(str(out / "results.sqlite")) as c:
+        rows_after = dict(c.execute("SELECT task_id, payload FROM results").fetchall())
+    assert all(rows_after[k] == v for k, v in rows_before.items())   # nothing finished was redone
+    # identical to an uninterrupted run
+    out2 = tmp_path / "job2"
+    args2 = [PY, str(runner), str(d), "--out", str(out2), "--scheduler", "inprocess", *SMALL, "--no-plots"]
+    r = subprocess.run(args2, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    rep2 = json.loads((out2 / "tuning_report.json").read_text())
+    for k in ("paper", "tuned", "improvement", "candidates", "tasks_total"):
+        assert rep2[k] == rep[k]
+    with sqlite3.connect(str(out2 / "results.sqlite")) as c:
+        assert dict(c.execute("SELECT task_id, payload FROM results").fetchall()) == rows_after
+
+
+def test_kill_and_resume_inprocess(tmp_path, design_path):
+    _kill_and_resume(tmp_path, design_path, "inprocess", min_done=15)
+
+
+@pytest.mark.slow
+def test_kill_and_resume_localcluster(tmp_path, design_path):
+    _kill_and_resume(tmp_path, design_path, "local", min_done=15)
