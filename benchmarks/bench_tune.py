@@ -49,6 +49,8 @@ def _rate(tasks, fn, scheduler, tmp, label):
     with ResultStore(Path(tmp) / label, {"bench": label}) as s:
         r = run_tasks(tasks, fn, s, scheduler=scheduler, n_workers=2, progress=False)
     return {"label": label, "tasks": len(tasks), "wall_s": r.elapsed_s, "per_s": len(tasks) / r.elapsed_s,
+            "startup_s": r.startup_s,
+            "per_s_after_startup": len(tasks) / max(r.elapsed_s - r.startup_s, 1e-9),
             "task_mean_s": r.compute_s / max(r.computed, 1)}
 
 
@@ -121,9 +123,11 @@ def markdown(res) -> str:
         L += [f"**Not measured**: {ex['error']}.", ""]
     else:
         L += [f"H∞ controller (computed once in the parent): {ex['controller_s']:.1f} s.", "",
-              "| where | tasks | wall [s] | evaluations/s | mean task [s] |", "|---|---|---|---|---|"]
+              "| where | tasks | wall [s] | cluster start [s] | evaluations/s (wall) | evaluations/s (after start) | mean task [s] |",
+              "|---|---|---|---|---|---|---|"]
         for r in ex["rows"]:
-            L.append(f"| {r['scheduler']} | {r['tasks']} | {r['wall_s']:.1f} | {r['per_s']:.3f} | {r['task_mean_s']:.3f} |")
+            L.append(f"| {r['scheduler']} | {r['tasks']} | {r['wall_s']:.1f} | {r['startup_s']:.1f} | {r['per_s']:.3f} | "
+                     f"{r['per_s_after_startup']:.3f} | {r['task_mean_s']:.3f} |")
         L.append("")
     fu = res.get("full")
     L += ["## One full tuning run at the default sizes", ""]
@@ -142,9 +146,11 @@ def markdown(res) -> str:
               f"* improvement {100 * r['improvement']:.1f} %: {r['verdict']}", ""]
     L += ["## Batch machinery alone (stand-in task function, no simulation)", "",
           "200 tasks (10 candidates × 20 scenarios); LocalCluster wall time includes its start-up.", "",
-          "| task sleep [s] | where | wall [s] | tasks/s |", "|---|---|---|---|"]
+          "| task sleep [s] | where | wall [s] | cluster start [s] | tasks/s (wall) | tasks/s (after start) |",
+          "|---|---|---|---|---|---|"]
     for r in res["overhead"]:
-        L.append(f"| {r['sleep_s']} | {r['scheduler']} | {r['wall_s']:.2f} | {r['per_s']:.1f} |")
+        L.append(f"| {r['sleep_s']} | {r['scheduler']} | {r['wall_s']:.2f} | {r['startup_s']:.2f} | {r['per_s']:.1f} | "
+                 f"{r['per_s_after_startup']:.1f} |")
     L += ["", "Raw numbers: see the JSON block below.", "", "```json", json.dumps(res, indent=1, default=str), "```", ""]
     return "\n".join(L)
 

@@ -71,6 +71,8 @@ class BatchResult:
         Wall time of the call, cluster start-up included.
     compute_s : float
         Sum of the tasks' own run times (as measured inside ``fn``'s wrapper).
+    startup_s : float
+        Time to start the embedded LocalCluster (0 otherwise).
     """
 
     results: dict = field(default_factory=dict)
@@ -78,6 +80,7 @@ class BatchResult:
     skipped: int = 0
     elapsed_s: float = 0.0
     compute_s: float = 0.0
+    startup_s: float = 0.0
 
 
 def _call(fn, payload):
@@ -241,6 +244,7 @@ def _run_dask(todo, fn, store, res, client, n_workers, progress, timeout_s, desc
     cluster = None
     own_client = client is None
     if own_client:
+        t_up = time.perf_counter()
         try:
             cluster = LocalCluster(n_workers=int(n_workers), threads_per_worker=1, processes=True,
                                    env=dict(BLAS_ENV), dashboard_address=None, silence_logs=40)
@@ -249,6 +253,11 @@ def _run_dask(todo, fn, store, res, client, n_workers, progress, timeout_s, desc
             if cluster is not None:
                 cluster.close()
             raise BatchError(f"could not start the local dask cluster: {type(exc).__name__}: {exc}") from exc
+        try:
+            client.wait_for_workers(int(n_workers), timeout=max(timeout_s, 60.0))
+        except Exception:  # noqa: BLE001 - start anyway with the workers that came up
+            pass
+        res.startup_s = time.perf_counter() - t_up
 
     bar = _bar(len(todo), progress, desc)
     futures = {}

@@ -55,7 +55,9 @@ class ResultStore:
         self.path = self.dir / DB_NAME
         self._conn = sqlite3.connect(str(self.path), timeout=30.0, isolation_level=None)
         self._conn.execute("PRAGMA journal_mode=WAL")
-        self._conn.execute("PRAGMA synchronous=FULL")
+        # WAL + NORMAL: each commit is atomic and survives a process crash (SIGKILL);
+        # only an OS crash / power loss could drop the last few commits.
+        self._conn.execute("PRAGMA synchronous=NORMAL")
         mismatch = None
         with self._tx():
             self._conn.execute("CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL)")
