@@ -941,8 +941,23 @@ class _Evaluator:
         n = Ms.shape[0]
         C, R = bs.m_shape
         m = len(bs.blocks)
-        up, x, U, s, Vh, _ = _fast_upper_bound(Ms, bs, x0=x0)
         Prow, Pcol = _indicators(bs)
+        lower = np.zeros(n)
+        deltas = [None] * n
+        resid = np.full(n, np.nan)
+        best_tilde = [[] for _ in range(n)]
+        # stage 1: BFGS on log σ̄ itself (exact when σ̄ is simple at the optimum)
+        up, x, U, s, Vh, _ = _fast_upper_bound(Ms, bs, x0=x0, p_schedule=(np.inf,))
+        self._seeded_lower(Ms, np.arange(n), x, U, s, Vh, lower, deltas, resid, best_tilde)
+        # stage 2: where the gap is open, smoothing continuation p = 2 ... 512, ∞
+        todo = np.nonzero(lower < up * (1 - 0.1 * self.gap_tol))[0]
+        if todo.size and len(bs.blocks) > 1:
+            up2, x2, U2, s2, Vh2, _ = _fast_upper_bound(Ms[todo], bs, x0=x[todo])
+            better = up2 < up[todo]
+            jj = todo[better]
+            up[jj], x[jj], U[jj], s[jj], Vh[jj] = up2[better], x2[better], U2[better], s2[better], Vh2[better]
+            self._seeded_lower(Ms[todo], todo, x[todo], U[todo], s[todo], Vh[todo], lower, deltas, resid,
+                               best_tilde)
         dl = np.exp(x @ Prow.T)
         dr = np.exp(x @ Pcol.T)
         DL = np.zeros((n, C, C))
@@ -953,23 +968,6 @@ class _Evaluator:
         DR = DR.astype(complex)
         G = np.zeros((n, R, C), complex) if bs.has_real else None
         method = np.array(["fast"] * n, dtype=object)
-        # --- lower bound: phase 1 from the upper bound's singular vectors
-        seeds_a, seeds_w = [], []
-        u1 = U[:, :, 0] / dl
-        v1 = np.conj(Vh[:, 0, :]) * dr
-        seeds_a.append(u1)
-        seeds_w.append(v1)
-        if s.shape[1] > 1:  # combinations within a (near-)repeated top singular space
-            u2 = U[:, :, 1] / dl
-            v2 = np.conj(Vh[:, 1, :]) * dr
-            for ph in (1.0, 1j, -1.0, -1j):
-                seeds_a.append(u1 + ph * u2)
-                seeds_w.append(v1 + ph * v2)
-        lower = np.zeros(n)
-        deltas = [None] * n
-        resid = np.full(n, np.nan)
-        best_tilde = [[] for _ in range(n)]
-        self._lower_pass(Ms, np.arange(n), seeds_a, seeds_w, lower, deltas, resid, best_tilde, 20)
         # phase 2: random restarts where the gap is still open
         todo = np.nonzero(lower < up * (1 - 0.1 * self.gap_tol))[0]
         if todo.size and self.n_restarts:
@@ -1000,6 +998,26 @@ class _Evaluator:
         up = np.maximum(up, 0.0)
         return dict(upper=up, lower=lower, x=x, DL=DL, DR=DR, G=G, method=method,
                     deltas=deltas, resid=resid)
+
+
+def _seeded_lower(self, Ms, where, x, U, s, Vh, lower, deltas, resid, best_tilde):
+    """Power iteration seeded by the scaled top singular vectors (and mixes of the top two)."""
+    Prow, Pcol = _indicators(self.bs)
+    dl = np.exp(x @ Prow.T)
+    dr = np.exp(x @ Pcol.T)
+    u1 = U[:, :, 0] / dl
+    v1 = np.conj(Vh[:, 0, :]) * dr
+    seeds_a, seeds_w = [u1], [v1]
+    if s.shape[1] > 1:  # combinations within a (near-)repeated top singular space
+        u2 = U[:, :, 1] / dl
+        v2 = np.conj(Vh[:, 1, :]) * dr
+        for ph in (1.0, 1j, -1.0, -1j):
+            seeds_a.append(u1 + ph * u2)
+            seeds_w.append(v1 + ph * v2)
+    self._lower_pass(Ms, where, seeds_a, seeds_w, lower, deltas, resid, best_tilde, 20)
+
+
+_Evaluator._seeded_lower = _seeded_lower
 
 
 def _lower_pass(self, Ms, where, seeds_a, seeds_w, lower, deltas, resid, best_tilde, iters):
