@@ -433,3 +433,33 @@ def test_kill_and_resume_inprocess(tmp_path, design_path):
 @pytest.mark.slow
 def test_kill_and_resume_localcluster(tmp_path, design_path):
     _kill_and_resume(tmp_path, design_path, "local", min_done=15)
+
+
+def test_optimizer_hook_is_called_and_competes(tmp_path, design_path, monkeypatch):
+    """A workbench.tune.optimize module with propose_candidates is used when present."""
+    import types
+
+    from workbench.tune.__main__ import main
+
+    calls = {}
+
+    def propose_candidates(design, train_results, *, spec, seed, n_train):
+        calls["n"] = len(train_results)
+        calls["rows"] = {len(v) for v in train_results.values()}
+        # the stand-in's bowl has its minimum near e1 = 1.6e-5, e2/e1 = 1.6, t_p = 0.3
+        return [(1.6e-5, 2.56e-5, 0.3), (3e-5, 2e-5, 0.3), Candidate(1.6e-5, 2.56e-5, 0.3)]
+
+    mod = types.ModuleType("workbench.tune.optimize")
+    mod.propose_candidates = propose_candidates
+    monkeypatch.setitem(sys.modules, "workbench.tune.optimize", mod)
+    import workbench.tune as pkg
+    monkeypatch.setattr(pkg, "optimize", mod, raising=False)
+    d = _write_design(tmp_path, design_path)
+    out = tmp_path / "job"
+    assert main([str(d), "--out", str(out), "--scheduler", "inprocess", *SMALL], evaluate=synthetic_task) == 0
+    rep = json.loads((out / "tuning_report.json").read_text())
+    assert calls == {"n": 13, "rows": {4}}
+    # the invalid (e1 > e2) and the duplicate proposals are dropped: one extra candidate
+    assert rep["tasks_total"] == 14 * 4 + 2 * 8
+    assert [c["origin"] for c in rep["candidates"]].count("optimize") == 1
+    assert "propose_candidates" in rep["optimizer"]

@@ -12,9 +12,23 @@ optimisation is a separate, optional ``workbench.tune.optimize`` module):
    as batch tasks ``train/cNNN/sNNNN`` (durable; resumable);
 3. optionally, ``optimize.propose_candidates(design, train_results, ...)``
    when that module exists: its proposals are evaluated the same way;
-4. best = lowest mean training cost (ties go to the paper's values);
+4. best = lowest mean training cost among the candidates whose worst
+   training cost is no worse than the paper's (ties go to the paper's
+   values); the unconstrained lowest mean is reported beside it;
 5. the paper's values and the best candidate on the held-out scenarios
    (``val/<params-hash>/sNNNN``), which tuning never saw.
+
+Optimiser hook
+--------------
+If ``workbench.tune.optimize`` exists and defines ::
+
+    propose_candidates(design, train_results, *, spec, seed, n_train)
+        -> iterable of Candidate or (e1, e2, t_p)
+
+(``train_results``: ``{Candidate: [cost breakdown per training scenario]}``),
+its proposals are evaluated on the training scenarios with the exact
+simulator like every other candidate and compete in step 4. Proposals that
+violate e1 < e2 or t_p >= min_dwell_s are dropped.
 """
 
 from __future__ import annotations
@@ -366,7 +380,11 @@ def run_job(design_path, out, *, train=None, validate=None, seed=None, scheduler
 
         train_mean = np.array([np.mean([x["cost"] for x in train_rows[i]]) for i in range(len(cands))])
         train_worst = np.array([np.max([x["cost"] for x in train_rows[i]]) for i in range(len(cands))])
-        best_i = int(np.argmin(train_mean))     # argmin returns the first minimum: ties -> paper
+        # lowest mean among candidates whose training worst case is no worse than the paper's;
+        # argmin returns the first minimum, so ties go to the paper (index 0)
+        feasible = train_worst <= train_worst[0] * (1 + 1e-12)
+        best_i = int(np.argmin(np.where(feasible, train_mean, np.inf)))
+        best_unconstrained_i = int(np.argmin(train_mean))
         paper, best = cands[0], cands[best_i]
 
         # -- held-out ----------------------------------------------------------
@@ -417,6 +435,10 @@ def run_job(design_path, out, *, train=None, validate=None, seed=None, scheduler
                    "worst_case_ok": bool(worst_ok)},
         "verdict": verdict,
         "paper_training_rank": rank + 1,
+        "selection": "lowest mean training cost with training worst case <= the paper's",
+        "best_unconstrained_train": dict(cands[best_unconstrained_i].as_dict(),
+                                         train_mean_cost=float(train_mean[best_unconstrained_i]),
+                                         train_worst_cost=float(train_worst[best_unconstrained_i])),
         "tasks_total": int(total), "tasks_computed_this_run": int(computed),
         "design_file": design_path, "design_hash": dh, "seed": job_seed, "train": n_train,
         "validate": n_val, "evaluator": meta["evaluator"],
