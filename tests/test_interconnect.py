@@ -44,6 +44,7 @@ def test_signal_names(paper_plant):
 
 @pytest.mark.parametrize("row", OUTPUTS)
 def test_frequency_response_entry_by_entry(paper_plant, row):
+    # paper_plant is the default (sections) realization
     i = OUTPUTS.index(row)
     s = 1j * OMEGA
     A, B, C, D = paper_plant.A, paper_plant.B, paper_plant.C, paper_plant.D
@@ -67,8 +68,25 @@ def test_eq2_reference_form(design):
     assert np.min(np.abs(np.linalg.eigvals(P.A))) < 1e-9
 
 
-def test_blocks_are_well_scaled(paper_plant):
+@pytest.mark.parametrize("realization", ["sections", "balanced"])
+def test_realizations_are_well_scaled(design, realization):
     # NOTES.md §3: (s/150+1)^4 in controllable canonical form has coefficients
-    # near 5e8; the sectioned realization keeps every entry of A several
-    # orders of magnitude below that.
-    assert np.abs(paper_plant.A).max() < 5e6
+    # near 5e8; both realizations keep every entry of A orders of magnitude
+    # below that, the re-balanced one below 1e4 (its fastest pole is 3000).
+    P = generalized_plant(design, realization=realization)
+    assert np.abs(P.A).max() < (5e6 if realization == "sections" else 1e4)
+
+
+def test_sections_and_balanced_realizations_agree(design):
+    Ps = generalized_plant(design, realization="sections")
+    Pb = generalized_plant(design, realization="balanced")
+    s = 1j * np.logspace(-3, 4, 30)
+    for P in (Ps, Pb):
+        assert P.nstates == 16
+    Hs = np.array([Ps.C @ np.linalg.solve(x * np.eye(16) - Ps.A, Ps.B) + Ps.D for x in s])
+    Hb = np.array([Pb.C @ np.linalg.solve(x * np.eye(16) - Pb.A, Pb.B) + Pb.D for x in s])
+    # 1e-4 of each frequency's largest entry: the balancing similarity has
+    # condition number ~2e9 and the near-integrator makes |P| ~ 1.6e5 at low
+    # frequency, which together cost about that much of double precision.
+    scale = np.abs(Hs).max(axis=(1, 2))[:, None, None]
+    assert np.max(np.abs(Hb - Hs) / scale) < 1e-4

@@ -25,11 +25,12 @@ from __future__ import annotations
 
 import control
 import numpy as np
+import scipy.linalg
 
 from .design import Design
 from .lti import TFSpec, realize
 
-__all__ = ["generalized_plant", "INPUTS", "OUTPUTS", "NMEAS", "NCON",
+__all__ = ["generalized_plant", "shifted_balance", "INPUTS", "OUTPUTS", "NMEAS", "NCON",
            "UNCERTAINTY_ROWS", "UNCERTAINTY_COLS", "PERFORMANCE_ROWS", "PERFORMANCE_COLS"]
 
 INPUTS = ("w", "d1", "d2", "d3", "d4", "u")
@@ -45,7 +46,43 @@ def _block(spec: TFSpec, name: str, inp: str, out: str) -> control.StateSpace:
     return realize(spec, name=name, inputs=[inp], outputs=[out])
 
 
-def generalized_plant(design: Design, *, reference_form: str | None = None) -> control.StateSpace:
+def shifted_balance(sys: control.StateSpace, shift: float = 10.0) -> control.StateSpace:
+    """Balance a realization using the Gramians of ``A - shift·I``.
+
+    P has a pole at −1e-5 rad/s (Eq. 17's approximate integrator), so its
+    own Gramians are nearly singular. Balancing the shifted system (the slow
+    pole moved to about −shift) yields well-scaled coordinates for every
+    mode; the similarity is applied to the *unshifted* matrices, so the
+    transfer function is unchanged.
+
+    Parameters
+    ----------
+    sys : control.StateSpace
+    shift : float
+        rad/s; 10 rad/s sits a decade below the plant's lowest weight corner
+        (W_p's zero at 1 rad/s is below it, W_d4's pole at 1 rad/s too, but
+        the shift only needs to make A − shift·I comfortably stable).
+    """
+    A, B, C, D = (np.asarray(x, float) for x in (sys.A, sys.B, sys.C, sys.D))
+    n = A.shape[0]
+    As = A - shift * np.eye(n)
+    Wc = scipy.linalg.solve_continuous_lyapunov(As, -B @ B.T)
+    Wo = scipy.linalg.solve_continuous_lyapunov(As.T, -C.T @ C)
+    # square-root factor by eigen-decomposition: robust when Wc is only
+    # semi-definite numerically (Eq. 2's exact integrator)
+    ew, ev = np.linalg.eigh((Wc + Wc.T) / 2)
+    floor = 1e-14 * ew.max()
+    Lc = ev * np.sqrt(np.maximum(ew, floor))
+    U, sv, _ = np.linalg.svd(Lc.T @ ((Wo + Wo.T) / 2) @ Lc)
+    sv = np.maximum(sv, 1e-28 * sv.max())
+    T = Lc @ U @ np.diag(sv ** -0.25)
+    Ti = np.linalg.solve(T, np.eye(n))
+    return control.ss(Ti @ A @ T, Ti @ B, C @ T, D, inputs=list(sys.input_labels),
+                      outputs=list(sys.output_labels), name=sys.name)
+
+
+def generalized_plant(design: Design, *, reference_form: str | None = None,
+                      realization: str = "sections") -> control.StateSpace:
     """Build P of Fig. 7(b) from a design.
 
     Each block is realized on its own as a cascade of balanced sections
@@ -59,6 +96,17 @@ def generalized_plant(design: Design, *, reference_form: str | None = None) -> c
     reference_form : {"eq18", "eq2"}, optional
         Skyhook reference used in ``e2``; defaults to
         ``design.reference.synthesis_form`` (the paper uses Eq. 18).
+    realization : {"sections", "balanced"}
+        ``"sections"`` (default): the cascade of per-block balanced sections,
+        states grouped by block; exact to round-off (frequency response
+        within 1e-8 of the paper's transfer functions). ``"balanced"``: that
+        realization re-balanced as a whole by :func:`shifted_balance`, which
+        evens out the couplings between blocks (entries of A up to 2.6e5
+        become about 3e3) at the price of a similarity with condition number
+        ~2e9 (relative accuracy ~1e-4 where |G_nom| ~ 4e3). SLICOT's SB10AD
+        did not return within 300 s on the sectioned form and returns in
+        5-25 s on the balanced one. :mod:`workbench.hinf` preconditions
+        whatever realization it is given.
 
     Returns
     -------
@@ -91,4 +139,8 @@ def generalized_plant(design: Design, *, reference_form: str | None = None) -> c
     # a plain LTI StateSpace (not a nonlinear I/O system).
     P = control.ss(np.asarray(P.A), np.asarray(P.B), np.asarray(P.C), np.asarray(P.D),
                    inputs=list(INPUTS), outputs=list(OUTPUTS), name="P")
+    if realization == "balanced":
+        return shifted_balance(P)
+    if realization != "sections":
+        raise ValueError(f"realization must be 'balanced' or 'sections', got {realization!r}")
     return P
