@@ -101,8 +101,32 @@ def skogestad_p325():
     return control.ss(P)
 
 
-def paper_loop(log):
-    """The paper's 3x5 closed loop if design -> P -> K works and is stable, else a stand-in."""
+def paper_loop(log, cache=None):
+    """The paper's 3x5 closed loop if design -> P -> K works and is stable, else a stand-in.
+
+    ``cache``: an .npz path; when it exists the closed loop (A, B, C, D, label) is read from
+    it instead of re-running the synthesis (minutes on a loaded machine), else written to it.
+    """
+    if cache and os.path.exists(cache):
+        z = np.load(cache)
+        log.append(f"paper loop read from cache {cache}")
+        return control.ss(z["A"], z["B"], z["C"], z["D"]), str(z["label"])
+    sys_, label = _paper_loop(log)
+    if cache:
+        s = control.ss(sys_)
+        np.savez(cache, A=s.A, B=s.B, C=s.C, D=s.D, label=label)
+    return sys_, label
+
+
+def _stand_in():
+    rng = np.random.default_rng(2005)
+    A = rng.standard_normal((20, 20))
+    A = A - (np.linalg.eigvals(A).real.max() + 0.5) * np.eye(20)
+    sys_ = control.ss(A, rng.standard_normal((20, 5)), rng.standard_normal((3, 20)), 0.1 * rng.standard_normal((3, 5)))
+    return sys_, "STAND-IN: random stable 3x5 system with 20 states (the paper loop's K was not usable)"
+
+
+def _paper_loop(log):
     try:
         from workbench import design, interconnect, hinf, norms
         d = design.load(os.path.join(os.path.dirname(__file__), "..", "designs", "zhang2005.toml"))
@@ -120,11 +144,7 @@ def paper_loop(log):
                     return N[[0, 1, 2], [0, 1, 2, 3, 4]], f"paper closed loop (K from {name}, {N.nstates} states)"
     except Exception as exc:  # pragma: no cover - benchmark robustness
         log.append(f"paper loop unavailable: {exc!r}")
-    rng = np.random.default_rng(2005)
-    A = rng.standard_normal((20, 20))
-    A = A - (np.linalg.eigvals(A).real.max() + 0.5) * np.eye(20)
-    sys_ = control.ss(A, rng.standard_normal((20, 5)), rng.standard_normal((3, 20)), 0.1 * rng.standard_normal((3, 5)))
-    return sys_, "STAND-IN: random stable 3x5 system with 20 states (the paper loop's K was not usable)"
+    return _stand_in()
 
 
 def time_ours(Ms, bs, repeats=3):
@@ -144,6 +164,9 @@ def main(argv=None):
     ap.add_argument("--dkpy-python", default="/work/venv-bench/bin/python")
     ap.add_argument("--out", default=os.path.join(os.path.dirname(__file__), "results", "mu.md"))
     ap.add_argument("--no-dk", action="store_true")
+    ap.add_argument("--stand-in", action="store_true", help="skip the paper loop, use the random 3x5 stand-in")
+    ap.add_argument("--paper-cache", default=os.path.join(tempfile.gettempdir(), "workbench_bench_mu_paper_loop.npz"),
+                    help="npz cache of the paper's closed loop ('' to disable)")
     args = ap.parse_args(argv)
     nf = 60 if args.quick else 300
     nrand = 30 if args.quick else 100
@@ -153,7 +176,11 @@ def main(argv=None):
     tmp = tempfile.mkdtemp(prefix="bench_mu_")
 
     # ---- (a) paper loop and (b) random structured matrices: per-point time vs dkpy
-    sys3x5, label = paper_loop(log)
+    if args.stand_in:
+        sys3x5, label = _stand_in()
+        label = label.replace("the paper loop's K was not usable", "--stand-in given")
+    else:
+        sys3x5, label = paper_loop(log, args.paper_cache or None)
     omega = np.logspace(-2, 4, nf)
     cases = {"paper": (mu.frequency_response(sys3x5, omega), [(1, 1), (4, 2)])}
     rng = np.random.default_rng(1)

@@ -597,15 +597,60 @@ def _certify(M, bs, Dt, lam, rtol=1e-7):
     return abs(lam) / nrm, Delta, res
 
 
-def _real_search(M, bs, rng, n_pairs=6, n_theta=48, seeds=()):
-    """Lower bound with real blocks: find Δ(θ) in the structure with a real eigenvalue of MΔ(θ).
+def _sweep_real_eigs(M, bs, family, thetas, best):
+    """Along Δ(θ) = family(θ), find θ where an eigenvalue of MΔ(θ) is real.
 
-    Δ(θ) = cos θ Δ_1 + sin θ Δ_2 with Δ_1, Δ_2 in the structure (real scalar
-    blocks real); along θ the eigenvalues of MΔ(θ) are tracked and a sign
-    change of an eigenvalue's imaginary part is refined by bisection.
-    Returns (best value, Δ̃, λ).
+    Sign changes of Im λ between grid points (eigenvalues matched by
+    proximity) are refined by bisection; ``best`` = (value, Δ̃, λ) is updated
+    with ``|λ| / σ̄(Δ̃)``.
+    """
+    evs = [np.linalg.eigvals(M @ family(t)) for t in thetas]
+    for k in range(len(thetas) - 1):
+        e0, e1 = evs[k], evs[k + 1]
+        for lam0 in e0:
+            if np.abs(lam0) < 1e-12:
+                continue
+            lam1 = e1[np.argmin(np.abs(e1 - lam0))]
+            if np.sign(lam0.imag) == np.sign(lam1.imag) and abs(lam0.imag) > 1e-13 * abs(lam0):
+                continue
+            ta, tb, la, lb = thetas[k], thetas[k + 1], lam0, lam1
+            for _ in range(60):
+                tm = 0.5 * (ta + tb)
+                em = np.linalg.eigvals(M @ family(tm))
+                lm = em[np.argmin(np.abs(em - la))]
+                if np.sign(lm.imag) == np.sign(la.imag):
+                    ta, la = tm, lm
+                else:
+                    tb, lb = tm, lm
+                if abs(lm.imag) <= 1e-14 * abs(lm):
+                    break
+            lam, t = (la, ta) if abs(la.imag) < abs(lb.imag) else (lb, tb)
+            D = family(t)
+            nD = bs.norm(D)
+            if nD <= 0:
+                continue
+            val = abs(lam.real) / nD
+            if val > best[0]:
+                best = (val, D, complex(lam.real, 0.0))
+    return best
+
+
+def _real_search(M, bs, rng, n_pairs=4, n_theta=48, seeds=()):
+    """Lower bound with real blocks: find Δ in the structure with a real eigenvalue of MΔ.
+
+    Two one-parameter families are swept, each refined by bisection on the
+    imaginary part of an eigenvalue of MΔ(θ):
+
+    * phase rotation of the complex blocks, ``Δ(ψ) = diag(±1 reals, e^{jψ} Δ_c)``,
+      with Δ_c and the signs of the real blocks taken from the complex power
+      iteration's best Δ̃ (``seeds``) and from random vertices;
+    * ``Δ(θ) = cos θ Δ_1 + sin θ Δ_2`` between a seed/random Δ_1 and a random Δ_2.
+
+    Returns (best value, Δ̃, λ) with λ real.
     """
     C, R = bs.m_shape
+    rs, cs = bs.m_col_slices(), bs.m_row_slices()
+    is_real = [b.kind == "real" for b in bs.blocks]
 
     def rand_delta():
         parts = []
@@ -618,51 +663,43 @@ def _real_search(M, bs, rng, n_pairs=6, n_theta=48, seeds=()):
                 parts.append(rng.choice([-1.0, 1.0]) * (0.5 + rng.random()) * np.eye(b.rows))
         return bs.assemble(parts)
 
-    def eig_of(D):
-        return np.linalg.eigvals(M @ D)
+    def realify(D, signs=None):
+        D = D.copy()
+        for i, (b, sr, sc) in enumerate(zip(bs.blocks, rs, cs)):
+            if b.kind == "real":
+                v = D[sr, sc][0, 0]
+                sg = (1.0 if v.real >= 0 else -1.0) if signs is None else signs[i]
+                D[sr, sc] = sg * np.eye(b.rows)
+            else:
+                nb = np.linalg.norm(D[sr, sc], 2)
+                if nb > 0:
+                    D[sr, sc] = D[sr, sc] / nb
+        return D
 
     best = (0.0, None, None)
-    cands = list(seeds)
-    pairs = []
-    for sd in cands:
-        pairs.append((sd, rand_delta()))
-    while len(pairs) < n_pairs + len(cands):
-        pairs.append((rand_delta(), rand_delta()))
+    has_complex = not all(is_real)
+    psi = np.linspace(0.0, 2 * np.pi, 65)
+    cmask = np.zeros((R, C), bool)
+    for b, sr, sc in zip(bs.blocks, rs, cs):
+        if b.kind != "real":
+            cmask[sr, sc] = True
+    bases = [realify(sd) for sd in seeds] + [realify(rand_delta()) for _ in range(2)]
+    if has_complex:
+        for D0 in bases:
+            variants = [D0]
+            nreal = sum(is_real)
+            for _ in range(min(2 ** nreal - 1, 3)):  # other sign patterns of the real blocks
+                variants.append(realify(D0, signs=[rng.choice([-1.0, 1.0]) for _ in bs.blocks]))
+            for Dv in variants:
+                def fam(t, Dv=Dv):
+                    return np.where(cmask, np.exp(1j * t) * Dv, Dv)
+                best = _sweep_real_eigs(M, bs, fam, psi, best)
     theta = np.linspace(0.0, np.pi, n_theta + 1)
+    pairs = [(sd, rand_delta()) for sd in seeds]
+    while len(pairs) < n_pairs + len(seeds):
+        pairs.append((rand_delta(), rand_delta()))
     for D1, D2 in pairs:
-        Ds = [np.cos(t) * D1 + np.sin(t) * D2 for t in theta]
-        evs = [eig_of(D) for D in Ds]
-        for k in range(n_theta):
-            e0, e1 = evs[k], evs[k + 1]
-            for lam0 in e0:
-                j = np.argmin(np.abs(e1 - lam0))
-                lam1 = e1[j]
-                if np.abs(lam0) < 1e-12:
-                    continue
-                if np.sign(lam0.imag) == np.sign(lam1.imag) and abs(lam0.imag) > 1e-13 * abs(lam0):
-                    continue
-                # bisection on Im λ(θ), tracking by nearest eigenvalue
-                ta, tb, la, lb = theta[k], theta[k + 1], lam0, lam1
-                for _ in range(60):
-                    tm = 0.5 * (ta + tb)
-                    em = eig_of(np.cos(tm) * D1 + np.sin(tm) * D2)
-                    lm = em[np.argmin(np.abs(em - la))]
-                    if np.sign(lm.imag) == np.sign(la.imag):
-                        ta, la = tm, lm
-                    else:
-                        tb, lb = tm, lm
-                    if abs(lm.imag) <= 1e-14 * abs(lm):
-                        break
-                lam = la if abs(la.imag) < abs(lb.imag) else lb
-                t = ta if lam is la else tb
-                D = np.cos(t) * D1 + np.sin(t) * D2
-                lam_r = complex(lam.real, 0.0)
-                nD = bs.norm(D)
-                if nD <= 0:
-                    continue
-                val = abs(lam_r) / nD
-                if val > best[0]:
-                    best = (val, D, lam_r)
+        best = _sweep_real_eigs(M, bs, lambda t, D1=D1, D2=D2: np.cos(t) * D1 + np.sin(t) * D2, theta, best)
     return best
 
 
@@ -799,8 +836,9 @@ def mu_upper_lmi(M, blocks, *, beta_lo=0.0, beta_hi=None, rtol=1e-4, solver="CLA
         cons.append(x >= 1 if b.is_full else x >> np.eye(b.rows))
     prob = cp.Problem(cp.Minimize(0), cons)
     lo, hi = float(beta_lo), float(beta_hi)
+    atol = 1e-9 * hi
     n = 0
-    while hi - lo > rtol * hi and n < max_bisect:
+    while hi - lo > rtol * hi and hi > atol and n < max_bisect:
         mid = 0.5 * (lo + hi) if lo > 0 else 0.5 * hi
         t.value = mid ** 2
         try:
