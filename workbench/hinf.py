@@ -248,6 +248,30 @@ def _psd_factor(W):
     return V * np.sqrt(ev)
 
 
+def _gramian_factor(As, B):
+    """L with L L^T = Wc, As Wc + Wc As^T + B B^T = 0 (As stable).
+
+    Uses Hammarling's method (SLICOT SB03OD), which computes the Cholesky
+    factor directly and so keeps the accuracy that forming Wc loses; falls
+    back to scipy's Bartels-Stewart solver.
+    """
+    n = As.shape[0]
+    try:
+        from slycot import sb03od
+        m = B.shape[1]
+        Bt = np.zeros((max(n, m), n))
+        Bt[:m, :] = B.T
+        U, scale, _w = sb03od(n, m, As.T.copy(), np.zeros((n, n)), Bt, "C")
+        L = np.triu(U[:n, :n]).T / scale
+        if np.all(np.isfinite(L)):
+            d = np.abs(np.diag(L))
+            if d.min() > 1e-15 * max(d.max(), 1e-300):
+                return L
+    except Exception:  # noqa: BLE001 - fall back below
+        pass
+    return _psd_factor(sla.solve_continuous_lyapunov(As, -B @ B.T))
+
+
 def _balanced_transform(A, B, C):
     """Square-root balancing of the shifted system (A - alpha I, B, C).
 
@@ -259,10 +283,8 @@ def _balanced_transform(A, B, C):
     lam = np.linalg.eigvals(A)
     alpha = max(0.0, float(np.max(lam.real))) + 1.0  # A is frequency-scaled: O(1) poles
     As = A - alpha * np.eye(n)
-    Wc = sla.solve_continuous_lyapunov(As, -B @ B.T)
-    Wo = sla.solve_continuous_lyapunov(As.T, -C.T @ C)
-    Lc = _psd_factor(Wc)
-    Lo = _psd_factor(Wo)
+    Lc = _gramian_factor(As, B)
+    Lo = _gramian_factor(As.T, C.T)
     U, s, Vt = np.linalg.svd(Lo.T @ Lc)
     s = np.maximum(s, s[0] * 1e-14)
     T = Lc @ Vt.T / np.sqrt(s)
@@ -481,7 +503,7 @@ def _stage2(pl_s, gb, gopt, beta, size_cap, xy1, hn1, eps, solver, verbose, opti
 #: Stage-1 compactness bounds tried in turn (scaled problem), and the stage-2
 #: coupling margins beta tried in turn.
 _BOUNDS = (1e4, 1e3, 1e2)
-_BETAS = (1.2, 1.05, 1.005)
+_BETAS = (1.02, 1.005, 1.001)
 
 
 def _lmi_attempt(pl_s, *, backoff, solver, verbose, options, bound, eps):

@@ -1,0 +1,463 @@
+"""Making an H-infinity controller implementable: order reduction and discretization.
+
+Every step reports the closed-loop H-infinity norm it costs, recomputed with
+:func:`workbench.norms.hinf_norm` on :func:`workbench.norms.lft_lower` of the
+*original* generalized plant, never estimated from error bounds.
+
+Order reduction (:func:`reduce_controller`)
+
+1. fast modes (``|p| > fast_pole_limit``) are removed by singular
+   perturbation (residualization: ``dx_f/dt = 0``), which keeps the DC gain;
+   the Riccati controller near gamma_opt for the paper's plant has a pole
+   near -1e8 rad/s (NOTES.md §3) that no sample rate can implement;
+2. the controller is split into its stable and unstable parts (ordered Schur
+   form and a Sylvester equation); the unstable part is kept exactly;
+3. the stable part is balanced (square-root method, Cholesky factors of the
+   Gramians by Hammarling's method) and reduced by matched-DC
+   (residualized) or plain truncation;
+4. the order is the smallest whose closed loop is stable with
+   ``gamma <= (1 + gamma_tol) gamma_full``, or the requested one.
+
+Discretization (:func:`discretize_controller`): Tustin (default) or any
+method of ``control.StateSpace.sample``; the discrete closed loop is formed
+with the plant discretized by zero-order hold at the same rate and its
+norm and stability are checked.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg as sla
+import control
+
+from .errors import SystemShapeError, WorkbenchError
+from .norms import hinf_norm, is_stable, lft_lower, ss_data
+
+__all__ = ["ReductionResult", "DiscretizationResult", "reduce_controller", "discretize_controller",
+           "stable_unstable_split", "residualize_fast_modes", "balanced_reduce"]
+
+
+@dataclass(frozen=True)
+class ReductionResult:
+    """Result of :func:`reduce_controller`.
+
+    Attributes
+    ----------
+    K : control.StateSpace or None
+        The reduced controller (the full one if no reduction qualifies).
+    order : int
+    order_full : int
+    gamma : float
+        Recomputed closed-loop norm with the reduced K.
+    gamma_full : float
+        Recomputed closed-loop norm with the full K.
+    gamma_cost : float
+        ``gamma / gamma_full - 1`` (relative cost of the reduction).
+    gamma_after_fast_removal : float
+        Closed-loop norm after step 1 only.
+    hankel_singular_values : numpy.ndarray
+        Of the stable part (after fast-mode removal).
+    n_unstable : int
+        States of the unstable part, kept exactly.
+    removed_fast_poles : numpy.ndarray
+        Poles removed by singular perturbation.
+    status : str
+        "ok", "no_reduction" (never worse than the full K, but nothing
+        could be removed within the tolerance), or "verification_failed"
+        (the full K itself does not stabilize P).
+    reason : str
+    method : str
+    tried : list of dict
+        ``{"order", "gamma", "stable"}`` for every candidate evaluated.
+    """
+
+    K: object
+    order: int
+    order_full: int
+    gamma: float
+    gamma_full: float
+    gamma_cost: float
+    gamma_after_fast_removal: float
+    hankel_singular_values: np.ndarray
+    n_unstable: int
+    removed_fast_poles: np.ndarray
+    status: str
+    reason: str
+    method: str
+    tried: list = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class DiscretizationResult:
+    """Result of :func:`discretize_controller`.
+
+    Attributes
+    ----------
+    Kd : control.StateSpace
+        Discrete controller (``dt = 1/sample_rate_hz``).
+    sample_rate_hz : float
+    method : str
+    gamma_continuous : float
+        Closed-loop norm of the continuous K with the continuous P.
+    gamma_discrete : float
+        Norm of the discrete closed loop ``F_l(P_zoh, Kd)`` (``inf`` if unstable).
+    gamma_cost : float
+        ``gamma_discrete / gamma_continuous - 1``.
+    closed_loop_stable : bool
+    nyquist_rad_s : float
+    poles_beyond_nyquist : numpy.ndarray
+        Continuous controller poles with ``|p| > pi * sample_rate_hz``.
+    status : str
+        "ok"; "poles_beyond_nyquist" (the discrete loop may still be fine,
+        see gamma_discrete, but the controller has dynamics the sample rate
+        cannot represent: reduce with a lower fast_pole_limit or raise the
+        rate); "unstable" (discrete closed loop unstable).
+    reason : str
+    closed_loop : control.StateSpace
+    """
+
+    Kd: object
+    sample_rate_hz: float
+    method: str
+    gamma_continuous: float
+    gamma_discrete: float
+    gamma_cost: float
+    closed_loop_stable: bool
+    nyquist_rad_s: float
+    poles_beyond_nyquist: np.ndarray
+    status: str
+    reason: str
+    closed_loop: object = None
+
+
+# ---------------------------------------------------------------------------
+# Building blocks
+# ---------------------------------------------------------------------------
+
+def _check_K(K, nmeas, ncon):
+    if not isinstance(K, control.StateSpace):
+        raise SystemShapeError(f"K must be a control.StateSpace, got {type(K).__name__}")
+    if K.dt not in (0, None):
+        raise SystemShapeError(f"K must be continuous-time (dt=0), got dt={K.dt}")
+    if K.ninputs != nmeas or K.noutputs != ncon:
+        raise SystemShapeError(
+            f"K must have nmeas={nmeas} inputs and ncon={ncon} outputs, got {K.ninputs} inputs and "
+            f"{K.noutputs} outputs")
+
+
+def _cl_gamma(P, K, nmeas, ncon):
+    """(gamma, stable) of F_l(P, K), gamma = inf when unstable."""
+    CL = lft_lower(P, K, nmeas, ncon)
+    if not is_stable(CL):
+        return np.inf, False
+    return hinf_norm(CL).value, True
+
+
+def _ordered_split(A, select):
+    """Real Schur form with the selected eigenvalues first, then block
+    diagonalization by a Sylvester equation.
+
+    Returns (T, Tinv, k) with ``Tinv A T = blockdiag(A1, A2)``, A1 of size k
+    holding the selected eigenvalues.
+    """
+    n = A.shape[0]
+    S, Q, k = sla.schur(A, output="real", sort=select)
+    if k in (0, n):
+        return np.eye(n), np.eye(n), k
+    A11, A12, A22 = S[:k, :k], S[:k, k:], S[k:, k:]
+    # A11 X - X A22 = -A12  =>  [[I, X], [0, I]] decouples the blocks.
+    X = sla.solve_sylvester(A11, -A22, -A12)
+    T = Q @ np.block([[np.eye(k), X], [np.zeros((n - k, k)), np.eye(n - k)]])
+    Tinv = np.block([[np.eye(k), -X], [np.zeros((n - k, k)), np.eye(n - k)]]) @ Q.T
+    return T, Tinv, k
+
+
+def stable_unstable_split(K, tol=1e-9):
+    """Split K = K_stable + K_unstable (K_stable carries the D term).
+
+    Poles with ``Re p < -tol*|p|`` count as stable.
+    """
+    A, B, C, D = ss_data(K)
+    n = A.shape[0]
+    if n == 0:
+        return K, None
+    T, Tinv, k = _ordered_split(A, lambda re, im: re < -tol * np.hypot(re, im))
+    At, Bt, Ct = Tinv @ A @ T, Tinv @ B, C @ T
+    Ks = control.ss(At[:k, :k], Bt[:k], Ct[:, :k], D) if k else control.ss([], [], [], D)
+    Ku = control.ss(At[k:, k:], Bt[k:], Ct[:, k:], np.zeros_like(D)) if k < n else None
+    return Ks, Ku
+
+
+def residualize_fast_modes(K, limit):
+    """Remove the modes with ``|p| > limit`` by singular perturbation.
+
+    Returns (K_slow, removed_poles).  For the fast block ``(Af, Bf, Cf)``,
+    ``K_slow = (As, Bs, Cs, D - Cf Af^{-1} Bf)``: the DC gain is kept.
+    """
+    A, B, C, D = ss_data(K)
+    n = A.shape[0]
+    if n == 0 or not np.isfinite(limit):
+        return K, np.array([])
+    lam = np.linalg.eigvals(A)
+    if not np.any(np.abs(lam) > limit):
+        return K, np.array([])
+    T, Tinv, k = _ordered_split(A, lambda re, im: np.hypot(re, im) <= limit)
+    At, Bt, Ct = Tinv @ A @ T, Tinv @ B, C @ T
+    As, Af = At[:k, :k], At[k:, k:]
+    Bs, Bf = Bt[:k], Bt[k:]
+    Cs, Cf = Ct[:, :k], Ct[:, k:]
+    Dn = D - Cf @ np.linalg.solve(Af, Bf)
+    removed = np.linalg.eigvals(Af)
+    if k == 0:
+        return control.ss([], [], [], Dn), removed
+    return control.ss(As, Bs, Cs, Dn), removed
+
+
+def _chol_gramian(As, B):
+    """L with L L^T = W, As W + W As^T + B B^T = 0 (As stable)."""
+    n = As.shape[0]
+    try:
+        from slycot import sb03od
+        m = B.shape[1]
+        Bt = np.zeros((max(n, m), n))
+        Bt[:m, :] = B.T
+        U, scale, _w = sb03od(n, m, As.T.copy(), np.zeros((n, n)), Bt, "C")
+        L = np.triu(U[:n, :n]).T / scale
+        if np.all(np.isfinite(L)):
+            return L
+    except Exception:  # noqa: BLE001 - fall back to scipy
+        pass
+    W = sla.solve_continuous_lyapunov(As, -B @ B.T)
+    ev, V = np.linalg.eigh(0.5 * (W + W.T))
+    return V * np.sqrt(np.maximum(ev, 0.0))
+
+
+def balanced_reduce(Ks, r, method="matchdc"):
+    """Balanced truncation / singular perturbation of a *stable* system.
+
+    Parameters
+    ----------
+    Ks : control.StateSpace
+        Stable system.
+    r : int
+        Order kept.
+    method : {"matchdc", "truncate"}
+        "matchdc" residualizes the discarded balanced states (DC gain
+        kept), "truncate" drops them.
+
+    Returns
+    -------
+    (control.StateSpace, numpy.ndarray)
+        The reduced system and the Hankel singular values.
+    """
+    A, B, C, D = ss_data(Ks)
+    n = A.shape[0]
+    if n == 0:
+        return Ks, np.array([])
+    Lc = _chol_gramian(A, B)
+    Lo = _chol_gramian(A.T, C.T)
+    U, s, Vt = np.linalg.svd(Lo.T @ Lc)
+    hsv = s.copy()
+    # States with negligible Hankel singular values are non-minimal: they
+    # are always removed (their balancing transform would be singular).
+    nmin = int(np.sum(s > 1e-13 * max(s[0], 1e-300)))
+    r = int(min(max(r, 0), nmin))
+    if r == 0:
+        Dn = D if method == "truncate" else D - C @ np.linalg.solve(A, B)
+        return control.ss([], [], [], Dn), hsv
+    # Balanced coordinates of the minimal part.
+    sm = s[:nmin]
+    T = Lc @ Vt[:nmin].T / np.sqrt(sm)
+    Ti = (U[:, :nmin] / np.sqrt(sm)).T @ Lo.T
+    Ab, Bb, Cb = Ti @ A @ T, Ti @ B, C @ T
+    if method == "truncate" or r == nmin:
+        # The discarded non-minimal states carry (numerically) nothing.
+        return control.ss(Ab[:r, :r], Bb[:r], Cb[:, :r], D), hsv
+    A11, A12, A21, A22 = Ab[:r, :r], Ab[:r, r:], Ab[r:, :r], Ab[r:, r:]
+    B1, B2 = Bb[:r], Bb[r:]
+    C1, C2 = Cb[:, :r], Cb[:, r:]
+    X = np.linalg.solve(A22, np.hstack([A21, B2]))
+    Ar = A11 - A12 @ X[:, :r]
+    Br = B1 - A12 @ X[:, r:]
+    Cr = C1 - C2 @ X[:, :r]
+    Dr = D - C2 @ X[:, r:]
+    return control.ss(Ar, Br, Cr, Dr), hsv
+
+
+def _combine(Ks, Ku):
+    if Ku is None:
+        return Ks
+    As, Bs, Cs, Ds = ss_data(Ks)
+    Au, Bu, Cu, _ = ss_data(Ku)
+    A = sla.block_diag(As, Au)
+    return control.ss(A, np.vstack([Bs, Bu]), np.hstack([Cs, Cu]), Ds)
+
+
+# ---------------------------------------------------------------------------
+# Public API
+# ---------------------------------------------------------------------------
+
+def reduce_controller(K, P, nmeas, ncon, *, order=None, gamma_tol=0.02, method="balanced",
+                      fast_pole_limit="auto") -> ReductionResult:
+    """Reduce the order of K with a recomputed closed-loop gamma at each step.
+
+    Parameters
+    ----------
+    K : control.StateSpace
+        Continuous controller (``nmeas`` inputs, ``ncon`` outputs).
+    P : control.StateSpace
+        The generalized plant K was designed for.
+    nmeas, ncon : int
+    order : int, optional
+        Requested order (counting the kept unstable part).  Default: the
+        smallest order with a stable closed loop and
+        ``gamma <= (1 + gamma_tol) gamma_full``.
+    gamma_tol : float
+        Allowed relative gamma increase (default 2 %).
+    method : {"balanced", "matchdc", "truncate"}
+        "balanced" (= "matchdc"): residualized balanced truncation, which
+        keeps the DC gain; "truncate": plain balanced truncation.
+    fast_pole_limit : float, "auto" or None
+        Controller poles faster than this (rad/s) are removed by singular
+        perturbation first, provided the gamma cost stays within
+        ``gamma_tol``.  "auto": 10x the fastest pole of P.  None: keep all.
+
+    Returns
+    -------
+    ReductionResult
+    """
+    _check_K(K, nmeas, ncon)
+    if method not in ("balanced", "matchdc", "truncate"):
+        raise SystemShapeError(f"method must be 'balanced', 'matchdc' or 'truncate', got {method!r}")
+    if not (np.isfinite(gamma_tol) and gamma_tol >= 0):
+        raise SystemShapeError(f"gamma_tol must be a finite number >= 0, got {gamma_tol!r}")
+    bt = "truncate" if method == "truncate" else "matchdc"
+    n_full = K.nstates
+    g_full, st_full = _cl_gamma(P, K, nmeas, ncon)
+    if not st_full:
+        return ReductionResult(K, n_full, n_full, np.inf, np.inf, np.nan, np.inf, np.array([]), 0,
+                               np.array([]), "verification_failed",
+                               "the full-order controller does not stabilize P; nothing to reduce", method)
+    target = (1.0 + gamma_tol) * g_full
+    tried = []
+    # Step 1: fast modes.
+    if fast_pole_limit == "auto":
+        pp = np.abs(np.linalg.eigvals(ss_data(P)[0]))
+        fast_pole_limit = 10.0 * float(pp.max()) if pp.size else np.inf
+    K1, removed = (K, np.array([]))
+    g1 = g_full
+    if fast_pole_limit is not None and np.isfinite(fast_pole_limit):
+        Kc, rem = residualize_fast_modes(K, float(fast_pole_limit))
+        if rem.size:
+            gc, stc = _cl_gamma(P, Kc, nmeas, ncon)
+            tried.append({"step": "fast_modes", "order": Kc.nstates, "gamma": gc, "stable": stc})
+            if stc and gc <= target:
+                K1, removed, g1 = Kc, rem, gc
+    # Step 2: stable/unstable split.
+    Ks, Ku = stable_unstable_split(K1)
+    nu = 0 if Ku is None else Ku.nstates
+    ns = Ks.nstates
+    hsv = np.array([])
+    best = (K1, K1.nstates, g1)
+    if ns > 0:
+        _, hsv = balanced_reduce(Ks, ns, bt)
+        orders = [order - nu] if order is not None else list(range(0, ns + 1))
+        if order is not None and not (0 <= order - nu <= ns):
+            raise SystemShapeError(
+                f"order={order} is out of range: the controller has {nu} unstable states (kept) and "
+                f"{ns} stable states, so order must be in {nu}..{nu + ns}")
+        for r in orders:
+            Kr_s, _ = balanced_reduce(Ks, r, bt)
+            Kr = _combine(Kr_s, Ku)
+            g, st = _cl_gamma(P, Kr, nmeas, ncon)
+            tried.append({"step": "balanced", "order": Kr.nstates, "gamma": g, "stable": st})
+            if order is not None:
+                best = (Kr, Kr.nstates, g)
+                break
+            if st and g <= target:
+                best = (Kr, Kr.nstates, g)
+                break
+    Kb, ob, gb = best
+    cost = gb / g_full - 1.0 if np.isfinite(gb) else np.inf
+    if order is not None:
+        ok = np.isfinite(gb)
+        status = "ok" if ok else "verification_failed"
+        reason = (f"requested order {order}: closed-loop gamma {gb:.6g} vs full {g_full:.6g} "
+                  f"({100 * cost:+.2f} %)" if ok else
+                  f"requested order {order} does not stabilize the closed loop; choose a higher order")
+    elif ob < n_full:
+        status = "ok"
+        reason = (f"order {n_full} -> {ob} ({removed.size} fast modes above {fast_pole_limit:.3g} rad/s "
+                  f"residualized, {nu} unstable states kept); gamma {g_full:.6g} -> {gb:.6g} "
+                  f"({100 * cost:+.2f} %, tolerance {100 * gamma_tol:g} %)")
+    else:
+        status = "no_reduction"
+        reason = (f"no lower order keeps gamma within {100 * gamma_tol:g} % of {g_full:.6g} with a stable "
+                  "closed loop; the full-order controller is returned")
+    return ReductionResult(Kb, int(ob), int(n_full), float(gb), float(g_full), float(cost), float(g1), hsv,
+                           int(nu), removed, status, reason, method, tried)
+
+
+def discretize_controller(K, P, nmeas, ncon, sample_rate_hz, *, method="tustin",
+                          prewarp_frequency=None) -> DiscretizationResult:
+    """Discretize K and verify the sampled-data loop in discrete time.
+
+    Parameters
+    ----------
+    K : control.StateSpace
+        Continuous controller.
+    P : control.StateSpace
+        Continuous generalized plant (discretized by ZOH for the check).
+    nmeas, ncon : int
+    sample_rate_hz : float
+    method : str
+        Any method of ``control.StateSpace.sample`` ("tustin", "zoh",
+        "foh", "backward_diff", ...).
+    prewarp_frequency : float, optional
+        rad/s, for "tustin".
+
+    Returns
+    -------
+    DiscretizationResult
+        ``gamma_discrete`` is the H-infinity norm of ``F_l(P_zoh, Kd)``
+        (computed by the bilinear map in :func:`workbench.norms.hinf_norm`),
+        ``inf`` if that loop is unstable.
+
+    Notes
+    -----
+    The discrete loop ``F_l(P_zoh, Kd)`` is the sampled-data loop seen at
+    the sampling instants (with w held constant between samples); it does
+    not capture inter-sample behaviour.
+    """
+    _check_K(K, nmeas, ncon)
+    if not (isinstance(sample_rate_hz, (int, float)) and np.isfinite(sample_rate_hz) and sample_rate_hz > 0):
+        raise SystemShapeError(f"sample_rate_hz must be a positive finite number, got {sample_rate_hz!r}")
+    dt = 1.0 / float(sample_rate_hz)
+    nyq = np.pi * float(sample_rate_hz)
+    g_c, _ = _cl_gamma(P, K, nmeas, ncon)
+    poles = np.linalg.eigvals(ss_data(K)[0]) if K.nstates else np.array([])
+    beyond = poles[np.abs(poles) > nyq] if poles.size else np.array([])
+    kw = {"prewarp_frequency": prewarp_frequency} if prewarp_frequency is not None else {}
+    Kd = K.sample(dt, method=method, **kw)
+    Pd = control.ss(P.A, P.B, P.C, P.D).sample(dt, method="zoh")
+    CLd = lft_lower(Pd, Kd, nmeas, ncon)
+    stable = is_stable(CLd)
+    g_d = hinf_norm(CLd).value if stable else np.inf
+    cost = g_d / g_c - 1.0 if np.isfinite(g_c) and np.isfinite(g_d) else np.inf
+    if not stable:
+        status = "unstable"
+        reason = (f"the discrete closed loop at {sample_rate_hz:g} Hz ({method}) is unstable; raise the "
+                  "sample rate or reduce the controller bandwidth")
+    elif beyond.size:
+        status = "poles_beyond_nyquist"
+        reason = (f"{beyond.size} controller poles are beyond Nyquist ({nyq:.4g} rad/s), fastest "
+                  f"{np.abs(beyond).max():.3g} rad/s; discrete gamma {g_d:.6g} vs continuous {g_c:.6g} "
+                  f"({100 * cost:+.2f} %). Reduce with fast_pole_limit below Nyquist or raise the rate")
+    else:
+        status = "ok"
+        reason = (f"{method} at {sample_rate_hz:g} Hz: discrete closed-loop gamma {g_d:.6g} vs continuous "
+                  f"{g_c:.6g} ({100 * cost:+.2f} %)")
+    return DiscretizationResult(Kd, float(sample_rate_hz), method, float(g_c), float(g_d), float(cost),
+                                bool(stable), float(nyq), beyond, status, reason, CLd)
