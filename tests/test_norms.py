@@ -1,0 +1,115 @@
+"""Tests for workbench.norms: H-infinity norm, lower LFT, stability checks.
+
+Tolerances: hinf_norm is run at rtol=1e-7, which certifies the value to
+within 2e-7 relative; python-control's AB13DD is run at tol=1e-10.  The
+comparison uses 1e-6 relative (5x the certified band, covering AB13DD's own
+round-off on lightly damped random systems).
+"""
+
+import numpy as np
+import pytest
+import control
+
+from workbench.errors import SystemShapeError
+from workbench.norms import (IllPosedInterconnectionError, hinf_norm, is_stable, lft_lower,
+                             max_real_pole)
+
+RTOL = 1e-6
+
+
+def _random_stable(rng, discrete=False):
+    n = int(rng.integers(1, 9))
+    p = int(rng.integers(1, 4))
+    m = int(rng.integers(1, 4))
+    G = control.drss(n, p, m) if discrete else control.rss(n, p, m)
+    D = G.D if rng.random() < 0.5 else np.zeros((p, m))
+    return control.ss(G.A, G.B, G.C, D, 0.01 if discrete else 0)
+
+
+def _sweep_lower_bound(G, n=4000):
+    """Max singular value over a dense grid: a lower bound of the norm."""
+    if G.dt:
+        w = np.linspace(0, np.pi / G.dt, n)
+        z = np.exp(1j * w * G.dt)
+    else:
+        w = np.concatenate([[0.0], np.logspace(-4, 4, n)])
+        z = 1j * w
+    return max(np.linalg.svd(np.atleast_2d(G(zz)), compute_uv=False)[0] for zz in z)
+
+
+@pytest.mark.parametrize("discrete", [False, True])
+def test_hinf_norm_matches_ab13dd_and_bounds_sweep(discrete):
+    rng = np.random.default_rng(1234 + discrete)
+    for _ in range(40):
+        G = _random_stable(rng, discrete)
+        ours = hinf_norm(G, rtol=1e-7)
+        ref = control.norm(G, "inf", tol=1e-10)
+        assert ours.value == pytest.approx(ref, rel=RTOL)
+        # Never below a dense sweep (the sweep can only miss the peak).
+        assert ours.value >= _sweep_lower_bound(G, 800) * (1 - 1e-9)
+        # The value is attained at the reported frequency.
+        if np.isfinite(ours.peak_omega):
+            s = G(np.exp(1j * ours.peak_omega * G.dt)) if discrete else G(1j * ours.peak_omega)
+            assert np.linalg.svd(np.atleast_2d(s), compute_uv=False)[0] == pytest.approx(ours.value, rel=1e-9)
+
+
+def test_lightly_damped_peak_found():
+    # zeta = 1e-4 at 1000 rad/s: peak 1/(2 zeta) = 5000, far narrower than any grid.
+    wn, z = 1000.0, 1e-4
+    G = control.ss(control.tf([wn**2], [1, 2 * z * wn, wn**2]))
+    r = hinf_norm(G)
+    exact = 1 / (2 * z * np.sqrt(1 - z**2))
+    assert r.value == pytest.approx(exact, rel=1e-6)
+    assert r.peak_omega == pytest.approx(wn * np.sqrt(1 - 2 * z**2), rel=1e-6)
+
+
+def test_unstable_and_axis_poles_give_inf():
+    assert hinf_norm(control.ss(control.tf([1], [1, -1]))).value == np.inf
+    assert hinf_norm(control.ss(control.tf([1], [1, 0]))).value == np.inf          # integrator
+    assert hinf_norm(control.ss(control.tf([1], [1, 0, 4]))).value == np.inf       # poles at +-2j
+    assert hinf_norm(control.ss([[1.01]], [[1]], [[1]], [[0]], 0.1)).value == np.inf  # |z| > 1
+    # uncontrollable unstable mode: internal stability counts
+    G = control.ss(np.diag([-1.0, 2.0]), [[1], [0]], [[1, 0]], [[0]])
+    assert hinf_norm(G).value == np.inf
+    assert not is_stable(G)
+    assert max_real_pole(G) == pytest.approx(2.0)
+
+
+def test_near_integrator_is_stable_and_large():
+    # G_nom of the paper (Eq. 17) has a pole at -1e-5: stable, |G(0)| = 4775/(1e-5*119360)
+    G = control.ss(control.tf([4775], np.polymul([1, 1e-5], [1, 464, 119360])))
+    r = hinf_norm(G)
+    assert r.value == pytest.approx(4775 / (1e-5 * 119360), rel=1e-6)
+
+
+def test_static_gain_and_discrete_peak_at_nyquist():
+    assert hinf_norm(control.ss([], [], [], [[3.0, 4.0]])).value == pytest.approx(5.0)
+    G = control.ss([[-0.5]], [[1]], [[1]], [[0]], 1.0)   # 1/(z + 0.5): peak 2 at z = -1
+    r = hinf_norm(G)
+    assert r.value == pytest.approx(2.0, rel=1e-9)
+    assert r.peak_omega == pytest.approx(np.pi, rel=1e-6)
+
+
+def test_lft_lower_against_feedback_and_d22():
+    rng = np.random.default_rng(7)
+    G = control.rss(4, 3, 3)
+    K = control.rss(2, 1, 1)
+    P = control.ss(G.A, G.B, G.C, rng.standard_normal((3, 3)) * 0.3)
+    CL = lft_lower(P, K, 1, 1)
+    # Reference: feedback of the u -> y channel, evaluated pointwise.
+    for w in (0.0, 0.7, 3.0, 40.0):
+        Pw = P(1j * w)
+        Kw = K(1j * w)
+        ref = Pw[:2, :2] + Pw[:2, 2:] @ Kw @ np.linalg.solve(np.eye(1) - Pw[2:, 2:] @ Kw, Pw[2:, :2])
+        np.testing.assert_allclose(CL(1j * w), ref, rtol=1e-9, atol=1e-12)
+    assert CL.nstates == 6
+
+
+def test_lft_lower_ill_posed_and_shapes():
+    P = control.ss([[-1.0]], [[1.0, 1.0]], [[1.0], [1.0]], [[0.0, 1.0], [1.0, 0.5]])
+    with pytest.raises(IllPosedInterconnectionError, match="I - D22"):
+        lft_lower(P, control.ss([], [], [], [[2.0]]), 1, 1)   # 1 - 0.5*2 = 0
+    with pytest.raises(SystemShapeError, match="K must have 1 inputs"):
+        lft_lower(P, control.ss([], [], [], [[1.0, 1.0]]), 1, 1)
+    with pytest.raises(SystemShapeError, match="nmeas=2"):
+        lft_lower(P, control.ss([], [], [], [[1.0]]), 2, 1)
