@@ -99,7 +99,7 @@ def test_lft_lower_against_feedback_and_d22():
     # Reference: feedback of the u -> y channel, evaluated pointwise.
     for w in (0.0, 0.7, 3.0, 40.0):
         Pw = P(1j * w)
-        Kw = K(1j * w)
+        Kw = np.atleast_2d(K(1j * w))
         ref = Pw[:2, :2] + Pw[:2, 2:] @ Kw @ np.linalg.solve(np.eye(1) - Pw[2:, 2:] @ Kw, Pw[2:, :2])
         np.testing.assert_allclose(CL(1j * w), ref, rtol=1e-9, atol=1e-12)
     assert CL.nstates == 6
