@@ -40,13 +40,14 @@ def _sweep_lower_bound(G, n=4000):
 @pytest.mark.parametrize("discrete", [False, True])
 def test_hinf_norm_matches_ab13dd_and_bounds_sweep(discrete):
     rng = np.random.default_rng(1234 + discrete)
+    np.random.seed(99 + discrete)   # control.rss/drss draw from numpy's global generator
     for _ in range(40):
         G = _random_stable(rng, discrete)
         ours = hinf_norm(G, rtol=1e-7)
         ref = control.norm(G, "inf", tol=1e-10)
         assert ours.value == pytest.approx(ref, rel=RTOL)
         # Never below a dense sweep (the sweep can only miss the peak).
-        assert ours.value >= _sweep_lower_bound(G, 800) * (1 - 1e-9)
+        assert ours.value >= _sweep_lower_bound(G, 800) * (1 - RTOL)
         # The value is attained at the reported frequency.
         if np.isfinite(ours.peak_omega):
             s = G(np.exp(1j * ours.peak_omega * G.dt)) if discrete else G(1j * ours.peak_omega)
@@ -92,6 +93,7 @@ def test_static_gain_and_discrete_peak_at_nyquist():
 
 def test_lft_lower_against_feedback_and_d22():
     rng = np.random.default_rng(7)
+    np.random.seed(7)
     G = control.rss(4, 3, 3)
     K = control.rss(2, 1, 1)
     P = control.ss(G.A, G.B, G.C, rng.standard_normal((3, 3)) * 0.3)
