@@ -71,11 +71,14 @@ def test_spec_defaults_and_forms(design):
     ({"starts": [[2.0e-5, 2.0e-5, 0.5]]}, "tuning.starts[0]", "e1 < e2"),
     ({"e2_ratio": [1.0, 2.0]}, "tuning.e2_ratio", "ratio > 1"),
     ({"e2_ratio": [0.5, 0.8]}, "tuning.e2_ratio", "e1 < e2"),
-    ({"t_p_s": [5.0e-5, 1.0], "min_dwell_s": 1.0e-4}, "tuning.t_p_s", "integration step"),
-    ({"starts": [[1e-5, 2e-5, 5e-5]], "min_dwell_s": 1.0e-4}, "tuning.starts[0][2]", "integration step"),
+    ({"step_s": 1e-4, "t_p_s": [5.0e-5, 1.0], "min_dwell_s": 1.0e-4}, "tuning.t_p_s", "integration step"),
+    ({"step_s": 1e-4, "starts": [[1e-5, 2e-5, 5e-5]], "min_dwell_s": 1.0e-4}, "tuning.starts[0][2]",
+     "integration step"),
+    ({"starts": [[1e-5, 2e-5, 0.30025]]}, "tuning.starts[0][2]", "whole number of integration steps"),
+    ({"step_s": 3e-3, "min_dwell_s": 0.01}, "supervisor.t_p", "whole number"),
     ({"min_dwell_s": 1.0e-5}, "tuning.min_dwell_s", "integration step"),
     ({"t_p_s": [0.01, 1.0], "min_dwell_s": 0.05}, "tuning.t_p_s", "dwell"),
-    ({"step_s": 0.6, "disturbance_hz": [0.1, 0.5], "t_p_s": [0.7, 0.9], "min_dwell_s": 0.6},
+    ({"step_s": 0.6, "disturbance_hz": [0.1, 0.5], "t_p_s": [1.2, 1.8], "min_dwell_s": 0.6},
      "supervisor.t_p", "integration step"),
     ({"jump_time_s": [1.0, 5.0]}, "tuning.jump_time_s", "inside the scenario"),
     ({"disturbance_kinds": ["sine", "chirp"]}, "tuning.disturbance_kinds[1]", "one of"),
@@ -305,10 +308,13 @@ def test_candidates_respect_constraints(design):
     assert c[0] == Candidate(2.0e-5, 3.5e-5, 0.5, "paper") and c[1].origin == "start" and len(c) == 42
     for x in c:
         assert x.e1 < x.e2 and x.t_p >= s.min_dwell_s
+    for x in c:
+        m = x.t_p / s.step_s
+        assert abs(m - round(m)) < 1e-6         # windows end on whole simulator steps
     for x in c[2:]:
         assert s.e1_range[0] <= x.e1 <= s.e1_range[1]
         assert s.e2_ratio[0] <= x.e2 / x.e1 <= s.e2_ratio[1] + 1e-12
-        assert s.t_p_range[0] <= x.t_p <= s.t_p_range[1]
+        assert s.t_p_range[0] - s.step_s / 2 <= x.t_p <= s.t_p_range[1] + s.step_s / 2
     assert make_candidates(design, s, 0) == c and make_candidates(design, s, 1) != c
 
 

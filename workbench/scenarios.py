@@ -154,6 +154,8 @@ def to_dict(sc: ScenarioSpec) -> dict:
     d = asdict(sc)
     d["disturbance"] = {k: list(v) if isinstance(v, tuple) else v for k, v in d["disturbance"].items()}
     d["jumps"] = [dict(j) for j in d["jumps"]]
+    if "faults" in d:
+        d["faults"] = [dict(f) for f in d["faults"]]
     d["theta0"] = None if sc.theta0 is None else list(sc.theta0)
     d["metric_window_s"] = None if sc.metric_window_s is None else list(sc.metric_window_s)
     return d
@@ -163,10 +165,14 @@ def from_dict(d: dict) -> ScenarioSpec:
     """Inverse of :func:`to_dict`."""
     dist = DisturbanceSpec(**{k: tuple(v) if isinstance(v, list) else v for k, v in d["disturbance"].items()})
     jumps = tuple(JumpSpec(**j) for j in d.get("jumps", ()))
-    rest = {k: v for k, v in d.items() if k not in ("disturbance", "jumps")}
+    rest = {k: v for k, v in d.items() if k not in ("disturbance", "jumps", "faults")}
     for k in ("theta0", "metric_window_s"):
         if rest.get(k) is not None:
             rest[k] = tuple(rest[k])
+    if d.get("faults"):
+        from . import scenario_spec as _ss
+
+        rest["faults"] = tuple(_ss.FaultSpec(**f) for f in d["faults"])
     return ScenarioSpec(disturbance=dist, jumps=jumps, **rest)
 
 
@@ -175,4 +181,6 @@ def to_table(sc: ScenarioSpec) -> dict:
     accepted by :func:`workbench.scenario_spec.parse_scenario`."""
     d = to_dict(sc)
     d.pop("name")
+    if not d.get("faults"):
+        d.pop("faults", None)
     return {k: v for k, v in d.items() if v is not None}

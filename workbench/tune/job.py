@@ -87,7 +87,10 @@ def make_candidates(design, tspec, seed: int) -> list:
         le1 = np.log(tspec.e1_range[0]) + u[:, 0] * (np.log(tspec.e1_range[1]) - np.log(tspec.e1_range[0]))
         ratio = tspec.e2_ratio[0] + u[:, 1] * (tspec.e2_ratio[1] - tspec.e2_ratio[0])
         tp = tspec.t_p_range[0] + u[:, 2] * (tspec.t_p_range[1] - tspec.t_p_range[0])
-        tp = np.maximum(tp, tspec.min_dwell_s)
+        # windows end on whole steps (Eq. 19 in discrete time): snap t_p to the step grid,
+        # never below the minimum dwell time
+        h = tspec.step_s
+        tp = np.maximum(np.round(tp / h), np.ceil(tspec.min_dwell_s / h - 1e-9)) * h
         for a, r, t in zip(np.exp(le1), ratio, tp):
             out.append(Candidate(float(a), float(a * r), float(t), "lhs"))
     return out

@@ -9,7 +9,7 @@ is in the paper except the Eq. 21 rule for ``e2_ratio`` as a start and the
     train = 32                      # training scenarios (tuning sees only these)
     validate = 64                   # held-out scenarios (never seen by tuning)
     duration_s = 4.0                # length of one scenario
-    step_s = 1.0e-4                 # integration step of the simulator
+    step_s = 5.0e-4                 # integration step (= the 2 kHz controller sample period)
     a1 = [0.6, 1.4]                 # a bare [lo, hi] is a fraction of [plant].a1
     a2 = { fraction = [0.6, 1.4] }  # the same, written out
     b = { absolute = [2500.0, 7000.0] }   # absolute bounds, in the plant's units
@@ -81,7 +81,7 @@ class TuningSpec:
     train: int = 32
     validate: int = 64
     duration_s: float = 4.0
-    step_s: float = 1.0e-4
+    step_s: float = 5.0e-4
     a1_range: tuple = ()
     a2_range: tuple = ()
     b_range: tuple = ()
@@ -115,6 +115,11 @@ def spec_hash(spec: TuningSpec) -> str:
 # ---------------------------------------------------------------------------
 # helpers
 # ---------------------------------------------------------------------------
+def _multiple(t: float, step: float) -> bool:
+    m = t / step
+    return abs(m - round(m)) <= 1e-6 and round(m) >= 2
+
+
 def _int(raw, path, lo=None) -> int:
     if isinstance(raw, bool) or not isinstance(raw, int):
         raise DesignError(path, f"expected an integer, got {raw!r}")
@@ -257,6 +262,9 @@ def parse_tuning(raw, path: str = "tuning", design_parts: Mapping | None = None)
     if tpr[0] < step:
         raise DesignError(p("t_p_s"), f"windowing period t_p = {tpr[0]} s is shorter than the "
                                       f"integration step step_s = {step} s (Eq. 19 needs whole steps)")
+    if tpr[0] < 2 * step:
+        raise DesignError(p("t_p_s"), f"windowing period t_p = {tpr[0]} s spans fewer than two "
+                                      f"integration steps step_s = {step} s")
     if tpr[0] < dwell:
         raise DesignError(p("t_p_s"), f"windowing period t_p = {tpr[0]} s is shorter than the minimum "
                                       f"dwell time min_dwell_s = {dwell} s (Sec. 6.2)")
@@ -284,12 +292,18 @@ def parse_tuning(raw, path: str = "tuning", design_parts: Mapping | None = None)
         if tp < dwell:
             raise DesignError(sp + "[2]", f"windowing period t_p = {tp} s is shorter than the minimum "
                                           f"dwell time min_dwell_s = {dwell} s")
+        if not _multiple(tp, step):
+            raise DesignError(sp + "[2]", f"windowing period t_p = {tp} s is not a whole number of "
+                                          f"integration steps step_s = {step} s (Eq. 19 windows end on steps)")
         starts.append((e1, e2, tp))
 
     sup = design_parts.get("supervisor")
     if sup is not None and sup.t_p < step:
         raise DesignError("supervisor.t_p", f"windowing period t_p = {sup.t_p} s is shorter than the "
                                             f"tuning integration step {path}.step_s = {step} s")
+    if sup is not None and not _multiple(sup.t_p, step):
+        raise DesignError("supervisor.t_p", f"windowing period t_p = {sup.t_p} s is not a whole number "
+                                            f"of tuning integration steps {path}.step_s = {step} s")
 
     w_bump = number(t.get("bump_weight", d.bump_weight), p("bump_weight"), nonneg=True)
     w_wrong = number(t.get("wrong_controller_weight", d.wrong_controller_weight),
