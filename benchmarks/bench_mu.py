@@ -51,8 +51,19 @@ DKPY_SSV = textwrap.dedent("""
             mu_w, _, _, info = ssv.compute_ssv(np.ascontiguousarray(np.moveaxis(Ms, 0, -1)), blocks)
             out[name] = {"time": time.perf_counter() - t0, "cpu": time.process_time() - c0,
                          "mu": [float(v) for v in np.asarray(mu_w).ravel()]}
-        except Exception as exc:
-            out[name] = {"time": time.perf_counter() - t0, "error": repr(exc)}
+        except BaseException as exc:  # Clarabel can panic (pyo3 PanicException is a BaseException)
+            # retry point by point so one bad frequency does not lose the case
+            mus, nfail = [], 0
+            t0, c0 = time.perf_counter(), time.process_time()
+            for k in range(Ms.shape[0]):
+                try:
+                    m_k, _, _, _ = ssv.compute_ssv(np.ascontiguousarray(Ms[k][:, :, None]), blocks)
+                    mus.append(float(np.asarray(m_k).ravel()[0]))
+                except BaseException:
+                    mus.append(float("nan"))
+                    nfail += 1
+            out[name] = {"time": time.perf_counter() - t0, "cpu": time.process_time() - c0, "mu": mus,
+                         "error": f"whole-grid call failed ({exc!r}); per-point retry: {nfail} points failed"}
     json.dump(out, open(sys.argv[2], "w"))
 """)
 
@@ -101,17 +112,27 @@ def skogestad_p325():
     return control.ss(P)
 
 
-def paper_loop(log, cache=None):
+def paper_loop(log, cache=None, synth_names=("hinfsyn_lmi",)):
     """The paper's 3x5 closed loop if design -> P -> K works and is stable, else a stand-in.
 
     ``cache``: an .npz path; when it exists the closed loop (A, B, C, D, label) is read from
     it instead of re-running the synthesis (minutes on a loaded machine), else written to it.
     """
+    if cache:
+        import hashlib
+        root = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
+        h = hashlib.sha1(repr(synth_names).encode())
+        for rel in ("workbench/hinf.py", "workbench/interconnect.py", "workbench/lti.py", "designs/zhang2005.toml"):
+            try:
+                h.update(open(os.path.join(root, rel), "rb").read())
+            except OSError:
+                pass
+        cache = cache.replace(".npz", f"_{h.hexdigest()[:12]}.npz")  # stale when hinf/design change
     if cache and os.path.exists(cache):
         z = np.load(cache)
         log.append(f"paper loop read from cache {cache}")
         return control.ss(z["A"], z["B"], z["C"], z["D"]), str(z["label"])
-    sys_, label = _paper_loop(log)
+    sys_, label = _paper_loop(log, synth_names)
     if cache:
         s = control.ss(sys_)
         np.savez(cache, A=s.A, B=s.B, C=s.C, D=s.D, label=label)
@@ -126,25 +147,34 @@ def _stand_in():
     return sys_, "STAND-IN: random stable 3x5 system with 20 states (the paper loop's K was not usable)"
 
 
-def _paper_loop(log):
+def _paper_loop(log, synth_names=("hinfsyn_lmi",)):
+    """Closed loop of the paper: a verified K if possible, else the loop with the unverified K."""
+    unverified = None
     try:
         from workbench import design, interconnect, hinf, norms
         d = design.load(os.path.join(os.path.dirname(__file__), "..", "designs", "zhang2005.toml"))
         P = interconnect.generalized_plant(d)
-        for name in ("hinfsyn_lmi", "hinfsyn_riccati"):
+        for name in synth_names:
             fn = getattr(hinf, name, None)
             if fn is None:
                 continue
             t0 = time.perf_counter()
             r = fn(P, 2, 1)
-            log.append(f"{name}: status={r.status}, ok={r.ok}, gamma={r.gamma:.4g} ({time.perf_counter() - t0:.1f} s)")
-            if r.K is not None and r.ok:
-                N = norms.lft_lower(P, r.K, 2, 1)
-                if norms.is_stable(N):
-                    return N[[0, 1, 2], [0, 1, 2, 3, 4]], f"paper closed loop (K from {name}, {N.nstates} states)"
+            log.append(f"paper loop: {name} status={r.status}, ok={r.ok}, gamma={r.gamma:.4g} "
+                       f"({time.perf_counter() - t0:.1f} s wall)")
+            if r.K is None:
+                continue
+            N = norms.lft_lower(P, r.K, 2, 1)
+            N3 = N[[0, 1, 2], [0, 1, 2, 3, 4]]
+            if r.ok and norms.is_stable(N):
+                return N3, f"paper closed loop (K from {name}, {N.nstates} states)"
+            if unverified is None:
+                unverified = (N3, f"paper closed loop with the UNVERIFIED K of {name} (status {r.status}, "
+                                  f"closed loop stable: {norms.is_stable(N)}; {N.nstates} states): "
+                                  f"timing/accuracy only, its μ values mean nothing")
     except Exception as exc:  # pragma: no cover - benchmark robustness
         log.append(f"paper loop unavailable: {exc!r}")
-    return _stand_in()
+    return unverified if unverified is not None else _stand_in()
 
 
 def time_ours(Ms, bs, repeats=3):
@@ -165,6 +195,8 @@ def main(argv=None):
     ap.add_argument("--out", default=os.path.join(os.path.dirname(__file__), "results", "mu.md"))
     ap.add_argument("--no-dk", action="store_true")
     ap.add_argument("--stand-in", action="store_true", help="skip the paper loop, use the random 3x5 stand-in")
+    ap.add_argument("--paper-riccati", action="store_true",
+                    help="also try hinfsyn_riccati for the paper loop when the LMI K is not verified (slow)")
     ap.add_argument("--paper-cache", default=os.path.join(tempfile.gettempdir(), "workbench_bench_mu_paper_loop.npz"),
                     help="npz cache of the paper's closed loop ('' to disable)")
     args = ap.parse_args(argv)
@@ -180,7 +212,8 @@ def main(argv=None):
         sys3x5, label = _stand_in()
         label = label.replace("the paper loop's K was not usable", "--stand-in given")
     else:
-        sys3x5, label = paper_loop(log, args.paper_cache or None)
+        sys3x5, label = paper_loop(log, args.paper_cache or None,
+                                   ("hinfsyn_lmi", "hinfsyn_riccati") if args.paper_riccati else ("hinfsyn_lmi",))
     omega = np.logspace(-2, 4, nf)
     cases = {"paper": (mu.frequency_response(sys3x5, omega), [(1, 1), (4, 2)])}
     rng = np.random.default_rng(1)
@@ -210,6 +243,9 @@ def main(argv=None):
             dmu = np.asarray(d["mu"])
             dk_ms, dk_cpu = 1e3 * d["time"] / n, 1e3 * d["cpu"] / n
             rel = (res.upper - dmu) / dmu
+            rel = rel[np.isfinite(rel)]
+            if "error" in d:
+                log.append(f"dkpy on {name}: {d['error']}")
             rows.append((name, n, ours_ms, ours_cpu, dk_ms, dk_cpu, dk_cpu / ours_cpu, np.abs(rel).max(),
                          rel.max(), res.gap.max()))
         else:

@@ -19,12 +19,17 @@ Bounds
 *Upper bound* (complex blocks): :math:`μ(M) ≤ \inf_D σ̄(D_L M D_R^{-1})` over
 the scalings that commute with Δ (a scalar ``d_i`` per full block, a full
 Hermitian positive ``D_i`` per repeated scalar block).  For full blocks the
-problem is convex in ``x = log d`` (Sezginer–Overton); it is solved for all
-frequencies at once by a batched BFGS on the smoothed objective
-``log ‖D_L M D_R^{-1}‖_{S_{2p}}`` with a continuation ``p → ∞`` from the
-Perron-vector initialisation, the gradient being
-``∂ log σ_k / ∂x_i = ‖u_{k,i}‖² − ‖v_{k,i}‖²``.  Every evaluated ``D`` gives
-a valid bound; the smallest σ̄ seen is reported.  With repeated scalar or real
+problem is convex in ``x = log d`` (Sezginer–Overton).  It is solved for all
+frequencies at once (batched SVDs) from the Perron-vector initialisation
+``d_i = sqrt(y_i / x_i)`` of the block-norm matrix (or, on grid refinement,
+warm started from the neighbouring frequency's D) in two stages: (1) BFGS
+with Armijo backtracking on ``log σ̄``, whose gradient is
+``∂ log σ_1 / ∂x_i = ‖u_{1,i}‖² − ‖v_{1,i}‖²`` (exact when σ̄ is simple at the
+optimum — then the lower bound matches it); (2) only where the certified
+gap is still open (σ̄ repeated at the optimum), BFGS on the smoothed
+``log ‖D_L M D_R^{-1}‖_{S_{2p}}`` with the continuation ``p = 2, 8, …, 512, ∞``.
+Every evaluated ``D`` gives a valid bound; the smallest σ̄ seen is reported.
+With repeated scalar or real
 blocks a cvxpy (Clarabel) LMI path bisects on ``β²`` in
 
 .. math:: M^H X_L M + j(G M − M^H G^H) − β^2 X_R ⪯ 0,\quad X ⪰ I
@@ -35,10 +40,12 @@ pencil, so it never depends on solver tolerances.
 
 *Lower bound*: power iteration of Packard & Doyle (``a ← M Δ̃ a``,
 ``w ← M^H Δ̃^H w``, ``Δ̃`` aligned block by block with ``(a, w)``) from the
-upper bound's singular vectors and random restarts; with real blocks a
-real-perturbation search (sweeps of ``Δ(θ) = cos θ Δ_1 + sin θ Δ_2`` with real
-scalar blocks, root-finding on the imaginary part of an eigenvalue of
-``MΔ(θ)``).  Every lower bound is *certified*: ``Δ = Δ̃/λ`` is built in the
+upper bound's singular vectors (and mixes of the top two) and random
+restarts where the gap is open; with real blocks a real-perturbation search:
+one-parameter families — the complex blocks rotated by ``e^{jψ}`` with the
+real blocks at ±1, and ``Δ(θ) = cos θ Δ_1 + sin θ Δ_2`` — are swept and the
+points where an eigenvalue of ``MΔ`` becomes real are found by bisection on
+its imaginary part.  Every lower bound is *certified*: ``Δ = Δ̃/λ`` is built in the
 structure, ``σ_min(I − MΔ)`` is checked to be ≈ 0 and ``σ̄(Δ) = 1/lower``.
 """
 
@@ -844,7 +851,9 @@ def mu_upper_lmi(M, blocks, *, beta_lo=0.0, beta_hi=None, rtol=1e-4, solver="CLA
         try:
             prob.solve(solver=solver)
             status = prob.status
-        except cp.error.SolverError:
+        except (KeyboardInterrupt, SystemExit):
+            raise
+        except BaseException:  # cvxpy SolverError, or a Clarabel (pyo3) panic
             status = "solver_error"
         n += 1
         if status in ("optimal", "optimal_inaccurate"):
