@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from .errors import DesignError
 from .schema import join, number, string, table
 
-__all__ = ["EnvironmentSpec", "DisturbanceSpec", "JumpSpec", "ScenarioSpec",
+__all__ = ["EnvironmentSpec", "DisturbanceSpec", "JumpSpec", "FaultSpec", "ScenarioSpec",
            "parse_environment", "parse_scenarios", "parse_scenario"]
 
 MODES = ("hybrid", "hinf", "mrac")
@@ -27,6 +27,8 @@ class EnvironmentSpec:
     lvdt_noise_std_m: float = 1.0e-7
     accel_noise_std_m_s2: float = 1.0e-3
     bearing_disturbance_std_m: float = 0.0
+    # scenarios the synthesis pipeline's validate_controller runs by default
+    validation_scenarios: tuple = ("fig14", "jump")
 
 
 @dataclass(frozen=True)
@@ -52,6 +54,22 @@ class JumpSpec:
 
 
 @dataclass(frozen=True)
+class FaultSpec:
+    """A sensor fault: from ``time_s`` for ``duration_s`` the ``sensor``
+    (``"lvdt"`` or ``"accel"``) delivers NaN (``kind = "nan"``) or no sample
+    (``kind = "drop"``)."""
+
+    time_s: float
+    sensor: str = "lvdt"
+    kind: str = "nan"
+    duration_s: float = 0.0
+
+
+SENSORS = ("lvdt", "accel")
+FAULT_KINDS = ("nan", "drop")
+
+
+@dataclass(frozen=True)
 class ScenarioSpec:
     """One named simulation scenario."""
 
@@ -66,6 +84,7 @@ class ScenarioSpec:
     noise_seed: int = 0
     metric_window_s: tuple | None = None
     saturation: bool = True
+    faults: tuple = ()
 
 
 def _bool(raw, path) -> bool:
@@ -93,8 +112,16 @@ def _numbers(raw, path, *, positive=False, n=None) -> tuple:
 
 
 def parse_environment(raw, path, design_parts=None) -> EnvironmentSpec:
-    t = table(raw, path, optional=("lvdt_noise_std_m", "accel_noise_std_m_s2", "bearing_disturbance_std_m"))
-    return EnvironmentSpec(**{k: number(v, join(path, k), nonneg=True) for k, v in t.items()})
+    t = table(raw, path, optional=("lvdt_noise_std_m", "accel_noise_std_m_s2", "bearing_disturbance_std_m",
+                                   "validation_scenarios"))
+    kw = {k: number(v, join(path, k), nonneg=True) for k, v in t.items() if k != "validation_scenarios"}
+    if "validation_scenarios" in t:
+        vp = join(path, "validation_scenarios")
+        v = t["validation_scenarios"]
+        if not isinstance(v, list) or not v:
+            raise DesignError(vp, "expected a non-empty list of scenario names")
+        kw["validation_scenarios"] = tuple(string(x, f"{vp}[{i}]") for i, x in enumerate(v))
+    return EnvironmentSpec(**kw)
 
 
 def _disturbance(raw, path) -> DisturbanceSpec:
@@ -118,7 +145,7 @@ def parse_scenario(raw, path, name) -> ScenarioSpec:
     """Validate one ``[scenarios.NAME]`` table."""
     t = table(raw, path, required=("duration_s",),
               optional=("step_s", "mode", "bumpless", "disturbance", "jumps", "theta0", "noise_seed",
-                        "metric_window_s", "saturation"))
+                        "metric_window_s", "saturation", "faults"))
     dur = number(t["duration_s"], join(path, "duration_s"), positive=True)
     step = number(t.get("step_s", 1e-4), join(path, "step_s"), positive=True)
     if step > dur:
@@ -138,6 +165,19 @@ def parse_scenario(raw, path, name) -> ScenarioSpec:
             raise DesignError(join(jp, "b"), "b must be non-zero")
         jumps.append(JumpSpec(ts, number(jt["a1"], join(jp, "a1"), positive=True),
                               number(jt["a2"], join(jp, "a2"), positive=True), b))
+    faults = []
+    fraw = t.get("faults", [])
+    if not isinstance(fraw, list):
+        raise DesignError(join(path, "faults"), "expected a list of {time_s, sensor, kind, duration_s} tables")
+    for i, f in enumerate(fraw):
+        fp = f"{join(path, 'faults')}[{i}]"
+        ft = table(f, fp, required=("time_s",), optional=("sensor", "kind", "duration_s"))
+        ts = number(ft["time_s"], join(fp, "time_s"), nonneg=True)
+        if ts >= dur:
+            raise DesignError(join(fp, "time_s"), f"fault at {ts} s is outside the scenario's duration {dur} s")
+        faults.append(FaultSpec(ts, string(ft.get("sensor", "lvdt"), join(fp, "sensor"), SENSORS),
+                                string(ft.get("kind", "nan"), join(fp, "kind"), FAULT_KINDS),
+                                number(ft.get("duration_s", 0.0), join(fp, "duration_s"), nonneg=True)))
     theta0 = t.get("theta0")
     if theta0 is not None:
         theta0 = _numbers(theta0, join(path, "theta0"), n=3)
@@ -155,6 +195,7 @@ def parse_scenario(raw, path, name) -> ScenarioSpec:
         noise_seed=_int(t.get("noise_seed", 0), join(path, "noise_seed")),
         metric_window_s=win,
         saturation=_bool(t.get("saturation", True), join(path, "saturation")),
+        faults=tuple(faults),
     )
 
 

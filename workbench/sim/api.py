@@ -1,0 +1,158 @@
+"""Public API: :func:`simulate`, :class:`SimResult`, :func:`validate_controller`."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import ScenarioError
+from .engine import OUT_NAMES, SimSettings, run_batch
+from .metrics import control_jumps, rms_ratio, switch_times
+from .scenario import Scenario
+
+__all__ = ["SimResult", "simulate", "simulate_batch", "validate_controller", "SATURATION_LIMIT_S"]
+
+# validate_controller: a run whose commanded u_A sits at the amplifier limit for
+# longer than this in total is not "ok" (a controller that needs saturation to
+# run the validation scenarios has no margin left).
+SATURATION_LIMIT_S = 0.05
+
+
+@dataclass
+class SimResult:
+    """Time series and metrics of one run.
+
+    Attributes
+    ----------
+    t : (N,) s.  series : dict over :data:`~workbench.sim.engine.OUT_NAMES`
+        (``u`` applied valve voltage, ``u_A`` active and ``u_L`` latent
+        controller outputs, ``u_L1``/``u_L2`` MRAC halves, ``sigma``
+        (0 H-inf, 1 MRAC), ``e`` identification error (m), ``e_max``
+        (Eq. 19), ``a1_hat``/``a2_hat``/``b_hat``, ``x_r``, ``x_ref``,
+        ``zdd`` base and ``xdd`` isolated-mass acceleration, ``r_in`` input of
+        ``C_L1``, ``fault``).
+    status : "ok" or why not. metrics : dict. events : list of dicts.
+    """
+
+    t: np.ndarray
+    series: dict
+    status: str
+    metrics: dict
+    events: list = field(default_factory=list)
+    scenario: Scenario | None = None
+    mode: str = "hybrid"
+    bumpless: bool = True
+    wall_seconds: float = 0.0
+
+    def __getattr__(self, name):
+        s = self.__dict__.get("series")
+        if s is not None and name in s:
+            return s[name]
+        raise AttributeError(name)
+
+    @property
+    def theta_hat(self):
+        return np.stack([self.series["a1_hat"], self.series["a2_hat"], self.series["b_hat"]], axis=1)
+
+
+def _metrics(t, o, sc, h, u_sat, status):
+    fin = np.isfinite(o["xdd"])
+    sw_t, sw_k = switch_times(o["sigma"][fin], t[fin])
+    win = sc.window
+    m = (t >= win[0]) & (t <= win[1])
+    return {
+        "status": status,
+        "sim_seconds": float(sc.duration_s),
+        "rms_ratio": rms_ratio(o["xdd"], o["zdd"], t, win) if status == "ok" else float("nan"),
+        "rms_window_s": list(win),
+        "switch_times_s": sw_t,
+        "control_jump_at_switch_v": control_jumps(o["u"][fin], sw_k),
+        "peak_tracking_error_m": float(np.nanmax(np.abs(o["x_ref"][m] - o["x_r"][m]))) if m.any() else float("nan"),
+        "saturation_time_s": float(h * np.sum(np.abs(o["u_A"][fin]) >= u_sat * (1 - 1e-12))),
+        "final_theta_hat": [float(o[k][fin][-1]) for k in ("a1_hat", "a2_hat", "b_hat")] if fin.any() else [],
+    }
+
+
+def simulate_batch(design, scenarios, controller=None, mode=None, bumpless=None, settings=SimSettings(),
+                   backend="numpy"):
+    """Several scenarios side by side (equal step and duration), one result each."""
+    scs = list(scenarios)
+    mode = mode or scs[0].mode
+    bumpless = scs[0].bumpless if bumpless is None else bumpless
+    r = run_batch(design, scs, controller, mode=mode, bumpless=bumpless, settings=settings, backend=backend)
+    L = r["loop"]
+    res = []
+    for b, sc in enumerate(scs):
+        o = {k: r["out"][k][b] for k in OUT_NAMES}
+        met = _metrics(r["t"], o, sc, sc.step_s, L.u_sat, r["status"][b])
+        met["wall_seconds"] = r["wall_seconds"] / len(scs)
+        res.append(SimResult(r["t"], o, r["status"][b], met, r["events"][b], sc, mode, bumpless,
+                             r["wall_seconds"] / len(scs)))
+    return res
+
+
+def simulate(design, scenario, controller=None, mode=None, bumpless=None, settings=SimSettings(),
+             backend="auto"):
+    """Simulate the hybrid loop of Fig. 9 / Fig. 13.
+
+    Parameters
+    ----------
+    design : Design
+    scenario : Scenario or str
+        A :class:`Scenario` or the name of one of ``design.scenarios``.
+    controller : control.StateSpace
+        The H-infinity controller (continuous or discrete; inputs
+        ``(y1 = x-z, y2 = z'')``). Required unless ``mode == "mrac"``.
+    mode : {"hybrid", "hinf", "mrac"}, default the scenario's.
+    bumpless : bool, default the scenario's.
+    backend : {"auto", "numpy", "casadi"}
+        "casadi" evaluates the same step definition as a generated casadi
+        function (fast); "auto" uses it when casadi imports.
+
+    Returns
+    -------
+    SimResult
+    """
+    if isinstance(scenario, str):
+        scenario = Scenario.from_design(design, scenario)
+    if backend == "auto":
+        try:
+            import casadi  # noqa: F401
+            backend = "casadi"
+        except ImportError:
+            backend = "numpy"
+    return simulate_batch(design, [scenario], controller, mode, bumpless, settings, backend)[0]
+
+
+def validate_controller(design, K, scenarios=None, *, settings=SimSettings()) -> dict:
+    """Run ``K`` through the design's validation scenarios.
+
+    Returns ``{name: {status, rms_ratio, switch_times_s, max_control_jump_v,
+    saturation_time_s}}``. ``status`` is "ok" unless the run diverged or the
+    commanded control sat at the amplifier limit for more than
+    :data:`SATURATION_LIMIT_S` seconds in total.
+    """
+    env = design.extra.get("environment")
+    if scenarios is None:
+        scenarios = env.validation_scenarios if env is not None else ("fig14", "jump")
+    out = {}
+    for name in scenarios:
+        if name not in design.scenarios:
+            out[name] = {"status": f"scenario {name!r} is not in the design's [scenarios]"}
+            continue
+        try:
+            r = simulate(design, name, controller=K)
+        except (ValueError, ScenarioError) as exc:
+            out[name] = {"status": f"error: {exc}"}
+            continue
+        m = r.metrics
+        st = r.status
+        if st == "ok" and m["saturation_time_s"] > SATURATION_LIMIT_S:
+            st = f"saturated for {m['saturation_time_s']:.3g} s (> {SATURATION_LIMIT_S} s)"
+        jumps = m["control_jump_at_switch_v"]
+        out[name] = {"status": st, "rms_ratio": m["rms_ratio"], "switch_times_s": m["switch_times_s"],
+                     "max_control_jump_v": max(jumps) if jumps else 0.0,
+                     "saturation_time_s": m["saturation_time_s"]}
+    return out

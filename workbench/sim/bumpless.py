@@ -1,0 +1,80 @@
+"""Bumpless transfer of Section 7 (latent tracking, Eq. 23/25, and reference
+conditioning, Fig. 13), written for any number of plant inputs.
+
+Section 7.2: one latent tracking loop per plant input. The latent
+controller ``C_L`` (MRAC: ``C_L1`` with input ``x_ref``; H-infinity: the
+LVDT channel) receives an extra input ``r1`` (one entry per plant input,
+added to its tracking-channel inputs) and the loop forces its output to
+track the active control (Eq. 25: ``u_L1 -> u_A - u_L2``).
+
+Sampled-data form. The paper's triplet is static (``F_L = Q_L = 1``,
+``T_L = 20``), and with the MRAC's ``C_L1 = T/R`` (high-frequency gain
+``b_m/b ~ 3e7 /s``) the continuous loop ``T_L C_L1`` crosses over near
+``5e8`` rad/s: no fixed-step explicit implementation of it is stable. The
+loop is therefore closed on the one-step prediction of the latent output:
+with ``u_L[k+1] = f + G r1[k]`` (``f`` the free prediction, ``G`` the
+one-step gain of ``r1``, an ``m x m`` matrix), Eq. 23's static loop
+``r1 = T_L (F_L u_target - Q_L u_L)`` evaluated at ``k+1`` gives
+
+    (I + T_L Q_L G) r1 = T_L (F_L u_target - Q_L f),
+
+solved each step (:func:`latent_tracking`); for ``T_L ||G|| >> 1`` it is
+deadbeat (``u_L`` follows the target one sample later) and always stable
+when the latent controller's zeros (here those of ``T``: -1.6, -100 rad/s)
+are stable.
+
+Reference conditioning: after the switch at ``t0`` the newly active
+controller keeps receiving ``r1(t0) e^{-lambda (t - t0)}``
+(:func:`conditioning`), added to its input, so its output leaves the
+tracked trajectory smoothly. Both directions are handled (two sets of
+loops, Sec. 7.2 "doubled").
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["latent_tracking", "conditioning", "triplet_gains"]
+
+
+def triplet_gains(bumpless_spec):
+    """The static gains ``(F_L, T_L, Q_L)``; a dynamic triplet is rejected."""
+    out = []
+    for name in ("F_L", "T_L", "Q_L"):
+        spec = getattr(bumpless_spec, name)
+        if spec.zeros or spec.poles:
+            raise ValueError(f"bumpless.{name}: the sampled-data latent loop supports static "
+                             f"gains only (the paper's F_L = Q_L = 1, T_L = 20)")
+        out.append(float(spec.gain))
+    return tuple(out)
+
+
+def latent_tracking(u_target, u_free, G, p, ops):
+    """Latent tracking signal ``r1`` (one entry per plant input).
+
+    Parameters
+    ----------
+    u_target : rows (m) - the active controller's output the latent one must
+        match (Eq. 25: ``u_A - u_L2`` for the MRAC's ``C_L1``).
+    u_free : rows (m) - predicted next latent output with ``r1 = 0``.
+    G : one-step gain of ``r1`` on the latent output. For ``m = 1`` a row
+        ``(1, B)`` (or a float); for ``m > 1`` a numpy ``(m, m)`` matrix.
+    p : dict with ``F_L``, ``T_L``, ``Q_L`` (floats).
+
+    Returns
+    -------
+    r1 : rows (m).
+    """
+    F, T, Q = p["F_L"], p["T_L"], p["Q_L"]
+    rhs = T * (F * u_target - Q * u_free)
+    if isinstance(G, np.ndarray) and G.ndim == 2 and G.shape[0] > 1:
+        M = np.eye(G.shape[0]) + T * Q * G
+        return ops.mv(np.linalg.inv(M), rhs)
+    return rhs / (1.0 + T * Q * G)
+
+
+def conditioning(r_prev, lam, h):
+    """Reference conditioning ``r1(t0) e^{-lambda (t - t0)}``, advanced one step."""
+    return r_prev * math.exp(-lam * h)

@@ -1,0 +1,333 @@
+"""The closed loop of Fig. 9 with the bumpless transfer of Fig. 13, stepped
+at a fixed integration step ``h`` (issue items 1-8, 10).
+
+Discretization. Every LINEAR block (plant Eq. 7, skyhook reference, G_f
+Eq. 8, the LSE regressor filters, the RST controller halves, a continuous
+H-infinity controller, the 100 Hz error filter) is discretized exactly by
+the matrix exponential (ZOH) at ``h``; the nonlinear pieces (saturation,
+rate limit, LSE Eqs. 4-6, supervisor, latent tracking) are evaluated once
+per step. With ZOH every block is stable for any ``h``; accuracy needs
+``h`` small against the fastest dynamics that matter: the plant's
+``sqrt(a2) = 345`` rad/s, ``G_m``'s ~610 rad/s poles and ``G_f``'s 300 rad/s
+(``h w <= 0.3`` at ``h = 5e-4`` s = the implementation rate 2 kHz). Steps
+with ``h w_max > 1`` are rejected (:data:`MAX_H_OMEGA`).
+
+The RST controller is re-solved from ``theta_hat`` every ``rst_period_s``
+(10 ms by default) and at each plant jump (plant jumps are applied at the
+next RST boundary); between re-solves its coefficients are constant.
+
+One definition, three evaluators: :func:`loop_step` is generic over ``ops``
+(:mod:`workbench.sim.ops`): numpy (batched over scenarios, exact), casadi
+exact (generated into a function evaluated by casadi's virtual machine:
+the fast single-run path) and casadi smooth (tuning).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import ScenarioError
+from .bumpless import conditioning, latent_tracking, triplet_gains
+from .hinf_ctrl import prepare_controller
+from .linear import DiscreteLTI, discretize, lti_output, lti_update
+from .mrac import lse_step, regressor, regressor_filters, rst_blocks, rst_solve
+from .ops import NUMPY
+from .plant import BIG, actuator_step, plant_discrete, plant_step
+from .reference import reference_block
+from .scenario import Scenario, exogenous
+from .supervisor import supervisor_step
+
+__all__ = ["SimSettings", "Loop", "loop_step", "run_batch", "MAX_H_OMEGA", "OUT_NAMES", "EXO_NAMES"]
+
+MAX_H_OMEGA = 1.0
+EXO_NAMES = ("zdd", "n1", "n2", "ok1", "ok2", "bear", "bear_acc", "win_end", "tick")
+OUT_NAMES = ("u", "u_A", "u_L", "u_K", "u_M", "u_L1", "u_L2", "sigma", "e", "e_max", "a1_hat", "a2_hat",
+             "b_hat", "x_r", "x_ref", "zdd", "xdd", "r_in", "fault")
+
+
+@dataclass(frozen=True)
+class SimSettings:
+    """Simulator choices not in the paper (all stated here).
+
+    lse_lambda_1 : rad/s, the root replacing the integrator in the regressor
+        filter ``Lambda`` (:mod:`workbench.sim.mrac`).
+    lse_scale_m : signal normalization ``y_s`` of the LSE (m).
+    p_cap_factor : ``trace(P) <= p_cap_factor * p0``.
+    rst_period_s : RST re-solve period.
+    reference_form : skyhook reference in the simulated loop, "eq2" (Sec. 2,
+        default) or "eq18".
+    diverge_limit_m : |x_r| beyond this (cylinder stroke) -> status "diverged".
+    e_scale_m : normalization of e in the supervisor's smooth relaxation.
+    """
+
+    lse_lambda_1: float = 2 * math.pi
+    lse_scale_m: float = 1.0e-4
+    p_cap_factor: float = 1.0e4
+    rst_period_s: float = 0.01
+    reference_form: str = "eq2"
+    diverge_limit_m: float = 0.05
+    e_scale_m: float = 1.0e-5
+
+
+class Loop:
+    """Constant (per design/controller/step) data of the loop."""
+
+    def __init__(self, design, K, h, *, settings=SimSettings(), saturation=True, bumpless=True, mode="hybrid"):
+        if mode not in ("hybrid", "hinf", "mrac"):
+            raise ValueError(f"mode must be 'hybrid', 'hinf' or 'mrac', got {mode!r}")
+        if K is None and mode != "mrac":
+            raise ValueError(f"mode {mode!r} needs the H-infinity controller: pass controller=K "
+                             "(a control.StateSpace with inputs (y1 = x-z, y2 = z'')); the design has none")
+        self.design, self.h, self.settings = design, h, settings
+        pl = design.plant
+        self.check_step(design, h)
+        self.mode, self.bumpless = mode, bool(bumpless)
+        self.u_sat = pl.saturation_v if saturation else BIG
+        self.du_max = pl.valve_rate_limit_v_per_s * h if (saturation and math.isfinite(pl.valve_rate_limit_v_per_s)) else BIG
+        self.ref = reference_block(design, h, settings.reference_form)
+        from ..lti import realize
+        self.Gf = discretize(realize(design.G_f), h)
+        self.Fy, self.Fu = regressor_filters(design, h, settings.lse_lambda_1)
+        if K is None:
+            from .hinf_ctrl import builtin_controller
+            K = builtin_controller(design)   # only as a latent placeholder in mode "mrac"
+        self.K, self.m_K = prepare_controller(K, h)
+        self.F_L, self.T_L, self.Q_L = triplet_gains(design.bumpless)
+        self.lam = design.bumpless.lam
+        sup = design.supervisor
+        self.a_f = math.exp(-2 * math.pi * sup.error_filter_hz * h)
+        self.theta_s = tuple(float(x) for x in pl.theta)
+        self.sup = dict(a_f=self.a_f, e1=sup.e1, e2=sup.e2, lock={"hybrid": -1, "hinf": 0, "mrac": 1}[mode],
+                        e_scale=settings.e_scale_m)
+        self.n_rst = max(1, int(round(settings.rst_period_s / h)))
+        self.sizes = {"xp": 3, "up": 1, "xr": self.ref.n, "xf": self.Gf.n, "xK": self.K.n, "uKh": 1,
+                      "xly": 3, "xlu": 3, "th": 3, "P": 9, "xC1": 3, "xC2": 3, "e_f": 1, "run": 1,
+                      "e_max": 1, "sigma": 1, "rK": 1, "rM": 1, "y1h": 1, "y2h": 1}
+
+    @staticmethod
+    def check_step(design, h):
+        if not (h > 0 and math.isfinite(h)):
+            raise ScenarioError(f"step_s must be positive, got {h}")
+        pl = design.plant
+        w = [math.sqrt(pl.a2), pl.a1, max(abs(complex(p)) for p in design.mrac.G_m.poles),
+             max(abs(complex(p)) for p in design.G_f.poles)]
+        wmax = max(w)
+        if h * wmax > MAX_H_OMEGA:
+            raise ScenarioError(f"step_s = {h:g} s is too coarse for the dynamics: the fastest kept pole is "
+                                f"{wmax:.4g} rad/s and h*w = {h * wmax:.3g} > {MAX_H_OMEGA} "
+                                f"(use step_s <= {MAX_H_OMEGA / wmax:.3g} s)")
+
+    # -- initial state ----------------------------------------------------
+    def initial_state(self, theta0):
+        th0 = np.atleast_2d(theta0)
+        B = th0.shape[0]
+        s = {k: np.zeros((n, B)) for k, n in self.sizes.items()}
+        s["th"] = (th0 / np.array(self.theta_s)).T.copy()
+        s["P"] = np.tile((self.design.mrac.p0 * np.eye(3)).reshape(9, 1), (1, B))
+        s["e_max"][:] = 1.0e3                       # no window finished yet: "not identified"
+        s["sigma"][:] = 1.0 if self.mode == "mrac" else 0.0
+        return s
+
+    def params(self, theta_plant, Rst_blocks, guard_ok):
+        Ad, Bd = plant_discrete(theta_plant, self.h)
+        (P1, G1, C1, D1), (P2, G2, C2, D2) = Rst_blocks
+        g1 = np.einsum("bij,bjk->b", C1, G1)[None, :]
+        return {"g1": g1, "Ad": Ad, "Bd": Bd, "P1": P1, "G1": G1, "C1": C1, "P2": P2, "G2": G2, "C2": C2, "D2": D2,
+                "guard": np.asarray(guard_ok, float)[None, :]}
+
+
+def _row(x, i):
+    return x[i:i + 1]
+
+
+def loop_step(L: Loop, s: dict, x: dict, P: dict, ops=NUMPY):
+    """One integration step of the whole loop (pure; generic over ``ops``).
+
+    Parameters
+    ----------
+    L : Loop (constants), s : state rows, x : exogenous rows at this step
+    (:data:`EXO_NAMES`), P : per-chunk parameters (plant and RST matrices,
+    guard flag).
+
+    Returns
+    -------
+    (s_next, out) with ``out`` a dict over :data:`OUT_NAMES`.
+    """
+    h = L.h
+    # -- sensors (issue item 1) with the fault reaction (hold last sample) --
+    y1 = ops.where(x["ok1"], _row(s["xp"], 0) + x["bear"] + x["n1"], s["y1h"])
+    y2 = ops.where(x["ok2"], x["zdd"] + x["n2"], s["y2h"])
+    fault = 1.0 - x["ok1"] * x["ok2"]
+    bad = ops.max(fault, 1.0 - P["guard"])
+    sigma = s["sigma"]
+    bl = 1.0 if L.bumpless else 0.0
+    decay = conditioning(1.0, L.lam, h)
+    trip = {"F_L": L.F_L, "T_L": L.T_L, "Q_L": L.Q_L}
+    # -- skyhook reference (Eq. 2 / 18) and G_f (Eq. 8) ---------------------
+    x_ref = lti_output(s["xr"], y2, L.ref, ops)
+    y_f = lti_output(s["xf"], y1, L.Gf, ops)
+    # -- MRAC: C_L2 = -S/R on y_f, C_L1 = T/R on r_in ------------------------
+    u_L2 = ops.mv(P["C2"], s["xC2"]) + ops.mv(P["D2"], y_f)
+    u_L1 = ops.mv(P["C1"], s["xC1"])
+    u_M = u_L1 + u_L2
+    # -- H-infinity controller: inputs (y1 + r_K, y2) ------------------------
+    K = L.K
+    yK0 = ops.vcat([y1, y2])
+    Kfree = ops.mv(K.C @ K.A, s["xK"]) + ops.mv(K.C @ K.B + K.D, yK0)
+    gK = float((K.C @ K.B[:, :1] + K.D[:, :1])[0, 0])
+    rK_track = latent_tracking(u_M, Kfree, gK, trip, ops)            # MRAC -> H-inf direction
+    rK = ops.where(sigma, bl * rK_track, bl * decay * s["rK"])
+    yK = ops.vcat([y1 + rK, y2])
+    tick = x["tick"]
+    u_K = ops.where(tick, ops.mv(K.C, s["xK"]) + ops.mv(K.D, yK), s["uKh"])
+    # -- latent loop of Sec. 7.2 on C_L1: u_L1 -> u_A - u_L2 (Eq. 25) -------
+    M1free = ops.mv(P["C1"], ops.mv(P["P1"], s["xC1"]) + ops.mv(P["G1"], x_ref))
+    g1 = P["g1"]
+    rM_track = latent_tracking(u_K - u_L2, M1free, g1, trip, ops)
+    rM = ops.where(sigma, bl * decay * s["rM"], bl * rM_track)
+    r_in = x_ref + rM
+    # -- switch (sigma: 0 H-inf active, 1 MRAC active) -----------------------
+    u_A = ops.where(sigma, u_M, u_K)
+    u_L = ops.where(sigma, u_K, u_M)
+    u_p = actuator_step(u_A, s["up"], {"u_sat": L.u_sat, "du_max": L.du_max}, ops)
+    # -- LSE (Eqs. 4-6) -------------------------------------------------------
+    z, phi = regressor(s["xly"], s["xlu"], y1, L.Fy, L.Fu, ops)
+    th, Pc, e = lse_step(s["th"], s["P"], z, phi,
+                         {"theta_s": L.theta_s, "y_s": L.settings.lse_scale_m, "h": h,
+                          "alpha": L.design.mrac.forgetting_factor,
+                          "p_cap": L.settings.p_cap_factor * L.design.mrac.p0 * 3, "freeze": fault}, ops)
+    # -- supervisor (Eq. 19, Fig. 10) -----------------------------------------
+    sup = supervisor_step({k: s[k] for k in ("e_f", "run", "e_max", "sigma")}, e, x["win_end"], bad, L.sup, ops)
+    # -- state update ----------------------------------------------------------
+    xp = s["xp"]
+    sn = {
+        "xp": plant_step(xp, u_p, P["Ad"], P["Bd"], ops), "up": u_p,
+        "xr": lti_update(s["xr"], y2, L.ref, ops), "xf": lti_update(s["xf"], y1, L.Gf, ops),
+        "xK": ops.where(tick, lti_update(s["xK"], yK, K, ops), s["xK"]) if K.n else s["xK"],
+        "uKh": u_K,
+        "xly": lti_update(s["xly"], y1, L.Fy, ops), "xlu": lti_update(s["xlu"], u_p, L.Fu, ops),
+        "th": th, "P": Pc,
+        "xC1": ops.mv(P["P1"], s["xC1"]) + ops.mv(P["G1"], r_in),
+        "xC2": ops.mv(P["P2"], s["xC2"]) + ops.mv(P["G2"], y_f),
+        "rK": rK, "rM": rM, "y1h": y1, "y2h": y2, **sup,
+    }
+    ths = L.theta_s
+    out = {"u": u_p, "u_A": u_A, "u_L": u_L, "u_K": u_K, "u_M": u_M, "u_L1": u_L1, "u_L2": u_L2,
+           "sigma": sigma, "e": e, "e_max": s["e_max"], "a1_hat": _row(s["th"], 0) * ths[0],
+           "a2_hat": _row(s["th"], 1) * ths[1], "b_hat": _row(s["th"], 2) * ths[2],
+           "x_r": _row(xp, 0), "x_ref": x_ref, "zdd": x["zdd"],
+           "xdd": x["zdd"] + _row(xp, 2) + x["bear_acc"], "r_in": r_in, "fault": bad}
+    return sn, out
+
+
+# ---------------------------------------------------------------------------
+# the stepping loop (numpy, batched over scenarios; optional casadi chunks)
+# ---------------------------------------------------------------------------
+def _jump_schedule(sc: Scenario, design, n_rst, h):
+    """Plant theta per RST chunk index: list of (chunk_index, theta)."""
+    out = []
+    for j in sc.jumps:
+        k = int(math.ceil(j.time_s / h - 1e-9))
+        c = int(math.ceil(k / n_rst))
+        out.append((c, (j.a1, j.a2, j.b)))
+    return out
+
+
+def run_batch(design, scenarios, K, *, mode="hybrid", bumpless=True, settings=SimSettings(), backend="numpy",
+              record=True):
+    """Simulate several scenarios side by side (same step and duration).
+
+    Returns
+    -------
+    dict with ``t`` (N,), ``out`` {name: (B, N)}, ``status`` list, ``events``
+    list of lists, ``wall_seconds``, ``loop`` (the :class:`Loop`), ``jump_steps``.
+    """
+    t0 = time.perf_counter()
+    scs = list(scenarios)
+    h = scs[0].step_s
+    N = scs[0].n_steps
+    if any(abs(s.step_s - h) > 0 or s.n_steps != N for s in scs):
+        raise ScenarioError("a batch needs scenarios of equal step_s and duration_s")
+    sat = scs[0].saturation
+    L = Loop(design, K, h, settings=settings, saturation=sat, bumpless=bumpless, mode=mode)
+    Bn = len(scs)
+    ex = [exogenous(s, design.supervisor.t_p) for s in scs]
+    X = {k: np.stack([e[k] for e in ex]) for k in EXO_NAMES if k != "tick"}      # (B, N)
+    tick = np.zeros(N)
+    tick[::L.m_K] = 1.0
+    X["tick"] = np.tile(tick, (Bn, 1))
+    theta_nom = np.array(design.plant.theta)
+    theta_plant = np.tile(theta_nom, (Bn, 1))
+    theta0 = np.array([s.theta0 if s.theta0 is not None else theta_nom for s in scs], float)
+    s = L.initial_state(theta0)
+    sched = [_jump_schedule(sc, design, L.n_rst, h) for sc in scs]
+    R, S, T, ok = rst_solve(theta0, design)
+    R0, S0, T0, _ = rst_solve(theta_nom, design)
+    for arr, a0 in ((R, R0), (S, S0), (T, T0)):
+        arr[~ok] = a0[0]
+    blocks = rst_blocks(R, S, T, h)
+    cur = [R, S, T]
+    outs = {k: np.zeros((Bn, N)) for k in OUT_NAMES} if record else None
+    status = ["ok"] * Bn
+    events = [[] for _ in range(Bn)]
+    n_chunks = int(math.ceil(N / L.n_rst))
+    alive = np.ones(Bn, bool)
+    runner = None
+    if backend == "casadi":
+        from .compiled import CasadiRunner
+        runner = CasadiRunner(L)
+    guard_prev = ok.copy()
+    for c in range(n_chunks):
+        k0, k1 = c * L.n_rst, min(N, (c + 1) * L.n_rst)
+        # plant jumps at this RST boundary
+        for b in range(Bn):
+            for (cj, th) in sched[b]:
+                if cj == c:
+                    theta_plant[b] = th
+                    events[b].append({"t": k0 * h, "event": "plant jump", "theta": list(th)})
+        if c > 0:
+            th_hat = (s["th"].T * np.array(L.theta_s))
+            R, S, T, ok = rst_solve(th_hat, design)
+            for i, arr in enumerate((R, S, T)):
+                arr[~ok] = cur[i][~ok]          # guard: keep the previous controller
+            cur = [R, S, T]
+            blocks = rst_blocks(R, S, T, h)
+            for b in np.flatnonzero(ok != guard_prev):
+                events[b].append({"t": k0 * h, "event": "RST guard " + ("cleared" if ok[b] else
+                                  "tripped (b_hat below b_min or ill-posed Diophantine): forced H-inf")})
+            guard_prev = ok.copy()
+        P = L.params(theta_plant, blocks, ok)
+        if runner is not None:
+            s, o = runner.run_chunk(s, {k: X[k][:, k0:k1] for k in X}, P)
+            if record:
+                for k in OUT_NAMES:
+                    outs[k][:, k0:k1] = o[k]
+        else:
+            for k in range(k0, k1):
+                xk = {n: X[n][:, k][None, :] for n in X}
+                s, o = loop_step(L, s, xk, P, NUMPY)
+                if record:
+                    for n in OUT_NAMES:
+                        outs[n][:, k] = o[n][0]
+        # divergence / garbage check at each chunk end
+        bad = ~np.all(np.isfinite(np.concatenate([s[k] for k in s])), axis=0) | \
+            (np.abs(s["xp"][0]) > settings.diverge_limit_m)
+        newbad = bad & alive
+        for b in np.flatnonzero(newbad):
+            status[b] = (f"diverged at t = {k1 * h:.4g} s (|x_r| = {abs(s['xp'][0, b]):.3g} m > "
+                         f"{settings.diverge_limit_m} m or non-finite state)")
+            alive[b] = False
+            if record:
+                for n in OUT_NAMES:
+                    outs[n][b, k1:] = np.nan
+        if not alive.any():
+            break
+        if bad.any():
+            for k in s:
+                s[k][:, bad] = 0.0          # frozen (already reported); keeps the batch finite
+    return {"t": np.arange(N) * h, "out": outs, "status": status, "events": events,
+            "wall_seconds": time.perf_counter() - t0, "loop": L, "final_state": s}

@@ -1,0 +1,252 @@
+"""MRAC of Section 4: least-squares estimator (Eqs. 4-6) and the RST
+controller from the Diophantine equation for ``G_big = G_f G_p``.
+
+Estimator (issue item 4)
+------------------------
+The integrator of ``G_p`` is known, so ``A(p) y = b u`` with
+``A(s) = s^3 + a1 s^2 + a2 s`` is linear in ``theta = [a1, a2, b]``. Both
+sides are filtered by a fixed, stable, *monic* third-order
+``Lambda(s) = (s + lambda_1)(s^2 + a1_0 s + a2_0)`` (``a1_0, a2_0`` the
+design's nominal values, ``lambda_1 = 2 pi`` rad/s by default):
+
+    z = p^3/Lambda y = [-p^2/Lambda y, -p/Lambda y, 1/Lambda u] . theta = phi^T theta.
+
+Because ``Lambda`` is monic of the same degree as ``A``, ``z`` and the
+equation error ``e = z - phi^T theta_hat`` are in metres; with ``Lambda``
+equal to the estimated denominator (up to the integrator, replaced by
+``s + lambda_1``) ``e`` is the output-prediction error
+``(A_hat/Lambda)(y - y_hat)``, so the supervisor's thresholds ``e1, e2``
+(Sec. 6.1) are in metres of relative position.
+
+Normalization: ``theta = theta_s * th`` with ``theta_s`` the nominal
+``[a1, a2, b]`` and signals divided by ``y_s`` (``SimSettings.lse_scale_m``,
+1e-4 m): the estimator runs on ``th`` (order 1) and ``phi_n = phi theta_s /
+y_s`` (order 1 for ~1 m/s^2 base motion); ``P(0) = p0 I`` is in these units.
+
+Eqs. 4-6 are stepped in the information form, unconditionally stable and
+positive definite for any step: ``P' = P - h P phi phi^T P / (1 + h phi^T P
+phi)``, ``th+ = th + h P' phi e_n``, ``P+ = e^{alpha h} P'``, with
+``trace(P)`` capped at ``1e4 p0`` (covariance wind-up guard when the signal
+is not exciting).
+
+RST controller
+--------------
+``G_big = G_f G_p = B/A`` with ``A = s (s^2 + a1 s + a2) den(G_f)`` (degree 4)
+and ``B = num(G_f) b``. The control law (Fig. 6) is
+``R u = T r - S y_f`` with ``y_f = G_f y``. ``R`` monic of degree 3, ``S`` of
+degree 3 and ``A R + B S = A_m A_o`` with ``A_o = den(G_f)`` (degree 1): the
+observer polynomial cancels ``G_f``'s pole so that the closed loop from the
+reference to the *true* position ``x_r`` is exactly ``G_m`` (Eq. 9) when
+``T = B_m / (b num(G_f)/gain...)``: precisely ``T = B_m A_o/(B ...)`` reduces
+to ``T = B_m / b`` (degree 2). See :func:`rst_solve`.
+
+Guards (documented, issue item 4): the Diophantine equation is ill-posed
+when ``b_hat -> 0`` (the Sylvester matrix is singular in ``b``). If
+``b_hat < b_min_fraction * b_nominal`` or ``b_hat`` changes sign, or the
+Sylvester matrix's condition number exceeds ``1e12``, or any estimate is not
+finite, the RST update is frozen (previous controller kept) and
+``guard_ok = 0`` forces the supervisor to the H-infinity controller.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .linear import DiscreteLTI, zoh
+
+__all__ = ["lambda_poly", "regressor_filters", "regressor", "lse_step", "rst_solve", "rst_blocks",
+           "closed_loop_polys"]
+
+
+# ---------------------------------------------------------------------------
+# estimator
+# ---------------------------------------------------------------------------
+def lambda_poly(design, lambda_1=2 * math.pi):
+    """Regressor filter ``Lambda(s)`` (monic, degree 3, coefficients high first)."""
+    p = design.plant
+    return np.polymul([1.0, lambda_1], [1.0, p.a1, p.a2])
+
+
+def regressor_filters(design, h, lambda_1=2 * math.pi):
+    """Discretized filter banks ``(Fy, Fu)``.
+
+    ``Fy``: input ``y``, state ``xi = [1, p, p^2]/Lambda y`` (controllable
+    canonical form), outputs ``[p^2/Lambda y, p/Lambda y, p^3/Lambda y]``.
+    ``Fu``: input ``u``, outputs ``[1/Lambda u]``.
+    """
+    lam = lambda_poly(design, lambda_1)
+    l2, l1, l0 = lam[1:]
+    A = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [-l0, -l1, -l2]])
+    B = np.array([[0.0], [0.0], [1.0]])
+    Phi, Gam = zoh(A, B, h)
+    Cy = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-l0, -l1, -l2]])
+    Dy = np.array([[0.0], [0.0], [1.0]])   # p^3/Lambda = 1 - (l2 p^2 + l1 p + l0)/Lambda
+    Cu = np.array([[1.0, 0.0, 0.0]])
+    Du = np.zeros((1, 1))
+    return DiscreteLTI(Phi, Gam, Cy, Dy), DiscreteLTI(Phi, Gam, Cu, Du)
+
+
+def regressor(xy, xu, y, Fy, Fu, ops):
+    """``(z, phi)`` of the filtered regression (rows ``(1, B)``)."""
+    oy = ops.mv(Fy.C, xy) + ops.mv(Fy.D, y)
+    ou = ops.mv(Fu.C, xu)
+    z = oy[2:3]
+    phi = [-oy[0:1], -oy[1:2], ou[0:1]]
+    return z, phi
+
+
+def lse_step(th, P, z, phi, p, ops):
+    """One step of Eqs. 4-6 (information form, normalized units).
+
+    Parameters
+    ----------
+    th : (3, B) normalized estimates ``theta_hat / theta_s``.
+    P : (9, B) covariance, row-major 3x3.
+    z, phi : regression (metres); ``phi`` a list of three ``(1, B)`` rows.
+    p : dict with ``theta_s`` (3 floats), ``y_s``, ``h``, ``alpha``, ``p_cap``,
+        ``freeze`` (indicator, 1 = hold the estimator, e.g. during a sensor fault).
+
+    Returns
+    -------
+    th_next, P_next, e : the identification error ``e`` (Eq. 5) in metres.
+    """
+    h, ys = p["h"], p["y_s"]
+    ph = [phi[i] * (p["theta_s"][i] / ys) for i in range(3)]
+    zn = z / ys
+    thr = [th[i:i + 1] for i in range(3)]
+    en = zn - (ph[0] * thr[0] + ph[1] * thr[1] + ph[2] * thr[2])          # Eq. 5
+    Pm = [[P[3 * i + j:3 * i + j + 1] for j in range(3)] for i in range(3)]
+    Pphi = [Pm[i][0] * ph[0] + Pm[i][1] * ph[1] + Pm[i][2] * ph[2] for i in range(3)]
+    s = 1.0 + h * (ph[0] * Pphi[0] + ph[1] * Pphi[1] + ph[2] * Pphi[2])
+    keep = 1.0 - p["freeze"]
+    # Eq. 6 (information form): P' = P - h P phi phi^T P / (1 + h phi^T P phi)
+    Pn = [[Pm[i][j] - keep * h * Pphi[i] * Pphi[j] / s for j in range(3)] for i in range(3)]
+    # Eq. 4 with P': th+ = th + h P' phi e  (= h P phi e / s)
+    thn = [thr[i] + keep * h * Pphi[i] * en / s for i in range(3)]
+    grow = math.exp(p["alpha"] * h)
+    tr = (Pn[0][0] + Pn[1][1] + Pn[2][2]) * grow
+    scale = ops.min(ops.max(tr, 1e-300) * 0 + 1.0, p["p_cap"] / ops.max(tr, 1e-300))
+    g = grow * (keep * scale + (1.0 - keep))
+    Pnext = ops.vcat([Pn[i][j] * g for i in range(3) for j in range(3)])
+    return ops.vcat(thn), Pnext, en * ys
+
+
+# ---------------------------------------------------------------------------
+# RST (numpy, batched over scenarios; solved at a lower rate)
+# ---------------------------------------------------------------------------
+def _big_polys(theta, design):
+    """``A`` (degree 4) and the scalar ``B`` of ``G_big = G_f G_p`` per scenario."""
+    gf = design.G_f
+    gnum, gden = np.atleast_1d(gf.num), np.atleast_1d(gf.den)
+    if len(gnum) != 1 or len(gden) != 2:
+        raise ValueError("the RST design assumes a first-order G_f = k/(s + c) (Eq. 8)")
+    th = np.atleast_2d(theta)
+    Ap = np.stack([np.array([1.0, a1, a2, 0.0]) for a1, a2, _ in th])
+    A = np.stack([np.polymul(a, gden) for a in Ap])
+    B = th[:, 2] * gnum[0]
+    return A, B, gden
+
+
+def rst_solve(theta, design):
+    """Solve ``A R + B S = A_m A_o`` for each row of ``theta`` (Sec. 4).
+
+    Returns
+    -------
+    R : (B, 4) monic, S : (B, 4), T : (B, 3), ok : (B,) bool
+        Coefficients highest power first. ``ok`` is False where the guard
+        trips (see module docstring); those rows are filled with NaN.
+    """
+    th = np.atleast_2d(np.asarray(theta, float))
+    A, Bg, Ao = _big_polys(th, design)
+    Am = np.asarray(design.mrac.G_m.den, float)
+    Bm = np.asarray(design.mrac.G_m.num, float)
+    Ac = np.polymul(Am, Ao)                                   # degree 7
+    nb = th.shape[0]
+
+    def shifted(poly, m):               # poly * s^m as 8 coefficients (s^7 .. s^0)
+        out = np.zeros((nb, 8))
+        p = np.concatenate([poly, np.zeros((nb, m))], axis=1)
+        out[:, 8 - p.shape[1]:] = p
+        return out
+
+    M8 = np.zeros((nb, 8, 7))
+    # unknowns x = [r2 r1 r0 s3 s2 s1 s0]
+    for i in range(3):                  # r_{2-i} * A * s^(2-i)
+        M8[:, :, i] = shifted(A, 2 - i)
+    for j in range(4):                  # s_{3-j} * B * s^(3-j)
+        M8[:, 7 - (3 - j), 3 + j] = Bg
+    rhs8 = Ac[None, :] - shifted(A, 3)
+    M, rhs = M8[:, 1:, :], rhs8[:, 1:]  # the s^7 row (1 = 1) holds by construction
+    bnom = design.plant.b
+    ok = np.all(np.isfinite(th), axis=1) & (np.sign(th[:, 2]) == np.sign(bnom)) & \
+        (np.abs(th[:, 2]) >= design.mrac.b_min_fraction * abs(bnom))
+    R = np.full((nb, 4), np.nan)
+    S = np.full((nb, 4), np.nan)
+    T = np.full((nb, 3), np.nan)
+    if ok.any():
+        Mo = M[ok]
+        # column scaling before the condition test (the columns differ by ~1e9)
+        # row then column equilibration before the condition test (the
+        # coefficients span ~15 decades)
+        rs = np.linalg.norm(Mo, axis=2, keepdims=True)
+        Mr = Mo / rs
+        cs = np.linalg.norm(Mr, axis=1, keepdims=True)
+        Ms = Mr / cs
+        cond = np.linalg.cond(Ms)
+        good = cond < 1e12
+        x = np.linalg.solve(Ms, (rhs[ok][..., None] / rs))[..., 0] / cs[:, 0, :]
+        idx = np.flatnonzero(ok)
+        ok[idx[~good]] = False
+        idx = idx[good]
+        x = x[good]
+        R[idx] = np.concatenate([np.ones((len(idx), 1)), x[:, :3]], axis=1)
+        S[idx] = x[:, 3:]
+        T[idx] = Bm[None, :] / th[idx, 2:3]                    # T = B_m / b
+    return R, S, T, ok
+
+
+def closed_loop_polys(theta, R, S, T, design):
+    """Continuous closed loop ``x_r / r = b T A_o / (A R + B S)`` (for tests)."""
+    A, Bg, Ao = _big_polys(np.atleast_2d(theta), design)
+    A, Bg = A[0], Bg[0]
+    b = np.atleast_2d(theta)[0, 2]
+    num = b * np.polymul(T, Ao)
+    den = np.polyadd(np.polymul(A, R), Bg * np.asarray(S))
+    return num, den
+
+
+_W0 = 1000.0   # time scaling of the controller realizations (rad/s)
+
+
+def _ccf(num, den):
+    """Controllable canonical realization of ``num/den`` in scaled time
+    ``s = w0 sigma`` (batched); returns continuous ``A, B, C, D``."""
+    nb, nd = den.shape
+    n = nd - 1
+    k = np.arange(nd)[::-1]                      # powers n..0
+    dsc = den / (_W0 ** (n - k))[None, :] * 1.0  # coefficient of sigma^k : d_k w0^k / w0^n
+    dsc = den * (_W0 ** k.astype(float))[None, :] / _W0 ** n
+    numf = np.zeros((nb, nd))
+    numf[:, nd - num.shape[1]:] = num
+    nsc = numf * (_W0 ** k.astype(float))[None, :] / _W0 ** n
+    D = nsc[:, 0]
+    rest = nsc[:, 1:] - D[:, None] * dsc[:, 1:]
+    A = np.zeros((nb, n, n))
+    A[:, :-1, 1:] = np.eye(n - 1)
+    A[:, -1, :] = -dsc[:, 1:][:, ::-1]
+    Bv = np.zeros((nb, n, 1))
+    Bv[:, -1, 0] = 1.0
+    C = rest[:, ::-1][:, None, :]
+    return _W0 * A, _W0 * Bv, C, D[:, None, None]
+
+
+def rst_blocks(R, S, T, h):
+    """Discretized ``C_L1 = T/R`` (input r, output u_L1) and
+    ``C_L2 = -S/R`` (input y_f, output u_L2), batched (arrays ``(B, ...)``)."""
+    A1, B1, C1, D1 = _ccf(T, R)
+    A2, B2, C2, D2 = _ccf(-S, R)
+    P1, G1 = zoh(A1, B1, h)
+    P2, G2 = zoh(A2, B2, h)
+    return (P1, G1, C1, D1), (P2, G2, C2, D2)

@@ -1,0 +1,143 @@
+"""Operation sets that make every block's update generic over numpy arrays
+and casadi symbols (issue item 8).
+
+Each block in :mod:`workbench.sim` is written once as a pure function
+``step(state, inputs, params, ops)``. ``ops`` supplies the few operations
+whose exact form is non-smooth:
+
+* :data:`NUMPY` - exact, on numpy arrays shaped ``(n, B)`` (``B`` scenarios
+  side by side) or ``(n,)``;
+* :class:`CasadiOps` ``(sharpness=None)`` - exact, on casadi SX/MX
+  (``fmin``/``fmax``/``if_else``): used to generate the compiled fast path;
+* :class:`CasadiOps` ``(sharpness=k)`` - smooth relaxation for gradient-based
+  tuning: softplus saturation, log-sum-exp maximum, sigmoid comparisons. As
+  ``k -> inf`` it converges to the exact set (tested in
+  ``tests/test_sim_relaxed.py``).
+
+Comparisons return indicator values (0/1 exactly, or a sigmoid in (0, 1)) so
+that switching logic is written as arithmetic blending
+``where(c, a, b) = c*a + (1-c)*b`` in the relaxed case.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["NumpyOps", "CasadiOps", "NUMPY"]
+
+
+class NumpyOps:
+    """Exact operations on numpy arrays (vectorized over scenarios)."""
+
+    exact = True
+    name = "numpy"
+
+    @staticmethod
+    def mv(A, x):
+        """Matrix-vector product; ``A`` is ``(n, m)`` (shared) or ``(B, n, m)``
+        (one matrix per scenario) and ``x`` is ``(m, B)``."""
+        if A.ndim == 3:
+            return np.einsum("bij,jb->ib", A, x)
+        return A @ x
+
+    @staticmethod
+    def sat(x, lo, hi):
+        return np.minimum(np.maximum(x, lo), hi)
+
+    @staticmethod
+    def max(a, b):
+        return np.maximum(a, b)
+
+    @staticmethod
+    def min(a, b):
+        return np.minimum(a, b)
+
+    @staticmethod
+    def abs(x):
+        return np.abs(x)
+
+    @staticmethod
+    def lt(a, b):
+        """Indicator of ``a < b`` (1.0 or 0.0)."""
+        return (a < b).astype(float) if isinstance(a < b, np.ndarray) else float(a < b)
+
+    @staticmethod
+    def where(c, a, b):
+        """``a`` where the indicator ``c`` is 1, else ``b``."""
+        return np.where(np.asarray(c) > 0.5, a, b)
+
+    @staticmethod
+    def exp(x):
+        return np.exp(x)
+
+    @staticmethod
+    def vcat(rows):
+        return np.concatenate([np.atleast_2d(r) if np.ndim(r) < 2 else r for r in rows], axis=0)
+
+
+NUMPY = NumpyOps()
+
+
+class CasadiOps:
+    """casadi operations, exact (``sharpness=None``) or smooth.
+
+    Parameters
+    ----------
+    sharpness : float or None
+        ``None``: exact ``fmin``/``fmax``/``if_else``. A positive number ``k``:
+        smooth relaxations whose error shrinks like ``1/k`` (in the units of
+        the argument, so arguments are normalized by the caller where needed):
+        ``max(a, b) = b + softplus(k (a - b)) / k``,
+        ``sat`` from two softplus maxima, ``lt(a, b) = sigmoid(k (b - a))``.
+    """
+
+    def __init__(self, sharpness=None):
+        import casadi as ca
+
+        self.ca = ca
+        self.k = sharpness
+        self.exact = sharpness is None
+        self.name = "casadi" if sharpness is None else f"casadi-smooth(k={sharpness:g})"
+
+    def mv(self, A, x):
+        return self.ca.mtimes(A, x)
+
+    def _softplus(self, x):
+        ca = self.ca
+        # numerically safe softplus: log(1 + e^x) = max(x, 0) + log(1 + e^-|x|)
+        return ca.fmax(x, 0) + ca.log1p(ca.exp(-ca.fabs(x)))
+
+    def max(self, a, b):
+        if self.exact:
+            return self.ca.fmax(a, b)
+        return b + self._softplus(self.k * (a - b)) / self.k
+
+    def min(self, a, b):
+        if self.exact:
+            return self.ca.fmin(a, b)
+        return a - self._softplus(self.k * (a - b)) / self.k
+
+    def sat(self, x, lo, hi):
+        return self.min(self.max(x, lo), hi)
+
+    def abs(self, x):
+        if self.exact:
+            return self.ca.fabs(x)
+        # smooth |x| = sqrt(x^2 + 1/k^2)
+        return self.ca.sqrt(x * x + 1.0 / self.k ** 2)
+
+    def lt(self, a, b):
+        if self.exact:
+            return a < b
+        return 1.0 / (1.0 + self.ca.exp(-self.k * (b - a)))
+
+    def where(self, c, a, b):
+        if self.exact:
+            return self.ca.if_else(c, a, b)
+        return c * a + (1 - c) * b
+
+    def exp(self, x):
+        return self.ca.exp(x)
+
+    def vcat(self, rows):
+        return self.ca.vertcat(*rows)
