@@ -38,6 +38,10 @@ def square_task(p):
             "pid": os.getpid()}
 
 
+def _dispatch(p):
+    return group_task(p) if "xs" in p else square_task(p)
+
+
 def failing_task(p):
     if p["x"] == 3:
         raise RuntimeError("boom")
@@ -207,6 +211,33 @@ def test_run_tasks_inprocess_and_resume(tmp_path):
     s.close()
 
 
+def group_task(p):
+    return [{"x": x * x} for x in p["xs"]]
+
+
+def bad_group_task(p):
+    return [{"x": 0}]
+
+
+def test_run_tasks_grouped(tmp_path):
+    """A tuple id is a group: one call, one transaction, one row per id; resume is per id."""
+    from workbench.tune.batch import BatchError
+
+    s = ResultStore(tmp_path, META)
+    s.put("b1", {"x": -1})                     # already done: kept, not overwritten
+    tasks = [(("a0", "a1", "a2"), {"xs": [0, 1, 2]}), (("b0", "b1"), {"xs": [0, 1]}), ("c", {"xs": [3]})]
+    r = run_tasks(tasks[:2], group_task, s, scheduler="inprocess", progress=False)
+    assert r.computed == 4 and r.skipped == 1
+    assert r.results == {"a0": {"x": 0}, "a1": {"x": 1}, "a2": {"x": 4}, "b0": {"x": 0}, "b1": {"x": -1}}
+    r = run_tasks(tasks[:2], group_task, s, scheduler="inprocess", progress=False)
+    assert r.computed == 0 and r.skipped == 5
+    with pytest.raises(BatchError, match="expected 2 results"):
+        run_tasks([(("d0", "d1"), {})], bad_group_task, s, scheduler="inprocess", progress=False)
+    assert "d0" not in s                         # all or nothing
+    assert s.put_many([("e0", 1), ("e1", 2), ("a0", 9)]) == 2 and s.get("a0") == {"x": 0}
+    s.close()
+
+
 def test_run_tasks_failure_keeps_finished(tmp_path):
     from workbench.tune.batch import BatchError
 
@@ -222,8 +253,8 @@ def test_run_tasks_real_localcluster(tmp_path):
     """2 worker processes, BLAS pinned to one thread, results stored as they complete."""
     s = ResultStore(tmp_path, META)
     tasks = [(f"t{i}", {"x": i, "sleep": 0.3}) for i in range(8)]
-    r = run_tasks(tasks, square_task, s, n_workers=2, progress=False)
-    assert r.computed == 8
+    r = run_tasks(tasks + [(("g0", "g1"), {"xs": [5, 6]})], _dispatch, s, n_workers=2, progress=False)
+    assert r.computed == 10 and r.results.pop("g0") == {"x": 25} and r.results.pop("g1") == {"x": 36}
     assert {k: v["x"] for k, v in r.results.items()} == {f"t{i}": i * i for i in range(8)}
     assert {v["omp"] for v in r.results.values()} == {"1"}
     assert {v["openblas"] for v in r.results.values()} == {"1"}
@@ -399,7 +430,8 @@ def _kill_and_resume(tmp_path, design_path, scheduler, min_done):
     d = _write_design(tmp_path, design_path)
     runner = _runner(tmp_path, 0.05)
     out = tmp_path / "job"
-    args = [PY, str(runner), str(d), "--out", str(out), "--scheduler", scheduler, *SMALL, "--no-plots"]
+    args = [PY, str(runner), str(d), "--out", str(out), "--scheduler", scheduler, *SMALL, "--no-plots",
+            "--chunk", "2"]
     p = subprocess.Popen(args, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 60
     while time.time() < deadline and _count(out / "results.sqlite") < min_done:
@@ -422,7 +454,8 @@ def _kill_and_resume(tmp_path, design_path, scheduler, min_done):
     assert all(rows_after[k] == v for k, v in rows_before.items())   # nothing finished was redone
     # identical to an uninterrupted run
     out2 = tmp_path / "job2"
-    args2 = [PY, str(runner), str(d), "--out", str(out2), "--scheduler", "inprocess", *SMALL, "--no-plots"]
+    args2 = [PY, str(runner), str(d), "--out", str(out2), "--scheduler", "inprocess", *SMALL, "--no-plots",
+             "--chunk", "3"]   # another grouping: the stored rows must not depend on it
     r = subprocess.run(args2, capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     rep2 = json.loads((out2 / "tuning_report.json").read_text())

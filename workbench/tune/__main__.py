@@ -42,6 +42,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="tcp://HOST:PORT of a running dask scheduler, 'local' (default: a 2-worker "
                         "LocalCluster) or 'inprocess' (no dask)")
     p.add_argument("--workers", type=int, default=2, help="workers of the local cluster (default 2)")
+    p.add_argument("--chunk", type=int, default=8,
+                   help="scenarios of one candidate simulated side by side per task (default 8)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.add_argument("--debug", action="store_true", help="full tracebacks on errors")
@@ -62,9 +64,10 @@ def main(argv=None, *, evaluate=None, payload_extra=None) -> int:
         return EXIT_USAGE
     except SystemExit as exc:   # --help
         return int(exc.code or 0)
-    if args.workers < 1:
-        print("error: --workers: expected a positive number", file=sys.stderr)
-        return EXIT_USAGE
+    for name, v in (("--workers", args.workers), ("--chunk", args.chunk)):
+        if v < 1:
+            print(f"error: {name}: expected a positive number, got {v}", file=sys.stderr)
+            return EXIT_USAGE
     from .batch import BatchError, SchedulerUnreachable
     from .job import JobFailed, run_job
     from .store import StoreMismatch
@@ -72,7 +75,7 @@ def main(argv=None, *, evaluate=None, payload_extra=None) -> int:
     try:
         rep = run_job(args.design, args.out, train=args.train, validate=args.validate, seed=args.seed,
                       scheduler=args.scheduler, n_workers=args.workers, progress=not args.no_progress,
-                      evaluate=evaluate, payload_extra=payload_extra, plots=not args.no_plots,
+                      evaluate=evaluate, payload_extra=payload_extra, plots=not args.no_plots, chunk=args.chunk,
                       log=lambda m: print(m, file=sys.stderr))
     except (DesignError, StoreMismatch, SchedulerUnreachable) as exc:
         if args.debug:

@@ -23,6 +23,12 @@ workers of an external cluster.
 
 ``fn`` and the payloads must be picklable: module-level functions and
 plain data (numbers, strings, lists, dicts). Results must be JSON-safe.
+
+Grouped tasks: a task id may be a tuple of ids, e.g. one candidate on eight
+scenarios simulated side by side; ``fn`` then returns a list of results of
+the same length, and the group is stored in one transaction, one row per
+id. Resume and counts are per id, so the store does not depend on the
+grouping.
 """
 
 from __future__ import annotations
@@ -131,10 +137,12 @@ def run_tasks(tasks: Iterable, fn: Callable, store, *, scheduler: str | None = N
 
     Parameters
     ----------
-    tasks : iterable of (str, object)
-        ``(task_id, payload)`` pairs; ids must be unique.
+    tasks : iterable of (str or tuple of str, object)
+        ``(task_id, payload)`` pairs; ids must be unique. A tuple of ids is
+        a group (see the module docstring).
     fn : callable
-        ``fn(payload) -> JSON-safe result``; a module-level function.
+        ``fn(payload) -> JSON-safe result`` (a list of them for a group);
+        a module-level function.
     store : ResultStore
         Where results go; tasks already present are skipped (resume).
     scheduler : str, optional
@@ -161,13 +169,14 @@ def run_tasks(tasks: Iterable, fn: Callable, store, *, scheduler: str | None = N
         When a task raises; every result finished before that is stored.
     """
     t_start = time.perf_counter()
-    tasks = list(tasks)
-    ids = [t[0] for t in tasks]
+    tasks = [(tuple(t) if isinstance(t, (list, tuple)) else str(t), p) for t, p in tasks]
+    ids = [i for t, _ in tasks for i in (t if isinstance(t, tuple) else (t,))]
     if len(set(ids)) != len(ids):
         raise ValueError("task ids must be unique")
     done = store.done_ids()
-    todo = [(tid, p) for tid, p in tasks if tid not in done]
-    res = BatchResult(skipped=len(tasks) - len(todo))
+    todo = [(tid, p) for tid, p in tasks
+            if any(i not in done for i in (tid if isinstance(tid, tuple) else (tid,)))]
+    res = BatchResult(skipped=sum(i in done for i in ids))
     client = None
     if scheduler not in (None, "local", "inprocess"):
         # fail fast, before any work and even with nothing to do
@@ -187,19 +196,38 @@ def run_tasks(tasks: Iterable, fn: Callable, store, *, scheduler: str | None = N
     return res
 
 
+def _size(tid) -> int:
+    return len(tid) if isinstance(tid, tuple) else 1
+
+
+def _record(store, tid, out, dt, res, bar) -> None:
+    """Store one finished (possibly grouped) task and update the counters."""
+    if isinstance(tid, tuple):
+        if not isinstance(out, (list, tuple)) or len(out) != len(tid):
+            raise BatchError(f"grouped task {tid[0]}..: expected {len(tid)} results, got "
+                             f"{type(out).__name__} of length {len(out) if hasattr(out, '__len__') else '?'}")
+        n = store.put_many(list(zip(tid, out)), dt / len(tid))
+    else:
+        n = int(store.put(tid, out, dt))
+    res.computed += n
+    res.compute_s += dt
+    if bar is not None:
+        bar.update(_size(tid))
+
+
+def _label(tid) -> str:
+    return f"{tid[0]} (+{len(tid) - 1} grouped)" if isinstance(tid, tuple) else tid
+
+
 def _run_inprocess(todo, fn, store, res, progress, desc):
-    bar = _bar(len(todo), progress, desc)
+    bar = _bar(sum(_size(t) for t, _ in todo), progress, desc)
     try:
         for tid, payload in todo:
             try:
                 out, dt = _call(fn, payload)
             except Exception as exc:  # noqa: BLE001 - reported with the task id
-                raise BatchError(f"task {tid} failed: {type(exc).__name__}: {exc}") from exc
-            store.put(tid, out, dt)
-            res.computed += 1
-            res.compute_s += dt
-            if bar is not None:
-                bar.update(1)
+                raise BatchError(f"task {_label(tid)} failed: {type(exc).__name__}: {exc}") from exc
+            _record(store, tid, out, dt, res, bar)
     finally:
         if bar is not None:
             bar.close()
@@ -259,7 +287,7 @@ def _run_dask(todo, fn, store, res, client, n_workers, progress, timeout_s, desc
             pass
         res.startup_s = time.perf_counter() - t_up
 
-    bar = _bar(len(todo), progress, desc)
+    bar = _bar(sum(_size(t) for t, _ in todo), progress, desc)
     futures = {}
     try:
         try:
@@ -275,12 +303,8 @@ def _run_dask(todo, fn, store, res, client, n_workers, progress, timeout_s, desc
             except Exception as exc:  # noqa: BLE001
                 for f in futures:
                     f.cancel()
-                raise BatchError(f"task {tid} failed: {type(exc).__name__}: {exc}") from exc
-            store.put(tid, out, dt)   # written as it completes
-            res.computed += 1
-            res.compute_s += dt
-            if bar is not None:
-                bar.update(1)
+                raise BatchError(f"task {_label(tid)} failed: {type(exc).__name__}: {exc}") from exc
+            _record(store, tid, out, dt, res, bar)   # written as it completes
     finally:
         if bar is not None:
             bar.close()

@@ -65,40 +65,69 @@ def design_with(design, e1: float, e2: float, t_p: float):
     return replace(design, supervisor=replace(design.supervisor, e1=float(e1), e2=float(e2), t_p=float(t_p)))
 
 
-def simulate_candidate(payload, *, series: bool = False):
-    """Run the exact simulator for one task payload; returns (SimResult, scenario, design)."""
+def _backend(payload) -> str:
+    b = payload.get("backend", "auto")
+    if b != "auto":
+        return b
+    import importlib.util
+
+    try:
+        ok = importlib.util.find_spec("workbench.sim.compiled") is not None and \
+            importlib.util.find_spec("casadi") is not None
+    except (ImportError, ValueError):
+        ok = False
+    return "casadi" if ok else "numpy"
+
+
+def _indices(payload) -> list:
+    return list(payload["indices"]) if "indices" in payload else [int(payload["index"])]
+
+
+def simulate_candidate(payload):
+    """Run the exact simulator for one payload (``index`` or ``indices``,
+    simulated side by side with ``simulate_batch``).
+
+    Returns
+    -------
+    (list of SimResult, list of ScenarioSpec, Design)
+    """
     from .. import sim
 
     design, tspec = load_cached(payload["design_path"], payload.get("design_hash"))
-    sc = _scen.generate(tspec, design.plant, payload["job_seed"], payload["split"], payload["index"])
+    scs = [_scen.generate(tspec, design.plant, payload["job_seed"], payload["split"], i)
+           for i in _indices(payload)]
     c = payload["candidate"]
     d = design_with(design, c["e1"], c["e2"], c["t_p"])
     K = controller_from_payload(payload.get("controller"))
-    scenario = sc
-    if hasattr(sim, "Scenario") and sim.Scenario is not type(sc):
-        try:
-            scenario = sim.Scenario.from_spec(sc) if hasattr(sim.Scenario, "from_spec") else sim.Scenario(sc)
-        except TypeError:
-            scenario = sc
-    res = sim.simulate(d, scenario, controller=K, mode="hybrid", bumpless=True)
-    return res, sc, d
+    env = design.extra.get("environment")
+    S = [sim.Scenario.from_spec(sc, env) for sc in scs]
+    res = sim.simulate_batch(d, S, controller=K, mode="hybrid", bumpless=True, backend=_backend(payload))
+    return list(res), scs, d
 
 
-def evaluate_task(payload) -> dict:
-    """Cost of one (candidate, scenario) pair through the exact simulator."""
-    design, tspec = load_cached(payload["design_path"], payload.get("design_hash"))
-    w = CostWeights.from_spec(tspec, design)
-    try:
-        res, _, _ = simulate_candidate(payload)
-    except (FloatingPointError, np.linalg.LinAlgError, OverflowError) as exc:
-        return dict(cost(dict(status=f"failed: {type(exc).__name__}"), w), error=str(exc)[:200])
-    m = metrics_from_result(res, w)
+def _row(res, w, theta_nom) -> dict:
+    m = metrics_from_result(res, w, theta_nom)
     out = cost(m, w)
     out["switch_times_s"] = m.get("switch_times_s", [])
     for k in ("mrac_unconverged_s", "hinf_converged_s"):
         if k in m:
             out[k] = m[k]
     return out
+
+
+def evaluate_task(payload):
+    """Cost of one candidate on one scenario (``index``: returns a dict) or on
+    several side by side (``indices``: returns a list of dicts), through the
+    exact simulator."""
+    design, tspec = load_cached(payload["design_path"], payload.get("design_hash"))
+    w = CostWeights.from_spec(tspec, design)
+    n = len(_indices(payload))
+    try:
+        results, _, _ = simulate_candidate(payload)
+        rows = [_row(r, w, design.plant.theta) for r in results]
+    except (FloatingPointError, np.linalg.LinAlgError, OverflowError) as exc:
+        rows = [dict(cost(dict(status=f"failed: {type(exc).__name__}"), w), error=str(exc)[:200])] * n
+    return rows if "indices" in payload else rows[0]
 
 
 def synthetic_task(payload) -> dict:
@@ -111,6 +140,9 @@ def synthetic_task(payload) -> dict:
     """
     import time
 
+    if "indices" in payload:
+        return [synthetic_task(dict({k: v for k, v in payload.items() if k != "indices"}, index=i))
+                for i in payload["indices"]]
     if payload.get("sleep_s"):
         time.sleep(float(payload["sleep_s"]))
     rng = np.random.default_rng(np.random.SeedSequence(

@@ -245,7 +245,7 @@ def _series_of(res) -> dict | None:
     if t is None:
         return None
     return {"t": t, "sigma": ser("sigma", "active", "mode_index"), "u": ser("u", "control", "u_v"),
-            "accel": ser("accel", "x_ddot", "isolated_accel", "xdd")}
+            "accel": ser("xdd", "accel", "x_ddot", "isolated_accel")}
 
 
 # ---------------------------------------------------------------------------
@@ -270,7 +270,7 @@ def _fn_name(fn) -> str:
 
 
 def run_job(design_path, out, *, train=None, validate=None, seed=None, scheduler=None, n_workers=2,
-            progress=True, evaluate=None, payload_extra=None, plots=True, log=print) -> dict:
+            progress=True, evaluate=None, payload_extra=None, plots=True, chunk=8, log=print) -> dict:
     """Run (or resume) a tuning job and write ``out/tuning_report.json``.
 
     Parameters
@@ -289,6 +289,10 @@ def run_job(design_path, out, *, train=None, validate=None, seed=None, scheduler
         Extra keys merged into every payload (e.g. ``sleep_s`` for the stand-in).
     plots : bool
         Write the PNG plots.
+    chunk : int
+        Scenarios of one candidate simulated side by side in one batch task
+        (``simulate_batch``); results are still stored one row per
+        (candidate, scenario), so the chunk size does not affect resume.
 
     Returns
     -------
@@ -334,22 +338,25 @@ def run_job(design_path, out, *, train=None, validate=None, seed=None, scheduler
         base = {"design_path": design_path, "design_hash": dh, "job_seed": job_seed,
                 "controller": controller, **(payload_extra or {})}
 
-        def payload(c, split, i):
-            return dict(base, candidate=c.as_dict(), split=split, index=i)
+        chunk_ = max(int(chunk), 1)
+
+        def group_tasks(c, prefix, split, n):
+            """(tuple of ids, payload) per chunk of scenarios of candidate c."""
+            out_ = []
+            for a in range(0, n, chunk_):
+                idx = list(range(a, min(a + chunk_, n)))
+                out_.append((tuple(f"{prefix}/s{i:04d}" for i in idx),
+                             dict(base, candidate=c.as_dict(), split=split, indices=idx)))
+            return out_
 
         computed, total = 0, 0
         kw = dict(scheduler=scheduler, n_workers=n_workers, progress=progress)
         # -- training grid -------------------------------------------------------
-        ids = {}
-        tasks = []
-        for ci, c in enumerate(cands):
-            for i in range(n_train):
-                tid = f"train/c{ci:03d}/s{i:04d}"
-                ids[(ci, i)] = tid
-                tasks.append((tid, payload(c, "train", i)))
+        ids = {(ci, i): f"train/c{ci:03d}/s{i:04d}" for ci in range(len(cands)) for i in range(n_train)}
+        tasks = [t for ci, c in enumerate(cands) for t in group_tasks(c, f"train/c{ci:03d}", "train", n_train)]
         r = run_tasks(tasks, evaluate, store, desc="train", **kw)
         computed += r.computed
-        total += len(tasks)
+        total += len(ids)
         train_rows = {ci: [r.results[ids[(ci, i)]] for i in range(n_train)] for ci in range(len(cands))}
 
         # -- optional optimiser hook -------------------------------------------
@@ -368,14 +375,11 @@ def run_job(design_path, out, *, train=None, validate=None, seed=None, scheduler
                     continue
                 seen.add(pc.key)
                 extra.append(pc)
-            tasks = []
-            for pc in extra:
-                for i in range(n_train):
-                    tasks.append((f"train/x{pc.key}/s{i:04d}", payload(pc, "train", i)))
+            tasks = [t for pc in extra for t in group_tasks(pc, f"train/x{pc.key}", "train", n_train)]
             if tasks:
                 r = run_tasks(tasks, evaluate, store, desc="train (optimizer)", **kw)
                 computed += r.computed
-                total += len(tasks)
+                total += len(extra) * n_train
                 for pc in extra:
                     cands.append(pc)
                     train_rows[len(cands) - 1] = [r.results[f"train/x{pc.key}/s{i:04d}"] for i in range(n_train)]
@@ -392,10 +396,10 @@ def run_job(design_path, out, *, train=None, validate=None, seed=None, scheduler
 
         # -- held-out ----------------------------------------------------------
         which = [paper] if best_i == 0 else [paper, best]
-        tasks = [(f"val/{c.key}/s{i:04d}", payload(c, "validate", i)) for c in which for i in range(n_val)]
+        tasks = [t for c in which for t in group_tasks(c, f"val/{c.key}", "validate", n_val)]
         r = run_tasks(tasks, evaluate, store, desc="held-out", **kw)
         computed += r.computed
-        total += len(tasks)
+        total += len(which) * n_val
         val = {c.key: [r.results[f"val/{c.key}/s{i:04d}"] for i in range(n_val)] for c in which}
     finally:
         store.close()
@@ -496,8 +500,8 @@ def _plots(out, cands, train_mean, paper, best, which, n_val, val, base, log) ->
 
         series = {}
         for lab, c in (("paper", paper), ("tuned", best)):
-            res, _, _ = simulate_candidate(dict(base, candidate=c.as_dict(), split="validate", index=idx))
-            s = _series_of(res)
+            res, _, _ = simulate_candidate(dict(base, candidate=c.as_dict(), split="validate", indices=[idx]))
+            s = _series_of(res[0])
             if s is not None:
                 series[lab] = s
         if series:

@@ -44,7 +44,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["CostWeights", "wrong_controller_time", "cost", "metrics_from_result"]
+__all__ = ["CostWeights", "wrong_controller_time", "cost", "metrics_from_result", "theta_true_from_events"]
 
 
 @dataclass(frozen=True)
@@ -107,6 +107,22 @@ def wrong_controller_time(t, sigma, theta_hat, theta_true, tol: float) -> dict:
                 wrong_fraction=(mu + hc) / T if T > 0 else 0.0)
 
 
+def theta_true_from_events(t, events, theta_nominal) -> np.ndarray:
+    """The true [a1, a2, b](t) from the simulator's ``"plant jump"`` events.
+
+    The plant starts at ``theta_nominal`` (the design's [plant]) and takes
+    each event's ``theta`` from the event time ``t`` on (the simulator logs
+    the time it actually applied the jump).
+    """
+    t = np.asarray(t, dtype=float)
+    th = np.tile(np.asarray(theta_nominal, dtype=float), (t.size, 1))
+    jumps = sorted((float(e["t"]), e["theta"]) for e in (events or [])
+                   if isinstance(e, dict) and e.get("event") == "plant jump" and "theta" in e)
+    for tj, theta in jumps:
+        th[t >= tj - 1e-12] = np.asarray(theta, dtype=float)
+    return th
+
+
 def cost(metrics: dict, weights: CostWeights) -> dict:
     """Scalar cost and its breakdown for one evaluation.
 
@@ -151,12 +167,14 @@ def _get(obj, *names, default=None):
     return default
 
 
-def metrics_from_result(result, weights: CostWeights) -> dict:
+def metrics_from_result(result, weights: CostWeights, theta_nominal=None) -> dict:
     """Extract the objective's inputs from a simulator result.
 
     Tolerant of where the simulator keeps things: a ``metrics`` mapping or
     attributes on the result, and time series either on the result or in
-    ``result.series`` / ``result.signals``.
+    ``result.series`` / ``result.signals``. When the result has no true
+    parameter series, it is rebuilt from ``result.events`` ("plant jump")
+    starting at ``theta_nominal``.
     """
     m = _get(result, "metrics", default=None) or {}
     src = [m, result]
@@ -171,7 +189,8 @@ def metrics_from_result(result, weights: CostWeights) -> dict:
     status = pick("status")
     status = "ok" if status in (None, True, "ok", "OK", "success") else str(status)
     rms = pick("rms_ratio", "acceleration_rms_ratio")
-    jumps = pick("control_jumps_v", "control_jumps", "switch_jumps_v", "switch_control_jumps", "u_jumps")
+    jumps = pick("control_jump_at_switch_v", "control_jumps_v", "control_jumps", "switch_jumps_v",
+                 "switch_control_jumps", "u_jumps")
     if isinstance(jumps, dict):
         jumps = list(jumps.values())
     jumps = [] if jumps is None else [float(x) for x in np.atleast_1d(np.asarray(jumps, dtype=float))]
@@ -191,7 +210,9 @@ def metrics_from_result(result, weights: CostWeights) -> dict:
     t = ser("t", "time", "t_s")
     sigma = ser("sigma", "active", "mode_index")
     th = ser("theta_hat", "theta_est", "estimates")
-    tr = ser("theta_true", "theta", "theta_plant")
+    tr = ser("theta_true", "theta_plant")
+    if tr is None and t is not None and theta_nominal is not None:
+        tr = theta_true_from_events(t, _get(result, "events", default=[]), theta_nominal)
     wrong = None
     if all(v is not None for v in (t, sigma, th, tr)):
         try:

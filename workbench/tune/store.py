@@ -102,6 +102,17 @@ class ResultStore:
                             (str(task_id), text, elapsed_s, time.time()))
             return cur.rowcount == 1
 
+    def put_many(self, items, elapsed_s: float | None = None) -> int:
+        """Record several finished tasks in ONE transaction (all or none);
+        returns how many were new (existing ids are left untouched)."""
+        now = time.time()
+        rows = [(str(k), json.dumps(v, sort_keys=True, allow_nan=True), elapsed_s, now) for k, v in items]
+        with self._tx() as c:
+            n = 0
+            for r in rows:
+                n += c.execute("INSERT OR IGNORE INTO results VALUES (?, ?, ?, ?)", r).rowcount
+            return n
+
     # -- reading ------------------------------------------------------------
     def done_ids(self) -> set:
         return {r[0] for r in self._conn.execute("SELECT task_id FROM results")}
