@@ -76,12 +76,16 @@ def _metrics(t, o, sc, h, u_sat, status):
 
 
 def simulate_batch(design, scenarios, controller=None, mode=None, bumpless=None, settings=SimSettings(),
-                   backend="numpy"):
-    """Several scenarios side by side (equal step and duration), one result each."""
+                   backend="numpy", jit=False):
+    """Several scenarios side by side (equal step and duration), one result each.
+
+    ``backend="casadi", jit=True`` compiles the step with the system C compiler
+    (casadi JIT, a few seconds once per loop structure) and maps it over the batch."""
     scs = list(scenarios)
     mode = mode or scs[0].mode
     bumpless = scs[0].bumpless if bumpless is None else bumpless
-    r = run_batch(design, scs, controller, mode=mode, bumpless=bumpless, settings=settings, backend=backend)
+    r = run_batch(design, scs, controller, mode=mode, bumpless=bumpless, settings=settings, backend=backend,
+                  jit=jit)
     L = r["loop"]
     res = []
     for b, sc in enumerate(scs):

@@ -67,7 +67,8 @@ class SimSettings:
     lse_lambda_1: float = 2 * math.pi
     lse_scale_m: float = 1.0e-4
     p_cap_factor: float = 1.0e4
-    rst_period_s: float = 0.01
+    rst_period_s: float = 0.02
+    rst_rel_change: float = 1.0e-3
     reference_form: str = "eq2"
     diverge_limit_m: float = 0.05
     e_scale_m: float = 1.0e-5
@@ -238,7 +239,7 @@ def _jump_schedule(sc: Scenario, design, n_rst, h):
 
 
 def run_batch(design, scenarios, K, *, mode="hybrid", bumpless=True, settings=SimSettings(), backend="numpy",
-              record=True):
+              record=True, jit=False):
     """Simulate several scenarios side by side (same step and duration).
 
     Returns
@@ -279,8 +280,9 @@ def run_batch(design, scenarios, K, *, mode="hybrid", bumpless=True, settings=Si
     runner = None
     if backend == "casadi":
         from .compiled import CasadiRunner
-        runner = CasadiRunner(L)
+        runner = CasadiRunner(L, jit=(Bn > 1 and jit))
     guard_prev = ok.copy()
+    Xarr = np.stack([X[k] for k in EXO_NAMES])      # (9, B, N)
     for c in range(n_chunks):
         k0, k1 = c * L.n_rst, min(N, (c + 1) * L.n_rst)
         # plant jumps at this RST boundary
@@ -289,8 +291,14 @@ def run_batch(design, scenarios, K, *, mode="hybrid", bumpless=True, settings=Si
                 if cj == c:
                     theta_plant[b] = th
                     events[b].append({"t": k0 * h, "event": "plant jump", "theta": list(th)})
-        if c > 0:
-            th_hat = (s["th"].T * np.array(L.theta_s))
+        jumped = any(cj == c for sch in sched for (cj, _) in sch)
+        th_hat = (s["th"].T * np.array(L.theta_s))
+        changed = c > 0 and (np.max(np.abs(th_hat - th_solved) / np.abs(np.array(L.theta_s)))
+                             > settings.rst_rel_change)
+        if c == 0:
+            th_solved = theta0.copy()
+        if changed:
+            th_solved = th_hat.copy()
             R, S, T, ok = rst_solve(th_hat, design)
             for i, arr in enumerate((R, S, T)):
                 arr[~ok] = cur[i][~ok]          # guard: keep the previous controller
@@ -300,9 +308,10 @@ def run_batch(design, scenarios, K, *, mode="hybrid", bumpless=True, settings=Si
                 events[b].append({"t": k0 * h, "event": "RST guard " + ("cleared" if ok[b] else
                                   "tripped (b_hat below b_min or ill-posed Diophantine): forced H-inf")})
             guard_prev = ok.copy()
-        P = L.params(theta_plant, blocks, ok)
+        if c == 0 or changed or jumped:
+            P = L.params(theta_plant, blocks, ok)
         if runner is not None:
-            s, o = runner.run_chunk(s, {k: X[k][:, k0:k1] for k in X}, P)
+            s, o = runner.run_chunk(s, Xarr[:, :, k0:k1], P)
             if record:
                 for k in OUT_NAMES:
                     outs[k][:, k0:k1] = o[k]
@@ -314,7 +323,8 @@ def run_batch(design, scenarios, K, *, mode="hybrid", bumpless=True, settings=Si
                     for n in OUT_NAMES:
                         outs[n][:, k] = o[n][0]
         # divergence / garbage check at each chunk end
-        bad = ~np.all(np.isfinite(np.concatenate([s[k] for k in s])), axis=0) | \
+        bad = ~(np.all(np.isfinite(s["xp"]), axis=0) & np.all(np.isfinite(s["th"]), axis=0)
+                & np.all(np.isfinite(s["xK"]), axis=0) & np.all(np.isfinite(s["xC1"]), axis=0)) | \
             (np.abs(s["xp"][0]) > settings.diverge_limit_m)
         newbad = bad & alive
         for b in np.flatnonzero(newbad):

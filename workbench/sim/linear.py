@@ -19,8 +19,28 @@ def zoh(A, B, h):
     M = np.zeros(A.shape[:-2] + (n + m, n + m))
     M[..., :n, :n] = A * h
     M[..., :n, n:] = B * h
-    E = sla.expm(M)
+    E = expm_small(M)
     return E[..., :n, :n], E[..., :n, n:]
+
+
+def expm_small(M):
+    """Matrix exponential of small (batched) matrices by scaling and
+    squaring with an order-16 Taylor polynomial (relative error ~1e-16 once
+    the scaled norm is <= 1/2); much faster than :func:`scipy.linalg.expm`
+    for the 2-8 state blocks here and vectorized over the batch."""
+    M = np.asarray(M, float)
+    nrm = np.max(np.sum(np.abs(M), axis=-1))
+    sq = max(0, int(np.ceil(np.log2(nrm))) + 1) if nrm > 0 else 0
+    A = M / 2.0 ** sq
+    n = M.shape[-1]
+    E = np.broadcast_to(np.eye(n), M.shape).copy()
+    term = E.copy()
+    for k in range(1, 17):
+        term = term @ A / k
+        E = E + term
+    for _ in range(sq):
+        E = E @ E
+    return E
 
 
 class DiscreteLTI:

@@ -136,15 +136,29 @@ def lse_step(th, P, z, phi, p, ops):
 # ---------------------------------------------------------------------------
 # RST (numpy, batched over scenarios; solved at a lower rate)
 # ---------------------------------------------------------------------------
+_CONST = {}
+
+
+def _constants(design):
+    key = id(design)
+    if key not in _CONST:
+        gf = design.G_f
+        _CONST[key] = (design, np.atleast_1d(gf.num), np.atleast_1d(gf.den),
+                       np.asarray(design.mrac.G_m.den, float), np.asarray(design.mrac.G_m.num, float))
+    return _CONST[key][1:]
+
+
 def _big_polys(theta, design):
     """``A`` (degree 4) and the scalar ``B`` of ``G_big = G_f G_p`` per scenario."""
-    gf = design.G_f
-    gnum, gden = np.atleast_1d(gf.num), np.atleast_1d(gf.den)
+    gnum, gden, _, _ = _constants(design)
     if len(gnum) != 1 or len(gden) != 2:
         raise ValueError("the RST design assumes a first-order G_f = k/(s + c) (Eq. 8)")
     th = np.atleast_2d(theta)
-    Ap = np.stack([np.array([1.0, a1, a2, 0.0]) for a1, a2, _ in th])
-    A = np.stack([np.polymul(a, gden) for a in Ap])
+    Ap = np.zeros((th.shape[0], 4))
+    Ap[:, 0], Ap[:, 1], Ap[:, 2] = 1.0, th[:, 0], th[:, 1]
+    A = np.zeros((th.shape[0], 5))
+    A[:, :4] += Ap * gden[0]
+    A[:, 1:] += Ap * gden[1]
     B = th[:, 2] * gnum[0]
     return A, B, gden
 
@@ -160,8 +174,7 @@ def rst_solve(theta, design):
     """
     th = np.atleast_2d(np.asarray(theta, float))
     A, Bg, Ao = _big_polys(th, design)
-    Am = np.asarray(design.mrac.G_m.den, float)
-    Bm = np.asarray(design.mrac.G_m.num, float)
+    _, _, Am, Bm = _constants(design)
     Ac = np.polymul(Am, Ao)                                   # degree 7
     nb = th.shape[0]
 

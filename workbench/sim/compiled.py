@@ -1,0 +1,131 @@
+"""The fast single-run path: :func:`~workbench.sim.engine.loop_step`
+traced once with exact casadi operations into an SX function, rolled over
+an RST chunk with ``mapaccum`` and evaluated by casadi's virtual machine.
+Nothing here restates an equation: the only definition of the loop is
+``loop_step``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .engine import EXO_NAMES, OUT_NAMES, loop_step
+from .ops import CasadiOps
+
+__all__ = ["CasadiRunner", "symbolic_step"]
+
+PAR_SHAPES = (("g1", (1, 1)), ("Ad", (3, 3)), ("Bd", (3, 1)), ("P1", (3, 3)), ("G1", (3, 1)), ("C1", (1, 3)),
+              ("P2", (3, 3)), ("G2", (3, 1)), ("C2", (1, 3)), ("D2", (1, 1)), ("guard", (1, 1)))
+
+
+def symbolic_step(L, ops=None):
+    """casadi Function ``step(s, x, p) -> (s_next, out)`` of one loop step.
+
+    ``s`` stacks the state rows in ``L.sizes`` order, ``x`` the exogenous
+    rows :data:`EXO_NAMES`, ``p`` the per-chunk parameters (:data:`PAR_SHAPES`,
+    each matrix column-major). ``ops`` defaults to exact casadi operations;
+    pass ``CasadiOps(sharpness=k)`` for the smooth relaxation.
+    """
+    import casadi as ca
+
+    ops = ops or CasadiOps()
+    ns = sum(L.sizes.values())
+    S = ca.SX.sym("s", ns)
+    X = ca.SX.sym("x", len(EXO_NAMES))
+    npar = sum(r * c for _, (r, c) in PAR_SHAPES)
+    Pv = ca.SX.sym("p", npar)
+    s, i = {}, 0
+    for k, n in L.sizes.items():
+        s[k] = S[i:i + n]
+        i += n
+    x = {k: X[j] for j, k in enumerate(EXO_NAMES)}
+    P, i = {}, 0
+    for k, (r, c) in PAR_SHAPES:
+        P[k] = ca.reshape(Pv[i:i + r * c], r, c)
+        i += r * c
+    sn, out = loop_step(L, s, x, P, ops)
+    Sn = ca.vertcat(*[sn[k] for k in L.sizes])
+    O = ca.vertcat(*[out[k] for k in OUT_NAMES])
+    return ca.Function("loop_step", [S, X, Pv], [Sn, O], ["s", "x", "p"], ["s_next", "out"])
+
+
+def pack_params(P, b=0):
+    """Per-chunk numpy parameters of scenario ``b`` as the flat vector ``p``."""
+    parts = []
+    for k, (r, c) in PAR_SHAPES:
+        a = np.asarray(P[k])
+        if k in ("g1", "guard"):
+            a = a[:, b].reshape(1, 1)
+        elif a.ndim == 3:
+            a = a[b]
+        parts.append(np.asarray(a, float).reshape(r, c).ravel(order="F"))
+    return np.concatenate(parts)
+
+
+class CasadiRunner:
+    """Evaluates chunks of steps with the generated function.
+
+    One scenario: the step is unrolled symbolically over the chunk (an SX
+    function of ``n`` steps, evaluated by casadi's virtual machine; no C
+    compiler needed). Several scenarios: the step is mapped over the batch
+    (``Function.map``, optionally JIT-compiled with the system C compiler,
+    ``jit=True``) and rolled over the chunk with ``mapaccum``.
+    """
+
+    def __init__(self, L, jit=False):
+        import casadi as ca
+
+        self.ca = ca
+        self.L = L
+        self.F = symbolic_step(L)
+        if jit:
+            self.F = ca.Function("loop_step_jit", self.F.sx_in(), self.F(*self.F.sx_in()),
+                                 {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O2"]}})
+        self._fn = {}
+
+    def _chunk_fn(self, n, B):
+        key = (n, B)
+        if key not in self._fn:
+            ca, F = self.ca, self.F
+            if B == 1 and not F.has_free() and F.is_a("SXFunction"):
+                S = ca.SX.sym("s", F.size1_in(0))
+                X = ca.SX.sym("x", F.size1_in(1), n)
+                P = ca.SX.sym("p", F.size1_in(2))
+                s, outs = S, []
+                for k in range(n):
+                    s, o = F(s, X[:, k], P)
+                    outs.append(o)
+                self._fn[key] = ("unrolled", ca.Function("chunk", [S, X, P], [s, ca.horzcat(*outs)]))
+            else:
+                self._fn[key] = ("mapped", F.map(B).mapaccum("chunk", n))
+        return self._fn[key]
+
+    def run_chunk(self, s, X, P):
+        L = self.L
+        keys = list(L.sizes)
+        Bn = next(iter(s.values())).shape[1]
+        n = X.shape[2] if isinstance(X, np.ndarray) else next(iter(X.values())).shape[1]
+        kind, fn = self._chunk_fn(n, Bn)
+        S0 = np.concatenate([s[k] for k in keys], axis=0)                 # (ns, B)
+        Xs = X if isinstance(X, np.ndarray) else np.stack([X[k] for k in EXO_NAMES])   # (9, B, n)
+        if P.get("_packed") is None:
+            P["_packed"] = np.stack([pack_params(P, b) for b in range(Bn)], axis=1)   # (np, B)
+        p = P["_packed"]
+        outs = {}
+        if kind == "unrolled":
+            Sn, O = fn(S0[:, 0], Xs[:, 0, :], p[:, 0])
+            Sn = np.asarray(Sn).reshape(-1, 1)
+            O = np.asarray(O)[:, None, :]                                  # (no, 1, n)
+        else:
+            Xm = Xs.transpose(0, 2, 1).reshape(Xs.shape[0], n * Bn)        # step-major blocks of B
+            Sall, O = fn(S0, Xm, np.tile(p, (1, n)))
+            Sn = np.asarray(Sall)[:, -Bn:]
+            O = np.asarray(O).reshape(len(OUT_NAMES), n, Bn).transpose(0, 2, 1)
+        s_next, i = {}, 0
+        for k in keys:
+            m = L.sizes[k]
+            s_next[k] = Sn[i:i + m].copy()
+            i += m
+        for j, k in enumerate(OUT_NAMES):
+            outs[k] = O[j]
+        return s_next, outs
