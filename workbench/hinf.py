@@ -175,6 +175,22 @@ def partition_plant(P, nmeas, ncon) -> _Plant:
 # Verification (shared by both routes)
 # ---------------------------------------------------------------------------
 
+def _d22_shift(K0, D22):
+    """K = K0 (I + D22 K0)^{-1}: the controller for the plant with D22 from
+    the controller K0 designed for D22 = 0 (u = K0 (y - D22 u)).
+
+    With K0 = (A, B, C, D) and E = (I + D D22)^{-1}:
+    ``K = (A - B D22 E C, B (I - D22 E D), E C, E D)``.
+    """
+    A, B, C, D = ss_data(K0)
+    nu = D.shape[0]
+    Mx = np.eye(nu) + D @ D22
+    if np.linalg.cond(Mx) > 1e12:
+        raise IllPosedInterconnectionError("I + Dk D22 is singular: the D22 loop shift is not well posed")
+    E = np.linalg.inv(Mx)
+    return control.ss(A - B @ D22 @ E @ C, B @ (np.eye(D22.shape[0]) - D22 @ E @ D), E @ C, E @ D)
+
+
 def _controller_fastest_pole(K) -> float:
     if K is None or K.nstates == 0:
         return 0.0
@@ -543,7 +559,11 @@ def _lmi_attempt(pl_s, *, backoff, solver, verbose, options, bound, eps):
         if out2 is not None:
             sol2, g2 = out2
             stats["beta"] = beta
-            status = "optimal" if (st1 == "optimal" and st2 == "optimal") else "optimal_inaccurate"
+            # The returned K is certified by the stage-2 solve, so its status
+            # is the result's status; an inaccurate stage 1 only affects the
+            # reported gamma_opt (recorded in solver_stats and the reason).
+            status = "optimal" if st2 == "optimal" else "optimal_inaccurate"
+            stats["stage1_status"] = st1
             return (sol2, gopt, g2), stats, status, None
     stats["stage2_fallback"] = ("stage 2 failed for every coupling margin beta; using the stage-1 "
                                 "solution at gamma_opt (expect an ill-conditioned controller)")
@@ -675,12 +695,14 @@ def hinfsyn_lmi(P, nmeas, ncon, *, backoff=1.01, precondition=True, solver="CLAR
             info = dict(pinfo, gamma_normalization=c)
             if np.any(pl.D22 != 0):
                 # K0 was designed for y0 = y - D22 u:  u = K0 (y - D22 u).
-                K = control.feedback(K, control.ss(pl.D22), sign=-1)
+                K = _d22_shift(K, pl.D22)
                 info["d22_loop_shift"] = True
             stats["attempts"] = list(attempts)
             reason = (f"gamma_opt={gopt:.6g} minimized, re-solved at gamma_lmi={glmi:.6g} "
                       f"(backoff {backoff:g}); realization '{pinfo['realization']}', "
                       f"omega0={pinfo['omega0']:.4g}, gamma normalization {c:.4g}")
+            if stats.get("stage1_status") == "optimal_inaccurate":
+                reason += "; gamma_opt comes from an inaccurate stage-1 solve (the certificate of K does not)"
             if stats.get("stage1_bound_active"):
                 reason += ("; the compactness bound was active in stage 1 (singular problem: the "
                            "infimum is approached only by high-gain controllers)")
@@ -778,6 +800,8 @@ def hinfsyn_riccati(P, nmeas, ncon, **options) -> HinfResult:
         full column rank, D21 full row rank, no imaginary-axis zeros of the
         P12/P21 pencils).  SB10AD has been seen never to return on exactly
         zero D12/D21.
+        ``precondition`` (default True): hand SB10AD the same balanced,
+        frequency- and u/y-scaled realization as the LMI route (undone in K).
 
     Returns
     -------
@@ -790,6 +814,7 @@ def hinfsyn_riccati(P, nmeas, ncon, **options) -> HinfResult:
     t0 = time.perf_counter()
     pl = partition_plant(P, nmeas, ncon)
     check = options.pop("check_regularity", True)
+    precondition = options.pop("precondition", True)
     try:
         import slycot  # noqa: F401
     except ImportError as exc:
@@ -805,27 +830,51 @@ def hinfsyn_riccati(P, nmeas, ncon, **options) -> HinfResult:
                                   + "; ".join(bad) + ". Use hinfsyn_lmi, which has no rank assumptions.",
                            method="riccati", t0=t0, solver_stats={"solver": "SB10AD", "refused": bad},
                            preconditioning={})
-    Pz = control.ss(P.A, P.B, P.C, np.block([[pl.D11, pl.D12], [pl.D21, np.zeros_like(pl.D22)]]))
+    pl0 = _Plant(pl.A, pl.B1, pl.B2, pl.C1, pl.C2, pl.D11, pl.D12, pl.D21, np.zeros_like(pl.D22))
+    # Preconditioned realization first (SB10AD has been seen to run for
+    # minutes on a poorly scaled realization of the paper's plant), the
+    # original one if that result does not verify.
+    modes = [True, False] if precondition else [False]
+    failed = []
+    for mode in modes:
+        res = _riccati_once(P, pl, pl0, nmeas, ncon, mode, t0)
+        if res.ok:
+            return res
+        failed.append(res)
+    # Nothing verified: report a stabilizing attempt if there is one.
+    stab = [r for r in failed if np.isfinite(r.gamma)]
+    return stab[0] if stab else failed[0]
+
+
+def _riccati_once(P, pl, pl0, nmeas, ncon, precondition, t0):
+    if precondition:
+        pl_s, pinfo, Su, Sy = _precondition(pl0, "balanced", None)
+    else:
+        pl_s, Su, Sy = pl0, np.ones(ncon), np.ones(nmeas)
+        pinfo = {"omega0": 1.0, "realization": "original"}
+    Pz = pl_s.ss()
     ts = time.perf_counter()
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             K, _cl, gam, rcond = control.hinfsyn(Pz, nmeas, ncon)
+            Ak, Bk, Ck, Dk = _unscale_controller(*ss_data(K), pinfo["omega0"], Su, Sy)
+            K = control.ss(Ak, Bk, Ck, Dk)
     except Exception as exc:  # noqa: BLE001 - solver trouble is a status
         return _result(P, None, nmeas, ncon, gamma_lmi=np.nan, gamma_opt=np.nan, backoff=1.0,
                        status="solver_error", reason=f"control.hinfsyn failed: {type(exc).__name__}: {exc}",
                        method="riccati", t0=t0,
                        solver_stats={"solver": "SB10AD", "stage_times_s": {"sb10ad": time.perf_counter() - ts}},
-                       preconditioning={})
+                       preconditioning=pinfo)
     tsb = time.perf_counter() - ts
-    K = control.ss(K.A, K.B, K.C, K.D)
     if np.any(pl.D22 != 0):
-        K = control.feedback(K, control.ss(pl.D22), sign=-1)
+        K = _d22_shift(K, pl.D22)
     stats = {"solver": "SB10AD", "rcond": [float(r) for r in np.ravel(rcond)],
              "stage_times_s": {"sb10ad": tsb}, "cvxpy_status": "n/a"}
     return _result(P, K, nmeas, ncon, gamma_lmi=float(gam), gamma_opt=float(gam), backoff=1.0,
-                   status="optimal", reason=f"SB10AD reported gamma={float(gam):.6g}", method="riccati",
-                   t0=t0, solver_stats=stats, preconditioning={})
+                   status="optimal", reason=f"SB10AD reported gamma={float(gam):.6g} "
+                   f"(realization '{pinfo['realization']}')", method="riccati",
+                   t0=t0, solver_stats=stats, preconditioning=pinfo)
 
 
 def hinfsyn(P, nmeas, ncon, method="lmi", **options) -> HinfResult:

@@ -1,0 +1,284 @@
+"""Tests for workbench.hinf (LMI and verified Riccati synthesis).
+
+Tolerances used below, and why:
+
+* ``gamma <= gamma_lmi * (1 + 1e-3)`` is the verification rule of the module
+  itself (VERIFY_NORM_RTOL); tests re-check it independently.
+* ``gamma_opt`` vs a certified optimum: 2e-3 relative.  The stage-1 LMI is
+  solved by an interior-point method to ~1e-8, but the compactness bounds
+  and the strictness margin (eps = 1e-8) cost up to ~1e-3 on these plants.
+* recomputed ``gamma`` vs the optimum: <= backoff (1.01) * optimum * (1 + 1e-3).
+"""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import control
+
+import workbench.hinf as hinf
+from workbench.errors import SystemShapeError
+from workbench.hinf import HinfResult, hinfsyn, hinfsyn_lmi, hinfsyn_riccati
+from workbench.norms import hinf_norm, is_stable, lft_lower
+
+COMPLEIB = Path("/work/shared/benchmarks/compleib")
+
+
+def _assert_verified(res, P, nmeas, ncon):
+    """Independent re-check of what res claims."""
+    assert res.ok, res.reason
+    assert res.K is not None
+    CL = lft_lower(P, res.K, nmeas, ncon)
+    assert is_stable(CL)
+    g = hinf_norm(CL).value
+    assert g == pytest.approx(res.gamma, rel=1e-6)
+    assert g <= res.gamma_lmi * (1 + 1e-3)
+    assert res.gamma_lmi <= res.backoff * res.gamma_opt * (1 + 1e-9)
+    assert res.closed_loop_max_real_pole < 0
+
+
+# --------------------------------------------------------------------------
+# Peer suite: python-control's own hinfsyn test plants
+# --------------------------------------------------------------------------
+
+def _robust_test_plant():
+    # control/tests/robust_test.py::TestHinf::testHinfsyn (Octave/SB10AD reference K = -1/(s+3))
+    return control.ss(-1, [[1, 1]], [[1], [1]], [[0, 1], [1, 0]])
+
+
+def test_peer_robust_test_plant():
+    P = _robust_test_plant()
+    ric = hinfsyn_riccati(P, 1, 1)
+    assert ric.ok
+    # SB10AD's central controller of the python-control test
+    np.testing.assert_allclose(ric.K.A, [[-3]], atol=1e-6)
+    # This plant's optimum is 0 (SB10AD's K achieves ~1e-17): compare absolutely.
+    assert ric.gamma < 1e-10
+    res = hinfsyn_lmi(P, 1, 1)
+    _assert_verified(res, P, 1, 1)
+    assert res.method == "lmi"
+    assert res.status in ("optimal", "optimal_inaccurate")
+    assert res.gamma < 1e-3
+
+
+@pytest.mark.filterwarnings("ignore:connect:FutureWarning")
+def test_peer_mixsyn_skogestad_example_2_11():
+    # control/tests/robust_test.py::TestMixsyn::testSiso: gamma = 1.37 (atol 1e-2)
+    s = control.tf([1, 0], 1)
+    g = 200 / (10 * s + 1) / (0.05 * s + 1) ** 2
+    w1 = (s / 1.5 + 10) / (s + 10 * 1e-4)
+    w2 = control.tf(1, 1)
+    P = control.augw(g, w1, w2)
+    res = hinfsyn(P, 1, 1)
+    _assert_verified(res, P, 1, 1)
+    assert res.gamma_opt == pytest.approx(1.37, abs=1e-2)
+    ric = hinfsyn_riccati(P, 1, 1)
+    assert ric.ok
+    assert res.gamma_opt == pytest.approx(ric.gamma, rel=2e-3)
+    assert res.gamma <= 1.01 * ric.gamma * (1 + 1e-3)
+
+
+# --------------------------------------------------------------------------
+# Known optimum: COMPleib AC4 (regular; certified bisection bracket
+# [0.5572907, 0.5572907] in reference.json)
+# --------------------------------------------------------------------------
+
+def _load_compleib(name):
+    d = json.loads((COMPLEIB / f"{name}.json").read_text())
+    sh = d["shapes"]
+
+    def M(k):
+        r, c = sh[k]
+        return np.array(d[k], dtype=float).reshape(r, c) if r * c else np.zeros((r, c))
+
+    A, B1, B2, C1, C2, D11, D12, D21 = (M(k) for k in ("A", "B1", "B2", "C1", "C2", "D11", "D12", "D21"))
+    D22 = np.zeros((C2.shape[0], B2.shape[1]))
+    P = control.ss(A, np.hstack([B1, B2]), np.vstack([C1, C2]), np.block([[D11, D12], [D21, D22]]))
+    return P, C2.shape[0], B2.shape[1]
+
+
+@pytest.mark.skipif(not COMPLEIB.exists(), reason="COMPleib data not available")
+def test_known_optimum_compleib_ac4():
+    P, ny, nu = _load_compleib("AC4")
+    gamma_star = 0.5572907
+    res = hinfsyn_lmi(P, ny, nu)
+    _assert_verified(res, P, ny, nu)
+    assert res.gamma_opt == pytest.approx(gamma_star, rel=2e-3)
+    assert res.gamma_opt >= gamma_star * (1 - 1e-4)          # cannot beat the certified optimum
+    assert res.gamma <= 1.01 * gamma_star * (1 + 1e-3)
+
+
+def test_known_optimum_closed_form_static_plant():
+    """z = w1 + u, y = w2 scalar with a decoupled stable state: no controller
+    can cancel w1 from y (y does not see w1), so gamma_opt = 1 (K = 0)."""
+    P = control.ss([[-1.0]], [[0.0, 0.0, 1.0]], [[0.0], [0.0]], [[1.0, 0.0, 1.0], [0.0, 1.0, 0.0]])
+    res = hinfsyn_lmi(P, 1, 1)
+    _assert_verified(res, P, 1, 1)
+    assert res.gamma_opt == pytest.approx(1.0, rel=2e-3)
+    assert res.gamma_opt >= 1.0 - 1e-6
+
+
+# --------------------------------------------------------------------------
+# Singular problem: D12 rank deficient, D21 = 0, D11 != 0, integrator
+# --------------------------------------------------------------------------
+
+def _singular_plant():
+    A = np.array([[0.0, 1.0], [0.0, -1.0]])          # integrator + lag
+    B1 = np.array([[0.0, 0.0], [1.0, 0.5]])
+    B2 = np.array([[0.0, 0.0], [1.0, 0.5]])          # two controls, same direction
+    C1 = np.array([[1.0, 0.0], [0.0, 0.0]])
+    D11 = np.array([[0.3, 0.0], [0.0, 0.0]])
+    D12 = np.array([[0.0, 0.0], [1.0, 1.0]])         # rank 1 < 2 controls
+    C2 = np.array([[1.0, 0.0]])
+    D21 = np.zeros((1, 2))                           # noise-free measurement
+    P = control.ss(A, np.hstack([B1, B2]), np.vstack([C1, C2]),
+                   np.block([[D11, D12], [D21, np.zeros((1, 2))]]))
+    return P, 1, 2
+
+
+def test_singular_problem_riccati_refuses_lmi_solves():
+    P, ny, nu = _singular_plant()
+    ric = hinfsyn_riccati(P, ny, nu)     # guarded: SB10AD may never return on D21 = 0
+    assert not ric.ok
+    assert ric.status == "solver_error"
+    assert "D12" in ric.reason and "D21" in ric.reason
+    res = hinfsyn_lmi(P, ny, nu)
+    _assert_verified(res, P, ny, nu)
+    # the D11 feedthrough cannot be reduced: gamma >= |D11| = 0.3
+    assert res.gamma >= 0.3 - 1e-9
+
+
+@pytest.mark.filterwarnings("ignore:connect:FutureWarning")
+def test_d22_nonzero_same_optimum():
+    P0 = _mixsyn_plant()
+    D22 = np.zeros_like(P0.D)
+    D22[-1, -1] = 0.7
+    P1 = control.ss(P0.A, P0.B, P0.C, P0.D + D22)
+    r0 = hinfsyn_lmi(P0, 1, 1)
+    r1 = hinfsyn_lmi(P1, 1, 1)
+    _assert_verified(r1, P1, 1, 1)
+    assert r1.preconditioning.get("d22_loop_shift") is True
+    # the loop transformation is exact: same optimum
+    assert r1.gamma_opt == pytest.approx(r0.gamma_opt, rel=1e-4)
+
+
+# --------------------------------------------------------------------------
+# Bad input, solver trouble, verification failure
+# --------------------------------------------------------------------------
+
+def test_bad_input_errors():
+    P = _robust_test_plant()
+    with pytest.raises(SystemShapeError, match="nmeas=2 is inconsistent with P: P has 2 outputs"):
+        hinfsyn_lmi(P, 2, 1)
+    with pytest.raises(SystemShapeError, match="ncon=0 is inconsistent"):
+        hinfsyn_lmi(P, 1, 0)
+    with pytest.raises(SystemShapeError, match="must be a control.StateSpace"):
+        hinfsyn_lmi(control.tf([1], [1, 1]), 1, 1)
+    with pytest.raises(SystemShapeError, match="continuous-time"):
+        hinfsyn_lmi(control.ss(P.A * 0.5, P.B, P.C, P.D, 0.1), 1, 1)
+    with pytest.raises(SystemShapeError, match="backoff"):
+        hinfsyn_lmi(P, 1, 1, backoff=0.9)
+    with pytest.raises(SystemShapeError, match="method must be"):
+        hinfsyn(P, 1, 1, method="magic")
+    with pytest.raises(SystemShapeError, match="non-finite"):
+        hinfsyn_lmi(control.ss([[np.nan]], P.B, P.C, P.D), 1, 1)
+
+
+def test_verification_failure_path(monkeypatch):
+    P = _robust_test_plant()
+    real = hinf._reconstruct
+
+    def corrupt(*args, **kw):
+        Ak, Bk, Ck, Dk, c = real(*args, **kw)
+        return -Ak + 50.0 * np.eye(Ak.shape[0]), Bk, Ck, Dk, c   # unstable controller
+
+    monkeypatch.setattr(hinf, "_reconstruct", corrupt)
+    res = hinfsyn_lmi(P, 1, 1)
+    assert res.status == "verification_failed"
+    assert not res.ok and not res.verified
+    assert "not stable" in res.reason
+
+
+def _mixsyn_plant():
+    s = control.tf([1, 0], 1)
+    g = 200 / (10 * s + 1) / (0.05 * s + 1) ** 2
+    w1 = (s / 1.5 + 10) / (s + 10 * 1e-4)
+    return control.augw(g, w1, control.tf(1, 1))
+
+
+@pytest.mark.filterwarnings("ignore:connect:FutureWarning")
+def test_verification_catches_wrong_riccati_gamma(monkeypatch):
+    P = _mixsyn_plant()
+    true = control.hinfsyn
+
+    def lying(P_, ny, nu):
+        K, CL, gam, rc = true(P_, ny, nu)
+        return K, CL, 0.5 * gam, rc        # report half the achieved gamma
+
+    monkeypatch.setattr(hinf.control, "hinfsyn", lying)
+    res = hinfsyn_riccati(P, 1, 1)
+    assert res.status == "verification_failed"
+    assert "exceeds the certified bound" in res.reason
+    assert res.gamma > res.gamma_lmi
+
+
+def test_solver_error_is_a_status(monkeypatch):
+    import cvxpy as cp
+
+    def boom(self, *a, **k):
+        raise cp.error.SolverError("simulated Clarabel failure")
+
+    monkeypatch.setattr(cp.Problem, "solve", boom)
+    res = hinfsyn_lmi(_robust_test_plant(), 1, 1)
+    assert res.status == "solver_error"
+    assert res.K is None and not res.ok
+    assert "simulated Clarabel failure" in res.reason
+
+
+def test_result_is_frozen_and_reports_stats():
+    res = hinfsyn_lmi(_robust_test_plant(), 1, 1)
+    assert isinstance(res, HinfResult)
+    with pytest.raises(Exception):
+        res.gamma = 0.0
+    assert res.solver_stats["solver"] == "CLARABEL"
+    assert "stage_times_s" in res.solver_stats
+    assert {"omega0", "realization", "u_scaling", "y_scaling"} <= set(res.preconditioning)
+    assert res.controller_order == 1
+
+
+# --------------------------------------------------------------------------
+# The paper's design (Section 5, Fig. 7(b)); 16 states, nmeas=2, ncon=1
+# --------------------------------------------------------------------------
+
+#: Stored band for the paper plant: gamma_opt (LMI) ~ 0.98555, Riccati
+#: optimum 0.985490 (SB10AD, recomputed).  The verified gamma must lie in
+#: [gamma_riccati, 1.002 gamma_riccati].
+PAPER_GAMMA_RICCATI = 0.985490
+
+
+@pytest.fixture(scope="module")
+def paper_lmi(paper_plant):
+    return hinfsyn_lmi(paper_plant, 2, 1)
+
+
+def test_paper_plant_solves_optimal(paper_lmi, paper_plant):
+    res = paper_lmi
+    assert res.status == "optimal", res.reason
+    _assert_verified(res, paper_plant, 2, 1)
+    assert res.preconditioning["realization"] == "balanced"
+    assert 50 < res.preconditioning["omega0"] < 500
+    # against the Riccati optimum (stored; SB10AD gives 0.9854904, recomputed 0.9854904)
+    assert res.gamma <= 1.002 * PAPER_GAMMA_RICCATI
+    assert res.gamma >= PAPER_GAMMA_RICCATI * (1 - 1e-4)
+    # the Riccati controller near gamma_opt has a pole near -1e8 rad/s; ours must not
+    assert res.controller_fastest_pole < 1e7
+
+
+@pytest.mark.slow
+def test_paper_plant_against_riccati_live(paper_lmi, paper_plant):
+    ric = hinfsyn_riccati(paper_plant, 2, 1)
+    assert ric.ok, ric.reason
+    assert ric.gamma == pytest.approx(PAPER_GAMMA_RICCATI, rel=1e-5)
+    assert paper_lmi.gamma <= 1.002 * ric.gamma
+    assert ric.controller_fastest_pole > 1e7       # the documented pathology
