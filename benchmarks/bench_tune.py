@@ -34,12 +34,22 @@ sys.path.insert(0, str(ROOT))
 DESIGN = ROOT / "designs" / "zhang2005.toml"
 
 
-def _tasks(base, cands, n, split="train"):
+def _tasks(base, cands, n, split="train", chunk=None):
     out = []
     for ci, c in enumerate(cands):
-        for i in range(n):
-            out.append((f"{split}/c{ci:03d}/s{i:04d}", dict(base, candidate=c.as_dict(), split=split, index=i)))
+        if chunk is None:
+            for i in range(n):
+                out.append((f"{split}/c{ci:03d}/s{i:04d}", dict(base, candidate=c.as_dict(), split=split, index=i)))
+        else:
+            for a in range(0, n, chunk):
+                idx = list(range(a, min(a + chunk, n)))
+                out.append((tuple(f"{split}/c{ci:03d}/s{i:04d}" for i in idx),
+                            dict(base, candidate=c.as_dict(), split=split, indices=idx)))
     return out
+
+
+def _n(tasks):
+    return sum(len(t) if isinstance(t, tuple) else 1 for t, _ in tasks)
 
 
 def _rate(tasks, fn, scheduler, tmp, label):
@@ -48,9 +58,10 @@ def _rate(tasks, fn, scheduler, tmp, label):
 
     with ResultStore(Path(tmp) / label, {"bench": label}) as s:
         r = run_tasks(tasks, fn, s, scheduler=scheduler, n_workers=2, progress=False)
-    return {"label": label, "tasks": len(tasks), "wall_s": r.elapsed_s, "per_s": len(tasks) / r.elapsed_s,
+    n = _n(tasks)
+    return {"label": label, "tasks": n, "wall_s": r.elapsed_s, "per_s": n / r.elapsed_s,
             "startup_s": r.startup_s,
-            "per_s_after_startup": len(tasks) / max(r.elapsed_s - r.startup_s, 1e-9),
+            "per_s_after_startup": n / max(r.elapsed_s - r.startup_s, 1e-9),
             "task_mean_s": r.compute_s / max(r.computed, 1)}
 
 
@@ -92,10 +103,15 @@ def exact(tmp, n_tasks):
     t_K = time.perf_counter() - t0
     base = {"design_path": str(DESIGN), "design_hash": design_hash(d), "job_seed": 0, "controller": K}
     cands = make_candidates(d, t, 0)[:2]
-    tasks = _tasks(base, cands, max(n_tasks // 2, 1))
-    out = {"controller_s": t_K, "rows": []}
-    for sched in ("inprocess", "local"):
-        out["rows"].append(dict(_rate(tasks, evaluate_task, sched, tmp, f"exact {sched}"), scheduler=sched))
+    out = {"controller_s": t_K, "rows": [], "duration_s": t.duration_s, "step_s": t.step_s}
+    for sched, chunk in (("inprocess", None), ("local", None), ("inprocess", 4)):
+        tasks = _tasks(base, cands, max(n_tasks // 2, 1), chunk=chunk)
+        out["rows"].append(dict(_rate(tasks, evaluate_task, sched, tmp, f"exact {sched} chunk={chunk}"),
+                                scheduler=sched + ("" if chunk is None else f", {chunk} side by side")))
+    n_full = (t.candidates + 1 + len(t.starts)) * t.train + 2 * t.validate
+    best = max(r["per_s_after_startup"] for r in out["rows"])
+    out["full_tasks"] = n_full
+    out["full_estimate_min"] = n_full / best / 60.0
     return out
 
 
@@ -128,7 +144,9 @@ def markdown(res) -> str:
         for r in ex["rows"]:
             L.append(f"| {r['scheduler']} | {r['tasks']} | {r['wall_s']:.1f} | {r['startup_s']:.1f} | {r['per_s']:.3f} | "
                      f"{r['per_s_after_startup']:.3f} | {r['task_mean_s']:.3f} |")
-        L.append("")
+        L += ["", f"Scenario: {ex['duration_s']} s at step {ex['step_s']} s. A full default job is "
+              f"{ex['full_tasks']} evaluations: at the best rate above that is about "
+              f"{ex['full_estimate_min']:.0f} min.", ""]
     fu = res.get("full")
     L += ["## One full tuning run at the default sizes", ""]
     if fu is None:
@@ -161,6 +179,8 @@ def main(argv=None) -> int:
     ap.add_argument("--tasks", type=int, default=16, help="exact evaluations per scheduler")
     ap.add_argument("--no-full", action="store_true")
     ap.add_argument("--no-exact", action="store_true")
+    ap.add_argument("--full-max-min", type=float, default=30.0,
+                    help="skip the full run when its estimate exceeds this many minutes")
     a = ap.parse_args(argv)
     import os
 
@@ -170,7 +190,14 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         res["overhead"] = overhead(tmp)
         res["exact"] = None if a.no_exact else exact(tmp, a.tasks)
-        res["full"] = None if a.no_full or (res["exact"] or {}).get("error") else full(tmp)
+        ex = res["exact"] or {}
+        if a.no_full or ex.get("error"):
+            res["full"] = None
+        elif ex.get("full_estimate_min", 0) > a.full_max_min:
+            res["full"] = {"error": f"skipped: estimated {ex['full_estimate_min']:.0f} min at the measured rate "
+                                    f"(> --full-max-min {a.full_max_min:g}; target < 15 min)"}
+        else:
+            res["full"] = full(tmp)
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     Path(a.out).write_text(markdown(res))
     print(markdown(res))

@@ -312,6 +312,7 @@ def test_cost_terms_and_failure():
     assert c["cost"] == pytest.approx(0.4 + 2.0 * 1.5 / 5.0 + 0.5 * 0.2)
     assert c["n_switches"] == 2 and not c["failed"] and c["wrong_time_available"]
     assert objective.cost({"status": "diverged", "rms_ratio": 0.1}, w)["cost"] == 10.0
+    assert objective.cost({"status": "ok", "rms_ratio": 30.0}, w)["cost"] == 10.0   # capped: never above a failure
     assert objective.cost({"status": "ok", "rms_ratio": float("nan")}, w)["failed"]
     c = objective.cost({"status": "ok", "rms_ratio": 0.4}, w)
     assert c["cost"] == 0.4 and not c["wrong_time_available"]

@@ -29,8 +29,11 @@ For one scenario simulated with the hybrid controller (Secs. 6-7)::
   No grace period is given: the detection delay the windowing period t_p
   causes (Eq. 19 decides only at window ends) is exactly part of what is
   being traded off.
-* a simulation that failed (status other than ``"ok"``, or a non-finite
-  RMS ratio) costs ``failure_cost``.
+* a simulation that failed (status other than ``"ok"``, e.g. the
+  simulator's stroke-limit divergence, or a non-finite RMS ratio) costs
+  ``failure_cost``, and a live run's cost is capped at ``failure_cost``:
+  failing is never cheaper than any run that stays alive, and one
+  pathological scenario cannot dominate a mean without bound.
 
 If the simulator does not return the time series needed for ``T_wrong``
 (σ, θ̂, θ), the term is 0 and ``wrong_time_available`` is False in the
@@ -53,7 +56,7 @@ class CostWeights:
 
     bump_weight: float = 1.0
     wrong_controller_weight: float = 0.5
-    failure_cost: float = 10.0
+    failure_cost: float = 20.0
     convergence_tol: float = 0.1
     saturation_v: float = 5.0
 
@@ -152,7 +155,8 @@ def cost(metrics: dict, weights: CostWeights) -> dict:
     if failed:
         c = float(weights.failure_cost)
     else:
-        c = rms + weights.bump_weight * bump + weights.wrong_controller_weight * wf
+        c = min(rms + weights.bump_weight * bump + weights.wrong_controller_weight * wf,
+                float(weights.failure_cost))
     return dict(cost=c, rms_ratio=rms if math.isfinite(rms) else None, bump=bump if math.isfinite(bump) else None,
                 wrong_fraction=wf, wrong_time_available=bool(wf_ok), n_switches=len(jumps),
                 failed=bool(failed), status=str(status))

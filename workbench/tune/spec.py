@@ -27,7 +27,7 @@ is in the paper except the Eq. 21 rule for ``e2_ratio`` as a start and the
     starts = [[2.0e-5, 3.5e-5, 0.5]]  # extra candidates [e1, e2, t_p]
     bump_weight = 1.0               # objective: weight of sum |du| / u_sat at switches
     wrong_controller_weight = 0.5   # objective: weight of the wrong-controller time fraction
-    failure_cost = 10.0             # cost of a diverged / failed simulation
+    failure_cost = 20.0             # cost of a diverged / failed run (and the cap of any run)
     convergence_tol = 0.1           # estimates "converged" when max |rel. error| <= this
 
 Validation happens once, in :func:`parse_tuning`, before any work starts;
@@ -99,7 +99,7 @@ class TuningSpec:
     starts: tuple = ()
     bump_weight: float = 1.0
     wrong_controller_weight: float = 0.5
-    failure_cost: float = 10.0
+    failure_cost: float = 20.0
     convergence_tol: float = 0.1
 
     def to_dict(self) -> dict:
