@@ -45,8 +45,20 @@ class PipelineResult:
 
     @property
     def K_implementable(self):
-        """The reduced, discretized controller (what the simulator runs)."""
-        return None if self.discretization is None else self.discretization.Kd
+        """The reduced, discretized controller (what the simulator runs),
+        with named signals ``y1, y2 -> u``."""
+        return None if self.discretization is None else named_controller(self.discretization.Kd)
+
+    def controllers(self) -> dict:
+        """``{"full", "reduced", "discrete"}`` -> named controller (those that exist)."""
+        out = {}
+        if self.hinf is not None and self.hinf.K is not None:
+            out["full"] = named_controller(self.hinf.K)
+        if self.reduction is not None and self.reduction.K is not None:
+            out["reduced"] = named_controller(self.reduction.K)
+        if self.discretization is not None and self.discretization.Kd is not None:
+            out["discrete"] = named_controller(self.discretization.Kd)
+        return out
 
     def report(self) -> dict:
         """The content of ``report.json`` (JSON-safe after
@@ -96,6 +108,18 @@ class PipelineResult:
         if self.validation:
             rep["validation"] = self.validation
         return rep
+
+
+CONTROLLER_INPUTS = ("y1", "y2")   # LVDT x - z [m], base acceleration z'' [m/s^2]
+CONTROLLER_OUTPUTS = ("u",)        # valve voltage [V]
+
+
+def named_controller(K):
+    """K with the paper's signal names (inputs ``y1, y2``, output ``u``)."""
+    import control
+
+    return control.ss(K.A, K.B, K.C, K.D, K.dt, inputs=list(CONTROLLER_INPUTS),
+                      outputs=list(CONTROLLER_OUTPUTS), name="K")
 
 
 def _stage(result: PipelineResult, name: str, fn, progress):

@@ -62,13 +62,8 @@ def write_outputs(res, out: Path, *, plots: bool = True) -> dict:
     # artefacts while they are being replaced: remove it first.
     (out / "report.json").unlink(missing_ok=True)
     artefacts = {}
-    ctrl = {}
-    if res.hinf is not None and res.hinf.K is not None:
-        ctrl["full"] = rp.statespace_to_dict(res.hinf.K)
-    if res.reduction is not None and res.reduction.K is not None:
-        ctrl["reduced"] = rp.statespace_to_dict(res.reduction.K)
-    if res.discretization is not None and res.discretization.Kd is not None:
-        ctrl["discrete"] = rp.statespace_to_dict(res.discretization.Kd)
+    ks = res.controllers()
+    ctrl = {name: rp.statespace_to_dict(K) for name, K in ks.items()}
     if ctrl:
         ctrl["note"] = ("u = K [y1; y2]: y1 = LVDT relative position x - z [m], y2 = base acceleration "
                         "z'' [m/s^2]; u = valve voltage [V]")
@@ -86,11 +81,6 @@ def write_outputs(res, out: Path, *, plots: bool = True) -> dict:
         rp.atomic_savefig(fig, out / "sv.png", dpi=110)
         plt.close(fig)
         artefacts["sv.png"] = rp.sha256_file(out / "sv.png")
-        ks = {"full": res.hinf.K}
-        if res.reduction is not None and res.reduction.K is not None:
-            ks["reduced"] = res.reduction.K
-        if res.discretization is not None and res.discretization.Kd is not None:
-            ks["discrete"] = res.discretization.Kd
         fig, axes = plt.subplots(2, 1, sharex=True, figsize=(7, 6))
         rp.plot_controller_bode(ks, axes=axes)
         axes[0].set_title(f"{res.design.name}: controller")

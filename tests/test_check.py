@@ -1,0 +1,53 @@
+"""`python -m workbench.check` on every design in designs/, and its exit
+code on a deliberately failing requirement."""
+
+import json
+from pathlib import Path
+
+import pytest
+
+from workbench import check
+from workbench.design import Requirement
+
+ROOT = Path(__file__).resolve().parents[1]
+DESIGNS = sorted((ROOT / "designs").glob("*.toml"))
+
+
+@pytest.mark.parametrize("path", DESIGNS, ids=[p.stem for p in DESIGNS])
+def test_every_design_passes_its_requirements_and_baseline(path, capsys):
+    rc = check.main([str(path)])
+    out, err = capsys.readouterr()
+    assert rc == 0, out + err
+    assert "FAIL" not in out
+
+
+def test_failing_requirement_exits_1_and_names_it(tmp_path, capsys):
+    text = (ROOT / "designs" / "zhang2005.toml").read_text()
+    text = text.replace("mu_upper_peak_max = 1.0", "mu_upper_peak_max = 0.5", 1)
+    text = text.replace("disk_margin_min = 0.5", "disk_margin_min = 1.5", 1)
+    p = tmp_path / "strict.toml"
+    p.write_text(text)
+    rc = check.main([str(p), "--no-baseline"])
+    out, err = capsys.readouterr()
+    assert rc == 1
+    assert "mu_upper_peak_max" in err and "disk_margin_min" in err
+    assert "gamma_max" not in err  # the passing ones are not named as failures
+    assert out.count("FAIL") == 2
+
+
+def test_compare_against_baseline_tolerances():
+    rep = {"gamma": 1.0, "controller_order": 16, "mu_upper_peak": 0.9}
+    base = {"metrics": {"gamma": 0.995, "controller_order": 15, "mu_upper_peak": 0.9}, "rtol": {"gamma": 0.01}}
+    rows = {r.name: r for r in check.compare(rep, [Requirement("gamma", 0.99, "max")], base)}
+    assert not rows["gamma_max"].passed
+    assert rows["gamma"].passed                  # 0.5 % off, tolerance 1 %
+    assert not rows["controller_order"].passed   # integers must match exactly
+    assert rows["mu_upper_peak"].passed
+
+
+def test_bad_baseline_file_exit_2(tmp_path, capsys):
+    b = tmp_path / "b.json"
+    b.write_text("{not json")
+    rc = check.main([str(ROOT / "designs" / "zhang2005.toml"), "--baseline", str(b)])
+    assert rc == 2
+    assert "baseline is not valid JSON" in capsys.readouterr().err
