@@ -34,7 +34,7 @@ from ..errors import ScenarioError
 from .bumpless import conditioning, latent_tracking, triplet_gains
 from .hinf_ctrl import prepare_controller
 from .linear import DiscreteLTI, discretize, lti_output, lti_update
-from .mrac import lse_step, regressor, regressor_filters, rst_blocks, rst_solve
+from .mrac import lse_step, regressor, regressor_advance, regressor_filters, rst_blocks, rst_solve
 from .ops import NUMPY
 from .plant import BIG, actuator_step, plant_discrete, plant_step
 from .reference import reference_block
@@ -196,7 +196,8 @@ def loop_step(L: Loop, s: dict, x: dict, P: dict, ops=NUMPY):
     u_L = ops.where(sigma, u_K, u_M)
     u_p = actuator_step(u_A, s["up"], {"u_sat": L.u_sat, "du_max": L.du_max}, ops)
     # -- LSE (Eqs. 4-6) -------------------------------------------------------
-    z, phi = regressor(s["xly"], s["xlu"], y1, L.Fy, L.Fu, ops)
+    xly, xlu = regressor_advance(s["xly"], s["xlu"], s["y1h"], y1, s["up"], L.Fy, L.Fu, ops)
+    z, phi = regressor(xly, xlu, y1, L.Fy, L.Fu, ops)
     th, Pc, e = lse_step(s["th"], s["P"], z, phi,
                          {"theta_s": L.theta_s, "y_s": L.settings.lse_scale_m, "h": h,
                           "alpha": L.design.mrac.forgetting_factor,
@@ -210,7 +211,7 @@ def loop_step(L: Loop, s: dict, x: dict, P: dict, ops=NUMPY):
         "xr": lti_update(s["xr"], y2, L.ref, ops), "xf": lti_update(s["xf"], y1, L.Gf, ops),
         "xK": ops.where(tick, lti_update(s["xK"], yK, K, ops), s["xK"]) if K.n else s["xK"],
         "uKh": u_K,
-        "xly": lti_update(s["xly"], y1, L.Fy, ops), "xlu": lti_update(s["xlu"], u_p, L.Fu, ops),
+        "xly": xly, "xlu": xlu,
         "th": th, "P": Pc,
         "xC1": ops.mv(P["P1"], s["xC1"]) + ops.mv(P["G1"], r_in),
         "xC2": ops.mv(P["P2"], s["xC2"]) + ops.mv(P["G2"], y_f),
@@ -339,5 +340,13 @@ def run_batch(design, scenarios, K, *, mode="hybrid", bumpless=True, settings=Si
         if bad.any():
             for k in s:
                 s[k][:, bad] = 0.0          # frozen (already reported); keeps the batch finite
+    for b in range(Bn):
+        okb = (X["ok1"][b] > 0.5) & (X["ok2"][b] > 0.5)
+        starts = np.flatnonzero(~okb & np.r_[True, okb[:-1]])
+        for k in starts:
+            which = "LVDT" if X["ok1"][b, k] < 0.5 else "accelerometer"
+            events[b].append({"t": k * h, "event": f"{which} sample missing or NaN: held the last valid sample, "
+                              "froze the LSE, supervisor fell back to H-inf (window poisoned)"})
+        events[b].sort(key=lambda ev: ev["t"])
     return {"t": np.arange(N) * h, "out": outs, "status": status, "events": events,
             "wall_seconds": time.perf_counter() - t0, "loop": L, "final_state": s}

@@ -56,7 +56,7 @@ import numpy as np
 
 from .linear import DiscreteLTI, zoh
 
-__all__ = ["lambda_poly", "regressor_filters", "regressor", "lse_step", "rst_solve", "rst_blocks",
+__all__ = ["lambda_poly", "regressor_filters", "regressor", "regressor_advance", "lse_step", "rst_solve", "rst_blocks",
            "closed_loop_polys"]
 
 
@@ -81,11 +81,28 @@ def regressor_filters(design, h, lambda_1=2 * math.pi):
     A = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [-l0, -l1, -l2]])
     B = np.array([[0.0], [0.0], [1.0]])
     Phi, Gam = zoh(A, B, h)
+    # first-order hold for the sampled (continuous) y: the interval [t_{k-1}, t_k]
+    # is integrated with y linear between y[k-1] and y[k] (both known at t_k);
+    # u is truly piecewise constant (ZOH exact). Gam1 = int_0^h e^{A(h-s)} B s/h ds.
+    from .linear import expm_small
+    M = np.zeros((5, 5))
+    M[:3, :3], M[:3, 3:4], M[3, 4] = A * h, B * h, 1.0
+    E = expm_small(M)
+    Gam1 = E[:3, 4:5]
     Cy = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-l0, -l1, -l2]])
     Dy = np.array([[0.0], [0.0], [1.0]])   # p^3/Lambda = 1 - (l2 p^2 + l1 p + l0)/Lambda
     Cu = np.array([[1.0, 0.0, 0.0]])
     Du = np.zeros((1, 1))
-    return DiscreteLTI(Phi, Gam, Cy, Dy), DiscreteLTI(Phi, Gam, Cu, Du)
+    Fy = DiscreteLTI(Phi, Gam, Cy, Dy)
+    Fy.B1 = Gam1                        # FOH ramp term (see above)
+    return Fy, DiscreteLTI(Phi, Gam, Cu, Du)
+
+
+def regressor_advance(xy, xu, y_prev, y, u_prev, Fy, Fu, ops):
+    """Filter states at ``t_k`` from those at ``t_{k-1}`` (FOH in y, ZOH in u)."""
+    xy_k = ops.mv(Fy.A, xy) + ops.mv(Fy.B, y_prev) + ops.mv(Fy.B1, y - y_prev)
+    xu_k = ops.mv(Fu.A, xu) + ops.mv(Fu.B, u_prev)
+    return xy_k, xu_k
 
 
 def regressor(xy, xu, y, Fy, Fu, ops):
