@@ -1,0 +1,113 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: py:percent
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#   kernelspec:
+#     display_name: Python 3
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # 01 — H∞ design of the paper's vibration isolator
+#
+# Load the design of Zhang, Alleyne & Zheng (2005), look at every weight, build the
+# generalized plant P of Fig. 7(b), synthesize by LMI, compare with SLICOT's Riccati
+# controller, back off, reduce and discretize — each step with the γ it costs, every γ
+# recomputed from the closed loop rather than taken from a solver.
+#
+# `WORKBENCH_NB_SIZE=small` (set by the test suite) skips the slow Riccati cross-check.
+
+# %%
+import os
+from pathlib import Path
+
+import control
+import matplotlib.pyplot as plt
+import numpy as np
+
+from workbench.design import load
+from workbench.hinf import hinfsyn_lmi, hinfsyn_riccati
+from workbench.interconnect import NCON, NMEAS, generalized_plant
+from workbench.norms import hinf_norm, lft_lower
+from workbench.reduce import discretize_controller, reduce_controller
+from workbench.report import plot_singular_values
+
+SMALL = os.environ.get("WORKBENCH_NB_SIZE", "full") == "small"
+ROOT = Path.cwd() if (Path.cwd() / "designs").exists() else Path.cwd().parent
+design = load(ROOT / "designs" / "zhang2005.toml")
+design.meta
+
+# %% [markdown]
+# ## The weights (Eqs. 10–16)
+
+# %%
+w = np.logspace(-2, 5, 500)
+fig, ax = plt.subplots(figsize=(8, 4.5))
+for name, W in vars(design.weights).items():
+    ax.loglog(w / (2 * np.pi), np.abs(W(1j * w)), label=name)
+ax.loglog(w / (2 * np.pi), np.abs(design.reference.G_ref_eq18(1j * w)), "k--", label="G_ref (Eq. 18)")
+ax.set_xlabel("frequency [Hz]"); ax.set_ylabel("magnitude"); ax.grid(True, which="both", alpha=0.3)
+ax.legend(fontsize="small", ncol=2)
+
+# %% [markdown]
+# ## The generalized plant
+# Every block is realized on its own as balanced sections, then connected (NOTES.md §3).
+
+# %%
+P = generalized_plant(design)
+print(P.nstates, "states; inputs", P.input_labels, "outputs", P.output_labels)
+print("largest |A| entry", np.abs(P.A).max())
+
+# %% [markdown]
+# ## LMI synthesis: γ_opt, back-off, verification
+
+# %%
+res = hinfsyn_lmi(P, NMEAS, NCON)
+print(res.status, "| gamma_opt", res.gamma_opt, "| gamma_lmi", res.gamma_lmi, "| gamma (recomputed)", res.gamma)
+print("controller order", res.controller_order, "fastest pole", f"{res.controller_fastest_pole:.3g} rad/s")
+print("solve time", f"{res.solve_time_s:.2f} s")
+# independent check, here in the notebook: recompute the closed loop and its norm
+cl = lft_lower(P, res.K, NMEAS, NCON)
+g = hinf_norm(cl).value
+assert res.ok and res.status == "optimal"
+assert abs(g - res.gamma) <= 1e-6 * g and g <= res.gamma_lmi * (1 + 1e-3)
+assert np.max(np.linalg.eigvals(cl.A).real) < 0
+assert 0.98 < g < 0.99          # the paper's μ-tools controller: μ peak 0.994
+
+# %% [markdown]
+# ## Riccati cross-check (SLICOT SB10AD)
+# SLICOT's controller near γ_opt has a pole near −1e8 rad/s; its reported γ is not trusted
+# either: it is recomputed the same way.
+
+# %%
+if not SMALL:
+    ric = hinfsyn_riccati(P, NMEAS, NCON)
+    print(ric.status, "reported", ric.gamma_lmi, "recomputed", ric.gamma,
+          "fastest pole", f"{ric.controller_fastest_pole:.3g}")
+    if ric.ok:
+        assert res.gamma <= 1.002 * ric.gamma
+
+# %% [markdown]
+# ## Reduce and discretize
+
+# %%
+red = reduce_controller(res.K, P, NMEAS, NCON, gamma_tol=design.synthesis.reduce_gamma_tol)
+dis = discretize_controller(red.K, P, NMEAS, NCON, design.implementation.sample_rate_hz)
+print("reduced order", red.order, "gamma", red.gamma, "|", red.reason)
+print("discrete at", design.implementation.sample_rate_hz, "Hz: gamma", dis.gamma_discrete, "|", dis.reason)
+assert red.order < res.controller_order and red.gamma <= res.gamma * 1.02
+for fs in (2000, 5000, 10000):
+    print(f"  sample rate {fs:6d} Hz -> discrete gamma {discretize_controller(red.K, P, NMEAS, NCON, fs).gamma_discrete:.4f}")
+
+# %% [markdown]
+# ## Closed-loop singular values
+
+# %%
+fig, ax = plt.subplots(figsize=(8, 4.5))
+plot_singular_values(cl, res.gamma, ax=ax, label="full-order K")
+plot_singular_values(lft_lower(P, red.K, NMEAS, NCON), None, ax=ax, label=f"reduced K (order {red.order})")
+ax.set_ylim(-120, 10)

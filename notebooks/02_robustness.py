@@ -1,0 +1,93 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: py:percent
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#   kernelspec:
+#     display_name: Python 3
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # 02 — Robustness: μ bounds, margins and D-K iteration
+#
+# The paper accepts its H∞ controller because "a maximum μ value at 0.994 … means robust
+# performance can be guaranteed". Here the same check in Python: certified upper *and*
+# lower bounds of μ on an adaptive frequency grid, robust stability and performance
+# margins, the disk margin at the plant input, and μ-synthesis by D-K iteration.
+#
+# `WORKBENCH_NB_SIZE=small` (the test suite) limits D-K to two iterations.
+
+# %%
+import os
+from pathlib import Path
+
+import control
+import matplotlib.pyplot as plt
+import numpy as np
+
+from workbench.analysis import PAPER_MU_PEAK, plant_input_loop, plot_mu
+from workbench.design import load
+from workbench.hinf import hinfsyn_lmi
+from workbench.interconnect import (NCON, NMEAS, PERFORMANCE_COLS, PERFORMANCE_ROWS, UNCERTAINTY_COLS,
+                                    UNCERTAINTY_ROWS, generalized_plant)
+from workbench.margins import loop_margins, robust_report
+from workbench.mu import dk_iteration, mu_bounds
+from workbench.norms import lft_lower
+
+SMALL = os.environ.get("WORKBENCH_NB_SIZE", "full") == "small"
+ROOT = Path.cwd() if (Path.cwd() / "designs").exists() else Path.cwd().parent
+design = load(ROOT / "designs" / "zhang2005.toml")
+P = generalized_plant(design)
+hinf = hinfsyn_lmi(P, NMEAS, NCON)
+N = lft_lower(P, hinf.K, NMEAS, NCON)     # rows [z, e1, e2], columns [w, d1..d4]
+print("structure (mussv form):", design.uncertainty_structure, "| N is", N.noutputs, "x", N.ninputs)
+
+# %% [markdown]
+# ## μ over frequency: upper bound, certified lower bound, the paper's 0.994
+
+# %%
+mu = mu_bounds(N, list(design.uncertainty_structure))
+print(f"μ peak: upper {mu.peak_upper:.6f}, lower {mu.peak_lower:.6f} at {mu.peak_omega:.3g} rad/s; "
+      f"{len(mu.omega)} grid points after {mu.n_refinements} refinements; status {mu.status}")
+assert np.all(mu.upper >= mu.lower)
+assert mu.peak_gap < 1e-3                   # two blocks: the D-scaled bound is exact
+assert mu.peak_upper <= hinf.gamma * (1 + 1e-6)
+assert 0.98 < mu.peak_upper < 1.0           # robust performance holds, close to the paper's 0.994
+ax = plot_mu({"H∞ controller": mu})
+
+# %% [markdown]
+# ## Robust stability, robust performance, nominal performance
+
+# %%
+rr = robust_report(N, list(design.uncertainty_structure), list(PERFORMANCE_ROWS), list(PERFORMANCE_COLS),
+                   list(UNCERTAINTY_ROWS), list(UNCERTAINTY_COLS))
+print(f"nominal performance peak σ̄ = {rr.nominal_performance_peak:.4f}")
+print(f"robust stability: μ_RS peak {rr.robust_stability.peak_upper:.4f} -> stable for all |Δ| < {rr.stability_margin:.3f}"
+      f" (peak at {rr.stability_margin_omega:.3g} rad/s)")
+print(f"robust performance μ_RP peak {rr.rp_peak:.4f}")
+assert rr.stability_margin > 1 and rr.rp_peak < 1
+
+# %% [markdown]
+# ## Loop margins at the plant input (L = −K_y1 G_nom)
+
+# %%
+L = plant_input_loop(design, hinf.K)
+lm = loop_margins(L)
+print(f"disk margin α = {lm.disk.alpha:.4f}: ±{lm.disk.gain_margin_db:.2f} dB and ±{lm.disk.phase_margin_deg:.1f}° simultaneously")
+print("python-control disk_margins:", lm.crosscheck)
+assert abs(lm.disk.alpha - lm.crosscheck["alpha"]) <= 1e-3 * lm.disk.alpha
+
+# %% [markdown]
+# ## μ-synthesis by D-K iteration
+
+# %%
+dk = dk_iteration(P, NMEAS, NCON, list(design.uncertainty_structure), max_iter=2 if SMALL else 6)
+for it in dk.iterations:
+    print(f"iteration {it.index}: μ peak {it.mu_peak:.4f} (lower {it.mu_peak_lower:.4f}), "
+          f"controller order {it.controller_order}, D fit orders {it.fit_orders}, {it.synthesis_status}")
+print(f"H∞ controller μ peak {mu.peak_upper:.4f}  vs  D-K μ peak {dk.mu_peak:.4f}  (paper {PAPER_MU_PEAK})")
+assert dk.mu_peak <= mu.peak_upper * (1 + 1e-3)   # D-K never makes μ worse than its first K step
