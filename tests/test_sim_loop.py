@@ -1,0 +1,166 @@
+"""The assembled loop: cross-check against python-control, bumpless on/off,
+faults, bad input, the casadi paths (issue items 7-12)."""
+
+import subprocess
+import sys
+
+import control
+import numpy as np
+import pytest
+
+from workbench.design import load
+from workbench.errors import ScenarioError
+from workbench.scenario_spec import DisturbanceSpec, EnvironmentSpec, FaultSpec, JumpSpec
+from workbench.sim import Scenario, simulate
+from workbench.sim.engine import EXO_NAMES, Loop, loop_step
+from workbench.sim.hinf_ctrl import builtin_controller
+from workbench.sim.ops import NUMPY, CasadiOps
+
+D = load("designs/zhang2005.toml")
+K = builtin_controller(D)
+H = 5e-4
+SINE10 = DisturbanceSpec(kind="sine", frequency_hz=(10.0,), amplitude_m_s2=(1.0,))
+ENV = EnvironmentSpec(lvdt_noise_std_m=5e-7, accel_noise_std_m_s2=5e-3)
+
+
+def test_forced_response_cross_check():
+    """Saturation off, supervisor locked to H-inf, discrete K at the step and the
+    ZOH-discrete plant: x_r equals control.forced_response of the linear discrete
+    closed loop to 1e-6 relative (observed ~1e-12: same matrices up to realization)."""
+    Kd = control.c2d(K, H, "zoh")
+    sc = Scenario(duration_s=1.0, step_s=H, disturbance=DisturbanceSpec(kind="multisine", frequency_hz=(3.0, 10.0),
+                  amplitude_m_s2=(1.0, 1.0)), saturation=False, environment=ENV, noise_seed=3)
+    r = simulate(D, sc, controller=Kd, mode="hinf", backend="numpy")
+    from workbench.sim.scenario import exogenous
+    ex = exogenous(sc, D.supervisor.t_p)
+    Gd = control.c2d(control.ss(D.plant.G_p.to_tf()), H, "zoh")
+    Gd = control.ss(Gd.A, Gd.B, Gd.C, Gd.D, H, inputs=["u"], outputs=["x_r"])
+    Kn = control.ss(Kd.A, Kd.B, Kd.C, Kd.D, H, inputs=["y1", "y2"], outputs=["u"])
+    s1 = control.summing_junction(["x_r", "n1"], "y1", dt=H)
+    s2 = control.summing_junction(["zdd", "n2"], "y2", dt=H)
+    cl = control.interconnect([Gd, Kn, s1, s2], inplist=["zdd", "n1", "n2"], outlist=["x_r"], dt=H)
+    _, y = control.forced_response(cl, np.arange(sc.n_steps) * H, np.vstack([ex["zdd"], ex["n1"], ex["n2"]]))
+    err = np.max(np.abs(r.x_r - y)) / np.max(np.abs(y))
+    assert err < 1e-6, err
+
+
+def _short(**kw):
+    base = dict(duration_s=2.0, step_s=H, disturbance=SINE10, theta0=(900.0, 60000.0, 7000.0), environment=ENV)
+    base.update(kw)
+    return Scenario(**base)
+
+
+def test_bumpless_makes_the_switch_jump_smaller():
+    off = simulate(D, _short(), controller=K, bumpless=False)
+    on = simulate(D, _short(), controller=K, bumpless=True)
+    assert off.metrics["switch_times_s"] == on.metrics["switch_times_s"] == [1.0]
+    j_off, j_on = off.metrics["control_jump_at_switch_v"][0], on.metrics["control_jump_at_switch_v"][0]
+    # with latent tracking, the step at the switch is the ordinary one-step change of a 10 Hz u
+    # (2 pi 10 Hz * |u| * h ~ 0.05 V); the excess over that, the bump, is >= 10x smaller than without
+    k = int(round(1.0 / H))
+    d2 = lambda r: abs((r.u[k] - r.u[k - 1]) - (r.u[k - 1] - r.u[k - 2]))
+    assert j_on < j_off
+    assert d2(off) >= 10 * d2(on), (d2(off), d2(on))
+
+
+def test_casadi_path_equals_numpy_path():
+    sc = _short(duration_s=1.2)
+    a = simulate(D, sc, controller=K, backend="numpy")
+    b = simulate(D, sc, controller=K, backend="casadi")
+    for k in ("u", "x_r", "e", "sigma", "b_hat"):
+        np.testing.assert_allclose(b.series[k], a.series[k], rtol=1e-9, atol=1e-12 * np.max(np.abs(a.series[k]) + 1e-30))
+
+
+def test_relaxed_casadi_step_converges_to_exact_step():
+    """One full loop step: smooth casadi ops -> exact numpy step as sharpness grows."""
+    import casadi as ca
+    from workbench.sim.compiled import pack_params, symbolic_step
+    from workbench.sim.engine import run_batch
+
+    L = Loop(D, K, H)
+    r = run_batch(D, [_short(duration_s=0.6)], K, record=False)
+    s = r["final_state"]
+    x = {k: np.array([[v]]) for k, v in zip(EXO_NAMES, [0.7, 1e-7, 1e-3, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0])}
+    from workbench.sim.mrac import rst_blocks, rst_solve
+    R, S, T, ok = rst_solve(D.plant.theta, D)
+    P = L.params(np.array([D.plant.theta]), rst_blocks(R, S, T, H), ok)
+    sn, _ = loop_step(L, s, x, P, NUMPY)
+    exact = np.concatenate([sn[k][:, 0] for k in L.sizes])
+    s0 = np.concatenate([s[k][:, 0] for k in L.sizes])
+    xv = np.array([x[k][0, 0] for k in EXO_NAMES])
+    errs = []
+    for kk in (1e2, 1e4, 1e6):
+        F = symbolic_step(L, CasadiOps(sharpness=kk))
+        v = np.asarray(F(s0, xv, pack_params(P))[0]).ravel()
+        errs.append(np.max(np.abs(v - exact) / (np.abs(exact) + 1e-3 * np.max(np.abs(exact)))))
+    assert errs[-1] < 1e-5 and errs[0] > errs[-1], errs
+
+
+def test_plant_jump_goes_back_to_hinf_then_mrac():
+    sc = Scenario.from_design(D, "jump", duration_s=20.0, metric_window_s=None)
+    r = simulate(D, sc, controller=K)
+    assert r.status == "ok"
+    sw = r.metrics["switch_times_s"]
+    assert sw[0] < 12.0                                  # MRAC before the jump
+    back = [t for t in sw if t > 12.0]
+    assert back and back[0] <= 13.0                      # back to H-inf within two windows of the jump
+    assert r.sigma[-1] == 1 or len(back) >= 2            # MRAC again after re-identification
+
+
+def test_sensor_nan_falls_back_to_hinf_and_is_recorded():
+    sc = _short(duration_s=3.0, faults=(FaultSpec(2.0, "lvdt", "nan", 0.01),))
+    r = simulate(D, sc, controller=K)
+    k = int(round(2.0 / H))
+    assert r.status == "ok" and np.all(np.isfinite(r.u))
+    assert r.sigma[k - 1] == 1 and r.sigma[k + 1] == 0
+    assert any("NaN" in ev["event"] for ev in r.events)
+
+
+def test_divergence_is_reported_not_returned_as_garbage():
+    bad = builtin_controller(D, k_p=-5000.0)             # positive feedback
+    r = simulate(D, _short(duration_s=2.0), controller=bad, mode="hinf")
+    assert r.status.startswith("diverged at t =")
+    assert np.isnan(r.metrics["rms_ratio"])
+
+
+@pytest.mark.parametrize("kw, msg", [
+    (dict(jumps=(JumpSpec(5.0, 400.0, 1e5, 4000.0),)), "outside the scenario's duration"),
+    (dict(step_s=-1e-4), "step_s must be a positive"),
+])
+def test_bad_scenarios(kw, msg):
+    with pytest.raises(ScenarioError, match=msg):
+        _short(**kw)
+
+
+def test_step_too_coarse():
+    with pytest.raises(ScenarioError, match="too coarse for the dynamics"):
+        simulate(D, _short(step_s=5e-3), controller=K)
+
+
+def test_missing_controller():
+    with pytest.raises(ValueError, match="needs the H-infinity controller"):
+        simulate(D, _short(), controller=None, mode="hybrid")
+
+
+def test_design_scenarios_parse_and_reject_unknown_keys():
+    from workbench.design import loads
+    from workbench.errors import DesignError
+    text = open("designs/zhang2005.toml").read()
+    with pytest.raises(DesignError, match=r"scenarios.bad.jumps\[0\].time_s"):
+        loads(text + '\n[scenarios.bad]\nduration_s = 1.0\njumps = [{ time_s = 2.0, a1 = 1.0, a2 = 1.0, b = 1.0 }]\n')
+    with pytest.raises(DesignError, match=r"scenarios.bad2.colour"):
+        loads(text + '\n[scenarios.bad2]\nduration_s = 1.0\ncolour = 1\n')
+
+
+def test_cli_exit_codes(tmp_path):
+    run = lambda *a: subprocess.run([sys.executable, "-m", "workbench.simulate", "designs/zhang2005.toml", *a],
+                                    capture_output=True, text=True)
+    p = run("--scenario", "nope", "--out", str(tmp_path), "--controller", "builtin")
+    assert p.returncode == 2 and "scenarios.nope" in p.stderr
+    p = run("--scenario", "fault", "--out", str(tmp_path), "--controller", "builtin")
+    assert p.returncode == 0, p.stderr
+    import json
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    for k in ("status", "sim_seconds", "wall_seconds", "switch_times_s", "control_jump_at_switch_v", "rms_ratio"):
+        assert k in m
+    assert (tmp_path / "fault.png").stat().st_size > 1000
