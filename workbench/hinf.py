@@ -58,7 +58,8 @@ class HinfResult:
         :func:`workbench.norms.hinf_norm` (``inf`` if unstable, ``nan`` if no K).
     gamma_lmi : float
         The bound certified for the returned K by the solver (LMI: the
-        backed-off level ``backoff * gamma_opt``; Riccati: SB10AD's gamma).
+        stage-2 level, at most ``backoff * gamma_opt``; Riccati: SB10AD's
+        reported gamma).
     gamma_opt : float
         The minimized gamma before back-off.
     backoff : float
@@ -626,15 +627,31 @@ def hinfsyn_lmi(P, nmeas, ncon, *, backoff=1.01, precondition=True, solver="CLAR
         \\end{bmatrix} \\prec 0, \\qquad
         \\begin{bmatrix} Y & I \\\\ I & X \\end{bmatrix} \\succ 0 .
 
-    Strict inequalities are imposed with margin ``eps``; X, Y <= bound I and
-    ``||[Ah Bh; Ch Dh]||_F <= bound^2`` make the feasible set compact (singular
-    problems have an unattained infimum).  Stage 2 at the fixed level
-    maximizes ``beta`` in ``[[Y, beta I], [beta I, X]] >= 0`` (so that
-    ``eig(XY) >= beta^2`` keeps ``I - XY`` away from singular) while
-    penalizing the sizes of X, Y and the controller variables.  The
+    Strict inequalities are imposed with margin ``eps``; ``tr X, tr Y <= n bound``
+    and ``||[Ah Bh; Ch Dh]||_F <= bound^2`` make the feasible set compact (singular
+    problems have an unattained infimum; the bound is tried at 1e4, then
+    1e3 and 1e2 if the solver fails).  Stage 2 (the back-off) solves
+
+    .. math::
+
+        \min\; \gamma_2/\gamma_{opt} + 10^{-3}\Big(\frac{tr X + tr Y}{n\,s_{XY}}
+              + \frac{\|[\hat A\ \hat B; \hat C\ \hat D]\|_F}{s_H}\Big)
+        \quad \text{s.t.}\quad LMI(\gamma_2),\ \gamma_2 \le backoff\cdot\gamma_{opt},\
+        \begin{bmatrix} Y & \beta I \\ \beta I & X \end{bmatrix} \succeq 0,
+
+    (s_XY, s_H: the stage-1 sizes) for beta = 1.02, then 1.005, 1.001 until
+    feasible.  The coupling constraint gives ``eig(XY) >= beta^2``, keeping
+    ``I - XY`` (hence M, N) away from singular - the cause of the
+    near -1e8 rad/s pole of near-optimal Riccati controllers; at
+    gamma_opt itself it is infeasible, hence the back-off.
+    ``gamma_lmi`` is the certified gamma_2 (<= backoff * gamma_opt).  The
     controller follows from ``N M^T = I - XY``:
     ``Dk = Dh``, ``Ck = (Ch - Dk C2 Y) M^{-T}``, ``Bk = N^{-1}(Bh - X B2 Dk)``,
     ``Ak = N^{-1}(Ah - X(A + B2 Dk C2)Y - N Bk C2 Y - X B2 Ck M^T) M^{-T}``.
+
+    If gamma_opt is far from 1 (outside [0.2, 5]) the problem is re-solved
+    with z and w scaled by ``1/sqrt(gamma_opt)`` (the norm scales by
+    ``1/gamma_opt`` exactly) and the better verified controller is kept.
 
     The returned ``gamma`` is recomputed from ``lft_lower(P, K)`` and the
     result is verified (stable closed loop, gamma <= gamma_lmi (1 + 1e-3)).
