@@ -64,9 +64,10 @@ class ReductionResult:
     removed_fast_poles : numpy.ndarray
         Poles removed by singular perturbation.
     status : str
-        "ok", "no_reduction" (never worse than the full K, but nothing
-        could be removed within the tolerance), or "verification_failed"
-        (the full K itself does not stabilize P).
+        "ok" (also when no state could be removed within the tolerance:
+        then ``order == order_full`` and the reason says so), or
+        "verification_failed" (the full K itself, or the requested order,
+        does not stabilize P).
     reason : str
     method : str
     tried : list of dict
@@ -393,9 +394,9 @@ def reduce_controller(K, P, nmeas, ncon, *, order=None, gamma_tol=0.02, method="
                   f"residualized, {nu} unstable states kept); gamma {g_full:.6g} -> {gb:.6g} "
                   f"({100 * cost:+.2f} %, tolerance {100 * gamma_tol:g} %)")
     else:
-        status = "no_reduction"
-        reason = (f"no lower order keeps gamma within {100 * gamma_tol:g} % of {g_full:.6g} with a stable "
-                  "closed loop; the full-order controller is returned")
+        status = "ok"
+        reason = (f"no reduction: no lower order keeps gamma within {100 * gamma_tol:g} % of {g_full:.6g} "
+                  "with a stable closed loop; the full-order controller is returned")
     return ReductionResult(Kb, int(ob), int(n_full), float(gb), float(g_full), float(cost), float(g1), hsv,
                            int(nu), removed, status, reason, method, tried)
 
