@@ -96,9 +96,13 @@ def make_candidates(design, tspec, seed: int) -> list:
     return out
 
 
-def _summ(costs: list) -> dict:
+def _summ(costs: list, cap: float | None = None) -> dict:
     c = np.asarray(costs, dtype=float)
-    return {"mean_cost": float(np.mean(c)), "worst_cost": float(np.max(c)), "n": int(c.size)}
+    out = {"mean_cost": float(np.mean(c)), "worst_cost": float(np.max(c)), "n": int(c.size),
+           "median_cost": float(np.median(c)), "p90_cost": float(np.quantile(c, 0.9))}
+    if cap is not None:
+        out["n_at_cap"] = int(np.sum(c >= cap * (1 - 1e-12)))   # failed, or capped at failure_cost
+    return out
 
 
 def _components(rows: list) -> dict:
@@ -333,9 +337,20 @@ def run_job(design_path, out, *, train=None, validate=None, seed=None, scheduler
             "payload_extra": payload_extra or {}}
     out = Path(out)
     store = ResultStore(out, meta)
+    # Workers read a snapshot of the design inside the job directory, so that
+    # edits to the original file during a run cannot mix two designs (the
+    # store's design hash already refuses a changed file on resume).
+    snapshot = out / "design_snapshot.toml"
+    src_text = Path(design_path).read_text(encoding="utf-8")
+    if not snapshot.exists() or snapshot.read_text(encoding="utf-8") != src_text:
+        atomic_write_text(snapshot, src_text)
+    load_snapshot = load(snapshot)
+    if design_hash(load_snapshot[0]) != dh:
+        store.close()
+        raise JobFailed(f"design file {design_path} changed while the job was starting; rerun")
     try:
         controller = _controller_dict(design) if evaluate is evaluate_task else None
-        base = {"design_path": design_path, "design_hash": dh, "job_seed": job_seed,
+        base = {"design_path": str(snapshot.resolve()), "design_hash": dh, "job_seed": job_seed,
                 "controller": controller, **(payload_extra or {})}
 
         chunk_ = max(int(chunk), 1)
@@ -408,8 +423,9 @@ def run_job(design_path, out, *, train=None, validate=None, seed=None, scheduler
 
     def entry(c, ci):
         rows = val[c.key]
-        s = _summ([x["cost"] for x in rows])
-        return {"mean_cost": s["mean_cost"], "worst_cost": s["worst_cost"], "e1": c.e1, "e2": c.e2,
+        s = _summ([x["cost"] for x in rows], tspec.failure_cost)
+        return {"mean_cost": s["mean_cost"], "worst_cost": s["worst_cost"], "median_cost": s["median_cost"],
+                "p90_cost": s["p90_cost"], "n_at_cap": s["n_at_cap"], "e1": c.e1, "e2": c.e2,
                 "t_p": c.t_p, "reference_model": {"G_m": gm, "tuned": False, "source": "[mrac].G_m (Eq. 9)"},
                 "origin": c.origin, "train_mean_cost": float(train_mean[ci]),
                 "train_worst_cost": float(train_worst[ci]), **_components(rows)}
@@ -419,6 +435,13 @@ def run_job(design_path, out, *, train=None, validate=None, seed=None, scheduler
         if rep_paper["mean_cost"] > 0 else 0.0
     worst_ok = rep_tuned["worst_cost"] <= rep_paper["worst_cost"] * (1 + 1e-12)
     met = improvement >= IMPROVEMENT_TARGET and worst_ok
+    cap_note = ""
+    if rep_paper["n_at_cap"] or rep_tuned["n_at_cap"]:
+        cap_note = (f"; held-out scenarios at the cost cap {tspec.failure_cost:g} (failed or capped): paper "
+                    f"{rep_paper['n_at_cap']}, tuned {rep_tuned['n_at_cap']} of {n_val}, so the worst-case "
+                    f"comparison is {'uninformative (both at the cap)' if rep_paper['worst_cost'] >= tspec.failure_cost and rep_tuned['worst_cost'] >= tspec.failure_cost else 'bounded by the cap'}; "
+                    f"90th percentile {rep_paper['p90_cost']:.4g} -> {rep_tuned['p90_cost']:.4g}, median "
+                    f"{rep_paper['median_cost']:.4g} -> {rep_tuned['median_cost']:.4g}")
     # evidence on the paper's near-optimality: its rank among candidates on training data
     rank = int(np.sum(train_mean < train_mean[0]))
     if best_i == 0:
@@ -440,7 +463,7 @@ def run_job(design_path, out, *, train=None, validate=None, seed=None, scheduler
         "paper": rep_paper, "tuned": rep_tuned, "improvement": float(improvement),
         "target": {"min_improvement": IMPROVEMENT_TARGET, "worst_case_no_worse": True, "met": bool(met),
                    "worst_case_ok": bool(worst_ok)},
-        "verdict": verdict,
+        "verdict": verdict + cap_note,
         "paper_training_rank": rank + 1,
         "selection": "lowest mean training cost with training worst case <= the paper's",
         "best_unconstrained_train": dict(cands[best_unconstrained_i].as_dict(),
@@ -461,7 +484,7 @@ def run_job(design_path, out, *, train=None, validate=None, seed=None, scheduler
     }
     # -- artefacts -----------------------------------------------------------
     tuned_path = out / "tuned_design.toml"
-    text = Path(design_path).read_text(encoding="utf-8")
+    text = src_text
     atomic_write_text(tuned_path, tuned_design_text(
         text, best, note=f"Job seed {job_seed}, {n_train} training scenarios; see tuning_report.json."))
     report["artefacts"]["tuned_design"] = str(tuned_path)
