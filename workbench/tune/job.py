@@ -156,8 +156,8 @@ def tuned_design_text(text: str, cand: Candidate, note: str = "") -> str:
 # ---------------------------------------------------------------------------
 # plots (take ax=, return handles, never show)
 # ---------------------------------------------------------------------------
-def plot_cost_landscape(cands: list, mean_costs, *, ax=None, paper=None, best=None):
-    """Mean training cost of every evaluated candidate over (e1, e2), log axes.
+def plot_cost_landscape(cands: list, mean_costs, *, ax=None, paper=None, best=None, y="e2"):
+    """Mean training cost of every evaluated candidate over (e1, e2) or (e1, t_p).
 
     Parameters
     ----------
@@ -167,6 +167,8 @@ def plot_cost_landscape(cands: list, mean_costs, *, ax=None, paper=None, best=No
     ax : matplotlib Axes, optional
     paper, best : Candidate, optional
         Marked with a star / a cross.
+    y : {"e2", "t_p"}
+        Vertical axis: log10 e2 (marker size ∝ t_p) or t_p (linear).
 
     Returns
     -------
@@ -177,25 +179,29 @@ def plot_cost_landscape(cands: list, mean_costs, *, ax=None, paper=None, best=No
     if ax is None:
         _, ax = plt.subplots(figsize=(6, 4.5))
     e1 = np.array([c.e1 for c in cands])
-    e2 = np.array([c.e2 for c in cands])
     tp = np.array([c.t_p for c in cands])
     mc = np.asarray(mean_costs, dtype=float)
+    if y == "t_p":
+        yv, yof, ylab, size = tp, (lambda c: c.t_p), "t_p [s]", 40.0
+    else:
+        yv = np.log10([c.e2 for c in cands])
+        yof, ylab = (lambda c: np.log10(c.e2)), "log10 e2"
+        size = 20 + 80 * tp / max(tp.max(), 1e-12)
     h = {}
     if len(cands) >= 6:
         try:
-            h["contour"] = ax.tricontourf(np.log10(e1), np.log10(e2), mc, levels=12, alpha=0.35, cmap="viridis")
+            h["contour"] = ax.tricontourf(np.log10(e1), yv, mc, levels=12, alpha=0.35, cmap="viridis")
         except (ValueError, RuntimeError):
             pass
-    h["scatter"] = ax.scatter(np.log10(e1), np.log10(e2), c=mc, s=20 + 80 * tp / max(tp.max(), 1e-12),
-                              cmap="viridis", edgecolors="k", linewidths=0.5)
+    h["scatter"] = ax.scatter(np.log10(e1), yv, c=mc, s=size, cmap="viridis", edgecolors="k", linewidths=0.5)
     h["colorbar"] = ax.figure.colorbar(h["scatter"], ax=ax, label="mean training cost")
     if paper is not None:
-        h["paper"] = ax.plot(np.log10(paper.e1), np.log10(paper.e2), "r*", ms=14, label="paper (Sec. 6.1)")[0]
+        h["paper"] = ax.plot(np.log10(paper.e1), yof(paper), "r*", ms=14, label="paper (Sec. 6.1)")[0]
     if best is not None:
-        h["best"] = ax.plot(np.log10(best.e1), np.log10(best.e2), "wX", mec="k", ms=12, label="best (train)")[0]
+        h["best"] = ax.plot(np.log10(best.e1), yof(best), "wX", mec="k", ms=12, label="best (train)")[0]
     ax.set_xlabel("log10 e1")
-    ax.set_ylabel("log10 e2")
-    ax.set_title("cost landscape (marker size ∝ t_p)")
+    ax.set_ylabel(ylab)
+    ax.set_title("cost landscape" + (" (marker size ∝ t_p)" if y != "t_p" else ""))
     ax.legend(loc="best", fontsize=8)
     return h
 
@@ -505,8 +511,9 @@ def _plots(out, cands, train_mean, paper, best, which, n_val, val, base, log) ->
     from ..report import atomic_savefig
 
     arts = {}
-    fig, ax = plt.subplots(figsize=(6.5, 4.8))
-    plot_cost_landscape(cands, train_mean, ax=ax, paper=paper, best=best)
+    fig, axs = plt.subplots(1, 2, figsize=(12, 4.8))
+    plot_cost_landscape(cands, train_mean, ax=axs[0], paper=paper, best=best, y="e2")
+    plot_cost_landscape(cands, train_mean, ax=axs[1], paper=paper, best=best, y="t_p")
     fig.tight_layout()
     arts["cost_landscape"] = str(atomic_savefig(fig, out / "cost_landscape.png", dpi=110))
     plt.close(fig)
