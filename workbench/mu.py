@@ -1483,8 +1483,9 @@ class DKResult:
     best_iteration : int
     status : str
         ``"converged"`` (μ stopped improving), ``"max_iter"``,
-        ``"synthesis_failed"`` (first synthesis failed: K is None) or
-        ``"synthesis_failed_later"``.
+        ``"synthesis_failed"`` (first synthesis failed: K is None),
+        ``"synthesis_failed_later"`` or ``"closed_loop_unstable"`` (a later
+        K destabilised the unscaled loop); K is the best one so far.
     wall_time_s : float
     """
 
@@ -1547,7 +1548,7 @@ def _scale_plant(P, fits, bs, nmeas, ncon):
 def dk_iteration(P, nmeas: int, ncon: int, blocks, *, max_iter: int = 6, fit_order=None, omega=None,
                  fit_tol: float = 0.01, max_fit_order: int = 4, improve_rtol: float = 1e-3,
                  synthesize: Callable | None = None, synth_options: dict | None = None,
-                 final_adaptive: bool = True) -> DKResult:
+                 final_adaptive: bool = True, accept_unverified: bool = True) -> DKResult:
     r"""μ-synthesis by D-K iteration.
 
     Parameters
@@ -1573,6 +1574,10 @@ def dk_iteration(P, nmeas: int, ncon: int, blocks, *, max_iter: int = 6, fit_ord
         :func:`workbench.hinf.hinfsyn_lmi`.
     improve_rtol : float
         Stop when the μ peak decreases by less than this (relative).
+    accept_unverified : bool
+        Use a returned K even when the synthesis did not verify it (``ok``
+        False); the K is then judged by closed-loop stability and μ of the
+        unscaled loop, and its synthesis status is recorded per iteration.
 
     Returns
     -------
@@ -1612,7 +1617,9 @@ def dk_iteration(P, nmeas: int, ncon: int, blocks, *, max_iter: int = 6, fit_ord
     for k in range(max_iter):
         syn = synthesize(Ps, nmeas, ncon, **synth_options)
         K = getattr(syn, "K", None)
-        if K is None or not getattr(syn, "ok", False):
+        # A K whose synthesis certificate failed (e.g. a 0.3 % norm mismatch) is still judged
+        # here on its merits: closed-loop stability and μ of the unscaled loop.
+        if K is None or (not getattr(syn, "ok", False) and not accept_unverified):
             iters.append(DKIteration(k, float(getattr(syn, "gamma", np.nan)), np.nan, np.nan, -1,
                                      tuple(f.order if f is not None else 0 for f in fits),
                                      str(getattr(syn, "status", "failed"))))
@@ -1628,7 +1635,10 @@ def dk_iteration(P, nmeas: int, ncon: int, blocks, *, max_iter: int = 6, fit_ord
                                  tuple(f.order if f is not None else 0 for f in fits), str(syn.status)))
         if mu_pk < best[0]:
             best = (mu_pk, K, k, res)
-        if res is None or mu_pk > prev * (1 - improve_rtol):
+        if res is None:
+            status = "closed_loop_unstable"
+            break
+        if mu_pk > prev * (1 - improve_rtol):
             status = "converged"
             break
         prev = mu_pk
