@@ -591,9 +591,10 @@ def hinfsyn_lmi(P, nmeas, ncon, *, backoff=1.01, precondition=True, solver="CLAR
         Frequency scaling ``s -> w0 s`` (w0 = geometric mean of the plant
         pole magnitudes, those below 1e-3 of the largest excluded), a
         balanced realization of the shifted plant, and unit-norm scaling of
-        the u and y channels.  All undone in the returned K.  If the solver
-        fails, a diagonally scaled and then the original realization are
-        tried.
+        the u and y channels.  All undone in the returned K.  If no verified
+        controller results, the balanced realization at w0/100, a
+        diagonally scaled realization, the balanced one at 100 w0 and the
+        original realization are tried in turn.
     solver : str
         cvxpy solver name (default "CLARABEL").
     verbose : bool
@@ -672,14 +673,30 @@ def hinfsyn_lmi(P, nmeas, ncon, *, backoff=1.01, precondition=True, solver="CLAR
                        status="unavailable", reason=f"cvxpy is not installed ({exc})", method="lmi",
                        t0=t0, solver_stats={}, preconditioning={})
     if realizations is None:
-        realizations = ["balanced", "scaled", "original"] if precondition else ["original"]
+        # (realization, factor on the automatic omega0), tried in turn until
+        # a controller verifies.  A slower frequency scale rescues plants
+        # whose slow (integrating) dynamics dominate, e.g. COMPleib FS.
+        realizations = ([("balanced", 1.0), ("balanced", 1e-2), ("scaled", 1.0), ("balanced", 1e2),
+                         ("original", None)] if precondition else [("original", None)])
+    realizations = [r if isinstance(r, tuple) else (r, 1.0) for r in realizations]
     pl0 = _Plant(pl.A, pl.B1, pl.B2, pl.C1, pl.C2, pl.D11, pl.D12, pl.D21, np.zeros_like(pl.D22))
     attempts = []
     best = None
     verified = []
-    for real in realizations:
+    w_auto = _auto_omega0(pl.A)
+    for real, wfac in realizations:
+        if not precondition:
+            w_use = 1.0
+        elif omega0 is not None:
+            w_use = float(omega0)
+        elif wfac is None:
+            w_use = None
+        else:
+            w_use = w_auto * wfac
+        if omega0 is not None and wfac not in (1.0, None):
+            continue            # a user-given omega0 is not varied
         tp = time.perf_counter()
-        pl_s, pinfo, Su, Sy = _precondition(pl0, real, omega0 if precondition else 1.0)
+        pl_s, pinfo, Su, Sy = _precondition(pl0, real, w_use)
         tprep = time.perf_counter() - tp
         norms_to_try = [1.0]
         while norms_to_try:
