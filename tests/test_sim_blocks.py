@@ -90,7 +90,7 @@ def test_lse_converges_on_noise_free_plant():
     ths = tuple(D.plant.theta)
     th = (np.array([[900.0, 60000.0, 7000.0]]) / np.array(ths)).T
     P = (D.mrac.p0 * np.eye(3)).reshape(9, 1)
-    p = {"theta_s": ths, "y_s": 1e-4, "h": h, "alpha": D.mrac.forgetting_factor, "p_cap": 3e6, "freeze": 0.0}
+    p = {"theta_s": ths, "y_s": 1e-4, "h": h, "alpha": D.mrac.forgetting_factor, "p_max": D.mrac.p0, "freeze": 0.0}
     for k in range(N):
         y = x[0:1]
         xy, xu = regressor_advance(xy, xu, y_prev, y, u_prev, Fy, Fu, NUMPY)

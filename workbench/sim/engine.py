@@ -56,7 +56,7 @@ class SimSettings:
     lse_lambda_1 : rad/s, the root replacing the integrator in the regressor
         filter ``Lambda`` (:mod:`workbench.sim.mrac`).
     lse_scale_m : signal normalization ``y_s`` of the LSE (m).
-    p_cap_factor : ``trace(P) <= p_cap_factor * p0``.
+    p_cap_factor : ``P <= p_cap_factor * p0 * I`` (bounded-gain forgetting).
     rst_period_s : RST re-solve period.
     reference_form : skyhook reference in the simulated loop, "eq2" (Sec. 2,
         default) or "eq18".
@@ -66,7 +66,7 @@ class SimSettings:
 
     lse_lambda_1: float = 2 * math.pi
     lse_scale_m: float = 1.0e-4
-    p_cap_factor: float = 1.0e4
+    p_cap_factor: float = 1.0
     rst_period_s: float = 0.02
     rst_rel_change: float = 1.0e-3
     reference_form: str = "eq2"
@@ -175,33 +175,43 @@ def loop_step(L: Loop, s: dict, x: dict, P: dict, ops=NUMPY):
     u_L2 = ops.mv(P["C2"], s["xC2"]) + ops.mv(P["D2"], y_f)
     u_L1 = ops.mv(P["C1"], s["xC1"])
     u_M = u_L1 + u_L2
+    act = {"u_sat": L.u_sat, "du_max": L.du_max}
+    # The latent loops track the control as APPLIED (after saturation and rate
+    # limit): what the plant really receives is what the latent controller
+    # must reproduce at the switch (a latent loop tracking an unconstrained
+    # u_A would wind up while the active controller saturates).
+    u_pM = actuator_step(u_M, s["up"], act, ops)            # applied u if MRAC is active
     # -- H-infinity controller: inputs (y1 + r_K, y2) ------------------------
     K = L.K
     yK0 = ops.vcat([y1, y2])
     Kfree = ops.mv(K.C @ K.A, s["xK"]) + ops.mv(K.C @ K.B + K.D, yK0)
     gK = float((K.C @ K.B[:, :1] + K.D[:, :1])[0, 0])
-    rK_track = latent_tracking(u_M, Kfree, gK, trip, ops)            # MRAC -> H-inf direction
+    rK_track = latent_tracking(u_pM, Kfree, gK, trip, ops)            # MRAC -> H-inf direction
     rK = ops.where(sigma, bl * rK_track, bl * decay * s["rK"])
     yK = ops.vcat([y1 + rK, y2])
     tick = x["tick"]
     u_K = ops.where(tick, ops.mv(K.C, s["xK"]) + ops.mv(K.D, yK), s["uKh"])
-    # -- latent loop of Sec. 7.2 on C_L1: u_L1 -> u_A - u_L2 (Eq. 25) -------
-    M1free = ops.mv(P["C1"], ops.mv(P["P1"], s["xC1"]) + ops.mv(P["G1"], x_ref))
-    g1 = P["g1"]
-    rM_track = latent_tracking(u_K - u_L2, M1free, g1, trip, ops)
-    rM = ops.where(sigma, bl * decay * s["rM"], bl * rM_track)
-    r_in = x_ref + rM
     # -- switch (sigma: 0 H-inf active, 1 MRAC active) -----------------------
     u_A = ops.where(sigma, u_M, u_K)
     u_L = ops.where(sigma, u_K, u_M)
-    u_p = actuator_step(u_A, s["up"], {"u_sat": L.u_sat, "du_max": L.du_max}, ops)
+    u_p = actuator_step(u_A, s["up"], act, ops)
+    # -- latent loop of Sec. 7.2 on C_L1: u_L1 -> u_A - u_L2 (Eq. 25) -------
+    M1free = ops.mv(P["C1"], ops.mv(P["P1"], s["xC1"]) + ops.mv(P["G1"], x_ref))
+    g1 = P["g1"]
+    rM_track = latent_tracking(u_p - u_L2, M1free, g1, trip, ops)
+    rM = ops.where(sigma, bl * decay * s["rM"], bl * rM_track)
+    r_in = x_ref + rM
+    # LSE frozen while the amplifier saturates: saturated, violently oscillating
+    # data (an unstable MRAC after a plant jump) bias the sampled-data regression
+    sat_now = ops.lt(L.u_sat, ops.abs(u_A))
+    freeze = fault + sat_now - fault * sat_now
     # -- LSE (Eqs. 4-6) -------------------------------------------------------
     xly, xlu = regressor_advance(s["xly"], s["xlu"], s["y1h"], y1, s["up"], L.Fy, L.Fu, ops)
     z, phi = regressor(xly, xlu, y1, L.Fy, L.Fu, ops)
     th, Pc, e = lse_step(s["th"], s["P"], z, phi,
                          {"theta_s": L.theta_s, "y_s": L.settings.lse_scale_m, "h": h,
                           "alpha": L.design.mrac.forgetting_factor,
-                          "p_cap": L.settings.p_cap_factor * L.design.mrac.p0 * 3, "freeze": fault}, ops)
+                          "p_max": L.settings.p_cap_factor * L.design.mrac.p0, "freeze": freeze}, ops)
     # -- supervisor (Eq. 19, Fig. 10) -----------------------------------------
     sup = supervisor_step({k: s[k] for k in ("e_f", "run", "e_max", "sigma")}, e, x["win_end"], bad, L.sup, ops)
     # -- state update ----------------------------------------------------------

@@ -26,8 +26,9 @@ y_s`` (order 1 for ~1 m/s^2 base motion); ``P(0) = p0 I`` is in these units.
 Eqs. 4-6 are stepped in the information form, unconditionally stable and
 positive definite for any step: ``P' = P - h P phi phi^T P / (1 + h phi^T P
 phi)``, ``th+ = th + h P' phi e_n``, ``P+ = e^{alpha h} P'``, with
-``trace(P)`` capped at ``1e4 p0`` (covariance wind-up guard when the signal
-is not exciting).
+bounded-gain forgetting ``-(alpha/p_max) P^2`` added to Eq. 6 so that
+``P <= p_max I`` (``p_max = p0``): covariance wind-up guard along directions
+the signal does not excite.
 
 RST controller
 --------------
@@ -122,7 +123,7 @@ def lse_step(th, P, z, phi, p, ops):
     th : (3, B) normalized estimates ``theta_hat / theta_s``.
     P : (9, B) covariance, row-major 3x3.
     z, phi : regression (metres); ``phi`` a list of three ``(1, B)`` rows.
-    p : dict with ``theta_s`` (3 floats), ``y_s``, ``h``, ``alpha``, ``p_cap``,
+    p : dict with ``theta_s`` (3 floats), ``y_s``, ``h``, ``alpha``, ``p_max``,
         ``freeze`` (indicator, 1 = hold the estimator, e.g. during a sensor fault).
 
     Returns
@@ -143,10 +144,14 @@ def lse_step(th, P, z, phi, p, ops):
     # Eq. 4 with P': th+ = th + h P' phi e  (= h P phi e / s)
     thn = [thr[i] + keep * h * Pphi[i] * en / s for i in range(3)]
     grow = math.exp(p["alpha"] * h)
-    tr = (Pn[0][0] + Pn[1][1] + Pn[2][2]) * grow
-    scale = ops.min(ops.max(tr, 1e-300) * 0 + 1.0, p["p_cap"] / ops.max(tr, 1e-300))
-    g = grow * (keep * scale + (1.0 - keep))
-    Pnext = ops.vcat([Pn[i][j] * g for i in range(3) for j in range(3)])
+    # bounded-gain forgetting: P' <- e^{alpha h} P' - h (alpha/p_max) P'^2, i.e.
+    # Eq. 6 plus -(alpha/p_max) P^2, so that P <= p_max I in every direction
+    # (plain forgetting winds P up along weakly excited directions, e.g. theta -> c theta
+    # under a single sine, and a later plant jump then throws theta_hat along them)
+    beta = p["alpha"] / p["p_max"]
+    P2 = [[Pn[i][0] * Pn[0][j] + Pn[i][1] * Pn[1][j] + Pn[i][2] * Pn[2][j] for j in range(3)] for i in range(3)]
+    Pnext = ops.vcat([(Pn[i][j] * grow - h * beta * P2[i][j]) * keep + Pm[i][j] * (1.0 - keep)
+                      for i in range(3) for j in range(3)])
     return ops.vcat(thn), Pnext, en * ys
 
 
