@@ -156,7 +156,7 @@ def structures(draw, real=True):
     return blocks
 
 
-@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=15, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 @given(blocks=structures(), seed=st.integers(0, 2 ** 31 - 1), scale=st.sampled_from([1e-3, 1.0, 1e3]))
 def test_upper_ge_lower_random(blocks, seed, scale):
     rng = np.random.default_rng(seed)

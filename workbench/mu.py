@@ -422,6 +422,15 @@ def _fast_upper_bound(Ms, bs, x0=None, p_schedule=(2.0, 8.0, 32.0, 128.0, 512.0,
     best_x = x.copy()
     best_U, best_s, best_Vh = U, s, Vh
     nev = 1
+    if x0 is None:  # D = I is admissible too: the bound never exceeds σ̄(M)
+        x_id = np.zeros_like(x)
+        _f, _g, s1i, Ui, si, Vhi = prob.evaluate(all_idx, x_id, np.inf)
+        take = s1i < best
+        best[take], best_x[take] = s1i[take], x_id[take]
+        best_U[take], best_s[take], best_Vh[take] = Ui[take], si[take], Vhi[take]
+        x = best_x.copy()
+        f, g, s1, U, s, Vh = prob.evaluate(all_idx, x, np.inf)
+        nev += 2
 
     def record(idx, xx, s1n, Un, sn, Vhn):
         better = s1n < best[idx]
