@@ -115,12 +115,12 @@ def exact(tmp, n_tasks):
     return out
 
 
-def full(tmp):
+def full(tmp, out_dir=None):
     from workbench.tune.job import run_job
 
     t0 = time.perf_counter()
     try:
-        rep = run_job(DESIGN, Path(tmp) / "full", progress=True)
+        rep = run_job(DESIGN, Path(out_dir) if out_dir else Path(tmp) / "full", progress=True)
     except Exception as exc:  # noqa: BLE001
         return {"error": f"{type(exc).__name__}: {exc}"}
     return {"wall_s": time.perf_counter() - t0, "report": {k: rep[k] for k in (
@@ -179,6 +179,7 @@ def main(argv=None) -> int:
     ap.add_argument("--tasks", type=int, default=16, help="exact evaluations per scheduler")
     ap.add_argument("--no-full", action="store_true")
     ap.add_argument("--no-exact", action="store_true")
+    ap.add_argument("--full-out", default=None, help="keep the full job's directory here (must be new)")
     ap.add_argument("--full-max-min", type=float, default=30.0,
                     help="skip the full run when its estimate exceeds this many minutes")
     a = ap.parse_args(argv)
@@ -197,7 +198,7 @@ def main(argv=None) -> int:
             res["full"] = {"error": f"skipped: estimated {ex['full_estimate_min']:.0f} min at the measured rate "
                                     f"(> --full-max-min {a.full_max_min:g}; target < 15 min)"}
         else:
-            res["full"] = full(tmp)
+            res["full"] = full(tmp, a.full_out)
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     Path(a.out).write_text(markdown(res))
     print(markdown(res))

@@ -523,3 +523,11 @@ def test_plots_take_ax_and_return_handles():
     h = plot_time_histories({"paper": {"t": t, "sigma": t > 0.5, "u": np.sin(t), "accel": np.cos(t)}}, axes=axes)
     assert len(h["paper"]) == 3
     plt.close("all")
+
+
+def test_worker_refuses_other_code():
+    from workbench.tune.evaluate import code_hash, evaluate_task
+
+    assert len(code_hash()) == 16 and code_hash() == code_hash()
+    with pytest.raises(RuntimeError, match="source changed during the job"):
+        evaluate_task({"code_hash": "0" * 16, "design_path": "unused"})

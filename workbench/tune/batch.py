@@ -42,7 +42,7 @@ from urllib.parse import urlparse
 
 from ..errors import WorkbenchError
 
-__all__ = ["run_tasks", "BatchResult", "BatchError", "SchedulerUnreachable", "BLAS_ENV"]
+__all__ = ["run_tasks", "Session", "BatchResult", "BatchError", "SchedulerUnreachable", "BLAS_ENV"]
 
 BLAS_ENV = {
     "OMP_NUM_THREADS": "1",
@@ -132,7 +132,8 @@ def _bar(total: int, progress: bool, desc: str):
 
 
 def run_tasks(tasks: Iterable, fn: Callable, store, *, scheduler: str | None = None, n_workers: int = 2,
-              progress: bool = True, connect_timeout_s: float = 5.0, desc: str = "tasks") -> BatchResult:
+              progress: bool = True, connect_timeout_s: float = 5.0, desc: str = "tasks",
+              session: "Session | None" = None) -> BatchResult:
     """Run every task not yet in ``store`` and record results as they finish.
 
     Parameters
@@ -156,6 +157,10 @@ def run_tasks(tasks: Iterable, fn: Callable, store, *, scheduler: str | None = N
         Timeout of the reachability probe and of the client connection.
     desc : str
         Label of the progress bar.
+    session : Session, optional
+        Reuse the workers of an open :class:`Session` (then ``scheduler``,
+        ``n_workers`` and ``connect_timeout_s`` are the session's); without
+        one, a session is opened and closed for this call.
 
     Returns
     -------
@@ -177,20 +182,21 @@ def run_tasks(tasks: Iterable, fn: Callable, store, *, scheduler: str | None = N
     todo = [(tid, p) for tid, p in tasks
             if any(i not in done for i in (tid if isinstance(tid, tuple) else (tid,)))]
     res = BatchResult(skipped=sum(i in done for i in ids))
-    client = None
-    if scheduler not in (None, "local", "inprocess"):
-        # fail fast, before any work and even with nothing to do
-        _probe(str(scheduler), connect_timeout_s)
-        client = _connect(str(scheduler), connect_timeout_s)
+    own = session is None
+    if own:   # fails fast on an unreachable scheduler, before any work and even with nothing to do
+        session = Session(scheduler, n_workers=n_workers, connect_timeout_s=connect_timeout_s).open()
     try:
         if todo:
-            if scheduler == "inprocess":
+            if session.scheduler == "inprocess":
                 _run_inprocess(todo, fn, store, res, progress, desc)
             else:
-                _run_dask(todo, fn, store, res, client, n_workers, progress, connect_timeout_s, desc)
+                up0 = session.startup_s
+                client = session.client()
+                res.startup_s = session.startup_s - up0
+                _run_dask(todo, fn, store, res, client, progress, desc)
     finally:
-        if client is not None:
-            client.close()
+        if own:
+            session.close()
     res.results = store.get_many(ids)
     res.elapsed_s = time.perf_counter() - t_start
     return res
@@ -265,35 +271,94 @@ class _PinBlasPlugin:
         return PinBlas()
 
 
-def _run_dask(todo, fn, store, res, client, n_workers, progress, timeout_s, desc):
-    import dask  # noqa: F401  (the one place dask is imported)
-    from distributed import Client, LocalCluster, as_completed
+class Session:
+    """One set of workers for several :func:`run_tasks` calls (a whole job),
+    so every phase of a job runs on the same worker processes (same code).
 
-    cluster = None
-    own_client = client is None
-    if own_client:
-        t_up = time.perf_counter()
+    Parameters
+    ----------
+    scheduler : str, optional
+        As for :func:`run_tasks`.
+    n_workers : int
+        Workers of the embedded LocalCluster.
+    connect_timeout_s : float
+        Probe / connection timeout for an external scheduler.
+
+    Notes
+    -----
+    :meth:`open` connects to an external scheduler at once (fail fast); the
+    embedded LocalCluster starts lazily, on the first :meth:`client` call, so
+    a job whose results are all stored never starts one.
+    """
+
+    def __init__(self, scheduler=None, *, n_workers: int = 2, connect_timeout_s: float = 5.0):
+        self.scheduler = "local" if scheduler is None else str(scheduler)
+        self.n_workers = int(n_workers)
+        self.timeout_s = float(connect_timeout_s)
+        self._client = None
+        self._cluster = None
+        self.startup_s = 0.0
+
+    def open(self) -> "Session":
+        if self.scheduler not in ("local", "inprocess"):
+            _probe(self.scheduler, self.timeout_s)
+            self._client = _connect(self.scheduler, self.timeout_s)
+            self._plugin()
+        return self
+
+    def _plugin(self):
         try:
-            cluster = LocalCluster(n_workers=int(n_workers), threads_per_worker=1, processes=True,
-                                   env=dict(BLAS_ENV), dashboard_address=None, silence_logs=40)
-            client = Client(cluster, timeout=max(timeout_s, 30.0))
-        except Exception as exc:  # noqa: BLE001
-            if cluster is not None:
-                cluster.close()
-            raise BatchError(f"could not start the local dask cluster: {type(exc).__name__}: {exc}") from exc
-        try:
-            client.wait_for_workers(int(n_workers), timeout=max(timeout_s, 60.0))
-        except Exception:  # noqa: BLE001 - start anyway with the workers that came up
+            self._client.register_plugin(_PinBlasPlugin.make())
+        except Exception:  # noqa: BLE001 - older/newer API; env vars already set for LocalCluster
             pass
-        res.startup_s = time.perf_counter() - t_up
+
+    def client(self):
+        """The dask client (starting the LocalCluster if needed)."""
+        if self.scheduler == "inprocess":
+            raise BatchError("an in-process session has no dask client")
+        if self._client is None:
+            import dask  # noqa: F401  (the one place dask is imported)
+            from distributed import Client, LocalCluster
+
+            t_up = time.perf_counter()
+            try:
+                self._cluster = LocalCluster(n_workers=self.n_workers, threads_per_worker=1, processes=True,
+                                             env=dict(BLAS_ENV), dashboard_address=None, silence_logs=40)
+                self._client = Client(self._cluster, timeout=max(self.timeout_s, 30.0))
+            except Exception as exc:  # noqa: BLE001
+                self.close()
+                raise BatchError(f"could not start the local dask cluster: {type(exc).__name__}: {exc}") from exc
+            try:
+                self._client.wait_for_workers(self.n_workers, timeout=max(self.timeout_s, 60.0))
+            except Exception:  # noqa: BLE001 - start anyway with the workers that came up
+                pass
+            self._plugin()
+            self.startup_s += time.perf_counter() - t_up
+        return self._client
+
+    def close(self) -> None:
+        for obj in (self._client, self._cluster):
+            if obj is not None:
+                try:
+                    obj.close()
+                except Exception:  # noqa: BLE001 - best effort on shutdown
+                    pass
+        self._client = self._cluster = None
+
+    def __enter__(self):
+        return self.open()
+
+    def __exit__(self, *exc):
+        self.close()
+        return False
+
+
+def _run_dask(todo, fn, store, res, client, progress, desc):
+    from distributed import as_completed
 
     bar = _bar(sum(_size(t) for t, _ in todo), progress, desc)
     futures = {}
     try:
-        try:
-            client.register_plugin(_PinBlasPlugin.make())
-        except Exception:  # noqa: BLE001 - older/newer API; env vars already set for LocalCluster
-            pass
         for tid, payload in todo:
             futures[client.submit(_call, fn, payload, pure=False)] = tid
         for fut in as_completed(list(futures)):
@@ -308,7 +373,3 @@ def _run_dask(todo, fn, store, res, client, n_workers, progress, timeout_s, desc
     finally:
         if bar is not None:
             bar.close()
-        if own_client:
-            client.close()
-        if cluster is not None:
-            cluster.close()

@@ -30,7 +30,36 @@ import numpy as np
 from .. import scenarios as _scen
 from .objective import CostWeights, cost, metrics_from_result
 
-__all__ = ["evaluate_task", "synthetic_task", "simulate_candidate", "design_with", "load_cached"]
+__all__ = ["evaluate_task", "synthetic_task", "simulate_candidate", "design_with", "load_cached", "code_hash"]
+
+# the source files whose content decides a task's result (besides the design and the controller)
+_CODE = ("sim/*.py", "scenarios.py", "scenario_spec.py", "tune/evaluate.py", "tune/objective.py",
+         "tune/spec.py", "design.py", "lti.py", "schema.py")
+
+
+@functools.lru_cache(maxsize=1)
+def code_hash() -> str:
+    """Hash of the simulator / scenario / objective sources, as imported by this process.
+
+    Recorded in the store's meta (results of another simulator version are
+    refused) and checked by every worker against the parent's value.
+    """
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    h = hashlib.sha256()
+    for pat in _CODE:
+        for f in sorted(root.glob(pat)):
+            h.update(f.relative_to(root).as_posix().encode())
+            h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def _check_code(payload) -> None:
+    want = payload.get("code_hash")
+    if want is not None and want != code_hash():
+        raise RuntimeError(f"this worker runs other simulator/objective code (hash {code_hash()}) than the "
+                           f"job was started with ({want}); the source changed during the job; rerun")
 
 
 @functools.lru_cache(maxsize=8)
@@ -119,6 +148,7 @@ def evaluate_task(payload):
     """Cost of one candidate on one scenario (``index``: returns a dict) or on
     several side by side (``indices``: returns a list of dicts), through the
     exact simulator."""
+    _check_code(payload)
     design, tspec = load_cached(payload["design_path"], payload.get("design_hash"))
     w = CostWeights.from_spec(tspec, design)
     n = len(_indices(payload))

@@ -318,8 +318,8 @@ def run_job(design_path, out, *, train=None, validate=None, seed=None, scheduler
     """
     from ..design import design_hash
     from ..report import atomic_write_json, atomic_write_text
-    from .batch import run_tasks
-    from .evaluate import evaluate_task
+    from .batch import Session, run_tasks
+    from .evaluate import code_hash, evaluate_task
     from .spec import load, spec_hash
     from .store import ResultStore
 
@@ -337,12 +337,25 @@ def run_job(design_path, out, *, train=None, validate=None, seed=None, scheduler
     evaluate = evaluate or evaluate_task
     cands = make_candidates(design, tspec, job_seed)
     dh = design_hash(design)
+    session = Session(scheduler, n_workers=n_workers).open()   # an unreachable scheduler fails here
+    try:
+        real = evaluate is evaluate_task
+        controller = _controller_dict(design) if real else None
+    except BaseException:
+        session.close()
+        raise
+    k_hash = hashlib.sha256(json.dumps(controller, sort_keys=True).encode()).hexdigest()[:16]
+    c_hash = code_hash() if real else None
     meta = {"design_hash": dh, "tuning_hash": spec_hash(tspec), "seed": job_seed, "train": n_train,
-            "validate": n_val, "evaluator": _fn_name(evaluate),
+            "validate": n_val, "evaluator": _fn_name(evaluate), "controller_hash": k_hash, "code_hash": c_hash,
             "candidates": hashlib.sha256(json.dumps([c.as_dict() for c in cands]).encode()).hexdigest()[:12],
             "payload_extra": payload_extra or {}}
     out = Path(out)
-    store = ResultStore(out, meta)
+    try:
+        store = ResultStore(out, meta)
+    except BaseException:
+        session.close()
+        raise
     # Workers read a snapshot of the design inside the job directory, so that
     # edits to the original file during a run cannot mix two designs (the
     # store's design hash already refuses a changed file on resume).
@@ -353,11 +366,11 @@ def run_job(design_path, out, *, train=None, validate=None, seed=None, scheduler
     load_snapshot = load(snapshot)
     if design_hash(load_snapshot[0]) != dh:
         store.close()
+        session.close()
         raise JobFailed(f"design file {design_path} changed while the job was starting; rerun")
     try:
-        controller = _controller_dict(design) if evaluate is evaluate_task else None
         base = {"design_path": str(snapshot.resolve()), "design_hash": dh, "job_seed": job_seed,
-                "controller": controller, **(payload_extra or {})}
+                "controller": controller, "code_hash": c_hash, **(payload_extra or {})}
 
         chunk_ = max(int(chunk), 1)
 
@@ -371,7 +384,7 @@ def run_job(design_path, out, *, train=None, validate=None, seed=None, scheduler
             return out_
 
         computed, total = 0, 0
-        kw = dict(scheduler=scheduler, n_workers=n_workers, progress=progress)
+        kw = dict(session=session, progress=progress)   # one set of workers for every phase
         # -- training grid -------------------------------------------------------
         ids = {(ci, i): f"train/c{ci:03d}/s{i:04d}" for ci in range(len(cands)) for i in range(n_train)}
         tasks = [t for ci, c in enumerate(cands) for t in group_tasks(c, f"train/c{ci:03d}", "train", n_train)]
@@ -424,6 +437,7 @@ def run_job(design_path, out, *, train=None, validate=None, seed=None, scheduler
         val = {c.key: [r.results[f"val/{c.key}/s{i:04d}"] for i in range(n_val)] for c in which}
     finally:
         store.close()
+        session.close()
 
     gm = design.raw.get("mrac", {}).get("G_m")
 
