@@ -9,7 +9,7 @@ import numpy as np
 
 from ..errors import ScenarioError
 from .engine import OUT_NAMES, SimSettings, run_batch
-from .metrics import control_jumps, rms_ratio, switch_times
+from .metrics import control_bumps, control_jumps, rms_ratio, switch_times
 from .scenario import Scenario
 
 __all__ = ["SimResult", "simulate", "simulate_batch", "validate_controller", "SATURATION_LIMIT_S"]
@@ -69,6 +69,7 @@ def _metrics(t, o, sc, h, u_sat, status):
         "rms_window_s": list(win),
         "switch_times_s": sw_t,
         "control_jump_at_switch_v": control_jumps(o["u"][fin], sw_k),
+        "control_bump_at_switch_v": control_bumps(o["u"][fin], sw_k),
         "peak_tracking_error_m": float(np.nanmax(np.abs(o["x_ref"][m] - o["x_r"][m]))) if m.any() else float("nan"),
         "saturation_time_s": float(h * np.sum(np.abs(o["u_A"][fin]) >= u_sat * (1 - 1e-12))),
         "final_theta_hat": [float(o[k][fin][-1]) for k in ("a1_hat", "a2_hat", "b_hat")] if fin.any() else [],

@@ -23,10 +23,18 @@ deadbeat (``u_L`` follows the target one sample later) and always stable
 when the latent controller's zeros (here those of ``T``: -1.6, -100 rad/s)
 are stable.
 
+Targets: the loops track the control as applied to the valve (after
+saturation and rate limit), extrapolated one step (the latent output answers
+``r1`` one step later).
+
 Reference conditioning: after the switch at ``t0`` the newly active
-controller keeps receiving ``r1(t0) e^{-lambda (t - t0)}``
-(:func:`conditioning`), added to its input, so its output leaves the
-tracked trajectory smoothly. Both directions are handled (two sets of
+controller keeps receiving a decaying ``r1`` added to its input. The paper's
+``r1(t0) e^{-lambda (t - t0)}`` (:func:`conditioning`) keeps the value but
+cuts the rate of ``r1`` to ``-lambda r1(t0)``; since ``C_L1 = T/R`` has a
+high-frequency gain of ~3e7/s this rate step alone kicks ``u`` (0.05 V per
+step in Fig. 14's setting). The engine therefore uses the double-pole
+continuation ``r[k] = 2a r[k-1] - a^2 r[k-2]``, ``a = e^{-lambda h}``: the
+same decay rate ``lambda`` but matching both ``r1(t0)`` and its rate. Both directions are handled (two sets of
 loops, Sec. 7.2 "doubled").
 """
 

@@ -107,7 +107,7 @@ class Loop:
         self.n_rst = max(1, int(round(settings.rst_period_s / h)))
         self.sizes = {"xp": 3, "up": 1, "xr": self.ref.n, "xf": self.Gf.n, "xK": self.K.n, "uKh": 1,
                       "xly": 3, "xlu": 3, "th": 3, "P": 9, "xC1": 3, "xC2": 3, "e_f": 1, "run": 1,
-                      "e_max": 1, "sigma": 1, "rK": 1, "rM": 1, "y1h": 1, "y2h": 1}
+                      "e_max": 1, "sigma": 1, "rK": 1, "rM": 1, "rKp": 1, "rMp": 1, "y1h": 1, "y2h": 1}
 
     @staticmethod
     def check_step(design, h):
@@ -186,8 +186,16 @@ def loop_step(L: Loop, s: dict, x: dict, P: dict, ops=NUMPY):
     yK0 = ops.vcat([y1, y2])
     Kfree = ops.mv(K.C @ K.A, s["xK"]) + ops.mv(K.C @ K.B + K.D, yK0)
     gK = float((K.C @ K.B[:, :1] + K.D[:, :1])[0, 0])
-    rK_track = latent_tracking(u_pM, Kfree, gK, trip, ops)            # MRAC -> H-inf direction
-    rK = ops.where(sigma, bl * rK_track, bl * decay * s["rK"])
+    # the latent output answers r one step later: track the one-step (linear)
+    # extrapolation of the applied control
+    rK_track = latent_tracking(2.0 * u_pM - s["up"], Kfree, gK, trip, ops)   # MRAC -> H-inf direction
+    # reference conditioning (Fig. 13) continued with a double pole at e^{-lambda h}:
+    # r[k] = 2a r[k-1] - a^2 r[k-2] matches r1(t0) AND its rate at the switch, then
+    # decays like (1 + c (t - t0)) e^{-lambda (t - t0)}; holding r1(t0) with its rate cut
+    # to zero (the plain r1(t0) e^{-lambda(t-t0)}) kicks C_L1, whose gain is ~3e7/s.
+    condK = 2.0 * decay * s["rK"] - decay * decay * s["rKp"]
+    condM = 2.0 * decay * s["rM"] - decay * decay * s["rMp"]
+    rK = ops.where(sigma, bl * rK_track, bl * condK)
     yK = ops.vcat([y1 + rK, y2])
     tick = x["tick"]
     u_K = ops.where(tick, ops.mv(K.C, s["xK"]) + ops.mv(K.D, yK), s["uKh"])
@@ -198,8 +206,9 @@ def loop_step(L: Loop, s: dict, x: dict, P: dict, ops=NUMPY):
     # -- latent loop of Sec. 7.2 on C_L1: u_L1 -> u_A - u_L2 (Eq. 25) -------
     M1free = ops.mv(P["C1"], ops.mv(P["P1"], s["xC1"]) + ops.mv(P["G1"], x_ref))
     g1 = P["g1"]
-    rM_track = latent_tracking(u_p - u_L2, M1free, g1, trip, ops)
-    rM = ops.where(sigma, bl * decay * s["rM"], bl * rM_track)
+    u_L2_next = ops.mv(P["C2"], ops.mv(P["P2"], s["xC2"]) + ops.mv(P["G2"], y_f)) + ops.mv(P["D2"], y_f)
+    rM_track = latent_tracking(2.0 * u_p - s["up"] - u_L2_next, M1free, g1, trip, ops)   # Eq. 25 at k+1
+    rM = ops.where(sigma, bl * condM, bl * rM_track)
     r_in = x_ref + rM
     # LSE frozen while the amplifier saturates: saturated, violently oscillating
     # data (an unstable MRAC after a plant jump) bias the sampled-data regression
@@ -225,7 +234,7 @@ def loop_step(L: Loop, s: dict, x: dict, P: dict, ops=NUMPY):
         "th": th, "P": Pc,
         "xC1": ops.mv(P["P1"], s["xC1"]) + ops.mv(P["G1"], r_in),
         "xC2": ops.mv(P["P2"], s["xC2"]) + ops.mv(P["G2"], y_f),
-        "rK": rK, "rM": rM, "y1h": y1, "y2h": y2, **sup,
+        "rK": rK, "rM": rM, "rKp": s["rK"], "rMp": s["rM"], "y1h": y1, "y2h": y2, **sup,
     }
     ths = L.theta_s
     out = {"u": u_p, "u_A": u_A, "u_L": u_L, "u_K": u_K, "u_M": u_M, "u_L1": u_L1, "u_L2": u_L2,

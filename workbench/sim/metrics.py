@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["rms_ratio", "switch_times", "control_jumps", "theoretical_I", "theoretical_II", "JUMP_HALF_WIDTH"]
+__all__ = ["rms_ratio", "switch_times", "control_jumps", "control_bumps", "theoretical_I", "theoretical_II", "JUMP_HALF_WIDTH"]
 
 JUMP_HALF_WIDTH = 2   # steps either side of a switch searched for the largest one-step change of u
 
@@ -44,3 +44,18 @@ def theoretical_I(design, f_hz):
     ``|1 + s^2 G_ref18(s)|`` at ``s = j w`` (x'' = z'' + s^2 x_ref)."""
     s = 2j * np.pi * np.asarray(f_hz, float)
     return np.abs(1.0 + s ** 2 * design.reference.G_ref_eq18(s))
+
+
+def control_bumps(u, steps):
+    """The discontinuity at each switch: the largest ``|du[k] - du[k-1]|``
+    (second difference) for ``k`` within :data:`JUMP_HALF_WIDTH` steps of the
+    switch. Unlike :func:`control_jumps` it does not count the ordinary
+    one-step change of a smooth u (``2 pi f |u| h``, ~0.05 V for 1.5 V at 10 Hz
+    and 2 kHz), which floors the first difference of any bumpless switch."""
+    du = np.diff(u, prepend=u[0])
+    d2 = np.abs(np.diff(du, prepend=du[0]))
+    out = []
+    for k in steps:
+        a, b = max(2, k - JUMP_HALF_WIDTH), min(len(u), k + JUMP_HALF_WIDTH + 1)
+        out.append(float(np.max(d2[a:b])))
+    return out
