@@ -56,9 +56,17 @@ def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--out", default="benchmarks/results/sim.md")
     ap.add_argument("--batch", type=int, default=1024)
+    ap.add_argument("--controller", help="controller JSON (as for workbench.simulate); default: builtin stand-in")
     a = ap.parse_args(argv)
     d = load("designs/zhang2005.toml")
-    K = builtin_controller(d)
+    if a.controller:
+        from workbench.sim.hinf_ctrl import residualize_fast
+        from workbench.simulate import load_controller
+        K = residualize_fast(load_controller(a.controller), 1e5)   # the -1e8 mode, as for python-control
+        kname = f"{a.controller} ({K.nstates} states after residualizing modes > 1e5 rad/s)"
+    else:
+        K = builtin_controller(d)
+        kname = "the builtin stand-in (5 states)"
     rows = []
     sc30 = Scenario.from_design(d, "fig14", duration_s=30.0, metric_window_s=None)
     simulate(d, sc30.with_(duration_s=1.0), controller=K)                  # warm-up (imports, casadi build)
@@ -79,8 +87,7 @@ def main(argv=None):
     load1 = os.getloadavg()[0]
     lines = ["## Simulator speed (`workbench.sim`)", "",
              "Command: `OMP_NUM_THREADS=1 /work/venv/bin/python benchmarks/bench_sim.py`", "",
-             f"Integration step h = 5e-4 s (2 kHz = the implementation rate); controller: the builtin "
-             f"stand-in (5 states). Machine load average during the run: {load1:.1f} on {os.cpu_count()} cores "
+             f"Integration step h = 5e-4 s (2 kHz = the implementation rate); controller: {kname}. Machine load average during the run: {load1:.1f} on {os.cpu_count()} cores "
              "(shared), so CPU seconds are the one-core measure.", "",
              "| run | scenarios | simulated s | CPU s | wall s | x real time (CPU) | status |",
              "| --- | ---: | ---: | ---: | ---: | ---: | --- |"]
