@@ -347,7 +347,7 @@ def run_job(design_path, out, *, train=None, validate=None, seed=None, scheduler
     k_hash = hashlib.sha256(json.dumps(controller, sort_keys=True).encode()).hexdigest()[:16]
     c_hash = code_hash() if real else None
     meta = {"design_hash": dh, "tuning_hash": spec_hash(tspec), "seed": job_seed, "train": n_train,
-            "validate": n_val, "evaluator": _fn_name(evaluate), "controller_hash": k_hash, "code_hash": c_hash,
+            "validate": n_val, "evaluator": _fn_name(evaluate), "controller_hash": k_hash, "simulator_code_hash": c_hash,
             "candidates": hashlib.sha256(json.dumps([c.as_dict() for c in cands]).encode()).hexdigest()[:12],
             "payload_extra": payload_extra or {}}
     out = Path(out)
