@@ -248,12 +248,22 @@ def loop_step(L: Loop, s: dict, x: dict, P: dict, ops=NUMPY):
 # ---------------------------------------------------------------------------
 # the stepping loop (numpy, batched over scenarios; optional casadi chunks)
 # ---------------------------------------------------------------------------
-def _jump_schedule(sc: Scenario, design, n_rst, h):
-    """Plant theta per RST chunk index: list of (chunk_index, theta)."""
+def chunk_bounds(N, n_rst):
+    """RST chunk boundaries (steps). The first chunk is half as long so that
+    the re-solve instants never coincide with the supervisor's window ends
+    (multiples of t_p): a re-solve changes the RST realization and would add
+    its own output step to a switch."""
+    b = np.r_[0, np.arange(max(1, n_rst // 2), N, n_rst), N]
+    return np.unique(b)
+
+
+def _jump_schedule(sc: Scenario, design, bounds, h):
+    """Plant theta per RST chunk index: list of (chunk_index, theta); a jump is
+    applied at the first chunk boundary at or after its time."""
     out = []
     for j in sc.jumps:
         k = int(math.ceil(j.time_s / h - 1e-9))
-        c = int(math.ceil(k / n_rst))
+        c = int(np.searchsorted(bounds, k, side="left"))
         out.append((c, (j.a1, j.a2, j.b)))
     return out
 
@@ -285,7 +295,8 @@ def run_batch(design, scenarios, K, *, mode="hybrid", bumpless=True, settings=Si
     theta_plant = np.tile(theta_nom, (Bn, 1))
     theta0 = np.array([s.theta0 if s.theta0 is not None else theta_nom for s in scs], float)
     s = L.initial_state(theta0)
-    sched = [_jump_schedule(sc, design, L.n_rst, h) for sc in scs]
+    bounds = chunk_bounds(N, L.n_rst)
+    sched = [_jump_schedule(sc, design, bounds, h) for sc in scs]
     R, S, T, ok = rst_solve(theta0, design)
     R0, S0, T0, _ = rst_solve(theta_nom, design)
     for arr, a0 in ((R, R0), (S, S0), (T, T0)):
@@ -295,7 +306,7 @@ def run_batch(design, scenarios, K, *, mode="hybrid", bumpless=True, settings=Si
     outs = {k: np.zeros((Bn, N)) for k in OUT_NAMES} if record else None
     status = ["ok"] * Bn
     events = [[] for _ in range(Bn)]
-    n_chunks = int(math.ceil(N / L.n_rst))
+    n_chunks = len(bounds) - 1
     alive = np.ones(Bn, bool)
     runner = None
     if backend == "casadi":
@@ -304,7 +315,7 @@ def run_batch(design, scenarios, K, *, mode="hybrid", bumpless=True, settings=Si
     guard_prev = ok.copy()
     Xarr = np.stack([X[k] for k in EXO_NAMES])      # (9, B, N)
     for c in range(n_chunks):
-        k0, k1 = c * L.n_rst, min(N, (c + 1) * L.n_rst)
+        k0, k1 = int(bounds[c]), int(bounds[c + 1])
         # plant jumps at this RST boundary
         for b in range(Bn):
             for (cj, th) in sched[b]:
