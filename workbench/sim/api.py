@@ -14,9 +14,11 @@ from .scenario import Scenario
 
 __all__ = ["SimResult", "simulate", "simulate_batch", "validate_controller", "SATURATION_LIMIT_S"]
 
-# validate_controller: a run whose commanded u_A sits at the amplifier limit for
-# longer than this in total is not "ok" (a controller that needs saturation to
-# run the validation scenarios has no margin left).
+# validate_controller: a run in which the H-infinity controller, while ACTIVE,
+# commands at least the amplifier limit for longer than this in total is not
+# "ok" (a controller that needs saturation to run the validation scenarios has
+# no margin left). Saturation caused by the MRAC (e.g. right after a plant jump,
+# before the supervisor's next window end) is reported but does not fail K.
 SATURATION_LIMIT_S = 0.05
 
 
@@ -70,8 +72,11 @@ def _metrics(t, o, sc, h, u_sat, status):
         "switch_times_s": sw_t,
         "control_jump_at_switch_v": control_jumps(o["u"][fin], sw_k),
         "control_bump_at_switch_v": control_bumps(o["u"][fin], sw_k),
-        "peak_tracking_error_m": float(np.nanmax(np.abs(o["x_ref"][m] - o["x_r"][m]))) if m.any() else float("nan"),
+        "peak_tracking_error_m": (float(np.max(np.abs(o["x_ref"][m] - o["x_r"][m])))
+                                  if m.any() and status == "ok" else float("nan")),
         "saturation_time_s": float(h * np.sum(np.abs(o["u_A"][fin]) >= u_sat * (1 - 1e-12))),
+        "saturation_time_hinf_s": float(h * np.sum((np.abs(o["u_A"][fin]) >= u_sat * (1 - 1e-12))
+                                                   & (o["sigma"][fin] < 0.5))),
         "final_theta_hat": [float(o[k][fin][-1]) for k in ("a1_hat", "a2_hat", "b_hat")] if fin.any() else [],
     }
 
@@ -135,9 +140,9 @@ def validate_controller(design, K, scenarios=None, *, settings=SimSettings()) ->
     """Run ``K`` through the design's validation scenarios.
 
     Returns ``{name: {status, rms_ratio, switch_times_s, max_control_jump_v,
-    saturation_time_s}}``. ``status`` is "ok" unless the run diverged or the
-    commanded control sat at the amplifier limit for more than
-    :data:`SATURATION_LIMIT_S` seconds in total.
+    saturation_time_s, saturation_time_hinf_s}}``. ``status`` is "ok" unless
+    the run diverged or the H-infinity controller, while active, commanded the
+    amplifier limit for more than :data:`SATURATION_LIMIT_S` seconds in total.
     """
     env = design.extra.get("environment")
     if scenarios is None:
@@ -154,10 +159,12 @@ def validate_controller(design, K, scenarios=None, *, settings=SimSettings()) ->
             continue
         m = r.metrics
         st = r.status
-        if st == "ok" and m["saturation_time_s"] > SATURATION_LIMIT_S:
-            st = f"saturated for {m['saturation_time_s']:.3g} s (> {SATURATION_LIMIT_S} s)"
+        if st == "ok" and m["saturation_time_hinf_s"] > SATURATION_LIMIT_S:
+            st = (f"H-infinity controller saturated for {m['saturation_time_hinf_s']:.3g} s while active "
+                  f"(> {SATURATION_LIMIT_S} s)")
         jumps = m["control_jump_at_switch_v"]
         out[name] = {"status": st, "rms_ratio": m["rms_ratio"], "switch_times_s": m["switch_times_s"],
                      "max_control_jump_v": max(jumps) if jumps else 0.0,
-                     "saturation_time_s": m["saturation_time_s"]}
+                     "saturation_time_s": m["saturation_time_s"],
+                     "saturation_time_hinf_s": m["saturation_time_hinf_s"]}
     return out
