@@ -287,15 +287,17 @@ def main(argv=None):
         P = skogestad_p325()
         om = np.logspace(-3, 3, 61)
         from workbench import hinf
-        for synth_name in ("hinfsyn_riccati", "hinfsyn_lmi"):
+        for synth_name, n_it in (("hinfsyn_riccati", 4), ("hinfsyn_lmi", 2)):
             fn = getattr(hinf, synth_name)
             t0 = time.perf_counter()
             try:
-                res = mu.dk_iteration(P, 2, 2, [(1, 1), (1, 1), (2, 2)], omega=om, max_iter=4, synthesize=fn)
+                res = mu.dk_iteration(P, 2, 2, [(1, 1), (1, 1), (2, 2)], omega=om, max_iter=n_it, synthesize=fn)
                 wall = time.perf_counter() - t0
                 its = "; ".join(f"{i.mu_peak:.4f}/{i.gamma:.4f}/{i.controller_order}" for i in res.iterations)
                 korder = control.ss(res.K).nstates if res.K is not None else -1
-                dk_rows.append((f"workbench dk_iteration ({synth_name})", res.mu_peak, korder, wall, res.status, its))
+                stat = ", ".join(i.synthesis_status for i in res.iterations)
+                dk_rows.append((f"workbench dk_iteration ({synth_name}, max_iter={n_it})", res.mu_peak, korder, wall,
+                                f"{res.status} (synthesis: {stat})", its))
             except Exception as exc:
                 dk_rows.append((f"workbench dk_iteration ({synth_name})", np.nan, -1, time.perf_counter() - t0,
                                 repr(exc)[:80], ""))
