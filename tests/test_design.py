@@ -163,3 +163,11 @@ def test_static_gain_and_factored_forms(raw):
     raw["weights"]["W_u"] = {"num": [0.4], "den": [2.0]}
     d = from_dict(raw)
     assert d.weights.W_u(1j) == pytest.approx(0.2)
+
+
+def test_tuning_section_is_validated_by_the_loader(raw):
+    raw["tuning"] = {"train": 8}
+    assert from_dict(raw).extra["tuning"].train == 8
+    raw["tuning"] = {"b": {"absolute": [-100.0, 7000.0]}}
+    e = _expect(raw, "tuning.b", "")
+    assert "zero" in str(e)

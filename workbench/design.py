@@ -365,9 +365,19 @@ _OPTIONAL = {"requirements", "synthesis", "filters"}
 # one-way: design -> spec data -> sim / tune.
 from . import scenario_spec as _scenario_spec  # noqa: E402
 
+def _parse_tuning(raw, path, parts):
+    """``[tuning]`` (ranges of the tuning job, workbench.tune.spec): its
+    parser is data-only and imported lazily, so loading a design never
+    imports the tuning machinery."""
+    from .tune.spec import parse_tuning
+
+    return parse_tuning(raw, path, parts)
+
+
 _LATER_SECTIONS = {
     "environment": _scenario_spec.parse_environment,
     "scenarios": _scenario_spec.parse_scenarios,
+    "tuning": _parse_tuning,
 }
 
 
