@@ -169,5 +169,4 @@ def test_tuning_section_is_validated_by_the_loader(raw):
     raw["tuning"] = {"train": 8}
     assert from_dict(raw).extra["tuning"].train == 8
     raw["tuning"] = {"b": {"absolute": [-100.0, 7000.0]}}
-    e = _expect(raw, "tuning.b", "")
-    assert "zero" in str(e)
+    _expect(raw, "tuning.b.absolute", "must not cross (or touch) zero")
