@@ -84,24 +84,9 @@ def _synthesize(design):
 
 
 def _fig8(design, K, sc):
-    from .sim import simulate_batch
-    from .sim.metrics import theoretical_I, theoretical_II
+    from .sim.sweep import rms_ratio_sweep
 
-    freqs = list(sc.disturbance.frequency_hz)
-    from dataclasses import replace
-
-    scs = [sc.with_(disturbance=replace(sc.disturbance, kind="sine", frequency_hz=(f,))) for f in freqs]
-    out = {}
-    status = "ok"
-    for mode in ("mrac", "hinf"):
-        rs = simulate_batch(design, scs, K, mode=mode, backend="numpy")
-        out[mode] = [r.metrics["rms_ratio"] for r in rs]
-        bad = [r.status for r in rs if r.status != "ok"]
-        if bad:
-            status = f"{mode}: {bad[0]}"
-    out["theoretical_I"] = theoretical_I(design, freqs).tolist()
-    out["theoretical_II"] = theoretical_II(design, freqs).tolist()
-    return freqs, out, status
+    return rms_ratio_sweep(design, K, sc)
 
 
 def main(argv=None) -> int:
