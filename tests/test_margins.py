@@ -105,3 +105,30 @@ def test_robust_report_on_paper_shaped_loop():
         robust_report(sys, [(2, 2)], **kw)
     with pytest.raises(SystemShapeError, match="out of range"):
         robust_report(sys, [(1, 1)], perf_rows=[1, 3], perf_cols=[1, 2, 3, 4], unc_rows=[0], unc_cols=[0])
+
+
+def test_classical_margins_on_the_paper_loop_match_a_dense_frd():
+    """control.stability_margins on the paper's high-order state-space loop
+    returns inf for both margins (polynomial conversion); ours must agree
+    with python-control's FRD-based margins on a dense grid."""
+    import control
+
+    from workbench.analysis import plant_input_loop
+    from workbench.design import load
+    from workbench.hinf import hinfsyn_lmi
+    from workbench.interconnect import generalized_plant
+    from workbench.margins import loop_margins
+
+    from pathlib import Path
+
+    d = load(Path(__file__).resolve().parents[1] / "designs" / "zhang2005.toml")
+    K = hinfsyn_lmi(generalized_plant(d), 2, 1).K
+    L = plant_input_loop(d, K)
+    lm = loop_margins(L)
+    w = np.logspace(-3, 5, 20000)
+    gm, pm, _, wpc, wgc, _ = control.stability_margins(control.frd(L, w))
+    # FRD interpolates linearly between 20000 log-spaced points: 1e-3 relative
+    assert lm.phase_margin_deg == pytest.approx(pm, rel=1e-3)
+    assert lm.gain_margin_db == pytest.approx(20 * np.log10(gm), rel=1e-3)
+    assert lm.gain_crossover == pytest.approx(wgc, rel=1e-3)
+    assert lm.phase_crossover == pytest.approx(wpc, rel=1e-3)

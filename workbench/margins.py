@@ -25,7 +25,7 @@ import numpy as np
 
 from .errors import SystemShapeError
 
-__all__ = ["LoopMargins", "loop_margins", "break_loop", "disk_margin", "DiskMargin",
+__all__ = ["LoopMargins", "loop_margins", "classical_margins", "break_loop", "disk_margin", "DiskMargin",
            "RobustReport", "robust_report"]
 
 
@@ -183,6 +183,58 @@ def disk_margin(L, omega=None) -> DiskMargin:
     return _disk_from_alpha(np.inf if res.peak_upper == 0 else 1.0 / res.peak_upper, res.peak_omega, "mu")
 
 
+def classical_margins(L, omega):
+    r"""Smallest gain margin and phase margin of a SISO loop, from crossings
+    of its frequency response located on ``omega`` and refined by Brent's
+    method on the exact response.
+
+    :func:`control.stability_margins` works on the polynomial form of a
+    state-space model; for the paper's 23-state loop (poles from 1e-5 to
+    3e4 rad/s) that conversion loses the crossings and it returns ``inf``
+    for both margins. Here every crossing is bracketed on the grid:
+    ``|L(jω)| = 1`` (phase margin ``180° + ∠L``) and ``Im L(jω) = 0`` with
+    ``Re L < 0`` (gain margin ``1/|L|``).
+
+    Returns
+    -------
+    (gm, pm_deg, w_pc, w_gc)
+        ``gm`` as a ratio (``inf`` when the phase never crosses −180°),
+        ``pm_deg`` in degrees (``inf`` when |L| never crosses 1).
+    """
+    from scipy.optimize import brentq
+
+    from .mu import frequency_response
+
+    w = np.asarray(omega, float)
+    Lw = frequency_response(L, w)[:, 0, 0]
+
+    def Lof(x):
+        return frequency_response(L, [x])[0, 0, 0]
+
+    def roots(fun, vals):
+        out = []
+        for k in np.nonzero(np.sign(vals[:-1]) * np.sign(vals[1:]) < 0)[0]:
+            try:
+                out.append(brentq(lambda lw: fun(np.exp(lw)), np.log(w[k]), np.log(w[k + 1]), xtol=1e-13))
+            except ValueError:
+                continue
+        return [float(np.exp(r)) for r in out]
+
+    gm, wpc = np.inf, np.nan
+    for x in roots(lambda x: Lof(x).imag, Lw.imag):
+        Lx = Lof(x)
+        if Lx.real < 0 and 1.0 / abs(Lx) < gm:
+            gm, wpc = 1.0 / abs(Lx), x
+    pm, wgc = np.inf, np.nan
+    for x in roots(lambda x: abs(Lof(x)) - 1.0, np.abs(Lw) - 1.0):
+        ph = float(np.degrees(np.angle(Lof(x))))
+        m = (180.0 + ph) % 360.0
+        m = m - 360.0 if m > 180.0 else m
+        if abs(m) < abs(pm):
+            pm, wgc = m, x
+    return gm, pm, wpc, wgc
+
+
 def loop_margins(L, *, channel: int | None = None, omega=None) -> LoopMargins:
     r"""Gain, phase and disk margins of ``L = K G`` at the plant input.
 
@@ -201,9 +253,9 @@ def loop_margins(L, *, channel: int | None = None, omega=None) -> LoopMargins:
 
     Notes
     -----
-    The classical margins come from :func:`control.stability_margins`
-    (gain margin ``1/|L(jω_pc)|`` at ``∠L = −180°``, phase margin
-    ``180° + ∠L(jω_gc)`` at ``|L| = 1``); the disk margin from
+    The classical margins come from :func:`classical_margins` (gain margin
+    ``1/|L(jω_pc)|`` at ``∠L = −180°``, phase margin ``180° + ∠L(jω_gc)``
+    at ``|L| = 1``, crossings refined on the exact response); the disk margin from
     :func:`disk_margin`, cross-checked with :func:`control.disk_margins`.
     """
     import control
@@ -220,10 +272,10 @@ def loop_margins(L, *, channel: int | None = None, omega=None) -> LoopMargins:
         if channel not in (None, 0):
             raise SystemShapeError(f"a SISO loop has only channel 0, got {channel}")
         Lj, channel = L, None
-    gm, pm, _sm, wpc, wgc, _wms = control.stability_margins(Lj)
+    w = _grid(Lj, omega)
+    gm, pm, wpc, wgc = classical_margins(Lj, w)
     gm_db = float(np.inf if (gm is None or not np.isfinite(gm)) else 20 * np.log10(gm))
     pm = float(np.inf if (pm is None or not np.isfinite(pm)) else pm)
-    w = _grid(Lj, omega)
     dm = disk_margin(Lj, w)
     one = control.ss([], [], [], [[1.0]])
     stable = bool(is_stable(control.feedback(one, Lj)))
