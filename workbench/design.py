@@ -115,6 +115,12 @@ class MracSpec:
     p0: float = 100.0
     b_min_fraction: float = 0.05
     noise_limit_hz: float = 60.0
+    # normalized least squares (Ioannou & Sun): Eqs. 4, 6 divided by m^2 = 1 + kappa phi^T P phi,
+    # kappa in seconds (the adaptation rate phi^T P phi / m^2 never exceeds 1/kappa); 0 = plain Eqs. 4-6
+    normalization_s: float = 0.0
+    # covariance resetting P <- p0 I when a window's e_max crosses e2 right after a converged
+    # (e_max < e1) window: a parameter jump discards the data recorded before it
+    covariance_reset: bool = False
 
 
 @dataclass(frozen=True)
@@ -261,7 +267,8 @@ def _reference(raw, path):
 
 def _mrac(raw, path):
     t = table(raw, path, required=("G_m",),
-               optional=("forgetting_factor", "p0", "b_min_fraction", "noise_limit_hz"))
+               optional=("forgetting_factor", "p0", "b_min_fraction", "noise_limit_hz", "normalization_s",
+                         "covariance_reset"))
     gm_path = join(path, "G_m")
     G_m = tf_spec(t["G_m"], gm_path, stable=True)
     if G_m.relative_degree < 4:
@@ -275,7 +282,15 @@ def _mrac(raw, path):
         p0=number(t.get("p0", 100.0), join(path, "p0"), positive=True),
         b_min_fraction=number(t.get("b_min_fraction", 0.05), join(path, "b_min_fraction"), positive=True, hi=1.0),
         noise_limit_hz=number(t.get("noise_limit_hz", 60.0), join(path, "noise_limit_hz"), positive=True),
+        normalization_s=number(t.get("normalization_s", 0.0), join(path, "normalization_s"), nonneg=True),
+        covariance_reset=_flag(t.get("covariance_reset", False), join(path, "covariance_reset")),
     )
+
+
+def _flag(raw, path) -> bool:
+    if not isinstance(raw, bool):
+        raise DesignError(path, f"expected true or false, got {type(raw).__name__} {raw!r}")
+    return raw
 
 
 _WEIGHTS = ("W_d1", "W_d2", "W_d3", "W_d4", "W_u", "W_p", "W_Delta")

@@ -39,7 +39,7 @@ from .ops import NUMPY
 from .plant import BIG, actuator_step, plant_discrete, plant_step
 from .reference import reference_block
 from .scenario import Scenario, exogenous
-from .supervisor import supervisor_step
+from .supervisor import POISON, supervisor_step
 
 __all__ = ["SimSettings", "Loop", "loop_step", "run_batch", "MAX_H_OMEGA", "OUT_NAMES", "EXO_NAMES"]
 
@@ -105,6 +105,12 @@ class Loop:
         self.sup = dict(a_f=self.a_f, e1=sup.e1, e2=sup.e2, lock={"hybrid": -1, "hinf": 0, "mrac": 1}[mode],
                         e_scale=settings.e_scale_m)
         self.n_rst = max(1, int(round(settings.rst_period_s / h)))
+        mr = design.mrac
+        self.kappa = float(mr.normalization_s)
+        self.cov_reset = bool(mr.covariance_reset)
+        self.p0 = float(mr.p0)
+        self.p_max = settings.p_cap_factor * self.p0
+        self.P0_flat = (self.p0 * np.eye(3)).reshape(9, 1)
         self.sizes = {"xp": 3, "up": 1, "xr": self.ref.n, "xf": self.Gf.n, "xK": self.K.n, "uKh": 1,
                       "xly": 3, "xlu": 3, "th": 3, "P": 9, "xC1": 3, "xC2": 3, "e_f": 1, "run": 1,
                       "e_max": 1, "sigma": 1, "rK": 1, "rM": 1, "rKp": 1, "rMp": 1, "y1h": 1, "y2h": 1}
@@ -128,7 +134,7 @@ class Loop:
         B = th0.shape[0]
         s = {k: np.zeros((n, B)) for k, n in self.sizes.items()}
         s["th"] = (th0 / np.array(self.theta_s)).T.copy()
-        s["P"] = np.tile((self.design.mrac.p0 * np.eye(3)).reshape(9, 1), (1, B))
+        s["P"] = np.tile(self.P0_flat, (1, B))
         s["e_max"][:] = 1.0e3                       # no window finished yet: "not identified"
         s["sigma"][:] = 1.0 if self.mode == "mrac" else 0.0
         return s
@@ -206,7 +212,12 @@ def loop_step(L: Loop, s: dict, x: dict, P: dict, ops=NUMPY):
     # -- latent loop of Sec. 7.2 on C_L1: u_L1 -> u_A - u_L2 (Eq. 25) -------
     M1free = ops.mv(P["C1"], ops.mv(P["P1"], s["xC1"]) + ops.mv(P["G1"], x_ref))
     g1 = P["g1"]
-    u_L2_next = ops.mv(P["C2"], ops.mv(P["P2"], s["xC2"]) + ops.mv(P["G2"], y_f)) + ops.mv(P["D2"], y_f)
+    # C_L2's feedthrough -s3 multiplies y_f[k+1], known now (G_f strictly proper: y_f[k+1] =
+    # C_f xf[k+1]); with y_f[k] instead, the error -s3 (y_f[k+1] - y_f[k]) is ~1 V per step
+    # after a plant jump (s3 ~ 3e4 V/m for the jumped plant against ~200 nominal)
+    xf_next = lti_update(s["xf"], y1, L.Gf, ops)
+    y_f_next = lti_output(xf_next, 2.0 * y1 - s["y1h"], L.Gf, ops)
+    u_L2_next = ops.mv(P["C2"], ops.mv(P["P2"], s["xC2"]) + ops.mv(P["G2"], y_f)) + ops.mv(P["D2"], y_f_next)
     rM_track = latent_tracking(2.0 * u_p - s["up"] - u_L2_next, M1free, g1, trip, ops)   # Eq. 25 at k+1
     rM = ops.where(sigma, bl * condM, bl * rM_track)
     r_in = x_ref + rM
@@ -220,14 +231,29 @@ def loop_step(L: Loop, s: dict, x: dict, P: dict, ops=NUMPY):
     th, Pc, e = lse_step(s["th"], s["P"], z, phi,
                          {"theta_s": L.theta_s, "y_s": L.settings.lse_scale_m, "h": h,
                           "alpha": L.design.mrac.forgetting_factor,
-                          "p_max": L.settings.p_cap_factor * L.design.mrac.p0, "freeze": freeze}, ops)
+                          "p_max": L.p_max, "freeze": freeze,
+                          "kappa": L.kappa}, ops)
     # -- supervisor (Eq. 19, Fig. 10) -----------------------------------------
     sup = supervisor_step({k: s[k] for k in ("e_f", "run", "e_max", "sigma")}, e, x["win_end"], bad, L.sup, ops)
+    # covariance resetting (plant-jump detection, design key mrac.covariance_reset): on the
+    # step at which the window's running max of |e_f| first exceeds e2 (so that this window's
+    # Eq. 19 value will exceed e2) right after a converged window (last e_max < e1), and not in
+    # a window poisoned by a fault, restart Eq. 6 from P(0) = p0 I: the data recorded before a
+    # plant jump are discarded at once. Without it forgetting (memory 1/alpha = 5 s) mixes pre-
+    # and post-jump data, whose least-squares compromise is theta_hat -> c theta with c << 1
+    # (phi^T theta ~ 0 fits both data sets to within z = p^3/Lambda y, ~3 % of the regressor).
+    # It is not deferred to the window end: 0.5 s of mixed data already collapse theta_hat.
+    if L.cov_reset:
+        sc_e = L.sup["e_scale"]
+        run_new = ops.where(x["win_end"], sup["e_max"], sup["run"])        # running max incl. this step
+        reset = (ops.lt(L.sup["e2"] / sc_e, run_new / sc_e) * ops.lt(s["run"] / sc_e, L.sup["e2"] / sc_e)
+                 * ops.lt(s["e_max"] / sc_e, L.sup["e1"] / sc_e) * ops.lt(run_new / sc_e, 0.5 * POISON / sc_e))
+        Pc = ops.where(reset, 0.0 * Pc + L.P0_flat, Pc)
     # -- state update ----------------------------------------------------------
     xp = s["xp"]
     sn = {
         "xp": plant_step(xp, u_p, P["Ad"], P["Bd"], ops), "up": u_p,
-        "xr": lti_update(s["xr"], y2, L.ref, ops), "xf": lti_update(s["xf"], y1, L.Gf, ops),
+        "xr": lti_update(s["xr"], y2, L.ref, ops), "xf": xf_next,
         "xK": ops.where(tick, lti_update(s["xK"], yK, K, ops), s["xK"]) if K.n else s["xK"],
         "uKh": u_K,
         "xly": xly, "xlu": xlu,

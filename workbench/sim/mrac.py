@@ -137,12 +137,15 @@ def lse_step(th, P, z, phi, p, ops):
     en = zn - (ph[0] * thr[0] + ph[1] * thr[1] + ph[2] * thr[2])          # Eq. 5
     Pm = [[P[3 * i + j:3 * i + j + 1] for j in range(3)] for i in range(3)]
     Pphi = [Pm[i][0] * ph[0] + Pm[i][1] * ph[1] + Pm[i][2] * ph[2] for i in range(3)]
-    s = 1.0 + h * (ph[0] * Pphi[0] + ph[1] * Pphi[1] + ph[2] * Pphi[2])
+    q = ph[0] * Pphi[0] + ph[1] * Pphi[1] + ph[2] * Pphi[2]                # phi^T P phi (1/s)
+    # normalization m^2 = 1 + kappa phi^T P phi: the adaptation rate phi^T P phi / m^2 <= 1/kappa
+    g = h / (1.0 + p.get("kappa", 0.0) * q)                                 # h / m^2
+    s = 1.0 + g * q
     keep = 1.0 - p["freeze"]
-    # Eq. 6 (information form): P' = P - h P phi phi^T P / (1 + h phi^T P phi)
-    Pn = [[Pm[i][j] - keep * h * Pphi[i] * Pphi[j] / s for j in range(3)] for i in range(3)]
-    # Eq. 4 with P': th+ = th + h P' phi e  (= h P phi e / s)
-    thn = [thr[i] + keep * h * Pphi[i] * en / s for i in range(3)]
+    # Eq. 6 (information form): P' = P - g P phi phi^T P / (1 + g phi^T P phi)
+    Pn = [[Pm[i][j] - keep * g * Pphi[i] * Pphi[j] / s for j in range(3)] for i in range(3)]
+    # Eq. 4 with P': th+ = th + g P' phi e  (= g P phi e / s)
+    thn = [thr[i] + keep * g * Pphi[i] * en / s for i in range(3)]
     grow = math.exp(p["alpha"] * h)
     # bounded-gain forgetting: P' <- e^{alpha h} P' - h (alpha/p_max) P'^2, i.e.
     # Eq. 6 plus -(alpha/p_max) P^2, so that P <= p_max I in every direction
