@@ -187,6 +187,8 @@ def main(argv=None):
     ap.add_argument("--dkpy-python", default="/work/venv-bench/bin/python")
     ap.add_argument("--no-dkpy", action="store_true")
     ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--kinds", nargs="*", choices=KINDS, help="run only these synthesizers")
+    ap.add_argument("--merge", help="update this results JSON with the new runs (same problems) and re-render")
     ap.add_argument("--out-dir", default=str(ROOT / "benchmarks" / "results"))
     a = ap.parse_args(argv)
     if a.worker:
@@ -200,10 +202,21 @@ def main(argv=None):
     for n in names:
         jobs.append(("ours", n, me, a.ours_timeout))
         jobs.append(("riccati", n, me, a.riccati_timeout))
-        jobs.append(("riccati_wb", n, me, a.riccati_timeout))
+        # the guarded route refuses singular problems itself: a long timeout
+        # only guards against interpreter start-up on a loaded machine
+        jobs.append(("riccati_wb", n, me, a.ours_timeout))
         if use_dkpy:
             jobs.append(("dkpy_lmi", n, a.dkpy_python, a.dkpy_timeout))
             jobs.append(("dkpy_bisection", n, a.dkpy_python, a.dkpy_timeout))
+    if a.kinds:
+        jobs = [j for j in jobs if j[0] in a.kinds]
+    old_rows = {}
+    if a.merge:
+        prev = json.loads(Path(a.merge).read_text())
+        old_rows = {r["name"]: r for r in prev["problems"]}
+        if not a.problems:
+            names = [r["name"] for r in prev["problems"]]
+            jobs = [j for j in jobs if j[1] in names]
     t0 = time.perf_counter()
     results = {}
     with ThreadPoolExecutor(a.jobs) as ex:
@@ -222,6 +235,8 @@ def main(argv=None):
         for k in KINDS:
             if (k, n) in results:
                 row[k] = results[(k, n)]
+            elif n in old_rows and k in old_rows[n]:
+                row[k] = old_rows[n][k]
         rows.append(row)
     # paper: the Riccati gamma is the reference
     for row in rows:
@@ -242,10 +257,15 @@ def main(argv=None):
     out_dir = Path(a.out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     cmd = "python benchmarks/bench_hinf.py " + " ".join(argv if argv is not None else sys.argv[1:])
-    meta = {"command": cmd.strip(), "total_wall_s": total, "jobs": a.jobs, "dkpy": use_dkpy,
-            "riccati_timeout_s": a.riccati_timeout, "dkpy_timeout_s": a.dkpy_timeout,
+    if a.merge:
+        cmd = prev["meta"]["command"] + "; then " + cmd.strip()
+        total += prev["meta"].get("total_wall_s", 0.0)
+    meta = {"command": cmd.strip(), "total_wall_s": total, "jobs": a.jobs,
+            "dkpy": use_dkpy or any("dkpy_lmi" in r for r in rows),
+            "riccati_timeout_s": a.riccati_timeout,
+            "dkpy_timeout_s": prev["meta"]["dkpy_timeout_s"] if a.merge else a.dkpy_timeout,
             "date": time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime())}
-    suffix = "" if not (a.quick or a.problems) else "_partial"
+    suffix = "" if (a.merge or not (a.quick or a.problems)) else "_partial"
     (out_dir / f"hinf_compleib{suffix}.json").write_text(json.dumps({"meta": meta, "problems": rows},
                                                                     indent=1, default=float))
     (out_dir / f"hinf{suffix}.md").write_text(render_md(rows, meta))
