@@ -1,0 +1,131 @@
+"""The relaxed (casadi) loop model and the multi-start IPOPT hook
+(workbench.tune.relaxed, workbench.tune.optimize)."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from workbench import sim
+from workbench.scenario_spec import DisturbanceSpec, JumpSpec
+from workbench.sim.hinf_ctrl import builtin_controller
+from workbench.tune.objective import CostWeights
+from workbench.tune.optimize import propose_candidates, snap_t_p, solve_relaxed
+from workbench.tune.relaxed import RelaxedModel, check_params, exact_costs
+from workbench.tune.spec import load as tload
+
+Q = (2.0e-5, 3.5e-5, 0.25)        # the paper's e1, e2; t_p shortened so 1.5 s holds 6 windows
+
+
+@pytest.fixture(scope="module")
+def setup(design_path):
+    D, ts = tload(design_path)
+    K = builtin_controller(D)
+    w = CostWeights.from_spec(ts, D)
+    th = D.plant.theta
+    sc = sim.Scenario(duration_s=1.5, disturbance=DisturbanceSpec(kind="sine", frequency_hz=(5.0,),
+                                                                  amplitude_m_s2=(1.0,)),
+                      jumps=(JumpSpec(time_s=0.7, a1=th[0] * 1.2, a2=th[1] * 0.8, b=th[2] * 0.8),),
+                      theta0=tuple(np.array(th) * 1.1), noise_seed=1,
+                      environment=D.extra.get("environment"), name="short")
+    model = RelaxedModel(D, [sc], K, w, q_ref=Q)
+    return dict(D=D, ts=ts, K=K, w=w, sc=sc, model=model)
+
+
+def test_exact_operations_reproduce_the_simulator(setup):
+    """Traced with exact casadi operations, the model (the simulator's loop_step with the
+    frozen RST schedule of the reference run) IS the simulator at q_ref."""
+    s = setup
+    me = RelaxedModel(s["D"], [s["sc"]], s["K"], s["w"], q_ref=Q, exact=True)
+    ex = exact_costs(s["D"], [s["sc"]], s["K"], Q, s["w"])[0]
+    assert ex["n_switches"] >= 2                          # the scenario exercises the supervisor
+    b = me.breakdown(Q)[0]
+    assert me.value(Q) == pytest.approx(ex["cost"], rel=1e-9)
+    for k in ("rms_ratio", "bump", "wrong_fraction"):
+        assert b[k] == pytest.approx(ex[k], rel=1e-8, abs=1e-12)
+
+
+def test_relaxed_converges_to_exact(setup):
+    """Relaxed cost -> exact cost as the sharpness grows. Tolerance 1e-4 relative at k = 1e5
+    (measured 1.1e-4 at 1e4, 1.5e-5 at 1e5); the error decreases monotonically from k = 3e3 on.
+    Below that it is NOT monotone (a relaxed sigma blends the controllers for a while; at
+    k = 300 this scenario hits the failure cap), stated in optimize.SCHEDULE."""
+    s = setup
+    ex = exact_costs(s["D"], [s["sc"]], s["K"], Q, s["w"])[0]["cost"]
+    err = [abs(s["model"].value(Q, k) - ex) / ex for k in (3.0e3, 1.0e4, 1.0e5)]
+    assert err[0] > err[1] > err[2]
+    assert err[2] < 1e-4
+
+
+def test_gradient_matches_central_differences(setup):
+    """casadi's reverse-mode gradient of the relaxed cost vs central differences in
+    z = log(e1, e2, t_p), at k = 100.
+
+    Step 1e-6 and tolerance 2e-3 (relative, vector norm): the relaxed cost is smooth, but
+    its t_p-curvature scale is the window-end pulse width h / k_w in window-end position,
+    i.e. ~ h / (k_w T) ~ 8e-5 in log t_p over T = 1.5 s; the central-difference error is
+    ~(step / 8e-5)^2 ~ 2e-4, and rounding (J ~ 4, eps 1e-16) adds ~1e-10 / step ~ 1e-4.
+    (Measured 1.7e-4; with step 1e-4 the t_p component is off by 40 %, which is the
+    curvature, not a gradient error: the e1, e2 components agree to 1e-5 there.)"""
+    m = setup["model"]
+    k = 100.0
+    J, g = m.value_and_grad(Q, k)
+    assert np.all(np.isfinite(g)) and np.linalg.norm(g) > 0
+    z, p, d = np.log(Q), m.sharpness(k), 1e-6
+    fd = np.array([(float(m.J(z + d * e, p)) - float(m.J(z - d * e, p))) / (2 * d) for e in np.eye(3)])
+    assert np.linalg.norm(g - fd) / np.linalg.norm(g) < 2e-3
+
+
+def test_ipopt_improves_or_keeps_and_is_feasible(setup):
+    m = setup["model"]
+    recs = solve_relaxed(m, [Q], t_p_min=0.05, t_p_max=0.5, schedule=(100.0,), max_iter=8)
+    r = recs[0]
+    assert set(r) >= {"start", "q", "status", "objective", "objective_start", "iterations", "rounds", "wall_s"}
+    assert r["objective"] <= r["objective_start"] * (1 + 1e-9)
+    e1, e2, tp = r["q"]
+    assert e2 >= 1.05 * e1 * (1 - 1e-9) and 0.05 * (1 - 1e-9) <= tp <= 0.5 * (1 + 1e-9)
+    assert m.value(r["q"], 100.0) == pytest.approx(r["objective"], rel=1e-9)
+
+
+def test_bad_input_clear_errors(setup):
+    m = setup["model"]
+    with pytest.raises(ValueError, match="e1 < e2"):
+        solve_relaxed(m, [(3.5e-5, 2.0e-5, 0.25)], t_p_min=0.05, t_p_max=0.5)
+    with pytest.raises(ValueError, match="two integration steps"):
+        check_params((2e-5, 3.5e-5, 4e-4), 5e-4)
+    with pytest.raises(ValueError, match="minimum dwell"):
+        solve_relaxed(m, [(2e-5, 3.5e-5, 0.01)], t_p_min=0.05, t_p_max=0.5)
+    with pytest.raises(ValueError, match="t_p_min"):
+        solve_relaxed(m, [Q], t_p_min=1e-4, t_p_max=0.5)
+    with pytest.raises(ValueError, match="multiple of the step"):
+        RelaxedModel(setup["D"], [setup["sc"]], setup["K"], setup["w"], q_ref=(2e-5, 3.5e-5, 0.25012))
+
+
+def test_snap_t_p():
+    assert snap_t_p(0.12345, 5e-4, 0.05) == pytest.approx(0.1235)
+    assert snap_t_p(0.01, 5e-4, 0.05) == pytest.approx(0.05)
+
+
+def test_hook_return_shape_and_failure(setup):
+    """propose_candidates returns Candidates the job accepts (e1 < e2, t_p on the step grid,
+    >= min dwell), the paper's point first; a failure returns the paper's point only."""
+    from workbench.tune.job import Candidate
+    from workbench.tune import optimize
+
+    D = setup["D"]
+    ts = replace(setup["ts"], duration_s=1.5, jump_time_s=(0.5, 1.0), jumps=(1, 1), min_dwell_s=0.05)
+    sim_row = {"cost": 1.0, "switch_times_s": []}
+    tr = {Candidate(D.supervisor.e1, D.supervisor.e2, D.supervisor.t_p, "paper"): [sim_row]}
+    props = propose_candidates(D, tr, spec=ts, seed=0, n_train=1, n_scenarios=1, schedule=(1000.0,),
+                               max_iter=3, controller=setup["K"], log=lambda *a: None)
+    assert isinstance(props, list) and props and props[0].origin == "paper"
+    h = ts.step_s
+    for c in props:
+        assert isinstance(c, Candidate) and c.e1 < c.e2 and c.t_p >= ts.min_dwell_s - 1e-12
+        assert abs(c.t_p / h - round(c.t_p / h)) < 1e-9
+    assert optimize.LAST_RUN["status"] == "ok" and len(optimize.LAST_RUN["starts"]) == 1
+    bad = propose_candidates(D, tr, spec=ts, seed=0, n_train=1, n_scenarios=1, controller=object(),
+                             log=lambda *a: None)
+    assert [c.origin for c in bad] == ["paper"] and optimize.LAST_RUN["status"].startswith("failed")
+    # a stand-in evaluator's rows (no simulator output): nothing proposed
+    assert propose_candidates(D, {next(iter(tr)): [{"cost": 1.0}]}, spec=ts, seed=0, n_train=1) == []

@@ -1,0 +1,278 @@
+"""Multi-start IPOPT on the relaxed loop model (:mod:`workbench.tune.relaxed`)
+and the batch job's optimiser hook :func:`propose_candidates`.
+
+Problem (decision variables ``z = log(e1, e2, t_p)``)::
+
+    minimize    J_k(z)  = mean over scenarios of
+                          rms_ratio + w_bump * sum|du|/u_sat + w_wrong * T_wrong/T   (relaxed)
+    subject to  log e2 - log e1 >= log(E2_MIN_RATIO)          (e1 < e2, Fig. 10(b))
+                log t_p_min <= log t_p <= log t_p_max          (dwell time, Sec. 6.2)
+                e1, e2 inside the [tuning] candidate box (widened, see ``bounds``)
+
+``t_p_min`` is the ``[tuning].min_dwell_s`` dwell time: Sec. 6.2 (Hespanha &
+Morse's average dwell time) asks only that switches be no faster than a
+plant-dependent time constant and gives no number; the tuning spec states it
+(and never less than two integration steps). The sharpness is annealed
+(``SCHEDULE``), each round warm-started from the previous round's solution.
+IPOPT uses a limited-memory Hessian (the exact Hessian through thousands of
+steps is not worth its cost). A solver failure (an exception, a non-finite
+objective, IPOPT's own failure statuses) is reported in the start's record
+with the best point found so far; nothing raises out of
+:func:`propose_candidates`.
+
+G_m (the reference model, Eq. 9) is NOT tuned: it enters the loop only
+through the numpy RST Diophantine solve and ZOH (``workbench.sim.mrac``),
+which the relaxed model holds frozen (see :mod:`workbench.tune.relaxed`).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from .relaxed import RelaxedModel, check_params
+
+__all__ = ["solve_relaxed", "propose_candidates", "SCHEDULE", "E2_MIN_RATIO", "LAST_RUN", "snap_t_p"]
+
+E2_MIN_RATIO = 1.05                  # e2 >= 1.05 e1
+# sharpness k per annealing round (w_e = 5e-4/k m, k_w = k/25 from RelaxedModel.sharpness). Below
+# k ~ 3e3 the relaxed cost of the training scenarios is far from (and not monotone towards) the
+# exact one (a relaxed sigma blends an unstable MRAC into the loop for longer), so the rounds
+# start there; above 1e4 the cost is piecewise flat in e1, e2 (zero gradient almost everywhere).
+SCHEDULE = (1.0e3, 3.0e3, 1.0e4)
+LAST_RUN: dict = {}                  # the last propose_candidates run (starts, statuses, timings)
+
+_OK = ("Solve_Succeeded", "Solved_To_Acceptable_Level", "Search_Direction_Becomes_Too_Small",
+       "Maximum_Iterations_Exceeded", "Maximum_CpuTime_Exceeded")
+
+
+def snap_t_p(t_p, h, t_p_min):
+    """``t_p`` on the step grid (the exact simulator's windows end on whole
+    steps), never below ``t_p_min``."""
+    return float(max(round(t_p / h), math.ceil(t_p_min / h - 1e-9), 2) * h)
+
+
+def solve_relaxed(model: RelaxedModel, starts, *, t_p_min, t_p_max, e_bounds=(1.0e-6, 1.0e-3),
+                  schedule=SCHEDULE, max_iter=15, log=None) -> list:
+    """IPOPT from each start with the annealed sharpness schedule.
+
+    Parameters
+    ----------
+    model : RelaxedModel
+    starts : iterable of (e1, e2, t_p)
+    t_p_min, t_p_max : bounds of t_p (s)
+    e_bounds : (lo, hi) bounds of e1 and e2 (m)
+    schedule : sharpness k per round
+    max_iter : IPOPT iterations per round
+
+    Returns
+    -------
+    list of dict per start: ``start``, ``q`` (best point), ``status`` (last
+    round's IPOPT status or the failure), ``objective`` (relaxed, at the last
+    round's sharpness), ``objective_start`` (the start at that sharpness),
+    ``iterations`` (total), ``rounds`` (per-round status/objective/iterations),
+    ``wall_s``.
+
+    Raises
+    ------
+    ValueError
+        A start with e1 >= e2, t_p below two steps or below ``t_p_min``,
+        or inconsistent bounds (before any solve).
+    """
+    import casadi as ca
+
+    h = model.h
+    if not (2 * h <= t_p_min < t_p_max):
+        raise ValueError(f"need 2 h = {2 * h:g} <= t_p_min = {t_p_min:g} < t_p_max = {t_p_max:g}")
+    starts = [check_params(q, h, t_p_min) for q in starts]
+    for q in starts:
+        if q[2] > t_p_max or not (e_bounds[0] <= q[0] and q[1] <= e_bounds[1]):
+            raise ValueError(f"start {q} is outside the bounds t_p <= {t_p_max:g}, e in {e_bounds}")
+    log = log or (lambda *_: None)
+    z, kv = model.z, model.kmx
+    nlp = {"x": z, "p": kv, "f": model.Jexpr, "g": z[1] - z[0]}
+    opts = {"ipopt.max_iter": int(max_iter), "ipopt.hessian_approximation": "limited-memory",
+            "ipopt.print_level": 0, "print_time": False, "ipopt.tol": 1e-6, "ipopt.acceptable_tol": 1e-4,
+            "ipopt.acceptable_iter": 3, "error_on_fail": False}
+    solver = ca.nlpsol("relaxed", "ipopt", nlp, opts)
+    lbx = np.log([e_bounds[0], e_bounds[0], t_p_min])
+    ubx = np.log([e_bounds[1], e_bounds[1], t_p_max])
+    out = []
+    for q0 in starts:
+        t0 = time.perf_counter()
+        zc = np.log(q0)
+        rec = {"start": list(q0), "rounds": [], "iterations": 0}
+        status = "not run"
+        for k in schedule:
+            p = model.sharpness(k)
+            try:
+                f0 = float(model.J(zc, p))
+                sol = solver(x0=zc, p=p, lbx=lbx, ubx=ubx, lbg=math.log(E2_MIN_RATIO), ubg=np.inf)
+                st = solver.stats()
+                status = st.get("return_status", "unknown")
+                it = int(st.get("iter_count", 0))
+                zn = np.asarray(sol["x"], float).ravel()
+                fn = float(sol["f"])
+            except Exception as exc:  # noqa: BLE001 - a failed round keeps the best point so far
+                status, it, zn, fn, f0 = f"exception: {type(exc).__name__}: {exc}"[:200], 0, zc, math.nan, \
+                    locals().get("f0", math.nan)
+            feasible = (np.all(zn >= lbx - 1e-9) and np.all(zn <= ubx + 1e-9)
+                        and zn[1] - zn[0] >= math.log(E2_MIN_RATIO) - 1e-9)
+            better = math.isfinite(fn) and feasible and (not math.isfinite(f0) or fn <= f0)
+            rec["rounds"].append({"k": k, "status": status, "objective_start": f0,
+                                  "objective": fn if better else f0, "iterations": it,
+                                  "accepted": bool(better)})
+            rec["iterations"] += it
+            if better:
+                zc = zn
+            log(f"  start {np.round(q0, 8).tolist()} k={k:g}: {status}, J {f0:.5g} -> {fn:.5g}, {it} it")
+        rec.update(q=[float(v) for v in np.exp(zc)], status=status,
+                   objective=rec["rounds"][-1]["objective"] if rec["rounds"] else math.nan,
+                   objective_start=float(model.J(np.log(q0), model.sharpness(schedule[-1]))),
+                   success=status in _OK, wall_s=time.perf_counter() - t0)
+        out.append(rec)
+    return out
+
+
+def _controller(design, log):
+    try:
+        from ..report import statespace_from_dict
+        from .job import _controller_dict
+
+        return statespace_from_dict(_controller_dict(design)), "pipeline (as the job's workers)"
+    except Exception as exc:  # noqa: BLE001
+        from ..sim.hinf_ctrl import builtin_controller
+
+        log(f"relaxed optimizer: H-inf synthesis failed ({type(exc).__name__}: {exc}); builtin stand-in")
+        return builtin_controller(design), "builtin stand-in"
+
+
+def propose_candidates(design, train_results, *, spec, seed, n_train, n_scenarios=4, n_starts=3,
+                       schedule=SCHEDULE, max_iter=15, controller=None, log=print):
+    """The batch job's optimiser hook (:mod:`workbench.tune.job`).
+
+    Builds the relaxed model on the first ``min(n_scenarios, n_train)``
+    training scenarios (the job's own generator and seeds), runs
+    :func:`solve_relaxed` from the paper's values and the best
+    ``n_starts - 1`` evaluated candidates (by mean exact training cost), and
+    returns the solutions (t_p snapped to the step grid, >= the minimum
+    dwell) plus the paper's point as ``Candidate(origin="relaxed-ipopt")``.
+    The job re-evaluates them on the exact simulator. When the training rows
+    are not the exact simulator's (a stand-in evaluator: rows without
+    ``switch_times_s``) it proposes nothing. Never raises: on any
+    failure it logs, records it in :data:`LAST_RUN` and returns the paper's
+    point only.
+    """
+    from .. import scenarios as _scen
+    from .. import sim
+    from .job import Candidate
+    from .objective import CostWeights
+
+    sup = design.supervisor
+    paper = (float(sup.e1), float(sup.e2), float(sup.t_p))
+    LAST_RUN.clear()
+    LAST_RUN.update(starts=[], status="not run")
+    rows_all = [r for rows in (train_results or {}).values() for r in (rows or ())]
+    if rows_all and not all(isinstance(r, dict) and "switch_times_s" in r for r in rows_all):
+        # the job runs a stand-in evaluator (tests, dry runs: no simulator rows); optima of the
+        # relaxed SIMULATOR would be meaningless there
+        LAST_RUN.update(status="skipped: training rows are not the exact simulator's (stand-in evaluator)")
+        log("relaxed optimizer: skipped (the job's evaluator is not the simulator)")
+        return []
+    try:
+        t0 = time.perf_counter()
+        h = float(spec.step_s)
+        t_p_min = max(float(spec.min_dwell_s), 2 * h)
+        t_p_max = max(float(spec.t_p_range[1]), paper[2])
+        lo = min(spec.e1_range[0], paper[0]) / 2
+        hi = max(spec.e1_range[1] * spec.e2_ratio[1], paper[1]) * 2
+        ranked = sorted(((float(np.mean([r["cost"] for r in rows])), (c.e1, c.e2, c.t_p))
+                         for c, rows in (train_results or {}).items() if rows), key=lambda x: x[0])
+        starts = [paper]
+        for _, q in ranked:
+            if len(starts) >= n_starts:
+                break
+            if q != paper and q[0] < q[1] and t_p_min <= q[2] <= t_p_max and lo <= q[0] and q[1] <= hi:
+                starts.append(tuple(float(v) for v in q))
+        K, ksrc = (controller, "given") if controller is not None else _controller(design, log)
+        env = design.extra.get("environment")
+        n = max(1, min(int(n_scenarios), int(n_train)))
+        scs = [sim.Scenario.from_spec(_scen.generate(spec, design.plant, seed, "train", i), env) for i in range(n)]
+        w = CostWeights.from_spec(spec, design)
+        model = RelaxedModel(design, scs, K, w, q_ref=snap_q(paper, h, t_p_min))
+        log(f"relaxed optimizer: model of {len(model.scenarios)} scenarios x {model.N} steps built in "
+            f"{model.build_seconds:.1f} s (dropped, diverged at the paper's point: {model.dropped})")
+        recs = solve_relaxed(model, starts, t_p_min=t_p_min, t_p_max=t_p_max, e_bounds=(lo, hi),
+                             schedule=schedule, max_iter=max_iter, log=log)
+        LAST_RUN.update(starts=recs, status="ok", controller=ksrc, build_s=model.build_seconds,
+                        wall_s=time.perf_counter() - t0, scenarios=[s.name for s in model.scenarios])
+        props = [Candidate(*paper, "paper")]
+        for r in recs:
+            q = snap_q(r["q"], h, t_p_min)
+            if q[0] < q[1]:
+                props.append(Candidate(q[0], q[1], q[2], "relaxed-ipopt"))
+        return props
+    except Exception as exc:  # noqa: BLE001 - the hook must never fail the job
+        LAST_RUN.update(status=f"failed: {type(exc).__name__}: {exc}"[:300])
+        log(f"relaxed optimizer failed ({type(exc).__name__}: {exc}); proposing the paper's point only")
+        return [Candidate(*paper, "paper")]
+
+
+def benchmark(design_path="designs/zhang2005.toml", n_train=4, n_val=8, seed=0, schedule=SCHEDULE, max_iter=10,
+              n_lhs=2, log=print):
+    """Numbers for ``benchmarks/results/tune_relaxed.md``: model build, one
+    objective + gradient, IPOPT per start, relaxed and exact costs (training
+    and held-out) of each solution vs the paper's values. Returns a dict."""
+    from .. import scenarios as _scen
+    from .. import sim
+    from .job import make_candidates
+    from .objective import CostWeights
+    from .relaxed import exact_costs
+    from .spec import load
+
+    design, spec = load(design_path)
+    K, ksrc = _controller(design, log)
+    env = design.extra.get("environment")
+    w = CostWeights.from_spec(spec, design)
+    tr = [sim.Scenario.from_spec(_scen.generate(spec, design.plant, seed, "train", i), env) for i in range(n_train)]
+    va = [sim.Scenario.from_spec(_scen.generate(spec, design.plant, seed, "validate", i), env) for i in range(n_val)]
+    sup = design.supervisor
+    paper = (sup.e1, sup.e2, sup.t_p)
+    model = RelaxedModel(design, tr, K, w, q_ref=paper)
+    t0 = time.perf_counter()
+    model.value_and_grad(paper, schedule[-1])
+    t_grad = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    model.value(paper, schedule[-1])
+    t_val = time.perf_counter() - t0
+    h = spec.step_s
+    t_p_min = max(spec.min_dwell_s, 2 * h)
+    starts = [paper] + [(c.e1, c.e2, c.t_p) for c in make_candidates(design, spec, seed)[1:1 + n_lhs]]
+    recs = solve_relaxed(model, starts, t_p_min=t_p_min, t_p_max=spec.t_p_range[1],
+                         e_bounds=(spec.e1_range[0] / 2, spec.e1_range[1] * spec.e2_ratio[1] * 2),
+                         schedule=schedule, max_iter=max_iter, log=log)
+    kf = schedule[-1]
+
+    def ex(q, scs):
+        return float(np.mean([r["cost"] for r in exact_costs(design, scs, K, q, w)]))
+
+    rows = [dict(point="paper", q=list(paper), relaxed=model.value(paper, kf), exact_train=ex(paper, model.scenarios),
+                 exact_val=ex(paper, va))]
+    for i, r in enumerate(recs):
+        q = snap_q(r["q"], h, t_p_min)
+        rows.append(dict(point=f"start {i}", start=r["start"], q=list(q), status=r["status"],
+                         iterations=r["iterations"], wall_s=r["wall_s"], relaxed_start=r["objective_start"],
+                         relaxed=r["objective"], exact_train=ex(q, model.scenarios), exact_val=ex(q, va),
+                         rounds=r["rounds"]))
+    out = dict(controller=ksrc, build_s=model.build_seconds, value_s=t_val, value_grad_s=t_grad,
+               n_train=len(model.scenarios), dropped=model.dropped, n_steps=model.N, n_val=n_val,
+               schedule=list(schedule), rows=rows)
+    log(out)
+    return out
+
+
+def snap_q(q, h, t_p_min):
+    """``(e1, e2, snap_t_p(t_p))``."""
+    return (float(q[0]), float(q[1]), snap_t_p(float(q[2]), h, t_p_min))
