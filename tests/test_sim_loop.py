@@ -121,7 +121,30 @@ def test_plant_jump_goes_back_to_hinf_then_mrac():
     assert sw[0] < 12.0                                  # MRAC before the jump
     back = [t for t in sw if t > 12.0]
     assert back and back[0] <= 13.0                      # back to H-inf within two windows of the jump
-    assert r.sigma[-1] == 1 or len(back) >= 2            # MRAC again after re-identification
+    assert r.sigma[-1] == 1 and len(back) == 2           # MRAC again after re-identification, no alternations
+    # theta_hat re-converges to the NEW plant (covariance reset at the jump detection, normalized LS):
+    # within 10 % per parameter from 13.0 s on (observed 1.7 % at 13 s, 0.4 % at 20 s)
+    jumped = np.array([sc.jumps[0].a1, sc.jumps[0].a2, sc.jumps[0].b])
+    err = np.max(np.abs(r.theta_hat / jumped - 1), axis=1)
+    assert np.all(err[r.t >= 13.0] < 0.10), err[r.t >= 13.0].max()
+    assert err[-1] < 0.02
+    assert r.metrics["saturation_time_hinf_s"] == 0.0
+
+
+def test_jump_and_fig14_validate_with_the_synthesized_controller():
+    """The pipeline's H-inf controller passes validate_controller on fig14 and jump
+    (SATURATION_LIMIT_S unchanged); one H-inf interval after the jump, and theta_hat
+    within 10 % of the new plant one window t_p after the switch back to H-inf."""
+    from workbench.pipeline import run
+    from workbench.sim import validate_controller
+    Ks = run(D, riccati=False, analysis=False, validate=False).K_implementable
+    v = validate_controller(D, Ks, ["fig14", "jump"])
+    assert v["fig14"]["status"] == "ok" and v["jump"]["status"] == "ok", v
+    sw = v["jump"]["switch_times_s"]
+    assert sw[0] < 12.0 and [t for t in sw if t > 12.0] == [12.5, 13.0], sw
+    r = simulate(D, "jump", controller=Ks)
+    err = np.max(np.abs(r.theta_hat / np.array([700.0, 80000.0, 3500.0]) - 1), axis=1)
+    assert np.all(err[r.t >= 13.0] < 0.10) and err[-1] < 0.01, (err[r.t >= 13.0].max(), err[-1])
 
 
 def test_sensor_nan_falls_back_to_hinf_and_is_recorded():

@@ -39,7 +39,7 @@ from .ops import NUMPY
 from .plant import BIG, actuator_step, plant_discrete, plant_step
 from .reference import reference_block
 from .scenario import Scenario, exogenous
-from .supervisor import POISON, supervisor_step
+from .supervisor import jump_detected, supervisor_step
 
 __all__ = ["SimSettings", "Loop", "loop_step", "run_batch", "MAX_H_OMEGA", "OUT_NAMES", "EXO_NAMES"]
 
@@ -244,10 +244,7 @@ def loop_step(L: Loop, s: dict, x: dict, P: dict, ops=NUMPY):
     # (phi^T theta ~ 0 fits both data sets to within z = p^3/Lambda y, ~3 % of the regressor).
     # It is not deferred to the window end: 0.5 s of mixed data already collapse theta_hat.
     if L.cov_reset:
-        sc_e = L.sup["e_scale"]
-        run_new = ops.where(x["win_end"], sup["e_max"], sup["run"])        # running max incl. this step
-        reset = (ops.lt(L.sup["e2"] / sc_e, run_new / sc_e) * ops.lt(s["run"] / sc_e, L.sup["e2"] / sc_e)
-                 * ops.lt(s["e_max"] / sc_e, L.sup["e1"] / sc_e) * ops.lt(run_new / sc_e, 0.5 * POISON / sc_e))
+        reset = jump_detected(s, sup, x["win_end"], L.sup, ops)
         Pc = ops.where(reset, 0.0 * Pc + L.P0_flat, Pc)
     # -- state update ----------------------------------------------------------
     xp = s["xp"]

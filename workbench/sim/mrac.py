@@ -23,12 +23,48 @@ Normalization: ``theta = theta_s * th`` with ``theta_s`` the nominal
 1e-4 m): the estimator runs on ``th`` (order 1) and ``phi_n = phi theta_s /
 y_s`` (order 1 for ~1 m/s^2 base motion); ``P(0) = p0 I`` is in these units.
 
-Eqs. 4-6 are stepped in the information form, unconditionally stable and
-positive definite for any step: ``P' = P - h P phi phi^T P / (1 + h phi^T P
-phi)``, ``th+ = th + h P' phi e_n``, ``P+ = e^{alpha h} P'``, with
-bounded-gain forgetting ``-(alpha/p_max) P^2`` added to Eq. 6 so that
-``P <= p_max I`` (``p_max = p0``): covariance wind-up guard along directions
-the signal does not excite.
+Normalized least squares (``[mrac] normalization_s`` = kappa, Ioannou & Sun
+Sec. 4.3.6): Eqs. 4 and 6 with the data term divided by
+``m^2 = 1 + kappa phi^T P phi``,
+
+    th' = P phi e / m^2,    P' = alpha P - P phi phi^T P / m^2 - (alpha/p_max) P^2,
+
+so that the adaptation rate along ``phi`` (``phi^T P phi / m^2``, 1/s) never
+exceeds ``1/kappa``. Without it (``kappa = 0``, plain Eqs. 4-6) the rate is
+``phi^T P phi`` ~ ``p0 |phi_n|^2`` (~1e6 /s for ``p0 = 100``, ``|phi_n| ~ 60``), ``h phi^T P phi >> 1``:
+the sampled estimator is deadbeat (it fits every sample exactly). The
+``-(alpha/p_max) P^2`` term is bounded-gain forgetting, ``P <= p_max I``
+(``p_max = p0``): a wind-up guard along directions the signal does not excite.
+
+Sampling: with ``phi, z, m`` held over a step the data part integrates
+EXACTLY in information form, ``d/dt P^-1 = phi phi^T / m^2`` and
+``d/dt (P^-1 th) = phi z / m^2``:
+
+    g = h / m^2,   P' = P - g P phi phi^T P / (1 + g phi^T P phi),
+    th+ = th + g P phi e / (1 + g phi^T P phi),   P+ = e^{alpha h} P' - h (alpha/p_max) P'^2,
+
+unconditionally positive definite; the posterior error along ``phi`` is
+``e+ = e / (1 + g phi^T P phi)``: same sign as ``e``, never overshoots, and
+shrinks by at most the factor ``1/(1 + h/kappa)`` per step.
+
+Why a large ``p0`` (1e4 in designs/zhang2005.toml): below the plant's 55 Hz
+resonance ``z = p^3/Lambda y`` is ~3 % of the regressor entries, and the
+direction ``theta -> c theta`` changes the prediction only by ``(1 - c) z``:
+it is excited ~1e-3 as strongly as the others. ``P(0) = p0 I`` is the prior's
+inverse weight; with ``p0 = 100`` the data need tens of seconds to outweigh it
+along ``c theta`` (the old estimator took 12 s to go from +25 % to +4.5 %).
+With the large ``p0`` the normalization is what keeps the strong directions
+from being deadbeat.
+
+Covariance resetting (``[mrac] covariance_reset``): ``P <- p0 I`` on the step
+:func:`~workbench.sim.supervisor.jump_detected` fires (e_max crosses e2 right
+after a converged window). After a plant jump, forgetting alone mixes pre- and
+post-jump data for ~1/alpha = 5 s and their least-squares compromise is
+``theta_hat -> c theta`` with ``c << 1`` (``phi^T theta ~ 0`` fits both data
+sets to within ``z``): the collapse to ~0.06-0.4 x the truth seen before.
+
+No parameter projection: ``b_hat`` near 0 is handled by the Diophantine guard
+below (the RST update is frozen, the supervisor forced to H-infinity).
 
 RST controller
 --------------

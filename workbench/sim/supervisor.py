@@ -15,11 +15,18 @@ Switching happens only at window ends, except for the documented safe
 reaction: a sensor fault (NaN or dropped sample) or a tripped RST guard sets
 ``sigma = 0`` at once and poisons the current window (``e_max = inf``), so
 MRAC can only come back after a full clean window.
+
+Plant-jump detection (:func:`jump_detected`, drives the LSE's covariance
+resetting when ``[mrac] covariance_reset``): the window's running maximum of
+``|e_f|`` crosses ``e2`` while the previous window had ``e_max < e1`` (the
+estimator had converged), outside a fault-poisoned window. It fires once, on
+the crossing step, i.e. as soon as the window's Eq. 19 value is known to
+exceed ``e2`` (the switch itself still waits for the window end).
 """
 
 from __future__ import annotations
 
-__all__ = ["supervisor_step", "POISON"]
+__all__ = ["supervisor_step", "jump_detected", "POISON"]
 
 POISON = 1.0e3   # e_max value of a window that contained a fault (metres; >> e2)
 
@@ -58,3 +65,15 @@ def supervisor_step(s, e, window_end, fault, p, ops):
         sig = 0.0 * sig + float(p["lock"])
     run = ops.where(window_end, 0.0 * run, run)
     return {"e_f": e_f, "run": run, "e_max": e_max, "sigma": sig}
+
+
+def jump_detected(s, s_next, window_end, p, ops):
+    """Indicator (1 on one step) of a plant-parameter jump: see the module docstring.
+
+    ``s`` / ``s_next`` are the supervisor rows before / after :func:`supervisor_step`
+    on this step (``run`` and ``e_max``), ``p`` holds ``e1``, ``e2``, ``e_scale``.
+    """
+    sc = p["e_scale"]
+    run_new = ops.where(window_end, s_next["e_max"], s_next["run"])        # running max incl. this step
+    return (ops.lt(p["e2"] / sc, run_new / sc) * ops.lt(s["run"] / sc, p["e2"] / sc)
+            * ops.lt(s["e_max"] / sc, p["e1"] / sc) * ops.lt(run_new / sc, 0.5 * POISON / sc))
