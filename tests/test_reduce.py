@@ -114,3 +114,25 @@ def test_reduce_bad_input(paper_plant):
     K = control.ss([[-1.0]], [[1.0, 0.0]], [[1.0]], [[0.0, 0.0]])
     with pytest.raises(SystemShapeError, match="sample_rate_hz must be a positive"):
         discretize_controller(K, paper_plant, 2, 1, -5.0)
+
+
+def test_hold_equivalent_gamma_matches_a_half_sample_delay_and_converges(paper_plant, paper_K):
+    """γ of the sampled-and-held controller against two independent
+    references: (i) the continuous loop with the hold replaced by a
+    3rd-order Padé half-sample delay e^{-sT/2} — at 2 kHz the hold's phase
+    lag is what matters below Nyquist, so they agree to 0.5 %; (ii) as the
+    rate grows it tends to the continuous γ."""
+    import control
+
+    from workbench.reduce import hold_equivalent_gamma
+
+    K = reduce_controller(paper_K.K, paper_plant, 2, 1).K
+    g_c = hinf_norm(lft_lower(paper_plant, K, 2, 1)).value
+    fs = 2000.0
+    Kd = K.sample(1 / fs, method="tustin")
+    g_d, _ = hold_equivalent_gamma(paper_plant, Kd, 2, 1)
+    num, den = control.pade(0.5 / fs, 3)
+    g_pade = hinf_norm(lft_lower(paper_plant, control.series(K, control.ss(control.tf(num, den))), 2, 1)).value
+    assert g_d == pytest.approx(g_pade, rel=5e-3)
+    g_fast = discretize_controller(K, paper_plant, 2, 1, 1e5).gamma_discrete
+    assert abs(g_fast - g_c) < 2e-3 * g_c < abs(g_d - g_c)

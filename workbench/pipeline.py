@@ -102,7 +102,8 @@ class PipelineResult:
             rep.update({"reduced_order": red.order, "gamma_reduced": red.gamma,
                         "reduction_status": red.status, "reduction_reason": red.reason})
         if dis is not None:
-            rep.update({"gamma_discrete": dis.gamma_discrete, "discretization_status": dis.status,
+            rep.update({"gamma_discrete": dis.gamma_discrete, "gamma_discrete_zoh": dis.gamma_zoh,
+                        "discretization_status": dis.status,
                         "discretization_reason": dis.reason, "discretization_method": getattr(dis, "method", None)})
         rep.update(self.analysis)
         if self.validation:

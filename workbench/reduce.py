@@ -103,7 +103,8 @@ class DiscretizationResult:
     gamma_continuous : float
         Closed-loop norm of the continuous K with the continuous P.
     gamma_discrete : float
-        Norm of the discrete closed loop ``F_l(P_zoh, Kd)`` (``inf`` if unstable).
+        Closed-loop norm of continuous P with Kd behind sampler and ZOH
+        (:func:`hold_equivalent_gamma`; ``inf`` if unstable).
     gamma_cost : float
         ``gamma_discrete / gamma_continuous - 1``.
     closed_loop_stable : bool
@@ -117,6 +118,9 @@ class DiscretizationResult:
         rate); "unstable" (discrete closed loop unstable).
     reason : str
     closed_loop : control.StateSpace
+        ``F_l(P_zoh, Kd)``.
+    gamma_zoh : float
+        H∞ norm of ``F_l(P_zoh, Kd)`` (exogenous inputs held too).
     """
 
     Kd: object
@@ -131,6 +135,7 @@ class DiscretizationResult:
     status: str
     reason: str
     closed_loop: object = None
+    gamma_zoh: float = float("nan")
 
 
 # ---------------------------------------------------------------------------
@@ -401,6 +406,63 @@ def reduce_controller(K, P, nmeas, ncon, *, order=None, gamma_tol=0.02, method="
                            int(nu), removed, status, reason, method, tried)
 
 
+def hold_equivalent_gamma(P, Kd, nmeas, ncon, *, n_grid: int = 2000) -> tuple:
+    r"""Closed-loop H∞ norm with the discrete controller seen through its
+    hold: continuous P, controller frequency response
+    ``K_eq(jω) = Kd(e^{jωT}) · (1 − e^{−jωT})/(jωT)`` (sampler + ZOH),
+    for ``0 < ω < π/T``.
+
+    .. math::
+
+        γ_{\rm d} = \sup_{0 < ω < π/T}
+        \bar σ\bigl(F_l(P(jω),\,K_{\rm eq}(jω))\bigr)
+
+    This is the sampled-data loop with an ideal anti-aliasing filter
+    (aliasing of the sampled measurement neglected). The exact sampled-data
+    L2 gain is unbounded here: P21 has a direct feedthrough (W_d1, W_d4
+    have D ≠ 0), and an ideal sampler behind a feedthrough is not a bounded
+    operator on L2. The all-discrete loop ``F_l(P_zoh, Kd)`` is no substitute
+    either: it holds the exogenous inputs for a whole period, which changes
+    the weights themselves (W_d1 by 16 % at 79 Hz at 2 kHz) and inflated the
+    paper design's discrete γ from 1.01 to 1.30.
+
+    Returns
+    -------
+    (gamma, omega_peak)
+    """
+    from scipy.optimize import minimize_scalar
+
+    A, B, C, D = ss_data(P)
+    Ak, Bk, Ck, Dk = ss_data(Kd)
+    T = float(Kd.dt)
+    nw, nz = B.shape[1] - ncon, C.shape[0] - nmeas
+    nx, nk = A.shape[0], Ak.shape[0]
+
+    def sv(w):
+        Pj = C @ np.linalg.solve(1j * w * np.eye(nx) - A, B) + D
+        z = np.exp(1j * w * T)
+        Kj = (Ck @ np.linalg.solve(z * np.eye(nk) - Ak, Bk) + Dk) if nk else Dk.astype(complex)
+        Kj = Kj * (1 - np.exp(-1j * w * T)) / (1j * w * T)
+        P11, P12, P21, P22 = Pj[:nz, :nw], Pj[:nz, nw:], Pj[nz:, :nw], Pj[nz:, nw:]
+        F = P11 + P12 @ Kj @ np.linalg.solve(np.eye(nmeas) - P22 @ Kj, P21)
+        return float(np.linalg.svd(F, compute_uv=False)[0])
+
+    nyq = np.pi / T
+    poles = np.abs(np.linalg.eigvals(A))
+    lo = max(min(poles[poles > 0].min() if np.any(poles > 0) else 1.0, 1.0) * 1e-3, 1e-6)
+    w = np.logspace(np.log10(lo), np.log10(nyq * (1 - 1e-9)), n_grid)
+    vals = np.array([sv(x) for x in w])
+    k = int(np.argmax(vals))
+    best, wbest = vals[k], w[k]
+    a, b = w[max(k - 1, 0)], w[min(k + 1, len(w) - 1)]
+    if b > a:
+        r = minimize_scalar(lambda lw: -sv(np.exp(lw)), bounds=(np.log(a), np.log(b)), method="bounded",
+                            options={"xatol": 1e-10})
+        if -r.fun > best:
+            best, wbest = -r.fun, float(np.exp(r.x))
+    return float(best), float(wbest)
+
+
 def discretize_controller(K, P, nmeas, ncon, sample_rate_hz, *, method="tustin",
                           prewarp_frequency=None) -> DiscretizationResult:
     """Discretize K and verify the sampled-data loop in discrete time.
@@ -422,15 +484,13 @@ def discretize_controller(K, P, nmeas, ncon, sample_rate_hz, *, method="tustin",
     Returns
     -------
     DiscretizationResult
-        ``gamma_discrete`` is the H-infinity norm of ``F_l(P_zoh, Kd)``
-        (computed by the bilinear map in :func:`workbench.norms.hinf_norm`),
-        ``inf`` if that loop is unstable.
-
-    Notes
-    -----
-    The discrete loop ``F_l(P_zoh, Kd)`` is the sampled-data loop seen at
-    the sampling instants (with w held constant between samples); it does
-    not capture inter-sample behaviour.
+        ``gamma_discrete`` is the closed-loop norm of the continuous P with
+        Kd behind sampler and hold (:func:`hold_equivalent_gamma`);
+        ``gamma_zoh`` is the H∞ norm of the all-discrete loop
+        ``F_l(P_zoh, Kd)``, in which the exogenous inputs are held for a
+        whole period too (distorts weights with feedthrough, see
+        :func:`hold_equivalent_gamma`). Stability is that of
+        ``F_l(P_zoh, Kd)``, which is exact at the sampling instants.
     """
     _check_K(K, nmeas, ncon)
     if not (isinstance(sample_rate_hz, (int, float)) and np.isfinite(sample_rate_hz) and sample_rate_hz > 0):
@@ -445,7 +505,8 @@ def discretize_controller(K, P, nmeas, ncon, sample_rate_hz, *, method="tustin",
     Pd = control.ss(P.A, P.B, P.C, P.D).sample(dt, method="zoh")
     CLd = lft_lower(Pd, Kd, nmeas, ncon)
     stable = is_stable(CLd)
-    g_d = hinf_norm(CLd).value if stable else np.inf
+    g_zoh = hinf_norm(CLd).value if stable else np.inf
+    g_d = hold_equivalent_gamma(P, Kd, nmeas, ncon)[0] if stable else np.inf
     cost = g_d / g_c - 1.0 if np.isfinite(g_c) and np.isfinite(g_d) else np.inf
     if not stable:
         status = "unstable"
@@ -458,7 +519,7 @@ def discretize_controller(K, P, nmeas, ncon, sample_rate_hz, *, method="tustin",
                   f"({100 * cost:+.2f} %). Reduce with fast_pole_limit below Nyquist or raise the rate")
     else:
         status = "ok"
-        reason = (f"{method} at {sample_rate_hz:g} Hz: discrete closed-loop gamma {g_d:.6g} vs continuous "
-                  f"{g_c:.6g} ({100 * cost:+.2f} %)")
+        reason = (f"{method} at {sample_rate_hz:g} Hz: hold-equivalent closed-loop gamma {g_d:.6g} vs continuous "
+                  f"{g_c:.6g} ({100 * cost:+.2f} %); all-discrete F_l(P_zoh, Kd) gamma {g_zoh:.6g}")
     return DiscretizationResult(Kd, float(sample_rate_hz), method, float(g_c), float(g_d), float(cost),
-                                bool(stable), float(nyq), beyond, status, reason, CLd)
+                                bool(stable), float(nyq), beyond, status, reason, CLd, float(g_zoh))
