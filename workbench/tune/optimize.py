@@ -14,6 +14,10 @@ Morse's average dwell time) asks only that switches be no faster than a
 plant-dependent time constant and gives no number; the tuning spec states it
 (and never less than two integration steps). The sharpness is annealed
 (``SCHEDULE``), each round warm-started from the previous round's solution.
+Each start gets its own relaxed model, whose frozen RST schedule
+(:mod:`workbench.tune.relaxed`) comes from the exact run at that start; after
+the annealed solve the model is rebuilt at the solution and re-solved
+(``n_refresh`` outer rounds), so that the schedule follows the point.
 IPOPT uses a limited-memory Hessian (the exact Hessian through thousands of
 steps is not worth its cost). A solver failure (an exception, a non-finite
 objective, IPOPT's own failure statuses) is reported in the start's record
@@ -34,7 +38,7 @@ import numpy as np
 
 from .relaxed import RelaxedModel, check_params
 
-__all__ = ["solve_relaxed", "propose_candidates", "SCHEDULE", "E2_MIN_RATIO", "LAST_RUN", "snap_t_p"]
+__all__ = ["solve_relaxed", "optimize_starts", "propose_candidates", "benchmark", "SCHEDULE", "E2_MIN_RATIO", "LAST_RUN", "snap_t_p"]
 
 E2_MIN_RATIO = 1.05                  # e2 >= 1.05 e1
 # sharpness k per annealing round (w_e = 5e-4/k m, k_w = k/25 from RelaxedModel.sharpness). Below
@@ -136,6 +140,54 @@ def solve_relaxed(model: RelaxedModel, starts, *, t_p_min, t_p_max, e_bounds=(1.
     return out
 
 
+def optimize_starts(design, scenarios, K, weights, starts, *, t_p_min, t_p_max, e_bounds, schedule=SCHEDULE,
+                    max_iter=10, n_refresh=1, log=None) -> list:
+    """:func:`solve_relaxed` from each start on a model whose frozen RST schedule
+    comes from the exact run AT that start (so the relaxed cost starts at ~ the
+    exact one), then ``n_refresh`` outer rounds: rebuild the model at the
+    solution (a new exact run, a new schedule) and re-solve with the last
+    sharpness only. A refresh is kept only if it lowers the relaxed cost of
+    its own model. Returns one record per start (as :func:`solve_relaxed`, with
+    ``refreshes`` and ``build_s``)."""
+    log = log or (lambda *_: None)
+    h = scenarios[0].step_s
+    out = []
+    for q0 in starts:
+        t0 = time.perf_counter()
+        q0 = snap_q(q0, h, t_p_min)
+        try:
+            model = RelaxedModel(design, scenarios, K, weights, q_ref=q0)
+            rec = solve_relaxed(model, [q0], t_p_min=t_p_min, t_p_max=t_p_max, e_bounds=e_bounds,
+                                schedule=schedule, max_iter=max_iter, log=log)[0]
+            rec["build_s"] = [model.build_seconds]
+            rec["dropped"] = model.dropped
+            rec["refreshes"] = []
+            for _ in range(int(n_refresh)):
+                qr = snap_q(rec["q"], h, t_p_min)
+                if np.allclose(qr, snap_q(rec["start"], h, t_p_min), rtol=1e-9):
+                    break
+                m2 = RelaxedModel(design, scenarios, K, weights, q_ref=qr)
+                rec["build_s"].append(m2.build_seconds)
+                r2 = solve_relaxed(m2, [qr], t_p_min=t_p_min, t_p_max=t_p_max, e_bounds=e_bounds,
+                                   schedule=schedule[-1:], max_iter=max_iter, log=log)[0]
+                rec["refreshes"].append({k: r2[k] for k in ("start", "q", "status", "objective_start",
+                                                            "objective", "iterations")})
+                rec["iterations"] += r2["iterations"]
+                if r2["objective"] < r2["objective_start"]:
+                    rec["q"], rec["status"] = r2["q"], r2["status"]
+                    rec["objective"] = r2["objective"]
+                else:
+                    rec["q"], rec["objective"] = list(qr), r2["objective_start"]
+                    break
+        except Exception as exc:  # noqa: BLE001 - keep the start, report why
+            rec = {"start": list(q0), "q": list(q0), "status": f"failed: {type(exc).__name__}: {exc}"[:300],
+                   "objective": math.nan, "objective_start": math.nan, "iterations": 0, "rounds": [],
+                   "refreshes": [], "success": False}
+        rec["wall_s"] = time.perf_counter() - t0
+        out.append(rec)
+    return out
+
+
 def _controller(design, log):
     try:
         from ..report import statespace_from_dict
@@ -150,12 +202,12 @@ def _controller(design, log):
 
 
 def propose_candidates(design, train_results, *, spec, seed, n_train, n_scenarios=4, n_starts=3,
-                       schedule=SCHEDULE, max_iter=15, controller=None, log=print):
+                       schedule=SCHEDULE, max_iter=10, n_refresh=1, controller=None, log=print):
     """The batch job's optimiser hook (:mod:`workbench.tune.job`).
 
     Builds the relaxed model on the first ``min(n_scenarios, n_train)``
     training scenarios (the job's own generator and seeds), runs
-    :func:`solve_relaxed` from the paper's values and the best
+    :func:`optimize_starts` from the paper's values and the best
     ``n_starts - 1`` evaluated candidates (by mean exact training cost), and
     returns the solutions (t_p snapped to the step grid, >= the minimum
     dwell) plus the paper's point as ``Candidate(origin="relaxed-ipopt")``.
@@ -201,15 +253,19 @@ def propose_candidates(design, train_results, *, spec, seed, n_train, n_scenario
         n = max(1, min(int(n_scenarios), int(n_train)))
         scs = [sim.Scenario.from_spec(_scen.generate(spec, design.plant, seed, "train", i), env) for i in range(n)]
         w = CostWeights.from_spec(spec, design)
-        model = RelaxedModel(design, scs, K, w, q_ref=snap_q(paper, h, t_p_min))
-        log(f"relaxed optimizer: model of {len(model.scenarios)} scenarios x {model.N} steps built in "
-            f"{model.build_seconds:.1f} s (dropped, diverged at the paper's point: {model.dropped})")
-        recs = solve_relaxed(model, starts, t_p_min=t_p_min, t_p_max=t_p_max, e_bounds=(lo, hi),
-                             schedule=schedule, max_iter=max_iter, log=log)
-        LAST_RUN.update(starts=recs, status="ok", controller=ksrc, build_s=model.build_seconds,
-                        wall_s=time.perf_counter() - t0, scenarios=[s.name for s in model.scenarios])
-        props = [Candidate(*paper, "paper")]
+        recs = optimize_starts(design, scs, K, w, starts, t_p_min=t_p_min, t_p_max=t_p_max, e_bounds=(lo, hi),
+                               schedule=schedule, max_iter=max_iter, n_refresh=n_refresh, log=log)
+        LAST_RUN.update(starts=recs, status="ok", controller=ksrc, wall_s=time.perf_counter() - t0,
+                        scenarios=[s.name for s in scs])
         for r in recs:
+            log(f"relaxed optimizer: start {r['start']} -> {r['q']}: {r['status']}, relaxed "
+                f"{r['objective_start']:.4g} -> {r['objective']:.4g}, {r['iterations']} it, {r['wall_s']:.0f} s")
+        props = [Candidate(*paper, "paper")]
+        if all(str(r["status"]).startswith("failed") for r in recs):
+            LAST_RUN["status"] = "failed: every start failed: " + str(recs[0]["status"])[:200]
+        for r in recs:
+            if str(r["status"]).startswith("failed"):
+                continue
             q = snap_q(r["q"], h, t_p_min)
             if q[0] < q[1]:
                 props.append(Candidate(q[0], q[1], q[2], "relaxed-ipopt"))
@@ -221,7 +277,7 @@ def propose_candidates(design, train_results, *, spec, seed, n_train, n_scenario
 
 
 def benchmark(design_path="designs/zhang2005.toml", n_train=4, n_val=8, seed=0, schedule=SCHEDULE, max_iter=10,
-              n_lhs=2, log=print):
+              n_lhs=2, n_refresh=1, log=print):
     """Numbers for ``benchmarks/results/tune_relaxed.md``: model build, one
     objective + gradient, IPOPT per start, relaxed and exact costs (training
     and held-out) of each solution vs the paper's values. Returns a dict."""
@@ -241,6 +297,7 @@ def benchmark(design_path="designs/zhang2005.toml", n_train=4, n_val=8, seed=0, 
     sup = design.supervisor
     paper = (sup.e1, sup.e2, sup.t_p)
     model = RelaxedModel(design, tr, K, w, q_ref=paper)
+    tr = model.scenarios                     # without those that diverged at the paper's point
     t0 = time.perf_counter()
     model.value_and_grad(paper, schedule[-1])
     t_grad = time.perf_counter() - t0
@@ -250,9 +307,9 @@ def benchmark(design_path="designs/zhang2005.toml", n_train=4, n_val=8, seed=0, 
     h = spec.step_s
     t_p_min = max(spec.min_dwell_s, 2 * h)
     starts = [paper] + [(c.e1, c.e2, c.t_p) for c in make_candidates(design, spec, seed)[1:1 + n_lhs]]
-    recs = solve_relaxed(model, starts, t_p_min=t_p_min, t_p_max=spec.t_p_range[1],
-                         e_bounds=(spec.e1_range[0] / 2, spec.e1_range[1] * spec.e2_ratio[1] * 2),
-                         schedule=schedule, max_iter=max_iter, log=log)
+    recs = optimize_starts(design, tr, K, w, starts, t_p_min=t_p_min, t_p_max=spec.t_p_range[1],
+                           e_bounds=(spec.e1_range[0] / 2, spec.e1_range[1] * spec.e2_ratio[1] * 2),
+                           schedule=schedule, max_iter=max_iter, n_refresh=n_refresh, log=log)
     kf = schedule[-1]
 
     def ex(q, scs):
@@ -264,8 +321,9 @@ def benchmark(design_path="designs/zhang2005.toml", n_train=4, n_val=8, seed=0, 
         q = snap_q(r["q"], h, t_p_min)
         rows.append(dict(point=f"start {i}", start=r["start"], q=list(q), status=r["status"],
                          iterations=r["iterations"], wall_s=r["wall_s"], relaxed_start=r["objective_start"],
-                         relaxed=r["objective"], exact_train=ex(q, model.scenarios), exact_val=ex(q, va),
-                         rounds=r["rounds"]))
+                         relaxed=r["objective"], exact_start_train=ex(snap_q(r["start"], h, t_p_min), tr),
+                         exact_train=ex(q, tr), exact_val=ex(q, va), rounds=r.get("rounds"),
+                         refreshes=r.get("refreshes")))
     out = dict(controller=ksrc, build_s=model.build_seconds, value_s=t_val, value_grad_s=t_grad,
                n_train=len(model.scenarios), dropped=model.dropped, n_steps=model.N, n_val=n_val,
                schedule=list(schedule), rows=rows)
