@@ -49,6 +49,10 @@ def load_controller(path):
 
     try:
         d = json.loads(Path(path).read_text())
+        if "A" not in d and "discrete" in d:
+            # a controller.json written by `python -m workbench.synthesize`:
+            # run the implementable (reduced, discretized) controller
+            d = d["discrete"]
         A, B, C, D = (np.atleast_2d(np.asarray(d[k], float)) for k in ("A", "B", "C", "D"))
         dt = d.get("dt", 0) or 0
     except FileNotFoundError:
@@ -61,26 +65,19 @@ def load_controller(path):
 
 
 def _synthesize(design):
-    """Lazy synthesis: workbench.hinf (+ reduce) if they give a verified K."""
+    """Lazy synthesis through the same pipeline as ``workbench.synthesize``:
+    the verified, reduced, discretized controller."""
     try:
-        from .interconnect import generalized_plant
-        from . import hinf
+        from .pipeline import run
     except ImportError as exc:
         return None, f"no synthesis available ({exc})"
     try:
-        res = hinf.hinfsyn(generalized_plant(design), 2, 1)
+        res = run(design, riccati=False, analysis=False, validate=False)
     except Exception as exc:  # noqa: BLE001 - any synthesis failure -> fallback, reported
-        return None, f"synthesis failed: {exc}"
-    if not getattr(res, "ok", False):
-        return None, f"synthesis not ok (gamma = {getattr(res, 'gamma', None)})"
-    K = res.K
-    try:
-        from . import reduce as red
-        K = red.discretize_controller(red.reduce_controller(K, design), design)
-        K = getattr(K, "K", K)
-    except Exception:  # noqa: BLE001
-        pass
-    return K, "workbench.hinf"
+        return None, f"synthesis failed: {type(exc).__name__}: {exc}"
+    if res.exit_code != 0:
+        return None, f"synthesis failed: {res.failure}"
+    return res.K_implementable, "workbench.pipeline (LMI, reduced, discretized)"
 
 
 def _fig8(design, K, sc):
