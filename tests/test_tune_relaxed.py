@@ -129,3 +129,22 @@ def test_hook_return_shape_and_failure(setup):
     assert [c.origin for c in bad] == ["paper"] and optimize.LAST_RUN["status"].startswith("failed")
     # a stand-in evaluator's rows (no simulator output): nothing proposed
     assert propose_candidates(D, {next(iter(tr)): [{"cost": 1.0}]}, spec=ts, seed=0, n_train=1) == []
+
+
+@pytest.mark.slow
+def test_training_batch_exact_and_limit(setup):
+    """On the job's first two training scenarios (4 s, 8000 steps each): the exact-operation
+    model equals the simulator at the paper's values, and the k = 1e5 relaxation is within
+    1e-3 of it."""
+    from workbench import scenarios as _scen
+
+    s = setup
+    D, ts = s["D"], s["ts"]
+    env = D.extra.get("environment")
+    scs = [sim.Scenario.from_spec(_scen.generate(ts, D.plant, 0, "train", i), env) for i in range(1, 3)]
+    q = (D.supervisor.e1, D.supervisor.e2, D.supervisor.t_p)
+    ex = np.mean([r["cost"] for r in exact_costs(D, scs, s["K"], q, s["w"])])
+    me = RelaxedModel(D, scs, s["K"], s["w"], q_ref=q, exact=True)
+    assert me.value(q) == pytest.approx(ex, rel=1e-9)
+    mr = RelaxedModel(D, scs, s["K"], s["w"], q_ref=q)
+    assert mr.value(q, 1e5) == pytest.approx(ex, rel=1e-3)
