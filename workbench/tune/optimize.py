@@ -146,8 +146,10 @@ def optimize_starts(design, scenarios, K, weights, starts, *, t_p_min, t_p_max, 
     comes from the exact run AT that start (so the relaxed cost starts at ~ the
     exact one), then ``n_refresh`` outer rounds: rebuild the model at the
     solution (a new exact run, a new schedule) and re-solve with the last
-    sharpness only. A refresh is kept only if it lowers the relaxed cost of
-    its own model. Returns one record per start (as :func:`solve_relaxed`, with
+    sharpness only. The record's ``q`` is the lowest of: the start (its
+    model's value), the refreshed point (the rebuilt model's value there: the
+    model is built AT it, so this is ~ the exact cost at the last sharpness)
+    and the refreshed solve's solution. Returns one record per start (as :func:`solve_relaxed`, with
     ``refreshes`` and ``build_s``)."""
     log = log or (lambda *_: None)
     h = scenarios[0].step_s
@@ -173,11 +175,13 @@ def optimize_starts(design, scenarios, K, weights, starts, *, t_p_min, t_p_max, 
                 rec["refreshes"].append({k: r2[k] for k in ("start", "q", "status", "objective_start",
                                                             "objective", "iterations")})
                 rec["iterations"] += r2["iterations"]
-                if r2["objective"] < r2["objective_start"]:
-                    rec["q"], rec["status"] = r2["q"], r2["status"]
-                    rec["objective"] = r2["objective"]
-                else:
-                    rec["q"], rec["objective"] = list(qr), r2["objective_start"]
+                # self-consistent values (model built AT the point, k large: ~ the exact cost) of the
+                # start and of qr, and r2's solution under m2: keep the lowest
+                pts = [(rec["objective_start"], list(rec["start"]), "start kept (no improvement)"),
+                       (r2["objective_start"], list(qr), rec["status"]), (r2["objective"], r2["q"], r2["status"])]
+                best = min((p for p in pts if math.isfinite(p[0])), key=lambda p: p[0], default=pts[0])
+                rec["objective"], rec["q"], rec["status"] = best
+                if best[1] is not r2["q"]:
                     break
         except Exception as exc:  # noqa: BLE001 - keep the start, report why
             rec = {"start": list(q0), "q": list(q0), "status": f"failed: {type(exc).__name__}: {exc}"[:300],
