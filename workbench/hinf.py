@@ -573,7 +573,7 @@ def _lmi_attempt(pl_s, *, backoff, solver, verbose, options, bound, eps):
 
 def hinfsyn_lmi(P, nmeas, ncon, *, backoff=1.01, precondition=True, solver="CLARABEL", verbose=False,
                 **options) -> HinfResult:
-    """Full-order H-infinity synthesis by LMI, preconditioned and verified.
+    r"""Full-order H-infinity synthesis by LMI, preconditioned and verified.
 
     Parameters
     ----------

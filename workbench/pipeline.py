@@ -105,7 +105,7 @@ class PipelineResult:
             rep.update({"gamma_discrete": dis.gamma_discrete, "gamma_discrete_zoh": dis.gamma_zoh,
                         "discretization_status": dis.status,
                         "discretization_reason": dis.reason, "discretization_method": getattr(dis, "method", None)})
-        rep.update(self.analysis)
+        rep.update({k: v for k, v in self.analysis.items() if not k.startswith("_")})
         if self.validation:
             rep["validation"] = self.validation
         return rep

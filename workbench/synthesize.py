@@ -93,7 +93,6 @@ def write_outputs(res, out: Path, *, plots: bool = True) -> dict:
             plt.close(fig)
             artefacts[name] = rp.sha256_file(out / name)
     rep = res.report()
-    rep.pop("_figures", None)
     rep["artefacts"] = artefacts
     rp.atomic_write_json(out / "report.json", rep)
     return rep

@@ -1,0 +1,76 @@
+"""Property-based checks (hypothesis) of the solvers: never a silent wrong
+answer, and determinism of the pipeline."""
+
+import json
+
+import control
+import numpy as np
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from workbench.hinf import hinfsyn_lmi
+from workbench.norms import hinf_norm, is_stable, lft_lower
+from workbench.report import to_jsonable
+
+COUNTS = {"ok": 0, "not_ok": 0}
+
+
+@st.composite
+def plants(draw):
+    """Random generalized plants: n <= 4 states, 1-2 of each channel, random
+    (possibly zero) D11/D12/D21, open loop possibly unstable; stabilizable
+    and detectable with probability one (random B2, C2 of full rank)."""
+    seed = draw(st.integers(0, 2**31 - 1))
+    rng = np.random.default_rng(seed)
+    n = draw(st.integers(1, 4))
+    nw, nz, nu, ny = (draw(st.integers(1, 2)) for _ in range(4))
+    A = rng.standard_normal((n, n)) + draw(st.floats(-2.0, 0.5)) * np.eye(n)
+    B = rng.standard_normal((n, nw + nu))
+    C = rng.standard_normal((nz + ny, n))
+    D = np.zeros((nz + ny, nw + nu))
+    if draw(st.booleans()):
+        D[:nz, :nw] = 0.3 * rng.standard_normal((nz, nw))          # D11 != 0
+    if draw(st.booleans()):
+        D[:nz, nw:] = rng.standard_normal((nz, nu))                # D12 (may be rank-deficient)
+    if draw(st.booleans()):
+        D[nz:, :nw] = rng.standard_normal((ny, nw))                # D21 (may be zero)
+    return control.ss(A, B, C, D), ny, nu
+
+
+@settings(max_examples=12, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+@given(plants())
+def test_hinfsyn_lmi_verified_or_not_ok(case):
+    P, ny, nu = case
+    res = hinfsyn_lmi(P, ny, nu)
+    if not res.ok:
+        COUNTS["not_ok"] += 1
+        assert res.status != "optimal" or not res.verified
+        assert res.reason
+        return
+    COUNTS["ok"] += 1
+    # independent recomputation of the closed loop and its norm
+    cl = lft_lower(P, res.K, ny, nu)
+    assert is_stable(cl)
+    g = hinf_norm(cl).value
+    assert g <= res.gamma_lmi * (1 + 1e-3)
+    assert abs(g - res.gamma) <= 1e-6 * max(g, 1e-12)
+    # and on a dense grid, as a lower bound of the norm
+    w = np.logspace(-3, 3, 300)
+    H = cl(1j * w)
+    sv = max(np.linalg.svd(np.atleast_2d(H[..., k]), compute_uv=False)[0] for k in range(len(w))) \
+        if H.ndim == 3 else float(np.max(np.abs(H)))
+    assert sv <= g * (1 + 1e-6)
+
+
+def test_pipeline_is_deterministic(design):
+    """Same design, same report (bit for bit, apart from wall times)."""
+    from workbench.pipeline import run
+
+    def rep():
+        r = to_jsonable(run(design, riccati=False, analysis=True, validate=False).report())
+        for k in ("timings_s", "solve_time_s", "analysis_time_s", "solver_stats"):
+            r.pop(k, None)
+        return json.dumps(r, sort_keys=True)
+
+    assert rep() == rep()
