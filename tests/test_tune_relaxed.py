@@ -124,6 +124,8 @@ def test_hook_return_shape_and_failure(setup):
         assert isinstance(c, Candidate) and c.e1 < c.e2 and c.t_p >= ts.min_dwell_s - 1e-12
         assert abs(c.t_p / h - round(c.t_p / h)) < 1e-9
     assert optimize.LAST_RUN["status"] == "ok" and len(optimize.LAST_RUN["starts"]) == 1
+    rec = optimize.LAST_RUN["starts"][0]
+    assert rec["exact_best"] <= rec["exact_start"]          # the exact acceptance check
     bad = propose_candidates(D, tr, spec=ts, seed=0, n_train=1, n_scenarios=1, controller=object(),
                              log=lambda *a: None)
     assert [c.origin for c in bad] == ["paper"] and optimize.LAST_RUN["status"].startswith("failed")

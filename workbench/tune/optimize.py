@@ -36,7 +36,7 @@ import time
 
 import numpy as np
 
-from .relaxed import RelaxedModel, check_params
+from .relaxed import RelaxedModel, check_params, exact_costs
 
 __all__ = ["solve_relaxed", "optimize_starts", "propose_candidates", "benchmark", "SCHEDULE", "E2_MIN_RATIO", "LAST_RUN", "snap_t_p"]
 
@@ -141,7 +141,7 @@ def solve_relaxed(model: RelaxedModel, starts, *, t_p_min, t_p_max, e_bounds=(1.
 
 
 def optimize_starts(design, scenarios, K, weights, starts, *, t_p_min, t_p_max, e_bounds, schedule=SCHEDULE,
-                    max_iter=10, n_refresh=1, log=None) -> list:
+                    max_iter=10, n_refresh=1, exact_check=True, log=None) -> list:
     """:func:`solve_relaxed` from each start on a model whose frozen RST schedule
     comes from the exact run AT that start (so the relaxed cost starts at ~ the
     exact one), then ``n_refresh`` outer rounds: rebuild the model at the
@@ -149,7 +149,15 @@ def optimize_starts(design, scenarios, K, weights, starts, *, t_p_min, t_p_max, 
     sharpness only. The record's ``q`` is the lowest of: the start (its
     model's value), the refreshed point (the rebuilt model's value there: the
     model is built AT it, so this is ~ the exact cost at the last sharpness)
-    and the refreshed solve's solution. Returns one record per start (as :func:`solve_relaxed`, with
+    and the refreshed solve's solution. With ``exact_check`` the start, the
+    refreshed point and that choice are finally simulated EXACTLY on all
+    ``scenarios`` (a diverged run costs ``failure_cost``) and the lowest exact
+    mean cost wins (ties keep the start): a start's result is never worse
+    than the start on these scenarios (``exact``, ``exact_start``,
+    ``exact_best`` in the record). The relaxed model alone does not
+    guarantee that: its frozen RST schedule and the scenarios it drops
+    (diverged at the start) make its descent unreliable near a decision
+    boundary (benchmarks/results/tune_relaxed.md). Returns one record per start (as :func:`solve_relaxed`, with
     ``refreshes`` and ``build_s``)."""
     log = log or (lambda *_: None)
     h = scenarios[0].step_s
@@ -183,6 +191,21 @@ def optimize_starts(design, scenarios, K, weights, starts, *, t_p_min, t_p_max, 
                 rec["objective"], rec["q"], rec["status"] = best
                 if best[1] is not r2["q"]:
                     break
+            if exact_check:
+                # acceptance on the exact loop (all scenarios, failures at the cap): the start,
+                # the refreshed point and the final point; the lowest exact mean cost wins
+                pts = {tuple(snap_q(rec["start"], h, t_p_min)): "start kept (exact check)"}
+                for r2 in rec["refreshes"]:
+                    pts.setdefault(tuple(snap_q(r2["start"], h, t_p_min)), "refresh point (exact check)")
+                pts.setdefault(tuple(snap_q(rec["q"], h, t_p_min)), rec["status"])
+                ex = {q: float(np.mean([c["cost"] for c in exact_costs(design, scenarios, K, q, weights)]))
+                      for q in pts}
+                rec["exact"] = [{"q": list(q), "exact_mean_cost": v} for q, v in ex.items()]
+                qb = min(ex, key=lambda q: (ex[q], q != tuple(snap_q(rec["start"], h, t_p_min))))
+                if qb != tuple(snap_q(rec["q"], h, t_p_min)):
+                    rec["q"], rec["status"] = list(qb), pts[qb]
+                rec["exact_start"] = ex[tuple(snap_q(rec["start"], h, t_p_min))]
+                rec["exact_best"] = ex[qb]
         except Exception as exc:  # noqa: BLE001 - keep the start, report why
             rec = {"start": list(q0), "q": list(q0), "status": f"failed: {type(exc).__name__}: {exc}"[:300],
                    "objective": math.nan, "objective_start": math.nan, "iterations": 0, "rounds": [],
@@ -289,7 +312,6 @@ def benchmark(design_path="designs/zhang2005.toml", n_train=4, n_val=8, seed=0, 
     from .. import sim
     from .job import make_candidates
     from .objective import CostWeights
-    from .relaxed import exact_costs
     from .spec import load
 
     design, spec = load(design_path)
