@@ -387,7 +387,9 @@ def test_cli_end_to_end_and_rerun(tmp_path, design_path, capsys):
     assert rep["tasks_total"] == 13 * 4 + 2 * 8 == rep["tasks_computed_this_run"]
     assert rep["paper"]["e1"] == 2.0e-5 and rep["tuned"]["e1"] < rep["tuned"]["e2"]
     assert rep["improvement"] == pytest.approx(1 - rep["tuned"]["mean_cost"] / rep["paper"]["mean_cost"])
-    assert "tuning" in rep["verdict"] and "casadi" in rep["optimizer"]
+    # the relaxed optimiser needs the real simulator: with the stand-in evaluator
+    # it is skipped, and the report says so
+    assert "tuning" in rep["verdict"] and "casadi/IPOPT relaxed optimisation skipped" in rep["optimizer"]
     assert (out / "cost_landscape.png").stat().st_size > 1000
     assert (out / "tuned_design.toml").exists()
     capsys.readouterr()

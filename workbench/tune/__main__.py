@@ -46,6 +46,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="scenarios of one candidate simulated side by side per task (default 8)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    p.add_argument("--no-relaxed", action="store_true",
+                   help="skip the casadi/IPOPT relaxed optimiser (Latin-hypercube candidates only)")
     p.add_argument("--debug", action="store_true", help="full tracebacks on errors")
     return p
 
@@ -76,6 +78,7 @@ def main(argv=None, *, evaluate=None, payload_extra=None) -> int:
         rep = run_job(args.design, args.out, train=args.train, validate=args.validate, seed=args.seed,
                       scheduler=args.scheduler, n_workers=args.workers, progress=not args.no_progress,
                       evaluate=evaluate, payload_extra=payload_extra, plots=not args.no_plots, chunk=args.chunk,
+                      relaxed=not args.no_relaxed,
                       log=lambda m: print(m, file=sys.stderr))
     except (DesignError, StoreMismatch, SchedulerUnreachable) as exc:
         if args.debug:

@@ -280,7 +280,8 @@ def _fn_name(fn) -> str:
 
 
 def run_job(design_path, out, *, train=None, validate=None, seed=None, scheduler=None, n_workers=2,
-            progress=True, evaluate=None, payload_extra=None, plots=True, chunk=8, log=print) -> dict:
+            progress=True, evaluate=None, payload_extra=None, plots=True, chunk=8, log=print,
+            relaxed=True) -> dict:
     """Run (or resume) a tuning job and write ``out/tuning_report.json``.
 
     Parameters
@@ -299,6 +300,9 @@ def run_job(design_path, out, *, train=None, validate=None, seed=None, scheduler
         Extra keys merged into every payload (e.g. ``sleep_s`` for the stand-in).
     plots : bool
         Write the PNG plots.
+    relaxed : bool
+        Run the casadi/IPOPT relaxed optimiser (``workbench.tune.optimize``)
+        on top of the Latin-hypercube candidates (default True; minutes).
     chunk : int
         Scenarios of one candidate simulated side by side in one batch task
         (``simulate_batch``); results are still stored one row per
@@ -395,10 +399,13 @@ def run_job(design_path, out, *, train=None, validate=None, seed=None, scheduler
 
         # -- optional optimiser hook -------------------------------------------
         optimizer_used = None
-        try:
-            from . import optimize  # noqa: F401  (another engineer's module, optional)
-        except ImportError:
-            optimize = None
+        optimizer_note = "not requested" if not relaxed else "module not available"
+        optimize = None
+        if relaxed:
+            try:
+                from . import optimize  # noqa: F401  (optional)
+            except ImportError:
+                optimize = None
         if optimize is not None and hasattr(optimize, "propose_candidates"):
             props = optimize.propose_candidates(design, {c: train_rows[i] for i, c in enumerate(cands)},
                                                 spec=tspec, seed=job_seed, n_train=n_train)
@@ -417,7 +424,11 @@ def run_job(design_path, out, *, train=None, validate=None, seed=None, scheduler
                 for pc in extra:
                     cands.append(pc)
                     train_rows[len(cands) - 1] = [r.results[f"train/x{pc.key}/s{i:04d}"] for i in range(n_train)]
-            optimizer_used = _fn_name(optimize.propose_candidates)
+            run_status = str(getattr(optimize, "LAST_RUN", {}).get("status", "no candidates"))
+            if props:
+                optimizer_used = f"{_fn_name(optimize.propose_candidates)} ({run_status})"
+            else:
+                optimizer_note = run_status if run_status.startswith("skipped") else f"skipped: {run_status}"
 
         train_mean = np.array([np.mean([x["cost"] for x in train_rows[i]]) for i in range(len(cands))])
         train_worst = np.array([np.max([x["cost"] for x in train_rows[i]]) for i in range(len(cands))])
@@ -492,8 +503,8 @@ def run_job(design_path, out, *, train=None, validate=None, seed=None, scheduler
         "tasks_total": int(total), "tasks_computed_this_run": int(computed),
         "design_file": design_path, "design_hash": dh, "seed": job_seed, "train": n_train,
         "validate": n_val, "evaluator": meta["evaluator"],
-        "optimizer": optimizer_used or "none (derivative-free Latin-hypercube baseline; casadi/IPOPT "
-                                        "relaxed optimisation not available)",
+        "optimizer": optimizer_used or ("none (derivative-free Latin-hypercube baseline; casadi/IPOPT "
+                                        f"relaxed optimisation {optimizer_note})"),
         "objective": {"bump_weight": tspec.bump_weight, "wrong_controller_weight": tspec.wrong_controller_weight,
                       "failure_cost": tspec.failure_cost, "convergence_tol": tspec.convergence_tol,
                       "definition": "rms_ratio + bump_weight * sum|du|/u_sat + wrong_controller_weight * "
