@@ -1,0 +1,30 @@
+"""Rebuild BENCHMARKS.md from benchmarks/results/*.md (each written by its
+benchmark script together with the command that produced it).
+
+    python benchmarks/assemble.py
+"""
+
+import re
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+RES = ROOT / "benchmarks" / "results"
+SECTIONS = (("hinf", "H∞ synthesis (issue #2)"), ("mu", "μ bounds and D-K iteration (issue #3)"),
+            ("sim", "Closed-loop simulator (issue #4)"), ("tune", "Tuning batch jobs (issue #5)"),
+            ("tune_relaxed", "Relaxed casadi/IPOPT tuning (issue #5)"))
+
+
+def main():
+    parts = [(RES / "summary.md").read_text()]
+    for name, title in SECTIONS:
+        f = RES / f"{name}.md"
+        if not f.exists():
+            continue
+        t = re.sub(r"^(#+) ", lambda m: "#" * (len(m.group(1)) + 1) + " ", f.read_text(), flags=re.M)
+        t = t.replace("](tune_", "](benchmarks/results/tune_")
+        parts.append(f"## {title}\n\nSource: `benchmarks/results/{name}.md`.\n\n{t.strip()}\n")
+    (ROOT / "BENCHMARKS.md").write_text("\n".join(parts))
+
+
+if __name__ == "__main__":
+    main()
