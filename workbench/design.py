@@ -455,14 +455,18 @@ def load(path) -> Design:
         With the key path and what was expected; ``FileNotFoundError`` is
         re-raised as a DesignError naming the file.
     """
+    return loads(read_text(path), source_path=str(path))
+
+
+def read_text(path) -> str:
+    """The text of a design file, or a DesignError naming the file."""
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8")
+        return p.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise DesignError("", f"design file not found: {p}") from None
     except (IsADirectoryError, PermissionError, UnicodeDecodeError) as exc:
         raise DesignError("", f"cannot read design file {p}: {exc}") from None
-    return loads(text, source_path=str(p))
 
 
 def design_hash(design: Design) -> str:

@@ -31,6 +31,7 @@ import scipy.linalg as sla
 import control
 
 from .errors import SystemShapeError
+from .lti import gramian_factor
 from .norms import hinf_norm, is_stable, lft_lower, max_real_pole, ss_data, IllPosedInterconnectionError
 
 __all__ = ["HinfResult", "hinfsyn", "hinfsyn_lmi", "hinfsyn_riccati", "partition_plant",
@@ -256,37 +257,9 @@ def _auto_omega0(A) -> float:
     return float(np.exp(np.mean(np.log(keep))))
 
 
-def _psd_factor(W):
-    """Return L with W ~= L L^T (eigenvalue floor keeps it invertible)."""
-    W = 0.5 * (W + W.T)
-    ev, V = np.linalg.eigh(W)
-    floor = max(ev.max(), 1e-300) * 1e-14
-    ev = np.maximum(ev, floor)
-    return V * np.sqrt(ev)
-
-
 def _gramian_factor(As, B):
-    """L with L L^T = Wc, As Wc + Wc As^T + B B^T = 0 (As stable).
-
-    Uses Hammarling's method (SLICOT SB03OD), which computes the Cholesky
-    factor directly and so keeps the accuracy that forming Wc loses; falls
-    back to scipy's Bartels-Stewart solver.
-    """
-    n = As.shape[0]
-    try:
-        from slycot import sb03od
-        m = B.shape[1]
-        Bt = np.zeros((max(n, m), n))
-        Bt[:m, :] = B.T
-        U, scale, _w = sb03od(n, m, As.T.copy(), np.zeros((n, n)), Bt, "C")
-        L = np.triu(U[:n, :n]).T / scale
-        if np.all(np.isfinite(L)):
-            d = np.abs(np.diag(L))
-            if d.min() > 1e-15 * max(d.max(), 1e-300):
-                return L
-    except Exception:  # noqa: BLE001 - fall back below
-        pass
-    return _psd_factor(sla.solve_continuous_lyapunov(As, -B @ B.T))
+    """Invertible L with L L^T = Wc (see :func:`workbench.lti.gramian_factor`)."""
+    return gramian_factor(As, B, invertible=True)
 
 
 def _balanced_transform(A, B, C):

@@ -16,7 +16,7 @@ import control
 import numpy as np
 import scipy.linalg
 
-__all__ = ["TFSpec", "realize", "section_pairs"]
+__all__ = ["TFSpec", "realize", "section_pairs", "gramian_factor"]
 
 
 @dataclass(frozen=True)
@@ -284,3 +284,40 @@ def realize(spec: TFSpec, name: str | None = None, inputs=None, outputs=None) ->
     if outputs is not None:
         kw["outputs"] = outputs
     return control.ss(A, B, C, D, **kw)
+
+
+def gramian_factor(As, B, *, invertible: bool = False):
+    """L with ``L L^T = W`` where ``As W + W As^T + B B^T = 0`` (As stable).
+
+    Hammarling's method (SLICOT SB03OD, when slycot is installed) computes
+    the factor directly and keeps the accuracy that forming W loses; the
+    fallback solves for W (Bartels-Stewart) and factors it by eigenvalues.
+
+    Parameters
+    ----------
+    invertible : bool
+        Guarantee an invertible factor (for a balancing similarity): an SB03OD
+        factor with a diagonal below 1e-15 of its largest entry is rejected,
+        and the fallback floors the eigenvalues of W at 1e-14 of the largest.
+        Without it, a rank-deficient W gives a rank-deficient L (what
+        balanced truncation needs).
+    """
+    n = As.shape[0]
+    try:
+        from slycot import sb03od
+
+        m = B.shape[1]
+        Bt = np.zeros((max(n, m), n))
+        Bt[:m, :] = B.T
+        U, scale, _w = sb03od(n, m, As.T.copy(), np.zeros((n, n)), Bt, "C")
+        L = np.triu(U[:n, :n]).T / scale
+        if np.all(np.isfinite(L)):
+            d = np.abs(np.diag(L))
+            if not invertible or d.min() > 1e-15 * max(d.max(), 1e-300):
+                return L
+    except Exception:  # noqa: BLE001 - slycot missing or failed: fall back below
+        pass
+    W = scipy.linalg.solve_continuous_lyapunov(As, -B @ B.T)
+    ev, V = np.linalg.eigh(0.5 * (W + W.T))
+    floor = max(ev.max(), 1e-300) * 1e-14 if invertible else 0.0
+    return V * np.sqrt(np.maximum(ev, floor))

@@ -33,6 +33,7 @@ import scipy.linalg as sla
 import control
 
 from .errors import SystemShapeError, WorkbenchError
+from .lti import gramian_factor
 from .norms import hinf_norm, is_stable, lft_lower, ss_data
 
 __all__ = ["ReductionResult", "DiscretizationResult", "reduce_controller", "discretize_controller",
@@ -222,22 +223,9 @@ def residualize_fast_modes(K, limit):
 
 
 def _chol_gramian(As, B):
-    """L with L L^T = W, As W + W As^T + B B^T = 0 (As stable)."""
-    n = As.shape[0]
-    try:
-        from slycot import sb03od
-        m = B.shape[1]
-        Bt = np.zeros((max(n, m), n))
-        Bt[:m, :] = B.T
-        U, scale, _w = sb03od(n, m, As.T.copy(), np.zeros((n, n)), Bt, "C")
-        L = np.triu(U[:n, :n]).T / scale
-        if np.all(np.isfinite(L)):
-            return L
-    except Exception:  # noqa: BLE001 - fall back to scipy
-        pass
-    W = sla.solve_continuous_lyapunov(As, -B @ B.T)
-    ev, V = np.linalg.eigh(0.5 * (W + W.T))
-    return V * np.sqrt(np.maximum(ev, 0.0))
+    """L with L L^T = W, As W + W As^T + B B^T = 0 (As stable); rank-deficient
+    when W is (see :func:`workbench.lti.gramian_factor`)."""
+    return gramian_factor(As, B)
 
 
 def balanced_reduce(Ks, r, method="matchdc"):

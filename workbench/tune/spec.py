@@ -339,12 +339,7 @@ def load(path):
     from .. import design as _design
 
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise DesignError("", f"design file not found: {p}") from None
-    except (IsADirectoryError, PermissionError, UnicodeDecodeError) as exc:
-        raise DesignError("", f"cannot read design file {p}: {exc}") from None
+    text = _design.read_text(p)
     try:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
