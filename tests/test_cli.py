@@ -97,3 +97,31 @@ def test_infeasible_and_failure_exit_codes(tmp_path, monkeypatch, capsys):
         assert f"forced {status}" in err
         rep = json.loads((out / "report.json").read_text())
         assert rep["status"] == "failed" and rep["exit_code"] == code
+
+
+def test_interrupted_synthesize_leaves_no_trusted_report(tmp_path, monkeypatch, capsys):
+    """A run killed while writing its artefacts leaves no report.json (the
+    file a later run or reader trusts), even where an older one existed, and
+    no half-written file under a final name."""
+    from workbench import report as rp
+
+    out = tmp_path / "o"
+    out.mkdir()
+    (out / "report.json").write_text('{"status": "ok", "stale": true}')
+    real = rp.atomic_savefig
+    calls = {"n": 0}
+
+    def dying_savefig(fig, path, **kw):
+        calls["n"] += 1
+        if calls["n"] == 2:
+            raise KeyboardInterrupt  # as if Ctrl-C arrived mid-way
+        return real(fig, path, **kw)
+
+    monkeypatch.setattr(rp, "atomic_savefig", dying_savefig)
+    rc = synthesize.main([str(DESIGN), "--out", str(out), "--quiet", "--no-riccati", "--no-analysis",
+                          "--no-validate"])
+    assert rc == 130
+    assert "no report.json was written" in capsys.readouterr().err
+    assert not (out / "report.json").exists()
+    assert not [p for p in out.iterdir() if p.name.endswith(".tmp")]
+    json.loads((out / "controller.json").read_text())  # complete, not truncated
