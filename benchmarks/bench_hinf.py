@@ -32,7 +32,7 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-COMPLEIB = Path("/work/shared/benchmarks/compleib")
+COMPLEIB = Path(__file__).resolve().parents[2] / "shared" / "benchmarks" / "compleib"
 STRESS = ["AC3", "HE5", "TF2", "FS", "CSE1", "NN5", "NN7", "NN9", "NN17", "TMD", "BDT1", "UWV", "NN1"]
 KINDS = ("ours", "riccati", "riccati_wb", "dkpy_lmi", "dkpy_bisection")
 

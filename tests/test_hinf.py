@@ -22,7 +22,8 @@ from workbench.errors import SystemShapeError
 from workbench.hinf import HinfResult, hinfsyn, hinfsyn_lmi, hinfsyn_riccati
 from workbench.norms import hinf_norm, is_stable, lft_lower
 
-COMPLEIB = Path("/work/shared/benchmarks/compleib")
+# the shared folder lies beside the checkout (as in CI: a copy of shared/ next to the clone)
+COMPLEIB = Path(__file__).resolve().parents[2] / "shared" / "benchmarks" / "compleib"
 
 
 def _assert_verified(res, P, nmeas, ncon):
