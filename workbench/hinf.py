@@ -724,7 +724,12 @@ def hinfsyn_lmi(P, nmeas, ncon, *, backoff=1.01, precondition=True, solver="CLAR
                 verified.append(res)
             elif best is None:
                 best = res
-        if verified:
+        # Stop at the first realization that verifies, unless its stage 1 was
+        # limited by the compactness bound: then gamma_opt depends on the
+        # coordinates (frequency scale) and the remaining realizations may
+        # reach a lower gamma (Skogestad's p325 plant: 1.466 at the automatic
+        # omega0, 1.189 at 100 omega0, Riccati 1.180); the best verified wins.
+        if verified and not min(verified, key=lambda r: r.gamma).solver_stats.get("stage1_bound_active"):
             break
     if verified:
         res = min(verified, key=lambda r: r.gamma)

@@ -176,6 +176,44 @@ def _hinf_continuous(A, B, C, D, rtol: float, maxiter: int = 200):
             best, wbest = s, w
     if best == 0.0:
         return 0.0, 0.0, 0
+    # Normalize to a level near 1 (B, C by 1/sqrt(best), D by 1/best: the
+    # norm scales by 1/best exactly). Without it a tiny norm (γ ~ 4e-6 for a
+    # random plant in tests/test_properties.py) makes R = D'D − γ²I ~ 1e-11,
+    # the Hamiltonian badly scaled, and crossings were missed: 0.2 % low.
+    g0 = best
+    B, C, D = B / np.sqrt(g0), C / np.sqrt(g0), D / g0
+    best, dnorm = 1.0, dnorm / g0
+    val, wpk, it = _level_set(A, B, C, D, best, wbest, rtol, maxiter)
+    # Guard against crossings lost to round-off: a log grid over the pole
+    # magnitudes; if it beats the level-set value, restart from there.
+    mags = np.abs(lam)
+    lo = max(mags[mags > 0].min() if np.any(mags > 0) else 1.0, 1e-12) / 10.0
+    hi = max(mags.max(), lo * 100.0) * 10.0
+    for w in np.logspace(np.log10(lo), np.log10(hi), 400):
+        sw = _sigma_max(A, B, C, D, float(w))
+        if sw > val * (1.0 + rtol):
+            v2, w2, it2 = _level_set(A, B, C, D, sw, float(w), rtol, maxiter)
+            val, wpk, it = v2, w2, it + it2
+    # Polish the peak by a bounded scalar search around it: the level set's
+    # crossings lose accuracy when the poles span many decades (a 2.9e7
+    # rad/s controller mode next to 1 rad/s dynamics left the value 1e-4
+    # low). Any evaluated frequency is a valid lower bound, so this can only
+    # move the value up towards the true norm.
+    if np.isfinite(wpk) and wpk > 0:
+        from scipy.optimize import minimize_scalar
+
+        for half in (0.4, 0.05):
+            r = minimize_scalar(lambda lw: -_sigma_max(A, B, C, D, float(np.exp(lw))),
+                                bounds=(np.log(wpk) - half, np.log(wpk) + half), method="bounded",
+                                options={"xatol": 1e-13})
+            if -r.fun > val:
+                val, wpk = float(-r.fun), float(np.exp(r.x))
+    return val * g0, wpk, it
+
+
+def _level_set(A, B, C, D, best, wbest, rtol, maxiter):
+    """The level-set iteration of :func:`_hinf_continuous` from a lower
+    bound ``best`` attained at ``wbest`` (system normalized to best ~ 1)."""
     it = 0
     eye_m = np.eye(B.shape[1])
     eye_p = np.eye(C.shape[0])
