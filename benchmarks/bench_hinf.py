@@ -52,17 +52,9 @@ def _load_plant(name):
 
         P = generalized_plant(load(ROOT / "designs" / "zhang2005.toml"))
         return control.ss(P.A, P.B, P.C, P.D), 2, 1
-    d = json.loads((COMPLEIB / f"{name}.json").read_text())
-    sh = d["shapes"]
+    from workbench.compleib import load_problem
 
-    def M(k):
-        r, c = sh[k]
-        return np.array(d[k], dtype=float).reshape(r, c) if r * c else np.zeros((r, c))
-
-    A, B1, B2, C1, C2, D11, D12, D21 = (M(k) for k in ("A", "B1", "B2", "C1", "C2", "D11", "D12", "D21"))
-    D22 = np.zeros((C2.shape[0], B2.shape[1]))
-    P = control.ss(A, np.hstack([B1, B2]), np.vstack([C1, C2]), np.block([[D11, D12], [D21, D22]]))
-    return P, C2.shape[0], B2.shape[1]
+    return load_problem(COMPLEIB / f"{name}.json")
 
 
 def _verify(P, K, ny, nu):
