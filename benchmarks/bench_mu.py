@@ -92,24 +92,10 @@ def crandn(rng, *shape):
 
 
 def skogestad_p325():
-    """S&P 2006 Table 8.1 distillation column (same interconnection as dkpy's example)."""
-    import scipy.linalg
-    G0 = np.array([[87.8, -86.4], [108.2, -109.6]])
-    lag = control.tf([1], [75, 1])
-    G = control.append(lag, lag) * control.tf(G0.reshape(2, 2, 1), np.ones((2, 2, 1)))
-    wp = control.tf([10, 1], [10, 1e-5])
-    Wp = 0.5 * control.append(wp, wp)
-    wi = control.tf([1, 0.2], [0.5, 1])
-    Wi = control.append(wi, wi)
-    G.name, Wp.name, Wi.name = "G", "Wp", "Wi"
-    sj = control.summing_junction
-    P = control.interconnect(
-        syslist=[G, Wp, Wi, sj(inputs=["u_w", "u_G"], dimension=2, name="sum_w"),
-                 sj(inputs=["u_del", "u_u"], dimension=2, name="sum_del"), sj(inputs=["u"], dimension=2, name="split")],
-        connections=[["G.u", "sum_del.y"], ["sum_del.u_u", "split.y"], ["sum_w.u_G", "G.y"],
-                     ["Wp.u", "sum_w.y"], ["Wi.u", "split.y"]],
-        inplist=["sum_del.u_del", "sum_w.u_w", "split.u"], outlist=["Wi.y", "Wp.y", "-sum_w.y"])
-    return control.ss(P)
+    """The generalized plant of the distillation example (workbench.examples)."""
+    from workbench.examples import skogestad_p325 as example
+
+    return example()[0]
 
 
 def paper_loop(log, cache=None, synth_names=("hinfsyn_lmi",)):

@@ -294,27 +294,9 @@ def test_dk_iteration_rejects_bad_sizes():
 
 
 def skogestad_p325():
-    """Distillation column robust-performance example, Skogestad & Postlethwaite (2006) Table 8.1."""
-    import scipy.linalg
-    G0 = np.array([[87.8, -86.4], [108.2, -109.6]])
-    lag = control.tf([1], [75, 1])
-    G = control.append(lag, lag) * control.tf(G0.reshape(2, 2, 1), np.ones((2, 2, 1)))
-    wp = control.tf([10, 1], [10, 1e-5])
-    Wp = 0.5 * control.append(wp, wp)
-    wi = control.tf([1, 0.2], [0.5, 1])
-    Wi = control.append(wi, wi)
-    G.name, Wp.name, Wi.name = "G", "Wp", "Wi"
-    sum_w = control.summing_junction(inputs=["u_w", "u_G"], dimension=2, name="sum_w")
-    sum_del = control.summing_junction(inputs=["u_del", "u_u"], dimension=2, name="sum_del")
-    split = control.summing_junction(inputs=["u"], dimension=2, name="split")
-    P = control.interconnect(
-        syslist=[G, Wp, Wi, sum_w, sum_del, split],
-        connections=[["G.u", "sum_del.y"], ["sum_del.u_u", "split.y"], ["sum_w.u_G", "G.y"],
-                     ["Wp.u", "sum_w.y"], ["Wi.u", "split.y"]],
-        inplist=["sum_del.u_del", "sum_w.u_w", "split.u"], outlist=["Wi.y", "Wp.y", "-sum_w.y"])
-    ki = control.tf([75, 1], [1, 1e-5])
-    K = 0.7 * control.append(ki, ki) * control.tf(scipy.linalg.inv(G0).reshape(2, 2, 1), np.ones((2, 2, 1)))
-    return control.ss(P), control.ss(K)
+    from workbench.examples import skogestad_p325 as example
+
+    return example()
 
 
 def test_skogestad_inverse_controller_mu():
