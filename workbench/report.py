@@ -12,6 +12,7 @@ Plotting helpers take ``ax=``, return the artists, and never call
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import math
@@ -29,17 +30,18 @@ __all__ = ["atomic_write_bytes", "atomic_write_text", "atomic_write_json", "atom
            "plot_singular_values", "plot_controller_bode"]
 
 
-def atomic_write_bytes(path, data: bytes) -> Path:
-    """Write ``data`` to ``path`` atomically (temp file + rename)."""
+@contextlib.contextmanager
+def _replacing(path, suffix=".tmp"):
+    """Yield a temporary name beside ``path`` (ordinary permissions); on a
+    clean exit rename it over ``path`` (atomic on POSIX), on any exception
+    or interrupt remove it."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent)
+    os.close(fd)
     try:
-        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; give the file ordinary permissions
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
+        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600
+        yield tmp
         os.replace(tmp, path)
     except BaseException:
         try:
@@ -47,7 +49,16 @@ def atomic_write_bytes(path, data: bytes) -> Path:
         except FileNotFoundError:
             pass
         raise
-    return path
+
+
+def atomic_write_bytes(path, data: bytes) -> Path:
+    """Write ``data`` to ``path`` atomically (temp file + rename)."""
+    with _replacing(path) as tmp:
+        with open(tmp, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+    return Path(path)
 
 
 def atomic_write_text(path, text: str) -> Path:
@@ -82,19 +93,8 @@ def atomic_write_json(path, obj) -> Path:
 def atomic_savefig(fig, path, **kw) -> Path:
     """Save a matplotlib figure atomically."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix, dir=path.parent)
-    os.close(fd)
-    try:
-        os.chmod(tmp, 0o666 & ~_UMASK)
+    with _replacing(path, suffix=path.suffix) as tmp:  # the suffix tells savefig the format
         fig.savefig(tmp, **kw)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
     return path
 
 
