@@ -298,7 +298,14 @@ def run_batch(design, scenarios, K, *, mode="hybrid", bumpless=True, settings=Si
     Returns
     -------
     dict with ``t`` (N,), ``out`` {name: (B, N)}, ``status`` list, ``events``
-    list of lists, ``wall_seconds``, ``loop`` (the :class:`Loop`), ``jump_steps``.
+    list of lists, ``wall_seconds``, ``loop`` (the :class:`Loop`),
+    ``final_state`` and ``schedule``: the per-RST-chunk parameters, for
+    models that replay the run (:mod:`workbench.tune.relaxed`): ``bounds``
+    (chunk boundaries, steps), and per simulated chunk ``params`` (the
+    :meth:`Loop.params` dict the chunk ran with), ``theta_rst`` (B, 3: the
+    estimate each scenario's RST controller was solved at, :func:`rst_solve`;
+    rows whose guard tripped keep the last good one), ``theta_plant`` (B, 3:
+    the true plant, after jumps) and ``guard`` (B,: the Diophantine guard).
     """
     t0 = time.perf_counter()
     scs = list(scenarios)
@@ -324,8 +331,11 @@ def run_batch(design, scenarios, K, *, mode="hybrid", bumpless=True, settings=Si
     R0, S0, T0, _ = rst_solve(theta_nom, design)
     for arr, a0 in ((R, R0), (S, S0), (T, T0)):
         arr[~ok] = a0[0]
+    # the estimate each scenario's RST in use was solved at (guarded rows keep their last one)
+    theta_rst = np.where(ok[:, None], theta0, theta_nom[None, :])
     blocks = rst_blocks(R, S, T, h)
     cur = [R, S, T]
+    sched_out = {"bounds": bounds, "theta_rst": [], "theta_plant": [], "guard": [], "params": []}
     outs = {k: np.zeros((Bn, N)) for k in OUT_NAMES} if record else None
     status = ["ok"] * Bn
     events = [[] for _ in range(Bn)]
@@ -356,6 +366,7 @@ def run_batch(design, scenarios, K, *, mode="hybrid", bumpless=True, settings=Si
             R, S, T, ok = rst_solve(th_hat, design)
             for i, arr in enumerate((R, S, T)):
                 arr[~ok] = cur[i][~ok]          # guard: keep the previous controller
+            theta_rst = np.where(ok[:, None], th_hat, theta_rst)
             cur = [R, S, T]
             blocks = rst_blocks(R, S, T, h)
             for b in np.flatnonzero(ok != guard_prev):
@@ -364,6 +375,10 @@ def run_batch(design, scenarios, K, *, mode="hybrid", bumpless=True, settings=Si
             guard_prev = ok.copy()
         if c == 0 or changed or jumped:
             P = L.params(theta_plant, blocks, ok)
+            rec = (theta_rst.copy(), theta_plant.copy(), ok.copy())
+        for key, v in zip(("theta_rst", "theta_plant", "guard"), rec):
+            sched_out[key].append(v)
+        sched_out["params"].append(P)
         if runner is not None:
             s, o = runner.run_chunk(s, Xarr[:, :, k0:k1], P)
             if record:
@@ -402,4 +417,4 @@ def run_batch(design, scenarios, K, *, mode="hybrid", bumpless=True, settings=Si
                               "froze the LSE, supervisor fell back to H-inf (window poisoned)"})
         events[b].sort(key=lambda ev: ev["t"])
     return {"t": np.arange(N) * h, "out": outs, "status": status, "events": events,
-            "wall_seconds": time.perf_counter() - t0, "loop": L, "final_state": s}
+            "wall_seconds": time.perf_counter() - t0, "loop": L, "final_state": s, "schedule": sched_out}

@@ -10,9 +10,19 @@ import scipy.linalg as sla
 __all__ = ["zoh", "DiscreteLTI", "discretize", "lti_output", "lti_update"]
 
 
-def zoh(A, B, h):
+def zoh(A, B, h, ops=None, squarings=None):
     """ZOH discretization ``(Phi, Gamma)`` of ``x' = A x + B u`` at step ``h``:
-    ``expm([[A, B], [0, 0]] h)``. ``A`` may be batched ``(..., n, n)``."""
+    ``expm([[A, B], [0, 0]] h)``. ``A`` may be batched ``(..., n, n)``.
+
+    With a casadi op set (``ops`` not None/numpy) ``A``, ``B`` are one
+    casadi matrix each (possibly symbolic) and ``squarings`` must be given
+    (see :func:`expm_small`)."""
+    if ops is not None and not getattr(ops, "name", "numpy") == "numpy":
+        ca = ops.ca
+        n, m = A.shape[0], B.shape[1]
+        M = ca.blockcat([[A * h, B * h], [ca.DM.zeros(m, n), ca.DM.zeros(m, m)]])
+        E = expm_small(M, ops, squarings)
+        return E[:n, :n], E[:n, n:]
     A = np.asarray(A, float)
     B = np.asarray(B, float)
     n, m = A.shape[-1], B.shape[-1]
@@ -23,23 +33,40 @@ def zoh(A, B, h):
     return E[..., :n, :n], E[..., :n, n:]
 
 
-def expm_small(M):
+def expm_squarings(M) -> int:
+    """Squarings of :func:`expm_small` for ``M`` (numeric, batched): the
+    scaled matrix has max row-sum norm <= 1/2."""
+    nrm = np.max(np.sum(np.abs(np.asarray(M, float)), axis=-1))
+    return max(0, int(np.ceil(np.log2(nrm))) + 1) if nrm > 0 else 0
+
+
+def expm_small(M, ops=None, squarings=None):
     """Matrix exponential of small (batched) matrices by scaling and
     squaring with an order-16 Taylor polynomial (relative error ~1e-16 once
     the scaled norm is <= 1/2); much faster than :func:`scipy.linalg.expm`
-    for the 2-8 state blocks here and vectorized over the batch."""
-    M = np.asarray(M, float)
-    nrm = np.max(np.sum(np.abs(M), axis=-1))
-    sq = max(0, int(np.ceil(np.log2(nrm))) + 1) if nrm > 0 else 0
+    for the 2-8 state blocks here and vectorized over the batch.
+
+    Generic over the op sets: numpy arrays (``ops`` None or numpy; the
+    squarings from the batch's norm) or one casadi matrix (``ops`` a casadi
+    set, e.g. symbolic in the reference model's parameters, for
+    differentiation): then ``squarings`` is fixed by the caller (from a
+    numeric value of ``M``, :func:`expm_squarings`; more is harmless)."""
+    if ops is not None and not getattr(ops, "name", "numpy") == "numpy":
+        if squarings is None:
+            raise ValueError("expm_small on casadi matrices needs squarings (expm_squarings of a numeric value)")
+        mm, eye, sq = ops.ca.mtimes, ops.ca.DM.eye(M.shape[0]), int(squarings)
+    else:
+        M = np.asarray(M, float)
+        sq = expm_squarings(M)
+        mm, eye = np.matmul, np.broadcast_to(np.eye(M.shape[-1]), M.shape).copy()
     A = M / 2.0 ** sq
-    n = M.shape[-1]
-    E = np.broadcast_to(np.eye(n), M.shape).copy()
-    term = E.copy()
+    E = eye
+    term = eye
     for k in range(1, 17):
-        term = term @ A / k
+        term = mm(term, A) / k
         E = E + term
     for _ in range(sq):
-        E = E @ E
+        E = mm(E, E)
     return E
 
 

@@ -94,7 +94,7 @@ import numpy as np
 from .linear import DiscreteLTI, zoh
 
 __all__ = ["lambda_poly", "regressor_filters", "regressor", "regressor_advance", "lse_step", "rst_solve", "rst_blocks",
-           "closed_loop_polys"]
+           "rst_linear_map", "rst_from_map", "polymul", "closed_loop_polys"]
 
 
 # ---------------------------------------------------------------------------
@@ -195,7 +195,8 @@ def lse_step(th, P, z, phi, p, ops):
 
 
 # ---------------------------------------------------------------------------
-# RST (numpy, batched over scenarios; solved at a lower rate)
+# RST (numpy, batched over scenarios, solved at a lower rate; rst_linear_map /
+# rst_from_map / rst_blocks(ops=casadi): the same equations differentiable in G_m)
 # ---------------------------------------------------------------------------
 _CONST = {}
 
@@ -224,19 +225,12 @@ def _big_polys(theta, design):
     return A, B, gden
 
 
-def rst_solve(theta, design):
-    """Solve ``A R + B S = A_m A_o`` for each row of ``theta`` (Sec. 4).
-
-    Returns
-    -------
-    R : (B, 4) monic, S : (B, 4), T : (B, 3), ok : (B,) bool
-        Coefficients highest power first. ``ok`` is False where the guard
-        trips (see module docstring); those rows are filled with NaN.
-    """
-    th = np.atleast_2d(np.asarray(theta, float))
+def _sylvester(th, design):
+    """The theta-dependent (numeric) part of ``A R + B S = A_m A_o``: the 7x7
+    Sylvester matrix ``M`` (unknowns ``[r2 r1 r0 s3 s2 s1 s0]``, rows
+    ``s^6 .. s^0``), ``rhs0 = -(A s^3)`` (rows ``s^6 .. s^0``; the right-hand
+    side is ``rhs0 + A_m A_o``), ``B`` and the sign/size guard."""
     A, Bg, Ao = _big_polys(th, design)
-    _, _, Am, Bm = _constants(design)
-    Ac = np.polymul(Am, Ao)                                   # degree 7
     nb = th.shape[0]
 
     def shifted(poly, m):               # poly * s^m as 8 coefficients (s^7 .. s^0)
@@ -251,24 +245,43 @@ def rst_solve(theta, design):
         M8[:, :, i] = shifted(A, 2 - i)
     for j in range(4):                  # s_{3-j} * B * s^(3-j)
         M8[:, 7 - (3 - j), 3 + j] = Bg
-    rhs8 = Ac[None, :] - shifted(A, 3)
-    M, rhs = M8[:, 1:, :], rhs8[:, 1:]  # the s^7 row (1 = 1) holds by construction
     bnom = design.plant.b
     ok = np.all(np.isfinite(th), axis=1) & (np.sign(th[:, 2]) == np.sign(bnom)) & \
         (np.abs(th[:, 2]) >= design.mrac.b_min_fraction * abs(bnom))
+    # the s^7 row (1 = 1) holds by construction
+    return M8[:, 1:, :], -shifted(A, 3)[:, 1:], Ao, ok
+
+
+def _equilibrate(Mo):
+    """Row then column equilibration before the condition test (the
+    coefficients span ~15 decades): ``Ms = M / rs / cs``, ``cond(Ms)``."""
+    rs = np.linalg.norm(Mo, axis=2, keepdims=True)
+    Mr = Mo / rs
+    cs = np.linalg.norm(Mr, axis=1, keepdims=True)
+    Ms = Mr / cs
+    return Ms, rs, cs, np.linalg.cond(Ms)
+
+
+def rst_solve(theta, design):
+    """Solve ``A R + B S = A_m A_o`` for each row of ``theta`` (Sec. 4).
+
+    Returns
+    -------
+    R : (B, 4) monic, S : (B, 4), T : (B, 3), ok : (B,) bool
+        Coefficients highest power first. ``ok`` is False where the guard
+        trips (see module docstring); those rows are filled with NaN.
+    """
+    th = np.atleast_2d(np.asarray(theta, float))
+    M, rhs0, Ao, ok = _sylvester(th, design)
+    _, _, Am, Bm = _constants(design)
+    Ac = np.polymul(Am, Ao)                                   # degree 7
+    rhs = Ac[None, 1:] + rhs0
+    nb = th.shape[0]
     R = np.full((nb, 4), np.nan)
     S = np.full((nb, 4), np.nan)
     T = np.full((nb, 3), np.nan)
     if ok.any():
-        Mo = M[ok]
-        # column scaling before the condition test (the columns differ by ~1e9)
-        # row then column equilibration before the condition test (the
-        # coefficients span ~15 decades)
-        rs = np.linalg.norm(Mo, axis=2, keepdims=True)
-        Mr = Mo / rs
-        cs = np.linalg.norm(Mr, axis=1, keepdims=True)
-        Ms = Mr / cs
-        cond = np.linalg.cond(Ms)
+        Ms, rs, cs, cond = _equilibrate(M[ok])
         good = cond < 1e12
         x = np.linalg.solve(Ms, (rhs[ok][..., None] / rs))[..., 0] / cs[:, 0, :]
         idx = np.flatnonzero(ok)
@@ -279,6 +292,60 @@ def rst_solve(theta, design):
         S[idx] = x[:, 3:]
         T[idx] = Bm[None, :] / th[idx, 2:3]                    # T = B_m / b
     return R, S, T, ok
+
+
+def rst_linear_map(theta, design):
+    """The Diophantine solve of :func:`rst_solve` as a linear map of the
+    reference model's coefficients, for differentiation in ``G_m``:
+    ``x = [r2 r1 r0 s3 s2 s1 s0] = W (rhs0 + (A_m A_o)[1:])``, ``T = B_m / b``.
+
+    ``theta`` is numeric (the RST is re-solved outside the loop step, from
+    the estimates of the run); only ``A_m``, ``B_m`` may be symbolic (see
+    :func:`rst_from_map`). Rows where :func:`rst_solve`'s guard trips have
+    NaN in ``W``.
+
+    Returns
+    -------
+    W : (B, 7, 7), rhs0 : (B, 7), b : (B,), ok : (B,) bool
+    """
+    th = np.atleast_2d(np.asarray(theta, float))
+    M, rhs0, _, ok = _sylvester(th, design)
+    W = np.full(M.shape, np.nan)
+    if ok.any():
+        Ms, rs, cs, cond = _equilibrate(M[ok])
+        # x = cs^-1 Ms^-1 rs^-1 rhs (the same scaled system as rst_solve)
+        Wo = np.linalg.inv(Ms) / cs.transpose(0, 2, 1) / rs.transpose(0, 2, 1)
+        idx = np.flatnonzero(ok)
+        ok[idx[cond >= 1e12]] = False
+        W[idx] = Wo
+        W[~ok] = np.nan
+    return W, rhs0, th[:, 2].copy(), ok
+
+
+def polymul(a, b):
+    """Product of two coefficient sequences (highest power first) whose
+    entries may be floats or casadi scalars (generic over the op sets)."""
+    out = [0.0] * (len(a) + len(b) - 1)
+    for i, ai in enumerate(a):
+        for j, bj in enumerate(b):
+            out[i + j] = out[i + j] + ai * bj
+    return out
+
+
+def rst_from_map(W, rhs0, b, Am, Bm, Ao, ops):
+    """``R, S, T`` of one scenario from :func:`rst_linear_map`'s data and the
+    reference model's coefficients ``A_m`` (monic, degree 6), ``B_m``
+    (Eq. 9) and ``A_o = den(G_f)``; ``W, rhs0, b`` numeric, ``Am, Bm``
+    numbers or casadi symbols (``ops``: any op set with ``mv``/``vcat``).
+
+    Returns lists ``R`` (4, monic), ``S`` (4), ``T`` (len(Bm)) of scalars."""
+    Ac = polymul(list(Am), list(Ao))                          # A_m A_o, degree 7
+    rhs = ops.vcat([Ac[1 + i] + rhs0[i] for i in range(7)])
+    x = ops.mv(W, rhs)
+    R = [1.0] + [x[i] for i in range(3)]
+    S = [x[3 + i] for i in range(4)]
+    T = [c / b for c in Bm]                                   # T = B_m / b
+    return R, S, T
 
 
 def closed_loop_polys(theta, R, S, T, design):
@@ -316,9 +383,44 @@ def _ccf(num, den):
     return _W0 * A, _W0 * Bv, C, D[:, None, None]
 
 
-def rst_blocks(R, S, T, h):
+def _ccf_casadi(num, den, ca):
+    """:func:`_ccf` of one scenario with casadi (possibly symbolic)
+    coefficient lists ``num``, ``den`` (same scaling ``s = w0 sigma``)."""
+    nd = len(den)
+    n = nd - 1
+    scale = [_W0 ** float(k) / _W0 ** n for k in range(nd - 1, -1, -1)]   # powers n..0
+    dsc = [den[i] * scale[i] for i in range(nd)]
+    numf = [0.0] * (nd - len(num)) + list(num)
+    nsc = [numf[i] * scale[i] for i in range(nd)]
+    D = nsc[0]
+    rest = [nsc[i] - D * dsc[i] for i in range(1, nd)]
+    rows = [ca.horzcat(*[1.0 if j == i + 1 else 0.0 for j in range(n)]) for i in range(n - 1)]
+    rows.append(ca.horzcat(*[-dsc[nd - 1 - j] for j in range(n)]))
+    A = ca.vertcat(*rows)
+    Bv = ca.vertcat(*([0.0] * (n - 1) + [1.0]))
+    C = ca.horzcat(*rest[::-1])
+    return _W0 * A, _W0 * Bv, C, D
+
+
+def rst_blocks(R, S, T, h, ops=None, squarings=None):
     """Discretized ``C_L1 = T/R`` (input r, output u_L1) and
-    ``C_L2 = -S/R`` (input y_f, output u_L2), batched (arrays ``(B, ...)``)."""
+    ``C_L2 = -S/R`` (input y_f, output u_L2), batched (arrays ``(B, ...)``).
+
+    Generic over the op sets: with ``ops`` None/numpy, ``R, S, T`` are
+    coefficient arrays ``(B, .)`` (the simulator); with a casadi op set they
+    are coefficient lists of ONE scenario whose entries may be symbolic
+    (:func:`rst_from_map`; the relaxed tuning model, differentiable in the
+    reference model ``G_m``), and ``squarings`` (a pair, for ``C_L1`` and
+    ``C_L2``) fixes the matrix exponential's scaling
+    (:func:`~workbench.sim.linear.expm_squarings` of a numeric value)."""
+    if ops is not None and not getattr(ops, "name", "numpy") == "numpy":
+        ca = ops.ca
+        sq = squarings if squarings is not None else (None, None)
+        A1, B1, C1, D1 = _ccf_casadi(T, R, ca)
+        A2, B2, C2, D2 = _ccf_casadi([-c for c in S], R, ca)
+        P1, G1 = zoh(A1, B1, h, ops, sq[0])
+        P2, G2 = zoh(A2, B2, h, ops, sq[1])
+        return (P1, G1, C1, D1), (P2, G2, C2, D2)
     A1, B1, C1, D1 = _ccf(T, R)
     A2, B2, C2, D2 = _ccf(-S, R)
     P1, G1 = zoh(A1, B1, h)

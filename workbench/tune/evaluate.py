@@ -4,7 +4,7 @@ A task payload is plain data::
 
     {"design_path": str, "design_hash": str, "job_seed": int,
      "split": "train" | "validate", "index": int,
-     "candidate": {"e1": float, "e2": float, "t_p": float},
+     "candidate": {"e1": float, "e2": float, "t_p": float[, "G_m": [float, ...]]},
      "controller": statespace_to_dict(K) or None}
 
 The worker rebuilds the design (cached per process, checked against
@@ -34,7 +34,7 @@ __all__ = ["evaluate_task", "synthetic_task", "simulate_candidate", "design_with
 
 # the source files whose content decides a task's result (besides the design and the controller)
 _CODE = ("sim/*.py", "scenarios.py", "scenario_spec.py", "tune/evaluate.py", "tune/objective.py",
-         "tune/spec.py", "design.py", "lti.py", "schema.py")
+         "tune/spec.py", "tune/reference_model.py", "design.py", "lti.py", "schema.py")
 
 
 @functools.lru_cache(maxsize=1)
@@ -89,9 +89,20 @@ def controller_from_payload(d):
     return _controller(hashlib.sha256(text.encode()).hexdigest(), text)
 
 
-def design_with(design, e1: float, e2: float, t_p: float):
-    """The design with the supervisor's e1, e2, t_p replaced (Sec. 6.1)."""
-    return replace(design, supervisor=replace(design.supervisor, e1=float(e1), e2=float(e2), t_p=float(t_p)))
+def design_with(design, e1: float, e2: float, t_p: float, G_m=None):
+    """The design with the supervisor's e1, e2, t_p replaced (Sec. 6.1) and,
+    when ``G_m`` (parameters of :class:`~workbench.tune.reference_model.ReferenceModelFamily`
+    through the design's own G_m) is given, the reference model of Eq. 9
+    replaced by the unity-DC-gain model at those parameters."""
+    d = replace(design, supervisor=replace(design.supervisor, e1=float(e1), e2=float(e2), t_p=float(t_p)))
+    if G_m is not None:
+        from .reference_model import ReferenceModelFamily
+
+        fam = ReferenceModelFamily.from_tf(design.mrac.G_m)
+        if len(G_m) != fam.n:
+            raise ValueError(f"G_m parameters: expected {fam.n} ({', '.join(fam.names)}), got {len(G_m)}")
+        d = replace(d, mrac=replace(design.mrac, G_m=fam.tf(G_m)))
+    return d
 
 
 def _backend(payload) -> str:
@@ -126,7 +137,7 @@ def simulate_candidate(payload):
     scs = [_scen.generate(tspec, design.plant, payload["job_seed"], payload["split"], i)
            for i in _indices(payload)]
     c = payload["candidate"]
-    d = design_with(design, c["e1"], c["e2"], c["t_p"])
+    d = design_with(design, c["e1"], c["e2"], c["t_p"], c.get("G_m"))
     K = controller_from_payload(payload.get("controller"))
     env = design.extra.get("environment")
     S = [sim.Scenario.from_spec(sc, env) for sc in scs]

@@ -57,20 +57,29 @@ class JobFailed(WorkbenchError, RuntimeError):
 
 @dataclass(frozen=True)
 class Candidate:
-    """Supervisor parameters (Sec. 6.1: hysteresis e1 < e2, window t_p of Eq. 19)."""
+    """Supervisor parameters (Sec. 6.1: hysteresis e1 < e2, window t_p of Eq. 19)
+    and, optionally, the reference model ``G_m`` (Eq. 9) as the parameters of
+    :class:`~workbench.tune.reference_model.ReferenceModelFamily` (``gm``;
+    None: the design's own G_m)."""
 
     e1: float
     e2: float
     t_p: float
     origin: str = "lhs"
+    gm: tuple | None = None
 
     def as_dict(self) -> dict:
-        return {"e1": self.e1, "e2": self.e2, "t_p": self.t_p}
+        d = {"e1": self.e1, "e2": self.e2, "t_p": self.t_p}
+        if self.gm is not None:
+            d["G_m"] = [float(v) for v in self.gm]
+        return d
 
     @property
     def key(self) -> str:
-        txt = json.dumps([round(self.e1, 15), round(self.e2, 15), round(self.t_p, 12)])
-        return hashlib.sha256(txt.encode()).hexdigest()[:12]
+        v = [round(self.e1, 15), round(self.e2, 15), round(self.t_p, 12)]
+        if self.gm is not None:
+            v.append([round(float(x), 12) for x in self.gm])
+        return hashlib.sha256(json.dumps(v).encode()).hexdigest()[:12]
 
 
 def make_candidates(design, tspec, seed: int) -> list:

@@ -51,20 +51,34 @@ in the exact operations) to ``w_e k`` so that the hysteresis comparisons and
 the running maximum have a width of ``w_e`` metres, independent of ``k`` for
 the actuator (volts): default ``w_e = 5e-4 / k`` (``k = 100``: 5e-6 m, e1/4).
 
-Frozen RST schedule (what is NOT differentiated)
------------------------------------------------
-The simulator re-solves the RST controller outside the step (numpy
+Frozen RST schedule, differentiable in G_m
+------------------------------------------
+The simulator re-solves the RST controller outside the step (the numpy
 :func:`~workbench.sim.mrac.rst_solve` and the ZOH of
-:func:`~workbench.sim.mrac.rst_blocks`, every ``rst_period_s``). These are not
-casadi-traceable, so the model takes the per-chunk RST (and plant-jump)
-parameters from an EXACT run at a reference point ``q_ref`` and holds them
-fixed (``schedule``): ``theta_hat`` is still simulated (and differentiated)
-inside the model, only the RST coefficients it would produce are frozen.
+:func:`~workbench.sim.mrac.rst_blocks`, every ``rst_period_s``), from the
+estimates ``theta_hat`` of the run. The model takes the per-chunk parameters
+of an EXACT run at a reference point (``run_batch(...)["schedule"]``: the
+plant after jumps, the Diophantine guard, and the estimate each RST was
+solved at) and holds the estimates at which the RST is re-solved fixed;
+``theta_hat`` is still simulated (and differentiated) inside the model.
 :mod:`workbench.tune.optimize` refreshes the schedule at each new optimum
-(an outer fixed-point iteration). At ``q = q_ref`` with exact operations the
-model reproduces the exact simulator (tested). For the same reason the
-reference model ``G_m`` (an input of the Diophantine solve) is NOT tuned
-here.
+(an outer fixed-point iteration).
+
+With ``tune_G_m`` the reference model's poles (Eq. 9,
+:class:`~workbench.tune.reference_model.ReferenceModelFamily`) are decision
+variables too: for each RST chunk the Diophantine solve is the linear map
+:func:`~workbench.sim.mrac.rst_linear_map` of ``A_m A_o`` at the chunk's
+frozen estimate, and :func:`~workbench.sim.mrac.rst_from_map` and
+:func:`~workbench.sim.mrac.rst_blocks` (ZOH by a fixed-squarings Taylor
+matrix exponential) are traced with casadi, so the RST matrices are
+differentiable functions of ``G_m``'s parameters ``g``. The per-chunk
+parameters are ``P_exact + F(g) - F(g_ref)``: EXACTLY the simulator's at
+``g = g_ref`` (bit for bit: the same casadi function evaluated at the same
+point), and ``F(g)`` up to the constant offset ``P_exact - F(g_ref)``
+(the casadi and numpy solves agree to ~1e-12 relative; for the paper's
+Eq. 9, whose rounded gain gives DC gain 0.99977, the offset also carries
+that 0.02 % of ``T``). At ``q = q_ref`` with exact operations the model
+reproduces the exact simulator (tested), with or without ``tune_G_m``.
 """
 
 from __future__ import annotations
@@ -77,13 +91,14 @@ import numpy as np
 
 from ..errors import ScenarioError
 from ..sim.compiled import PAR_SHAPES, pack_params
-from ..sim.engine import EXO_NAMES, Loop, SimSettings, _jump_schedule, chunk_bounds, loop_step, run_batch
-from ..sim.mrac import rst_blocks, rst_solve
+from ..sim.engine import EXO_NAMES, SimSettings, loop_step, run_batch
+from ..sim.linear import expm_squarings
+from ..sim.mrac import _ccf, rst_blocks, rst_from_map, rst_linear_map, rst_solve
 from ..sim.ops import CasadiOps
 from ..sim.scenario import exogenous
 from .objective import CostWeights
 
-__all__ = ["RelaxedOps", "RelaxedModel", "check_params", "exact_costs", "Y_NAMES"]
+__all__ = ["RelaxedOps", "RelaxedModel", "check_params", "exact_costs", "split_point", "Y_NAMES", "RST_KEYS"]
 
 Y_NAMES = ("u", "sigma", "xdd", "zdd", "a1_hat", "a2_hat", "b_hat")
 WINDOW_SHARPNESS_RATIO = 0.04     # k_w = k / 25 (module docstring)
@@ -134,71 +149,70 @@ def check_params(q, h, t_p_min=None):
     return e1, e2, tp
 
 
-def _design_with(design, q):
+def _design_with(design, q, gm=None):
     from .evaluate import design_with
 
-    return design_with(design, *q)
+    return design_with(design, *q[:3], gm)
 
 
-def _schedule(design, scs, L, res, settings):
-    """Per-step packed RST/plant parameters (B, npar, N) and the true theta
-    (B, N, 3), reproducing :func:`run_batch`'s chunk loop from an exact run's
-    estimates (the re-solve rule, the guard and the jump schedule)."""
-    h, N, Bn = L.h, scs[0].n_steps, len(scs)
-    theta_nom = np.array(design.plant.theta)
-    theta_plant = np.tile(theta_nom, (Bn, 1))
-    theta0 = np.array([s.theta0 if s.theta0 is not None else theta_nom for s in scs], float)
-    bounds = chunk_bounds(N, L.n_rst)
-    sched = [_jump_schedule(sc, design, bounds, h) for sc in scs]
-    R, S, T, ok = rst_solve(theta0, design)
-    R0, S0, T0, _ = rst_solve(theta_nom, design)
-    for arr, a0 in ((R, R0), (S, S0), (T, T0)):
-        arr[~ok] = a0[0]
-    blocks = rst_blocks(R, S, T, h)
-    cur = [R, S, T]
-    o = res["out"]
-    th_all = np.stack([o["a1_hat"], o["a2_hat"], o["b_hat"]], axis=2)        # (B, N, 3)
-    npar = sum(r * c for _, (r, c) in PAR_SHAPES)
-    Pk = np.zeros((Bn, npar, N))
-    TH = np.zeros((Bn, N, 3))
-    P = None
-    for c in range(len(bounds) - 1):
-        k0, k1 = int(bounds[c]), int(bounds[c + 1])
-        for b in range(Bn):
-            for (cj, th) in sched[b]:
-                if cj == c:
-                    theta_plant[b] = th
-        jumped = any(cj == c for sch in sched for (cj, _) in sch)
-        th_hat = th_all[:, k0, :]
-        changed = c > 0 and (np.max(np.abs(th_hat - th_solved) / np.abs(np.array(L.theta_s)))
-                             > settings.rst_rel_change)
-        if c == 0:
-            th_solved = theta0.copy()
-        if changed:
-            th_solved = th_hat.copy()
-            R, S, T, ok = rst_solve(th_hat, design)
-            for i, arr in enumerate((R, S, T)):
-                arr[~ok] = cur[i][~ok]
-            cur = [R, S, T]
-            blocks = rst_blocks(R, S, T, h)
-        if c == 0 or changed or jumped:
-            P = L.params(theta_plant, blocks, ok)
-            packed = np.stack([pack_params(P, b) for b in range(Bn)])          # (B, npar)
-        Pk[:, :, k0:k1] = packed[:, :, None]
-        TH[:, k0:k1, :] = theta_plant[:, None, :]
-    return Pk, TH
+RST_KEYS = ("g1", "P1", "G1", "C1", "P2", "G2", "C2", "D2")     # the G_m-dependent entries of PAR_SHAPES
+
+
+def _rst_function(family, design, h, squarings):
+    """casadi Function ``(g, W, rhs0, b) -> RST entries`` (:data:`RST_KEYS`,
+    each column-major, in :data:`PAR_SHAPES` order) of one chunk: the
+    Diophantine solve as the linear map of :func:`rst_linear_map` (``W``
+    row-major 7x7), ``T = B_m / b``, the controllable-canonical halves and
+    their ZOH (:func:`rst_blocks` with casadi ops)."""
+    import casadi as ca
+
+    ops = CasadiOps()
+    g = ca.SX.sym("g", family.n)
+    Wv = ca.SX.sym("W", 49)
+    r0 = ca.SX.sym("rhs0", 7)
+    bs = ca.SX.sym("b")
+    Bm, Am = family.polys(g)
+    Ao = [float(c) for c in np.atleast_1d(design.G_f.den)]
+    W = ca.reshape(Wv, 7, 7).T                                    # row-major input
+    R, S, T = rst_from_map(W, [r0[i] for i in range(7)], bs, Am, Bm, Ao, ops)
+    (P1, G1, C1, _), (P2, G2, C2, D2) = rst_blocks(R, S, T, h, ops, squarings)
+    vals = {"g1": ca.mtimes(C1, G1), "P1": P1, "G1": G1, "C1": C1, "P2": P2, "G2": G2, "C2": C2, "D2": D2}
+    return ca.Function("rst_entries", [g, Wv, r0, bs], [ca.vertcat(*[ca.vec(vals[k]) for k in RST_KEYS])])
+
+
+def _squarings(theta, design, h):
+    """Squarings of the two ZOH exponentials that cover every chunk of the
+    schedule (one more than the largest needed; more are harmless)."""
+    R, S, T, ok = rst_solve(theta, design)
+    out = []
+    for num, den in ((T[ok], R[ok]), (-S[ok], R[ok])):
+        A, B, _, _ = _ccf(num, den)
+        M = np.zeros(A.shape[:-2] + (4, 4))
+        M[..., :3, :3], M[..., :3, 3:] = A * h, B * h
+        out.append(expm_squarings(M) + 1)
+    return tuple(out)
 
 
 def exact_costs(design, scenarios, K, q, weights, settings=SimSettings(), backend="casadi"):
-    """Cost rows of :mod:`workbench.tune.objective` for ``q`` on ``scenarios``
-    through the exact simulator (the same path as the batch job's
-    :func:`~workbench.tune.evaluate.evaluate_task`)."""
+    """Cost rows of :mod:`workbench.tune.objective` for ``q = (e1, e2, t_p[, *g])``
+    (``g``: G_m parameters, :mod:`workbench.tune.reference_model`) on
+    ``scenarios`` through the exact simulator (the same path as the batch
+    job's :func:`~workbench.tune.evaluate.evaluate_task`)."""
     from .. import sim
     from .evaluate import _row
 
-    res = sim.simulate_batch(_design_with(design, q), list(scenarios), controller=K, mode="hybrid",
+    res = sim.simulate_batch(_design_with(design, q, split_point(q)[1]), list(scenarios), controller=K, mode="hybrid",
                              bumpless=True, settings=settings, backend=backend)
     return [_row(r, weights, design.plant.theta) for r in res]
+
+
+
+
+def split_point(x):
+    """``(q, g)``: the supervisor part ``(e1, e2, t_p)`` and the G_m parameters
+    (None when ``x`` has only three entries)."""
+    x = [float(v) for v in x]
+    return tuple(x[:3]), (tuple(x[3:]) if len(x) > 3 else None)
 
 
 class RelaxedModel:
@@ -210,21 +224,26 @@ class RelaxedModel:
     scenarios : list of :class:`workbench.sim.Scenario` (equal step/duration)
     K : the H-infinity controller (``control.StateSpace``)
     weights : :class:`~workbench.tune.objective.CostWeights`
-    q_ref : (e1, e2, t_p) of the exact run that fixes the RST schedule
-        (default: the design's [supervisor]).
+    q_ref : ``(e1, e2, t_p[, *g])`` of the exact run that fixes the RST
+        schedule (default: the design's [supervisor] and G_m); ``g`` are
+        G_m parameters (:class:`~workbench.tune.reference_model.ReferenceModelFamily`
+        through the design's G_m; absent: the design's own Eq. 9).
+    tune_G_m : the decision vector also holds ``g`` (module docstring)
     exact : trace with exact casadi operations (for the k -> inf check)
     parallel : scenarios evaluated by casadi ``map`` with this many threads
 
     Attributes
     ----------
     J : casadi Function ``(z, k) -> mean relaxed cost`` with
-        ``z = log(e1, e2, t_p)``; ``JG`` returns ``(J, dJ/dz)``.
-    build_seconds, ref_status, dropped
+        ``z = (log e1, log e2, log t_p[, g])``; ``JG`` returns ``(J, dJ/dz)``.
+    family, g_ref, nz, build_seconds, ref_status, dropped
     """
 
-    def __init__(self, design, scenarios, K, weights: CostWeights, *, q_ref=None, settings=SimSettings(),
-                 exact=False, parallel=None):
+    def __init__(self, design, scenarios, K, weights: CostWeights, *, q_ref=None, tune_G_m=False,
+                 settings=SimSettings(), exact=False, parallel=None):
         import casadi as ca
+
+        from .reference_model import ReferenceModelFamily
 
         t0 = time.perf_counter()
         scs = list(scenarios)
@@ -234,26 +253,43 @@ class RelaxedModel:
         if any(s.step_s != h or s.n_steps != N for s in scs):
             raise ScenarioError("a relaxed batch needs scenarios of equal step_s and duration_s")
         sup = design.supervisor
-        q_ref = tuple(float(v) for v in (q_ref or (sup.e1, sup.e2, sup.t_p)))
+        q_ref, gm_ref = split_point(q_ref or (sup.e1, sup.e2, sup.t_p))
         check_params(q_ref, h)
         if abs(q_ref[2] / h - round(q_ref[2] / h)) > 1e-6:
             raise ValueError(f"q_ref t_p = {q_ref[2]} s must be a multiple of the step {h} s (exact run)")
+        self.family = ReferenceModelFamily.from_tf(design.mrac.G_m)
+        if gm_ref is not None and len(gm_ref) != self.family.n:
+            raise ValueError(f"q_ref: expected {self.family.n} G_m parameters ({', '.join(self.family.names)}), "
+                             f"got {len(gm_ref)}")
+        self.tune_G_m = bool(tune_G_m)
+        self.g_ref = tuple(gm_ref) if gm_ref is not None else tuple(self.family.paper)
         self.design, self.h, self.N, self.weights, self.settings, self.K = design, h, N, weights, settings, K
-        self.q_ref = q_ref
-        dref = _design_with(design, q_ref)
+        self.q_ref = q_ref + (tuple(gm_ref) if gm_ref is not None else ())
+        dref = _design_with(design, q_ref, gm_ref)
         res = run_batch(dref, scs, K, mode="hybrid", bumpless=True, settings=settings, backend="casadi")
         self.ref_status = list(res["status"])
         keep = [i for i, st in enumerate(res["status"]) if st == "ok"]
         self.dropped = [scs[i].name for i in range(len(scs)) if i not in keep]
         if not keep:
             raise ScenarioError("every scenario diverged at the reference point; no relaxed model")
-        res = {"out": {k: v[keep] for k, v in res["out"].items()}, "loop": res["loop"]}
         scs = [scs[i] for i in keep]
         self.scenarios = scs
         L = res["loop"]
         self.L = L
-        Pk, TH = _schedule(design, scs, L, res, settings)
+        sch = res["schedule"]
+        bounds = np.asarray(sch["bounds"])
+        nch = len(sch["params"])                                 # every chunk ran (a kept scenario lived)
+        chunk_of = np.repeat(np.arange(nch), np.diff(bounds[:nch + 1]).astype(int))     # (N,)
         Bn = len(scs)
+        npar = sum(r * c for _, (r, c) in PAR_SHAPES)
+        # per chunk and kept scenario: the packed parameters of the exact run and the true plant
+        packed = {}
+        Pch = np.zeros((Bn, npar, nch))
+        for c, Pc in enumerate(sch["params"]):
+            if id(Pc) not in packed:
+                packed[id(Pc)] = np.stack([pack_params(Pc, b) for b in keep], axis=1)      # (npar, Bn)
+            Pch[:, :, c] = packed[id(Pc)].T
+        TH = np.stack([np.asarray(sch["theta_plant"])[chunk_of][:, b, :] for b in keep])   # (Bn, N, 3)
         # exogenous rows (win_end is recomputed from t_p inside the model)
         ex = [exogenous(s, q_ref[2]) for s in scs]
         tick = np.zeros(N)
@@ -271,13 +307,11 @@ class RelaxedModel:
         for s in scs:
             w = s.window
             masks.append(((t >= w[0]) & (t <= w[1])).astype(float))
-        self._data = dict(S0=S0, X=np.concatenate(Xs, axis=1), P=np.concatenate(list(Pk), axis=1),
-                          TH=TH, masks=np.array(masks))
+        self._data = dict(S0=S0, X=np.concatenate(Xs, axis=1), TH=TH, masks=np.array(masks))
         # -- the traced step -------------------------------------------------
         ns = S0.shape[0]
         Ssym = ca.SX.sym("s", ns)
         Xsym = ca.SX.sym("x", len(EXO_NAMES) + 1)
-        npar = Pk.shape[1]
         Psym = ca.SX.sym("p", npar)
         Q = ca.SX.sym("q", 3)            # e1, e2, t_p (linear units)
         ksym = ca.SX.sym("k")
@@ -309,16 +343,20 @@ class RelaxedModel:
         self.step = ca.Function("relaxed_step", [Ssym, Xsym, Psym, Q, ca.vertcat(ksym, wsym, kwsym)], [Sn, Y])
         roll = self.step.mapaccum("roll", N)
         # -- the objective over the batch (MX) --------------------------------
-        z = ca.MX.sym("z", 3)
+        ng = self.family.n if self.tune_G_m else 0
+        self.nz = 3 + ng
+        z = ca.MX.sym("z", self.nz)
         kv = ca.MX.sym("kv", 3)          # (k, w_e, k_w): the relaxation's sharpness
         k = kv[0]
-        q = ca.exp(z)
+        q = ca.exp(z[:3])
         X_all = ca.DM(self._data["X"])
-        P_all = ca.DM(self._data["P"])
+        Pblocks = [ca.DM(Pch[b][:, chunk_of]) for b in range(Bn)]                # (npar, N) each
+        if self.tune_G_m:
+            Pblocks = self._gm_parameters(z[3:], sch, keep, chunk_of, dref, Pblocks)
         costs = []
         rollB = roll.map(Bn, "thread", int(parallel or min(Bn, 8))) if Bn > 1 else roll
         Xb = ca.horzcat(*[X_all[:, b * N:(b + 1) * N] for b in range(Bn)])
-        Pb = ca.horzcat(*[P_all[:, b * N:(b + 1) * N] for b in range(Bn)])
+        Pb = ca.horzcat(*Pblocks)
         _, Yall = rollB(ca.DM(S0), Xb, Pb, q, kv)
         u_sat = float(weights.saturation_v)
         kk = 1e6 if exact else k
@@ -358,10 +396,62 @@ class RelaxedModel:
         self.JG = ca.Function("JG", [z, kv], [Jm, ca.gradient(Jm, z)])
         self.build_seconds = time.perf_counter() - t0
 
+    def _gm_parameters(self, g, sch, keep, chunk_of, dref, Pblocks):
+        """Per-step parameter blocks ``P_exact + E (F(g) - F(g_ref))`` (module
+        docstring): ``F`` evaluated once per distinct RST estimate of each
+        scenario, spread over that estimate's steps by a 0/1 matrix."""
+        import casadi as ca
+
+        th_rst = np.asarray(sch["theta_rst"])                      # (nch, B_all, 3)
+        cols, col_of = [], []                                      # distinct estimates; per scenario, per chunk
+        for b in keep:
+            seen, ci = {}, []
+            for c in range(th_rst.shape[0]):
+                key = tuple(th_rst[c, b])
+                if key not in seen:
+                    seen[key] = len(cols)
+                    cols.append(th_rst[c, b])
+                ci.append(seen[key])
+            col_of.append(np.asarray(ci))
+        theta = np.array(cols)
+        W, rhs0, bb, ok = rst_linear_map(theta, self.design)
+        if not ok.all():
+            raise ScenarioError("internal: an RST estimate of the schedule fails the Diophantine guard")
+        F = _rst_function(self.family, self.design, self.h, _squarings(theta, dref, self.h))
+        Fm = F.map(len(cols))
+        data = (ca.DM(W.reshape(len(cols), 49).T), ca.DM(rhs0.T), ca.DM(bb).T)
+        dF = Fm(g, *data) - Fm(ca.DM(self.g_ref), *data)             # (n_rst, ncols); exactly 0 at g_ref
+        offs, i = {}, 0
+        for kname, (r, c) in PAR_SHAPES:
+            offs[kname] = (i, r * c)
+            i += r * c
+        rows = np.concatenate([np.arange(offs[k][0], offs[k][0] + offs[k][1]) for k in RST_KEYS])
+        npar = i
+        E = ca.DM.zeros(npar, len(rows))
+        for j, r in enumerate(rows):
+            E[int(r), j] = 1.0
+        out = []
+        for bi in range(len(keep)):
+            cidx = col_of[bi][chunk_of]                                # (N,) distinct-estimate index per step
+            Sel = ca.DM.triplet(cidx.tolist(), list(range(self.N)), ca.DM.ones(self.N), len(cols), self.N)
+            out.append(Pblocks[bi] + ca.mtimes(E, ca.mtimes(dF, Sel)))
+        self.gm_columns = len(cols)
+        return out
+
     # -- convenience --------------------------------------------------------
-    @staticmethod
-    def to_z(q):
-        return np.log(np.asarray(q, float))
+    def to_z(self, x):
+        """Decision vector of a point ``(e1, e2, t_p[, *g])`` (``g`` defaults to
+        the reference G_m when the model tunes G_m)."""
+        q, g = split_point(x)
+        z = list(np.log(q))
+        if self.tune_G_m:
+            z += list(g if g is not None else self.g_ref)
+        return np.asarray(z, float)
+
+    def from_z(self, z):
+        """The point ``(e1, e2, t_p[, *g])`` of a decision vector."""
+        z = np.asarray(z, float).ravel()
+        return [float(v) for v in np.exp(z[:3])] + [float(v) for v in z[3:]]
 
     @staticmethod
     def sharpness(k=100.0, w_e=None, k_w=None):
@@ -373,13 +463,13 @@ class RelaxedModel:
                 float(WINDOW_SHARPNESS_RATIO * k if k_w is None else k_w)]
 
     def value(self, q, k=100.0, **kw):
-        """Mean relaxed cost at ``q = (e1, e2, t_p)``."""
-        check_params(q, self.h)
+        """Mean relaxed cost at ``q = (e1, e2, t_p[, *g])``."""
+        check_params(q[:3], self.h)
         return float(self.J(self.to_z(q), self.sharpness(k, **kw)))
 
     def value_and_grad(self, q, k=100.0, **kw):
-        """(J, dJ/dlog q) at ``q``."""
-        check_params(q, self.h)
+        """(J, dJ/dz) at ``q`` (``z = (log e1, log e2, log t_p[, g])``)."""
+        check_params(q[:3], self.h)
         J, g = self.JG(self.to_z(q), self.sharpness(k, **kw))
         return float(J), np.asarray(g, float).ravel()
 

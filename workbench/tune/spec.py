@@ -29,6 +29,10 @@ is in the paper except the Eq. 21 rule for ``e2_ratio`` as a start and the
     wrong_controller_weight = 0.5   # objective: weight of the wrong-controller time fraction
     failure_cost = 20.0             # cost of a diverged / failed run (and the cap of any run)
     convergence_tol = 0.1           # estimates "converged" when max |rel. error| <= this
+    tune_G_m = true                 # the relaxed optimiser also tunes G_m's poles (Eq. 9)
+    G_m_factor = 2.0                # each G_m natural frequency / real pole within [1/f, f] x the design's
+    G_m_damping = [0.3, 1.5]        # damping range of G_m's pole pairs
+    # G_m's bandwidth (-45 deg, workbench/tune/reference_model.py) stays <= [mrac].noise_limit_hz
 
 Validation happens once, in :func:`parse_tuning`, before any work starts;
 each error is a :class:`~workbench.errors.DesignError` naming the key path.
@@ -55,7 +59,7 @@ KEYS = (
     "seed", "train", "validate", "duration_s", "step_s", "a1", "a2", "b", "jumps", "jump_time_s",
     "disturbance_hz", "disturbance_kinds", "disturbance_rms_m_s2", "theta0_error", "e1",
     "e2_ratio", "t_p_s", "min_dwell_s", "candidates", "starts", "bump_weight",
-    "wrong_controller_weight", "failure_cost", "convergence_tol",
+    "wrong_controller_weight", "failure_cost", "convergence_tol", "tune_G_m", "G_m_factor", "G_m_damping",
 )
 
 
@@ -101,6 +105,10 @@ class TuningSpec:
     wrong_controller_weight: float = 0.5
     failure_cost: float = 20.0
     convergence_tol: float = 0.1
+    tune_G_m: bool = True
+    G_m_factor: float = 2.0
+    G_m_damping: tuple = (0.3, 1.5)
+    noise_limit_hz: float = 60.0
 
     def to_dict(self) -> dict:
         """Plain, JSON-safe dict (tuples become lists)."""
@@ -311,12 +319,34 @@ def parse_tuning(raw, path: str = "tuning", design_parts: Mapping | None = None)
     fail = number(t.get("failure_cost", d.failure_cost), p("failure_cost"), positive=True)
     tol = number(t.get("convergence_tol", d.convergence_tol), p("convergence_tol"), positive=True, hi=1.0)
 
+    tune_gm = t.get("tune_G_m", d.tune_G_m)
+    if not isinstance(tune_gm, bool):
+        raise DesignError(p("tune_G_m"), f"expected true or false, got {tune_gm!r}")
+    gm_factor = number(t.get("G_m_factor", d.G_m_factor), p("G_m_factor"), positive=True)
+    if not gm_factor > 1.0:
+        raise DesignError(p("G_m_factor"), f"expected a factor > 1 (the box [1/f, f] around the design's "
+                                           f"poles), got {gm_factor}")
+    gm_damp = _pair(t.get("G_m_damping", list(d.G_m_damping)), p("G_m_damping"), positive=True)
+    noise_hz = d.noise_limit_hz
+    mr = design_parts.get("mrac")
+    if mr is not None:
+        from .reference_model import ReferenceModelFamily
+
+        noise_hz = float(mr.noise_limit_hz)
+        fam = ReferenceModelFamily.from_tf(mr.G_m)
+        bw = fam.bandwidth_hz(fam.paper)
+        if not bw <= noise_hz:
+            raise DesignError("mrac.noise_limit_hz", f"the reference model's bandwidth (-45 deg) {bw:.4g} Hz is "
+                                                     f"above the noise limit {noise_hz:g} Hz, so no G_m of the "
+                                                     f"tuning family starts feasible (Sec. 4)")
+
     return TuningSpec(
         seed=seed, train=train, validate=validate, duration_s=duration, step_s=step,
         a1_range=a1, a2_range=a2, b_range=b, jumps=jumps, jump_time_s=jt, disturbance_hz=fz,
         disturbance_kinds=kinds, disturbance_rms_m_s2=rms, theta0_error=th, e1_range=e1r,
         e2_ratio=ratio, t_p_range=tpr, min_dwell_s=dwell, candidates=ncand, starts=tuple(starts),
         bump_weight=w_bump, wrong_controller_weight=w_wrong, failure_cost=fail, convergence_tol=tol,
+        tune_G_m=tune_gm, G_m_factor=gm_factor, G_m_damping=gm_damp, noise_limit_hz=noise_hz,
     )
 
 
@@ -350,7 +380,7 @@ def load(path):
     # design hash covers the tuning ranges too
     object.__setattr__(design, "raw", raw)
     tspec = parse_tuning(raw.get("tuning", {}), "tuning",
-                         {"plant": design.plant, "supervisor": design.supervisor})
+                         {"plant": design.plant, "supervisor": design.supervisor, "mrac": design.mrac})
     if not math.isfinite(design.plant.saturation_v):
         raise DesignError("plant.saturation_v", "the objective normalises control jumps by a finite saturation")
     return design, tspec
