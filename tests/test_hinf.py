@@ -102,6 +102,52 @@ def test_known_optimum_compleib_ac4():
     assert res.gamma <= 1.01 * gamma_star * (1 + 1e-3)
 
 
+@pytest.mark.skipif(not COMPLEIB.exists(), reason="COMPleib data not available")
+@pytest.mark.parametrize("formulation", ["projected", "sgc"])
+def test_both_formulations_reach_the_known_optimum(formulation):
+    """The projected LMIs (controller in closed form) and the SGC LMIs are two
+    routes to the same optimum; each must verify on its own."""
+    P, ny, nu = _load_compleib("AC4")
+    gamma_star = 0.5572907
+    res = hinfsyn_lmi(P, ny, nu, formulation=formulation)
+    _assert_verified(res, P, ny, nu)
+    assert res.solver_stats["formulation"] == formulation
+    assert res.gamma_opt == pytest.approx(gamma_star, rel=2e-3)
+    assert res.gamma_opt >= gamma_star * (1 - 1e-4)
+    if formulation == "projected":
+        # the closed-form controller variables satisfy the SGC LMI strictly
+        assert res.solver_stats["explicit_lmi_max_eig"] < 0
+
+
+@pytest.mark.skipif(not COMPLEIB.exists(), reason="COMPleib data not available")
+def test_explicit_controller_solves_the_sgc_lmi():
+    """_explicit_controller_variables at a feasible (X, Y) returns Ah..Dh for
+    which the SGC LMI, evaluated independently here, is negative definite."""
+    P, ny, nu = _load_compleib("AC4")
+    pl = hinf.partition_plant(P, ny, nu)
+    s1, *_ = hinf._stage1_projected(pl, 1e4, 1e-8, "CLARABEL", False, {})
+    gopt = s1[0]
+    xy = (np.trace(s1[1][0]) + np.trace(s1[1][1])) / pl.A.shape[0]
+    (X, Y), *_ = hinf._stage2_projected(pl, 1.01 * gopt, gopt, 1.02, 1e4, xy, 1e-8, "CLARABEL", False, {})
+    (Ah, Bh, Ch, Dh), lmax, _ = hinf._explicit_controller_variables(pl, X, Y, 1.01 * gopt)
+    Psi, Gam, Lam = hinf._sgc_basic_lmi(pl, X, Y, 1.01 * gopt)
+    Th = np.block([[Ah, Bh], [Ch, Dh]])
+    L = Psi + Gam @ Th @ Lam + (Gam @ Th @ Lam).T
+    assert np.linalg.eigvalsh(L)[-1] == pytest.approx(lmax, rel=1e-6, abs=1e-12)
+    assert np.linalg.eigvalsh(L)[-1] < 0
+
+
+def test_projected_failure_falls_back_to_sgc(monkeypatch):
+    monkeypatch.setattr(hinf, "_explicit_controller_variables", lambda *a, **k: None)
+    P = _robust_test_plant()
+    res = hinfsyn_lmi(P, 1, 1)
+    _assert_verified(res, P, 1, 1)
+    assert res.solver_stats["formulation"] == "sgc"
+    forms = [a["formulation"] for a in res.solver_stats["attempts"]]
+    assert forms[:2] == ["projected", "sgc"]
+    assert "no numerically certified explicit solution" in res.solver_stats["attempts"][0]["error"]
+
+
 def test_known_optimum_closed_form_static_plant():
     """z = w1 + u, y = w2 scalar with a decoupled stable state: no controller
     can cancel w1 from y (y does not see w1), so gamma_opt = 1 (K = 0)."""
@@ -172,6 +218,8 @@ def test_bad_input_errors():
         hinfsyn_lmi(control.ss(P.A * 0.5, P.B, P.C, P.D, 0.1), 1, 1)
     with pytest.raises(SystemShapeError, match="backoff"):
         hinfsyn_lmi(P, 1, 1, backoff=0.9)
+    with pytest.raises(SystemShapeError, match="formulation must be 'auto', 'projected' or 'sgc'"):
+        hinfsyn_lmi(P, 1, 1, formulation="gahinet")
     with pytest.raises(SystemShapeError, match="method must be"):
         hinfsyn(P, 1, 1, method="magic")
     with pytest.raises(SystemShapeError, match="non-finite"):

@@ -490,6 +490,250 @@ def _stage2(pl_s, gb, gopt, beta, size_cap, xy1, hn1, eps, solver, verbose, opti
     return (sol, float(min(g2.value, gb))), st, err, t, it
 
 
+# ---------------------------------------------------------------------------
+# The projected LMIs (Gahinet & Apkarian 1994) and the explicit controller
+# ---------------------------------------------------------------------------
+
+def _null_basis(M, tol=1e-10):
+    """Orthonormal basis of the null space of M (columns)."""
+    if M.size == 0:
+        return np.eye(M.shape[1])
+    _, s, vt = np.linalg.svd(M)
+    r = int(np.sum(s > tol * max(float(s[0]), 1e-300))) if s.size else 0
+    return vt[r:].T
+
+
+def _projected_lmis(pl: _Plant, gamma, X, Y, eps):
+    r"""The two projected H-infinity LMIs in X, Y (controller eliminated).
+
+    .. math::
+
+        \begin{bmatrix} N_Y & 0 \\ 0 & I \end{bmatrix}^T
+        \begin{bmatrix} AY + YA^T & Y C_1^T & B_1 \\ C_1 Y & -\gamma I & D_{11} \\
+                        B_1^T & D_{11}^T & -\gamma I \end{bmatrix}
+        \begin{bmatrix} N_Y & 0 \\ 0 & I \end{bmatrix} \prec 0, \quad
+        \begin{bmatrix} N_X & 0 \\ 0 & I \end{bmatrix}^T
+        \begin{bmatrix} A^T X + XA & X B_1 & C_1^T \\ B_1^T X & -\gamma I & D_{11}^T \\
+                        C_1 & D_{11} & -\gamma I \end{bmatrix}
+        \begin{bmatrix} N_X & 0 \\ 0 & I \end{bmatrix} \prec 0
+
+    with ``N_Y`` a basis of ker [B2^T D12^T] and ``N_X`` of ker [C2 D21]; no
+    rank assumption (a rank-deficient D12/D21 only enlarges the kernels).
+    """
+    import cvxpy as cp
+    n, nw, nu, nz, ny = pl.dims
+    A, B1, C1, D11 = pl.A, pl.B1, pl.C1, pl.D11
+    NY = _null_basis(np.hstack([pl.B2.T, pl.D12.T]))
+    NX = _null_basis(np.hstack([pl.C2, pl.D21]))
+    cons = []
+    for L, T in (
+            (cp.bmat([[A @ Y + Y @ A.T, Y @ C1.T, B1], [C1 @ Y, -gamma * np.eye(nz), D11],
+                      [B1.T, D11.T, -gamma * np.eye(nw)]]), sla.block_diag(NY, np.eye(nw))),
+            (cp.bmat([[A.T @ X + X @ A, X @ B1, C1.T], [B1.T @ X, -gamma * np.eye(nw), D11.T],
+                      [C1, D11, -gamma * np.eye(nz)]]), sla.block_diag(NX, np.eye(nz)))):
+        S = T.T @ L @ T
+        S = 0.5 * (S + S.T)
+        cons.append(S << -eps * np.eye(S.shape[0]))
+    return cons
+
+
+def _projected_options(solver, options):
+    # Clarabel's chordal decomposition splits [[X, I], [I, Y]] along its
+    # identity blocks; on the projected LMIs that stalled the paper's plant
+    # in a NumericalError at a relative gap of 4e-4.  Off unless asked for.
+    opts = dict(options)
+    if str(solver).upper() == "CLARABEL":
+        opts.setdefault("chordal_decomposition_enable", False)
+    return opts
+
+
+def _stage1_projected(pl_s, bound, eps, solver, verbose, options):
+    """Minimize gamma subject to the projected LMIs and tr X, tr Y <= n bound."""
+    import cvxpy as cp
+    n = pl_s.A.shape[0]
+    X = cp.Variable((n, n), symmetric=True, name="X")
+    Y = cp.Variable((n, n), symmetric=True, name="Y")
+    g = cp.Variable(name="gamma")
+    In = np.eye(n)
+    Pm = cp.bmat([[X, In], [In, Y]])
+    cons = _projected_lmis(pl_s, g, X, Y, eps) + [
+        0.5 * (Pm + Pm.T) >> eps * np.eye(2 * n), cp.trace(X) <= n * bound, cp.trace(Y) <= n * bound]
+    prob = cp.Problem(cp.Minimize(g), cons)
+    st, err, t, it = _solve(prob, solver, verbose, _projected_options(solver, options))
+    if _map_status(st) not in _OK or g.value is None or X.value is None:
+        return None, st, err, t, it
+    Xv, Yv = np.array(X.value), np.array(Y.value)
+    active = bool(np.trace(Xv) > 0.95 * n * bound or np.trace(Yv) > 0.95 * n * bound)
+    return (float(g.value), (Xv, Yv), active), st, err, t, it
+
+
+def _stage2_projected(pl_s, gb, gopt, beta, size_cap, xy1, eps, solver, verbose, options):
+    """Back-off stage on the projected LMIs: the X, Y of the controller.
+
+    minimize  g2/gopt + w_s (tr X + tr Y)/(n xy1)
+    s.t.      projected LMIs(g2), g2 <= gb, [[X, beta I], [beta I, Y]] >= 0,
+              tr X, tr Y <= n size_cap          (w_s = 1e-3, as in the SGC stage 2)
+    """
+    import cvxpy as cp
+    n = pl_s.A.shape[0]
+    X = cp.Variable((n, n), symmetric=True, name="X")
+    Y = cp.Variable((n, n), symmetric=True, name="Y")
+    g2 = cp.Variable(name="gamma2")
+    In = np.eye(n)
+    Pb = cp.bmat([[X, beta * In], [beta * In, Y]])
+    cons = _projected_lmis(pl_s, g2, X, Y, eps) + [
+        g2 <= gb, 0.5 * (Pb + Pb.T) >> eps * np.eye(2 * n), cp.trace(X) <= n * size_cap,
+        cp.trace(Y) <= n * size_cap]
+    obj = cp.Minimize(g2 / gopt + 1e-3 * (cp.trace(X) + cp.trace(Y)) / (n * max(xy1, 1e-12)))
+    prob = cp.Problem(obj, cons)
+    st, err, t, it = _solve(prob, solver, verbose, _projected_options(solver, options))
+    if _map_status(st) not in _OK or X.value is None or g2.value is None:
+        return None, st, err, t, it
+    return (np.array(X.value), np.array(Y.value)), st, err, t, it
+
+
+def _sgc_basic_lmi(pl: _Plant, X, Y, gamma):
+    r"""The SGC LMI at fixed X, Y as ``Psi + Gam Th Lam + (Gam Th Lam)^T``.
+
+    ``Th = [[Ah, Bh], [Ch, Dh]]``; rows/columns ordered (Y-block, X-block, w, z):
+
+    .. math::
+
+        \Psi = \begin{bmatrix} AY + YA^T & A & B_1 & Y C_1^T \\ A^T & XA + A^T X & X B_1 & C_1^T \\
+               B_1^T & B_1^T X & -\gamma I & D_{11}^T \\ C_1 Y & C_1 & D_{11} & -\gamma I\end{bmatrix},\
+        \Gamma = \begin{bmatrix} 0 & B_2 \\ I & 0 \\ 0 & 0 \\ 0 & D_{12}\end{bmatrix},\
+        \Lambda = \begin{bmatrix} I & 0 & 0 & 0 \\ 0 & C_2 & D_{21} & 0 \end{bmatrix}.
+    """
+    n, nw, nu, nz, ny = pl.dims
+    A, B1, B2, C1, C2, D11, D12, D21 = pl.A, pl.B1, pl.B2, pl.C1, pl.C2, pl.D11, pl.D12, pl.D21
+    Z, I = np.zeros, np.eye
+    Psi = np.block([[A @ Y + Y @ A.T, A, B1, Y @ C1.T],
+                    [A.T, X @ A + A.T @ X, X @ B1, C1.T],
+                    [B1.T, B1.T @ X, -gamma * I(nw), D11.T],
+                    [C1 @ Y, C1, D11, -gamma * I(nz)]])
+    Gam = np.block([[Z((n, n)), B2], [I(n), Z((n, nu))], [Z((nw, n)), Z((nw, nu))], [Z((nz, n)), D12]])
+    Lam = np.block([[I(n), Z((n, n)), Z((n, nw)), Z((n, nz))], [Z((ny, n)), C2, D21, Z((ny, nz))]])
+    return 0.5 * (Psi + Psi.T), Gam, Lam
+
+
+def _explicit_controller_variables(pl: _Plant, X, Y, gamma):
+    r"""Solve the SGC LMI for (Ah, Bh, Ch, Dh) at fixed X, Y in closed form.
+
+    With ``L(Th) = Psi + Gam Th Lam + (Gam Th Lam)^T`` (:func:`_sgc_basic_lmi`),
+    ``Gam`` of full column rank and ``Lam`` of full row rank, the central
+    solution of Iwasaki & Skelton (1994, Automatica 30(8), Thm. 1) is
+
+    .. math::
+
+        \Phi = (\rho^{-1}\Gamma\Gamma^T - \Psi)^{-1} \succ 0,\qquad
+        \Theta = -\rho^{-1}\Gamma^T\Phi\Lambda^T(\Lambda\Phi\Lambda^T)^{-1};
+
+    it exists exactly when the projected LMIs hold at (X, Y, gamma).  rho is
+    decreased until Phi > 0, and the result is accepted only if
+    ``max eig L(Th) < 0`` (the LMI certificate, checked here, not assumed).
+
+    Returns ``((Ah, Bh, Ch, Dh), max_eig, rho_inv)`` or None.
+    """
+    n = pl.A.shape[0]
+    Psi, Gam, Lam = _sgc_basic_lmi(pl, X, Y, gamma)
+    if (np.linalg.matrix_rank(Gam) < Gam.shape[1] or np.linalg.matrix_rank(Lam) < Lam.shape[0]):
+        return None
+    scale = np.linalg.norm(Psi, 2) / max(np.linalg.norm(Gam, 2) ** 2, 1e-300)
+    best = None
+    first_pd = None
+    for k in range(40):
+        rinv = scale * 10.0 ** (0.5 * k - 3.0)
+        if first_pd is not None and rinv > first_pd * 1e3:
+            break
+        Q = rinv * (Gam @ Gam.T) - Psi
+        Q = 0.5 * (Q + Q.T)
+        try:
+            Lc = np.linalg.cholesky(Q)
+        except np.linalg.LinAlgError:
+            continue
+        first_pd = rinv if first_pd is None else first_pd
+        Phi = sla.cho_solve((Lc, True), np.eye(Q.shape[0]))
+        Phi = 0.5 * (Phi + Phi.T)
+        try:
+            Th = -rinv * (Gam.T @ Phi @ Lam.T) @ np.linalg.inv(Lam @ Phi @ Lam.T)
+        except np.linalg.LinAlgError:
+            continue
+        GTL = Gam @ Th @ Lam
+        lmax = float(np.linalg.eigvalsh(Psi + GTL + GTL.T)[-1])
+        if best is None or lmax < best[1]:
+            best = (Th, lmax, rinv)
+        if lmax < 0:
+            break
+    # Accept only a margin well above the rounding error of the eigenvalue
+    # computation, and a positive definite [[Y, I], [I, X]] (P_cl > 0).
+    roundoff = 100.0 * np.finfo(float).eps * Psi.shape[0] * np.linalg.norm(Psi, 2)
+    if best is None or not np.all(np.isfinite(best[0])) or best[1] >= -roundoff:
+        return None
+    In = np.eye(n)
+    if np.linalg.eigvalsh(np.block([[Y, In], [In, X]]))[0] <= 0:
+        return None
+    Th = best[0]
+    return (Th[:n, :n], Th[:n, n:], Th[n:, :n], Th[n:, n:]), best[1], best[2]
+
+
+def _projected_attempt(pl_s, *, backoff, solver, verbose, options, bound, eps):
+    """Stage 1 and 2 on the projected LMIs, controller variables in closed form.
+
+    Same return convention as :func:`_lmi_attempt`.  About 4x cheaper per
+    interior-point iteration than the SGC form (273 instead of 579 variables
+    on the paper's plant); the SGC route remains the fallback.
+    """
+    stats = {"formulation": "projected", "stage_times_s": {}, "iterations": {}, "cvxpy_status": {}}
+    bounds = [bound] + [b for b in _BOUNDS if b < bound] if bound is not None else list(_BOUNDS)
+    s1 = None
+    st = err = None
+    for b in bounds:
+        s1, st, err, t, it = _stage1_projected(pl_s, b, eps, solver, verbose, options)
+        stats["stage_times_s"][f"stage1_bound{b:g}"] = t
+        stats["iterations"][f"stage1_bound{b:g}"] = it
+        stats["cvxpy_status"][f"stage1_bound{b:g}"] = st
+        if s1 is not None:
+            stats["stage1_bound"] = b
+            stats["stage1_bound_active"] = s1[2]
+            break
+    if s1 is None:
+        return None, stats, _map_status(st), err
+    gopt, (X1, Y1), _active = s1
+    stats["stage1_status"] = st
+    gb = backoff * gopt
+    n = pl_s.A.shape[0]
+    xy1 = (np.trace(X1) + np.trace(Y1)) / n
+    err2 = None
+    for beta in _BETAS:
+        out2, st2, err2, t2, it2 = _stage2_projected(pl_s, gb, gopt, beta, stats["stage1_bound"], xy1, eps,
+                                                    solver, verbose, options)
+        stats["stage_times_s"][f"stage2_beta{beta:g}"] = t2
+        stats["iterations"][f"stage2_beta{beta:g}"] = it2
+        stats["cvxpy_status"][f"stage2_beta{beta:g}"] = st2
+        if out2 is None:
+            continue
+        X2, Y2 = out2
+        tr = time.perf_counter()
+        ex = _explicit_controller_variables(pl_s, X2, Y2, gb)
+        stats["stage_times_s"]["explicit_controller"] = time.perf_counter() - tr
+        if ex is None:
+            err2 = ("the SGC LMI at the stage-2 X, Y has no numerically certified explicit solution "
+                    "(margin too small)")
+            continue
+        (Ah, Bh, Ch, Dh), lmax, rinv = ex
+        stats["beta"] = beta
+        stats["explicit_lmi_max_eig"] = lmax
+        # Stage 2 only has to deliver a feasible (X, Y); feasibility is
+        # certified here, in numpy, by the SGC LMI at (X, Y, Ah..Dh) (max eig
+        # < 0 beyond rounding, [[Y, I], [I, X]] > 0), not by the solver's
+        # claim, so an 'optimal_inaccurate' (stalled objective) stage 2 still
+        # yields status 'optimal'.  The recomputed closed-loop norm is checked
+        # on top of this by the caller.
+        status = "optimal"
+        return ((0.5 * (X2 + X2.T), 0.5 * (Y2 + Y2.T), Ah, Bh, Ch, Dh), gopt, gb), stats, status, None
+    return None, stats, "solver_error", err2
+
+
 #: Stage-1 compactness bounds tried in turn (scaled problem), and the stage-2
 #: coupling margins beta tried in turn.
 _BOUNDS = (1e4, 1e3, 1e2)
@@ -544,6 +788,42 @@ def _lmi_attempt(pl_s, *, backoff, solver, verbose, options, bound, eps):
     return (sol1, gopt, gopt), stats, "optimal_inaccurate", err2
 
 
+def _lmi_result(P, pl, pl_c, sol, gopt, glmi, c, pinfo, Su, Sy, stats, attempts, status, nmeas, ncon,
+                backoff, t0):
+    """Controller from an LMI solution in scaled coordinates, unscaled and verified.
+
+    Returns the verified-or-not HinfResult, or None (attempt marked
+    ``solver_error``) when the reconstruction is not finite.
+    """
+    Ak, Bk, Ck, Dk, cond_ixy = _reconstruct(pl_c, *sol)
+    stats["cond_I_minus_XY"] = cond_ixy
+    Ak, Bk, Ck, Dk = _unscale_controller(Ak, Bk, Ck, Dk, pinfo["omega0"], Su, Sy)
+    if not all(np.all(np.isfinite(M)) for M in (Ak, Bk, Ck, Dk)):
+        attempts[-1]["status"] = "solver_error"
+        attempts[-1]["error"] = "controller reconstruction produced non-finite entries"
+        return None
+    K = control.ss(Ak, Bk, Ck, Dk)
+    info = dict(pinfo, gamma_normalization=c)
+    if np.any(pl.D22 != 0):
+        # K0 was designed for y0 = y - D22 u:  u = K0 (y - D22 u).
+        K = _d22_shift(K, pl.D22)
+        info["d22_loop_shift"] = True
+    stats["attempts"] = list(attempts)
+    reason = (f"gamma_opt={gopt:.6g} minimized, re-solved at gamma_lmi={glmi:.6g} "
+              f"(backoff {backoff:g}); {stats.get('formulation', 'sgc')} LMIs, realization "
+              f"'{pinfo['realization']}', omega0={pinfo['omega0']:.4g}, gamma normalization {c:.4g}")
+    if stats.get("stage1_status") == "optimal_inaccurate":
+        reason += "; gamma_opt comes from an inaccurate stage-1 solve (the certificate of K does not)"
+    if stats.get("stage1_bound_active"):
+        reason += ("; the compactness bound was active in stage 1 (singular problem: the "
+                   "infimum is approached only by high-gain controllers)")
+    if "stage2_fallback" in stats:
+        reason += "; " + stats["stage2_fallback"]
+    return _result(P, K, nmeas, ncon, gamma_lmi=glmi, gamma_opt=gopt, backoff=backoff,
+                   status=status, reason=reason, method="lmi", t0=t0, solver_stats=stats,
+                   preconditioning=info)
+
+
 def hinfsyn_lmi(P, nmeas, ncon, *, backoff=1.01, precondition=True, solver="CLARABEL", verbose=False,
                 **options) -> HinfResult:
     r"""Full-order H-infinity synthesis by LMI, preconditioned and verified.
@@ -575,7 +855,10 @@ def hinfsyn_lmi(P, nmeas, ncon, *, backoff=1.01, precondition=True, solver="CLAR
         ``omega0`` (float, overrides the automatic w0), ``bound`` (compactness
         bound on X, Y in the scaled problem; default: 1e4, then 1e3, 1e2 if
         the solver fails), ``eps`` (strictness
-        margin, default 1e-8), ``realizations`` (list to try), and any other
+        margin, default 1e-8), ``realizations`` (list to try),
+        ``formulation`` ("auto" (default): the projected LMIs first, the SGC
+        LMIs if that controller does not verify or its stage 1 hit the
+        compactness bound; "projected"; "sgc"), and any other
         keyword is passed to ``cvxpy.Problem.solve`` (e.g. Clarabel's
         ``tol_gap_rel``, ``max_iter``).
 
@@ -600,6 +883,15 @@ def hinfsyn_lmi(P, nmeas, ncon, *, backoff=1.01, precondition=True, solver="CLAR
         C_1 Y + D_{12}\\hat C & C_1 + D_{12}\\hat D C_2 & D_{11} + D_{12}\\hat D D_{21} & -\\gamma I
         \\end{bmatrix} \\prec 0, \\qquad
         \\begin{bmatrix} Y & I \\\\ I & X \\end{bmatrix} \\succ 0 .
+
+    Eliminating Ah..Dh (projection lemma) leaves the projected LMIs of
+    Gahinet & Apkarian (1994) in X, Y alone (see :func:`_projected_lmis`),
+    about a quarter of the interior-point work per iteration; the default
+    ``formulation="auto"`` solves both stages on them and then computes
+    Ah..Dh at the stage-2 X, Y and ``gamma = backoff * gamma_opt`` from the
+    SGC LMI in closed form (:func:`_explicit_controller_variables`, the LMI's
+    maximum eigenvalue is checked < 0), falling back to the SGC stages
+    below when that controller does not verify.
 
     Strict inequalities are imposed with margin ``eps``; ``tr X, tr Y <= n bound``
     and ``||[Ah Bh; Ch Dh]||_F <= bound^2`` make the feasible set compact (singular
@@ -639,6 +931,10 @@ def hinfsyn_lmi(P, nmeas, ncon, *, backoff=1.01, precondition=True, solver="CLAR
     bound = None if bound is None else float(bound)
     eps = float(options.pop("eps", 1e-8))
     realizations = options.pop("realizations", None)
+    formulation = options.pop("formulation", "auto")
+    forms = {"auto": ("projected", "sgc"), "projected": ("projected",), "sgc": ("sgc",)}.get(formulation)
+    if forms is None:
+        raise SystemShapeError(f"formulation must be 'auto', 'projected' or 'sgc', got {formulation!r}")
     try:
         import cvxpy as cp  # noqa: F401
     except ImportError as exc:  # pragma: no cover
@@ -679,51 +975,38 @@ def hinfsyn_lmi(P, nmeas, ncon, *, backoff=1.01, precondition=True, solver="CLAR
             sc = 1.0 / np.sqrt(c)
             pl_c = _Plant(pl_s.A, pl_s.B1 * sc, pl_s.B2, pl_s.C1 * sc, pl_s.C2, pl_s.D11 / c,
                           pl_s.D12 * sc, pl_s.D21 * sc, pl_s.D22)
-            out, stats, status, err = _lmi_attempt(pl_c, backoff=backoff, solver=solver, verbose=verbose,
-                                                   options=dict(options), bound=bound, eps=eps)
-            stats["stage_times_s"]["precondition"] = tprep
-            stats["solver"] = solver
-            attempts.append({"realization": pinfo["realization"], "gamma_normalization": c, "status": status,
-                             "error": err, "cvxpy_status": dict(stats["cvxpy_status"])})
-            if out is None:
-                continue
-            sol, gopt, glmi = out
-            gopt, glmi = gopt * c, glmi * c
-            if c == 1.0 and precondition and not (0.2 <= gopt <= 5.0) and gopt > 0:
-                norms_to_try.append(gopt)
-            Ak, Bk, Ck, Dk, cond_ixy = _reconstruct(pl_c, *sol)
-            stats["cond_I_minus_XY"] = cond_ixy
-            Ak, Bk, Ck, Dk = _unscale_controller(Ak, Bk, Ck, Dk, pinfo["omega0"], Su, Sy)
-            if not all(np.all(np.isfinite(M)) for M in (Ak, Bk, Ck, Dk)):
-                attempts[-1]["status"] = "solver_error"
-                attempts[-1]["error"] = "controller reconstruction produced non-finite entries"
-                continue
-            K = control.ss(Ak, Bk, Ck, Dk)
-            info = dict(pinfo, gamma_normalization=c)
-            if np.any(pl.D22 != 0):
-                # K0 was designed for y0 = y - D22 u:  u = K0 (y - D22 u).
-                K = _d22_shift(K, pl.D22)
-                info["d22_loop_shift"] = True
-            stats["attempts"] = list(attempts)
-            reason = (f"gamma_opt={gopt:.6g} minimized, re-solved at gamma_lmi={glmi:.6g} "
-                      f"(backoff {backoff:g}); realization '{pinfo['realization']}', "
-                      f"omega0={pinfo['omega0']:.4g}, gamma normalization {c:.4g}")
-            if stats.get("stage1_status") == "optimal_inaccurate":
-                reason += "; gamma_opt comes from an inaccurate stage-1 solve (the certificate of K does not)"
-            if stats.get("stage1_bound_active"):
-                reason += ("; the compactness bound was active in stage 1 (singular problem: the "
-                           "infimum is approached only by high-gain controllers)")
-            if "stage2_fallback" in stats:
-                reason += "; " + stats["stage2_fallback"]
-            res = _result(P, K, nmeas, ncon, gamma_lmi=glmi, gamma_opt=gopt, backoff=backoff,
-                          status=status, reason=reason, method="lmi", t0=t0, solver_stats=stats,
-                          preconditioning=info)
-            attempts[-1]["verified"] = res.verified
-            attempts[-1]["gamma"] = res.gamma
-            if res.ok:
-                verified.append(res)
-            elif best is None:
-                best = res
+            for form in forms:
+                attempt = _projected_attempt if form == "projected" else _lmi_attempt
+                out, stats, status, err = attempt(pl_c, backoff=backoff, solver=solver, verbose=verbose,
+                                                  options=dict(options), bound=bound, eps=eps)
+                stats["formulation"] = form
+                stats["stage_times_s"]["precondition"] = tprep
+                stats["solver"] = solver
+                attempts.append({"realization": pinfo["realization"], "formulation": form,
+                                 "gamma_normalization": c, "status": status, "error": err,
+                                 "cvxpy_status": dict(stats["cvxpy_status"])})
+                if out is None:
+                    continue
+                sol, gopt, glmi = out
+                gopt, glmi = gopt * c, glmi * c
+                if (c == 1.0 and precondition and not (0.2 <= gopt <= 5.0) and gopt > 0
+                        and not any(abs(x - gopt) <= 0.05 * gopt for x in norms_to_try)):
+                    norms_to_try.append(gopt)
+                res = _lmi_result(P, pl, pl_c, sol, gopt, glmi, c, pinfo, Su, Sy, stats, attempts,
+                                  status, nmeas, ncon, backoff, t0)
+                if res is None:
+                    continue
+                attempts[-1]["verified"] = res.verified
+                attempts[-1]["gamma"] = res.gamma
+                if res.ok:
+                    verified.append(res)
+                    # The SGC form is the fallback; it is also tried when the
+                    # projected stage 1 was limited by its compactness bound
+                    # (its bound differs, so its gamma_opt may be lower).
+                    if not res.solver_stats.get("stage1_bound_active"):
+                        break
+                elif best is None:
+                    best = res
         # Stop at the first realization that verifies, unless its stage 1 was
         # limited by the compactness bound: then gamma_opt depends on the
         # coordinates (frequency scale) and the remaining realizations may
