@@ -12,9 +12,9 @@ optimisation is a separate, optional ``workbench.tune.optimize`` module):
    as batch tasks ``train/cNNN/sNNNN`` (durable; resumable);
 3. optionally, ``optimize.propose_candidates(design, train_results, ...)``
    when that module exists: its proposals are evaluated the same way;
-4. best = lowest mean training cost among the candidates whose worst
-   training cost is no worse than the paper's (ties go to the paper's
-   values); the unconstrained lowest mean is reported beside it;
+4. best = lowest mean training cost among the candidates with no more
+   training runs failed or at the cost cap than the paper's (ties go to the
+   paper's values); the unconstrained lowest mean is reported beside it;
 5. the paper's values and the best candidate on the held-out scenarios
    (``val/<params-hash>/sNNNN``), which tuning never saw.
 
@@ -46,7 +46,7 @@ import numpy as np
 from ..errors import DesignError, WorkbenchError
 
 __all__ = ["Candidate", "make_candidates", "run_job", "JobFailed", "plot_cost_landscape",
-           "plot_time_histories", "tuned_design_text", "IMPROVEMENT_TARGET"]
+           "plot_time_histories", "tuned_design_text", "worst_case_no_worse", "IMPROVEMENT_TARGET"]
 
 IMPROVEMENT_TARGET = 0.10   # >= 10 % lower mean held-out cost, worst case no worse
 
@@ -108,20 +108,60 @@ def make_candidates(design, tspec, seed: int) -> list:
 def _summ(costs: list, cap: float | None = None) -> dict:
     c = np.asarray(costs, dtype=float)
     out = {"mean_cost": float(np.mean(c)), "worst_cost": float(np.max(c)), "n": int(c.size),
-           "median_cost": float(np.median(c)), "p90_cost": float(np.quantile(c, 0.9))}
+           "median_cost": float(np.median(c)), "p90_cost": float(np.quantile(c, 0.9)),
+           "p95_cost": float(np.quantile(c, 0.95))}
     if cap is not None:
         out["n_at_cap"] = int(np.sum(c >= cap * (1 - 1e-12)))   # failed, or capped at failure_cost
     return out
 
 
-def _components(rows: list) -> dict:
+def _components(rows: list, cap: float | None = None) -> dict:
+    """Failure counts and the uncapped worst case of a candidate's rows.
+
+    ``failed``: simulator failures (diverged beyond the stroke limit,
+    non-finite); ``n_capped``: live runs whose cost reached ``cap`` (vibration
+    amplified ~cap-fold: an unstable or limit-cycling episode, not a near
+    miss); ``worst_cost_uncapped``: the largest cost of the live runs without
+    the cap (None if every run failed)."""
     out = {}
     for k in ("rms_ratio", "bump", "wrong_fraction"):
         v = [r.get(k) for r in rows if r.get(k) is not None]
         out[f"mean_{k}"] = float(np.mean(v)) if v else None
     out["failed"] = int(sum(bool(r.get("failed")) for r in rows))
+    live = [r for r in rows if not r.get("failed")]
+    unc = [r.get("cost_uncapped", r["cost"]) for r in live]
+    unc = [float(u) for u in unc if u is not None]
+    out["worst_cost_uncapped"] = float(max(unc)) if unc else None
+    if cap is not None:
+        out["n_capped"] = int(sum(u >= cap * (1 - 1e-12) for u in unc))
+    sw = [int(r.get("n_switches", 0)) for r in rows]
+    out["mean_switches"] = float(np.mean(sw)) if sw else 0.0
+    out["max_switches"] = int(max(sw)) if sw else 0
+    out["max_control_jump_v"] = float(max((r.get("max_control_jump_v") or 0.0) for r in rows)) if rows else 0.0
     out["wrong_time_available"] = bool(rows) and all(r.get("wrong_time_available") for r in rows)
     return out
+
+
+def worst_case_no_worse(paper: dict, tuned: dict) -> tuple:
+    """The worst-case criterion on the held-out set: ``(ok, reason)``.
+
+    The capped ``worst_cost`` alone says nothing once both sets have a run at
+    the cap. So "no worse" means all three of: no more simulator failures
+    (``failed``), no more runs at the cost cap (``n_at_cap``, failures
+    included), and a largest uncapped live-run cost (``worst_cost_uncapped``)
+    no larger than the paper's."""
+    parts = []
+    ok = True
+    for k, lab in (("failed", "failed runs"), ("n_at_cap", "runs at the cost cap")):
+        good = tuned[k] <= paper[k]
+        ok &= good
+        parts.append(f"{lab} {paper[k]} -> {tuned[k]}{'' if good else ' (MORE)'}")
+    wp, wt = paper.get("worst_cost_uncapped"), tuned.get("worst_cost_uncapped")
+    good = wt is not None and (wp is None or wt <= wp * (1 + 1e-12))
+    ok &= good
+    parts.append(f"worst uncapped live-run cost {wp if wp is None else f'{wp:.4g}'} -> "
+                 f"{wt if wt is None else f'{wt:.4g}'}{'' if good else ' (WORSE)'}")
+    return bool(ok), "; ".join(parts)
 
 
 # ---------------------------------------------------------------------------
@@ -131,10 +171,21 @@ def _fmt(x: float) -> str:
     return repr(float(x))
 
 
-def tuned_design_text(text: str, cand: Candidate, note: str = "") -> str:
-    """The design TOML with [supervisor] e1, e2, t_p replaced (comments kept)
-    and any [tuning] section removed, so that the file loads with
-    :func:`workbench.design.load` (and hence the synthesize/simulate CLIs)."""
+def _toml_inline(tab: dict) -> str:
+    def val(v):
+        if isinstance(v, list):
+            return "[" + ", ".join(val(x) for x in v) + "]"
+        return _fmt(v)
+
+    return "{ " + ", ".join(f"{k} = {val(v)}" for k, v in tab.items()) + " }"
+
+
+def tuned_design_text(text: str, cand: Candidate, note: str = "", G_m=None) -> str:
+    """The design TOML with [supervisor] e1, e2, t_p replaced (comments kept),
+    [mrac] G_m replaced by ``G_m`` (a :class:`~workbench.lti.TFSpec`, written
+    in the roots form) when given, and any [tuning] section removed, so that
+    the file loads with :func:`workbench.design.load` (and hence the
+    synthesize/simulate CLIs)."""
     lines = text.splitlines(keepends=True)
     out, section = [], None
     done = set()
@@ -146,6 +197,14 @@ def tuned_design_text(text: str, cand: Candidate, note: str = "") -> str:
                 continue
         if section is not None and (section == "tuning" or section.startswith("tuning.")):
             continue
+        if section == "mrac" and G_m is not None:
+            km = re.match(r"(\s*)G_m(\s*=\s*)(\{[^\n]*\})(\s*#.*)?(\r?\n)?$", ln)
+            if km:
+                from .reference_model import toml_table
+
+                ln = f"{km.group(1)}G_m{km.group(2)}{_toml_inline(toml_table(G_m))}{km.group(4) or ''}" \
+                     f"{km.group(5) or ''}"
+                done.add("G_m")
         if section == "supervisor":
             km = re.match(r"(\s*)(e1|e2|t_p)(\s*=\s*)([^#\n]*?)(\s*#.*)?(\r?\n)?$", ln)
             if km:
@@ -155,10 +214,14 @@ def tuned_design_text(text: str, cand: Candidate, note: str = "") -> str:
                 ln = f"{km.group(1)}{key}{km.group(3)}{_fmt(val)}{comment}{km.group(6) or ''}"
                 done.add(key)
         out.append(ln)
-    if done != {"e1", "e2", "t_p"}:
+    if not {"e1", "e2", "t_p"} <= done:
         raise DesignError("supervisor", f"could not find {sorted({'e1', 'e2', 't_p'} - done)} in the "
                                         f"[supervisor] section to write the tuned design")
-    head = f"# Tuned by `python -m workbench.tune`: [supervisor] e1, e2, t_p replaced. {note}".rstrip() + "\n"
+    if G_m is not None and "G_m" not in done:
+        raise DesignError("mrac.G_m", "could not find a one-line inline table G_m = { ... } in the [mrac] "
+                                      "section to write the tuned reference model")
+    what = "[supervisor] e1, e2, t_p" + (" and [mrac] G_m (Eq. 9)" if G_m is not None else "")
+    head = f"# Tuned by `python -m workbench.tune`: {what} replaced. {note}".rstrip() + "\n"
     return head + "".join(out)
 
 
@@ -441,9 +504,12 @@ def run_job(design_path, out, *, train=None, validate=None, seed=None, scheduler
 
         train_mean = np.array([np.mean([x["cost"] for x in train_rows[i]]) for i in range(len(cands))])
         train_worst = np.array([np.max([x["cost"] for x in train_rows[i]]) for i in range(len(cands))])
-        # lowest mean among candidates whose training worst case is no worse than the paper's;
+        cap = tspec.failure_cost * (1 - 1e-12)
+        train_ncap = np.array([sum(x["cost"] >= cap for x in train_rows[i]) for i in range(len(cands))])
+        # lowest mean among candidates with no more training runs failed or at the cost cap than
+        # the paper's (the capped worst case is the cap for both as soon as one run fails);
         # argmin returns the first minimum, so ties go to the paper (index 0)
-        feasible = train_worst <= train_worst[0] * (1 + 1e-12)
+        feasible = train_ncap <= train_ncap[0]
         best_i = int(np.argmin(np.where(feasible, train_mean, np.inf)))
         best_unconstrained_i = int(np.argmin(train_mean))
         paper, best = cands[0], cands[best_i]
@@ -459,29 +525,38 @@ def run_job(design_path, out, *, train=None, validate=None, seed=None, scheduler
         store.close()
         session.close()
 
-    gm = design.raw.get("mrac", {}).get("G_m")
+    from .reference_model import ReferenceModelFamily
+
+    fam = ReferenceModelFamily.from_tf(design.mrac.G_m)
+    noise_hz = float(design.mrac.noise_limit_hz)
+
+    def reference_model(c):
+        if c.gm is None:
+            return dict(fam.describe(tf=design.mrac.G_m, noise_limit_hz=noise_hz), tuned=False,
+                        source="[mrac].G_m (Eq. 9, as written in the design file)",
+                        G_m_as_written=design.raw.get("mrac", {}).get("G_m"))
+        return dict(fam.describe(p=c.gm, noise_limit_hz=noise_hz), tuned=True,
+                    source="tuned (workbench.tune.reference_model: the design's zeros, unity DC gain)")
 
     def entry(c, ci):
         rows = val[c.key]
         s = _summ([x["cost"] for x in rows], tspec.failure_cost)
         return {"mean_cost": s["mean_cost"], "worst_cost": s["worst_cost"], "median_cost": s["median_cost"],
-                "p90_cost": s["p90_cost"], "n_at_cap": s["n_at_cap"], "e1": c.e1, "e2": c.e2,
-                "t_p": c.t_p, "reference_model": {"G_m": gm, "tuned": False, "source": "[mrac].G_m (Eq. 9)"},
+                "p90_cost": s["p90_cost"], "p95_cost": s["p95_cost"], "n_at_cap": s["n_at_cap"], "e1": c.e1,
+                "e2": c.e2, "t_p": c.t_p, "reference_model": reference_model(c),
                 "origin": c.origin, "train_mean_cost": float(train_mean[ci]),
-                "train_worst_cost": float(train_worst[ci]), **_components(rows)}
+                "train_worst_cost": float(train_worst[ci]), "train_n_at_cap": int(train_ncap[ci]),
+                **_components(rows, tspec.failure_cost)}
 
     rep_paper, rep_tuned = entry(paper, 0), entry(best, best_i)
     improvement = (rep_paper["mean_cost"] - rep_tuned["mean_cost"]) / rep_paper["mean_cost"] \
         if rep_paper["mean_cost"] > 0 else 0.0
-    worst_ok = rep_tuned["worst_cost"] <= rep_paper["worst_cost"] * (1 + 1e-12)
+    worst_ok, worst_why = worst_case_no_worse(rep_paper, rep_tuned)
     met = improvement >= IMPROVEMENT_TARGET and worst_ok
-    cap_note = ""
-    if rep_paper["n_at_cap"] or rep_tuned["n_at_cap"]:
-        cap_note = (f"; held-out scenarios at the cost cap {tspec.failure_cost:g} (failed or capped): paper "
-                    f"{rep_paper['n_at_cap']}, tuned {rep_tuned['n_at_cap']} of {n_val}, so the worst-case "
-                    f"comparison is {'uninformative (both at the cap)' if rep_paper['worst_cost'] >= tspec.failure_cost and rep_tuned['worst_cost'] >= tspec.failure_cost else 'bounded by the cap'}; "
-                    f"90th percentile {rep_paper['p90_cost']:.4g} -> {rep_tuned['p90_cost']:.4g}, median "
-                    f"{rep_paper['median_cost']:.4g} -> {rep_tuned['median_cost']:.4g}")
+    cap_note = (f"; worst case: {worst_why} (of {n_val}; capped worst cost {rep_paper['worst_cost']:.4g} -> "
+                f"{rep_tuned['worst_cost']:.4g}, 95th percentile {rep_paper['p95_cost']:.4g} -> "
+                f"{rep_tuned['p95_cost']:.4g}, median {rep_paper['median_cost']:.4g} -> "
+                f"{rep_tuned['median_cost']:.4g})")
     # evidence on the paper's near-optimality: its rank among candidates on training data
     rank = int(np.sum(train_mean < train_mean[0]))
     if best_i == 0:
@@ -491,21 +566,22 @@ def run_job(design_path, out, *, train=None, validate=None, seed=None, scheduler
     elif met:
         verdict = (f"tuning helped: held-out mean cost {rep_paper['mean_cost']:.4g} -> "
                    f"{rep_tuned['mean_cost']:.4g} ({100 * improvement:.1f} % lower, target >= "
-                   f"{100 * IMPROVEMENT_TARGET:.0f} %), worst case {rep_paper['worst_cost']:.4g} -> "
-                   f"{rep_tuned['worst_cost']:.4g} (no worse)")
+                   f"{100 * IMPROVEMENT_TARGET:.0f} %), worst case no worse")
     else:
         verdict = (f"tuning did not meet the target: held-out mean cost {rep_paper['mean_cost']:.4g} -> "
                    f"{rep_tuned['mean_cost']:.4g} ({100 * improvement:.1f} % lower; target >= "
-                   f"{100 * IMPROVEMENT_TARGET:.0f} %), worst case {rep_paper['worst_cost']:.4g} -> "
-                   f"{rep_tuned['worst_cost']:.4g} ({'no worse' if worst_ok else 'WORSE'}); the paper "
-                   f"ranked {rank + 1} of {len(cands)} candidates on training cost")
+                   f"{100 * IMPROVEMENT_TARGET:.0f} %), worst case {'no worse' if worst_ok else 'WORSE'}; "
+                   f"the paper ranked {rank + 1} of {len(cands)} candidates on training cost")
     report = {
         "paper": rep_paper, "tuned": rep_tuned, "improvement": float(improvement),
         "target": {"min_improvement": IMPROVEMENT_TARGET, "worst_case_no_worse": True, "met": bool(met),
-                   "worst_case_ok": bool(worst_ok)},
+                   "worst_case_ok": bool(worst_ok), "worst_case": worst_why,
+                   "worst_case_definition": "no more failed runs, no more runs at the cost cap, and a largest "
+                                            "uncapped live-run cost no larger than the paper's (held-out)"},
         "verdict": verdict + cap_note,
         "paper_training_rank": rank + 1,
-        "selection": "lowest mean training cost with training worst case <= the paper's",
+        "selection": "lowest mean training cost among candidates with no more training runs failed or at the "
+                     "cost cap than the paper's",
         "best_unconstrained_train": dict(cands[best_unconstrained_i].as_dict(),
                                          train_mean_cost=float(train_mean[best_unconstrained_i]),
                                          train_worst_cost=float(train_worst[best_unconstrained_i])),
@@ -519,14 +595,16 @@ def run_job(design_path, out, *, train=None, validate=None, seed=None, scheduler
                       "definition": "rms_ratio + bump_weight * sum|du|/u_sat + wrong_controller_weight * "
                                     "T_wrong/T (see workbench/tune/objective.py)"},
         "candidates": [dict(c.as_dict(), origin=c.origin, train_mean_cost=float(train_mean[i]),
-                            train_worst_cost=float(train_worst[i])) for i, c in enumerate(cands)],
+                            train_worst_cost=float(train_worst[i]), train_n_at_cap=int(train_ncap[i]))
+                       for i, c in enumerate(cands)],
         "artefacts": {},
     }
     # -- artefacts -----------------------------------------------------------
     tuned_path = out / "tuned_design.toml"
     text = src_text
     atomic_write_text(tuned_path, tuned_design_text(
-        text, best, note=f"Job seed {job_seed}, {n_train} training scenarios; see tuning_report.json."))
+        text, best, note=f"Job seed {job_seed}, {n_train} training scenarios; see tuning_report.json.",
+        G_m=fam.tf(best.gm) if best.gm is not None else None))
     report["artefacts"]["tuned_design"] = str(tuned_path)
     if plots:
         report["artefacts"].update(_plots(out, cands, train_mean, paper, best, which, n_val, val,

@@ -140,8 +140,11 @@ def cost(metrics: dict, weights: CostWeights) -> dict:
     Returns
     -------
     dict
-        ``cost`` plus ``rms_ratio``, ``bump``, ``wrong_fraction``,
-        ``n_switches``, ``failed``: all JSON-safe floats/ints/bools.
+        ``cost`` (capped at ``failure_cost``), ``cost_uncapped`` (the same
+        sum without the cap; None for a failed run) plus ``rms_ratio``,
+        ``bump``, ``wrong_fraction``, ``n_switches``, ``max_control_jump_v``
+        (largest plant-input jump at a switch), ``failed``: all JSON-safe
+        floats/ints/bools.
     """
     status = metrics.get("status", "ok")
     rms = metrics.get("rms_ratio", math.nan)
@@ -154,11 +157,14 @@ def cost(metrics: dict, weights: CostWeights) -> dict:
     failed = status != "ok" or not math.isfinite(rms) or not math.isfinite(bump)
     if failed:
         c = float(weights.failure_cost)
+        cu = None
     else:
-        c = min(rms + weights.bump_weight * bump + weights.wrong_controller_weight * wf,
-                float(weights.failure_cost))
-    return dict(cost=c, rms_ratio=rms if math.isfinite(rms) else None, bump=bump if math.isfinite(bump) else None,
+        cu = rms + weights.bump_weight * bump + weights.wrong_controller_weight * wf
+        c = min(cu, float(weights.failure_cost))
+    return dict(cost=c, cost_uncapped=cu, rms_ratio=rms if math.isfinite(rms) else None,
+                bump=bump if math.isfinite(bump) else None,
                 wrong_fraction=wf, wrong_time_available=bool(wf_ok), n_switches=len(jumps),
+                max_control_jump_v=float(max(jumps)) if jumps and math.isfinite(max(jumps)) else 0.0,
                 failed=bool(failed), status=str(status))
 
 

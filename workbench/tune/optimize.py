@@ -1,13 +1,19 @@
 """Multi-start IPOPT on the relaxed loop model (:mod:`workbench.tune.relaxed`)
 and the batch job's optimiser hook :func:`propose_candidates`.
 
-Problem (decision variables ``z = log(e1, e2, t_p)``)::
+Problem (decision variables ``z = (log e1, log e2, log t_p, g)``, ``g`` the
+reference model's pole parameters, :mod:`workbench.tune.reference_model`,
+when ``[tuning].tune_G_m``)::
 
     minimize    J_k(z)  = mean over scenarios of
                           rms_ratio + w_bump * sum|du|/u_sat + w_wrong * T_wrong/T   (relaxed)
     subject to  log e2 - log e1 >= log(E2_MIN_RATIO)          (e1 < e2, Fig. 10(b))
                 log t_p_min <= log t_p <= log t_p_max          (dwell time, Sec. 6.2)
                 e1, e2 inside the [tuning] candidate box (widened, see ``bounds``)
+                phase(G_m(j w_k)) <= -45 deg, w_k >= 2 pi [mrac].noise_limit_hz
+                                                               (bandwidth <= noise limit, Sec. 4)
+                g inside [tuning].G_m_factor / G_m_damping     (unity DC gain, relative degree
+                                                                and stability by construction)
 
 ``t_p_min`` is the ``[tuning].min_dwell_s`` dwell time: Sec. 6.2 (Hespanha &
 Morse's average dwell time) asks only that switches be no faster than a
@@ -24,9 +30,9 @@ objective, IPOPT's own failure statuses) is reported in the start's record
 with the best point found so far; nothing raises out of
 :func:`propose_candidates`.
 
-G_m (the reference model, Eq. 9) is NOT tuned: it enters the loop only
-through the numpy RST Diophantine solve and ZOH (``workbench.sim.mrac``),
-which the relaxed model holds frozen (see :mod:`workbench.tune.relaxed`).
+G_m (Eq. 9) enters the loop only through the RST Diophantine solve and its
+ZOH, which the relaxed model traces with casadi at the frozen estimates of
+the schedule (:mod:`workbench.tune.relaxed`).
 """
 
 from __future__ import annotations
@@ -58,62 +64,95 @@ def snap_t_p(t_p, h, t_p_min):
     return float(max(round(t_p / h), math.ceil(t_p_min / h - 1e-9), 2) * h)
 
 
+def _gm_box(model, gm_bounds):
+    lb, ub = gm_bounds if gm_bounds is not None else (list(model.g_ref), list(model.g_ref))
+    return list(lb), list(ub)
+
+
 def solve_relaxed(model: RelaxedModel, starts, *, t_p_min, t_p_max, e_bounds=(1.0e-6, 1.0e-3),
-                  schedule=SCHEDULE, max_iter=15, log=None) -> list:
+                  schedule=SCHEDULE, max_iter=15, gm_bounds=None, noise_limit_hz=None, log=None) -> list:
     """IPOPT from each start with the annealed sharpness schedule.
 
     Parameters
     ----------
     model : RelaxedModel
-    starts : iterable of (e1, e2, t_p)
+    starts : iterable of (e1, e2, t_p[, *g]) (``g`` defaults to the model's
+        reference G_m)
     t_p_min, t_p_max : bounds of t_p (s)
     e_bounds : (lo, hi) bounds of e1 and e2 (m)
     schedule : sharpness k per round
     max_iter : IPOPT iterations per round
+    gm_bounds : (lb, ub) of the G_m parameters (a model with ``tune_G_m``;
+        default: fixed at the reference)
+    noise_limit_hz : G_m's bandwidth bound (a model with ``tune_G_m``)
 
     Returns
     -------
-    list of dict per start: ``start``, ``q`` (best point), ``status`` (last
-    round's IPOPT status or the failure), ``objective`` (relaxed, at the last
-    round's sharpness), ``objective_start`` (the start at that sharpness),
-    ``iterations`` (total), ``rounds`` (per-round status/objective/iterations),
-    ``wall_s``.
+    list of dict per start: ``start``, ``q`` (best point, with the G_m
+    parameters when tuned), ``status`` (last round's IPOPT status or the
+    failure), ``objective`` (relaxed, at the last round's sharpness),
+    ``objective_start`` (the start at that sharpness), ``iterations``
+    (total), ``rounds`` (per-round status/objective/iterations), ``wall_s``.
 
     Raises
     ------
     ValueError
         A start with e1 >= e2, t_p below two steps or below ``t_p_min``,
-        or inconsistent bounds (before any solve).
+        outside the bounds, a G_m above the noise limit, or inconsistent
+        bounds (before any solve).
     """
     import casadi as ca
 
     h = model.h
     if not (2 * h <= t_p_min < t_p_max):
         raise ValueError(f"need 2 h = {2 * h:g} <= t_p_min = {t_p_min:g} < t_p_max = {t_p_max:g}")
-    starts = [check_params(q, h, t_p_min) for q in starts]
-    for q in starts:
-        if q[2] > t_p_max or not (e_bounds[0] <= q[0] and q[1] <= e_bounds[1]):
-            raise ValueError(f"start {q} is outside the bounds t_p <= {t_p_max:g}, e in {e_bounds}")
+    gm = model.tune_G_m
+    if gm and noise_limit_hz is None:
+        raise ValueError("a model that tunes G_m needs noise_limit_hz (its bandwidth bound, [mrac].noise_limit_hz)")
+    glb, gub = _gm_box(model, gm_bounds) if gm else ([], [])
+    zs = []
+    for x in starts:
+        check_params(x[:3], h, t_p_min)
+        z = model.to_z(x)
+        q = np.exp(z[:3])
+        if q[2] > t_p_max * (1 + 1e-12) or not (e_bounds[0] <= q[0] and q[1] <= e_bounds[1]):
+            raise ValueError(f"start {tuple(q)} is outside the bounds t_p <= {t_p_max:g}, e in {e_bounds}")
+        if gm:
+            g = z[3:]
+            if np.any(g < np.asarray(glb) - 1e-12) or np.any(g > np.asarray(gub) + 1e-12):
+                raise ValueError(f"start G_m parameters {np.round(g, 6).tolist()} are outside the box "
+                                 f"[{np.round(glb, 6).tolist()}, {np.round(gub, 6).tolist()}]")
+            bw = model.family.bandwidth_hz(g)
+            if bw > noise_limit_hz * (1 + 1e-9):
+                raise ValueError(f"start G_m bandwidth {bw:.4g} Hz is above the noise limit {noise_limit_hz:g} Hz")
+        zs.append(z)
     log = log or (lambda *_: None)
     z, kv = model.z, model.kmx
-    nlp = {"x": z, "p": kv, "f": model.Jexpr, "g": z[1] - z[0]}
+    gcon = [z[1] - z[0]]
+    if gm:
+        gcon += model.family.bandwidth_constraints(z[3:], noise_limit_hz)
+    ng = len(gcon)
+    lbg = [math.log(E2_MIN_RATIO)] + [-np.inf] * (ng - 1)
+    ubg = [np.inf] + [0.0] * (ng - 1)
+    nlp = {"x": z, "p": kv, "f": model.Jexpr, "g": ca.vertcat(*gcon)}
     opts = {"ipopt.max_iter": int(max_iter), "ipopt.hessian_approximation": "limited-memory",
             "ipopt.print_level": 0, "print_time": False, "ipopt.tol": 1e-6, "ipopt.acceptable_tol": 1e-4,
             "ipopt.acceptable_iter": 3, "error_on_fail": False}
     solver = ca.nlpsol("relaxed", "ipopt", nlp, opts)
-    lbx = np.log([e_bounds[0], e_bounds[0], t_p_min])
-    ubx = np.log([e_bounds[1], e_bounds[1], t_p_max])
+    gfun = ca.Function("g", [z], [ca.vertcat(*gcon)])
+    lbx = np.r_[np.log([e_bounds[0], e_bounds[0], t_p_min]), glb]
+    ubx = np.r_[np.log([e_bounds[1], e_bounds[1], t_p_max]), gub]
     out = []
-    for q0 in starts:
+    for z0 in zs:
         t0 = time.perf_counter()
-        zc = np.log(q0)
-        rec = {"start": list(q0), "rounds": [], "iterations": 0}
+        zc = z0.copy()
+        rec = {"start": model.from_z(z0), "rounds": [], "iterations": 0}
         status = "not run"
         for k in schedule:
             p = model.sharpness(k)
             try:
                 f0 = float(model.J(zc, p))
-                sol = solver(x0=zc, p=p, lbx=lbx, ubx=ubx, lbg=math.log(E2_MIN_RATIO), ubg=np.inf)
+                sol = solver(x0=zc, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
                 st = solver.stats()
                 status = st.get("return_status", "unknown")
                 it = int(st.get("iter_count", 0))
@@ -122,8 +161,9 @@ def solve_relaxed(model: RelaxedModel, starts, *, t_p_min, t_p_max, e_bounds=(1.
             except Exception as exc:  # noqa: BLE001 - a failed round keeps the best point so far
                 status, it, zn, fn, f0 = f"exception: {type(exc).__name__}: {exc}"[:200], 0, zc, math.nan, \
                     locals().get("f0", math.nan)
+            gv = np.asarray(gfun(zn), float).ravel()
             feasible = (np.all(zn >= lbx - 1e-9) and np.all(zn <= ubx + 1e-9)
-                        and zn[1] - zn[0] >= math.log(E2_MIN_RATIO) - 1e-9)
+                        and np.all(gv >= np.asarray(lbg) - 1e-9) and np.all(gv <= np.asarray(ubg) + 1e-9))
             better = math.isfinite(fn) and feasible and (not math.isfinite(f0) or fn <= f0)
             rec["rounds"].append({"k": k, "status": status, "objective_start": f0,
                                   "objective": fn if better else f0, "iterations": it,
@@ -131,17 +171,19 @@ def solve_relaxed(model: RelaxedModel, starts, *, t_p_min, t_p_max, e_bounds=(1.
             rec["iterations"] += it
             if better:
                 zc = zn
-            log(f"  start {np.round(q0, 8).tolist()} k={k:g}: {status}, J {f0:.5g} -> {fn:.5g}, {it} it")
-        rec.update(q=[float(v) for v in np.exp(zc)], status=status,
+            log(f"  start {np.round(model.from_z(z0)[:3], 8).tolist()} k={k:g}: {status}, J {f0:.5g} -> {fn:.5g}, "
+                f"{it} it")
+        rec.update(q=model.from_z(zc), status=status,
                    objective=rec["rounds"][-1]["objective"] if rec["rounds"] else math.nan,
-                   objective_start=float(model.J(np.log(q0), model.sharpness(schedule[-1]))),
+                   objective_start=float(model.J(z0, model.sharpness(schedule[-1]))),
                    success=status in _OK, wall_s=time.perf_counter() - t0)
         out.append(rec)
     return out
 
 
 def optimize_starts(design, scenarios, K, weights, starts, *, t_p_min, t_p_max, e_bounds, schedule=SCHEDULE,
-                    max_iter=10, n_refresh=1, exact_check=True, log=None) -> list:
+                    max_iter=10, n_refresh=1, exact_check=True, tune_G_m=False, gm_bounds=None,
+                    noise_limit_hz=None, log=None) -> list:
     """:func:`solve_relaxed` from each start on a model whose frozen RST schedule
     comes from the exact run AT that start (so the relaxed cost starts at ~ the
     exact one), then ``n_refresh`` outer rounds: rebuild the model at the
@@ -157,8 +199,10 @@ def optimize_starts(design, scenarios, K, weights, starts, *, t_p_min, t_p_max, 
     ``exact_best`` in the record). The relaxed model alone does not
     guarantee that: its frozen RST schedule and the scenarios it drops
     (diverged at the start) make its descent unreliable near a decision
-    boundary (benchmarks/results/tune_relaxed.md). Returns one record per start (as :func:`solve_relaxed`, with
-    ``refreshes`` and ``build_s``)."""
+    boundary (benchmarks/results/tune_relaxed.md). With ``tune_G_m`` the
+    points carry the G_m parameters (``gm_bounds``, ``noise_limit_hz`` as
+    in :func:`solve_relaxed`). Returns one record per start (as
+    :func:`solve_relaxed`, with ``refreshes`` and ``build_s``)."""
     log = log or (lambda *_: None)
     h = scenarios[0].step_s
     out = []
@@ -166,20 +210,22 @@ def optimize_starts(design, scenarios, K, weights, starts, *, t_p_min, t_p_max, 
         t0 = time.perf_counter()
         q0 = snap_q(q0, h, t_p_min)
         try:
-            model = RelaxedModel(design, scenarios, K, weights, q_ref=q0)
+            gkw = dict(gm_bounds=gm_bounds, noise_limit_hz=noise_limit_hz)
+            model = RelaxedModel(design, scenarios, K, weights, q_ref=q0, tune_G_m=tune_G_m)
             rec = solve_relaxed(model, [q0], t_p_min=t_p_min, t_p_max=t_p_max, e_bounds=e_bounds,
-                                schedule=schedule, max_iter=max_iter, log=log)[0]
+                                schedule=schedule, max_iter=max_iter, log=log, **gkw)[0]
             rec["build_s"] = [model.build_seconds]
             rec["dropped"] = model.dropped
             rec["refreshes"] = []
             for _ in range(int(n_refresh)):
                 qr = snap_q(rec["q"], h, t_p_min)
-                if np.allclose(qr, snap_q(rec["start"], h, t_p_min), rtol=1e-9):
+                q0s = snap_q(rec["start"], h, t_p_min)
+                if len(qr) == len(q0s) and np.allclose(qr, q0s, rtol=1e-9, atol=0.0):
                     break
-                m2 = RelaxedModel(design, scenarios, K, weights, q_ref=qr)
+                m2 = RelaxedModel(design, scenarios, K, weights, q_ref=qr, tune_G_m=tune_G_m)
                 rec["build_s"].append(m2.build_seconds)
                 r2 = solve_relaxed(m2, [qr], t_p_min=t_p_min, t_p_max=t_p_max, e_bounds=e_bounds,
-                                   schedule=schedule[-1:], max_iter=max_iter, log=log)[0]
+                                   schedule=schedule[-1:], max_iter=max_iter, log=log, **gkw)[0]
                 rec["refreshes"].append({k: r2[k] for k in ("start", "q", "status", "objective_start",
                                                             "objective", "iterations")})
                 rec["iterations"] += r2["iterations"]
@@ -237,7 +283,12 @@ def propose_candidates(design, train_results, *, spec, seed, n_train, n_scenario
     :func:`optimize_starts` from the paper's values and the best
     ``n_starts - 1`` evaluated candidates (by mean exact training cost), and
     returns the solutions (t_p snapped to the step grid, >= the minimum
-    dwell) plus the paper's point as ``Candidate(origin="relaxed-ipopt")``.
+    dwell) as ``Candidate(origin="relaxed-ipopt")``, after the paper's point.
+    With ``spec.tune_G_m`` the reference model's poles are decision variables
+    too (box ``spec.G_m_factor`` / ``spec.G_m_damping``, bandwidth <=
+    ``[mrac].noise_limit_hz``; a solution's bandwidth is re-checked
+    numerically and a violating one dropped) and the candidates carry them
+    (``Candidate.gm``; None where G_m stayed the design's).
     The job re-evaluates them on the exact simulator. When the training rows
     are not the exact simulator's (a stand-in evaluator: rows without
     ``switch_times_s``) it proposes nothing. Never raises: on any
@@ -267,21 +318,35 @@ def propose_candidates(design, train_results, *, spec, seed, n_train, n_scenario
         t_p_max = max(float(spec.t_p_range[1]), paper[2])
         lo = min(spec.e1_range[0], paper[0]) / 2
         hi = max(spec.e1_range[1] * spec.e2_ratio[1], paper[1]) * 2
-        ranked = sorted(((float(np.mean([r["cost"] for r in rows])), (c.e1, c.e2, c.t_p))
-                         for c, rows in (train_results or {}).items() if rows), key=lambda x: x[0])
-        starts = [paper]
-        for _, q in ranked:
+        ranked = sorted(((float(np.mean([r["cost"] for r in rows])), i, c)
+                         for i, (c, rows) in enumerate((train_results or {}).items()) if rows), key=lambda x: x[:2])
+        starts, start_gm = [paper], [None]
+        for _, _, c in ranked:
+            q = (float(c.e1), float(c.e2), float(c.t_p))
             if len(starts) >= n_starts:
                 break
-            if q != paper and q[0] < q[1] and t_p_min <= q[2] <= t_p_max and lo <= q[0] and q[1] <= hi:
-                starts.append(tuple(float(v) for v in q))
+            if (q, getattr(c, "gm", None)) != (paper, None) and q[0] < q[1] and t_p_min <= q[2] <= t_p_max \
+                    and lo <= q[0] and q[1] <= hi:
+                starts.append(q)
+                start_gm.append(getattr(c, "gm", None))
+        tune_gm = bool(getattr(spec, "tune_G_m", False))
+        gkw = {}
+        fam = None
+        if tune_gm:
+            from .reference_model import ReferenceModelFamily
+
+            fam = ReferenceModelFamily.from_tf(design.mrac.G_m)
+            # fastest G_m pole: h w <= 0.5 (the simulator refuses h w > 1, engine.MAX_H_OMEGA)
+            gkw = dict(tune_G_m=True, gm_bounds=fam.bounds(spec.G_m_factor, spec.G_m_damping, 0.5 / h),
+                       noise_limit_hz=float(design.mrac.noise_limit_hz))
+            starts = [tuple(q) + tuple(g if g is not None else fam.paper) for q, g in zip(starts, start_gm)]
         K, ksrc = (controller, "given") if controller is not None else _controller(design, log)
         env = design.extra.get("environment")
         n = max(1, min(int(n_scenarios), int(n_train)))
         scs = [sim.Scenario.from_spec(_scen.generate(spec, design.plant, seed, "train", i), env) for i in range(n)]
         w = CostWeights.from_spec(spec, design)
         recs = optimize_starts(design, scs, K, w, starts, t_p_min=t_p_min, t_p_max=t_p_max, e_bounds=(lo, hi),
-                               schedule=schedule, max_iter=max_iter, n_refresh=n_refresh, log=log)
+                               schedule=schedule, max_iter=max_iter, n_refresh=n_refresh, log=log, **gkw)
         LAST_RUN.update(starts=recs, status="ok", controller=ksrc, wall_s=time.perf_counter() - t0,
                         scenarios=[s.name for s in scs])
         for r in recs:
@@ -294,8 +359,16 @@ def propose_candidates(design, train_results, *, spec, seed, n_train, n_scenario
             if str(r["status"]).startswith("failed"):
                 continue
             q = snap_q(r["q"], h, t_p_min)
+            gm = None
+            if fam is not None and len(q) > 3 and not np.array_equal(np.asarray(q[3:]), np.asarray(fam.paper)):
+                gm = tuple(q[3:])
+                bw = fam.bandwidth_hz(gm)
+                if bw > gkw["noise_limit_hz"] * (1 + 1e-6):
+                    log(f"relaxed optimizer: dropped {q[:3]}: G_m bandwidth {bw:.4g} Hz above the noise limit")
+                    r["dropped"] = f"G_m bandwidth {bw:.4g} Hz above the noise limit"
+                    continue
             if q[0] < q[1]:
-                props.append(Candidate(q[0], q[1], q[2], "relaxed-ipopt"))
+                props.append(Candidate(q[0], q[1], q[2], "relaxed-ipopt", gm))
         return props
     except Exception as exc:  # noqa: BLE001 - the hook must never fail the job
         LAST_RUN.update(status=f"failed: {type(exc).__name__}: {exc}"[:300])
@@ -358,5 +431,5 @@ def benchmark(design_path="designs/zhang2005.toml", n_train=4, n_val=8, seed=0, 
 
 
 def snap_q(q, h, t_p_min):
-    """``(e1, e2, snap_t_p(t_p))``."""
-    return (float(q[0]), float(q[1]), snap_t_p(float(q[2]), h, t_p_min))
+    """``(e1, e2, snap_t_p(t_p)[, *g])`` (the G_m parameters ``g``, if any, unchanged)."""
+    return (float(q[0]), float(q[1]), snap_t_p(float(q[2]), h, t_p_min)) + tuple(float(v) for v in q[3:])
