@@ -73,6 +73,44 @@ def test_diophantine_reproduces_G_m_exactly_for_true_parameters():
     assert np.all(np.roots(R[0]).real < 0)                           # the RST denominator is stable here
 
 
+def test_rst_linear_map_and_casadi_blocks_equal_the_numpy_solve():
+    """The differentiable route of the relaxed tuning model (the Diophantine solve as a linear
+    map of A_m A_o, the controller halves and their ZOH traced with casadi) gives the
+    simulator's numpy RST and blocks. Tolerances: coefficients 1e-10 relative (the two
+    solves of the same equilibrated system differ by cond(Ms) * eps, measured <= 1.3e-12),
+    discretized matrices 1e-10 relative to their largest entry (the same Taylor expm, also
+    measured <= 5e-14 apart); a guarded row (b_hat ~ 0) is guarded in both."""
+    import casadi as ca
+
+    from workbench.sim.linear import expm_squarings
+    from workbench.sim.mrac import _ccf, _constants, rst_blocks, rst_from_map, rst_linear_map
+    from workbench.sim.ops import CasadiOps
+
+    th = np.array([D.plant.theta, [700.0, 80000.0, 3500.0], [300.0, 160000.0, 6500.0],
+                   [464.0, 119360.0, 1e-3 * 4775.0]])
+    R, S, T, ok = rst_solve(th, D)
+    W, rhs0, b, ok2 = rst_linear_map(th, D)
+    assert ok.tolist() == ok2.tolist() == [True, True, True, False]
+    _, Ao, Am, Bm = _constants(D)
+    ops = CasadiOps()
+    blocks = rst_blocks(R[:3], S[:3], T[:3], H)
+    for i in range(3):
+        Rl, Sl, Tl = rst_from_map(W[i], rhs0[i], b[i], list(Am), list(Bm), list(Ao), ops)
+        for got, want in ((Rl, R[i]), (Sl, S[i]), (Tl, T[i])):
+            got = np.array([float(ca.DM(x)) for x in got])
+            np.testing.assert_allclose(got, want, rtol=1e-10)
+        A1, B1, _, _ = _ccf(T[i:i + 1], R[i:i + 1])
+        sq = expm_squarings(np.block([[A1[0] * H, B1[0] * H], [np.zeros((1, 4))]])) + 1
+        cb = rst_blocks([ca.DM(x) for x in Rl], [ca.DM(x) for x in Sl], [ca.DM(x) for x in Tl], H, ops, (sq, sq))
+        for half_c, half_n in zip(cb, blocks):
+            for mc, mn in zip(half_c, half_n):
+                mc, mn = np.array(ca.DM(mc)), np.asarray(mn[i])
+                np.testing.assert_allclose(mc.reshape(mn.shape), mn, rtol=0, atol=1e-10 * np.max(np.abs(mn)))
+    with pytest.raises(ValueError, match="squarings"):
+        from workbench.sim.linear import expm_small
+        expm_small(ca.SX.sym("M", 2, 2), ops)
+
+
 def test_diophantine_guard_for_small_b():
     th = np.array([[464.0, 119360.0, 1e-3 * 4775.0], [464.0, 119360.0, -4775.0], [464.0, 119360.0, np.nan]])
     _, _, _, ok = rst_solve(th, D)

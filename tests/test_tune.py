@@ -52,7 +52,8 @@ def failing_task(p):
 # [tuning] spec
 # ---------------------------------------------------------------------------
 def _parse(design, raw):
-    return parse_tuning(raw, "tuning", {"plant": design.plant, "supervisor": design.supervisor})
+    return parse_tuning(raw, "tuning", {"plant": design.plant, "supervisor": design.supervisor,
+                                        "mrac": design.mrac})
 
 
 def test_spec_defaults_and_forms(design):
@@ -92,6 +93,9 @@ def test_spec_defaults_and_forms(design):
     ({"jumps": [2, 1]}, "tuning.jumps", "min <= max"),
     ({"bump_weight": -1.0}, "tuning.bump_weight", "non-negative"),
     ({"colour": "red"}, "tuning.colour", "unknown key"),
+    ({"tune_G_m": "yes"}, "tuning.tune_G_m", "true or false"),
+    ({"G_m_factor": 0.5}, "tuning.G_m_factor", "factor > 1"),
+    ({"G_m_damping": [1.0, 0.5]}, "tuning.G_m_damping", "lo <= hi"),
 ])
 def test_spec_rejects(design, raw, path, words):
     with pytest.raises(DesignError) as ei:
@@ -99,6 +103,51 @@ def test_spec_rejects(design, raw, path, words):
     assert ei.value.path == path
     assert words in str(ei.value)
     assert str(ei.value).startswith(path + ":")
+
+
+def test_spec_rejects_G_m_above_the_noise_limit(design):
+    """The design's own G_m must satisfy the bandwidth bound the tuning keeps (Sec. 4): its
+    -45 deg bandwidth is 31.6 Hz, so a 20 Hz noise limit is refused, naming the key."""
+    from dataclasses import replace
+
+    s = _parse(design, {})
+    assert s.noise_limit_hz == design.mrac.noise_limit_hz == 60.0 and s.tune_G_m
+    bad = replace(design.mrac, noise_limit_hz=20.0)
+    with pytest.raises(DesignError) as ei:
+        parse_tuning({}, "tuning", {"plant": design.plant, "supervisor": design.supervisor, "mrac": bad})
+    assert ei.value.path == "mrac.noise_limit_hz" and "31.59 Hz" in str(ei.value)
+
+
+def test_reference_model_family(design):
+    """G_m family through the paper's Eq. 9: its parameters give back Eq. 9's poles; every
+    member has unity DC gain, the design's zeros and relative degree 4, stable poles; the
+    bandwidth is the paper's -45 deg one (31.6 Hz, "32 Hz" in the paper) and the smooth
+    bandwidth constraints agree with it in sign."""
+    from workbench.tune.reference_model import ReferenceModelFamily
+
+    G = design.mrac.G_m
+    fam = ReferenceModelFamily.from_tf(G)
+    assert fam.kinds == ("pair", "pair", "real", "real") and fam.n == 6
+    np.testing.assert_allclose(sorted(np.array(fam.tf(fam.paper).poles), key=lambda c: (c.real, c.imag)),
+                               sorted(np.array(G.poles), key=lambda c: (c.real, c.imag)), rtol=1e-12)
+    assert fam.bandwidth_hz(fam.paper) == pytest.approx(31.59, abs=0.01)
+    rng = np.random.default_rng(0)
+    lb, ub = fam.bounds(2.0, (0.3, 1.5), 1000.0)
+    for _ in range(20):
+        p = rng.uniform(lb, ub)
+        tf = fam.tf(p)
+        assert abs(tf.dc_gain() - 1.0) < 1e-12 and tf.relative_degree == 4 and tf.is_stable()
+        np.testing.assert_allclose(sorted(np.real(tf.zeros)), [-100.0, -1.6])
+        # the -45 deg crossing: phase there is -pi/4 (the bisection to 1e-15 relative)
+        bw = fam.bandwidth_hz(p)
+        assert fam.phase(p, 2 * np.pi * bw) == pytest.approx(-np.pi / 4, abs=1e-9)
+        ok = max(fam.bandwidth_constraints(p, 60.0)) <= 0
+        assert ok == (bw <= 60.0) or abs(bw - 60.0) < 1.0
+        num, den = fam.polys(p)                         # the generic polynomials = the TFSpec's
+        np.testing.assert_allclose(den, tf.den, rtol=1e-10)
+        np.testing.assert_allclose(num, tf.num, rtol=1e-10)
+    d = fam.describe(p)
+    assert d["dc_gain"] == pytest.approx(1.0) and d["relative_degree"] == 4 and len(d["poles"]) == 6
 
 
 def test_spec_error_before_work_cli(tmp_path, design_path, capsys):
@@ -348,6 +397,35 @@ def test_candidates_respect_constraints(design):
         assert s.e2_ratio[0] <= x.e2 / x.e1 <= s.e2_ratio[1] + 1e-12
         assert s.t_p_range[0] - s.step_s / 2 <= x.t_p <= s.t_p_range[1] + s.step_s / 2
     assert make_candidates(design, s, 0) == c and make_candidates(design, s, 1) != c
+
+
+def test_tuned_design_with_G_m_loads_and_simulates(design_path, tmp_path, capsys):
+    """A tuned G_m is written into [mrac] (roots form); workbench.design.load takes it back
+    unchanged (poles 1e-12, DC gain 1) and the simulate CLI runs the file."""
+    from workbench import simulate
+    from workbench.design import load
+    from workbench.tune.reference_model import ReferenceModelFamily
+
+    D = load(design_path)
+    fam = ReferenceModelFamily.from_tf(D.mrac.G_m)
+    g = tuple(np.array(fam.paper) + np.array([0.2, 0.1, -0.1, 0.05, 0.3, -0.2]))
+    c = Candidate(1.25e-5, 2.5e-5, 0.3, "relaxed-ipopt", g)
+    assert c.key != Candidate(1.25e-5, 2.5e-5, 0.3).key and c.as_dict()["G_m"] == list(g)
+    text = design_path.read_text()
+    out = tuned_design_text(text, c, G_m=fam.tf(g))
+    assert "[mrac] G_m (Eq. 9) replaced" in out.splitlines()[0]
+    p = tmp_path / "t.toml"
+    p.write_text(out)
+    d = load(p)
+    key = lambda z: (z.real, z.imag)  # noqa: E731
+    np.testing.assert_allclose(sorted(d.mrac.G_m.poles, key=key), sorted(fam.tf(g).poles, key=key), rtol=1e-12)
+    assert d.mrac.G_m.dc_gain() == pytest.approx(1.0, abs=1e-12) and d.mrac.G_m.relative_degree == 4
+    assert d.mrac.forgetting_factor == D.mrac.forgetting_factor and d.supervisor.e1 == 1.25e-5
+    rc = simulate.main([str(p), "--scenario", "fault", "--mode", "mrac", "--controller", "builtin",
+                        "--out", str(tmp_path / "sim")])
+    assert rc == 0, capsys.readouterr().err
+    m = json.loads((tmp_path / "sim" / "metrics.json").read_text())
+    assert m["status"] == "ok"
 
 
 def test_tuned_design_loads(design_path, tmp_path):

@@ -29,7 +29,12 @@ def setup(design_path):
                       theta0=tuple(np.array(th) * 1.1), noise_seed=1,
                       environment=D.extra.get("environment"), name="short")
     model = RelaxedModel(D, [sc], K, w, q_ref=Q)
-    return dict(D=D, ts=ts, K=K, w=w, sc=sc, model=model)
+    model_gm = RelaxedModel(D, [sc], K, w, q_ref=Q, tune_G_m=True)
+    return dict(D=D, ts=ts, K=K, w=w, sc=sc, model=model, model_gm=model_gm)
+
+
+# a G_m moved inside the tuning box: both pole pairs 10 % faster / slower, dampings changed
+G_MOVE = np.array([0.1, 0.0, -0.1, 0.05, 0.0, 0.0])
 
 
 def test_exact_operations_reproduce_the_simulator(setup):
@@ -43,6 +48,24 @@ def test_exact_operations_reproduce_the_simulator(setup):
     assert me.value(Q) == pytest.approx(ex["cost"], rel=1e-9)
     for k in ("rms_ratio", "bump", "wrong_fraction"):
         assert b[k] == pytest.approx(ex[k], rel=1e-8, abs=1e-12)
+
+
+def test_exact_operations_reproduce_the_simulator_with_G_m(setup):
+    """With G_m's poles as decision variables the exact-operation model is still the simulator:
+    at the paper's point (Eq. 9 verbatim) and, rebuilt there, at a moved G_m (the simulator run
+    with that unity-DC-gain G_m). Same tolerances as without G_m."""
+    s = setup
+    fam = s["model_gm"].family
+    for g in (None, np.array(fam.paper) + G_MOVE):
+        x = Q if g is None else tuple(Q) + tuple(g)
+        me = RelaxedModel(s["D"], [s["sc"]], s["K"], s["w"], q_ref=x, exact=True, tune_G_m=True)
+        ex = exact_costs(s["D"], [s["sc"]], s["K"], x, s["w"])[0]
+        assert me.nz == 9 and me.value(x) == pytest.approx(ex["cost"], rel=1e-9)
+        b = me.breakdown(x)[0]
+        for k in ("rms_ratio", "bump", "wrong_fraction"):
+            assert b[k] == pytest.approx(ex[k], rel=1e-8, abs=1e-12)
+    # the moved G_m really changes the loop (else the check above says nothing)
+    assert abs(ex["cost"] - exact_costs(s["D"], [s["sc"]], s["K"], Q, s["w"])[0]["cost"]) > 1e-3
 
 
 def test_relaxed_converges_to_exact(setup):
@@ -74,6 +97,49 @@ def test_gradient_matches_central_differences(setup):
     z, p, d = np.log(Q), m.sharpness(k), 1e-6
     fd = np.array([(float(m.J(z + d * e, p)) - float(m.J(z - d * e, p))) / (2 * d) for e in np.eye(3)])
     assert np.linalg.norm(g - fd) / np.linalg.norm(g) < 2e-3
+
+
+def test_gradient_in_G_m_matches_central_differences(setup):
+    """The same check on the model that also tunes G_m's poles: the gradient w.r.t. all nine
+    decision variables (log e1, log e2, log t_p, log w and log zeta of both pole pairs, log of
+    both real poles) vs central differences, step 1e-6, k = 100. Whole vector: 2e-3 as above
+    (the t_p component dominates the error). The six G_m components alone: 1e-4 relative: G_m
+    does not move window ends, so only the O(step^2) truncation (~1e-8 here) and rounding
+    (J ~ 4: ~1e-9 / step per component) remain (measured 2e-6)."""
+    m = setup["model_gm"]
+    k = 100.0
+    x = tuple(Q) + tuple(m.family.paper)
+    J, g = m.value_and_grad(x, k)
+    assert g.shape == (9,) and np.all(np.isfinite(g)) and np.linalg.norm(g[3:]) > 1e-2
+    z, p, d = m.to_z(x), m.sharpness(k), 1e-6
+    fd = np.array([(float(m.J(z + d * e, p)) - float(m.J(z - d * e, p))) / (2 * d) for e in np.eye(9)])
+    assert np.linalg.norm(g - fd) / np.linalg.norm(g) < 2e-3
+    assert np.linalg.norm(g[3:] - fd[3:]) / np.linalg.norm(g[3:]) < 1e-4
+    # at the paper's G_m the model with G_m is the model without it (P = P_exact exactly there)
+    assert J == pytest.approx(setup["model"].value(Q, k), rel=1e-12)
+
+
+def test_ipopt_with_G_m_is_feasible(setup):
+    """IPOPT over (e1, e2, t_p, G_m): the result keeps e2 >= 1.05 e1, the dwell bound, the G_m
+    box and G_m's bandwidth (-45 deg) at or below the noise limit; a start above the noise
+    limit is refused before any solve."""
+    m = setup["model_gm"]
+    fam, ts = m.family, setup["ts"]
+    box = fam.bounds(ts.G_m_factor, ts.G_m_damping, 0.5 / m.h)
+    noise = setup["D"].mrac.noise_limit_hz
+    r = solve_relaxed(m, [Q], t_p_min=0.05, t_p_max=0.5, schedule=(100.0,), max_iter=6, gm_bounds=box,
+                      noise_limit_hz=noise)[0]
+    assert len(r["q"]) == 9 and r["objective"] <= r["objective_start"] * (1 + 1e-9)
+    e1, e2, tp, *g = r["q"]
+    assert e2 >= 1.05 * e1 * (1 - 1e-9) and 0.05 * (1 - 1e-9) <= tp <= 0.5 * (1 + 1e-9)
+    assert np.all(np.array(g) >= np.array(box[0]) - 1e-9) and np.all(np.array(g) <= np.array(box[1]) + 1e-9)
+    assert fam.bandwidth_hz(g) <= noise * (1 + 1e-6)
+    fast = np.array(fam.paper) + np.log([1.6, 0.6, 1.6, 0.6, 1.0, 1.6])    # inside the box, too fast
+    assert fam.bandwidth_hz(fast) > noise
+    with pytest.raises(ValueError, match="noise limit"):
+        solve_relaxed(m, [tuple(Q) + tuple(fast)], t_p_min=0.05, t_p_max=0.5, gm_bounds=box, noise_limit_hz=noise)
+    with pytest.raises(ValueError, match="noise_limit_hz"):
+        solve_relaxed(m, [Q], t_p_min=0.05, t_p_max=0.5, gm_bounds=box)
 
 
 def test_ipopt_improves_or_keeps_and_is_feasible(setup):
