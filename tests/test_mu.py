@@ -1,4 +1,4 @@
-"""Tests of workbench.mu: block structures, certified μ bounds, D-scale fits, D-K iteration.
+"""Tests of workbench.mu: block structures, certified μ bounds (D-K iteration: tests/test_dk.py).
 
 Tolerances: the upper bound is an exact σ̄ at the returned D (so "equal to a
 known value" is asserted to 1e-6 relative where the optimum is attained by a
@@ -15,8 +15,8 @@ import control
 from hypothesis import given, settings, strategies as st, HealthCheck
 
 from workbench.errors import SystemShapeError
-from workbench.mu import (Block, BlockStructure, as_block_structure, dk_iteration, fit_dscale,
-                          frequency_response, mu_bounds, mu_upper_lmi)
+from workbench.mu import (Block, BlockStructure, as_block_structure, frequency_response, mu_bounds,
+                          mu_upper_lmi)
 
 
 def crandn(rng, *shape):
@@ -228,71 +228,6 @@ def test_frequency_response_array_input_and_warm_start_shapes():
         mu_bounds(Ms, [(1, 1), (4, 2)], w[:3])
 
 
-# ---------------------------------------------------------------------------
-# D-scale fitting and D-K iteration
-# ---------------------------------------------------------------------------
-def test_fit_dscale_recovers_first_order_scale():
-    w = np.logspace(-2, 3, 200)
-    d = 3.0 * np.abs((1j * w + 1.0) / (1j * w + 10.0))
-    f = fit_dscale(w, d)
-    assert f.order == 1
-    assert f.max_log_error < np.log1p(1e-3)
-    assert np.all(f.poles < 0) and np.all(f.zeros < 0)
-    mag = np.abs(frequency_response(f.tf, w)[:, 0, 0])
-    assert np.allclose(mag, d, rtol=1e-3)
-    inv = np.abs(frequency_response(f.inverse, w)[:, 0, 0])
-    assert np.allclose(inv * mag, 1.0, rtol=1e-9)
-
-
-def test_fit_dscale_constant_and_bad_input():
-    f = fit_dscale(np.logspace(0, 1, 5), np.full(5, 2.0))
-    assert f.order == 0 and np.isclose(f.gain, 2.0)
-    with pytest.raises(SystemShapeError):
-        fit_dscale([1, 2], [1.0])
-
-
-def _small_rp_plant():
-    """SISO plant 1/(s+1) with input multiplicative uncertainty W_i and sensitivity weight W_p.
-
-    Inputs [w_Δ, d, u], outputs [z_Δ, e, y]:  z = W_i u, e = W_p (G (u + w) + d), y = −(G (u + w) + d).
-    """
-    # states [x_G, x_Wi, x_Wp]; G = 2/(s+1), W_i = 2 (s+0.4)/(s+4), W_p = 0.5 + 0.975/(s+0.05)
-    A = [[-1.0, 0, 0], [0, -4.0, 0], [1.0, 0, -0.05]]
-    B = [[2.0, 0, 2.0], [0, 0, 1.0], [0, 1.0, 0]]
-    C = [[0, -7.2, 0], [0.5, 0, 0.975], [-1.0, 0, 0]]
-    D = [[0, 0, 2.0], [0, 0.5, 0], [0, -1.0, 0]]
-    return control.ss(A, B, C, D)
-
-
-def test_dk_iteration_small_problem():
-    P = _small_rp_plant()
-    om = np.logspace(-3, 3, 60)
-    res = dk_iteration(P, 1, 1, [(1, 1), (1, 1)], omega=om, max_iter=4)  # workbench.hinf.hinfsyn_lmi
-    assert res.ok and res.K is not None
-    first = res.iterations[0]
-    assert first.fit_orders == (0, 0)
-    assert all(np.isfinite(it.mu_peak) for it in res.iterations)
-    # μ never exceeds the first (unscaled) H∞ design's μ and every step reports γ and order
-    assert res.mu_peak <= first.mu_peak * (1 + 1e-3)
-    assert min(it.mu_peak for it in res.iterations) <= first.mu_peak
-    assert all(it.controller_order >= 1 and it.gamma > 0 for it in res.iterations)
-    # two blocks: μ is exact, so lower ≈ upper at the peak
-    assert res.mu.peak_gap < 1e-3
-    assert res.status in ("converged", "max_iter")
-
-
-def _never(*_a, **_k):
-    raise AssertionError("synthesis must not be reached for a bad structure")
-
-
-def test_dk_iteration_rejects_bad_sizes():
-    P = _small_rp_plant()
-    with pytest.raises(SystemShapeError):
-        dk_iteration(P, 1, 1, [(1, 1)], synthesize=_never)
-    with pytest.raises(SystemShapeError):
-        dk_iteration(P, 1, 1, [(-1, 0), (1, 1)], synthesize=_never)
-
-
 def skogestad_p325():
     from workbench.examples import skogestad_p325 as example
 
@@ -307,15 +242,3 @@ def test_skogestad_inverse_controller_mu():
     r = mu_bounds(N, [(1, 1), (1, 1), (2, 2)], np.logspace(-3, 3, 61))
     assert 5.7 < r.peak_upper < 5.85
     assert r.peak_gap < 1e-3
-
-
-@pytest.mark.slow
-def test_dk_iteration_skogestad():
-    """D-K on S&P p.325: μ drops from 1.18 (H∞ design) to ≈ 1.03–1.05 (S&P report 1.02 after 3 steps)."""
-    from workbench.hinf import hinfsyn_riccati
-    P, _ = skogestad_p325()
-    res = dk_iteration(P, 2, 2, [(1, 1), (1, 1), (2, 2)], omega=np.logspace(-3, 3, 61), max_iter=4,
-                       synthesize=hinfsyn_riccati)
-    assert res.K is not None
-    assert res.iterations[0].mu_peak > 1.1
-    assert res.mu_peak < 1.06

@@ -1,0 +1,235 @@
+"""Tests of workbench.dk: D-scale fits and μ-synthesis by D-K iteration.
+
+Tolerances: μ bounds are certified (lower ≤ μ ≤ upper), so "upper ≥ lower" is
+asserted up to 1e-9 rounding; with ≤ 3 full blocks the D-scaled bound is
+exact and the gap is asserted < 1e-3 (the issue's accuracy target).  The
+D-K μ of the returned K is the best iteration's, re-analysed on an adaptive
+grid that contains the DK grid, so it may exceed the fixed-grid value only
+by what refinement finds between grid points: 1e-3 relative.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import control
+
+from workbench.errors import SystemShapeError
+from workbench.mu import dk_iteration, fit_dscale, frequency_response, mu_bounds   # re-exported
+from workbench import dk
+from workbench.norms import is_stable, lft_lower
+
+
+# ---------------------------------------------------------------------------
+# D-scale fitting
+# ---------------------------------------------------------------------------
+def test_reexport_is_the_dk_module():
+    assert dk_iteration is dk.dk_iteration and fit_dscale is dk.fit_dscale
+
+
+def test_fit_dscale_recovers_first_order_scale():
+    w = np.logspace(-2, 3, 200)
+    d = 3.0 * np.abs((1j * w + 1.0) / (1j * w + 10.0))
+    f = fit_dscale(w, d)
+    assert f.order == 1 and f.within_tol
+    assert f.max_log_error < np.log1p(1e-3)
+    assert np.all(f.poles < 0) and np.all(f.zeros < 0)
+    mag = np.abs(frequency_response(f.tf, w)[:, 0, 0])
+    assert np.allclose(mag, d, rtol=1e-3)
+    assert np.allclose(f.magnitude(w), mag, rtol=1e-9)      # the model formula is the realized system
+    inv = np.abs(frequency_response(f.inverse, w)[:, 0, 0])
+    assert np.allclose(inv * mag, 1.0, rtol=1e-9)
+
+
+def test_fit_dscale_constant_and_bad_input():
+    f = fit_dscale(np.logspace(0, 1, 5), np.full(5, 2.0))
+    assert f.order == 0 and np.isclose(f.gain, 2.0)
+    with pytest.raises(SystemShapeError, match="equal-length"):
+        fit_dscale([1, 2], [1.0])
+    with pytest.raises(SystemShapeError, match="weights"):
+        fit_dscale([1, 2], [1.0, 2.0], weights=[1.0])
+    with pytest.raises(SystemShapeError, match="tol"):
+        fit_dscale([1, 2], [1.0, 2.0], tol=0.0)
+
+
+def test_fit_dscale_roots_stay_in_the_data_range():
+    """Data that ask for a root far outside the grid (here a slope that never
+    ends) get roots clamped to one decade beyond it: no 1e14 rad/s poles."""
+    w = np.logspace(-1, 2, 60)
+    d = w ** 1.5
+    f = fit_dscale(w, d, order=3, root_range=10.0)
+    roots = np.abs(np.r_[f.zeros, f.poles])
+    assert roots.min() >= 1e-2 * (1 - 1e-9) and roots.max() <= 1e3 * (1 + 1e-9)
+    assert is_stable(f.tf) and is_stable(f.inverse)
+
+
+# ---------------------------------------------------------------------------
+# D-K iteration on a small robust-performance problem
+# ---------------------------------------------------------------------------
+def _small_rp_plant():
+    """SISO plant with input multiplicative uncertainty W_i and sensitivity weight W_p.
+
+    Inputs [w_Δ, d, u], outputs [z_Δ, e, y]:  z = W_i u, e = W_p (G (u + w) + d), y = −(G (u + w) + d).
+    """
+    # states [x_G, x_Wi, x_Wp]; G = 2/(s+1), W_i = 2 (s+0.4)/(s+4), W_p = 0.5 + 0.975/(s+0.05)
+    A = [[-1.0, 0, 0], [0, -4.0, 0], [1.0, 0, -0.05]]
+    B = [[2.0, 0, 2.0], [0, 0, 1.0], [0, 1.0, 0]]
+    C = [[0, -7.2, 0], [0.5, 0, 0.975], [-1.0, 0, 0]]
+    D = [[0, 0, 2.0], [0, 0.5, 0], [0, -1.0, 0]]
+    return control.ss(A, B, C, D)
+
+
+@pytest.fixture(scope="module")
+def small_dk():
+    P = _small_rp_plant()
+    om = np.logspace(-3, 3, 60)
+    res = dk_iteration(P, 1, 1, [(1, 1), (1, 1)], omega=om, max_iter=4)   # hinfsyn_lmi K steps
+    return P, om, res
+
+
+def test_dk_small_every_iteration_verified(small_dk):
+    P, om, res = small_dk
+    assert res.ok and res.status in ("converged", "max_iter"), res.reason
+    assert len(res.iterations) >= 2            # at least one D step was taken
+    for it in res.iterations:
+        assert it.closed_loop_stable and it.verified
+        assert it.mu_peak >= it.mu_peak_lower * (1 - 1e-9)
+        assert it.mu_peak_lower > 0
+        assert it.controller_order >= 1 and it.gamma > 0
+        # independent re-check: the recorded K stabilises the unscaled loop and has that μ
+        N = lft_lower(P, it.K, 1, 1)
+        assert is_stable(N)
+        r = mu_bounds(N, [(1, 1), (1, 1)], om, adaptive=False)
+        assert np.isclose(r.peak_upper, it.mu_peak, rtol=1e-6)
+        assert r.peak_gap < 1e-3           # two full blocks: the bound is exact
+    first = res.iterations[0]
+    assert first.fit_orders == (0, 0) and first.k_step == "hinfsyn_lmi"
+    # D = 1 in the first step: μ ≤ σ̄ ≤ ‖N‖∞ = γ
+    assert first.mu_peak <= first.gamma * (1 + 1e-6)
+
+
+def test_dk_small_returns_the_best_iteration(small_dk):
+    P, om, res = small_dk
+    mus = [it.mu_peak for it in res.iterations]
+    first = res.iterations[0]
+    assert res.best_iteration == int(np.argmin(mus))
+    assert res.K is res.iterations[res.best_iteration].K
+    assert min(mus) <= first.mu_peak
+    # the final (adaptive) analysis of the best K: never far above its grid value, bracketed
+    assert res.mu_peak <= min(mus) * (1 + 1e-3)
+    assert res.mu_peak >= res.mu_peak_lower * (1 - 1e-9)
+    assert res.mu_peak <= first.mu_peak * (1 + 1e-3)
+    # this problem does gain from D-scaling: more than 1 % below the plain H∞ design
+    assert res.mu_peak < 0.99 * first.mu_peak
+
+
+def test_dk_small_fits_stable_min_phase_and_within_tolerance(small_dk):
+    """Each D step's fits: stable, minimum phase, and σ̄(D_fit N D_fit⁻¹) within the
+    reported fit error of the per-frequency μ̄ — recomputed here from the realized
+    d(s) (state space), not from the fit's own magnitude formula."""
+    P, om, res = small_dk
+    from workbench.mu import _indicators, as_block_structure
+    bs = as_block_structure([(1, 1), (1, 1)])
+    Prow, Pcol = _indicators(bs)
+    for prev, it in zip(res.iterations[:-1], res.iterations[1:]):
+        fits = it.fits
+        assert fits[-1] is None                   # the last block is normalised to d = 1
+        for f in fits[:-1]:
+            assert np.all(f.poles < 0) and np.all(f.zeros < 0)
+            assert is_stable(f.tf) and is_stable(f.inverse)
+        N = lft_lower(P, prev.K, 1, 1)
+        r = mu_bounds(N, bs, om, adaptive=False)
+        Ms = frequency_response(N, om)
+        mags = np.ones((om.size, 2))
+        mags[:, 0] = np.abs(frequency_response(fits[0].tf, om)[:, 0, 0])
+        A = (mags @ Prow.T)[:, :, None] * Ms / (mags @ Pcol.T)[:, None, :]
+        s = np.linalg.norm(A, 2, axis=(1, 2))
+        assert np.all(s >= r.upper * (1 - 1e-6))  # μ̄ is the minimum over D
+        err = np.max((r.upper / r.peak_upper) * (s - r.upper) / r.peak_upper)
+        assert err <= it.fit_error + 1e-6
+        assert np.isclose(s.max(), it.fit_peak, rtol=1e-6)
+        # automatic order: within fit_tol (0.01), or the largest order was needed
+        assert it.fit_error <= 0.01 or it.fit_orders[0] == 4
+        # the previous K is feasible for the scaled K step: its γ bounds the grid peak
+        assert it.fit_peak <= it.gamma_bound * (1 + 1e-6)
+
+
+# ---------------------------------------------------------------------------
+# failures are statuses
+# ---------------------------------------------------------------------------
+class _Failed:
+    K = None
+    gamma = np.nan
+    ok = False
+    status = "solver_error"
+    reason = "deliberate"
+
+
+def _fail(*_a, **_k):
+    return _Failed()
+
+
+def _never(*_a, **_k):
+    raise AssertionError("synthesis must not be reached for a bad structure")
+
+
+def test_dk_first_k_step_failure_is_a_status():
+    res = dk_iteration(_small_rp_plant(), 1, 1, [(1, 1), (1, 1)], omega=np.logspace(-2, 2, 20),
+                       synthesize=_fail, fallback=None)
+    assert res.K is None and not res.ok
+    assert res.status == "synthesis_failed" and "solver_error" in res.reason
+    assert len(res.iterations) == 1 and res.iterations[0].controller_order == -1
+
+
+def test_dk_fallback_k_step_is_recorded():
+    from workbench.hinf import hinfsyn_lmi
+    res = dk_iteration(_small_rp_plant(), 1, 1, [(1, 1), (1, 1)], omega=np.logspace(-2, 2, 20),
+                       synthesize=_fail, fallback=hinfsyn_lmi, max_iter=1, final_adaptive=False)
+    assert res.ok
+    assert res.iterations[0].k_step.startswith("hinfsyn_lmi (fallback: _fail solver_error")
+
+
+def test_dk_iteration_rejects_bad_input():
+    P = _small_rp_plant()
+    with pytest.raises(SystemShapeError, match="need 2x2"):
+        dk_iteration(P, 1, 1, [(1, 1)], synthesize=_never)
+    with pytest.raises(SystemShapeError, match="complex full"):
+        dk_iteration(P, 1, 1, [(-1, 0), (1, 1)], synthesize=_never)
+    with pytest.raises(SystemShapeError, match="max_iter"):
+        dk_iteration(P, 1, 1, [(1, 1), (1, 1)], max_iter=0, synthesize=_never)
+    with pytest.raises(SystemShapeError, match="fallback"):
+        dk_iteration(P, 1, 1, [(1, 1), (1, 1)], fallback="slycot", synthesize=_never)
+
+
+def test_dk_report_turns_an_error_into_a_status():
+    """`synthesize --dk` must not crash on a D-K failure: the report entry carries it."""
+    from workbench.analysis import dk_report
+    from workbench.design import load
+    from workbench.interconnect import generalized_plant
+    design = load("designs/zhang2005.toml")
+    out, mu_res = dk_report(design, generalized_plant(design), max_iter=0)
+    assert out["status"] == "error" and "max_iter" in out["reason"]
+    assert out["mu_upper_peak"] is None and mu_res is None
+
+
+# ---------------------------------------------------------------------------
+# Skogestad & Postlethwaite p. 325 (dkpy's example), slow
+# ---------------------------------------------------------------------------
+@pytest.mark.slow
+def test_dk_iteration_skogestad_lmi():
+    """D-K with LMI K steps on S&P p.325: μ from 1.19 (H∞ design) to ≤ 1.05.
+
+    dkpy 0.1.9 DkIterAutoOrder reaches 1.036, S&P (2006, §8.12.4) report
+    1.02 after three iterations with higher-order fits.  Our LMI K step backs off
+    1 % from γ_opt (``backoff=1.01``) for a well-conditioned controller, so a
+    result up to ~1 % above dkpy's is expected: 1.05 is dkpy's 1.036 plus that
+    1 % and a 0.3 % allowance for the fitted (not optimal) D-scales.
+    """
+    from workbench.examples import skogestad_p325
+    P, _ = skogestad_p325()
+    res = dk_iteration(P, 2, 2, [(1, 1), (1, 1), (2, 2)], omega=np.logspace(-3, 3, 61), max_iter=4)
+    assert res.ok, res.reason
+    assert res.iterations[0].mu_peak > 1.15
+    assert all(it.verified and it.mu_peak >= it.mu_peak_lower * (1 - 1e-9) for it in res.iterations)
+    assert res.mu_peak <= 1.05
+    assert res.mu_peak >= res.mu_peak_lower * (1 - 1e-9)
