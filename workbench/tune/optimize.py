@@ -379,12 +379,15 @@ def propose_candidates(design, train_results, *, spec, seed, n_train, n_scenario
 def benchmark(design_path="designs/zhang2005.toml", n_train=4, n_val=8, seed=0, schedule=SCHEDULE, max_iter=10,
               n_lhs=2, n_refresh=1, log=print):
     """Numbers for ``benchmarks/results/tune_relaxed.md``: model build, one
-    objective + gradient, IPOPT per start, relaxed and exact costs (training
-    and held-out) of each solution vs the paper's values. Returns a dict."""
+    objective + gradient, the gradient check (central differences, k = 100),
+    IPOPT per start (over e1, e2, t_p and, with ``[tuning].tune_G_m``, G_m's
+    poles), relaxed and exact costs (training and held-out) of each solution
+    vs the paper's values. Returns a dict."""
     from .. import scenarios as _scen
     from .. import sim
     from .job import make_candidates
     from .objective import CostWeights
+    from .reference_model import ReferenceModelFamily
     from .spec import load
 
     design, spec = load(design_path)
@@ -394,8 +397,13 @@ def benchmark(design_path="designs/zhang2005.toml", n_train=4, n_val=8, seed=0, 
     tr = [sim.Scenario.from_spec(_scen.generate(spec, design.plant, seed, "train", i), env) for i in range(n_train)]
     va = [sim.Scenario.from_spec(_scen.generate(spec, design.plant, seed, "validate", i), env) for i in range(n_val)]
     sup = design.supervisor
-    paper = (sup.e1, sup.e2, sup.t_p)
-    model = RelaxedModel(design, tr, K, w, q_ref=paper)
+    h = spec.step_s
+    fam = ReferenceModelFamily.from_tf(design.mrac.G_m)
+    tune_gm = bool(spec.tune_G_m)
+    gkw = dict(tune_G_m=True, gm_bounds=fam.bounds(spec.G_m_factor, spec.G_m_damping, 0.5 / h),
+               noise_limit_hz=float(design.mrac.noise_limit_hz)) if tune_gm else {}
+    paper = (sup.e1, sup.e2, sup.t_p) + (tuple(fam.paper) if tune_gm else ())
+    model = RelaxedModel(design, tr, K, w, q_ref=paper[:3], tune_G_m=tune_gm)
     tr = model.scenarios                     # without those that diverged at the paper's point
     t0 = time.perf_counter()
     model.value_and_grad(paper, schedule[-1])
@@ -403,29 +411,44 @@ def benchmark(design_path="designs/zhang2005.toml", n_train=4, n_val=8, seed=0, 
     t0 = time.perf_counter()
     model.value(paper, schedule[-1])
     t_val = time.perf_counter() - t0
-    h = spec.step_s
+    # gradient check (as tests/test_tune_relaxed.py, here on the training batch)
+    kc, d = 100.0, 1e-6
+    _, g = model.value_and_grad(paper, kc)
+    z, pk = model.to_z(paper), model.sharpness(kc)
+    fd = np.array([(float(model.J(z + d * e, pk)) - float(model.J(z - d * e, pk))) / (2 * d) for e in np.eye(model.nz)])
+    gcheck = dict(k=kc, step=d, grad=g.tolist(), fd=fd.tolist(),
+                  rel_error=float(np.linalg.norm(g - fd) / np.linalg.norm(g)),
+                  rel_error_G_m=float(np.linalg.norm(g[3:] - fd[3:]) / np.linalg.norm(g[3:])) if tune_gm else None)
     t_p_min = max(spec.min_dwell_s, 2 * h)
-    starts = [paper] + [(c.e1, c.e2, c.t_p) for c in make_candidates(design, spec, seed)[1:1 + n_lhs]]
+    extra = tuple(fam.paper) if tune_gm else ()
+    starts = [paper] + [(c.e1, c.e2, c.t_p) + extra for c in make_candidates(design, spec, seed)[1:1 + n_lhs]]
     recs = optimize_starts(design, tr, K, w, starts, t_p_min=t_p_min, t_p_max=spec.t_p_range[1],
                            e_bounds=(spec.e1_range[0] / 2, spec.e1_range[1] * spec.e2_ratio[1] * 2),
-                           schedule=schedule, max_iter=max_iter, n_refresh=n_refresh, log=log)
+                           schedule=schedule, max_iter=max_iter, n_refresh=n_refresh, log=log, **gkw)
     kf = schedule[-1]
 
     def ex(q, scs):
         return float(np.mean([r["cost"] for r in exact_costs(design, scs, K, q, w)]))
 
-    rows = [dict(point="paper", q=list(paper), relaxed=model.value(paper, kf), exact_train=ex(paper, model.scenarios),
-                 exact_val=ex(paper, va))]
+    def gm_info(q):
+        if len(q) <= 3:
+            return None
+        return dict(bandwidth_hz=fam.bandwidth_hz(q[3:]), natural_frequencies_rad_s=[
+            float(v) for v in fam.describe(q[3:])["natural_frequencies_rad_s"]], dampings=fam.describe(q[3:])["dampings"])
+
+    rows = [dict(point="paper", q=list(paper), relaxed=model.value(paper, kf), exact_train=ex(paper[:3], model.scenarios),
+                 exact_val=ex(paper[:3], va), G_m=gm_info(paper))]
     for i, r in enumerate(recs):
         q = snap_q(r["q"], h, t_p_min)
         rows.append(dict(point=f"start {i}", start=r["start"], q=list(q), status=r["status"],
                          iterations=r["iterations"], wall_s=r["wall_s"], relaxed_start=r["objective_start"],
                          relaxed=r["objective"], exact_start_train=ex(snap_q(r["start"], h, t_p_min), tr),
                          exact_train=ex(q, tr), exact_val=ex(q, va), rounds=r.get("rounds"),
-                         refreshes=r.get("refreshes")))
+                         refreshes=r.get("refreshes"), G_m=gm_info(q)))
     out = dict(controller=ksrc, build_s=model.build_seconds, value_s=t_val, value_grad_s=t_grad,
                n_train=len(model.scenarios), dropped=model.dropped, n_steps=model.N, n_val=n_val,
-               schedule=list(schedule), rows=rows)
+               schedule=list(schedule), tune_G_m=tune_gm, nz=model.nz, gradient_check=gcheck,
+               gm_columns=getattr(model, "gm_columns", None), rows=rows)
     log(out)
     return out
 

@@ -79,6 +79,14 @@ class TuningSpec:
         Candidate box of the supervisor parameters (Sec. 6.1).
     starts : tuple of tuple
         Extra candidates ``(e1, e2, t_p)``, each with ``e1 < e2``.
+    tune_G_m, G_m_factor, G_m_damping : bool, float, tuple
+        Whether the relaxed optimiser also tunes the reference model's poles
+        (Eq. 9, :mod:`workbench.tune.reference_model`), the box of its natural
+        frequencies / real poles (``[1/f, f]`` times the design's) and the
+        damping range of its pole pairs.
+    noise_limit_hz : float
+        ``[mrac].noise_limit_hz``: G_m's -45 deg bandwidth stays at or below it
+        (Sec. 4); the design's own G_m is checked against it here.
     """
 
     seed: int = 0
