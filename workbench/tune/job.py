@@ -3,9 +3,11 @@
 The derivative-free baseline implemented here (the casadi/IPOPT relaxed
 optimisation is a separate, optional ``workbench.tune.optimize`` module):
 
-1. candidates: the paper's (e1, e2, t_p) (Sec. 6.1), any ``[tuning].starts``,
-   and a Latin hypercube of ``[tuning].candidates`` points in
-   (log e1, e2/e1, t_p) over ``e1 × e2_ratio × t_p_s`` (e2 = ratio·e1 with
+1. candidates: the paper's (e1, e2, t_p) (Sec. 6.1) with Eq. 9's G_m, any
+   ``[tuning].starts``, and a Latin hypercube of ``[tuning].candidates``
+   points in (log e1, e2/e1, t_p[, log G_m speed]) over ``e1 × e2_ratio ×
+   t_p_s[ × G_m_scale]`` (the fourth dimension with ``tune_G_m``:
+   :meth:`~workbench.tune.reference_model.ReferenceModelFamily.scaled`; e2 = ratio·e1 with
    ratio in [1.5, 2] by default: the paper's 3.5e-5/2e-5 = 1.75 as a
    start; e1 < e2 and t_p >= min_dwell_s hold by construction);
 2. every candidate on every training scenario through the exact simulator,
@@ -100,8 +102,18 @@ def make_candidates(design, tspec, seed: int) -> list:
         # never below the minimum dwell time
         h = tspec.step_s
         tp = np.maximum(np.round(tp / h), np.ceil(tspec.min_dwell_s / h - 1e-9)) * h
-        for a, r, t in zip(np.exp(le1), ratio, tp):
-            out.append(Candidate(float(a), float(a * r), float(t), "lhs"))
+        gms = [None] * n
+        if tspec.tune_G_m:
+            # a fourth dimension: G_m's speed (Eq. 9 with its fast poles scaled, log-uniform in
+            # G_m_scale; the spec checked the range against the noise limit and the step)
+            from .reference_model import ReferenceModelFamily
+
+            fam = ReferenceModelFamily.from_tf(design.mrac.G_m)
+            u4 = (rng.permutation(n) + rng.uniform(size=n)) / n
+            lo, hi = np.log(tspec.G_m_scale)
+            gms = [fam.scaled(float(np.exp(lo + v * (hi - lo)))) for v in u4]
+        for a, r, t, g in zip(np.exp(le1), ratio, tp, gms):
+            out.append(Candidate(float(a), float(a * r), float(t), "lhs", g))
     return out
 
 

@@ -42,6 +42,7 @@ import time
 
 import numpy as np
 
+from ..errors import ScenarioError
 from .relaxed import RelaxedModel, check_params, exact_costs
 
 __all__ = ["solve_relaxed", "optimize_starts", "propose_candidates", "benchmark", "SCHEDULE", "E2_MIN_RATIO", "LAST_RUN", "snap_t_p"]
@@ -222,7 +223,16 @@ def optimize_starts(design, scenarios, K, weights, starts, *, t_p_min, t_p_max, 
                 q0s = snap_q(rec["start"], h, t_p_min)
                 if len(qr) == len(q0s) and np.allclose(qr, q0s, rtol=1e-9, atol=0.0):
                     break
-                m2 = RelaxedModel(design, scenarios, K, weights, q_ref=qr, tune_G_m=tune_G_m)
+                try:
+                    m2 = RelaxedModel(design, scenarios, K, weights, q_ref=qr, tune_G_m=tune_G_m)
+                except ScenarioError as exc:
+                    # every scenario diverges at the relaxed solution on the exact loop: the relaxed
+                    # descent did not transfer; the start stays (the exact check below agrees)
+                    rec["refreshes"].append({"start": list(qr), "q": list(qr), "status": f"refresh failed: {exc}",
+                                             "objective_start": math.nan, "objective": math.nan, "iterations": 0})
+                    rec["objective"], rec["q"] = rec["objective_start"], list(rec["start"])
+                    rec["status"] = "start kept (the relaxed solution diverges on the exact loop)"
+                    break
                 rec["build_s"].append(m2.build_seconds)
                 r2 = solve_relaxed(m2, [qr], t_p_min=t_p_min, t_p_max=t_p_max, e_bounds=e_bounds,
                                    schedule=schedule[-1:], max_iter=max_iter, log=log, **gkw)[0]

@@ -168,6 +168,28 @@ class ReferenceModelFamily:
         zp = np.real(np.poly(np.array(self.zeros, dtype=complex))) if self.zeros else np.array([1.0])
         return TFSpec(tuple(self.zeros), tuple(self.poles(p)), float(num[0] / zp[0]))
 
+    def scale_mask(self) -> np.ndarray:
+        """1 on the parameters that set G_m's speed: the natural frequencies of
+        the pole pairs and the real poles faster than the fastest zero (the
+        paper's 160; not the lag pole at 1 rad/s, which shapes G_m with the
+        zero at 1.6 below 1 Hz), 0 elsewhere (dampings, slow poles)."""
+        zmax = max((abs(z) for z in self.zeros), default=0.0)
+        m, i = [], 0
+        for k in self.kinds:
+            if k == "pair":
+                m += [1.0, 0.0]
+                i += 2
+            else:
+                m.append(1.0 if math.exp(self.paper[i]) > zmax else 0.0)
+                i += 1
+        return np.array(m)
+
+    def scaled(self, factor: float) -> tuple:
+        """The design's G_m with its speed (:meth:`scale_mask`) times ``factor``:
+        the parameters of ``G_m(s / factor)`` in the fast poles, the design's
+        zeros, slow poles and dampings kept (bandwidth ~ factor x 31.6 Hz)."""
+        return tuple(np.asarray(self.paper) + math.log(factor) * self.scale_mask())
+
     def bounds(self, factor: float, damping: tuple, omega_max: float):
         """Box of the parameters: each natural frequency / real pole within
         ``[1/factor, factor]`` times the design's (and <= ``omega_max``),

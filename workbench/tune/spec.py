@@ -32,6 +32,7 @@ is in the paper except the Eq. 21 rule for ``e2_ratio`` as a start and the
     tune_G_m = true                 # the relaxed optimiser also tunes G_m's poles (Eq. 9)
     G_m_factor = 2.0                # each G_m natural frequency / real pole within [1/f, f] x the design's
     G_m_damping = [0.3, 1.5]        # damping range of G_m's pole pairs
+    G_m_scale = [0.5, 1.25]         # Latin-hypercube range of G_m's speed (fast poles x factor)
     # G_m's bandwidth (-45 deg, workbench/tune/reference_model.py) stays <= [mrac].noise_limit_hz
 
 Validation happens once, in :func:`parse_tuning`, before any work starts;
@@ -60,6 +61,7 @@ KEYS = (
     "disturbance_hz", "disturbance_kinds", "disturbance_rms_m_s2", "theta0_error", "e1",
     "e2_ratio", "t_p_s", "min_dwell_s", "candidates", "starts", "bump_weight",
     "wrong_controller_weight", "failure_cost", "convergence_tol", "tune_G_m", "G_m_factor", "G_m_damping",
+    "G_m_scale",
 )
 
 
@@ -84,6 +86,10 @@ class TuningSpec:
         (Eq. 9, :mod:`workbench.tune.reference_model`), the box of its natural
         frequencies / real poles (``[1/f, f]`` times the design's) and the
         damping range of its pole pairs.
+    G_m_scale : tuple
+        With ``tune_G_m``, the Latin hypercube's fourth dimension: a factor
+        (log-uniform in this range) on the speed of the design's G_m
+        (:meth:`~workbench.tune.reference_model.ReferenceModelFamily.scaled`).
     noise_limit_hz : float
         ``[mrac].noise_limit_hz``: G_m's -45 deg bandwidth stays at or below it
         (Sec. 4); the design's own G_m is checked against it here.
@@ -116,6 +122,7 @@ class TuningSpec:
     tune_G_m: bool = True
     G_m_factor: float = 2.0
     G_m_damping: tuple = (0.3, 1.5)
+    G_m_scale: tuple = (0.5, 1.25)
     noise_limit_hz: float = 60.0
 
     def to_dict(self) -> dict:
@@ -347,6 +354,19 @@ def parse_tuning(raw, path: str = "tuning", design_parts: Mapping | None = None)
             raise DesignError("mrac.noise_limit_hz", f"the reference model's bandwidth (-45 deg) {bw:.4g} Hz is "
                                                      f"above the noise limit {noise_hz:g} Hz, so no G_m of the "
                                                      f"tuning family starts feasible (Sec. 4)")
+    gm_scale = _pair(t.get("G_m_scale", list(d.G_m_scale)), p("G_m_scale"), positive=True)
+    if not (1.0 / gm_factor <= gm_scale[0] and gm_scale[1] <= gm_factor):
+        raise DesignError(p("G_m_scale"), f"the range {list(gm_scale)} leaves the G_m box [1/f, f] of "
+                                          f"G_m_factor = {gm_factor:g}")
+    if mr is not None:
+        wmax = max(abs(complex(q)) for q in mr.G_m.poles) * gm_scale[1]
+        if wmax * step > 0.5:
+            raise DesignError(p("G_m_scale"), f"scaled by {gm_scale[1]:g}, G_m's fastest pole {wmax:.4g} rad/s "
+                                              f"exceeds 0.5 / step_s = {0.5 / step:.4g} rad/s")
+        bw = fam.bandwidth_hz(fam.scaled(gm_scale[1]))
+        if not bw <= noise_hz:
+            raise DesignError(p("G_m_scale"), f"scaled by {gm_scale[1]:g}, G_m's bandwidth (-45 deg) {bw:.4g} Hz "
+                                              f"is above the noise limit mrac.noise_limit_hz = {noise_hz:g} Hz")
 
     return TuningSpec(
         seed=seed, train=train, validate=validate, duration_s=duration, step_s=step,
@@ -354,7 +374,7 @@ def parse_tuning(raw, path: str = "tuning", design_parts: Mapping | None = None)
         disturbance_kinds=kinds, disturbance_rms_m_s2=rms, theta0_error=th, e1_range=e1r,
         e2_ratio=ratio, t_p_range=tpr, min_dwell_s=dwell, candidates=ncand, starts=tuple(starts),
         bump_weight=w_bump, wrong_controller_weight=w_wrong, failure_cost=fail, convergence_tol=tol,
-        tune_G_m=tune_gm, G_m_factor=gm_factor, G_m_damping=gm_damp, noise_limit_hz=noise_hz,
+        tune_G_m=tune_gm, G_m_factor=gm_factor, G_m_damping=gm_damp, G_m_scale=gm_scale, noise_limit_hz=noise_hz,
     )
 
 
