@@ -96,6 +96,8 @@ def test_spec_defaults_and_forms(design):
     ({"tune_G_m": "yes"}, "tuning.tune_G_m", "true or false"),
     ({"G_m_factor": 0.5}, "tuning.G_m_factor", "factor > 1"),
     ({"G_m_damping": [1.0, 0.5]}, "tuning.G_m_damping", "lo <= hi"),
+    ({"G_m_scale": [0.2, 1.0]}, "tuning.G_m_scale", "G_m box"),
+    ({"G_m_scale": [0.5, 1.9]}, "tuning.G_m_scale", "0.5 / step_s"),
 ])
 def test_spec_rejects(design, raw, path, words):
     with pytest.raises(DesignError) as ei:
@@ -116,6 +118,43 @@ def test_spec_rejects_G_m_above_the_noise_limit(design):
     with pytest.raises(DesignError) as ei:
         parse_tuning({}, "tuning", {"plant": design.plant, "supervisor": design.supervisor, "mrac": bad})
     assert ei.value.path == "mrac.noise_limit_hz" and "31.59 Hz" in str(ei.value)
+
+
+def test_spec_rejects_G_m_scale_above_the_noise_limit(design):
+    from dataclasses import replace
+
+    bad = replace(design.mrac, noise_limit_hz=40.0)          # the paper's G_m (31.6 Hz) is fine
+    with pytest.raises(DesignError) as ei:
+        parse_tuning({"G_m_scale": [0.5, 1.5]}, "tuning",
+                     {"plant": design.plant, "supervisor": design.supervisor, "mrac": bad})
+    assert ei.value.path == "tuning.G_m_scale" and "noise limit" in str(ei.value)
+
+
+def test_lhs_candidates_explore_G_m(design):
+    """With tune_G_m the Latin hypercube also varies G_m's speed (log-uniform in G_m_scale):
+    every LHS candidate carries G_m parameters = Eq. 9's fast poles times one factor in the
+    range (dampings, zeros, the slow pole kept), inside the noise limit; without it none does.
+    The supervisor dimensions are the same draws either way."""
+    from workbench.tune.reference_model import ReferenceModelFamily
+
+    fam = ReferenceModelFamily.from_tf(design.mrac.G_m)
+    s = _parse(design, {"candidates": 16})
+    c = make_candidates(design, s, 0)
+    assert c[0].gm is None
+    mask = fam.scale_mask()
+    assert mask.tolist() == [1, 0, 1, 0, 0, 1]
+    f = []
+    for x in c[1:]:
+        d = np.asarray(x.gm) - np.asarray(fam.paper)
+        assert np.allclose(d * (1 - mask), 0.0) and np.allclose(d[mask > 0], d[0])
+        f.append(np.exp(d[0]))
+        assert fam.bandwidth_hz(x.gm) <= design.mrac.noise_limit_hz
+    assert s.G_m_scale[0] <= min(f) and max(f) <= s.G_m_scale[1]
+    # one factor per stratum of the hypercube
+    assert sorted(np.floor((np.log(f) - np.log(0.5)) / (np.log(1.25) - np.log(0.5)) * 16)) == list(range(16))
+    c0 = make_candidates(design, _parse(design, {"candidates": 16, "tune_G_m": False}), 0)
+    assert all(x.gm is None for x in c0)
+    assert [(x.e1, x.e2, x.t_p) for x in c0] == [(x.e1, x.e2, x.t_p) for x in c]
 
 
 def test_reference_model_family(design):
@@ -426,6 +465,28 @@ def test_tuned_design_with_G_m_loads_and_simulates(design_path, tmp_path, capsys
     assert rc == 0, capsys.readouterr().err
     m = json.loads((tmp_path / "sim" / "metrics.json").read_text())
     assert m["status"] == "ok"
+
+
+def test_worst_case_criterion_counts_failures_and_caps():
+    """The held-out worst-case criterion: failures and capped runs are counted separately and
+    the uncapped worst of the live runs compared; a capped worst of 20 = 20 is not "no worse"."""
+    from workbench.tune.job import _components, worst_case_no_worse
+
+    def row(c, failed=False, sw=2, jump=0.1):
+        return {"cost": min(c, 20.0), "cost_uncapped": None if failed else c, "failed": failed,
+                "n_switches": sw, "max_control_jump_v": jump, "rms_ratio": c, "bump": 0.0, "wrong_fraction": 0.0}
+
+    paper = [row(1.0), row(25.0), row(20.0, failed=True), row(2.0, jump=0.7)]
+    p = dict(_components(paper, 20.0), n_at_cap=3)
+    assert (p["failed"], p["n_capped"], p["worst_cost_uncapped"], p["max_control_jump_v"]) == (1, 1, 25.0, 0.7)
+    better = dict(_components([row(1.0), row(22.0), row(20.0, failed=True), row(1.5)], 20.0), n_at_cap=2)
+    assert worst_case_no_worse(p, better)[0]
+    more_failed = dict(_components([row(1.0), row(3.0), row(20.0, True), row(20.0, True)], 20.0), n_at_cap=2)
+    ok, why = worst_case_no_worse(p, more_failed)
+    assert not ok and "failed runs 1 -> 2 (MORE)" in why
+    higher = dict(_components([row(1.0), row(30.0), row(20.0, True), row(1.0)], 20.0), n_at_cap=2)
+    ok, why = worst_case_no_worse(p, higher)
+    assert not ok and "(WORSE)" in why
 
 
 def test_tuned_design_loads(design_path, tmp_path):
