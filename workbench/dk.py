@@ -633,24 +633,56 @@ def _riccati_fallback():
     return hinfsyn_riccati
 
 
-def _k_step(Ps, nmeas, ncon, synthesize, synth_options, fallback, gamma_bound):
-    """Primary synthesis, then the fallback when the primary gave no verified K
-    or a γ above the bound the previous controller already attains."""
-    syn = synthesize(Ps, nmeas, ncon, **synth_options)
-    label = _name(synthesize)
+def _weak(syn, gamma_bound) -> bool:
+    """No verified K, or a γ above what the previous K already attains on this scaled plant."""
     g = float(getattr(syn, "gamma", np.nan))
-    weak = (getattr(syn, "K", None) is None or not getattr(syn, "ok", False)
+    return (getattr(syn, "K", None) is None or not getattr(syn, "ok", False)
             or (np.isfinite(gamma_bound) and not g <= 1.02 * gamma_bound))
-    if weak and fallback is not None and fallback is not synthesize:
+
+
+def _better(alt, syn) -> bool:
+    """``alt`` is preferable to ``syn``: it has a K where syn has none, is verified where
+    syn is not, or (equally verified) has the smaller γ."""
+    ga, g = float(getattr(alt, "gamma", np.nan)), float(getattr(syn, "gamma", np.nan))
+    if getattr(alt, "K", None) is None or not np.isfinite(ga):
+        return False
+    if getattr(syn, "K", None) is None or not np.isfinite(g):
+        return True
+    if bool(getattr(alt, "ok", False)) != bool(getattr(syn, "ok", False)):
+        return bool(getattr(alt, "ok", False))
+    return ga < g
+
+
+def _k_step(Ps, nmeas, ncon, synthesize, synth_options, fallback, gamma_bound, warm_options=None):
+    """The K step: ``synthesize`` (first with ``warm_options`` if given - the previous
+    step's realization and frequency scale - then, if that result is weak, with the
+    plain options), then ``fallback`` if the result is still weak (:func:`_weak`)."""
+    label = _name(synthesize)
+    if warm_options is not None:
+        syn = synthesize(Ps, nmeas, ncon, **{**synth_options, **warm_options})
+        if _weak(syn, gamma_bound):
+            full = synthesize(Ps, nmeas, ncon, **synth_options)
+            if _better(full, syn) or not _weak(full, gamma_bound):
+                syn = full
+                label = (f"{label} (full realization search: warm start gave {getattr(syn, 'status', '?')})")
+    else:
+        syn = synthesize(Ps, nmeas, ncon, **synth_options)
+    if _weak(syn, gamma_bound) and fallback is not None and fallback is not synthesize:
         alt = fallback(Ps, nmeas, ncon)
-        ga = float(getattr(alt, "gamma", np.nan))
-        primary_has = getattr(syn, "K", None) is not None and np.isfinite(g)
-        use_alt = getattr(alt, "K", None) is not None and np.isfinite(ga) and (
-            not primary_has or (getattr(alt, "ok", False) and not getattr(syn, "ok", False))
-            or (getattr(alt, "ok", False) == getattr(syn, "ok", False) and ga < g))
-        if use_alt:
-            return alt, f"{_name(fallback)} (fallback: {label} {getattr(syn, 'status', '?')}, gamma {g:.4g})"
+        if _better(alt, syn):
+            return alt, (f"{_name(fallback)} (fallback: {label} {getattr(syn, 'status', '?')}, "
+                         f"gamma {float(getattr(syn, 'gamma', np.nan)):.4g})")
     return syn, label
+
+
+def _warm_k_options(syn, synthesize, synth_options):
+    """``{omega0, realizations}`` of a verified ``hinfsyn_lmi`` result, for the next K step."""
+    from .hinf import hinfsyn_lmi
+    prec = getattr(syn, "preconditioning", None) or {}
+    if (synthesize is not hinfsyn_lmi or not getattr(syn, "ok", False) or "omega0" in synth_options
+            or "realizations" in synth_options or "realization" not in prec or "omega0" not in prec):
+        return None
+    return {"omega0": float(prec["omega0"]), "realizations": [(prec["realization"], 1.0)]}
 
 
 # ---------------------------------------------------------------------------
@@ -660,7 +692,8 @@ def dk_iteration(P, nmeas: int, ncon: int, blocks, *, max_iter: int = 6, fit_ord
                  fit_tol: float = 0.01, max_fit_order: int = 4, improve_rtol: float = 1e-3,
                  synthesize: Callable | None = None, synth_options: dict | None = None,
                  fallback="auto", final_adaptive: bool = True, accept_unverified: bool = True,
-                 root_range: float = ROOT_RANGE) -> DKResult:
+                 root_range: float = ROOT_RANGE, callback: Callable | None = None,
+                 warm_k_step: bool = True) -> DKResult:
     r"""μ-synthesis by D-K iteration.
 
     Parameters
@@ -703,6 +736,16 @@ def dk_iteration(P, nmeas: int, ncon: int, blocks, *, max_iter: int = 6, fit_ord
         stability and μ of the unscaled loop.
     root_range : float
         D-scale poles/zeros stay within ``[ω_min/root_range, ω_max·root_range]``.
+    warm_k_step : bool
+        With the default :func:`workbench.hinf.hinfsyn_lmi`: start each K step
+        from the realization and frequency scale ``omega0`` of the previous
+        verified one (the D-scales barely move the plant's bandwidth), and
+        repeat the full realization search only when that result is weak
+        (no verified K, or γ above ``1.02 × γ_bound``).  Saves the LMI
+        solves of the realizations tried in vain.
+    callback : callable, optional
+        ``callback(iteration)`` with each :class:`DKIteration` as it is
+        recorded (progress reporting; its return value is ignored).
 
     Returns
     -------
@@ -745,12 +788,14 @@ def dk_iteration(P, nmeas: int, ncon: int, blocks, *, max_iter: int = 6, fit_ord
     m = len(bs.blocks)
     Ps, fits = P, [None] * m
     gamma_bound, fit_peak, fit_err = np.nan, np.nan, np.nan
+    warm_k = None
     iters = []
     best = None            # (mu, K, index, MuResult, N, fits)
     status, reason = "max_iter", f"max_iter={max_iter} K steps done"
     for k in range(int(max_iter)):
         ts = time.perf_counter()
-        syn, label = _k_step(Ps, nmeas, ncon, synthesize, synth_options, fallback, gamma_bound)
+        syn, label = _k_step(Ps, nmeas, ncon, synthesize, synth_options, fallback, gamma_bound,
+                             warm_options=warm_k)
         K = getattr(syn, "K", None)
         orders = tuple(f.order if f is not None else 0 for f in fits)
         common = dict(fit_orders=orders, gamma_bound=float(gamma_bound), fit_peak=float(fit_peak),
@@ -765,6 +810,8 @@ def dk_iteration(P, nmeas: int, ncon: int, blocks, *, max_iter: int = 6, fit_ord
                                      np.nan, int(control.ss(K).nstates) if K is not None else -1,
                                      closed_loop_stable=False, verified=False,
                                      time_s=time.perf_counter() - ts, **common))
+            if callback is not None:
+                callback(iters[-1])
             status = "synthesis_failed" if best is None else "synthesis_failed_later"
             reason = (f"K step {k} ({label}) gave no stabilising controller: status "
                       f"{common['synthesis_status']}" + (f" ({getattr(syn, 'reason', '')})"
@@ -775,6 +822,9 @@ def dk_iteration(P, nmeas: int, ncon: int, blocks, *, max_iter: int = 6, fit_ord
         iters.append(DKIteration(k, float(syn.gamma), mu_pk, mu_lo, int(control.ss(K).nstates),
                                  closed_loop_stable=True, verified=True, time_s=time.perf_counter() - ts,
                                  **common))
+        if callback is not None:
+            callback(iters[-1])
+        warm_k = _warm_k_options(syn, synthesize, synth_options) if warm_k_step else None
         improved = best is None or mu_pk < best[0] * (1 - improve_rtol)
         if best is None or mu_pk < best[0]:
             best = (mu_pk, K, k, res, N, fits)
