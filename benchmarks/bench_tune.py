@@ -1,6 +1,8 @@
 """Benchmark of the tuning pipeline: scenario evaluations per second and one full run.
 
-    python benchmarks/bench_tune.py [--quick] [--out benchmarks/results/tune.md] [--no-full]
+    python benchmarks/bench_tune.py [--out benchmarks/results/tune.md] [--no-full] [--only-full]
+    python benchmarks/bench_tune.py --relaxed     # -> benchmarks/results/tune_relaxed.md
+    python benchmarks/bench_tune.py --failures [--failures-from JOBDIR]   # -> tune_failures.md
 
 Measures
 --------
@@ -8,8 +10,12 @@ Measures
    scenario, ``workbench.tune.evaluate.evaluate_task``), in process and
    through a 2-worker ``LocalCluster`` (cluster start-up included and
    reported separately);
-2. the wall time of one full tuning job at the default sizes (``[tuning]``
-   defaults: 32 training, 64 held-out scenarios, 24 + 1 candidates);
+2. the wall and CPU time of one full tuning job at the default sizes
+   (``[tuning]`` defaults: 32 training, 64 held-out scenarios, 24 + 1
+   candidates and the IPOPT proposals), run as the CLI command
+   ``python -m workbench.tune designs/zhang2005.toml --out DIR --no-progress``
+   with the load average before and after, then the same command again
+   (resume: nothing recomputed); its paper-vs-tuned held-out table;
 3. the overhead of the batch machinery alone with the stand-in task
    function (no simulation; tasks that take 0 s and 50 s ms), so the cost
    of dask + the SQLite store is known independently of the simulator.
@@ -115,17 +121,57 @@ def exact(tmp, n_tasks):
     return out
 
 
-def full(tmp, out_dir=None):
-    from workbench.tune.job import run_job
+def _cli(out_dir, extra=()):
+    """Run the tuning CLI as a subprocess (the command users run); wall and CPU
+    time (the CLI and its dask worker processes: RUSAGE_CHILDREN) and the load
+    average before and after."""
+    import os
+    import resource
+    import subprocess
 
+    cmd = [sys.executable, "-m", "workbench.tune", str(DESIGN.relative_to(ROOT)), "--out", str(out_dir),
+           "--no-progress", *extra]
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    load0 = os.getloadavg()
     t0 = time.perf_counter()
-    try:
-        rep = run_job(DESIGN, Path(out_dir) if out_dir else Path(tmp) / "full", progress=True)
-    except Exception as exc:  # noqa: BLE001
-        return {"error": f"{type(exc).__name__}: {exc}"}
-    return {"wall_s": time.perf_counter() - t0, "report": {k: rep[k] for k in (
-        "paper", "tuned", "improvement", "verdict", "tasks_total", "tasks_computed_this_run", "train",
-        "validate")}}
+    p = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
+    wall = time.perf_counter() - t0
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return {"command": "python " + " ".join(cmd[1:]), "exit_code": p.returncode, "wall_s": wall,
+            "cpu_user_s": r1.ru_utime - r0.ru_utime, "cpu_sys_s": r1.ru_stime - r0.ru_stime,
+            "load_before": [round(x, 2) for x in load0], "load_after": [round(x, 2) for x in os.getloadavg()],
+            "stderr_tail": p.stderr[-1500:] if p.returncode else ""}
+
+
+REPORT_KEYS = ("mean_cost", "worst_cost", "worst_cost_uncapped", "failed", "n_capped", "n_at_cap", "median_cost",
+               "p90_cost", "p95_cost", "mean_switches", "max_switches", "max_control_jump_v", "mean_rms_ratio",
+               "mean_bump", "mean_wrong_fraction", "e1", "e2", "t_p", "origin", "train_mean_cost",
+               "train_n_at_cap")
+
+
+def full(tmp, out_dir=None):
+    """One full default run through the CLI, then the same command again (resume:
+    nothing recomputed)."""
+    d = Path(out_dir) if out_dir else Path(tmp) / "full"
+    run = _cli(d)
+    if run["exit_code"] != 0:
+        return {"error": f"exit {run['exit_code']}: {run['stderr_tail']}", "run": run}
+    rep = json.loads((d / "tuning_report.json").read_text())
+    rerun = _cli(d)
+    rep2 = json.loads((d / "tuning_report.json").read_text())
+    side = {k: {kk: rep[k].get(kk) for kk in REPORT_KEYS} for k in ("paper", "tuned")}
+    for k in ("paper", "tuned"):
+        rm = rep[k]["reference_model"]
+        side[k]["reference_model"] = {kk: rm.get(kk) for kk in ("tuned", "G_m", "poles", "dc_gain", "bandwidth_hz",
+                                                                   "natural_frequencies_rad_s", "dampings",
+                                                                   "relative_degree", "noise_limit_hz")}
+    return {"wall_s": run["wall_s"], "run": run, "rerun": dict(rerun, tasks_computed=rep2["tasks_computed_this_run"],
+                                                             same_numbers=rep2["tuned"] == rep["tuned"]
+                                                             and rep2["paper"] == rep["paper"]),
+            "report": dict(side, **{k: rep.get(k) for k in ("improvement", "held_out_paired", "verdict", "target",
+                                                            "tasks_total", "tasks_computed_this_run", "train",
+                                                            "validate", "optimizer", "optimizer_starts", "selection",
+                                                            "finalists", "elapsed_s")})}
 
 
 def markdown(res) -> str:
@@ -155,14 +201,56 @@ def markdown(res) -> str:
     elif "error" in fu:
         L += [f"**Not measured**: {fu['error']}.", ""]
     else:
-        r = fu["report"]
-        L += [f"Wall time {fu['wall_s']:.0f} s ({fu['wall_s'] / 60:.1f} min; target < 15 min), "
+        r, run, rr = fu["report"], fu["run"], fu["rerun"]
+        L += [f"Command: `{run['command']}` (default sizes; 2-worker LocalCluster).", "",
+              f"Wall time **{run['wall_s']:.0f} s ({run['wall_s'] / 60:.1f} min; target < 15 min)**, CPU time "
+              f"{run['cpu_user_s']:.0f} s user + {run['cpu_sys_s']:.0f} s system (the CLI and its workers), load "
+              f"average {run['load_before']} before, {run['load_after']} after (2 cores, shared); "
               f"{r['tasks_total']} tasks, train {r['train']}, held-out {r['validate']}.", "",
-              f"* paper: mean {r['paper']['mean_cost']:.4g}, worst {r['paper']['worst_cost']:.4g}",
-              f"* tuned: mean {r['tuned']['mean_cost']:.4g}, worst {r['tuned']['worst_cost']:.4g} "
-              f"(e1 {r['tuned']['e1']:.3g}, e2 {r['tuned']['e2']:.3g}, t_p {r['tuned']['t_p']:.3g})",
-              f"* improvement {100 * r['improvement']:.1f} %: {r['verdict']}", ""]
-    L += ["## Batch machinery alone (stand-in task function, no simulation)", "",
+              f"Rerun of the same command: {rr['wall_s']:.0f} s, tasks computed {rr['tasks_computed']}, same "
+              f"numbers: {rr['same_numbers']}.", "",
+              "| held-out (exact simulator) | paper | tuned |", "|---|---|---|"]
+        rows = [("mean cost", "mean_cost", ".4g"), ("worst cost (capped at failure_cost)", "worst_cost", ".4g"),
+                ("worst uncapped cost of the live runs", "worst_cost_uncapped", ".4g"),
+                ("failed runs (diverged / non-finite)", "failed", "d"),
+                ("live runs at the cost cap", "n_capped", "d"), ("runs at the cap (failed + capped)", "n_at_cap", "d"),
+                ("median cost", "median_cost", ".4g"), ("90th / 95th percentile", None, None),
+                ("mean / max switches per run", None, None), ("largest control jump at a switch [V]", "max_control_jump_v", ".3g"),
+                ("mean RMS ratio", "mean_rms_ratio", ".4g"), ("mean wrong-controller fraction", "mean_wrong_fraction", ".3f"),
+                ("e1, e2 [m], t_p [s]", None, None), ("origin", "origin", "s")]
+        for lab, k, f in rows:
+            vals = []
+            for side in ("paper", "tuned"):
+                x = r[side]
+                if lab.startswith("90th"):
+                    vals.append(f"{x['p90_cost']:.4g} / {x['p95_cost']:.4g}")
+                elif lab.startswith("mean / max"):
+                    vals.append(f"{x['mean_switches']:.2f} / {x['max_switches']}")
+                elif lab.startswith("e1"):
+                    vals.append(f"{x['e1']:.3g}, {x['e2']:.3g}, {x['t_p']:.4g}")
+                else:
+                    v = x.get(k)
+                    vals.append("—" if v is None else format(v, f))
+            L.append(f"| {lab} | {vals[0]} | {vals[1]} |")
+        for side in ("paper", "tuned"):
+            rm = r[side]["reference_model"]
+            poles = ", ".join(f"{p[0]:.4g}{'' if p[1] == 0 else f' ± {abs(p[1]):.4g}j'}" for p in rm["poles"]
+                              if p[1] >= 0)
+            L.append(f"| G_m ({side}{', tuned' if rm['tuned'] else ', Eq. 9'}) | poles {poles}; DC gain "
+                     f"{rm['dc_gain']:.6g}; bandwidth (-45°) {rm['bandwidth_hz']:.4g} Hz (limit "
+                     f"{rm['noise_limit_hz']:g} Hz) | |")
+        ci = r["held_out_paired"]["improvement_ci95"]
+        L += ["", f"* improvement {100 * r['improvement']:.1f} % (95 % interval {100 * ci[0]:.1f} to {100 * ci[1]:.1f} %, "
+              f"paired bootstrap over the held-out scenarios; tuned better on {r['held_out_paired']['tuned_better']}, "
+              f"worse on {r['held_out_paired']['tuned_worse']}); target met: {r['target']['met']}",
+              f"* selection: {r['selection']}",
+              "* finalists (pooled training mean / runs at the cap): " + "; ".join(
+                  f"{f['origin']} ({f['e1']:.3g}, {f['e2']:.3g}, {f['t_p']:.4g}{', G_m' if 'G_m' in f else ''}) "
+                  f"{f['selection_mean_cost']:.4g} / {f['selection_n_at_cap']}" for f in r["finalists"]),
+              f"* verdict: {r['verdict']}", f"* optimizer: {r['optimizer']}", ""]
+    if not res["overhead"]:
+        L += ["## Batch machinery alone", "", "Not run (`--only-full`).", ""]
+    L += [] if not res["overhead"] else ["## Batch machinery alone (stand-in task function, no simulation)", "",
           "200 tasks (10 candidates × 20 scenarios); LocalCluster wall time includes its start-up.", "",
           "| task sleep [s] | where | wall [s] | cluster start [s] | tasks/s (wall) | tasks/s (after start) |",
           "|---|---|---|---|---|---|"]
@@ -173,6 +261,193 @@ def markdown(res) -> str:
     return "\n".join(L)
 
 
+def relaxed_markdown(b: dict, meta: dict) -> str:
+    """``benchmarks/results/tune_relaxed.md`` from :func:`workbench.tune.optimize.benchmark`."""
+    gc = b["gradient_check"]
+    L = ["# Relaxed (casadi/IPOPT) tuning of e1, e2, t_p and G_m (`workbench.tune.relaxed`, `workbench.tune.optimize`)",
+         "", f"Command: `python benchmarks/bench_tune.py --relaxed` (this file is written by it). Machine: "
+         f"{meta['machine']}; run {meta['date']}; load average {meta['load']} at start, {meta['load_end']} at the "
+         f"end (2 cores shared with other jobs: times are pessimistic and noisy).", "",
+         "## What is optimized", "",
+         f"Decision variables ({b['nz']}): `log e1, log e2, log t_p` and, with `[tuning].tune_G_m`"
+         f"{' (on)' if b['tune_G_m'] else ' (off)'}, G_m's pole parameters `log w, log zeta` of both pole pairs and "
+         "`log p` of both real poles (`workbench/tune/reference_model.py`: the paper's zeros kept, unity DC gain, "
+         "relative degree 4 by construction). Constraints: `e2 >= 1.05 e1`, `min_dwell_s <= t_p <= t_p_s[1]`, "
+         "the G_m box (`G_m_factor`, `G_m_damping`, fastest pole <= 0.5/h) and G_m's -45 deg bandwidth <= "
+         "`[mrac].noise_limit_hz` (smooth phase constraints at 1, 1.5, 2, 3 x the limit; re-checked numerically). "
+         "Objective, relaxations, annealing and the exact acceptance check: see the module docstrings.", "",
+         f"## Timings ({b['n_train']} training scenarios x {b['n_steps']} steps; H-inf controller: {b['controller']})",
+         "", "| item | time |", "|---|---|",
+         f"| model build (exact run for the schedule + trace + casadi graph; {b['gm_columns']} distinct RST "
+         f"estimates traced in G_m) | {b['build_s']:.1f} s |",
+         f"| one objective evaluation | {b['value_s']:.2f} s |",
+         f"| one objective + gradient ({b['nz']} variables, reverse mode) | {b['value_grad_s']:.2f} s |", "",
+         "## Gradient check on this training batch", "",
+         f"casadi's gradient vs central differences (step {gc['step']:g} in z, k = {gc['k']:g}): relative error "
+         f"{gc['rel_error']:.2e} (all {b['nz']} components)" + (
+             f", {gc['rel_error_G_m']:.2e} (the six G_m components)" if gc["rel_error_G_m"] is not None else "") + ".",
+         "", "| component | casadi | central difference |", "|---|---|---|"]
+    names = ["log e1", "log e2", "log t_p", "log w_1", "log zeta_1", "log w_2", "log zeta_2", "log p_1", "log p_2"]
+    for n, g, f in zip(names, gc["grad"], gc["fd"]):
+        L.append(f"| {n} | {g:.6g} | {f:.6g} |")
+    L += ["", f"## Starts (training: {b['n_train']} scenarios, dropped at the paper's point: {b['dropped'] or 'none'}; "
+          f"held-out: {b['n_val']})", "",
+          "| point | start -> result (e1, e2, t_p) | G_m of the result | status | it | wall [s] | relaxed start -> end "
+          "| exact train start -> end | exact held-out |", "|---|---|---|---|---|---|---|---|---|"]
+
+    def gm(r):
+        g = r.get("G_m")
+        if not g:
+            return "Eq. 9"
+        w = ", ".join(f"{x:.4g}" for x in g["natural_frequencies_rad_s"])
+        z = ", ".join(f"{x:.3g}" for x in g["dampings"])
+        return f"w {w} rad/s; zeta {z}; bw {g['bandwidth_hz']:.3g} Hz"
+
+    for r in b["rows"]:
+        q = r["q"]
+        if r["point"] == "paper":
+            L.append(f"| paper | ({q[0]:.3g}, {q[1]:.3g}, {q[2]:.4g}) | {gm(r)} | | | | {r['relaxed']:.4g} | "
+                     f"{r['exact_train']:.4g} | {r['exact_val']:.4g} |")
+        else:
+            st = r["start"]
+            L.append(f"| {r['point']} | ({st[0]:.3g}, {st[1]:.3g}, {st[2]:.4g}) -> ({q[0]:.3g}, {q[1]:.3g}, "
+                     f"{q[2]:.4g}) | {gm(r)} | {r['status']} | {r['iterations']} | {r['wall_s']:.0f} | "
+                     f"{r['relaxed_start']:.4g} -> {r['relaxed']:.4g} | {r['exact_start_train']:.4g} -> "
+                     f"{r['exact_train']:.4g} | {r['exact_val']:.4g} |")
+    L += ["", "Raw numbers:", "", "```json", json.dumps(b, indent=1, default=str), "```", ""]
+    return "\n".join(L)
+
+
+def failures(n_val=None, seed=None, candidates=None) -> dict:
+    """Why held-out scenarios fail or hit the cost cap (``--failures``).
+
+    For the held-out set of the default job (seed, size from ``[tuning]``) and
+    each candidate (default: the paper's values): the hybrid loop, the
+    H-infinity controller alone and the MRAC alone, each with and without the
+    amplifier saturation / valve rate limit; then, per scenario, the loop with
+    the plant at its FINAL (post-jump) parameters from t = 0 and exact initial
+    estimates (the "ideal" MRAC and H-inf: is the design itself able to run that
+    plant?), the linear stability of the RST controller solved for the pre-jump
+    parameters on the post-jump plant (stale MRAC, no saturation), and for the
+    failing hybrid runs: switch times, MRAC share and saturation share after the
+    first jump, and the final estimates."""
+    from dataclasses import replace
+
+    import numpy as np
+
+    from workbench import scenarios as S
+    from workbench import sim
+    from workbench.report import statespace_from_dict
+    from workbench.scenario_spec import JumpSpec
+    from workbench.sim.mrac import _big_polys, rst_solve
+    from workbench.tune.evaluate import _row, design_with
+    from workbench.tune.job import _controller_dict
+    from workbench.tune.objective import CostWeights
+    from workbench.tune.spec import load
+
+    design, spec = load(DESIGN)
+    K = statespace_from_dict(_controller_dict(design))
+    env = design.extra.get("environment")
+    w = CostWeights.from_spec(spec, design)
+    n = int(n_val or spec.validate)
+    seed = int(spec.seed if seed is None else seed)
+    nom = np.array(design.plant.theta)
+    specs = [S.generate(spec, design.plant, seed, "validate", i) for i in range(n)]
+    cap = spec.failure_cost * (1 - 1e-12)
+    out = {"n": n, "seed": seed, "failure_cost": spec.failure_cost, "candidates": {}}
+    sup = design.supervisor
+    for label, c in (candidates or {"paper": (sup.e1, sup.e2, sup.t_p, None)}).items():
+        d = design_with(design, *c)
+        modes = {}
+        for mode in ("hybrid", "hinf", "mrac"):
+            for sat in (True, False):
+                rs = sim.simulate_batch(d, [sim.Scenario.from_spec(sp, env).with_(saturation=sat) for sp in specs],
+                                        controller=K, mode=mode, bumpless=True, backend="casadi")
+                rows = [_row(r, w, nom) for r in rs]
+                modes[f"{mode}, saturation {'on' if sat else 'off'}"] = dict(
+                    failed=[i for i, r in enumerate(rows) if r["failed"]],
+                    capped=[i for i, r in enumerate(rows) if not r["failed"] and r["cost"] >= cap],
+                    mean_cost=float(np.mean([r["cost"] for r in rows])))
+        ideal = []
+        for sp in specs:
+            last = sp.jumps[-1]
+            ideal.append(replace(sp, jumps=(JumpSpec(time_s=0.0, a1=last.a1, a2=last.a2, b=last.b),),
+                                 theta0=(last.a1, last.a2, last.b)))
+        ideal_res = {}
+        for mode in ("mrac", "hinf"):
+            rs = sim.simulate_batch(d, [sim.Scenario.from_spec(sp, env) for sp in ideal], controller=K, mode=mode,
+                                    bumpless=True, backend="casadi")
+            ideal_res[mode] = [_row(r, w, nom) for r in rs]
+        bad = sorted(set(modes["hybrid, saturation on"]["failed"]) | set(modes["hybrid, saturation on"]["capped"]))
+        rs = sim.simulate_batch(d, [sim.Scenario.from_spec(specs[i], env) for i in bad], controller=K, mode="hybrid",
+                                bumpless=True, backend="casadi") if bad else []
+        detail = []
+        for i, r in zip(bad, rs):
+            sp = specs[i]
+            pre, stale = nom, -np.inf
+            for j in sp.jumps:
+                post = np.array([j.a1, j.a2, j.b])
+                R, Sx, _, _ = rst_solve(pre, d)
+                A, B, _ = _big_polys(np.atleast_2d(post), d)
+                stale = max(stale, float(np.max(np.roots(np.polyadd(np.polymul(A[0], R[0]), B[0] * Sx[0])).real)))
+                pre = post
+            t, sig, u = r.t, r.series["sigma"], r.series["u"]
+            after = t > sp.jumps[0].time_s
+            th = np.stack([r.series["a1_hat"], r.series["a2_hat"], r.series["b_hat"]], 1)
+            fin = th[np.isfinite(th).all(1)][-1] / nom
+            row = _row(r, w, nom)
+            detail.append(dict(
+                index=i, status=r.status[:60], cost=row["cost"], cost_uncapped=row.get("cost_uncapped"),
+                rms_ratio=row["rms_ratio"],
+                jumps=[[round(j.time_s, 3), round(j.a1 / nom[0], 3), round(j.a2 / nom[1], 3), round(j.b / nom[2], 3)]
+                       for j in sp.jumps],
+                switch_times_s=[round(x, 3) for x in r.metrics["switch_times_s"]],
+                mrac_share_after_jump=float(np.nanmean(sig[after])),
+                saturated_share_after_jump=float(np.nanmean(np.abs(u[after]) >= design.plant.saturation_v * 0.999)),
+                mrac_unconverged_s=row.get("mrac_unconverged_s"),
+                final_estimates_rel=[round(float(x), 3) for x in fin],
+                stale_rst_max_real_pole=stale,
+                ideal_mrac_cost=ideal_res["mrac"][i]["cost"], ideal_hinf_cost=ideal_res["hinf"][i]["cost"]))
+        out["candidates"][label] = dict(
+            parameters=list(c[:3]), G_m=None if c[3] is None else list(c[3]), modes=modes, failing=detail,
+            ideal_mrac_at_cap=[i for i, r in enumerate(ideal_res["mrac"]) if r["cost"] >= cap],
+            ideal_hinf_at_cap=[i for i, r in enumerate(ideal_res["hinf"]) if r["cost"] >= cap],
+            ideal_mrac_worst=float(max(r["cost"] for r in ideal_res["mrac"])),
+            ideal_hinf_worst=float(max(r["cost"] for r in ideal_res["hinf"])))
+    return out
+
+
+def failures_markdown(f: dict, meta: dict) -> str:
+    L = ["# Why held-out scenarios fail or hit the cost cap (`python benchmarks/bench_tune.py --failures`)", "",
+         f"Written by that command; machine {meta['machine']}, run {meta['date']}. Held-out set of the default "
+         f"job: {f['n']} scenarios, seed {f['seed']}, ±40 % jumps in a1, a2, b, cost cap "
+         f"`failure_cost` = {f['failure_cost']:g}.", ""]
+    for lab, c in f["candidates"].items():
+        L += [f"## {lab}: e1 {c['parameters'][0]:.3g}, e2 {c['parameters'][1]:.3g}, t_p {c['parameters'][2]:.4g}"
+              f"{'' if c['G_m'] is None else ', tuned G_m'}", "",
+              "| loop | failed (diverged) | live runs at the cap | mean cost |", "|---|---|---|---|"]
+        for m, v in c["modes"].items():
+            L.append(f"| {m} | {len(v['failed'])} {v['failed']} | {len(v['capped'])} {v['capped']} | "
+                     f"{v['mean_cost']:.4g} |")
+        L += ["", f"Plant at its final (post-jump) values from t = 0, estimates exact: the MRAC alone reaches the "
+              f"cap in {len(c['ideal_mrac_at_cap'])} scenarios {c['ideal_mrac_at_cap']} (worst cost "
+              f"{c['ideal_mrac_worst']:.3g}), the H-inf controller alone in {len(c['ideal_hinf_at_cap'])} "
+              f"{c['ideal_hinf_at_cap']} (worst {c['ideal_hinf_worst']:.3g}).", "",
+              "| scenario | status | cost (uncapped) | jumps [t, a1, a2, b rel.] | switches [s] | MRAC share after jump "
+              "| saturated share | MRAC unconverged [s] | final estimates rel. | stale RST max Re pole | ideal MRAC / H-inf |",
+              "|---|---|---|---|---|---|---|---|---|---|---|"]
+        for r in c["failing"]:
+            cu = "—" if r["cost_uncapped"] is None else f"{r['cost_uncapped']:.3g}"
+            L.append(f"| {r['index']} | {r['status']} | {cu} | {r['jumps']} | {r['switch_times_s']} | "
+                     f"{r['mrac_share_after_jump']:.2f} | {r['saturated_share_after_jump']:.2f} | "
+                     f"{r['mrac_unconverged_s'] if r['mrac_unconverged_s'] is None else round(r['mrac_unconverged_s'], 2)} | "
+                     f"{r['final_estimates_rel']} | {r['stale_rst_max_real_pole']:.3g} | "
+                     f"{r['ideal_mrac_cost']:.3g} / {r['ideal_hinf_cost']:.3g} |")
+        L.append("")
+    L += ["Raw numbers:", "", "```json", json.dumps(f, indent=1, default=str), "```", ""]
+    return "\n".join(L)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "tune.md"))
@@ -180,6 +455,14 @@ def main(argv=None) -> int:
     ap.add_argument("--no-full", action="store_true")
     ap.add_argument("--no-exact", action="store_true")
     ap.add_argument("--full-out", default=None, help="keep the full job's directory here (must be new)")
+    ap.add_argument("--only-full", action="store_true", help="skip the rate measurements (items 1 and 3)")
+    ap.add_argument("--failures", action="store_true",
+                    help="instead: why held-out runs fail (-> benchmarks/results/tune_failures.md)")
+    ap.add_argument("--failures-from", default=None,
+                    help="with --failures: a finished job directory; diagnose its paper and tuned points")
+    ap.add_argument("--relaxed", action="store_true",
+                    help="instead: the relaxed IPOPT benchmark (workbench.tune.optimize.benchmark) into "
+                         "benchmarks/results/tune_relaxed.md")
     ap.add_argument("--full-max-min", type=float, default=30.0,
                     help="skip the full run when its estimate exceeds this many minutes")
     a = ap.parse_args(argv)
@@ -188,9 +471,32 @@ def main(argv=None) -> int:
     res = {"machine": f"{platform.platform()}, {os.cpu_count()} CPUs, Python {platform.python_version()}",
            "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
            "load": " ".join(f"{x:.1f}" for x in os.getloadavg())}
+    if a.failures:
+        cands = None
+        if a.failures_from:
+            rep = json.loads((Path(a.failures_from) / "tuning_report.json").read_text())
+            cands = {}
+            for k in ("paper", "tuned"):
+                x = rep[k]
+                g = x["reference_model"].get("params") if x["reference_model"].get("tuned") else None
+                cands[k] = (x["e1"], x["e2"], x["t_p"], None if g is None else list(g.values()))
+        f = failures(candidates=cands)
+        out = ROOT / "benchmarks" / "results" / "tune_failures.md"
+        out.write_text(failures_markdown(f, res))
+        print(failures_markdown(f, res))
+        return 0
+    if a.relaxed:
+        from workbench.tune.optimize import benchmark
+
+        b = benchmark(str(DESIGN), log=lambda *x: None)
+        res["load_end"] = " ".join(f"{x:.1f}" for x in os.getloadavg())
+        out = ROOT / "benchmarks" / "results" / "tune_relaxed.md"
+        out.write_text(relaxed_markdown(b, res))
+        print(relaxed_markdown(b, res))
+        return 0
     with tempfile.TemporaryDirectory() as tmp:
-        res["overhead"] = overhead(tmp)
-        res["exact"] = None if a.no_exact else exact(tmp, a.tasks)
+        res["overhead"] = [] if a.only_full else overhead(tmp)
+        res["exact"] = None if (a.no_exact or a.only_full) else exact(tmp, a.tasks)
         ex = res["exact"] or {}
         if a.no_full or ex.get("error"):
             res["full"] = None

@@ -115,3 +115,32 @@ def test_lft_lower_ill_posed_and_shapes():
         lft_lower(P, control.ss([], [], [], [[1.0, 1.0]]), 1, 1)
     with pytest.raises(SystemShapeError, match="nmeas=2"):
         lft_lower(P, control.ss([], [], [], [[1.0]]), 2, 1)
+
+
+def test_response_accuracy_benign_and_stiff():
+    """The refinement estimate is at rounding level for a benign system and
+    reports a large error where the double-precision response is wrong: a
+    lightly damped mode behind a near-cancelling stiff pair."""
+    from workbench.norms import response_accuracy
+    benign = control.ss(control.tf([1, 2], [1, 0.4, 4]))
+    err, _ = response_accuracy(benign, np.logspace(-2, 2, 30))
+    assert err < 1e-13
+    # G(s) = b (1/(s+1) - 1/(s+1+d)), b = 1e12, d = 1e-12: the O(1) output is
+    # the difference of two O(1e12) states, so double precision keeps only
+    # ~4 of its digits (the extended-precision refinement keeps ~7).
+    big = 1e12
+    A = np.array([[-1.0, 0.0], [0.0, -1.0 - 1e-12]])
+    B = np.array([[big], [big]])
+    C = np.array([[1.0, -1.0]])
+    stiff = control.ss(A, B, C, [[0.0]])
+    err, _ = response_accuracy(stiff, [0.0, 1.0])
+    assert err > 1e-6
+
+
+def test_verification_rejects_an_unreliable_response(monkeypatch):
+    import workbench.hinf as hinf
+    monkeypatch.setattr(hinf, "response_accuracy", lambda *a, **k: (1e-3, 1.0))
+    P = control.ss(-1, [[1, 1]], [[1], [1]], [[0, 1], [1, 0]])
+    res = hinf.hinfsyn_lmi(P, 1, 1)
+    assert not res.ok and res.status in ("verification_failed", "solver_error")
+    assert "cannot be evaluated reliably in double precision" in res.reason

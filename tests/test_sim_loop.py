@@ -204,3 +204,25 @@ def test_cli_exit_codes(tmp_path):
     for k in ("status", "sim_seconds", "wall_seconds", "switch_times_s", "control_jump_at_switch_v", "rms_ratio"):
         assert k in m
     assert (tmp_path / "fault.png").stat().st_size > 1000
+
+
+def test_a_scenario_does_not_depend_on_its_batch():
+    """simulate_batch: a scenario's run is the same alone and beside others (each scenario
+    re-solves its own RST when its own estimate moved; each batched matrix exponential scales
+    by its own norm). Before, one scenario's estimate change re-solved the whole batch, and the
+    tuning job's held-out costs changed with its --chunk size (4.56 vs 5.00 for one candidate).
+    casadi path: bitwise; numpy path: 1e-8 V (batched vs single matrix products round
+    differently, measured 2e-9 V over 4 s)."""
+    from workbench import scenarios as S
+    from workbench import sim
+    from workbench.tune.spec import load as tload
+
+    design, spec = tload("designs/zhang2005.toml")
+    env = design.extra.get("environment")
+    scs = [sim.Scenario.from_spec(S.generate(spec, design.plant, 0, "validate", i), env) for i in range(3)]
+    for backend, tol in (("casadi", 0.0), ("numpy", 1e-8)):
+        batch = sim.simulate_batch(design, scs, controller=K, mode="hybrid", bumpless=True, backend=backend)
+        alone = sim.simulate_batch(design, scs[:1], controller=K, mode="hybrid", bumpless=True, backend=backend)[0]
+        assert batch[0].metrics["switch_times_s"] == alone.metrics["switch_times_s"]
+        assert np.nanmax(np.abs(batch[0].series["u"] - alone.series["u"])) <= tol
+        assert len(batch[0].metrics["switch_times_s"]) >= 1          # the scenario exercises the supervisor

@@ -523,7 +523,11 @@ def test_cli_end_to_end_and_rerun(tmp_path, design_path, capsys):
     rep = json.loads((out / "tuning_report.json").read_text())
     for k in ("paper", "tuned"):
         assert set(rep[k]) >= {"mean_cost", "worst_cost", "e1", "e2", "t_p", "reference_model"}
-    assert rep["tasks_total"] == 13 * 4 + 2 * 8 == rep["tasks_computed_this_run"]
+    # 13 candidates x 4 training scenarios, the paper's and 4 finalists x 4 further training
+    # scenarios, paper and tuned x 8 held-out
+    assert rep["tasks_total"] == 13 * 4 + 5 * 4 + 2 * 8 == rep["tasks_computed_this_run"]
+    assert [f["selection_scenarios"] for f in rep["finalists"]] == [8] * 5 and rep["finalists"][0]["e1"] == 2e-5
+    assert rep["tuned"]["selection_mean_cost"] == min(f["selection_mean_cost"] for f in rep["finalists"])
     assert rep["paper"]["e1"] == 2.0e-5 and rep["tuned"]["e1"] < rep["tuned"]["e2"]
     assert rep["improvement"] == pytest.approx(1 - rep["tuned"]["mean_cost"] / rep["paper"]["mean_cost"])
     # the relaxed optimiser needs the real simulator: with the stand-in evaluator
@@ -581,7 +585,7 @@ def _kill_and_resume(tmp_path, design_path, scheduler, min_done):
     done_before = _count(out / "results.sqlite")
     os.killpg(p.pid, signal.SIGKILL)      # the runner and any worker processes it started
     p.wait()
-    assert min_done <= done_before < 13 * 4 + 16
+    assert min_done <= done_before < 13 * 4 + 5 * 4 + 16
     with sqlite3.connect(str(out / "results.sqlite")) as c:
         rows_before = dict(c.execute("SELECT task_id, payload FROM results").fetchall())
     assert len(rows_before) >= done_before
@@ -641,7 +645,7 @@ def test_optimizer_hook_is_called_and_competes(tmp_path, design_path, monkeypatc
     rep = json.loads((out / "tuning_report.json").read_text())
     assert calls == {"n": 13, "rows": {4}}
     # the invalid (e1 > e2) and the duplicate proposals are dropped: one extra candidate
-    assert rep["tasks_total"] == 14 * 4 + 2 * 8
+    assert rep["tasks_total"] == 14 * 4 + 5 * 4 + 2 * 8
     assert [c["origin"] for c in rep["candidates"]].count("optimize") == 1
     assert "propose_candidates" in rep["optimizer"]
 

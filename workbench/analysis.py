@@ -27,7 +27,7 @@ from .interconnect import (NCON, NMEAS, PERFORMANCE_COLS, PERFORMANCE_ROWS, UNCE
                            UNCERTAINTY_ROWS)
 from .lti import realize
 
-__all__ = ["analyze", "plant_input_loop", "PAPER_MU_PEAK"]
+__all__ = ["analyze", "dk_report", "plant_input_loop", "PAPER_MU_PEAK"]
 
 PAPER_MU_PEAK = 0.994  # Sec. 5: "a maximum μ value at 0.994" (MATLAB μ-tools)
 
@@ -57,8 +57,9 @@ def analyze(design, P, K, K_reduced=None, *, dk: bool = False, omega=None) -> di
     K_reduced : control.StateSpace, optional
         Also report the robust-performance μ peak of the reduced controller.
     dk : bool
-        Also run μ-synthesis by D-K iteration and report its μ peak beside
-        the H∞ controller's.
+        Also run μ-synthesis by D-K iteration (:func:`dk_report`, key ``dk``)
+        and report its μ peak beside the H∞ controller's; a D-K failure is
+        the entry's ``status``, never an exception.
 
     Returns
     -------
@@ -115,20 +116,78 @@ def analyze(design, P, K, K_reduced=None, *, dk: bool = False, omega=None) -> di
         out["mu_lower_peak_reduced"] = rpr.peak_lower
         curves["K reduced"] = rpr
     if dk:
-        res = mu.dk_iteration(P, NMEAS, NCON, list(design.uncertainty_structure))
-        out["dk"] = {
-            "mu_peak": res.mu_peak if hasattr(res, "mu_peak") else None,
-            "iterations": [
-                {"index": it.index, "gamma": it.gamma, "mu_peak": it.mu_peak, "mu_peak_lower": it.mu_peak_lower,
-                 "controller_order": it.controller_order, "fit_orders": list(it.fit_orders),
-                 "synthesis_status": it.synthesis_status}
-                for it in res.iterations],
-            "hinf_mu_peak": rp.peak_upper,
-            "status": getattr(res, "status", None),
-        }
+        out["dk"], dk_mu = dk_report(design, P, rp)
+        if dk_mu is not None:
+            curves["K D-K"] = dk_mu
     out["analysis_time_s"] = time.perf_counter() - t0
     out["_figures"] = {"mu.png": lambda: plot_mu(curves, ax=None).figure}
     return out
+
+
+def dk_report(design, P, hinf_mu=None, **options):
+    """μ-synthesis by D-K iteration for ``report.json``, never raising on trouble.
+
+    Parameters
+    ----------
+    design : Design
+    P : control.StateSpace
+        The generalized plant.
+    hinf_mu : MuResult, optional
+        Robust-performance μ of the H∞ controller, reported beside the D-K
+        result (``hinf_mu_upper_peak``, ``hinf_mu_lower_peak``).
+    **options
+        Passed to :func:`workbench.dk.dk_iteration`.
+
+    Returns
+    -------
+    (dict, MuResult or None)
+        The ``report.json["dk"]`` entry: ``status`` (the iteration's, or
+        ``"error"`` with ``reason`` when it raised), ``mu_upper_peak``,
+        ``mu_lower_peak`` and ``mu_peak_frequency_rad_s`` of the best D-K
+        controller (unscaled loop, adaptive grid), ``hinf_mu_upper_peak``,
+        ``hinf_mu_lower_peak``, ``improvement`` (``1 − μ_DK/μ_H∞``),
+        ``controller_order``, ``best_iteration``, ``iterations`` (μ upper and
+        lower, γ, the bound γ may not exceed, controller order, fit orders
+        and error, K step used, synthesis status, stability, time, per
+        iteration), ``wall_time_s``, ``cpu_time_s``; and the μ analysis of the
+        best loop (for the plot).
+    """
+    from . import dk as _dk
+
+    out = {"status": None, "reason": "", "mu_upper_peak": None, "mu_lower_peak": None,
+           "mu_peak_frequency_rad_s": None, "controller_order": None, "best_iteration": None,
+           "iterations": []}
+    if hinf_mu is not None:
+        out["hinf_mu_upper_peak"] = hinf_mu.peak_upper
+        out["hinf_mu_lower_peak"] = hinf_mu.peak_lower
+    t0, c0 = time.perf_counter(), time.process_time()
+    try:
+        res = _dk.dk_iteration(P, NMEAS, NCON, list(design.uncertainty_structure), **options)
+    except Exception as exc:  # a D-K failure is a status in the report, not a crash of synthesize
+        out.update(status="error", reason=f"dk_iteration raised {type(exc).__name__}: {exc}",
+                   wall_time_s=time.perf_counter() - t0, cpu_time_s=time.process_time() - c0)
+        return out, None
+    out.update({
+        "status": res.status,
+        "reason": res.reason,
+        "mu_upper_peak": res.mu_peak if res.K is not None else None,
+        "mu_lower_peak": res.mu_peak_lower if res.K is not None else None,
+        "mu_peak_frequency_rad_s": res.mu.peak_omega if res.mu is not None else None,
+        "controller_order": res.controller_order if res.K is not None else None,
+        "best_iteration": res.best_iteration if res.K is not None else None,
+        "iterations": [
+            {"index": it.index, "mu_upper_peak": it.mu_peak, "mu_lower_peak": it.mu_peak_lower,
+             "gamma": it.gamma, "gamma_bound": it.gamma_bound, "controller_order": it.controller_order,
+             "fit_orders": list(it.fit_orders), "fit_error": it.fit_error, "k_step": it.k_step,
+             "synthesis_status": it.synthesis_status, "closed_loop_stable": it.closed_loop_stable,
+             "verified": it.verified, "time_s": it.time_s}
+            for it in res.iterations],
+        "wall_time_s": res.wall_time_s,
+        "cpu_time_s": res.cpu_time_s,
+    })
+    if hinf_mu is not None and res.K is not None:
+        out["improvement"] = 1.0 - res.mu_peak / hinf_mu.peak_upper
+    return out, (res.mu if res.K is not None else None)
 
 
 def plot_mu(curves: dict, *, ax=None, paper_peak: float = PAPER_MU_PEAK, hz: bool = True):

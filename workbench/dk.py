@@ -663,8 +663,9 @@ def _k_step(Ps, nmeas, ncon, synthesize, synth_options, fallback, gamma_bound, w
         if _weak(syn, gamma_bound):
             full = synthesize(Ps, nmeas, ncon, **synth_options)
             if _better(full, syn) or not _weak(full, gamma_bound):
+                label = (f"{label} (full realization search: the warm start gave {getattr(syn, 'status', '?')}, "
+                         f"gamma {float(getattr(syn, 'gamma', np.nan)):.4g})")
                 syn = full
-                label = (f"{label} (full realization search: warm start gave {getattr(syn, 'status', '?')})")
     else:
         syn = synthesize(Ps, nmeas, ncon, **synth_options)
     if _weak(syn, gamma_bound) and fallback is not None and fallback is not synthesize:
@@ -826,12 +827,14 @@ def dk_iteration(P, nmeas: int, ncon: int, blocks, *, max_iter: int = 6, fit_ord
             callback(iters[-1])
         warm_k = _warm_k_options(syn, synthesize, synth_options) if warm_k_step else None
         improved = best is None or mu_pk < best[0] * (1 - improve_rtol)
+        prev_best = best
         if best is None or mu_pk < best[0]:
             best = (mu_pk, K, k, res, N, fits)
         if not improved:
             status = "converged"
-            reason = (f"mu peak {mu_pk:.6g} of K step {k} is not below the best {best[0]:.6g} "
-                      f"(iteration {best[2]}) by improve_rtol={improve_rtol:g}")
+            reason = (f"mu peak {mu_pk:.6g} of K step {k} is not below the previous best {prev_best[0]:.6g} "
+                      f"(iteration {prev_best[2]}) by more than improve_rtol={improve_rtol:g}; best: iteration "
+                      f"{best[2]}, {best[0]:.6g}")
             break
         if k == int(max_iter) - 1:
             break

@@ -32,14 +32,18 @@ import control
 
 from .errors import SystemShapeError
 from .lti import gramian_factor
-from .norms import hinf_norm, is_stable, lft_lower, max_real_pole, ss_data, IllPosedInterconnectionError
+from .norms import (hinf_norm, is_stable, lft_lower, max_real_pole, response_accuracy, ss_data,
+                    IllPosedInterconnectionError)
 
 __all__ = ["HinfResult", "hinfsyn", "hinfsyn_lmi", "hinfsyn_riccati", "partition_plant",
-           "VERIFY_NORM_RTOL", "VERIFY_STABILITY_RTOL"]
+           "VERIFY_NORM_RTOL", "VERIFY_RESPONSE_RTOL", "VERIFY_STABILITY_RTOL"]
 
 #: A controller is verified only if the recomputed closed-loop norm is
 #: <= gamma_lmi * (1 + VERIFY_NORM_RTOL).
 VERIFY_NORM_RTOL = 1e-3
+#: ... and the double-precision closed-loop response it rests on is accurate
+#: to this relative error (:func:`workbench.norms.response_accuracy`).
+VERIFY_RESPONSE_RTOL = 1e-6
 #: ... and every closed-loop pole p satisfies Re p < -VERIFY_STABILITY_RTOL*|p| - 1e-12.
 VERIFY_STABILITY_RTOL = 1e-9
 
@@ -212,7 +216,22 @@ def _verify(P, K, nmeas, ncon, gamma_bound):
         return CL, poles, mrp, np.inf, False, (
             f"closed loop is not stable (max real pole {mrp:.3e} with the stability tolerance "
             f"Re p < -{VERIFY_STABILITY_RTOL:g}|p| - 1e-12)")
-    g = hinf_norm(CL).value
+    hn = hinf_norm(CL)
+    g = hn.value
+    # The norm is only as good as double-precision evaluations of the
+    # closed-loop response; a very stiff loop (a high-gain controller with
+    # poles decades beyond the plant's) can make them wrong by more than the
+    # verification tolerance, so estimate that error at the peak and on a
+    # grid over the closed-loop pole magnitudes.
+    mags = np.abs(poles[np.abs(poles) > 0]) if poles.size else np.array([1.0])
+    lo, hi = (float(np.min(mags)), float(np.max(mags))) if mags.size else (1.0, 1.0)
+    grid = np.concatenate([[0.0, hn.peak_omega], np.logspace(np.log10(lo) - 1, np.log10(hi) + 1, 24)])
+    acc, wacc = response_accuracy(CL, grid)
+    if not acc <= VERIFY_RESPONSE_RTOL:
+        return CL, poles, mrp, g, False, (
+            f"the closed-loop frequency response cannot be evaluated reliably in double precision "
+            f"(estimated relative error {acc:.1e} at {wacc:.3g} rad/s > {VERIFY_RESPONSE_RTOL:g}; closed-loop "
+            f"poles span {lo:.2e}..{hi:.2e} rad/s), so its norm {g:.6g} is not trustworthy")
     if not np.isfinite(gamma_bound):
         return CL, poles, mrp, g, True, ""
     if g > gamma_bound * (1.0 + VERIFY_NORM_RTOL):
@@ -737,6 +756,9 @@ def _projected_attempt(pl_s, *, backoff, solver, verbose, options, bound, eps):
 #: Stage-1 compactness bounds tried in turn (scaled problem), and the stage-2
 #: coupling margins beta tried in turn.
 _BOUNDS = (1e4, 1e3, 1e2)
+#: Looser stage-1 bounds tried in turn while the best verified controller's
+#: stage 1 was limited by the bound (see hinfsyn_lmi's ``escalate``).
+_ESCALATED_BOUNDS = (1e5, 1e6, 1e7)
 _BETAS = (1.02, 1.005, 1.001)
 
 
@@ -858,7 +880,10 @@ def hinfsyn_lmi(P, nmeas, ncon, *, backoff=1.01, precondition=True, solver="CLAR
         margin, default 1e-8), ``realizations`` (list to try),
         ``formulation`` ("auto" (default): the projected LMIs first, the SGC
         LMIs if that controller does not verify or its stage 1 hit the
-        compactness bound; "projected"; "sgc"), and any other
+        compactness bound; "projected"; "sgc"), ``escalate`` (default True:
+        while the best verified controller's stage 1 was limited by the
+        compactness bound, re-solve in its coordinates with the bound
+        raised to 1e5, 1e6, 1e7 and keep the best verified), and any other
         keyword is passed to ``cvxpy.Problem.solve`` (e.g. Clarabel's
         ``tol_gap_rel``, ``max_iter``).
 
@@ -932,6 +957,7 @@ def hinfsyn_lmi(P, nmeas, ncon, *, backoff=1.01, precondition=True, solver="CLAR
     eps = float(options.pop("eps", 1e-8))
     realizations = options.pop("realizations", None)
     formulation = options.pop("formulation", "auto")
+    escalate = bool(options.pop("escalate", True))
     forms = {"auto": ("projected", "sgc"), "projected": ("projected",), "sgc": ("sgc",)}.get(formulation)
     if forms is None:
         raise SystemShapeError(f"formulation must be 'auto', 'projected' or 'sgc', got {formulation!r}")
@@ -1014,6 +1040,29 @@ def hinfsyn_lmi(P, nmeas, ncon, *, backoff=1.01, precondition=True, solver="CLAR
         # omega0, 1.189 at 100 omega0, Riccati 1.180); the best verified wins.
         if verified and not min(verified, key=lambda r: r.gamma).solver_stats.get("stage1_bound_active"):
             break
+    if verified and escalate and bound is None:
+        # Singular problems: the infimum is approached only as X, Y (and the
+        # controller gain) grow, so a stage 1 limited by the compactness
+        # bound leaves gamma on the table.  Re-solve in the best verified
+        # coordinates with a looser bound, up to _ESCALATED_BOUNDS[-1], while
+        # the bound limits the result; the best verified result wins
+        # (COMPleib UWV 7.7e-5 -> 1e-10, NN17 1.005 -> 1.003 x reference).
+        for b in _ESCALATED_BOUNDS:
+            cur = min(verified, key=lambda r: r.gamma)
+            # A verified gamma below gamma_opt shows the same thing: a better
+            # controller exists outside the bounded feasible set of stage 1.
+            limited = (cur.solver_stats.get("stage1_bound_active")
+                       or cur.gamma < cur.gamma_opt * (1.0 - 1e-3))
+            if not limited:
+                break
+            pc = cur.preconditioning
+            sub = hinfsyn_lmi(P, nmeas, ncon, backoff=backoff, precondition=precondition, solver=solver,
+                              verbose=verbose, omega0=pc["omega0"], bound=b, eps=eps,
+                              realizations=[(pc["realization"], 1.0)], formulation=formulation,
+                              escalate=False, **options)
+            attempts.extend(dict(a, escalated_bound=b) for a in sub.solver_stats.get("attempts", []))
+            if sub.ok:
+                verified.append(sub)
     if verified:
         res = min(verified, key=lambda r: r.gamma)
         stats = dict(res.solver_stats, attempts=attempts)

@@ -28,6 +28,7 @@ __all__ = [
     "IllPosedInterconnectionError",
     "hinf_norm",
     "lft_lower",
+    "response_accuracy",
     "max_real_pole",
     "spectral_radius",
     "is_stable",
@@ -148,6 +149,47 @@ def _sigma_max(A, B, C, D, omega: float) -> float:
     else:
         G = C @ np.linalg.solve(1j * omega * np.eye(n) - A, B) + D
     return float(np.linalg.norm(G, 2)) if G.size else 0.0
+
+
+def response_accuracy(sys, omegas) -> tuple[float, float]:
+    r"""Estimated relative error of double-precision ``sigma_max(G(j omega))``.
+
+    At each frequency, ``X = (j omega I - A)^{-1} B`` is solved in double
+    precision and refined once with the residual ``B - (j omega I - A) X``
+    accumulated in extended precision (``numpy.clongdouble``); the relative
+    change of ``sigma_max(C X + D)`` under the refinement estimates the
+    error of every double-precision evaluation of the frequency response
+    (and so of :func:`hinf_norm`).  It is ~1e-15 for well-conditioned loops
+    and grows with stiffness: a controller pole at -1.6e12 rad/s on a plant
+    with O(1) dynamics gave 7e-4.
+
+    Returns ``(max relative error, frequency where it occurs)``.
+    """
+    A, B, C, D = ss_data(sys)
+    n = A.shape[0]
+    if n == 0:
+        return 0.0, 0.0
+    worst, wworst = 0.0, 0.0
+    Al, Bl = A.astype(np.longdouble), B.astype(np.clongdouble)
+    for w in np.atleast_1d(np.asarray(omegas, dtype=float)):
+        if not np.isfinite(w):
+            continue
+        M = 1j * w * np.eye(n) - A
+        try:
+            X = np.linalg.solve(M, B)
+        except np.linalg.LinAlgError:
+            return np.inf, float(w)
+        Ml = 1j * np.longdouble(w) * np.eye(n, dtype=np.longdouble) - Al
+        R = Bl - Ml @ X.astype(np.clongdouble)
+        X1 = X.astype(np.clongdouble) + np.linalg.solve(M, R.astype(complex))
+        G0 = C @ X + D
+        G1 = (C.astype(np.longdouble) @ X1 + D).astype(complex)
+        s0 = np.linalg.norm(G0, 2) if G0.size else 0.0
+        s1 = np.linalg.norm(G1, 2) if G1.size else 0.0
+        err = abs(s0 - s1) / max(s1, np.finfo(float).tiny)
+        if err > worst:
+            worst, wworst = float(err), float(w)
+    return worst, wworst
 
 
 def _hinf_continuous(A, B, C, D, rtol: float, maxiter: int = 200):

@@ -14,7 +14,11 @@ with ``h w_max > 1`` are rejected (:data:`MAX_H_OMEGA`).
 
 The RST controller is re-solved from ``theta_hat`` every ``rst_period_s``
 (10 ms by default) and at each plant jump (plant jumps are applied at the
-next RST boundary); between re-solves its coefficients are constant.
+next RST boundary); between re-solves its coefficients are constant. In a
+batch each scenario decides on its own (its estimate moved by more than
+``rst_rel_change``) and every batched matrix exponential scales each matrix
+by its own norm, so a scenario's run does not depend on the scenarios
+simulated beside it.
 
 One definition, three evaluators: :func:`loop_step` is generic over ``ops``
 (:mod:`workbench.sim.ops`): numpy (batched over scenarios, exact), casadi
@@ -357,16 +361,24 @@ def run_batch(design, scenarios, K, *, mode="hybrid", bumpless=True, settings=Si
                     events[b].append({"t": k0 * h, "event": "plant jump", "theta": list(th)})
         jumped = any(cj == c for sch in sched for (cj, _) in sch)
         th_hat = (s["th"].T * np.array(L.theta_s))
-        changed = c > 0 and (np.max(np.abs(th_hat - th_solved) / np.abs(np.array(L.theta_s)))
-                             > settings.rst_rel_change)
+        # each scenario re-solves ITS RST when its own estimate has moved: a batch-wide trigger
+        # made a scenario's run depend on the other scenarios simulated beside it
+        rows = np.flatnonzero(np.max(np.abs(th_hat - th_solved) / np.abs(np.array(L.theta_s)), axis=1)
+                              > settings.rst_rel_change) if c > 0 else np.zeros(0, int)
+        changed = rows.size > 0
         if c == 0:
             th_solved = theta0.copy()
         if changed:
-            th_solved = th_hat.copy()
-            R, S, T, ok = rst_solve(th_hat, design)
-            for i, arr in enumerate((R, S, T)):
-                arr[~ok] = cur[i][~ok]          # guard: keep the previous controller
-            theta_rst = np.where(ok[:, None], th_hat, theta_rst)
+            th_solved[rows] = th_hat[rows]
+            Rn, Sn, Tn, okn = rst_solve(th_hat[rows], design)
+            R, S, T = (a.copy() for a in cur)
+            good = rows[okn]
+            for arr, new in zip((R, S, T), (Rn, Sn, Tn)):
+                arr[good] = new[okn]            # guard: rows whose solve failed keep their controller
+            ok = ok.copy()
+            ok[rows] = okn
+            theta_rst = theta_rst.copy()
+            theta_rst[good] = th_hat[good]
             cur = [R, S, T]
             blocks = rst_blocks(R, S, T, h)
             for b in np.flatnonzero(ok != guard_prev):

@@ -57,8 +57,24 @@ def expm_small(M, ops=None, squarings=None):
         mm, eye, sq = ops.ca.mtimes, ops.ca.DM.eye(M.shape[0]), int(squarings)
     else:
         M = np.asarray(M, float)
+        if M.ndim > 2:
+            # a batch: each matrix scaled by its own norm (the result of one matrix must not
+            # depend on the others in the batch)
+            nrm = np.max(np.sum(np.abs(M), axis=-1), axis=-1)
+            sqb = np.zeros(nrm.shape, int)
+            pos = nrm > 0
+            sqb[pos] = np.maximum(0, np.ceil(np.log2(nrm[pos])).astype(int) + 1)
+            A = M / (2.0 ** sqb)[..., None, None]
+            E = np.broadcast_to(np.eye(M.shape[-1]), M.shape).copy()
+            term = E.copy()
+            for k in range(1, 17):
+                term = term @ A / k
+                E = E + term
+            for i in range(int(sqb.max(initial=0))):
+                E = np.where((i < sqb)[..., None, None], E @ E, E)
+            return E
         sq = expm_squarings(M)
-        mm, eye = np.matmul, np.broadcast_to(np.eye(M.shape[-1]), M.shape).copy()
+        mm, eye = np.matmul, np.eye(M.shape[-1])
     A = M / 2.0 ** sq
     E = eye
     term = eye

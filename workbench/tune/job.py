@@ -14,9 +14,12 @@ optimisation is a separate, optional ``workbench.tune.optimize`` module):
    as batch tasks ``train/cNNN/sNNNN`` (durable; resumable);
 3. optionally, ``optimize.propose_candidates(design, train_results, ...)``
    when that module exists: its proposals are evaluated the same way;
-4. best = lowest mean training cost among the candidates with no more
-   training runs failed or at the cost cap than the paper's (ties go to the
-   paper's values); the unconstrained lowest mean is reported beside it;
+4. finalists: the paper's values and the ``[tuning].finalists`` candidates
+   of lowest mean training cost, re-evaluated on ``finalist_train`` further
+   training scenarios (default: as many again; the cost is heavy-tailed);
+   best = lowest pooled mean among the finalists with no more pooled runs
+   failed or at the cost cap than the paper's (ties go to the paper's
+   values); the unconstrained lowest mean is reported beside it;
 5. the paper's values and the best candidate on the held-out scenarios
    (``val/<params-hash>/sNNNN``), which tuning never saw.
 
@@ -30,7 +33,10 @@ If ``workbench.tune.optimize`` exists and defines ::
 (``train_results``: ``{Candidate: [cost breakdown per training scenario]}``),
 its proposals are evaluated on the training scenarios with the exact
 simulator like every other candidate and compete in step 4. Proposals that
-violate e1 < e2 or t_p >= min_dwell_s are dropped.
+violate e1 < e2 or t_p >= min_dwell_s are dropped. The proposals (and the
+optimiser's per-start record) are stored in the result store under
+``optimizer/proposals``, so a rerun of a finished job neither reruns the
+optimiser nor recomputes anything.
 """
 
 from __future__ import annotations
@@ -51,6 +57,7 @@ __all__ = ["Candidate", "make_candidates", "run_job", "JobFailed", "plot_cost_la
            "plot_time_histories", "tuned_design_text", "worst_case_no_worse", "IMPROVEMENT_TARGET"]
 
 IMPROVEMENT_TARGET = 0.10   # >= 10 % lower mean held-out cost, worst case no worse
+PROPOSALS_ID = "optimizer/proposals"   # the optimiser hook's proposals, kept in the store (resume)
 
 
 class JobFailed(WorkbenchError, RuntimeError):
@@ -462,11 +469,11 @@ def run_job(design_path, out, *, train=None, validate=None, seed=None, scheduler
 
         chunk_ = max(int(chunk), 1)
 
-        def group_tasks(c, prefix, split, n):
-            """(tuple of ids, payload) per chunk of scenarios of candidate c."""
+        def group_tasks(c, prefix, split, n, start=0):
+            """(tuple of ids, payload) per chunk of scenarios start..start+n-1 of candidate c."""
             out_ = []
-            for a in range(0, n, chunk_):
-                idx = list(range(a, min(a + chunk_, n)))
+            for a in range(start, start + n, chunk_):
+                idx = list(range(a, min(a + chunk_, start + n)))
                 out_.append((tuple(f"{prefix}/s{i:04d}" for i in idx),
                              dict(base, candidate=c.as_dict(), split=split, indices=idx)))
             return out_
@@ -490,12 +497,28 @@ def run_job(design_path, out, *, train=None, validate=None, seed=None, scheduler
                 from . import optimize  # noqa: F401  (optional)
             except ImportError:
                 optimize = None
+        optimizer_starts = None
         if optimize is not None and hasattr(optimize, "propose_candidates"):
-            props = optimize.propose_candidates(design, {c: train_rows[i] for i, c in enumerate(cands)},
-                                                spec=tspec, seed=job_seed, n_train=n_train)
+            cached = store.get(PROPOSALS_ID)
+            if cached is not None:       # a rerun: the optimiser's proposals are durable like the tasks
+                props = [Candidate(d["e1"], d["e2"], d["t_p"], d.get("origin", "optimize"),
+                                   tuple(d["G_m"]) if d.get("G_m") is not None else None)
+                         for d in cached["candidates"]]
+                run_status, optimizer_starts = cached["status"], cached.get("starts")
+            else:
+                props = optimize.propose_candidates(design, {c: train_rows[i] for i, c in enumerate(cands)},
+                                                    spec=tspec, seed=job_seed, n_train=n_train)
+                props = [p if isinstance(p, Candidate) else
+                         Candidate(float(p[0]), float(p[1]), float(p[2]), "optimize") for p in props or ()]
+                last = getattr(optimize, "LAST_RUN", {})
+                run_status = str(last.get("status", "no candidates"))
+                optimizer_starts = [{k: r.get(k) for k in ("start", "q", "status", "iterations", "wall_s",
+                                                           "exact_start", "exact_best", "dropped")}
+                                    for r in last.get("starts", [])] or None
+                store.put(PROPOSALS_ID, {"candidates": [dict(c.as_dict(), origin=c.origin) for c in props],
+                                         "status": run_status, "starts": optimizer_starts})
             extra, seen = [], {c.key for c in cands}
-            for p in props or ():
-                pc = p if isinstance(p, Candidate) else Candidate(float(p[0]), float(p[1]), float(p[2]), "optimize")
+            for pc in props:
                 if not (pc.e1 < pc.e2 and pc.t_p >= tspec.min_dwell_s) or pc.key in seen:
                     continue
                 seen.add(pc.key)
@@ -508,7 +531,6 @@ def run_job(design_path, out, *, train=None, validate=None, seed=None, scheduler
                 for pc in extra:
                     cands.append(pc)
                     train_rows[len(cands) - 1] = [r.results[f"train/x{pc.key}/s{i:04d}"] for i in range(n_train)]
-            run_status = str(getattr(optimize, "LAST_RUN", {}).get("status", "no candidates"))
             if props:
                 optimizer_used = f"{_fn_name(optimize.propose_candidates)} ({run_status})"
             else:
@@ -518,11 +540,33 @@ def run_job(design_path, out, *, train=None, validate=None, seed=None, scheduler
         train_worst = np.array([np.max([x["cost"] for x in train_rows[i]]) for i in range(len(cands))])
         cap = tspec.failure_cost * (1 - 1e-12)
         train_ncap = np.array([sum(x["cost"] >= cap for x in train_rows[i]) for i in range(len(cands))])
-        # lowest mean among candidates with no more training runs failed or at the cost cap than
+        # -- finalists on a second training batch ------------------------------
+        # the cost is heavy-tailed (a run at the cap moves a 32-scenario mean by 0.6), so the
+        # best few candidates and the paper's are re-evaluated on further training scenarios
+        # (indices n_train.., still disjoint from the held-out stream) and selected on the pool
+        n_extra = n_train if tspec.finalist_train is None else int(tspec.finalist_train)
+        order = [int(i) for i in np.argsort(train_mean, kind="stable") if i != 0][:tspec.finalists]
+        pooled = {i: list(train_rows[i]) for i in range(len(cands))}
+        if order and n_extra:
+            finalists = [0] + order
+            tasks = [t for i in finalists
+                     for t in group_tasks(cands[i], f"train2/{cands[i].key}", "train", n_extra, start=n_train)]
+            r = run_tasks(tasks, evaluate, store, desc="train (finalists)", **kw)
+            computed += r.computed
+            total += len(finalists) * n_extra
+            for i in finalists:
+                pooled[i] += [r.results[f"train2/{cands[i].key}/s{j:04d}"] for j in range(n_train, n_train + n_extra)]
+        else:
+            finalists = list(range(len(cands)))
+        sel_mean = {i: float(np.mean([x["cost"] for x in pooled[i]])) for i in finalists}
+        sel_ncap = {i: int(sum(x["cost"] >= cap for x in pooled[i])) for i in finalists}
+        # lowest pooled mean among the finalists with no more runs failed or at the cost cap than
         # the paper's (the capped worst case is the cap for both as soon as one run fails);
-        # argmin returns the first minimum, so ties go to the paper (index 0)
-        feasible = train_ncap <= train_ncap[0]
-        best_i = int(np.argmin(np.where(feasible, train_mean, np.inf)))
+        # the paper comes first and only a strictly lower mean replaces it
+        best_i = 0
+        for i in finalists:
+            if sel_ncap[i] <= sel_ncap[0] and sel_mean[i] < sel_mean[best_i]:
+                best_i = i
         best_unconstrained_i = int(np.argmin(train_mean))
         paper, best = cands[0], cands[best_i]
 
@@ -558,14 +602,28 @@ def run_job(design_path, out, *, train=None, validate=None, seed=None, scheduler
                 "e2": c.e2, "t_p": c.t_p, "reference_model": reference_model(c),
                 "origin": c.origin, "train_mean_cost": float(train_mean[ci]),
                 "train_worst_cost": float(train_worst[ci]), "train_n_at_cap": int(train_ncap[ci]),
+                "selection_mean_cost": sel_mean.get(ci), "selection_n_at_cap": sel_ncap.get(ci),
+                "selection_scenarios": len(pooled[ci]),
                 **_components(rows, tspec.failure_cost)}
 
     rep_paper, rep_tuned = entry(paper, 0), entry(best, best_i)
     improvement = (rep_paper["mean_cost"] - rep_tuned["mean_cost"]) / rep_paper["mean_cost"] \
         if rep_paper["mean_cost"] > 0 else 0.0
     worst_ok, worst_why = worst_case_no_worse(rep_paper, rep_tuned)
+    # how sure: paired bootstrap over the held-out scenarios (the same scenario for both)
+    cp = np.array([x["cost"] for x in val[paper.key]])
+    ct = np.array([x["cost"] for x in val[best.key]])
+    rs = np.random.default_rng(np.random.SeedSequence(job_seed, spawn_key=(7,)))
+    idx = rs.integers(0, n_val, size=(2000, n_val))
+    boot = 1.0 - ct[idx].mean(axis=1) / np.maximum(cp[idx].mean(axis=1), 1e-300)
+    paired = {"improvement_ci95": [float(np.quantile(boot, 0.025)), float(np.quantile(boot, 0.975))],
+              "tuned_better": int(np.sum(ct < cp - 1e-12)), "tuned_worse": int(np.sum(ct > cp + 1e-12)),
+              "method": "paired bootstrap over the held-out scenarios, 2000 resamples"}
     met = improvement >= IMPROVEMENT_TARGET and worst_ok
-    cap_note = (f"; worst case: {worst_why} (of {n_val}; capped worst cost {rep_paper['worst_cost']:.4g} -> "
+    cap_note = (f"; improvement 95 % interval [{100 * paired['improvement_ci95'][0]:.1f}, "
+                f"{100 * paired['improvement_ci95'][1]:.1f}] % (paired bootstrap; tuned better on "
+                f"{paired['tuned_better']}, worse on {paired['tuned_worse']} of {n_val})"
+                f"; worst case: {worst_why} (of {n_val}; capped worst cost {rep_paper['worst_cost']:.4g} -> "
                 f"{rep_tuned['worst_cost']:.4g}, 95th percentile {rep_paper['p95_cost']:.4g} -> "
                 f"{rep_tuned['p95_cost']:.4g}, median {rep_paper['median_cost']:.4g} -> "
                 f"{rep_tuned['median_cost']:.4g})")
@@ -585,21 +643,26 @@ def run_job(design_path, out, *, train=None, validate=None, seed=None, scheduler
                    f"{100 * IMPROVEMENT_TARGET:.0f} %), worst case {'no worse' if worst_ok else 'WORSE'}; "
                    f"the paper ranked {rank + 1} of {len(cands)} candidates on training cost")
     report = {
-        "paper": rep_paper, "tuned": rep_tuned, "improvement": float(improvement),
+        "paper": rep_paper, "tuned": rep_tuned, "improvement": float(improvement), "held_out_paired": paired,
         "target": {"min_improvement": IMPROVEMENT_TARGET, "worst_case_no_worse": True, "met": bool(met),
                    "worst_case_ok": bool(worst_ok), "worst_case": worst_why,
                    "worst_case_definition": "no more failed runs, no more runs at the cost cap, and a largest "
                                             "uncapped live-run cost no larger than the paper's (held-out)"},
         "verdict": verdict + cap_note,
         "paper_training_rank": rank + 1,
-        "selection": "lowest mean training cost among candidates with no more training runs failed or at the "
-                     "cost cap than the paper's",
+        "selection": (f"the paper's values and the {len(finalists) - 1} candidates of lowest mean training cost "
+                      f"({n_train} scenarios) re-evaluated on {n_extra if len(finalists) < len(cands) else 0} "
+                      f"further training scenarios; the lowest pooled mean among those with no more pooled runs "
+                      f"failed or at the cost cap than the paper's"),
+        "finalists": [dict(cands[i].as_dict(), origin=cands[i].origin, selection_mean_cost=sel_mean[i],
+                           selection_n_at_cap=sel_ncap[i], selection_scenarios=len(pooled[i])) for i in finalists],
         "best_unconstrained_train": dict(cands[best_unconstrained_i].as_dict(),
                                          train_mean_cost=float(train_mean[best_unconstrained_i]),
                                          train_worst_cost=float(train_worst[best_unconstrained_i])),
         "tasks_total": int(total), "tasks_computed_this_run": int(computed),
         "design_file": design_path, "design_hash": dh, "seed": job_seed, "train": n_train,
         "validate": n_val, "evaluator": meta["evaluator"],
+        "optimizer_starts": optimizer_starts,
         "optimizer": optimizer_used or ("none (derivative-free Latin-hypercube baseline; casadi/IPOPT "
                                         f"relaxed optimisation {optimizer_note})"),
         "objective": {"bump_weight": tspec.bump_weight, "wrong_controller_weight": tspec.wrong_controller_weight,

@@ -33,6 +33,8 @@ is in the paper except the Eq. 21 rule for ``e2_ratio`` as a start and the
     G_m_factor = 2.0                # each G_m natural frequency / real pole within [1/f, f] x the design's
     G_m_damping = [0.3, 1.5]        # damping range of G_m's pole pairs
     G_m_scale = [0.5, 1.25]         # Latin-hypercube range of G_m's speed (fast poles x factor)
+    finalists = 4                   # best candidates re-evaluated (with the paper's) on more training data
+    finalist_train = 32             # ... on this many further training scenarios (default: = train)
     # G_m's bandwidth (-45 deg, workbench/tune/reference_model.py) stays <= [mrac].noise_limit_hz
 
 Validation happens once, in :func:`parse_tuning`, before any work starts;
@@ -61,7 +63,7 @@ KEYS = (
     "disturbance_hz", "disturbance_kinds", "disturbance_rms_m_s2", "theta0_error", "e1",
     "e2_ratio", "t_p_s", "min_dwell_s", "candidates", "starts", "bump_weight",
     "wrong_controller_weight", "failure_cost", "convergence_tol", "tune_G_m", "G_m_factor", "G_m_damping",
-    "G_m_scale",
+    "G_m_scale", "finalists", "finalist_train",
 )
 
 
@@ -90,6 +92,10 @@ class TuningSpec:
         With ``tune_G_m``, the Latin hypercube's fourth dimension: a factor
         (log-uniform in this range) on the speed of the design's G_m
         (:meth:`~workbench.tune.reference_model.ReferenceModelFamily.scaled`).
+    finalists, finalist_train : int
+        Selection on more data: the ``finalists`` best candidates (and the
+        paper's) are re-evaluated on ``finalist_train`` further training
+        scenarios (None: as many as ``train``; 0: off).
     noise_limit_hz : float
         ``[mrac].noise_limit_hz``: G_m's -45 deg bandwidth stays at or below it
         (Sec. 4); the design's own G_m is checked against it here.
@@ -123,6 +129,8 @@ class TuningSpec:
     G_m_factor: float = 2.0
     G_m_damping: tuple = (0.3, 1.5)
     G_m_scale: tuple = (0.5, 1.25)
+    finalists: int = 4
+    finalist_train: int | None = None
     noise_limit_hz: float = 60.0
 
     def to_dict(self) -> dict:
@@ -295,6 +303,8 @@ def parse_tuning(raw, path: str = "tuning", design_parts: Mapping | None = None)
         raise DesignError(p("t_p_s"), f"windowing period up to {tpr[1]} s is not shorter than the "
                                       f"scenario duration {duration} s")
     ncand = _int(t.get("candidates", d.candidates), p("candidates"), lo=0)
+    nfin = _int(t.get("finalists", d.finalists), p("finalists"), lo=0)
+    nfin_train = None if "finalist_train" not in t else _int(t["finalist_train"], p("finalist_train"), lo=0)
 
     starts = []
     sraw = t.get("starts", [])
@@ -375,6 +385,7 @@ def parse_tuning(raw, path: str = "tuning", design_parts: Mapping | None = None)
         e2_ratio=ratio, t_p_range=tpr, min_dwell_s=dwell, candidates=ncand, starts=tuple(starts),
         bump_weight=w_bump, wrong_controller_weight=w_wrong, failure_cost=fail, convergence_tol=tol,
         tune_G_m=tune_gm, G_m_factor=gm_factor, G_m_damping=gm_damp, G_m_scale=gm_scale, noise_limit_hz=noise_hz,
+        finalists=nfin, finalist_train=nfin_train,
     )
 
 
