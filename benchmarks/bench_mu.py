@@ -7,7 +7,8 @@ are handed over in an ``.npz`` file so both tools see bit-identical data.
 
 Usage::
 
-    /work/venv/bin/python benchmarks/bench_mu.py [--quick] [--dkpy-python PATH] [--out FILE]
+    /work/venv/bin/python benchmarks/bench_mu.py [--quick] [--only-dk | --no-dk] [--dkpy-python PATH] [--out FILE]
+        [--dk-case NAME ...] [--dk-cache DIR] [--no-write]
 
 Writes a markdown section (command, tables) to ``benchmarks/results/mu.md``.
 Timings are wall-clock on this machine, single process (dkpy with
@@ -76,13 +77,13 @@ DKPY_DK = textwrap.dedent("""
                               max_iterations=int(sys.argv[2]), max_fit_order=4)
     omega = np.logspace(-3, 3, 61)
     blocks = [dkpy.ComplexFullBlock(1, 1), dkpy.ComplexFullBlock(1, 1), dkpy.ComplexFullBlock(2, 2)]
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     K, N, mu, fit_info, info = dk.synthesize(eg["P"], eg["n_y"], eg["n_u"], omega, blocks)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     import control
     Kss = control.ss(K)
     np.savez(sys.argv[1], A=Kss.A, B=Kss.B, C=Kss.C, D=Kss.D)
-    json.dump({"time": wall, "mu": float(mu), "order": int(Kss.nstates),
+    json.dump({"time": wall, "cpu": cpu, "mu": float(np.max(mu)), "order": int(Kss.nstates),
                "iterations": len(fit_info) if hasattr(fit_info, "__len__") else None}, open(sys.argv[1] + ".json", "w"))
 """)
 
@@ -174,25 +175,11 @@ def time_ours(Ms, bs, repeats=3):
     return best, cpu, res
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--quick", action="store_true", help="fewer points / cases (smoke run)")
-    ap.add_argument("--dkpy-python", default="/work/venv-bench/bin/python")
-    ap.add_argument("--out", default=os.path.join(os.path.dirname(__file__), "results", "mu.md"))
-    ap.add_argument("--no-dk", action="store_true")
-    ap.add_argument("--stand-in", action="store_true", help="skip the paper loop, use the random 3x5 stand-in")
-    ap.add_argument("--paper-riccati", action="store_true",
-                    help="also try hinfsyn_riccati for the paper loop when the LMI K is not verified (slow)")
-    ap.add_argument("--paper-cache", default=os.path.join(tempfile.gettempdir(), "workbench_bench_mu_paper_loop.npz"),
-                    help="npz cache of the paper's closed loop ('' to disable)")
-    args = ap.parse_args(argv)
+def bench_bounds(args, log, have_dkpy, tmp):
+    """(a) paper loop and (b) random structured matrices vs dkpy's SsvLmiBisection; markdown lines."""
     nf = 60 if args.quick else 300
     nrand = 30 if args.quick else 100
     ngap = 200 if args.quick else 2000
-    log = []
-    have_dkpy = os.path.exists(args.dkpy_python)
-    tmp = tempfile.mkdtemp(prefix="bench_mu_")
-
     # ---- (a) paper loop and (b) random structured matrices: per-point time vs dkpy
     if args.stand_in:
         sys3x5, label = _stand_in()
@@ -216,8 +203,6 @@ def main(argv=None):
         subprocess.run([args.dkpy_python, "-c", DKPY_SSV, npz, npz + ".json"], check=True)
         dk_out = json.load(open(npz + ".json"))
         log.append(f"dkpy SSV subprocess total {time.perf_counter() - t0:.1f} s")
-    else:
-        log.append(f"dkpy interpreter {args.dkpy_python} not found: dkpy columns empty")
     rows = []
     for name, (Ms, blocks) in cases.items():
         mu.mu_bounds(Ms[:2], blocks)  # warm imports/caches
@@ -267,49 +252,7 @@ def main(argv=None):
     ra = mu.mu_bounds(sys3x5, [(1, 1), (4, 2)])
     t_ad = time.perf_counter() - t0
 
-    # ---- D-K iteration
-    dk_rows = []
-    if not args.no_dk:
-        P = skogestad_p325()
-        om = np.logspace(-3, 3, 61)
-        from workbench import hinf
-        for synth_name, n_it in (("hinfsyn_riccati", 4), ("hinfsyn_lmi", 2)):
-            fn = getattr(hinf, synth_name)
-            t0 = time.perf_counter()
-            try:
-                res = mu.dk_iteration(P, 2, 2, [(1, 1), (1, 1), (2, 2)], omega=om, max_iter=n_it, synthesize=fn)
-                wall = time.perf_counter() - t0
-                its = "; ".join(f"{i.mu_peak:.4f}/{i.gamma:.4f}/{i.controller_order}" for i in res.iterations)
-                korder = control.ss(res.K).nstates if res.K is not None else -1
-                stat = ", ".join(i.synthesis_status for i in res.iterations)
-                dk_rows.append((f"workbench dk_iteration ({synth_name}, max_iter={n_it})", res.mu_peak, korder, wall,
-                                f"{res.status} (synthesis: {stat})", its))
-            except Exception as exc:
-                dk_rows.append((f"workbench dk_iteration ({synth_name})", np.nan, -1, time.perf_counter() - t0,
-                                repr(exc)[:80], ""))
-        if have_dkpy:
-            kfile = os.path.join(tmp, "dkpy_K.npz")
-            try:
-                subprocess.run([args.dkpy_python, "-c", DKPY_DK, kfile, "3"], check=True, timeout=1800)
-                info = json.load(open(kfile + ".json"))
-                Kd = np.load(kfile)
-                from workbench.norms import lft_lower
-                Kss = control.ss(Kd["A"], Kd["B"], Kd["C"], Kd["D"])
-                rr = mu.mu_bounds(lft_lower(P, Kss, 2, 2), [(1, 1), (1, 1), (2, 2)], om)
-                dk_rows.append(("dkpy DkIterAutoOrder (HinfSynSlicot, max_iterations=3)", info["mu"], info["order"],
-                                info["time"], f"workbench mu of its K: {rr.peak_upper:.4f} (lower {rr.peak_lower:.4f})",
-                                ""))
-            except Exception as exc:
-                dk_rows.append(("dkpy DkIterAutoOrder", np.nan, -1, np.nan, repr(exc)[:80], ""))
-
-    # ---- write markdown
     L = []
-    L.append("## μ bounds and D-K iteration (workbench.mu vs dkpy 0.1.9)\n")
-    L.append("Command: `/work/venv/bin/python benchmarks/bench_mu.py" + (" --quick" if args.quick else "") + "`  ")
-    L.append(f"Machine: {platform.machine()}, {os.cpu_count()} CPUs, Python {platform.python_version()}, "
-             f"numpy {np.__version__}; run {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; "
-             f"load average at start {os.getloadavg()[0]:.1f} (shared machine: wall times are inflated by "
-             f"other jobs, CPU (process) times less so; the speed-up is computed from CPU times).  ")
     L.append(f"Case `paper`: {label}; {nf} log-spaced frequencies 1e-2..1e4 rad/s, structure [(1,1),(4,2)].  ")
     L.append("Random cases: i.i.d. complex Gaussian matrices.  workbench time = full `mu_bounds` call "
              "(upper bound **and** certified lower bound, fixed grid, best of 3); dkpy = "
@@ -331,15 +274,197 @@ def main(argv=None):
     L.append(f"Adaptive grid on the `paper` case (default grid + refinement): peak μ̄ = {ra.peak_upper:.6g} "
              f"(μ_ = {ra.peak_lower:.6g}) at {ra.peak_omega:.5g} rad/s, {ra.omega.size} points, "
              f"{ra.n_refinements} refinement rounds, status `{ra.status}`, {t_ad:.2f} s.\n")
-    if dk_rows:
-        L.append("D-K iteration on dkpy's `example_skogestad2006_p325` (structure [(1,1),(1,1),(2,2)], "
-                 "61 frequencies 1e-3..1e3; dkpy's documented result: μ = 1.03):\n")
-        L.append("| method | μ peak | K order | wall s | status | per iteration μ/γ/order |")
-        L.append("|---|---:|---:|---:|---|---|")
-        for r in dk_rows:
-            L.append(f"| {r[0]} | {r[1]:.4f} | {r[2]} | {r[3]:.1f} | {r[4]} | {r[5]} |")
-    L.append("\nNotes: " + " ".join(s.rstrip(".") + "." for s in log))
+    return L
+
+
+DK_HEADING = "### D-K iteration"
+
+
+def _progress(case, it):
+    print(f"[{time.strftime('%H:%M:%S')}] {case}: iteration {it.index} mu {it.mu_peak:.5f}/{it.mu_peak_lower:.5f} "
+          f"gamma {it.gamma:.5f} (bound {it.gamma_bound:.5f}) order {it.controller_order} fits {it.fit_orders} "
+          f"fit error {it.fit_error:.4f} {it.k_step} {it.synthesis_status} {it.time_s:.0f} s", file=sys.stderr,
+          flush=True)
+
+
+def _dk_row(label, res, wall, cpu, P, nmeas, ncon, blocks, om):
+    """One table row of a workbench D-K run, its K re-verified on the unscaled loop."""
+    from workbench.norms import is_stable, lft_lower
+    if res.K is None:
+        return (label, np.nan, np.nan, -1, wall, cpu, f"{res.status}: {res.reason[:120]}", "")
+    N = lft_lower(P, res.K, nmeas, ncon)
+    rr = mu.mu_bounds(N, blocks, om, adaptive=True)
+    its = "; ".join(f"{i.mu_peak:.4f}/{i.mu_peak_lower:.4f}/{i.gamma:.4f}/{i.controller_order}"
+                    + (f" [{i.k_step}]" if "(" in i.k_step else "")
+                    for i in res.iterations)
+    stat = f"{res.status}, best iteration {res.best_iteration}, stable {is_stable(N)}"
+    return (label, rr.peak_upper, rr.peak_lower, res.controller_order, wall, cpu, stat, its)
+
+
+DK_CASES = ("skogestad_lmi", "skogestad_riccati", "skogestad_dkpy", "paper")
+
+
+def _dk_case(name, args, have_dkpy, tmp):
+    """One D-K case -> list of table rows (tuples) and notes."""
+    from workbench import dk, hinf
+    from workbench.norms import is_stable, lft_lower
+    blocks = [(1, 1), (1, 1), (2, 2)]
+    om = np.logspace(-3, 3, 61)
+    n_it = 3 if args.quick else 6
+    if name in ("skogestad_lmi", "skogestad_riccati"):
+        P = skogestad_p325()
+        synth_name = "hinfsyn_" + name.split("_")[1]
+        fn = getattr(hinf, synth_name)
+        t0, c0 = time.perf_counter(), time.process_time()
+        try:
+            res = dk.dk_iteration(P, 2, 2, blocks, omega=om, max_iter=n_it, synthesize=fn,
+                                  callback=lambda it: _progress(f"skogestad {synth_name}", it))
+            return [_dk_row(f"workbench dk_iteration ({synth_name} K step, max_iter={n_it})", res,
+                            time.perf_counter() - t0, time.process_time() - c0, P, 2, 2, blocks, om)]
+        except Exception as exc:
+            return [(f"workbench dk_iteration ({synth_name})", np.nan, np.nan, -1, time.perf_counter() - t0,
+                     time.process_time() - c0, repr(exc)[:120], "")]
+    if name == "skogestad_dkpy":
+        if not have_dkpy:
+            return []
+        P = skogestad_p325()
+        kfile = os.path.join(tmp, "dkpy_K.npz")
+        try:
+            subprocess.run([args.dkpy_python, "-c", DKPY_DK, kfile, "3"], check=True, timeout=3600)
+            info = json.load(open(kfile + ".json"))
+            Kd = np.load(kfile)
+            Kss = control.ss(Kd["A"], Kd["B"], Kd["C"], Kd["D"])
+            N = lft_lower(P, Kss, 2, 2)
+            rr = mu.mu_bounds(N, blocks, om, adaptive=True)
+            return [("dkpy DkIterAutoOrder (HinfSynSlicot, max_iterations=3)", rr.peak_upper, rr.peak_lower,
+                     info["order"], info["time"], info.get("cpu", np.nan),
+                     f"dkpy's own μ {info['mu']:.4f}; stable {is_stable(N)}", "")]
+        except Exception as exc:
+            return [("dkpy DkIterAutoOrder", np.nan, np.nan, -1, np.nan, np.nan, repr(exc)[:120], "")]
+    if name == "paper":
+        rows = []
+        try:
+            from workbench import design, interconnect
+            d = design.load(os.path.join(os.path.dirname(__file__), "..", "designs", "zhang2005.toml"))
+            Pp = interconnect.generalized_plant(d)
+            bp = list(d.uncertainty_structure)
+            t0, c0 = time.perf_counter(), time.process_time()
+            res = dk.dk_iteration(Pp, 2, 1, bp, max_iter=n_it, synth_options={"backoff": d.synthesis.backoff},
+                                  callback=lambda it: _progress("paper", it))
+            wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+            first = res.iterations[0]
+            if first.K is not None:
+                r0 = mu.mu_bounds(lft_lower(Pp, first.K, 2, 1), bp)
+                rows.append(("H∞ controller (hinfsyn_lmi, iteration 0)", r0.peak_upper, r0.peak_lower,
+                             first.controller_order, np.nan, np.nan, first.synthesis_status, ""))
+            rows.append(_dk_row(f"workbench dk_iteration (hinfsyn_lmi K step, max_iter={n_it})", res, wall, cpu,
+                                Pp, 2, 1, bp, mu._default_grid(Pp, 80)))
+        except Exception as exc:
+            rows.append(("workbench dk_iteration on the paper design", np.nan, np.nan, -1, np.nan, np.nan,
+                         repr(exc)[:120], ""))
+        return rows
+    raise SystemExit(f"unknown D-K case {name!r}; expected one of {DK_CASES}")
+
+
+def bench_dk(args, log, have_dkpy, tmp):
+    """D-K iteration: ours (LMI and Riccati K steps) and dkpy DkIterAutoOrder on S&P p.325,
+    and the paper design's D-K against its H∞ controller; markdown lines.
+
+    With ``--dk-cache DIR`` each case's rows are stored in ``DIR/NAME.json`` and
+    re-used when present, so the cases can run in separate processes
+    (``--dk-case NAME --no-write``) and be assembled by a final run."""
+    cases = args.dk_case or list(DK_CASES)
+    out = {}
+    for name in cases:
+        path = os.path.join(args.dk_cache, name + ".json") if args.dk_cache else None
+        if path and os.path.exists(path):
+            rec = json.load(open(path))
+            out[name] = [tuple(r) for r in rec["rows"]]
+            log.append(f"D-K case {name}: rows from {path} (run {rec['started']}, load average {rec['load']:.1f}, "
+                       f"{rec['machine']})")
+            continue
+        started, load = time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime()), os.getloadavg()[0]
+        out[name] = _dk_case(name, args, have_dkpy, tmp)
+        if path:
+            os.makedirs(args.dk_cache, exist_ok=True)
+            json.dump({"rows": [[float(x) if isinstance(x, (float, np.floating)) else x for x in r]
+                                for r in out[name]],
+                       "started": started, "load": load, "machine": f"{platform.machine()}, {os.cpu_count()} CPUs"},
+                      open(path, "w"))
+    rows = out.get("skogestad_lmi", []) + out.get("skogestad_riccati", []) + out.get("skogestad_dkpy", [])
+    paper = out.get("paper", [])
+    L = [DK_HEADING + "\n",
+         "D-K iteration on dkpy's `example_skogestad2006_p325` (structure [(1,1),(1,1),(2,2)], 61 frequencies "
+         "1e-3..1e3; dkpy's documented result μ = 1.03; S&P 2006 report 1.02).  μ columns: every controller "
+         "re-verified with workbench `mu_bounds` (upper and certified lower bound) on the unscaled closed loop, "
+         "61-point grid plus adaptive refinement.  Per iteration: μ upper/μ lower/γ of the scaled K step/order "
+         "(K step named where it was not the plain one).\n",
+         "| method | μ peak (upper) | μ lower | K order | wall s | CPU s | status | per iteration |",
+         "|---|---:|---:|---:|---:|---:|---|---|"]
+    for r in rows:
+        L.append(f"| {r[0]} | {r[1]:.4f} | {r[2]:.4f} | {r[3]} | {r[4]:.1f} | {r[5]:.1f} | {r[6]} | {r[7]} |")
+    L.append("\nThe paper design (`designs/zhang2005.toml`, structure [(1,1),(4,2)], default D-K grid from the "
+             "plant's poles and zeros; dkpy fails on this plant, see the synthesis benchmark):\n")
+    L.append("| controller | μ peak (upper) | μ lower | K order | wall s | CPU s | status | per iteration |")
+    L.append("|---|---:|---:|---:|---:|---:|---|---|")
+    for r in paper:
+        L.append(f"| {r[0]} | {r[1]:.4f} | {r[2]:.4f} | {r[3]} | {r[4]:.1f} | {r[5]:.1f} | {r[6]} | {r[7]} |")
+    return L
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--quick", action="store_true", help="fewer points / cases (smoke run)")
+    ap.add_argument("--dkpy-python", default="/work/venv-bench/bin/python")
+    ap.add_argument("--out", default=os.path.join(os.path.dirname(__file__), "results", "mu.md"))
+    ap.add_argument("--no-dk", action="store_true")
+    ap.add_argument("--only-dk", action="store_true",
+                    help="run only the D-K part; keep the μ-bound section of the existing --out file")
+    ap.add_argument("--dk-case", action="append", choices=DK_CASES,
+                    help="run only this D-K case (repeatable; default: all)")
+    ap.add_argument("--dk-cache", default="", help="directory of per-case D-K rows (re-used when present)")
+    ap.add_argument("--no-write", action="store_true", help="do not write --out (fill --dk-cache only)")
+    ap.add_argument("--stand-in", action="store_true", help="skip the paper loop, use the random 3x5 stand-in")
+    ap.add_argument("--paper-riccati", action="store_true",
+                    help="also try hinfsyn_riccati for the paper loop when the LMI K is not verified (slow)")
+    ap.add_argument("--paper-cache", default=os.path.join(tempfile.gettempdir(), "workbench_bench_mu_paper_loop.npz"),
+                    help="npz cache of the paper's closed loop ('' to disable)")
+    args = ap.parse_args(argv)
+    log = []
+    have_dkpy = os.path.exists(args.dkpy_python)
+    if not have_dkpy:
+        log.append(f"dkpy interpreter {args.dkpy_python} not found: dkpy columns empty")
+    tmp = tempfile.mkdtemp(prefix="bench_mu_")
+    load0 = os.getloadavg()[0]
+    started = time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())
+    cmd = "/work/venv/bin/python benchmarks/bench_mu.py" + (" --quick" if args.quick else "")
+    if args.only_dk:
+        old = open(args.out).read().splitlines() if os.path.exists(args.out) else []
+        cut = next((i for i, ln in enumerate(old) if ln.startswith(DK_HEADING) or ln.startswith("D-K iteration on")),
+                   len(old))
+        notes = next((ln for ln in old if ln.startswith("Notes: ")), "")
+        L_bounds = [ln for ln in old[:cut]]
+        L_bounds.insert(min(4, len(L_bounds)), f"(μ-bound section above: kept from the earlier full run; the D-K "
+                                                f"section below re-run {started} with `{cmd} --only-dk`, load "
+                                                f"average at its start {load0:.1f}.{' Earlier ' + notes if notes else ''})\n")
+        L = L_bounds
+    else:
+        L = ["## μ bounds and D-K iteration (workbench.mu, workbench.dk vs dkpy 0.1.9)\n",
+             f"Command: `{cmd}`  ",
+             f"Machine: {platform.machine()}, {os.cpu_count()} CPUs, Python {platform.python_version()}, "
+             f"numpy {np.__version__}; run {started}; load average at start {load0:.1f} (shared machine: wall "
+             f"times are inflated by other jobs, CPU (process) times less so; the speed-up is computed from CPU "
+             f"times).  "]
+        L += bench_bounds(args, log, have_dkpy, tmp)
+    if not args.no_dk:
+        L += bench_dk(args, log, have_dkpy, tmp)
+        L.append(f"\nLoad average at the end of the D-K part: {os.getloadavg()[0]:.1f}.")
+    if log:
+        L.append("\nNotes: " + " ".join(s.rstrip(".") + "." for s in log))
     text = "\n".join(L) + "\n"
+    if args.no_write:
+        print(text)
+        return 0
     os.makedirs(os.path.dirname(args.out), exist_ok=True)
     with open(args.out, "w") as fh:
         fh.write(text)

@@ -186,7 +186,7 @@ def test_dk_fallback_k_step_is_recorded():
     res = dk_iteration(_small_rp_plant(), 1, 1, [(1, 1), (1, 1)], omega=np.logspace(-2, 2, 20),
                        synthesize=_fail, fallback=hinfsyn_lmi, max_iter=1, final_adaptive=False)
     assert res.ok
-    assert res.iterations[0].k_step.startswith("hinfsyn_lmi (fallback: _fail solver_error")
+    assert res.iterations[0].k_step.startswith("hinfsyn_lmi (fallback: _fail gave solver_error")
 
 
 def test_dk_iteration_rejects_bad_input():
@@ -217,13 +217,17 @@ def test_dk_report_turns_an_error_into_a_status():
 # ---------------------------------------------------------------------------
 @pytest.mark.slow
 def test_dk_iteration_skogestad_lmi():
-    """D-K with LMI K steps on S&P p.325: μ from 1.19 (H∞ design) to ≤ 1.05.
+    """D-K with LMI K steps on S&P p.325: μ from 1.19 (H∞ design) to ≤ 1.04.
 
-    dkpy 0.1.9 DkIterAutoOrder reaches 1.036, S&P (2006, §8.12.4) report
-    1.02 after three iterations with higher-order fits.  Our LMI K step backs off
-    1 % from γ_opt (``backoff=1.01``) for a well-conditioned controller, so a
-    result up to ~1 % above dkpy's is expected: 1.05 is dkpy's 1.036 plus that
-    1 % and a 0.3 % allowance for the fitted (not optimal) D-scales.
+    Measured (benchmarks/results/mu.md): 1.1885, 1.0286, 1.0225, 1.0163 over the
+    first four K steps; dkpy 0.1.9 DkIterAutoOrder reaches 1.036 and S&P (2006,
+    §8.12.4) report 1.02 after three iterations.  The bound 1.04 is dkpy's
+    result plus 0.4 %: each LMI K step backs off 1 % from γ_opt for a
+    well-conditioned controller, and the realization the LMI is solved in can
+    differ between platforms, so the margin to the measured 1.016 (2.3 %)
+    absorbs that; a D-K that stalls after the first D step (1.029) still passes,
+    one that does not improve on the H∞ design (1.19), or does no better than
+    the earlier version of this iteration (1.0457 with Riccati K steps), fails.
     """
     from workbench.examples import skogestad_p325
     P, _ = skogestad_p325()
@@ -231,5 +235,5 @@ def test_dk_iteration_skogestad_lmi():
     assert res.ok, res.reason
     assert res.iterations[0].mu_peak > 1.15
     assert all(it.verified and it.mu_peak >= it.mu_peak_lower * (1 - 1e-9) for it in res.iterations)
-    assert res.mu_peak <= 1.05
+    assert res.mu_peak <= 1.04
     assert res.mu_peak >= res.mu_peak_lower * (1 - 1e-9)

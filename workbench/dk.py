@@ -653,26 +653,50 @@ def _better(alt, syn) -> bool:
     return ga < g
 
 
+def _failed(syn) -> bool:
+    """No stabilising K at all (solver failure, or a K the synthesis found destabilising)."""
+    return getattr(syn, "K", None) is None or not np.isfinite(float(getattr(syn, "gamma", np.nan)))
+
+
 def _k_step(Ps, nmeas, ncon, synthesize, synth_options, fallback, gamma_bound, warm_options=None):
-    """The K step: ``synthesize`` (first with ``warm_options`` if given - the previous
-    step's realization and frequency scale - then, if that result is weak, with the
-    plain options), then ``fallback`` if the result is still weak (:func:`_weak`)."""
+    """The K step, cheapest verified route first.
+
+    ``synthesize`` with ``warm_options`` (the previous step's realization and
+    frequency scale) if given, else with the plain options.  If that result is
+    weak (:func:`_weak`): when it is a stabilising K with too large a γ, the
+    full realization search of ``synthesize`` (a better-conditioned
+    realization or frequency scale usually fixes that, as on S&P p.325), then
+    ``fallback``; when the solve failed outright (no stabilising K: a
+    numerical failure that other realizations of the same LMI rarely rescue,
+    as on the scaled paper plant), ``fallback`` first and the full search
+    only if the fallback is weak too.  The best result is kept; ``label``
+    names the route."""
     label = _name(synthesize)
+    syn = synthesize(Ps, nmeas, ncon, **{**synth_options, **(warm_options or {})})
+    if not _weak(syn, gamma_bound):
+        return syn, label
+
+    def describe(r):
+        return f"{getattr(r, 'status', '?')}, gamma {float(getattr(r, 'gamma', np.nan)):.4g}"
+
+    first = describe(syn)
+    routes = []
     if warm_options is not None:
-        syn = synthesize(Ps, nmeas, ncon, **{**synth_options, **warm_options})
-        if _weak(syn, gamma_bound):
-            full = synthesize(Ps, nmeas, ncon, **synth_options)
-            if _better(full, syn) or not _weak(full, gamma_bound):
-                label = (f"{label} (full realization search: the warm start gave {getattr(syn, 'status', '?')}, "
-                         f"gamma {float(getattr(syn, 'gamma', np.nan)):.4g})")
-                syn = full
-    else:
-        syn = synthesize(Ps, nmeas, ncon, **synth_options)
-    if _weak(syn, gamma_bound) and fallback is not None and fallback is not synthesize:
-        alt = fallback(Ps, nmeas, ncon)
+        routes.append(("full", lambda: synthesize(Ps, nmeas, ncon, **synth_options)))
+    if fallback is not None and fallback is not synthesize:
+        routes.append(("fallback", lambda: fallback(Ps, nmeas, ncon)))
+    if _failed(syn):
+        routes.sort(key=lambda r: r[0] != "fallback")
+    for kind, run in routes:
+        alt = run()
         if _better(alt, syn):
-            return alt, (f"{_name(fallback)} (fallback: {label} {getattr(syn, 'status', '?')}, "
-                         f"gamma {float(getattr(syn, 'gamma', np.nan)):.4g})")
+            syn = alt
+            if kind == "full":
+                label = f"{_name(synthesize)} (full realization search; the warm start gave {first})"
+            else:
+                label = f"{_name(fallback)} (fallback: {_name(synthesize)} gave {first})"
+        if not _weak(syn, gamma_bound):
+            break
     return syn, label
 
 
