@@ -9,7 +9,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from workbench.hinf import hinfsyn_lmi
-from workbench.norms import hinf_norm, is_stable, lft_lower
+from workbench.norms import hinf_norm, is_stable, lft_lower, response_accuracy
 from workbench.report import to_jsonable
 
 COUNTS = {"ok": 0, "not_ok": 0}
@@ -55,12 +55,18 @@ def test_hinfsyn_lmi_verified_or_not_ok(case):
     g = hinf_norm(cl).value
     assert g <= res.gamma_lmi * (1 + 1e-3)
     assert abs(g - res.gamma) <= 1e-6 * max(g, 1e-12)
-    # and on a dense grid, as a lower bound of the norm
+    # and on a dense grid, as a lower bound of the norm.  The response is
+    # evaluated here by a direct complex solve, not by control's evaluator
+    # (SLICOT TB05AD): on a closed loop with poles from 0.16 to 1.7e5 rad/s
+    # that one was 1.3e-5 off, where the direct solve agreed with a 50-digit
+    # mpmath evaluation to 1e-9.
     w = np.logspace(-3, 3, 300)
-    H = cl(1j * w)
-    sv = max(np.linalg.svd(np.atleast_2d(H[..., k]), compute_uv=False)[0] for k in range(len(w))) \
-        if H.ndim == 3 else float(np.max(np.abs(H)))
-    assert sv <= g * (1 + 1e-6)
+    A, B, C, D = (np.asarray(M, dtype=float) for M in (cl.A, cl.B, cl.C, cl.D))
+    sv = max(np.linalg.norm(C @ np.linalg.solve(1j * x * np.eye(A.shape[0]) - A, B) + D, 2) for x in w)
+    # the norm is no more accurate than the double-precision response it is
+    # computed from (verification requires that estimate <= 1e-4)
+    acc, _ = response_accuracy(cl, w)
+    assert sv <= g * (1 + max(1e-6, 10 * acc))
 
 
 def test_pipeline_is_deterministic(design):

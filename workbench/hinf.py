@@ -42,8 +42,11 @@ __all__ = ["HinfResult", "hinfsyn", "hinfsyn_lmi", "hinfsyn_riccati", "partition
 #: <= gamma_lmi * (1 + VERIFY_NORM_RTOL).
 VERIFY_NORM_RTOL = 1e-3
 #: ... and the double-precision closed-loop response it rests on is accurate
-#: to this relative error (:func:`workbench.norms.response_accuracy`).
-VERIFY_RESPONSE_RTOL = 1e-6
+#: to this relative error (:func:`workbench.norms.response_accuracy`), a
+#: tenth of VERIFY_NORM_RTOL: SB10AD's controller for Skogestad's Example
+#: 2.11 (a pole at -5.3e8 rad/s) has 3.4e-6 and passes; a -1.6e12 rad/s
+#: controller pole on a plant with O(1) dynamics gave 7e-4 and fails.
+VERIFY_RESPONSE_RTOL = 1e-4
 #: ... and every closed-loop pole p satisfies Re p < -VERIFY_STABILITY_RTOL*|p| - 1e-12.
 VERIFY_STABILITY_RTOL = 1e-9
 
@@ -226,7 +229,13 @@ def _verify(P, K, nmeas, ncon, gamma_bound):
     mags = np.abs(poles[np.abs(poles) > 0]) if poles.size else np.array([1.0])
     lo, hi = (float(np.min(mags)), float(np.max(mags))) if mags.size else (1.0, 1.0)
     grid = np.concatenate([[0.0, hn.peak_omega], np.logspace(np.log10(lo) - 1, np.log10(hi) + 1, 24)])
-    acc, wacc = response_accuracy(CL, grid)
+    # below ~1e-9 of the plant's own gain scale a closed-loop gain is zero to
+    # working precision (the plant of python-control's hinfsyn test: 4e-16)
+    _, Bp, Cp, Dp = ss_data(P)
+    Ap = ss_data(P)[0]
+    scale = max(np.linalg.norm(Dp, 2) if Dp.size else 0.0,
+                np.linalg.norm(Cp, 2) * np.linalg.norm(Bp, 2) / max(np.linalg.norm(Ap, 2), 1e-300))
+    acc, wacc = response_accuracy(CL, grid, atol=1e-9 * scale)
     if not acc <= VERIFY_RESPONSE_RTOL:
         return CL, poles, mrp, g, False, (
             f"the closed-loop frequency response cannot be evaluated reliably in double precision "

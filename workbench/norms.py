@@ -151,7 +151,7 @@ def _sigma_max(A, B, C, D, omega: float) -> float:
     return float(np.linalg.norm(G, 2)) if G.size else 0.0
 
 
-def response_accuracy(sys, omegas) -> tuple[float, float]:
+def response_accuracy(sys, omegas, atol: float = 0.0) -> tuple[float, float]:
     r"""Estimated relative error of double-precision ``sigma_max(G(j omega))``.
 
     At each frequency, ``X = (j omega I - A)^{-1} B`` is solved in double
@@ -162,6 +162,10 @@ def response_accuracy(sys, omegas) -> tuple[float, float]:
     (and so of :func:`hinf_norm`).  It is ~1e-15 for well-conditioned loops
     and grows with stiffness: a controller pole at -1.6e12 rad/s on a plant
     with O(1) dynamics gave 7e-4.
+
+    The error is relative to ``max(sigma_max, atol)``: a response that is
+    zero to working precision (an exact cancellation) has no relative
+    accuracy, and ``atol`` states the scale below which it counts as zero.
 
     Returns ``(max relative error, frequency where it occurs)``.
     """
@@ -186,7 +190,7 @@ def response_accuracy(sys, omegas) -> tuple[float, float]:
         G1 = (C.astype(np.longdouble) @ X1 + D).astype(complex)
         s0 = np.linalg.norm(G0, 2) if G0.size else 0.0
         s1 = np.linalg.norm(G1, 2) if G1.size else 0.0
-        err = abs(s0 - s1) / max(s1, np.finfo(float).tiny)
+        err = abs(s0 - s1) / max(s1, atol, np.finfo(float).tiny)
         if err > worst:
             worst, wworst = float(err), float(w)
     return worst, wworst
