@@ -114,7 +114,9 @@ def exact(tmp, n_tasks):
         tasks = _tasks(base, cands, max(n_tasks // 2, 1), chunk=chunk)
         out["rows"].append(dict(_rate(tasks, evaluate_task, sched, tmp, f"exact {sched} chunk={chunk}"),
                                 scheduler=sched + ("" if chunk is None else f", {chunk} side by side")))
-    n_full = (t.candidates + 1 + len(t.starts)) * t.train + 2 * t.validate
+    # candidates + up to 3 optimiser proposals on the training set, the finalists (and the paper's)
+    # on as many further training scenarios, paper and tuned on the held-out set
+    n_full = (t.candidates + 1 + len(t.starts) + 3) * t.train + (t.finalists + 1) * t.train + 2 * t.validate
     best = max(r["per_s_after_startup"] for r in out["rows"])
     out["full_tasks"] = n_full
     out["full_estimate_min"] = n_full / best / 60.0
@@ -191,7 +193,7 @@ def markdown(res) -> str:
             L.append(f"| {r['scheduler']} | {r['tasks']} | {r['wall_s']:.1f} | {r['startup_s']:.1f} | {r['per_s']:.3f} | "
                      f"{r['per_s_after_startup']:.3f} | {r['task_mean_s']:.3f} |")
         L += ["", f"Scenario: {ex['duration_s']} s at step {ex['step_s']} s. A full default job is "
-              f"{ex['full_tasks']} evaluations: at the best rate above that is about "
+              f"about {ex['full_tasks']} evaluations: at the best rate above that is about "
               f"{ex['full_estimate_min']:.0f} min.", ""]
     fu = res.get("full")
     L += ["## One full tuning run at the default sizes", ""]
@@ -236,7 +238,7 @@ def markdown(res) -> str:
             rm = r[side]["reference_model"]
             poles = ", ".join(f"{p[0]:.4g}{'' if p[1] == 0 else f' ± {abs(p[1]):.4g}j'}" for p in rm["poles"]
                               if p[1] >= 0)
-            L.append(f"| G_m ({side}{', tuned' if rm['tuned'] else ', Eq. 9'}) | poles {poles}; DC gain "
+            L.append(f"| G_m ({side}: {'tuned' if rm['tuned'] else 'Eq. 9'}) | poles {poles}; DC gain "
                      f"{rm['dc_gain']:.6g}; bandwidth (-45°) {rm['bandwidth_hz']:.4g} Hz (limit "
                      f"{rm['noise_limit_hz']:g} Hz) | |")
         ci = r["held_out_paired"]["improvement_ci95"]

@@ -1,6 +1,7 @@
 """``python -m workbench.tune DESIGN.toml --out DIR [options]``.
 
-Tunes the hybrid supervisor's e1, e2, t_p (Sec. 6.1) over seeded training
+Tunes the hybrid supervisor's e1, e2, t_p (Sec. 6.1) and the MRAC's
+reference model G_m (Eq. 9; ``[tuning].tune_G_m``) over seeded training
 scenarios and checks the result on held-out scenarios (see
 :mod:`workbench.tune.job`). Results are durable in ``DIR/results.sqlite``:
 rerunning the same command resumes and recomputes nothing already done.
@@ -31,7 +32,7 @@ class _Parser(argparse.ArgumentParser):
 
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="python -m workbench.tune",
-                description="Tune the hybrid supervisor (e1, e2, t_p) on seeded scenarios; "
+                description="Tune the hybrid supervisor (e1, e2, t_p) and G_m's poles on seeded scenarios; "
                             "validate on held-out scenarios.")
     p.add_argument("design", help="design file (TOML), optionally with a [tuning] section")
     p.add_argument("--out", required=True, help="job directory (result store, report, plots, tuned design)")

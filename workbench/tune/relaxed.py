@@ -1,6 +1,7 @@
 """A differentiable (smoothly relaxed) casadi model of the hybrid loop over a
 training batch, in the supervisor parameters ``q = (e1, e2, t_p)`` (Sec. 6.1,
-Eq. 19, Fig. 10).
+Eq. 19, Fig. 10) and, with ``tune_G_m``, the poles of the reference model
+``G_m`` (Eq. 9).
 
 One definition of the loop
 --------------------------
