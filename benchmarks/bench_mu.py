@@ -444,9 +444,13 @@ def main(argv=None):
                    len(old))
         notes = next((ln for ln in old if ln.startswith("Notes: ")), "")
         L_bounds = [ln for ln in old[:cut]]
-        L_bounds.insert(min(4, len(L_bounds)), f"(μ-bound section above: kept from the earlier full run; the D-K "
-                                                f"section below re-run {started} with `{cmd} --only-dk`, load "
-                                                f"average at its start {load0:.1f}.{' Earlier ' + notes if notes else ''})\n")
+        how = (f"`{cmd} --only-dk`" if not args.dk_cache else
+               f"`{cmd} --only-dk --dk-cache DIR`, assembled {started} from per-case runs "
+               f"(`--dk-case NAME --dk-cache DIR --no-write`, start times and load averages in the notes at the end; "
+               f"cases run concurrently, so their wall times include each other's load)")
+        L_bounds.insert(min(4, len(L_bounds)), f"(μ-bound tables below: kept from the full run of "
+                                                f"that date; the D-K section at the end re-run with {how}.  "
+                                                f"{'Earlier ' + notes if notes else ''})\n")
         L = L_bounds
     else:
         L = ["## μ bounds and D-K iteration (workbench.mu, workbench.dk vs dkpy 0.1.9)\n",
