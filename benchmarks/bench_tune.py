@@ -477,11 +477,16 @@ def main(argv=None) -> int:
         cands = None
         if a.failures_from:
             rep = json.loads((Path(a.failures_from) / "tuning_report.json").read_text())
+            from workbench.tune.reference_model import ReferenceModelFamily
+            from workbench.tune.spec import load
+
+            names = ReferenceModelFamily.from_tf(load(DESIGN)[0].mrac.G_m).names
             cands = {}
             for k in ("paper", "tuned"):
                 x = rep[k]
                 g = x["reference_model"].get("params") if x["reference_model"].get("tuned") else None
-                cands[k] = (x["e1"], x["e2"], x["t_p"], None if g is None else list(g.values()))
+                # the report's JSON sorts keys: take the parameters in the family's order
+                cands[k] = (x["e1"], x["e2"], x["t_p"], None if g is None else [g[n] for n in names])
         f = failures(candidates=cands)
         out = ROOT / "benchmarks" / "results" / "tune_failures.md"
         out.write_text(failures_markdown(f, res))
