@@ -401,8 +401,8 @@ def failures(n_val=None, seed=None, candidates=None) -> dict:
             detail.append(dict(
                 index=i, status=r.status[:60], cost=row["cost"], cost_uncapped=row.get("cost_uncapped"),
                 rms_ratio=row["rms_ratio"],
-                jumps=[[round(j.time_s, 3), round(j.a1 / nom[0], 3), round(j.a2 / nom[1], 3), round(j.b / nom[2], 3)]
-                       for j in sp.jumps],
+                jumps=[[round(float(j.time_s), 3), round(float(j.a1 / nom[0]), 3), round(float(j.a2 / nom[1]), 3),
+                        round(float(j.b / nom[2]), 3)] for j in sp.jumps],
                 switch_times_s=[round(x, 3) for x in r.metrics["switch_times_s"]],
                 mrac_share_after_jump=float(np.nanmean(sig[after])),
                 saturated_share_after_jump=float(np.nanmean(np.abs(u[after]) >= design.plant.saturation_v * 0.999)),
