@@ -221,7 +221,11 @@ def tuned_design_text(text: str, cand: Candidate, note: str = "", G_m=None) -> s
             if km:
                 from .reference_model import toml_table
 
-                ln = f"{km.group(1)}G_m{km.group(2)}{_toml_inline(toml_table(G_m))}{km.group(4) or ''}" \
+                from .reference_model import ReferenceModelFamily
+
+                fam = ReferenceModelFamily.from_tf(G_m)
+                note_gm = f"  # tuned G_m: bandwidth (-45 deg) {fam.bandwidth_hz(fam.paper):.3g} Hz, unity DC gain"
+                ln = f"{km.group(1)}G_m{km.group(2)}{_toml_inline(toml_table(G_m))}{km.group(4) or note_gm}" \
                      f"{km.group(5) or ''}"
                 done.add("G_m")
         if section == "supervisor":
