@@ -101,11 +101,15 @@ def test_discretize_paper(paper_K, paper_plant):
 
 
 def test_discretize_flags_poles_beyond_nyquist(paper_K, paper_plant):
-    # the full LMI controller has poles near 1e5 rad/s: beyond Nyquist at 2 kHz
-    d = discretize_controller(paper_K.K, paper_plant, 2, 1, 2000.0)
+    # a near-optimal controller may have modes far beyond Nyquist (the
+    # Riccati one: 1.1e8 rad/s); add a weakly coupled 1e5 rad/s mode to the
+    # LMI controller so the test does not depend on where its fastest pole lies
+    fast = control.ss([[-1e5]], [[1e-3, 0.0]], [[1e-3]], [[0.0, 0.0]])
+    d = discretize_controller(paper_K.K + fast, paper_plant, 2, 1, 2000.0)
     assert d.status in ("poles_beyond_nyquist", "unstable")
     assert d.poles_beyond_nyquist.size >= 1
     assert np.all(np.abs(d.poles_beyond_nyquist) > np.pi * 2000.0)
+    assert np.any(np.isclose(np.abs(d.poles_beyond_nyquist), 1e5, rtol=1e-6))
 
 
 def test_reduce_bad_input(paper_plant):

@@ -569,9 +569,12 @@ def _projected_options(solver, options):
     # Clarabel's chordal decomposition splits [[X, I], [I, Y]] along its
     # identity blocks; on the projected LMIs that stalled the paper's plant
     # in a NumericalError at a relative gap of 4e-4.  Off unless asked for.
+    # One thread: at these sizes faer's threading costs more than it gives
+    # (paper stage 1: 0.56 s on one thread, 1.1 s on two, 2-core machine).
     opts = dict(options)
     if str(solver).upper() == "CLARABEL":
         opts.setdefault("chordal_decomposition_enable", False)
+        opts.setdefault("max_threads", 1)
     return opts
 
 
