@@ -173,7 +173,32 @@ def full(tmp, out_dir=None):
             "report": dict(side, **{k: rep.get(k) for k in ("improvement", "held_out_paired", "verdict", "target",
                                                             "tasks_total", "tasks_computed_this_run", "train",
                                                             "validate", "optimizer", "optimizer_starts", "selection",
-                                                            "finalists", "elapsed_s")})}
+                                                            "finalists", "elapsed_s")}),
+            "robustness": _robust_summary(rep)}
+
+
+def _robust_summary(rep) -> dict:
+    """The job's robustness record (workbench.tune.robust) plus the count of unstable R on the
+    5 x 5 x 5 grid over the plant box for the paper's and the tuned G_m."""
+    from workbench.tune.reference_model import ReferenceModelFamily
+    from workbench.tune.robust import grid_report
+    from workbench.tune.spec import load
+
+    rb = rep.get("robustness") or {}
+    d, t = load(DESIGN)
+    names = ReferenceModelFamily.from_tf(d.mrac.G_m).names
+    out = {"n_rejected": rb.get("n_rejected"), "sigma_rad_s": rb.get("sigma_rad_s"),
+           "rejected": [{k: r.get(k) for k in ("origin", "stage", "reason")} for r in rb.get("rejected", [])],
+           "tuned_fallback": rb.get("tuned_fallback")}
+    for k in ("paper", "tuned"):
+        rm = rep[k]["reference_model"]
+        g = [rm["params"][n] for n in names] if rm.get("tuned") else None
+        chk = rb.get(k) or {}
+        out[k] = {"admissible": chk.get("admissible"),
+                  "max_re_R_box": max(chk["max_re_R"]) if chk.get("max_re_R") else None,
+                  "max_re_closed_loop_box": max(chk["max_re_closed_loop"]) if chk.get("max_re_closed_loop") else None,
+                  "grid": grid_report(d, t, g, grid=5)}
+    return out
 
 
 def markdown(res) -> str:
@@ -192,9 +217,12 @@ def markdown(res) -> str:
         for r in ex["rows"]:
             L.append(f"| {r['scheduler']} | {r['tasks']} | {r['wall_s']:.1f} | {r['startup_s']:.1f} | {r['per_s']:.3f} | "
                      f"{r['per_s_after_startup']:.3f} | {r['task_mean_s']:.3f} |")
-        L += ["", f"Scenario: {ex['duration_s']} s at step {ex['step_s']} s. A full default job is "
-              f"about {ex['full_tasks']} evaluations: at the best rate above that is about "
-              f"{ex['full_estimate_min']:.0f} min.", ""]
+        done = (res.get("full") or {}).get("report", {}).get("tasks_total")
+        L += ["", f"Scenario: {ex['duration_s']} s at step {ex['step_s']} s. Estimate from the [tuning] sizes "
+              f"(every Latin-hypercube candidate, 3 optimizer proposals): at most {ex['full_tasks']} evaluations, "
+              f"at the best rate above about {ex['full_estimate_min']:.0f} min"
+              + (f"; the full run below computed {done} (candidates rejected by the robustness filter are "
+                 f"not simulated)." if done else "."), ""]
     fu = res.get("full")
     L += ["## One full tuning run at the default sizes", ""]
     if fu is None:
@@ -250,6 +278,23 @@ def markdown(res) -> str:
                   f"{f['origin']} ({f['e1']:.3g}, {f['e2']:.3g}, {f['t_p']:.4g}{', G_m' if 'G_m' in f else ''}) "
                   f"{f['selection_mean_cost']:.4g} / {f['selection_n_at_cap']}" for f in r["finalists"]),
               f"* verdict: {r['verdict']}", f"* optimizer: {r['optimizer']}", ""]
+        rb = fu.get("robustness")
+        if rb:
+            L += ["Robustness of G_m (`workbench/tune/robust.py`): admissible iff the RST denominator R has every "
+                  f"root at Re s <= -{rb['sigma_rad_s']:g} rad/s and the closed loop with exact estimates is stable "
+                  "at the 8 corners and the centre of the plant box (a1, a2, b of [tuning]); IPOPT carries it as "
+                  "Routh-Hurwitz constraints, every candidate is checked with numpy roots before simulation.", "",
+                  f"* candidates rejected before simulation: {rb['n_rejected']}"
+                  + (" (" + "; ".join(f"{x['origin']}, {x['stage']}" for x in rb["rejected"]) + ")" if rb["rejected"]
+                     else ""),
+                  f"* tuned point fell back to an admissible finalist: {rb['tuned_fallback']}"]
+            for k in ("paper", "tuned"):
+                x = rb[k]
+                L.append(f"* {k}: admissible {x['admissible']}; max Re of R's roots over the box points "
+                         f"{x['max_re_R_box']:.4g} rad/s, of the closed loop {x['max_re_closed_loop_box']:.4g} rad/s; "
+                         f"R unstable on {x['grid']['R_unstable']} of the {x['grid']['plants']} plants of the "
+                         f"5 x 5 x 5 grid (max Re {x['grid']['max_re_R']:.4g} rad/s)")
+            L.append("")
     if not res["overhead"]:
         L += ["## Batch machinery alone", "", "Not run (`--only-full`).", ""]
     L += [] if not res["overhead"] else ["## Batch machinery alone (stand-in task function, no simulation)", "",

@@ -216,3 +216,19 @@ def test_training_batch_exact_and_limit(setup):
     assert me.value(q) == pytest.approx(ex, rel=1e-9)
     mr = RelaxedModel(D, scs, s["K"], s["w"], q_ref=q)
     assert mr.value(q, 1e5) == pytest.approx(ex, rel=1e-3)
+
+
+def test_ipopt_with_G_m_keeps_R_stable_over_the_plant_box(setup):
+    """With the robustness constraints (Routh-Hurwitz of R at the plant-box corners and centre,
+    workbench.tune.robust) the IPOPT solution's G_m passes the numeric re-check (numpy roots)."""
+    from workbench.tune.robust import RobustnessCheck
+
+    m = setup["model_gm"]
+    fam, ts = m.family, setup["ts"]
+    rc = RobustnessCheck(setup["D"], ts)
+    box = fam.bounds(ts.G_m_factor, ts.G_m_damping, 0.5 / m.h)
+    r = solve_relaxed(m, [Q], t_p_min=0.05, t_p_max=0.5, schedule=(100.0,), max_iter=6, gm_bounds=box,
+                      noise_limit_hz=setup["D"].mrac.noise_limit_hz, robust=rc)[0]
+    g = r["q"][3:]
+    assert min(rc.constraints(list(g))) >= -1e-9
+    assert rc.check(g)["admissible"]

@@ -53,7 +53,7 @@ import numpy as np
 
 from ..errors import DesignError, WorkbenchError
 
-__all__ = ["Candidate", "make_candidates", "run_job", "JobFailed", "plot_cost_landscape",
+__all__ = ["Candidate", "make_candidates", "filter_admissible", "run_job", "JobFailed", "plot_cost_landscape",
            "plot_time_histories", "tuned_design_text", "worst_case_no_worse", "IMPROVEMENT_TARGET"]
 
 IMPROVEMENT_TARGET = 0.10   # >= 10 % lower mean held-out cost, worst case no worse
@@ -122,6 +122,43 @@ def make_candidates(design, tspec, seed: int) -> list:
         for a, r, t, g in zip(np.exp(le1), ratio, tp, gms):
             out.append(Candidate(float(a), float(a * r), float(t), "lhs", g))
     return out
+
+
+def filter_admissible(design, tspec, cands: list, log=print, checker=None, keep_first=True):
+    """Split ``cands`` by the robustness check of their ``G_m``
+    (:class:`~workbench.tune.robust.RobustnessCheck`: stable ``R`` and closed
+    loop at the corners and centre of the plant box).
+
+    A candidate without its own ``G_m`` (the design's Eq. 9) is checked once
+    with the design's ``G_m``. With ``keep_first`` the first candidate (the
+    paper's point, the reference) is kept even if it fails (logged).
+
+    Returns
+    -------
+    kept : list of Candidate
+    rejected : list of dict
+        ``Candidate.as_dict()`` plus ``origin`` and ``reason`` per rejected candidate.
+    checker : RobustnessCheck
+    """
+    from .robust import RobustnessCheck
+
+    rc = checker if checker is not None else RobustnessCheck(design, tspec)
+    cache, kept, rejected = {}, [], []
+    for i, c in enumerate(cands):
+        key = None if c.gm is None else tuple(float(v) for v in c.gm)
+        if key not in cache:
+            cache[key] = rc.check(key)
+        res = cache[key]
+        if res["admissible"] or (keep_first and i == 0):
+            if not res["admissible"]:
+                log(f"robustness: the design's own point fails the check ({res['reason']}); kept as the reference")
+            kept.append(c)
+        else:
+            rejected.append(dict(c.as_dict(), origin=c.origin, reason=res["reason"]))
+    if rejected:
+        log(f"robustness: {len(rejected)} of {len(cands)} candidates rejected before simulation "
+            f"(unstable R or closed loop at a plant-box corner/centre)")
+    return kept, rejected, rc
 
 
 def _summ(costs: list, cap: float | None = None) -> dict:
@@ -438,6 +475,11 @@ def run_job(design_path, out, *, train=None, validate=None, seed=None, scheduler
     dh = design_hash(design)
     session = Session(scheduler, n_workers=n_workers).open()   # an unreachable scheduler fails here
     try:
+        # robustness filter before any simulation (workbench.tune.robust): a G_m whose RST
+        # denominator R is unstable (or closed loop with exact estimates unstable) at a corner or
+        # the centre of the plant box is not simulated; the paper's point is always kept (reference)
+        cands, rejected, robust = filter_admissible(design, tspec, cands, log)
+        rejected = [dict(r, stage="before simulation") for r in rejected]
         real = evaluate is evaluate_task
         controller = _controller_dict(design) if real else None
     except BaseException:
@@ -517,11 +559,13 @@ def run_job(design_path, out, *, train=None, validate=None, seed=None, scheduler
                 last = getattr(optimize, "LAST_RUN", {})
                 run_status = str(last.get("status", "no candidates"))
                 optimizer_starts = [{k: r.get(k) for k in ("start", "q", "status", "iterations", "wall_s",
-                                                           "exact_start", "exact_best", "dropped")}
+                                                           "exact_start", "exact_best", "dropped", "robust_rejected")}
                                     for r in last.get("starts", [])] or None
                 store.put(PROPOSALS_ID, {"candidates": [dict(c.as_dict(), origin=c.origin) for c in props],
                                          "status": run_status, "starts": optimizer_starts})
             extra, seen = [], {c.key for c in cands}
+            props, rej_opt, _ = filter_admissible(design, tspec, props, log, checker=robust, keep_first=False)
+            rejected += [dict(r, stage="optimizer proposal") for r in rej_opt]
             for pc in props:
                 if not (pc.e1 < pc.e2 and pc.t_p >= tspec.min_dwell_s) or pc.key in seen:
                     continue
@@ -572,6 +616,14 @@ def run_job(design_path, out, *, train=None, validate=None, seed=None, scheduler
             if sel_ncap[i] <= sel_ncap[0] and sel_mean[i] < sel_mean[best_i]:
                 best_i = i
         best_unconstrained_i = int(np.argmin(train_mean))
+        # final numeric re-check of the selected point (numpy roots over the plant box): every
+        # candidate passed the filter, so this only trips on a bug; it falls back to the best
+        # admissible finalist (else the paper's point) rather than report an inadmissible G_m
+        final_check = robust.check(cands[best_i].gm) if cands[best_i].gm is not None else None
+        if final_check is not None and not final_check["admissible"]:
+            log(f"robustness: the selected point fails the re-check ({final_check['reason']}); falling back")
+            ok_f = [i for i in finalists if cands[i].gm is None or robust.check(cands[i].gm)["admissible"]]
+            best_i = min(ok_f, key=lambda i: (sel_ncap[i] > sel_ncap[0], sel_mean[i])) if ok_f else 0
         paper, best = cands[0], cands[best_i]
 
         # -- held-out ----------------------------------------------------------
@@ -663,6 +715,16 @@ def run_job(design_path, out, *, train=None, validate=None, seed=None, scheduler
         "best_unconstrained_train": dict(cands[best_unconstrained_i].as_dict(),
                                          train_mean_cost=float(train_mean[best_unconstrained_i]),
                                          train_worst_cost=float(train_worst[best_unconstrained_i])),
+        "robustness": {
+            "definition": "a G_m is admissible iff, at the 8 corners and the centre of the [tuning] a1 x a2 x b "
+                          "box, the RST denominator R (Diophantine solve of workbench.sim.mrac) has every "
+                          f"root at Re s <= -{robust.sigma:g} rad/s and the closed loop A R + B S with exact "
+                          "estimates is stable (workbench/tune/robust.py); Latin-hypercube candidates and "
+                          "optimizer proposals failing it are not simulated",
+            "sigma_rad_s": robust.sigma, "points": robust.theta.tolist(),
+            "n_rejected": len(rejected), "rejected": rejected,
+            "paper": robust.check(None), "tuned": robust.check(best.gm),
+            "tuned_fallback": bool(final_check is not None and not final_check["admissible"])},
         "tasks_total": int(total), "tasks_computed_this_run": int(computed),
         "design_file": design_path, "design_hash": dh, "seed": job_seed, "train": n_train,
         "validate": n_val, "evaluator": meta["evaluator"],

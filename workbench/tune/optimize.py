@@ -14,6 +14,14 @@ when ``[tuning].tune_G_m``)::
                                                                (bandwidth <= noise limit, Sec. 4)
                 g inside [tuning].G_m_factor / G_m_damping     (unity DC gain, relative degree
                                                                 and stability by construction)
+                H_j(R(s - sigma; g, theta_k)) >= 0, j = 1..3   (Routh-Hurwitz of the RST denominator R
+                                                                at the 8 corners + centre theta_k of the
+                                                                plant box, workbench.tune.robust)
+
+Every solution is re-checked numerically (numpy roots of R and of the closed
+loop at the box points, :meth:`~workbench.tune.robust.RobustnessCheck.check`);
+a point that fails falls back to the best admissible point of that start (its
+start at worst, which passed the filter).
 
 ``t_p_min`` is the ``[tuning].min_dwell_s`` dwell time: Sec. 6.2 (Hespanha &
 Morse's average dwell time) asks only that switches be no faster than a
@@ -71,7 +79,8 @@ def _gm_box(model, gm_bounds):
 
 
 def solve_relaxed(model: RelaxedModel, starts, *, t_p_min, t_p_max, e_bounds=(1.0e-6, 1.0e-3),
-                  schedule=SCHEDULE, max_iter=15, gm_bounds=None, noise_limit_hz=None, log=None) -> list:
+                  schedule=SCHEDULE, max_iter=15, gm_bounds=None, noise_limit_hz=None, robust=None,
+                  log=None) -> list:
     """IPOPT from each start with the annealed sharpness schedule.
 
     Parameters
@@ -86,6 +95,9 @@ def solve_relaxed(model: RelaxedModel, starts, *, t_p_min, t_p_max, e_bounds=(1.
     gm_bounds : (lb, ub) of the G_m parameters (a model with ``tune_G_m``;
         default: fixed at the reference)
     noise_limit_hz : G_m's bandwidth bound (a model with ``tune_G_m``)
+    robust : RobustnessCheck, optional
+        Adds its smooth constraints (Routh-Hurwitz of ``R`` at the plant-box
+        points, all ``>= 0``; a model with ``tune_G_m``).
 
     Returns
     -------
@@ -132,9 +144,12 @@ def solve_relaxed(model: RelaxedModel, starts, *, t_p_min, t_p_max, e_bounds=(1.
     gcon = [z[1] - z[0]]
     if gm:
         gcon += model.family.bandwidth_constraints(z[3:], noise_limit_hz)
+    nb = len(gcon)
+    if gm and robust is not None:
+        gcon += robust.constraints([z[3 + i] for i in range(model.family.n)])
     ng = len(gcon)
-    lbg = [math.log(E2_MIN_RATIO)] + [-np.inf] * (ng - 1)
-    ubg = [np.inf] + [0.0] * (ng - 1)
+    lbg = [math.log(E2_MIN_RATIO)] + [-np.inf] * (nb - 1) + [0.0] * (ng - nb)
+    ubg = [np.inf] + [0.0] * (nb - 1) + [np.inf] * (ng - nb)
     nlp = {"x": z, "p": kv, "f": model.Jexpr, "g": ca.vertcat(*gcon)}
     opts = {"ipopt.max_iter": int(max_iter), "ipopt.hessian_approximation": "limited-memory",
             "ipopt.print_level": 0, "print_time": False, "ipopt.tol": 1e-6, "ipopt.acceptable_tol": 1e-4,
@@ -184,7 +199,7 @@ def solve_relaxed(model: RelaxedModel, starts, *, t_p_min, t_p_max, e_bounds=(1.
 
 def optimize_starts(design, scenarios, K, weights, starts, *, t_p_min, t_p_max, e_bounds, schedule=SCHEDULE,
                     max_iter=10, n_refresh=1, exact_check=True, tune_G_m=False, gm_bounds=None,
-                    noise_limit_hz=None, log=None) -> list:
+                    noise_limit_hz=None, robust=None, log=None) -> list:
     """:func:`solve_relaxed` from each start on a model whose frozen RST schedule
     comes from the exact run AT that start (so the relaxed cost starts at ~ the
     exact one), then ``n_refresh`` outer rounds: rebuild the model at the
@@ -211,7 +226,7 @@ def optimize_starts(design, scenarios, K, weights, starts, *, t_p_min, t_p_max, 
         t0 = time.perf_counter()
         q0 = snap_q(q0, h, t_p_min)
         try:
-            gkw = dict(gm_bounds=gm_bounds, noise_limit_hz=noise_limit_hz)
+            gkw = dict(gm_bounds=gm_bounds, noise_limit_hz=noise_limit_hz, robust=robust)
             model = RelaxedModel(design, scenarios, K, weights, q_ref=q0, tune_G_m=tune_G_m)
             rec = solve_relaxed(model, [q0], t_p_min=t_p_min, t_p_max=t_p_max, e_bounds=e_bounds,
                                 schedule=schedule, max_iter=max_iter, log=log, **gkw)[0]
@@ -254,6 +269,17 @@ def optimize_starts(design, scenarios, K, weights, starts, *, t_p_min, t_p_max, 
                 for r2 in rec["refreshes"]:
                     pts.setdefault(tuple(snap_q(r2["start"], h, t_p_min)), "refresh point (exact check)")
                 pts.setdefault(tuple(snap_q(rec["q"], h, t_p_min)), rec["status"])
+                if robust is not None and tune_G_m:
+                    # numeric re-check (numpy roots over the plant box) of every point but the start
+                    # (which passed the filter): an inadmissible one is not a candidate
+                    q_s = tuple(snap_q(rec["start"], h, t_p_min))
+                    rec["robust_rejected"] = []
+                    for q in list(pts):
+                        if q != q_s and len(q) > 3:
+                            chk = robust.check(q[3:])
+                            if not chk["admissible"]:
+                                rec["robust_rejected"].append({"q": list(q), "reason": chk["reason"]})
+                                del pts[q]
                 ex = {q: float(np.mean([c["cost"] for c in exact_costs(design, scenarios, K, q, weights)]))
                       for q in pts}
                 rec["exact"] = [{"q": list(q), "exact_mean_cost": v} for q, v in ex.items()]
@@ -347,8 +373,10 @@ def propose_candidates(design, train_results, *, spec, seed, n_train, n_scenario
 
             fam = ReferenceModelFamily.from_tf(design.mrac.G_m)
             # fastest G_m pole: h w <= 0.5 (the simulator refuses h w > 1, engine.MAX_H_OMEGA)
+            from .robust import RobustnessCheck
+
             gkw = dict(tune_G_m=True, gm_bounds=fam.bounds(spec.G_m_factor, spec.G_m_damping, 0.5 / h),
-                       noise_limit_hz=float(design.mrac.noise_limit_hz))
+                       noise_limit_hz=float(design.mrac.noise_limit_hz), robust=RobustnessCheck(design, spec))
             starts = [tuple(q) + tuple(g if g is not None else fam.paper) for q, g in zip(starts, start_gm)]
         K, ksrc = (controller, "given") if controller is not None else _controller(design, log)
         env = design.extra.get("environment")
