@@ -206,9 +206,10 @@ def main(argv=None):
     if a.merge:
         prev = json.loads(Path(a.merge).read_text())
         old_rows = {r["name"]: r for r in prev["problems"]}
-        if not a.problems:
-            names = [r["name"] for r in prev["problems"]]
-            jobs = [j for j in jobs if j[1] in names]
+        run_names = set(names) if a.problems else {r["name"] for r in prev["problems"]}
+        jobs = [j for j in jobs if j[1] in run_names]
+        # the merged table keeps every problem of the previous one
+        names = [r["name"] for r in prev["problems"]] + [n for n in names if n not in old_rows]
     t0 = time.perf_counter()
     results = {}
     with ThreadPoolExecutor(a.jobs) as ex:

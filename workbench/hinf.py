@@ -707,6 +707,25 @@ def _explicit_controller_variables(pl: _Plant, X, Y, gamma):
     return (Th[:n, :n], Th[:n, n:], Th[n:, :n], Th[n:, n:]), best[1], best[2]
 
 
+def _stage1_bounds(stage1, pl_s, bound, eps, solver, verbose, options, stats):
+    """Run ``stage1`` at the compactness bound (default 1e4), then at the
+    smaller ones of _BOUNDS while the solver fails; record each try in
+    ``stats``.  Returns ``(s1, cvxpy status, error)``; ``s1[-1]`` tells
+    whether the bound was active."""
+    bounds = [bound] + [b for b in _BOUNDS if b < bound] if bound is not None else list(_BOUNDS)
+    s1 = st = err = None
+    for b in bounds:
+        s1, st, err, t, it = stage1(pl_s, b, eps, solver, verbose, options)
+        stats["stage_times_s"][f"stage1_bound{b:g}"] = t
+        stats["iterations"][f"stage1_bound{b:g}"] = it
+        stats["cvxpy_status"][f"stage1_bound{b:g}"] = st
+        if s1 is not None:
+            stats["stage1_bound"] = b
+            stats["stage1_bound_active"] = s1[-1]
+            break
+    return s1, st, err
+
+
 def _projected_attempt(pl_s, *, backoff, solver, verbose, options, bound, eps):
     """Stage 1 and 2 on the projected LMIs, controller variables in closed form.
 
@@ -715,18 +734,7 @@ def _projected_attempt(pl_s, *, backoff, solver, verbose, options, bound, eps):
     on the paper's plant); the SGC route remains the fallback.
     """
     stats = {"formulation": "projected", "stage_times_s": {}, "iterations": {}, "cvxpy_status": {}}
-    bounds = [bound] + [b for b in _BOUNDS if b < bound] if bound is not None else list(_BOUNDS)
-    s1 = None
-    st = err = None
-    for b in bounds:
-        s1, st, err, t, it = _stage1_projected(pl_s, b, eps, solver, verbose, options)
-        stats["stage_times_s"][f"stage1_bound{b:g}"] = t
-        stats["iterations"][f"stage1_bound{b:g}"] = it
-        stats["cvxpy_status"][f"stage1_bound{b:g}"] = st
-        if s1 is not None:
-            stats["stage1_bound"] = b
-            stats["stage1_bound_active"] = s1[2]
-            break
+    s1, st, err = _stage1_bounds(_stage1_projected, pl_s, bound, eps, solver, verbose, options, stats)
     if s1 is None:
         return None, stats, _map_status(st), err
     gopt, (X1, Y1), _active = s1
@@ -783,18 +791,7 @@ def _lmi_attempt(pl_s, *, backoff, solver, verbose, options, bound, eps):
     z/w normalization), or None.
     """
     stats = {"stage_times_s": {}, "iterations": {}, "cvxpy_status": {}}
-    bounds = [bound] + [b for b in _BOUNDS if b < bound] if bound is not None else list(_BOUNDS)
-    s1 = None
-    err = None
-    for i, b in enumerate(bounds):
-        s1, st, err, t, it = _stage1(pl_s, b, eps, solver, verbose, options)
-        stats["stage_times_s"][f"stage1_bound{b:g}"] = t
-        stats["iterations"][f"stage1_bound{b:g}"] = it
-        stats["cvxpy_status"][f"stage1_bound{b:g}"] = st
-        if s1 is not None:
-            stats["stage1_bound"] = b
-            stats["stage1_bound_active"] = s1[3]
-            break
+    s1, st, err = _stage1_bounds(_stage1, pl_s, bound, eps, solver, verbose, options, stats)
     if s1 is None:
         return None, stats, _map_status(st), err
     gopt, sol1, hn1, _active = s1
