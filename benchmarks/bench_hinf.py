@@ -255,7 +255,9 @@ def main(argv=None):
         total += prev["meta"].get("total_wall_s", 0.0)
     meta = {"command": cmd.strip(), "total_wall_s": total, "jobs": a.jobs,
             "dkpy": use_dkpy or any("dkpy_lmi" in r for r in rows),
-            "riccati_timeout_s": a.riccati_timeout,
+            # a merge that did not rerun control.hinfsyn keeps the timeout its column was run with
+            "riccati_timeout_s": (prev["meta"]["riccati_timeout_s"] if a.merge and "riccati" not in {j[0] for j in jobs}
+                                  else a.riccati_timeout),
             "dkpy_timeout_s": prev["meta"]["dkpy_timeout_s"] if a.merge else a.dkpy_timeout,
             "date": time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime())}
     suffix = "" if (a.merge or not (a.quick or a.problems)) else "_partial"
