@@ -231,8 +231,7 @@ def _verify(P, K, nmeas, ncon, gamma_bound):
     grid = np.concatenate([[0.0, hn.peak_omega], np.logspace(np.log10(lo) - 1, np.log10(hi) + 1, 24)])
     # below ~1e-9 of the plant's own gain scale a closed-loop gain is zero to
     # working precision (the plant of python-control's hinfsyn test: 4e-16)
-    _, Bp, Cp, Dp = ss_data(P)
-    Ap = ss_data(P)[0]
+    Ap, Bp, Cp, Dp = ss_data(P)
     scale = max(np.linalg.norm(Dp, 2) if Dp.size else 0.0,
                 np.linalg.norm(Cp, 2) * np.linalg.norm(Bp, 2) / max(np.linalg.norm(Ap, 2), 1e-300))
     acc, wacc = response_accuracy(CL, grid, atol=1e-9 * scale)
