@@ -323,3 +323,22 @@ def test_paper_plant_against_riccati_live(paper_lmi, paper_plant):
     assert ric.gamma == pytest.approx(PAPER_GAMMA_RICCATI, rel=1e-5)
     assert paper_lmi.gamma <= 1.002 * ric.gamma
     assert ric.controller_fastest_pole > 1e7       # the documented pathology
+
+
+@pytest.mark.skipif(not COMPLEIB.exists(), reason="COMPleib data not available")
+def test_bound_escalation_on_a_singular_problem():
+    """COMPleib UWV (D21 = 0, infimum ~ 0): the verified gamma of the first
+    pass lies far below its own gamma_opt, i.e. stage 1 was limited by the
+    compactness bound; escalating the bound must find a verified controller
+    at least as good (it reaches ~1e-10, the reference is 4.6e-5)."""
+    P, ny, nu = _load_compleib("UWV")
+    plain = hinfsyn_lmi(P, ny, nu, escalate=False)
+    _assert_verified(plain, P, ny, nu)
+    esc = hinfsyn_lmi(P, ny, nu)
+    assert esc.ok, esc.reason
+    CL = lft_lower(P, esc.K, ny, nu)
+    assert is_stable(CL)
+    assert hinf_norm(CL).value == pytest.approx(esc.gamma, rel=1e-6, abs=1e-14)
+    assert any("escalated_bound" in a for a in esc.solver_stats["attempts"])
+    assert esc.gamma <= plain.gamma
+    assert esc.gamma <= 1.01 * 4.574595573833409e-05      # reference_gamma_upper
