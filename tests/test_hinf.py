@@ -342,3 +342,32 @@ def test_bound_escalation_on_a_singular_problem():
     assert any("escalated_bound" in a for a in esc.solver_stats["attempts"])
     assert esc.gamma <= plain.gamma
     assert esc.gamma <= 1.01 * 4.574595573833409e-05      # reference_gamma_upper
+
+
+def test_xy_balancing_makes_x_and_y_equal_and_diagonal():
+    rng = np.random.default_rng(3)
+    M = rng.standard_normal((5, 5))
+    X = M @ M.T + 0.1 * np.eye(5)
+    N = rng.standard_normal((5, 5))
+    Y = N @ N.T + 1e-3 * np.eye(5)
+    T, Ti = hinf._xy_balancing(X, Y)
+    np.testing.assert_allclose(T @ Ti, np.eye(5), atol=1e-10)
+    Xb, Yb = T.T @ X @ T, Ti @ Y @ Ti.T
+    np.testing.assert_allclose(Xb, Yb, atol=1e-9 * np.linalg.norm(Xb))
+    np.testing.assert_allclose(Xb, np.diag(np.diag(Xb)), atol=1e-9 * np.linalg.norm(Xb))
+    # the Hankel-like values are invariant: eig(XY) = diag(Xb)^2
+    np.testing.assert_allclose(np.sort(np.linalg.eigvals(X @ Y).real), np.sort(np.diag(Xb) ** 2), rtol=1e-8)
+
+
+@pytest.mark.skipif(not COMPLEIB.exists(), reason="COMPleib data not available")
+def test_rebalanced_stage1_reaches_nn7_reference():
+    """COMPleib NN7 (D21 = 0): the first stage 1 is bound-limited and badly
+    conditioned (34.28, 3.7 % above the reference 33.043); re-balancing with
+    its X, Y brings the verified gamma within the 1.01 target."""
+    P, ny, nu = _load_compleib("NN7")
+    res = hinfsyn_lmi(P, ny, nu)
+    assert res.ok, res.reason
+    CL = lft_lower(P, res.K, ny, nu)
+    assert is_stable(CL)
+    assert hinf_norm(CL).value == pytest.approx(res.gamma, rel=1e-6)
+    assert res.gamma <= 1.01 * 33.04267022942148

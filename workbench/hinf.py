@@ -706,6 +706,21 @@ def _explicit_controller_variables(pl: _Plant, X, Y, gamma):
     return (Th[:n, :n], Th[:n, n:], Th[n:, :n], Th[n:, n:]), best[1], best[2]
 
 
+def _xy_balancing(X, Y):
+    """State transform T (and T^-1) with T^T X T = T^-1 Y T^-T = diag.
+
+    ``Y = L L^T``, ``X = R^T R``, ``R L = U S V^T``: ``T = L V S^-1/2``,
+    ``T^-1 = S^-1/2 U^T R`` (square-root balancing with Y as the
+    controllability and X as the observability Gramian).
+    """
+    L = np.linalg.cholesky(0.5 * (Y + Y.T))
+    R = np.linalg.cholesky(0.5 * (X + X.T)).T
+    U, s, Vt = np.linalg.svd(R @ L)
+    if not (s[-1] > 0 and s[0] / s[-1] < 1e14):
+        raise np.linalg.LinAlgError("X, Y too ill-conditioned to balance")
+    return L @ Vt.T / np.sqrt(s), (U / np.sqrt(s)).T @ R
+
+
 def _stage1_bounds(stage1, pl_s, bound, eps, solver, verbose, options, stats):
     """Run ``stage1`` at the compactness bound (default 1e4), then at the
     smaller ones of _BOUNDS while the solver fails; record each try in
@@ -736,8 +751,31 @@ def _projected_attempt(pl_s, *, backoff, solver, verbose, options, bound, eps):
     s1, st, err = _stage1_bounds(_stage1_projected, pl_s, bound, eps, solver, verbose, options, stats)
     if s1 is None:
         return None, stats, _map_status(st), err
-    gopt, (X1, Y1), _active = s1
+    gopt, (X1, Y1), active = s1
     stats["stage1_status"] = st
+    # A bound-limited stage 1 is usually badly conditioned (COMPleib NN7:
+    # eig Y from 1.6e-3 to 1.8e4): re-balance the state so that X and Y become
+    # equal and diagonal and solve again while gamma_opt drops (NN7: 34.28 ->
+    # 33.35 -> 33.20, reference 33.04).  Any state basis gives the same K.
+    T_total = np.eye(pl_s.A.shape[0])
+    for r in range(_REBALANCE_ROUNDS if active else 0):
+        try:
+            T, Ti = _xy_balancing(X1, Y1)
+        except np.linalg.LinAlgError:
+            break
+        pl_r = _Plant(Ti @ pl_s.A @ T, Ti @ pl_s.B1, Ti @ pl_s.B2, pl_s.C1 @ T, pl_s.C2 @ T, pl_s.D11,
+                      pl_s.D12, pl_s.D21, pl_s.D22)
+        s1r, str_, _, t, it = _stage1_projected(pl_r, stats["stage1_bound"], eps, solver, verbose, options)
+        stats["stage_times_s"][f"stage1_rebalanced{r + 1}"] = t
+        stats["iterations"][f"stage1_rebalanced{r + 1}"] = it
+        stats["cvxpy_status"][f"stage1_rebalanced{r + 1}"] = str_
+        if s1r is None or not s1r[0] < gopt * (1.0 - 1e-3):
+            break
+        gopt, (X1, Y1), active = s1r
+        pl_s, T_total = pl_r, T_total @ T
+        stats["stage1_status"], stats["stage1_bound_active"], stats["stage1_rebalanced"] = str_, active, r + 1
+        if not active:
+            break
     gb = backoff * gopt
     n = pl_s.A.shape[0]
     xy1 = (np.trace(X1) + np.trace(Y1)) / n
@@ -768,7 +806,14 @@ def _projected_attempt(pl_s, *, backoff, solver, verbose, options, bound, eps):
         # yields status 'optimal'.  The recomputed closed-loop norm is checked
         # on top of this by the caller.
         status = "optimal"
-        return ((0.5 * (X2 + X2.T), 0.5 * (Y2 + Y2.T), Ah, Bh, Ch, Dh), gopt, gb), stats, status, None
+        X2, Y2 = 0.5 * (X2 + X2.T), 0.5 * (Y2 + Y2.T)
+        if stats.get("stage1_rebalanced"):
+            # back to the caller's state basis x = T x~:  X = T^-T X~ T^-1,
+            # Y = T Y~ T^T, Ah = T^-T Ah~ T^T, Bh = T^-T Bh~, Ch = Ch~ T^T
+            Tinv = np.linalg.inv(T_total)
+            X2, Y2 = Tinv.T @ X2 @ Tinv, T_total @ Y2 @ T_total.T
+            Ah, Bh, Ch = Tinv.T @ Ah @ T_total.T, Tinv.T @ Bh, Ch @ T_total.T
+        return ((X2, Y2, Ah, Bh, Ch, Dh), gopt, gb), stats, status, None
     return None, stats, "solver_error", err2
 
 
@@ -778,6 +823,8 @@ _BOUNDS = (1e4, 1e3, 1e2)
 #: Looser stage-1 bounds tried in turn while the best verified controller's
 #: stage 1 was limited by the bound (see hinfsyn_lmi's ``escalate``).
 _ESCALATED_BOUNDS = (1e5, 1e6, 1e7)
+#: Re-balancing rounds of a bound-limited projected stage 1.
+_REBALANCE_ROUNDS = 3
 _BETAS = (1.02, 1.005, 1.001)
 
 
