@@ -971,7 +971,10 @@ def hinfsyn_lmi(P, nmeas, ncon, *, backoff=1.01, precondition=True, solver="CLAR
     Ah..Dh at the stage-2 X, Y and ``gamma = backoff * gamma_opt`` from the
     SGC LMI in closed form (:func:`_explicit_controller_variables`, the LMI's
     maximum eigenvalue is checked < 0), falling back to the SGC stages
-    below when that controller does not verify.
+    below when that controller does not verify.  If the projected stage 1
+    is limited by its compactness bound, the state is re-balanced with its
+    X, Y (``T^T X T = T^{-1} Y T^{-T}`` diagonal) and stage 1 solved again
+    while gamma_opt drops (up to 3 rounds).
 
     Strict inequalities are imposed with margin ``eps``; ``tr X, tr Y <= n bound``
     and ``||[Ah Bh; Ch Dh]||_F <= bound^2`` make the feasible set compact (singular
