@@ -167,6 +167,10 @@ def response_accuracy(sys, omegas, atol: float = 0.0) -> tuple[float, float]:
     zero to working precision (an exact cancellation) has no relative
     accuracy, and ``atol`` states the scale below which it counts as zero.
 
+    Where ``numpy.longdouble`` is plain double (e.g. on some ARM builds)
+    the refinement still corrects an inaccurate solve but no longer sees
+    cancellation in ``C X``, so the estimate can be low there.
+
     Returns ``(max relative error, frequency where it occurs)``.
     """
     A, B, C, D = ss_data(sys)
