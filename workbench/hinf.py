@@ -300,13 +300,23 @@ def _balanced_transform(A, B, C):
     lam = np.linalg.eigvals(A)
     alpha = max(0.0, float(np.max(lam.real))) + 1.0  # A is frequency-scaled: O(1) poles
     As = A - alpha * np.eye(n)
-    Lc = _gramian_factor(As, B)
-    Lo = _gramian_factor(As.T, C.T)
+    return _sqrt_balancing(_gramian_factor(As, B), _gramian_factor(As.T, C.T), s_floor=1e-14)
+
+
+def _sqrt_balancing(Lc, Lo, *, s_floor=None, max_cond=None):
+    """Square-root balancing from Gramian factors ``Wc = Lc Lc^T``, ``Wo = Lo Lo^T``.
+
+    ``Lo^T Lc = U S V^T``: ``T = Lc V S^{-1/2}``, ``T^{-1} = S^{-1/2} U^T Lo^T``,
+    so that ``T^{-1} Wc T^{-T} = T^T Wo T = S``.  ``s_floor`` clips S below
+    ``s_floor * S[0]``; ``max_cond`` raises LinAlgError if ``S[0]/S[-1]`` is
+    larger.  Returns (T, Tinv).
+    """
     U, s, Vt = np.linalg.svd(Lo.T @ Lc)
-    s = np.maximum(s, s[0] * 1e-14)
-    T = Lc @ Vt.T / np.sqrt(s)
-    Tinv = (U / np.sqrt(s)).T @ Lo.T
-    return T, Tinv
+    if max_cond is not None and not (s[-1] > 0 and s[0] / s[-1] < max_cond):
+        raise np.linalg.LinAlgError(f"balancing is too ill-conditioned (singular values {s[0]:.2e}..{s[-1]:.2e})")
+    if s_floor is not None:
+        s = np.maximum(s, s[0] * s_floor)
+    return Lc @ Vt.T / np.sqrt(s), (U / np.sqrt(s)).T @ Lo.T
 
 
 def _precondition(pl: _Plant, realization: str, omega0):
@@ -706,19 +716,21 @@ def _explicit_controller_variables(pl: _Plant, X, Y, gamma):
     return (Th[:n, :n], Th[:n, n:], Th[n:, :n], Th[n:, n:]), best[1], best[2]
 
 
+def _record(stats, key, t, iters, status):
+    """Wall time, iteration count and cvxpy status of one solve, under ``key``."""
+    stats["stage_times_s"][key] = t
+    stats["iterations"][key] = iters
+    stats["cvxpy_status"][key] = status
+
+
 def _xy_balancing(X, Y):
     """State transform T (and T^-1) with T^T X T = T^-1 Y T^-T = diag.
 
-    ``Y = L L^T``, ``X = R^T R``, ``R L = U S V^T``: ``T = L V S^-1/2``,
-    ``T^-1 = S^-1/2 U^T R`` (square-root balancing with Y as the
-    controllability and X as the observability Gramian).
+    Square-root balancing (:func:`_sqrt_balancing`) with Y as the
+    controllability and X as the observability Gramian.
     """
-    L = np.linalg.cholesky(0.5 * (Y + Y.T))
-    R = np.linalg.cholesky(0.5 * (X + X.T)).T
-    U, s, Vt = np.linalg.svd(R @ L)
-    if not (s[-1] > 0 and s[0] / s[-1] < 1e14):
-        raise np.linalg.LinAlgError("X, Y too ill-conditioned to balance")
-    return L @ Vt.T / np.sqrt(s), (U / np.sqrt(s)).T @ R
+    return _sqrt_balancing(np.linalg.cholesky(0.5 * (Y + Y.T)), np.linalg.cholesky(0.5 * (X + X.T)),
+                           max_cond=1e14)
 
 
 def _stage1_bounds(stage1, pl_s, bound, eps, solver, verbose, options, stats):
@@ -730,9 +742,7 @@ def _stage1_bounds(stage1, pl_s, bound, eps, solver, verbose, options, stats):
     s1 = st = err = None
     for b in bounds:
         s1, st, err, t, it = stage1(pl_s, b, eps, solver, verbose, options)
-        stats["stage_times_s"][f"stage1_bound{b:g}"] = t
-        stats["iterations"][f"stage1_bound{b:g}"] = it
-        stats["cvxpy_status"][f"stage1_bound{b:g}"] = st
+        _record(stats, f"stage1_bound{b:g}", t, it, st)
         if s1 is not None:
             stats["stage1_bound"] = b
             stats["stage1_bound_active"] = s1[-1]
@@ -766,9 +776,7 @@ def _projected_attempt(pl_s, *, backoff, solver, verbose, options, bound, eps):
         pl_r = _Plant(Ti @ pl_s.A @ T, Ti @ pl_s.B1, Ti @ pl_s.B2, pl_s.C1 @ T, pl_s.C2 @ T, pl_s.D11,
                       pl_s.D12, pl_s.D21, pl_s.D22)
         s1r, str_, _, t, it = _stage1_projected(pl_r, stats["stage1_bound"], eps, solver, verbose, options)
-        stats["stage_times_s"][f"stage1_rebalanced{r + 1}"] = t
-        stats["iterations"][f"stage1_rebalanced{r + 1}"] = it
-        stats["cvxpy_status"][f"stage1_rebalanced{r + 1}"] = str_
+        _record(stats, f"stage1_rebalanced{r + 1}", t, it, str_)
         if s1r is None or not s1r[0] < gopt * (1.0 - 1e-3):
             break
         gopt, (X1, Y1), active = s1r
@@ -783,9 +791,7 @@ def _projected_attempt(pl_s, *, backoff, solver, verbose, options, bound, eps):
     for beta in _BETAS:
         out2, st2, err2, t2, it2 = _stage2_projected(pl_s, gb, gopt, beta, stats["stage1_bound"], xy1, eps,
                                                     solver, verbose, options)
-        stats["stage_times_s"][f"stage2_beta{beta:g}"] = t2
-        stats["iterations"][f"stage2_beta{beta:g}"] = it2
-        stats["cvxpy_status"][f"stage2_beta{beta:g}"] = st2
+        _record(stats, f"stage2_beta{beta:g}", t2, it2, st2)
         if out2 is None:
             continue
         X2, Y2 = out2
@@ -848,9 +854,7 @@ def _lmi_attempt(pl_s, *, backoff, solver, verbose, options, bound, eps):
     for beta in _BETAS:
         out2, st2, err2, t2, it2 = _stage2(pl_s, gb, gopt, beta, stats["stage1_bound"], xy1, hn1, eps,
                                           solver, verbose, options)
-        stats["stage_times_s"][f"stage2_beta{beta:g}"] = t2
-        stats["iterations"][f"stage2_beta{beta:g}"] = it2
-        stats["cvxpy_status"][f"stage2_beta{beta:g}"] = st2
+        _record(stats, f"stage2_beta{beta:g}", t2, it2, st2)
         if out2 is not None:
             sol2, g2 = out2
             stats["beta"] = beta
