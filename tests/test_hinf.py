@@ -144,7 +144,7 @@ def test_projected_failure_falls_back_to_sgc(monkeypatch):
     _assert_verified(res, P, 1, 1)
     assert res.solver_stats["formulation"] == "sgc"
     forms = [a["formulation"] for a in res.solver_stats["attempts"]]
-    assert forms[:2] == ["projected", "sgc"]
+    assert forms[:2] == ["projected", "sgc"]      # not reducible: no "reduced" attempt
     assert "no numerically certified explicit solution" in res.solver_stats["attempts"][0]["error"]
 
 
@@ -218,7 +218,7 @@ def test_bad_input_errors():
         hinfsyn_lmi(control.ss(P.A * 0.5, P.B, P.C, P.D, 0.1), 1, 1)
     with pytest.raises(SystemShapeError, match="backoff"):
         hinfsyn_lmi(P, 1, 1, backoff=0.9)
-    with pytest.raises(SystemShapeError, match="formulation must be 'auto', 'projected' or 'sgc'"):
+    with pytest.raises(SystemShapeError, match="formulation must be 'auto', 'reduced', 'projected' or 'sgc'"):
         hinfsyn_lmi(P, 1, 1, formulation="gahinet")
     with pytest.raises(SystemShapeError, match="method must be"):
         hinfsyn(P, 1, 1, method="magic")

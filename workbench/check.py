@@ -34,12 +34,16 @@ EXIT_OK, EXIT_CHECK_FAILED, EXIT_DESIGN = 0, 1, 2
 # metrics stored in a baseline, with the relative tolerance used when the
 # baseline file gives none: tight for quantities fixed by linear algebra on
 # the verified controller, looser where an interior-point solver's
-# tolerance enters (γ, μ), exact for integers.
+# tolerance enters (γ, μ), exact for the controller order.  The reduced
+# order is the smallest whose truncation stays within the γ budget, so it
+# moves with the solver's last digits: the same code and package versions
+# gave 10 states on one CPU and 8 on another (AMD EPYC) for controllers 4e-5
+# apart in γ; ±25 % keeps a real change (e.g. 10 -> 16) visible.
 BASELINE_METRICS = {
     "gamma": 0.01, "gamma_reduced": 0.02, "gamma_discrete": 0.02,
     "mu_upper_peak": 0.02, "robust_performance_mu": 0.02, "robust_stability_margin": 0.02,
     "gain_margin_db": 0.05, "phase_margin_deg": 0.05, "disk_margin": 0.05,
-    "controller_order": 0.0, "reduced_order": 0.0,
+    "controller_order": 0.0, "reduced_order": 0.25,
 }
 
 

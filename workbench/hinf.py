@@ -709,11 +709,27 @@ def _explicit_controller_variables(pl: _Plant, X, Y, gamma):
     roundoff = 100.0 * np.finfo(float).eps * Psi.shape[0] * np.linalg.norm(Psi, 2)
     if best is None or not np.all(np.isfinite(best[0])) or best[1] >= -roundoff:
         return None
-    In = np.eye(n)
-    if np.linalg.eigvalsh(np.block([[Y, In], [In, X]]))[0] <= 0:
+    if not _coupling_holds(X, Y):
         return None
     Th = best[0]
     return (Th[:n, :n], Th[:n, n:], Th[n:, :n], Th[n:, n:]), best[1], best[2]
+
+
+def _coupling_holds(X, Y) -> bool:
+    """``[[Y, I], [I, X]] > 0``, tested scale-invariantly: Y > 0 and
+    ``eig(L^T X L) > 1`` with ``Y = L L^T`` (i.e. ``eig(XY) > 1``).
+
+    The smallest eigenvalue of the 2n x 2n block matrix itself is of the
+    order ``(eig(XY) - 1)/||Y||`` and drowns in rounding when X, Y are large
+    (COMPleib AC4 on an AMD EPYC: -2e-7 at ||X|| ~ 1e4 for a stage-2
+    solution with eig(XY) >= 1.02^2 imposed).
+    """
+    try:
+        L = np.linalg.cholesky(0.5 * (Y + Y.T))
+    except np.linalg.LinAlgError:
+        return False
+    S = L.T @ X @ L
+    return bool(np.linalg.eigvalsh(0.5 * (S + S.T))[0] > 1.0)
 
 
 def _record(stats, key, t, iters, status):
@@ -798,6 +814,29 @@ def _projected_attempt(pl_s, *, backoff, solver, verbose, options, bound, eps):
         tr = time.perf_counter()
         ex = _explicit_controller_variables(pl_s, X2, Y2, gb)
         stats["stage_times_s"]["explicit_controller"] = time.perf_counter() - tr
+        if ex is None and not _coupling_holds(X2, Y2):
+            # The solver's X, Y miss the imposed eig(XY) >= beta^2 (within its
+            # tolerance, in badly scaled coordinates: COMPleib AC4 on an AMD
+            # EPYC, eig Y from 3.7e-4 to 3e3, eig(XY) 0.9995).  Re-solve once
+            # in the basis that balances this X, Y.
+            try:
+                T, Ti = _xy_balancing(X2, Y2)
+            except np.linalg.LinAlgError:
+                T = None
+            if T is not None:
+                pl_b = _Plant(Ti @ pl_s.A @ T, Ti @ pl_s.B1, Ti @ pl_s.B2, pl_s.C1 @ T, pl_s.C2 @ T,
+                              pl_s.D11, pl_s.D12, pl_s.D21, pl_s.D22)
+                sig = np.diag(T.T @ X2 @ T)
+                outb, stb, _, tb, itb = _stage2_projected(
+                    pl_b, gb, gopt, beta, max(stats["stage1_bound"], 10.0 * float(np.max(sig))),
+                    2.0 * float(np.mean(sig)), eps, solver, verbose, options)
+                _record(stats, f"stage2_beta{beta:g}_rebalanced", tb, itb, stb)
+                if outb is not None:
+                    exb = _explicit_controller_variables(pl_b, *outb, gb)
+                    if exb is not None:
+                        ex, (X2, Y2) = exb, outb
+                        pl_s, T_total = pl_b, T_total @ T
+                        stats["stage1_rebalanced"] = stats.get("stage1_rebalanced", 0) or "stage2"
         if ex is None:
             err2 = ("the SGC LMI at the stage-2 X, Y has no numerically certified explicit solution "
                     "(margin too small)")
@@ -823,6 +862,116 @@ def _projected_attempt(pl_s, *, backoff, solver, verbose, options, bound, eps):
     return None, stats, "solver_error", err2
 
 
+
+def _reduced_attempt(pl_s, *, backoff, solver, verbose, options, bound, eps):
+    """Stage 1 and 2 on the structurally reduced projected LMIs (singular problems).
+
+    See :mod:`workbench.lmi_reduction`: the X, Y directions that the
+    projected LMIs do not constrain (and along which a singular problem's
+    X, Y grow without bound) are eliminated; stage 1 and the back-off stage
+    run on the innermost blocks X_f, Y_f; the full X, Y are lifted back
+    (smallest X12 per level, X22 by a Schur margin tau raised until
+    ``[[Y, I], [I, X]] > 0``), and Ah..Dh follow in closed form in the
+    X/Y-balanced basis, as in :func:`_projected_attempt`.  Same return
+    convention, with the plant of that basis as a fourth element of ``out``.
+    """
+    import cvxpy as cp
+    from . import lmi_reduction as lr
+
+    stats = {"formulation": "reduced", "stage_times_s": {}, "iterations": {}, "cvxpy_status": {}}
+    chains = (lr.chain(pl_s, "X"), lr.chain(pl_s, "Y"))
+    stats["reduction"] = {c.side: {"levels": c.depth, "dim": int(c.Q.shape[1])} for c in chains}
+    rx, ry = (c.Q.shape[1] for c in chains)
+    C = chains[1].Q.T @ chains[0].Q
+    opts = _projected_options(solver, options)
+
+    def variables():
+        return cp.Variable((rx, rx), symmetric=True), cp.Variable((ry, ry), symmetric=True)
+
+    def coupling(Xf, Yf, beta, margin):
+        M = cp.bmat([[Yf, beta * C], [beta * C.T, Xf]])
+        return 0.5 * (M + M.T) >> margin * np.eye(rx + ry)
+
+    def stage1(pl_, b, eps_, solver_, verbose_, options_):
+        Xf, Yf = variables()
+        g = cp.Variable()
+        cons = lr.reduced_lmis(chains, g, Xf, Yf, eps_) + [
+            coupling(Xf, Yf, 1.0, eps_), cp.trace(Xf) <= rx * b, cp.trace(Yf) <= ry * b]
+        prob = cp.Problem(cp.Minimize(g), cons)
+        st, err, t, it = _solve(prob, solver_, verbose_, opts)
+        if _map_status(st) not in _OK or g.value is None or Xf.value is None:
+            return None, st, err, t, it
+        Xv, Yv = np.array(Xf.value), np.array(Yf.value)
+        active = bool(np.trace(Xv) > 0.95 * rx * b or np.trace(Yv) > 0.95 * ry * b)
+        return (float(g.value), (Xv, Yv), active), st, err, t, it
+
+    s1, st, err = _stage1_bounds(stage1, pl_s, bound, eps, solver, verbose, options, stats)
+    if s1 is None:
+        return None, stats, _map_status(st), err
+    gopt, (X1, Y1), _active = s1
+    stats["stage1_status"] = st
+    gb = backoff * gopt
+    cap = stats["stage1_bound"]
+
+    def isolve(prob):
+        return _solve(prob, solver, False, opts)[0]
+
+    err2 = "stage 2 failed for every coupling margin beta"
+    for beta in _BETAS:
+        # At the fixed gb, the most negative reduced LMIs: the lift below
+        # needs a margin (X12 grows like 1/margin), a minimal-gamma solution
+        # would have none.
+        Xf, Yf = variables()
+        mu = cp.Variable()
+        cons = lr.reduced_lmis(chains, gb, Xf, Yf, mu) + [
+            mu <= 1.0, coupling(Xf, Yf, beta, eps), cp.trace(Xf) <= rx * cap, cp.trace(Yf) <= ry * cap]
+        prob = cp.Problem(cp.Maximize(mu), cons)
+        st2, e2, t2, it2 = _solve(prob, solver, verbose, opts)
+        if mu.value is not None and not float(mu.value) > 0:
+            st2 = "infeasible"
+        _record(stats, f"stage2_beta{beta:g}", t2, it2, st2)
+        if _map_status(st2) not in _OK or Xf.value is None:
+            err2 = e2 or err2
+            continue
+        Xf2, Yf2 = np.array(Xf.value), np.array(Yf.value)
+        tl = time.perf_counter()
+        ex = None
+        for tau in _LIFT_TAUS:
+            X, Y = (lr.lift(ch, V, gb, tau, isolve) for ch, V in zip(chains, (Xf2, Yf2)))
+            if X is None or Y is None:
+                err2 = "the reduced solution could not be lifted to full X, Y"
+                break
+            if not _coupling_holds(X, Y):
+                err2 = f"the lifted X, Y do not satisfy [[Y, I], [I, X]] > 0 up to tau={tau:g}"
+                continue
+            # X, Y are huge along the eliminated directions (the high gain):
+            # Ah..Dh are computed in the basis that balances them.
+            try:
+                T, Ti = _xy_balancing(X, Y)
+            except np.linalg.LinAlgError:
+                err2 = "the lifted X, Y could not be balanced"
+                continue
+            pl_r = _Plant(Ti @ pl_s.A @ T, Ti @ pl_s.B1, Ti @ pl_s.B2, pl_s.C1 @ T, pl_s.C2 @ T,
+                          pl_s.D11, pl_s.D12, pl_s.D21, pl_s.D22)
+            Xr, Yr = T.T @ X @ T, Ti @ Y @ Ti.T
+            Xr, Yr = 0.5 * (Xr + Xr.T), 0.5 * (Yr + Yr.T)
+            stats["lifted_projected_lmi_max_eig"] = lr.projected_lmi_max_eig(pl_r, Xr, Yr, gb)
+            ex = _explicit_controller_variables(pl_r, Xr, Yr, gb)
+            if ex is not None:
+                stats["lift_tau"] = tau
+                break
+            err2 = ("the SGC LMI at the lifted X, Y has no numerically certified explicit "
+                    "solution (margin too small)")
+        stats["stage_times_s"]["lift_and_explicit"] = time.perf_counter() - tl
+        if ex is None:
+            continue
+        (Ah, Bh, Ch, Dh), lmax, _rinv = ex
+        stats.update(beta=beta, explicit_lmi_max_eig=lmax, stage1_bound_active=bool(_active),
+                     lifted_basis_cond=float(np.linalg.cond(T)))
+        return ((Xr, Yr, Ah, Bh, Ch, Dh), gopt, gb, pl_r), stats, "optimal", None
+    return None, stats, "solver_error", err2
+
+
 #: Stage-1 compactness bounds tried in turn (scaled problem), and the stage-2
 #: coupling margins beta tried in turn.
 _BOUNDS = (1e4, 1e3, 1e2)
@@ -832,6 +981,9 @@ _ESCALATED_BOUNDS = (1e5, 1e6, 1e7)
 #: Re-balancing rounds of a bound-limited projected stage 1.
 _REBALANCE_ROUNDS = 3
 _BETAS = (1.02, 1.005, 1.001)
+#: Schur margins of the eliminated blocks when a reduced solution is lifted
+#: (:func:`workbench.lmi_reduction.lift`), raised until the coupling holds.
+_LIFT_TAUS = (1e-2, 1.0, 1e2, 1e4)
 
 
 def _lmi_attempt(pl_s, *, backoff, solver, verbose, options, bound, eps):
@@ -1020,9 +1172,11 @@ def hinfsyn_lmi(P, nmeas, ncon, *, backoff=1.01, precondition=True, solver="CLAR
     realizations = options.pop("realizations", None)
     formulation = options.pop("formulation", "auto")
     escalate = bool(options.pop("escalate", True))
-    forms = {"auto": ("projected", "sgc"), "projected": ("projected",), "sgc": ("sgc",)}.get(formulation)
+    forms = {"auto": ("reduced", "projected", "sgc"), "reduced": ("reduced",), "projected": ("projected",),
+             "sgc": ("sgc",)}.get(formulation)
     if forms is None:
-        raise SystemShapeError(f"formulation must be 'auto', 'projected' or 'sgc', got {formulation!r}")
+        raise SystemShapeError(
+            f"formulation must be 'auto', 'reduced', 'projected' or 'sgc', got {formulation!r}")
     try:
         import cvxpy as cp  # noqa: F401
     except ImportError as exc:  # pragma: no cover
@@ -1037,6 +1191,14 @@ def hinfsyn_lmi(P, nmeas, ncon, *, backoff=1.01, precondition=True, solver="CLAR
                          ("original", None)] if precondition else [("original", None)])
     realizations = [r if isinstance(r, tuple) else (r, 1.0) for r in realizations]
     pl0 = _Plant(pl.A, pl.B1, pl.B2, pl.C1, pl.C2, pl.D11, pl.D12, pl.D21, np.zeros_like(pl.D22))
+    # The reduced LMIs exist only when the projected ones leave part of X or
+    # Y out (a structural property: invariant under the preconditioning).
+    from . import lmi_reduction
+    if not lmi_reduction.reducible((lmi_reduction.chain(pl0, "X"), lmi_reduction.chain(pl0, "Y"))):
+        if forms == ("reduced",):
+            raise SystemShapeError("formulation='reduced' needs a plant whose projected LMIs leave a "
+                                   "block of X or Y free (singular D12/D21 structure); this one has none")
+        forms = tuple(f for f in forms if f != "reduced")
     attempts = []
     best = None
     verified = []
@@ -1064,7 +1226,8 @@ def hinfsyn_lmi(P, nmeas, ncon, *, backoff=1.01, precondition=True, solver="CLAR
             pl_c = _Plant(pl_s.A, pl_s.B1 * sc, pl_s.B2, pl_s.C1 * sc, pl_s.C2, pl_s.D11 / c,
                           pl_s.D12 * sc, pl_s.D21 * sc, pl_s.D22)
             for form in forms:
-                attempt = _projected_attempt if form == "projected" else _lmi_attempt
+                attempt = {"reduced": _reduced_attempt, "projected": _projected_attempt,
+                           "sgc": _lmi_attempt}[form]
                 out, stats, status, err = attempt(pl_c, backoff=backoff, solver=solver, verbose=verbose,
                                                   options=dict(options), bound=bound, eps=eps)
                 stats["formulation"] = form
@@ -1075,12 +1238,13 @@ def hinfsyn_lmi(P, nmeas, ncon, *, backoff=1.01, precondition=True, solver="CLAR
                                  "cvxpy_status": dict(stats["cvxpy_status"])})
                 if out is None:
                     continue
-                sol, gopt, glmi = out
+                sol, gopt, glmi = out[:3]
+                pl_rec = out[3] if len(out) > 3 else pl_c   # the basis sol is in
                 gopt, glmi = gopt * c, glmi * c
                 if (c == 1.0 and precondition and not (0.2 <= gopt <= 5.0) and gopt > 0
                         and not any(abs(x - gopt) <= 0.05 * gopt for x in norms_to_try)):
                     norms_to_try.append(gopt)
-                res = _lmi_result(P, pl, pl_c, sol, gopt, glmi, c, pinfo, Su, Sy, stats, attempts,
+                res = _lmi_result(P, pl, pl_rec, sol, gopt, glmi, c, pinfo, Su, Sy, stats, attempts,
                                   status, nmeas, ncon, backoff, t0)
                 if res is None:
                     continue
@@ -1090,8 +1254,14 @@ def hinfsyn_lmi(P, nmeas, ncon, *, backoff=1.01, precondition=True, solver="CLAR
                     verified.append(res)
                     # The SGC form is the fallback; it is also tried when the
                     # projected stage 1 was limited by its compactness bound
-                    # (its bound differs, so its gamma_opt may be lower).
-                    if not res.solver_stats.get("stage1_bound_active"):
+                    # (its bound differs, so its gamma_opt may be lower).  A
+                    # reduced-LMI controller is kept as final only if it is
+                    # within half the back-off of the reduced gamma_opt (an
+                    # estimate of the infimum; COMPleib HE1: 1.0056 above it,
+                    # the projected route then does better).
+                    near_inf = (form != "reduced"
+                                or res.gamma <= res.gamma_opt * (1.0 + 0.5 * (backoff - 1.0)))
+                    if near_inf and not res.solver_stats.get("stage1_bound_active"):
                         break
                 elif best is None:
                     best = res

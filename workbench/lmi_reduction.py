@@ -1,0 +1,250 @@
+r"""Structural reduction of the projected H-infinity LMIs of singular problems.
+
+When ``[C2 D21]`` (or ``[B2^T D12^T]``) annihilates some state directions
+only together with others - rank-deficient D21/D12, or measurements and
+controls acting directly on states - the projected LMIs of Gahinet &
+Apkarian do not involve all of X (of Y).  Write one of them as
+
+.. math::
+
+    \mathcal L(X) = \mathrm{He}(G^T X H) + L_0 + \gamma L_1 \prec 0,
+    \qquad G = [N_x\ 0],\ H = [A N_x + B_1 N_w\ 0]
+
+(``N_X = [N_x; N_w]`` a kernel basis of ``[C2 D21]``, the z block last; the
+Y-LMI has the same form with ``(A^T, C_1^T)`` for ``(A, B_1)``).  With
+``Q = [Q_1 Q_2]`` orthonormal, ``range Q_1 = range G`` and ``G = Q_1 W``, X
+enters only through ``X_{11} = Q_1^T X Q_1`` and ``X_{12} = Q_1^T X Q_2``:
+
+.. math::
+
+    \mathcal L = \mathrm{He}\big(W^T (X_{11} H_1 + X_{12} H_2)\big) + L_0 + \gamma L_1,
+    \qquad H_i = Q_i^T H .
+
+``X_{22}`` does not appear at all, and ``X_{12}`` is a free matrix, so by the
+projection lemma an ``X_{12}`` exists iff
+
+.. math::
+
+    N_W^T (L_0 + \gamma L_1) N_W \prec 0, \qquad
+    N_{H_2}^T \big(\mathrm{He}(W^T X_{11} H_1) + L_0 + \gamma L_1\big) N_{H_2} \prec 0
+
+(``N_W``, ``N_{H_2}`` kernel bases).  The second is again of the first form,
+in ``X_{11}`` alone, and the reduction repeats until ``G`` has full row
+rank.  In the coupling ``[[Y, I], [I, X]] > 0`` every eliminated
+``X_{22}`` is a free diagonal block, so it can be completed iff the
+principal part on the innermost subspaces is positive definite:
+``[[Y_f, Q_y^T Q_x], [Q_x^T Q_y, X_f]] > 0``.
+
+Why it matters: for singular problems the infimum needs X, Y (and the
+controller gain) to grow without bound along the eliminated directions, so a
+bounded LMI stalls above it (COMPleib NN3: 8.46 at tr X, tr Y <= 4e5 against
+the reference 7.94).  The reduced LMIs do not contain those directions; NN3's
+reduced optimum is 7.91 at a bound of 1e4.  A controller is recovered by
+lifting back (:func:`lift`): at each level the smallest ``X_{12}`` that keeps
+the parent LMI negative definite (a small SDP), and ``X_{22}`` from a Schur
+complement margin that is raised until the full coupling holds.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+
+__all__ = ["Chain", "chain", "reducible", "reduced_lmis", "lift", "projected_lmi_max_eig"]
+
+_RANK_TOL = 1e-9
+
+
+def _split(G, tol=_RANK_TOL):
+    """Orthonormal bases of range(G) and of its complement."""
+    U, s, _ = np.linalg.svd(G)
+    r = int(np.sum(s > tol * max(float(s[0]), 1e-300))) if s.size else 0
+    return U[:, :r], U[:, r:]
+
+
+def _kernel(M, tol=_RANK_TOL):
+    """Orthonormal basis of ker M (columns); M with no rows has the identity."""
+    if M.shape[0] == 0 or M.size == 0:
+        return np.eye(M.shape[1])
+    _, s, Vt = np.linalg.svd(M)
+    r = int(np.sum(s > tol * max(float(s[0]), 1e-300))) if s.size else 0
+    return Vt[r:].T
+
+
+@dataclass(frozen=True)
+class _Level:
+    """One elimination: the parent LMI He(G^T X H) + T^T L(gamma) T in the
+    parent's coordinates, split by Q1 (kept) and Q2 (eliminated)."""
+    Q1: np.ndarray
+    Q2: np.ndarray
+    W: np.ndarray
+    H1: np.ndarray
+    H2: np.ndarray
+    T: np.ndarray          # parent LMI coordinates -> original LMI coordinates
+
+
+@dataclass(frozen=True)
+class Chain:
+    """The reduction of one projected LMI (``side`` "X" or "Y").
+
+    ``Q`` (n x r) spans the innermost subspace, ``X_f = Q^T X Q``; the
+    innermost LMI is ``He(G^T X_f H) + T^T (L0 + gamma L1) T`` (``G`` is None
+    when it is void); ``consts`` are the maps ``T_i`` of the gamma-only LMIs
+    ``T_i^T (L0 + gamma L1) T_i < 0``.
+    """
+    side: str
+    levels: tuple
+    Q: np.ndarray
+    G: np.ndarray | None
+    H: np.ndarray | None
+    T: np.ndarray | None
+    consts: tuple
+    L0: np.ndarray
+    L1: np.ndarray
+    base: tuple            # (G, H, L0, L1) of the unreduced projected LMI
+
+    @property
+    def depth(self) -> int:
+        return len(self.levels)
+
+
+def _base_lmi(pl, side):
+    """(G, H, L0, L1) of the projected X- or Y-LMI in its kernel coordinates."""
+    A, B1, B2, C1, C2, D11, D12, D21 = pl.A, pl.B1, pl.B2, pl.C1, pl.C2, pl.D11, pl.D12, pl.D21
+    n = A.shape[0]
+    if side == "X":
+        N = _kernel(np.hstack([C2, D21]))
+        F, Bx, Cx, Dx = A, B1, C1, D11          # X-LMI: A^T X + X A, X B1, C1
+    else:
+        N = _kernel(np.hstack([B2.T, D12.T]))
+        F, Bx, Cx, Dx = A.T, C1.T, B1.T, D11.T  # Y-LMI: the dual data
+    m, p = Bx.shape[1], Cx.shape[0]
+    T = sla.block_diag(N, np.eye(p))
+    E1 = np.hstack([np.eye(n), np.zeros((n, m + p))])
+    G = E1 @ T
+    H = np.hstack([F, Bx, np.zeros((n, p))]) @ T
+    Z = np.zeros
+    L0 = np.block([[Z((n, n)), Z((n, m)), Cx.T], [Z((m, n)), Z((m, m)), Dx.T], [Cx, Dx, Z((p, p))]])
+    L1 = sla.block_diag(Z((n, n)), -np.eye(m), -np.eye(p))
+    return G, H, T.T @ L0 @ T, T.T @ L1 @ T
+
+
+def chain(pl, side) -> Chain:
+    """Reduce the projected X- (``side="X"``) or Y-LMI of plant ``pl`` as far as it goes."""
+    G, H, L0, L1 = _base_lmi(pl, side)
+    base = (G, H, L0, L1)
+    n = pl.A.shape[0]
+    Q = np.eye(n)
+    T = np.eye(G.shape[1])
+    consts, levels = [], []
+    while True:
+        Q1, Q2 = _split(G)
+        if Q2.shape[1] == 0 or Q1.shape[1] == 0:
+            break
+        W, H1, H2 = Q1.T @ G, Q1.T @ H, Q2.T @ H
+        levels.append(_Level(Q1, Q2, W, H1, H2, T))
+        NW = _kernel(W)
+        if NW.shape[1]:
+            consts.append(T @ NW)
+        NH = _kernel(H2)
+        Q = Q @ Q1
+        if NH.shape[1] == 0:          # the innermost LMI is void: X_f is free
+            return Chain(side, tuple(levels), Q, None, None, None, tuple(consts), L0, L1, base)
+        G, H, T = W @ NH, H1 @ NH, T @ NH
+    return Chain(side, tuple(levels), Q, G, H, T, tuple(consts), L0, L1, base)
+
+
+def reducible(chains) -> bool:
+    """True if at least one of the chains eliminated a block."""
+    return any(c.depth > 0 and c.Q.shape[1] > 0 for c in chains)
+
+
+def reduced_lmis(chains, gamma, Xf, Yf, eps):
+    """cvxpy constraints of the reduced problem (without the coupling)."""
+    import cvxpy as cp
+    cons = []
+    for ch, V in zip(chains, (Xf, Yf)):
+        Lg = ch.L0 + gamma * ch.L1
+        for Ti in ch.consts:
+            S = cp.Constant(Ti.T @ Lg @ Ti) if np.isscalar(gamma) else Ti.T @ Lg @ Ti
+            cons.append(0.5 * (S + S.T) << -eps * np.eye(S.shape[0]))
+        if ch.G is not None:
+            S = ch.G.T @ V @ ch.H
+            S = S + S.T + ch.T.T @ Lg @ ch.T
+            cons.append(0.5 * (S + S.T) << -eps * np.eye(S.shape[0]))
+    return cons
+
+
+def _max_eig(S):
+    return float(np.linalg.eigvalsh(0.5 * (S + S.T))[-1])
+
+
+def _inner_margin(ch: Chain, Vf, gamma) -> float:
+    """-max eig over the innermost and the gamma-only LMIs at (Vf, gamma)."""
+    Lg = ch.L0 + gamma * ch.L1
+    m = [-_max_eig(Ti.T @ Lg @ Ti) for Ti in ch.consts]
+    if ch.G is not None:
+        S = ch.G.T @ Vf @ ch.H
+        m.append(-_max_eig(S + S.T + ch.T.T @ Lg @ ch.T))
+    return min(m) if m else np.inf
+
+
+def lift(ch: Chain, Vf, gamma, tau, solve):
+    """Full X (or Y) from the innermost ``Vf``, level by level outwards.
+
+    At each level X12 is the one of smallest Frobenius norm that keeps the
+    parent LMI below minus half the innermost margin (:func:`_inner_margin`;
+    by the projection lemma one exists for any margin below it; a small
+    SDP), and the eliminated block is ``X22 = X12^T X11^{-1} X12 + tau
+    ||X11|| I`` (X > 0 with that Schur complement).  A large enough tau
+    satisfies any coupling with Y (the eliminated blocks are free), so the
+    caller raises it until ``[[Y, I], [I, X]] > 0``.  Returns X, or None if
+    a level cannot be lifted.
+    """
+    import cvxpy as cp
+    Lg = ch.L0 + gamma * ch.L1
+    margin = 0.5 * _inner_margin(ch, Vf, gamma)
+    if not margin > 0:
+        return None
+    X = 0.5 * (Vf + Vf.T)
+    for lv in reversed(ch.levels):
+        r1, r2 = lv.Q1.shape[1], lv.Q2.shape[1]
+        X12 = cp.Variable((r1, r2))
+        S0 = lv.W.T @ X @ lv.H1
+        S0 = S0 + S0.T + lv.T.T @ Lg @ lv.T
+        S = lv.W.T @ X12 @ lv.H2
+        S = S + S.T + S0
+        # Posed as "largest margin at a norm cap", raised until the margin
+        # is reached: minimizing the norm at the margin made Clarabel report
+        # this feasible SDP infeasible on COMPleib NN3.
+        m = cp.Variable()
+        X12v = None
+        s = max(np.linalg.norm(X, 2), 1.0)
+        for cap in s * 10.0 ** np.arange(0, 9, 2):
+            st = solve(cp.Problem(cp.Maximize(m), [0.5 * (S + S.T) << -m * np.eye(S0.shape[0]),
+                                                   cp.norm(X12, "fro") <= cap, m <= margin]))
+            if st in ("optimal", "optimal_inaccurate") and X12.value is not None:
+                Sv = lv.W.T @ np.array(X12.value) @ lv.H2
+                if _max_eig(Sv + Sv.T + S0) < -0.5 * margin:
+                    X12v = np.array(X12.value)
+                    break
+        if X12v is None:
+            return None
+        s = max(np.linalg.norm(X, 2), 1e-300)
+        X22 = X12v.T @ np.linalg.solve(X, X12v) + tau * s * np.eye(r2)
+        Q = np.hstack([lv.Q1, lv.Q2])
+        X = Q @ np.block([[X, X12v], [X12v.T, X22]]) @ Q.T
+        X = 0.5 * (X + X.T)
+    return X
+
+
+def projected_lmi_max_eig(pl, X, Y, gamma) -> float:
+    """Largest eigenvalue of the two (unreduced) projected LMIs at (X, Y, gamma), in numpy."""
+    out = -np.inf
+    for side, V in (("X", X), ("Y", Y)):
+        G, H, L0, L1 = _base_lmi(pl, side)
+        S = G.T @ V @ H
+        out = max(out, _max_eig(S + S.T + L0 + gamma * L1))
+    return out
