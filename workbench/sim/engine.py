@@ -143,8 +143,10 @@ class Loop:
         s["sigma"][:] = 1.0 if self.mode == "mrac" else 0.0
         return s
 
-    def params(self, theta_plant, Rst_blocks, guard_ok):
-        Ad, Bd = plant_discrete(theta_plant, self.h)
+    def params(self, theta_plant, Rst_blocks, guard_ok, plant_d=None):
+        """Per-chunk parameters; ``plant_d`` = ``plant_discrete(theta_plant, h)``
+        if the caller already has it (it changes only at plant jumps)."""
+        Ad, Bd = plant_discrete(theta_plant, self.h) if plant_d is None else plant_d
         (P1, G1, C1, D1), (P2, G2, C2, D2) = Rst_blocks
         g1 = np.einsum("bij,bjk->b", C1, G1)[None, :]
         return {"g1": g1, "Ad": Ad, "Bd": Bd, "P1": P1, "G1": G1, "C1": C1, "P2": P2, "G2": G2, "C2": C2, "D2": D2,
@@ -295,6 +297,13 @@ def _jump_schedule(sc: Scenario, design, bounds, h):
     return out
 
 
+def _scatter_rows(old, rows, new):
+    """A copy of batched array ``old`` with ``old[rows] = new``."""
+    out = np.array(old, copy=True)
+    out[rows] = new
+    return out
+
+
 def run_batch(design, scenarios, K, *, mode="hybrid", bumpless=True, settings=SimSettings(), backend="numpy",
               record=True, jit=False):
     """Simulate several scenarios side by side (same step and duration).
@@ -380,13 +389,19 @@ def run_batch(design, scenarios, K, *, mode="hybrid", bumpless=True, settings=Si
             theta_rst = theta_rst.copy()
             theta_rst[good] = th_hat[good]
             cur = [R, S, T]
-            blocks = rst_blocks(R, S, T, h)
+            # only the re-solved rows' blocks change: each row's ZOH depends on its own
+            # coefficients alone (per-matrix expm scaling), so scattering them is exact
+            fresh = rst_blocks(R[rows], S[rows], T[rows], h)
+            blocks = tuple(tuple(_scatter_rows(old, rows, new) for old, new in zip(ob, nb))
+                           for ob, nb in zip(blocks, fresh))
             for b in np.flatnonzero(ok != guard_prev):
                 events[b].append({"t": k0 * h, "event": "RST guard " + ("cleared" if ok[b] else
                                   "tripped (b_hat below b_min or ill-posed Diophantine): forced H-inf")})
             guard_prev = ok.copy()
+        if c == 0 or jumped:
+            plant_d = plant_discrete(theta_plant, h)     # exact ZOH of every scenario's plant
         if c == 0 or changed or jumped:
-            P = L.params(theta_plant, blocks, ok)
+            P = L.params(theta_plant, blocks, ok, plant_d=plant_d)
             rec = (theta_rst.copy(), theta_plant.copy(), ok.copy())
         for key, v in zip(("theta_rst", "theta_plant", "guard"), rec):
             sched_out[key].append(v)

@@ -32,8 +32,12 @@ def plant_discrete(theta, h):
     """Exact ZOH matrices ``(Ad, Bd)`` of Eq. 7 for ``theta = (a1, a2, b)``;
     ``theta`` may be ``(B, 3)`` (one plant per scenario) giving ``(B, 3, 3)``."""
     th = np.atleast_2d(np.asarray(theta, float))
-    As = np.stack([plant_continuous(*t)[0] for t in th])
-    Bs = np.stack([plant_continuous(*t)[1] for t in th])
+    # plant_continuous, batched (same entries, built without a Python loop)
+    As = np.zeros((th.shape[0], 3, 3))
+    As[:, 0, 1] = As[:, 1, 2] = 1.0
+    As[:, 2, 1], As[:, 2, 2] = -th[:, 1], -th[:, 0]
+    Bs = np.zeros((th.shape[0], 3, 1))
+    Bs[:, 2, 0] = th[:, 2]
     return zoh(As, Bs, h)
 
 
