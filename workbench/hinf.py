@@ -51,6 +51,11 @@ VERIFY_RESPONSE_RTOL = 1e-4
 VERIFY_STABILITY_RTOL = 1e-9
 
 _OK = ("optimal", "optimal_inaccurate")
+#: A balancing transform of larger condition number is not used (the
+#: diagonally 'scaled' realization is); raising it to 1e14 let the 24-state
+#: D-scaled paper plant (benchmarks/repro_dk_scaled_plant.py) verify, but at
+#: gamma 1.069 against SB10AD's 0.9846, so it stays.
+_MAX_BALANCING_COND = 1e10
 
 
 @dataclass(frozen=True)
@@ -338,7 +343,7 @@ def _precondition(pl: _Plant, realization: str, omega0):
     if realization == "balanced":
         try:
             T, Tinv = _balanced_transform(A, np.hstack([B1, B2]), np.vstack([C1, C2]))
-            if not (np.all(np.isfinite(T)) and np.linalg.cond(T) < 1e10):
+            if not (np.all(np.isfinite(T)) and np.linalg.cond(T) < _MAX_BALANCING_COND):
                 raise np.linalg.LinAlgError("ill-conditioned balancing transform")
         except (np.linalg.LinAlgError, ValueError, sla.LinAlgError):
             used = "scaled"
