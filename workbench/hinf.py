@@ -31,6 +31,7 @@ import scipy.linalg as sla
 import control
 
 from .errors import SystemShapeError
+from .lmi_reduction import central_solution
 from .lti import gramian_factor
 from .norms import (hinf_norm, is_stable, lft_lower, max_real_pole, response_accuracy, ss_data,
                     IllPosedInterconnectionError)
@@ -681,38 +682,8 @@ def _explicit_controller_variables(pl: _Plant, X, Y, gamma):
     """
     n = pl.A.shape[0]
     Psi, Gam, Lam = _sgc_basic_lmi(pl, X, Y, gamma)
-    if (np.linalg.matrix_rank(Gam) < Gam.shape[1] or np.linalg.matrix_rank(Lam) < Lam.shape[0]):
-        return None
-    scale = np.linalg.norm(Psi, 2) / max(np.linalg.norm(Gam, 2) ** 2, 1e-300)
-    best = None
-    first_pd = None
-    for k in range(40):
-        rinv = scale * 10.0 ** (0.5 * k - 3.0)
-        if first_pd is not None and rinv > first_pd * 1e3:
-            break
-        Q = rinv * (Gam @ Gam.T) - Psi
-        Q = 0.5 * (Q + Q.T)
-        try:
-            Lc = np.linalg.cholesky(Q)
-        except np.linalg.LinAlgError:
-            continue
-        first_pd = rinv if first_pd is None else first_pd
-        Phi = sla.cho_solve((Lc, True), np.eye(Q.shape[0]))
-        Phi = 0.5 * (Phi + Phi.T)
-        try:
-            Th = -rinv * (Gam.T @ Phi @ Lam.T) @ np.linalg.inv(Lam @ Phi @ Lam.T)
-        except np.linalg.LinAlgError:
-            continue
-        GTL = Gam @ Th @ Lam
-        lmax = float(np.linalg.eigvalsh(Psi + GTL + GTL.T)[-1])
-        if best is None or lmax < best[1]:
-            best = (Th, lmax, rinv)
-        if lmax < 0:
-            break
-    # Accept only a margin well above the rounding error of the eigenvalue
-    # computation, and a positive definite [[Y, I], [I, X]] (P_cl > 0).
-    roundoff = 100.0 * np.finfo(float).eps * Psi.shape[0] * np.linalg.norm(Psi, 2)
-    if best is None or not np.all(np.isfinite(best[0])) or best[1] >= -roundoff:
+    best = central_solution(Psi, Gam, Lam)
+    if best is None:
         return None
     if not _coupling_holds(X, Y):
         return None

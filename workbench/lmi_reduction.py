@@ -52,7 +52,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 
-__all__ = ["Chain", "chain", "reducible", "reduced_lmis", "lift", "projected_lmi_max_eig"]
+__all__ = ["Chain", "central_solution", "chain", "reducible", "reduced_lmis", "lift", "projected_lmi_max_eig"]
 
 _RANK_TOL = 1e-9
 
@@ -177,6 +177,58 @@ def reduced_lmis(chains, gamma, Xf, Yf, eps):
     return cons
 
 
+def central_solution(Psi, Gam, Lam):
+    r"""Closed-form Th with ``Psi + Gam Th Lam + (Gam Th Lam)^T < 0``.
+
+    The central solution of Iwasaki & Skelton (1994, Automatica 30(8),
+    Thm. 1), for ``Gam`` of full column rank and ``Lam`` of full row rank:
+
+    .. math::
+
+        \Phi = (\rho^{-1}\Gamma\Gamma^T - \Psi)^{-1} \succ 0,\qquad
+        \Theta = -\rho^{-1}\Gamma^T\Phi\Lambda^T(\Lambda\Phi\Lambda^T)^{-1};
+
+    it exists exactly when the two projections of Psi are negative definite.
+    rho is decreased until Phi > 0 and the LMI's largest eigenvalue is
+    negative; the result is accepted only if that eigenvalue (computed here,
+    not assumed) is below minus the rounding level of Psi.
+
+    Returns ``(Th, max_eig, rho_inv)`` or None.
+    """
+    if np.linalg.matrix_rank(Gam) < Gam.shape[1] or np.linalg.matrix_rank(Lam) < Lam.shape[0]:
+        return None
+    scale = np.linalg.norm(Psi, 2) / max(np.linalg.norm(Gam, 2) ** 2, 1e-300)
+    best = None
+    first_pd = None
+    for k in range(40):
+        rinv = scale * 10.0 ** (0.5 * k - 3.0)
+        if first_pd is not None and rinv > first_pd * 1e3:
+            break
+        Q = rinv * (Gam @ Gam.T) - Psi
+        Q = 0.5 * (Q + Q.T)
+        try:
+            Lc = np.linalg.cholesky(Q)
+        except np.linalg.LinAlgError:
+            continue
+        first_pd = rinv if first_pd is None else first_pd
+        Phi = sla.cho_solve((Lc, True), np.eye(Q.shape[0]))
+        Phi = 0.5 * (Phi + Phi.T)
+        try:
+            Th = -rinv * (Gam.T @ Phi @ Lam.T) @ np.linalg.inv(Lam @ Phi @ Lam.T)
+        except np.linalg.LinAlgError:
+            continue
+        GTL = Gam @ Th @ Lam
+        lmax = _max_eig(Psi + GTL + GTL.T)
+        if best is None or lmax < best[1]:
+            best = (Th, lmax, rinv)
+        if lmax < 0:
+            break
+    roundoff = 100.0 * np.finfo(float).eps * Psi.shape[0] * np.linalg.norm(Psi, 2)
+    if best is None or not np.all(np.isfinite(best[0])) or best[1] >= -roundoff:
+        return None
+    return best
+
+
 def _max_eig(S):
     return float(np.linalg.eigvalsh(0.5 * (S + S.T))[-1])
 
@@ -194,11 +246,14 @@ def _inner_margin(ch: Chain, Vf, gamma) -> float:
 def lift(ch: Chain, Vf, gamma, tau, solve):
     """Full X (or Y) from the innermost ``Vf``, level by level outwards.
 
-    At each level X12 is the one of smallest Frobenius norm that keeps the
-    parent LMI below minus half the innermost margin (:func:`_inner_margin`;
-    by the projection lemma one exists for any margin below it; a small
-    SDP), and the eliminated block is ``X22 = X12^T X11^{-1} X12 + tau
-    ||X11|| I`` (X > 0 with that Schur complement).  A large enough tau
+    At each level X12 keeps the parent LMI below minus half the innermost
+    margin (:func:`_inner_margin`; by the projection lemma one exists for
+    any margin below it): a small SDP maximizes the margin under a cap on
+    ``||X12||_F`` that is raised (by 100x, from ``||X11||``) until that
+    margin is reached.  The eliminated block is ``X22 = X12^T X11^{-1} X12 +
+    tau ||X11|| I`` (X > 0 with that Schur complement).  The closed-form
+    central solution (:func:`central_solution`) in place of the SDP lifted
+    fewer problems (COMPleib AC2 and CSE1 failed the coupling).  A large enough tau
     satisfies any coupling with Y (the eliminated blocks are free), so the
     caller raises it until ``[[Y, I], [I, X]] > 0``.  Returns X, or None if
     a level cannot be lifted.
