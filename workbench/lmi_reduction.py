@@ -250,8 +250,9 @@ def lift(ch: Chain, Vf, gamma, tau, solve):
     margin (:func:`_inner_margin`; by the projection lemma one exists for
     any margin below it): a small SDP maximizes the margin under a cap on
     ``||X12||_F`` that is raised (by 100x, from ``||X11||``) until that
-    margin is reached.  The eliminated block is ``X22 = X12^T X11^{-1} X12 +
-    tau ||X11|| I`` (X > 0 with that Schur complement).  The closed-form
+    margin is reached.  The eliminated block is ``X22 = (1 + tau) X12^T
+    X11^{-1} X12 + tau ||X11|| I``, so that the Schur complement
+    ``X11 - X12 X22^{-1} X12^T >= tau/(1 + tau) X11``.  The closed-form
     central solution (:func:`central_solution`) in place of the SDP lifted
     fewer problems (COMPleib AC2 and CSE1 failed the coupling).  A large enough tau
     satisfies any coupling with Y (the eliminated blocks are free), so the
@@ -285,10 +286,17 @@ def lift(ch: Chain, Vf, gamma, tau, solve):
                 if _max_eig(Sv + Sv.T + S0) < -0.5 * margin:
                     X12v = np.array(X12.value)
                     break
+        if X12v is None and np.linalg.matrix_rank(lv.H2) == lv.H2.shape[0]:
+            sol = central_solution(S0, lv.W.T, lv.H2)     # closed form, when the SDP fails
+            X12v = None if sol is None else sol[0]
         if X12v is None:
             return None
         s = max(np.linalg.norm(X, 2), 1e-300)
-        X22 = X12v.T @ np.linalg.solve(X, X12v) + tau * s * np.eye(r2)
+        # (1 + tau) on the Schur term, not only tau s I: then the Schur
+        # complement X11 - X12 X22^-1 X12^T >= tau/(1 + tau) X11, so the
+        # coupling of the reduced solution survives the lift (with tau s I
+        # alone it tends to 0 as X12 grows: NN3 had eig X down to 3e-8).
+        X22 = (1.0 + tau) * (X12v.T @ np.linalg.solve(X, X12v)) + tau * s * np.eye(r2)
         Q = np.hstack([lv.Q1, lv.Q2])
         X = Q @ np.block([[X, X12v], [X12v.T, X22]]) @ Q.T
         X = 0.5 * (X + X.T)
