@@ -846,8 +846,8 @@ def _reduced_attempt(pl_s, *, backoff, solver, verbose, options, bound, eps):
     projected LMIs do not constrain (and along which a singular problem's
     X, Y grow without bound) are eliminated; stage 1 and the back-off stage
     run on the innermost blocks X_f, Y_f; the full X, Y are lifted back
-    (smallest X12 per level, X22 by a Schur margin tau raised until
-    ``[[Y, I], [I, X]] > 0``), and Ah..Dh follow in closed form in the
+    (X12 per level from a small margin SDP, X22 by a Schur margin tau
+    raised until ``[[Y, I], [I, X]] > 0``), and Ah..Dh follow in closed form in the
     X/Y-balanced basis, as in :func:`_projected_attempt`.  Same return
     convention, with the plant of that basis as a fourth element of ``out``.
     """
@@ -1065,9 +1065,13 @@ def hinfsyn_lmi(P, nmeas, ncon, *, backoff=1.01, precondition=True, solver="CLAR
         bound on X, Y in the scaled problem; default: 1e4, then 1e3, 1e2 if
         the solver fails), ``eps`` (strictness
         margin, default 1e-8), ``realizations`` (list to try),
-        ``formulation`` ("auto" (default): the projected LMIs first, the SGC
-        LMIs if that controller does not verify or its stage 1 hit the
-        compactness bound; "projected"; "sgc"), ``escalate`` (default True:
+        ``formulation`` ("auto" (default): for plants whose projected LMIs
+        leave blocks of X or Y free (singular D12/D21 structure) the reduced
+        LMIs of :mod:`workbench.lmi_reduction` first, kept if that
+        controller is within half the back-off of their gamma_opt; then the
+        projected LMIs, then the SGC LMIs if that controller does not verify
+        or its stage 1 hit the compactness bound; "reduced"; "projected";
+        "sgc"), ``escalate`` (default True:
         while the best verified controller's stage 1 was limited by the
         compactness bound, re-solve in its coordinates with the bound
         raised to 1e5, 1e6, 1e7 and keep the best verified), and any other

@@ -40,9 +40,13 @@ controller gain) to grow without bound along the eliminated directions, so a
 bounded LMI stalls above it (COMPleib NN3: 8.46 at tr X, tr Y <= 4e5 against
 the reference 7.94).  The reduced LMIs do not contain those directions; NN3's
 reduced optimum is 7.91 at a bound of 1e4.  A controller is recovered by
-lifting back (:func:`lift`): at each level the smallest ``X_{12}`` that keeps
-the parent LMI negative definite (a small SDP), and ``X_{22}`` from a Schur
-complement margin that is raised until the full coupling holds.
+lifting back (:func:`lift`): at each level an ``X_{12}`` that keeps the
+parent LMI negative definite (a small SDP), and ``X_{22}`` from a Schur
+complement margin that is raised until the full coupling holds.  That
+gives the final controller on 27 of the 59 COMPleib problems (AC2 and CSE1
+with two levels on the X side), but not on NN3, whose X and Y both grow
+along x4 with two levels on each side: the lifted sizes cascade (eigenvalues
+1e10 and beyond) and the coupling fails in double precision.
 """
 
 from __future__ import annotations
