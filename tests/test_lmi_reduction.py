@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import control
 import cvxpy as cp
 
 import workbench.hinf as hinf
@@ -61,7 +62,7 @@ def test_eliminated_blocks_do_not_enter_the_lmi():
 
 
 def test_regular_plant_is_not_reducible():
-    P = hinf.control.ss(-1, [[1, 1]], [[1], [1]], [[0, 1], [1, 0]])
+    P = control.ss(-1, [[1, 1]], [[1], [1]], [[0, 1], [1, 0]])
     pl = hinf.partition_plant(P, 1, 1)
     assert not lr.reducible((lr.chain(pl, "X"), lr.chain(pl, "Y")))
     with pytest.raises(SystemShapeError, match="formulation='reduced' needs a plant"):
