@@ -325,6 +325,7 @@ def test_paper_plant_against_riccati_live(paper_lmi, paper_plant):
     assert ric.controller_fastest_pole > 1e7       # the documented pathology
 
 
+@pytest.mark.slow          # 26 s on the third session's machine
 @pytest.mark.skipif(not COMPLEIB.exists(), reason="COMPleib data not available")
 def test_bound_escalation_on_a_singular_problem():
     """COMPleib UWV (D21 = 0, infimum ~ 0): the verified gamma of the first
@@ -359,6 +360,7 @@ def test_xy_balancing_makes_x_and_y_equal_and_diagonal():
     np.testing.assert_allclose(np.sort(np.linalg.eigvals(X @ Y).real), np.sort(np.diag(Xb) ** 2), rtol=1e-8)
 
 
+@pytest.mark.slow          # 36 s on the third session's machine
 @pytest.mark.skipif(not COMPLEIB.exists(), reason="COMPleib data not available")
 def test_rebalanced_stage1_reaches_nn7_reference():
     """COMPleib NN7 (D21 = 0): the first stage 1 is bound-limited and badly

@@ -5,6 +5,7 @@ import json
 
 import control
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -37,6 +38,7 @@ def plants(draw):
     return control.ss(A, B, C, D), ny, nu
 
 
+@pytest.mark.slow          # 49 s on the third session's machine (37 s before the reduced LMIs)
 @settings(max_examples=12, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 @given(plants())
