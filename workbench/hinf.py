@@ -31,7 +31,7 @@ import scipy.linalg as sla
 import control
 
 from .errors import SystemShapeError
-from .lmi_reduction import central_solution
+from . import lmi_reduction as lr
 from .lti import gramian_factor
 from .norms import (hinf_norm, is_stable, lft_lower, max_real_pole, response_accuracy, ss_data,
                     IllPosedInterconnectionError)
@@ -146,6 +146,13 @@ class _Plant:
         C = np.vstack([self.C1, self.C2])
         D = np.block([[self.D11, self.D12], [self.D21, self.D22]])
         return control.ss(self.A, B, C, D)
+
+
+def _state_transformed(pl: _Plant, T, Ti) -> _Plant:
+    """The plant in the state basis ``x = T x~`` (``Ti = T^-1``); the I/O map,
+    hence any controller designed for it, is unchanged."""
+    return _Plant(Ti @ pl.A @ T, Ti @ pl.B1, Ti @ pl.B2, pl.C1 @ T, pl.C2 @ T, pl.D11, pl.D12, pl.D21,
+                  pl.D22)
 
 
 def partition_plant(P, nmeas, ncon) -> _Plant:
@@ -537,15 +544,6 @@ def _stage2(pl_s, gb, gopt, beta, size_cap, xy1, hn1, eps, solver, verbose, opti
 # The projected LMIs (Gahinet & Apkarian 1994) and the explicit controller
 # ---------------------------------------------------------------------------
 
-def _null_basis(M, tol=1e-10):
-    """Orthonormal basis of the null space of M (columns)."""
-    if M.size == 0:
-        return np.eye(M.shape[1])
-    _, s, vt = np.linalg.svd(M)
-    r = int(np.sum(s > tol * max(float(s[0]), 1e-300))) if s.size else 0
-    return vt[r:].T
-
-
 def _projected_lmis(pl: _Plant, gamma, X, Y, eps):
     r"""The two projected H-infinity LMIs in X, Y (controller eliminated).
 
@@ -566,8 +564,8 @@ def _projected_lmis(pl: _Plant, gamma, X, Y, eps):
     import cvxpy as cp
     n, nw, nu, nz, ny = pl.dims
     A, B1, C1, D11 = pl.A, pl.B1, pl.C1, pl.D11
-    NY = _null_basis(np.hstack([pl.B2.T, pl.D12.T]))
-    NX = _null_basis(np.hstack([pl.C2, pl.D21]))
+    NY = lr.kernel_basis(np.hstack([pl.B2.T, pl.D12.T]), lr.PROJECTION_TOL)
+    NX = lr.kernel_basis(np.hstack([pl.C2, pl.D21]), lr.PROJECTION_TOL)
     cons = []
     for L, T in (
             (cp.bmat([[A @ Y + Y @ A.T, Y @ C1.T, B1], [C1 @ Y, -gamma * np.eye(nz), D11],
@@ -682,7 +680,7 @@ def _explicit_controller_variables(pl: _Plant, X, Y, gamma):
     """
     n = pl.A.shape[0]
     Psi, Gam, Lam = _sgc_basic_lmi(pl, X, Y, gamma)
-    best = central_solution(Psi, Gam, Lam)
+    best = lr.central_solution(Psi, Gam, Lam)
     if best is None:
         return None
     if not _coupling_holds(X, Y):
@@ -765,8 +763,7 @@ def _projected_attempt(pl_s, *, backoff, solver, verbose, options, bound, eps):
             T, Ti = _xy_balancing(X1, Y1)
         except np.linalg.LinAlgError:
             break
-        pl_r = _Plant(Ti @ pl_s.A @ T, Ti @ pl_s.B1, Ti @ pl_s.B2, pl_s.C1 @ T, pl_s.C2 @ T, pl_s.D11,
-                      pl_s.D12, pl_s.D21, pl_s.D22)
+        pl_r = _state_transformed(pl_s, T, Ti)
         s1r, str_, _, t, it = _stage1_projected(pl_r, stats["stage1_bound"], eps, solver, verbose, options)
         _record(stats, f"stage1_rebalanced{r + 1}", t, it, str_)
         if s1r is None or not s1r[0] < gopt * (1.0 - 1e-3):
@@ -800,8 +797,7 @@ def _projected_attempt(pl_s, *, backoff, solver, verbose, options, bound, eps):
             except np.linalg.LinAlgError:
                 T = None
             if T is not None:
-                pl_b = _Plant(Ti @ pl_s.A @ T, Ti @ pl_s.B1, Ti @ pl_s.B2, pl_s.C1 @ T, pl_s.C2 @ T,
-                              pl_s.D11, pl_s.D12, pl_s.D21, pl_s.D22)
+                pl_b = _state_transformed(pl_s, T, Ti)
                 sig = np.diag(T.T @ X2 @ T)
                 outb, stb, _, tb, itb = _stage2_projected(
                     pl_b, gb, gopt, beta, max(stats["stage1_bound"], 10.0 * float(np.max(sig))),
@@ -852,7 +848,6 @@ def _reduced_attempt(pl_s, *, backoff, solver, verbose, options, bound, eps):
     convention, with the plant of that basis as a fourth element of ``out``.
     """
     import cvxpy as cp
-    from . import lmi_reduction as lr
 
     stats = {"formulation": "reduced", "stage_times_s": {}, "iterations": {}, "cvxpy_status": {}}
     chains = (lr.chain(pl_s, "X"), lr.chain(pl_s, "Y"))
@@ -927,8 +922,7 @@ def _reduced_attempt(pl_s, *, backoff, solver, verbose, options, bound, eps):
             except np.linalg.LinAlgError:
                 err2 = "the lifted X, Y could not be balanced"
                 continue
-            pl_r = _Plant(Ti @ pl_s.A @ T, Ti @ pl_s.B1, Ti @ pl_s.B2, pl_s.C1 @ T, pl_s.C2 @ T,
-                          pl_s.D11, pl_s.D12, pl_s.D21, pl_s.D22)
+            pl_r = _state_transformed(pl_s, T, Ti)
             Xr, Yr = T.T @ X @ T, Ti @ Y @ Ti.T
             Xr, Yr = 0.5 * (Xr + Xr.T), 0.5 * (Yr + Yr.T)
             stats["lifted_projected_lmi_max_eig"] = lr.projected_lmi_max_eig(pl_r, Xr, Yr, gb)
@@ -1173,8 +1167,7 @@ def hinfsyn_lmi(P, nmeas, ncon, *, backoff=1.01, precondition=True, solver="CLAR
     pl0 = _Plant(pl.A, pl.B1, pl.B2, pl.C1, pl.C2, pl.D11, pl.D12, pl.D21, np.zeros_like(pl.D22))
     # The reduced LMIs exist only when the projected ones leave part of X or
     # Y out (a structural property: invariant under the preconditioning).
-    from . import lmi_reduction
-    if not lmi_reduction.reducible((lmi_reduction.chain(pl0, "X"), lmi_reduction.chain(pl0, "Y"))):
+    if not lr.reducible((lr.chain(pl0, "X"), lr.chain(pl0, "Y"))):
         if forms == ("reduced",):
             raise SystemShapeError("formulation='reduced' needs a plant whose projected LMIs leave a "
                                    "block of X or Y free (singular D12/D21 structure); this one has none")

@@ -56,9 +56,13 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 
-__all__ = ["Chain", "central_solution", "chain", "reducible", "reduced_lmis", "lift", "projected_lmi_max_eig"]
+__all__ = ["Chain", "PROJECTION_TOL", "central_solution", "chain", "kernel_basis", "lift",
+           "projected_lmi_max_eig", "reduced_lmis", "reducible"]
 
 _RANK_TOL = 1e-9
+#: Relative rank tolerance of the kernels of [C2 D21] and [B2^T D12^T] that
+#: define the projected LMIs (here and in workbench.hinf: the same LMIs).
+PROJECTION_TOL = 1e-10
 
 
 def _split(G, tol=_RANK_TOL):
@@ -68,7 +72,7 @@ def _split(G, tol=_RANK_TOL):
     return U[:, :r], U[:, r:]
 
 
-def _kernel(M, tol=_RANK_TOL):
+def kernel_basis(M, tol=_RANK_TOL):
     """Orthonormal basis of ker M (columns); M with no rows has the identity."""
     if M.shape[0] == 0 or M.size == 0:
         return np.eye(M.shape[1])
@@ -119,10 +123,10 @@ def _base_lmi(pl, side):
     A, B1, B2, C1, C2, D11, D12, D21 = pl.A, pl.B1, pl.B2, pl.C1, pl.C2, pl.D11, pl.D12, pl.D21
     n = A.shape[0]
     if side == "X":
-        N = _kernel(np.hstack([C2, D21]))
+        N = kernel_basis(np.hstack([C2, D21]), PROJECTION_TOL)
         F, Bx, Cx, Dx = A, B1, C1, D11          # X-LMI: A^T X + X A, X B1, C1
     else:
-        N = _kernel(np.hstack([B2.T, D12.T]))
+        N = kernel_basis(np.hstack([B2.T, D12.T]), PROJECTION_TOL)
         F, Bx, Cx, Dx = A.T, C1.T, B1.T, D11.T  # Y-LMI: the dual data
     m, p = Bx.shape[1], Cx.shape[0]
     T = sla.block_diag(N, np.eye(p))
@@ -149,10 +153,10 @@ def chain(pl, side) -> Chain:
             break
         W, H1, H2 = Q1.T @ G, Q1.T @ H, Q2.T @ H
         levels.append(_Level(Q1, Q2, W, H1, H2, T))
-        NW = _kernel(W)
+        NW = kernel_basis(W)
         if NW.shape[1]:
             consts.append(T @ NW)
-        NH = _kernel(H2)
+        NH = kernel_basis(H2)
         Q = Q @ Q1
         if NH.shape[1] == 0:          # the innermost LMI is void: X_f is free
             return Chain(side, tuple(levels), Q, None, None, None, tuple(consts), L0, L1, base)
