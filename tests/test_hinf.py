@@ -218,8 +218,13 @@ def test_bad_input_errors():
         hinfsyn_lmi(control.ss(P.A * 0.5, P.B, P.C, P.D, 0.1), 1, 1)
     with pytest.raises(SystemShapeError, match="backoff"):
         hinfsyn_lmi(P, 1, 1, backoff=0.9)
-    with pytest.raises(SystemShapeError, match="formulation must be 'auto', 'reduced', 'projected' or 'sgc'"):
+    with pytest.raises(SystemShapeError,
+                       match="formulation must be 'auto', 'reduced', 'projected', 'sgc' or 'regularized'"):
         hinfsyn_lmi(P, 1, 1, formulation="gahinet")
+    # the DGKF formulas of the regularized route need D11 = 0
+    P11 = control.ss(P.A, P.B, P.C, P.D + np.array([[0.5, 0.0], [0.0, 0.0]]))
+    with pytest.raises(SystemShapeError, match="formulation='regularized' needs D11 = 0"):
+        hinfsyn_lmi(P11, 1, 1, formulation="regularized")
     with pytest.raises(SystemShapeError, match="method must be"):
         hinfsyn(P, 1, 1, method="magic")
     with pytest.raises(SystemShapeError, match="non-finite"):

@@ -31,6 +31,7 @@ import scipy.linalg as sla
 import control
 
 from .errors import SystemShapeError
+from . import dgkf
 from . import lmi_reduction as lr
 from .lti import gramian_factor
 from .norms import (hinf_norm, is_stable, lft_lower, max_real_pole, response_accuracy, ss_data,
@@ -881,6 +882,7 @@ def _reduced_attempt(pl_s, *, backoff, solver, verbose, options, bound, eps):
         return None, stats, _map_status(st), err
     gopt, (X1, Y1), _active = s1
     stats["stage1_status"] = st
+    stats["gamma_opt"] = gopt      # kept even if the lift fails: an estimate of the infimum
     gb = backoff * gopt
     cap = stats["stage1_bound"]
 
@@ -1027,6 +1029,75 @@ def _lmi_result(P, pl, pl_c, sol, gopt, glmi, c, pinfo, Su, Sy, stats, attempts,
                    preconditioning=info)
 
 
+#: eps of the regularized Riccati route, in the balanced, gamma-normalized
+#: coordinates (COMPleib NN3: 1e-5 gives 7.971, 1e-6 7.929 against the
+#: reference 7.936; at 1e-7 the loop no longer evaluates in double precision).
+_REG_EPS = tuple(10.0 ** (-0.5 * k) for k in range(4, 17))
+
+
+def _regularized_result(P, pl0, D22, nmeas, ncon, *, backoff, upper, t0, why):
+    """eps-regularized DGKF (Riccati) controllers, the best one that verifies.
+
+    See :mod:`workbench.dgkf`.  For each eps in ``_REG_EPS`` the smallest
+    gamma of the regularized plant is found by bisection (``gamma_min``);
+    the central controllers at ``gamma_min (1 + (backoff - 1)/10)`` and
+    ``gamma_min * backoff`` are verified on the *original* plant against
+    that gamma (the regularized closed loop contains the original one, so
+    its gamma bounds the original norm).  ``upper`` (a verified gamma, or
+    None) sets the gamma normalization.  Returns a HinfResult
+    (``method="riccati_regularized"``) or None if every candidate failed,
+    with the list of candidates tried.
+    """
+    tried = []
+    if np.any(pl0.D11 != 0):
+        return None, [{"error": "D11 != 0: the regularized Riccati route needs D11 = 0"}]
+    pl_s, pinfo, Su, Sy = _precondition(pl0, "balanced", None)
+    c = float(upper) if upper is not None and np.isfinite(upper) and upper > 0 else 1.0
+    sc = 1.0 / np.sqrt(c)
+    base = (pl_s.A, pl_s.B1 * sc, pl_s.B2, pl_s.C1 * sc, pl_s.C2, pl_s.D11 / c, pl_s.D12 * sc, pl_s.D21 * sc)
+    best = None
+    facs = (1.0 + 0.1 * (backoff - 1.0), backoff) if backoff > 1.0 else (1.0,)
+    for eps in _REG_EPS:
+        A, B1, B2, C1, C2, _D11, D12, D21 = dgkf.regularize(*base, eps)
+        ts = time.perf_counter()
+        gmin = dgkf.gamma_min(A, B1, B2, C1, C2, D12, D21, 1.0)
+        row = {"eps": eps, "gamma_min": None if gmin is None else gmin * c,
+               "time_s": time.perf_counter() - ts, "candidates": []}
+        tried.append(row)
+        if gmin is None:
+            continue
+        for fac in facs:
+            sol = dgkf.solve_ares(A, B1, B2, C1, C2, D12, D21, gmin * fac)
+            if sol is None:
+                row["candidates"].append({"factor": fac, "error": "AREs failed at this gamma"})
+                continue
+            Ak, Bk, Ck, Dk = dgkf.central_controller(A, B1, C1, sol)
+            Ak, Bk, Ck, Dk = _unscale_controller(Ak, Bk, Ck, Dk, pinfo["omega0"], Su, Sy)
+            if not all(np.all(np.isfinite(M)) for M in (Ak, Bk, Ck, Dk)):
+                row["candidates"].append({"factor": fac, "error": "non-finite controller"})
+                continue
+            K = control.ss(Ak, Bk, Ck, Dk)
+            if np.any(D22 != 0):
+                K = _d22_shift(K, D22)       # designed for y0 = y - D22 u, as in _lmi_result
+            _cl, _p, _m, g, ok, vwhy = _verify(P, K, nmeas, ncon, gmin * fac * c)
+            row["candidates"].append({"factor": fac, "gamma": float(g), "verified": bool(ok),
+                                      "why": vwhy})
+            if ok and (best is None or g < best[0]):
+                best = (g, K, eps, fac, gmin * c)
+    if best is None:
+        return None, tried
+    g, K, eps, fac, gmin = best
+    stats = {"formulation": "regularized", "solver": "scipy.linalg.solve_continuous_are",
+             "regularization_eps": eps, "regularized_scan": tried, "cvxpy_status": "n/a",
+             "stage_times_s": {"riccati_scan": sum(r["time_s"] for r in tried)}}
+    reason = (f"{why}; eps-regularized Riccati (DGKF) central controller, eps={eps:g} (balanced, "
+              f"gamma-normalized coordinates), gamma_min(eps)={gmin:.6g}, controller at "
+              f"{fac:g} x gamma_min, verified on the original plant")
+    return _result(P, K, nmeas, ncon, gamma_lmi=gmin * fac, gamma_opt=gmin, backoff=fac, status="optimal",
+                   reason=reason, method="riccati_regularized", t0=t0, solver_stats=stats,
+                   preconditioning=dict(pinfo, gamma_normalization=c)), tried
+
+
 def hinfsyn_lmi(P, nmeas, ncon, *, backoff=1.01, precondition=True, solver="CLARABEL", verbose=False,
                 **options) -> HinfResult:
     r"""Full-order H-infinity synthesis by LMI, preconditioned and verified.
@@ -1065,7 +1136,12 @@ def hinfsyn_lmi(P, nmeas, ncon, *, backoff=1.01, precondition=True, solver="CLAR
         controller is within half the back-off of their gamma_opt; then the
         projected LMIs, then the SGC LMIs if that controller does not verify
         or its stage 1 hit the compactness bound; "reduced"; "projected";
-        "sgc"), ``escalate`` (default True:
+        "sgc"; "regularized": only the eps-regularized Riccati route below, which
+        needs D11 = 0), ``regularize`` (default True: for a singular plant with
+        D11 = 0 whose best verified LMI controller is more than the back-off
+        above the lowest gamma_opt found, or when none verifies, also try
+        eps-regularized Riccati (DGKF) controllers, :mod:`workbench.dgkf`,
+        and keep the best verified result), ``escalate`` (default True:
         while the best verified controller's stage 1 was limited by the
         compactness bound, re-solve in its coordinates with the bound
         raised to 1e5, 1e6, 1e7 and keep the best verified), and any other
@@ -1075,7 +1151,11 @@ def hinfsyn_lmi(P, nmeas, ncon, *, backoff=1.01, precondition=True, solver="CLAR
     Returns
     -------
     HinfResult
-        ``method="lmi"``.
+        ``method="lmi"``, or ``"riccati_regularized"`` when the regularized
+        route gave the best verified controller (then ``gamma_lmi`` is the
+        Riccati level of the regularized plant and ``gamma_opt`` its minimum
+        at the chosen eps; the LMI attempts remain in
+        ``solver_stats["attempts"]``).
 
     Notes
     -----
@@ -1146,11 +1226,15 @@ def hinfsyn_lmi(P, nmeas, ncon, *, backoff=1.01, precondition=True, solver="CLAR
     realizations = options.pop("realizations", None)
     formulation = options.pop("formulation", "auto")
     escalate = bool(options.pop("escalate", True))
+    regularize = bool(options.pop("regularize", True))
     forms = {"auto": ("reduced", "projected", "sgc"), "reduced": ("reduced",), "projected": ("projected",),
-             "sgc": ("sgc",)}.get(formulation)
+             "sgc": ("sgc",), "regularized": ()}.get(formulation)
     if forms is None:
         raise SystemShapeError(
-            f"formulation must be 'auto', 'reduced', 'projected' or 'sgc', got {formulation!r}")
+            f"formulation must be 'auto', 'reduced', 'projected', 'sgc' or 'regularized', got {formulation!r}")
+    if formulation == "regularized" and np.any(pl.D11 != 0):
+        raise SystemShapeError("formulation='regularized' needs D11 = 0 (the DGKF formulas of "
+                               "workbench.dgkf); this plant has a nonzero D11: use 'auto'")
     try:
         import cvxpy as cp  # noqa: F401
     except ImportError as exc:  # pragma: no cover
@@ -1209,9 +1293,12 @@ def hinfsyn_lmi(P, nmeas, ncon, *, backoff=1.01, precondition=True, solver="CLAR
                 attempts.append({"realization": pinfo["realization"], "formulation": form,
                                  "gamma_normalization": c, "status": status, "error": err,
                                  "cvxpy_status": dict(stats["cvxpy_status"])})
+                if "gamma_opt" in stats:
+                    attempts[-1]["gamma_opt"] = stats["gamma_opt"] * c
                 if out is None:
                     continue
                 sol, gopt, glmi = out[:3]
+                attempts[-1]["gamma_opt"] = gopt * c
                 pl_rec = out[3] if len(out) > 3 else pl_c   # the basis sol is in
                 gopt, glmi = gopt * c, glmi * c
                 if (c == 1.0 and precondition and not (0.2 <= gopt <= 5.0) and gopt > 0
@@ -1264,10 +1351,37 @@ def hinfsyn_lmi(P, nmeas, ncon, *, backoff=1.01, precondition=True, solver="CLAR
             sub = hinfsyn_lmi(P, nmeas, ncon, backoff=backoff, precondition=precondition, solver=solver,
                               verbose=verbose, omega0=pc["omega0"], bound=b, eps=eps,
                               realizations=[(pc["realization"], 1.0)], formulation=formulation,
-                              escalate=False, **options)
+                              escalate=False, regularize=False, **options)
             attempts.extend(dict(a, escalated_bound=b) for a in sub.solver_stats.get("attempts", []))
             if sub.ok:
                 verified.append(sub)
+    # Singular plants: when the LMI routes end more than the back-off above
+    # the lowest gamma_opt they found (NN3: 8.64 against the reduced LMIs'
+    # 7.905, whose lift cannot follow the growth of X, Y in double
+    # precision), or verify nothing, try eps-regularized Riccati controllers
+    # (workbench.dgkf) and keep the best verified result.
+    gopts = [a["gamma_opt"] for a in attempts if np.isfinite(a.get("gamma_opt", np.nan))]
+    cur = min(verified, key=lambda r: r.gamma) if verified else None
+    if formulation == "regularized":
+        want_reg, why = True, "formulation='regularized'"
+    elif (formulation == "auto" and regularize and np.all(pl.D11 == 0)
+          and riccati_regularity(P, nmeas, ncon)):
+        want_reg = cur is None or (bool(gopts) and cur.gamma > backoff * min(gopts))
+        why = ("no LMI controller verified" if cur is None else
+               f"singular plant: the best verified LMI controller ({cur.gamma:.6g}) is more than "
+               f"the back-off above the lowest LMI gamma_opt ({min(gopts):.6g})")
+    else:
+        want_reg, why = False, ""
+    if want_reg:
+        reg, tried = _regularized_result(P, pl0, pl.D22, nmeas, ncon, backoff=backoff,
+                                         upper=None if cur is None else cur.gamma, t0=t0, why=why)
+        attempts.append({"realization": "balanced", "formulation": "regularized", "status":
+                         "optimal" if reg is not None and reg.ok else "verification_failed",
+                         "error": None if reg is not None else "no regularized controller verified",
+                         "verified": bool(reg is not None and reg.ok),
+                         "gamma": None if reg is None else reg.gamma, "regularized_scan": tried})
+        if reg is not None and reg.ok:
+            verified.append(reg)
     if verified:
         res = min(verified, key=lambda r: r.gamma)
         stats = dict(res.solver_stats, attempts=attempts)

@@ -1,0 +1,125 @@
+"""Tests of workbench.dgkf (the Riccati central controller, eps-regularized
+for singular plants) and of its use by hinfsyn_lmi."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import control
+
+from workbench import dgkf
+from workbench.hinf import hinfsyn_lmi
+from workbench.norms import hinf_norm, is_stable, lft_lower
+
+COMPLEIB = Path(__file__).resolve().parents[2] / "shared" / "benchmarks" / "compleib"
+
+
+def _regular_plant(seed):
+    """A random regular plant with D11 = 0, D12 = [0; 1], D21 = [0 1] and
+    nonzero cross terms D12^T C1, B1 D21^T (no orthogonality assumption)."""
+    rng = np.random.default_rng(seed)
+    n = 3
+    A = rng.normal(size=(n, n))
+    B1, B2 = rng.normal(size=(n, 2)), rng.normal(size=(n, 1))
+    C1, C2 = rng.normal(size=(2, n)), rng.normal(size=(1, n))
+    D12, D21 = np.array([[0.0], [1.0]]), np.array([[0.0, 1.0]])
+    P = control.ss(A, np.hstack([B1, B2]), np.vstack([C1, C2]),
+                   np.block([[np.zeros((2, 2)), D12], [D21, np.zeros((1, 1))]]))
+    return P, (A, B1, B2, C1, C2, D12, D21)
+
+
+@pytest.mark.parametrize("seed", [3, 4, 5])
+def test_gamma_min_and_central_controller_on_regular_plants(seed):
+    P, (A, B1, B2, C1, C2, D12, D21) = _regular_plant(seed)
+    g = dgkf.gamma_min(A, B1, B2, C1, C2, D12, D21, 1.0, rtol=1e-9)
+    assert g is not None
+    # the bisection bracket: feasible at g, not just below it
+    assert dgkf.solve_ares(A, B1, B2, C1, C2, D12, D21, g) is not None
+    assert dgkf.solve_ares(A, B1, B2, C1, C2, D12, D21, g * (1 - 1e-6)) is None
+    # the central controller at 1.01 g: stabilizing, closed-loop norm below
+    # that level, recomputed independently (Riccati theory: strictly below)
+    sol = dgkf.solve_ares(A, B1, B2, C1, C2, D12, D21, 1.01 * g)
+    K = control.ss(*dgkf.central_controller(A, B1, C1, sol))
+    CL = lft_lower(P, K, 1, 1)
+    assert is_stable(CL)
+    gcl = hinf_norm(CL).value
+    assert gcl < 1.01 * g
+    # ... and no controller beats the optimum: the central one is within
+    # the back-off of it from above
+    assert gcl >= g * (1 - 1e-6)
+    # The LMI optimum of the same plant agrees with the Riccati one to the
+    # LMI's solver accuracy (its stage 1 is an interior-point optimum:
+    # 2e-3, the tolerance of the known-optimum LMI tests).
+    r = hinfsyn_lmi(P, 1, 1)
+    assert r.gamma_opt == pytest.approx(g, rel=2e-3)
+
+
+@pytest.mark.parametrize("seed", [3, 4])
+def test_gamma_min_matches_slicot(seed):
+    """SB10AD's gamma iteration on the same regular plant: both are
+    bisections to ~1e-9 of the same Riccati conditions (seen: 5e-10)."""
+    pytest.importorskip("slycot")
+    P, (A, B1, B2, C1, C2, D12, D21) = _regular_plant(seed)
+    g = dgkf.gamma_min(A, B1, B2, C1, C2, D12, D21, 1.0, rtol=1e-10)
+    _K, _cl, gam, _rc = control.hinfsyn(P, 1, 1)
+    assert g == pytest.approx(float(gam), rel=1e-7)
+
+
+def test_regularize_structure():
+    P, (A, B1, B2, C1, C2, D12, D21) = _regular_plant(3)
+    D11 = np.zeros((2, 2))
+    Ar, B1r, B2r, C1r, C2r, D11r, D12r, D21r = dgkf.regularize(A, B1, B2, C1, C2, D11, D12 * 0, D21 * 0,
+                                                                1e-3)
+    n = A.shape[0]
+    assert B1r.shape == (n, 2 + n + 1) and C1r.shape == (2 + n + 1, n)
+    assert D11r.shape == (C1r.shape[0], B1r.shape[1]) and not np.any(D11r)
+    # the regularized D12 / D21 have full rank even though the original ones are zero
+    assert np.linalg.matrix_rank(D12r) == 1 and np.linalg.matrix_rank(D21r) == 1
+    np.testing.assert_array_equal(B1r[:, :2], B1)
+    np.testing.assert_array_equal(C1r[:2], C1)
+
+
+def _reference(name):
+    return next(r for r in json.loads((COMPLEIB / "reference.json").read_text()) if r["name"] == name)
+
+
+@pytest.mark.skipif(not COMPLEIB.exists(), reason="COMPleib data not available")
+def test_regularized_route_reaches_nn3_reference():
+    """COMPleib NN3 (D12 = D21 = 0, u and y both at x4): the LMI routes stop
+    at 1.06-1.09 x the reference; the eps-regularized Riccati controller is
+    within the 1.01 target of #2, verified on the original plant."""
+    from workbench.compleib import load_problem
+    P, ny, nu = load_problem(COMPLEIB / "NN3.json")
+    ref = _reference("NN3")["reference_gamma_upper"]
+    res = hinfsyn_lmi(P, ny, nu, formulation="regularized")
+    assert res.ok, res.reason
+    assert res.method == "riccati_regularized"
+    CL = lft_lower(P, res.K, ny, nu)
+    assert is_stable(CL)
+    g = hinf_norm(CL).value
+    assert g == pytest.approx(res.gamma, rel=1e-6)
+    assert g <= res.gamma_lmi * (1 + 1e-3)
+    assert g <= 1.01 * ref
+    # The reduced LMIs put NN3's infimum near 7.90 (test_lmi_reduction):
+    # nothing verified can be below it.
+    assert g >= 7.85
+    assert res.solver_stats["regularization_eps"] in [r["eps"] for r in res.solver_stats["regularized_scan"]]
+
+
+@pytest.mark.slow          # 26-30 s: every LMI realization is tried first
+@pytest.mark.skipif(not COMPLEIB.exists(), reason="COMPleib data not available")
+def test_auto_uses_the_regularized_route_on_nn3():
+    from workbench.compleib import load_problem
+    P, ny, nu = load_problem(COMPLEIB / "NN3.json")
+    ref = _reference("NN3")["reference_gamma_upper"]
+    res = hinfsyn_lmi(P, ny, nu)
+    assert res.ok and res.gamma <= 1.01 * ref
+    assert res.method == "riccati_regularized"
+    forms = [a["formulation"] for a in res.solver_stats["attempts"]]
+    assert "regularized" in forms and "reduced" in forms
+    # and without it, the LMI result of before (above the target)
+    lmi = hinfsyn_lmi(P, ny, nu, regularize=False)
+    assert lmi.ok and lmi.method == "lmi" and lmi.gamma > res.gamma
