@@ -86,7 +86,7 @@ def worker(kind, name):
             r = hinfsyn_lmi(P, ny, nu)
             out["wall_s"] = time.perf_counter() - t
             out.update({"status": r.status, "ok": r.ok, "gamma_opt": r.gamma_opt, "gamma_lmi": r.gamma_lmi,
-                        "gamma": r.gamma, "controller_fastest_pole": r.controller_fastest_pole,
+                        "gamma": r.gamma, "method": r.method, "controller_fastest_pole": r.controller_fastest_pole,
                         "reason": r.reason, "realization": r.preconditioning.get("realization"),
                         "omega0": r.preconditioning.get("omega0"),
                         "gamma_normalization": r.preconditioning.get("gamma_normalization"),
@@ -342,6 +342,8 @@ def render_md(rows, meta):
                     note.append("above target")
             elif r["ratio_to_reference"] is not None and r["ratio_to_reference"] < 0.999:
                 note.append("below reference")
+            if o.get("ok") and o.get("method") == "riccati_regularized":
+                note.append("eps-regularized Riccati (workbench.dgkf)")
             if r["name"] in STRESS:
                 note.append("stress case")
             L.append(f"| {r['name']} | {r['nx']} | {_fmt(r['reference_gamma_upper'])} | {_fmt(o.get('gamma'))} | "

@@ -12,6 +12,9 @@ assumption on D12/D21, D11 != 0 allowed, plant poles on/near the imaginary
 axis allowed (only stabilizability/detectability is needed).  The problem is
 preconditioned before it is handed to cvxpy/Clarabel (see
 :func:`hinfsyn_lmi`) and all scalings are undone in the returned controller.
+On singular plants whose LMI result stays above the back-off of the lowest
+gamma_opt found, eps-regularized Riccati controllers (:mod:`workbench.dgkf`)
+are tried last and kept if they verify better (``method="riccati_regularized"``).
 
 For the paper's design (Zhang, Alleyne & Zheng 2005, Section 5, Fig. 7(b),
 weights Eqs. 10-16, plant Eq. 17, reference Eq. 18) the generalized plant has

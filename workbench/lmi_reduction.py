@@ -46,7 +46,11 @@ complement margin that is raised until the full coupling holds.  That
 gives the final controller on 27 of the 59 COMPleib problems (AC2 and CSE1
 with two levels on the X side), but not on NN3, whose X and Y both grow
 along x4 with two levels on each side: the lifted sizes cascade (eigenvalues
-1e10 and beyond) and the coupling fails in double precision.
+1e10 and beyond) and the coupling fails in double precision.  (At
+gamma = 1.008 x reference, X with eigenvalues up to 1.6e10 and Y up to 5e12
+satisfy the coupling, but cond(I - XY) is 1e26 and the reconstructed
+controller does not stabilize.)  NN3 is solved by eps-regularized Riccati
+controllers instead (:mod:`workbench.dgkf`).
 """
 
 from __future__ import annotations
