@@ -123,3 +123,26 @@ def test_auto_uses_the_regularized_route_on_nn3():
     # and without it, the LMI result of before (above the target)
     lmi = hinfsyn_lmi(P, ny, nu, regularize=False)
     assert lmi.ok and lmi.method == "lmi" and lmi.gamma > res.gamma
+
+
+def test_rank_deficient_d12_is_a_status_not_an_exception():
+    """D12 = [1 1] (two controls, one direction), D21 = 0, D11 = 0: at small
+    eps the regularized D12^T D12 is singular in double precision; the AREs
+    report no solution instead of raising, and the route still returns a
+    verified controller from the larger eps (bench_properties found the
+    crash)."""
+    A = np.array([[0.0, 1.0], [0.0, -1.0]])
+    B1 = np.array([[0.0], [1.0]])
+    B2 = np.array([[0.0, 0.0], [1.0, 0.5]])
+    C1 = np.array([[1.0, 0.0], [0.0, 0.0]])
+    D12 = np.array([[0.0, 0.0], [1.0, 1.0]])
+    C2 = np.array([[1.0, 0.0]])
+    D21 = np.zeros((1, 1))
+    r = dgkf.regularize(A, B1, B2, C1, C2, np.zeros((2, 1)), D12, D21, 1e-9)
+    assert dgkf.solve_ares(*r[:5], r[6], r[7], 10.0) is None
+    P = control.ss(A, np.hstack([B1, B2]), np.vstack([C1, C2]),
+                   np.block([[np.zeros((2, 1)), D12], [D21, np.zeros((1, 2))]]))
+    res = hinfsyn_lmi(P, 1, 2, formulation="regularized")
+    assert res.ok, res.reason
+    g = hinf_norm(lft_lower(P, res.K, 1, 2)).value
+    assert g == pytest.approx(res.gamma, rel=1e-6) and g <= res.gamma_lmi * (1 + 1e-3)

@@ -61,7 +61,7 @@ _PSD_RTOL = 1e-9
 
 def _inv_sqrt(M):
     w, V = np.linalg.eigh(0.5 * (M + M.T))
-    if not w[0] > 0:
+    if not w[0] > 1e3 * np.finfo(float).eps * max(float(w[-1]), 1e-300):
         raise ValueError("matrix is not positive definite")
     return (V / np.sqrt(w)) @ V.T
 
@@ -117,7 +117,12 @@ def solve_ares(A, B1, B2, C1, C2, D12, D21, gamma):
     ``rho(XY) >= gamma^2`` (gamma below the optimum)."""
     nw, nz = B1.shape[1], C1.shape[0]
     nu, ny = B2.shape[1], C2.shape[0]
-    Ru, Ry = _inv_sqrt(D12.T @ D12), _inv_sqrt(D21 @ D21.T)
+    try:
+        # eps^2 below the rounding level of D12^T D12 leaves it singular in
+        # double precision (a regularized D12 = [[1, 1]; 0; eps I] at eps = 1e-8)
+        Ru, Ry = _inv_sqrt(D12.T @ D12), _inv_sqrt(D21 @ D21.T)
+    except ValueError:
+        return None
     B2n, D12n, C2n, D21n = B2 @ Ru, D12 @ Ru, Ry @ C2, Ry @ D21
     g2 = gamma * gamma
     a = A - B2n @ D12n.T @ C1

@@ -1074,7 +1074,11 @@ def _regularized_result(P, pl0, D22, nmeas, ncon, *, backoff, upper, t0, why):
             if sol is None:
                 row["candidates"].append({"factor": fac, "error": "AREs failed at this gamma"})
                 continue
-            Ak, Bk, Ck, Dk = dgkf.central_controller(A, B1, C1, sol)
+            try:
+                Ak, Bk, Ck, Dk = dgkf.central_controller(A, B1, C1, sol)
+            except (np.linalg.LinAlgError, ValueError, sla.LinAlgError) as exc:
+                row["candidates"].append({"factor": fac, "error": f"central controller: {exc}"})
+                continue
             Ak, Bk, Ck, Dk = _unscale_controller(Ak, Bk, Ck, Dk, pinfo["omega0"], Su, Sy)
             if not all(np.all(np.isfinite(M)) for M in (Ak, Bk, Ck, Dk)):
                 row["candidates"].append({"factor": fac, "error": "non-finite controller"})
