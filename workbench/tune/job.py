@@ -16,7 +16,7 @@ optimisation is a separate, optional ``workbench.tune.optimize`` module):
    when that module exists: its proposals are evaluated the same way;
 4. finalists: the paper's values and the ``[tuning].finalists`` candidates
    of lowest mean training cost, re-evaluated on ``finalist_train`` further
-   training scenarios (default: as many again; the cost is heavy-tailed);
+   training scenarios (default: three times as many; the cost is heavy-tailed);
    best = lowest pooled mean among the finalists with no more pooled runs
    failed or at the cost cap than the paper's (ties go to the paper's
    values); the unconstrained lowest mean is reported beside it;
@@ -592,7 +592,7 @@ def run_job(design_path, out, *, train=None, validate=None, seed=None, scheduler
         # the cost is heavy-tailed (a run at the cap moves a 32-scenario mean by 0.6), so the
         # best few candidates and the paper's are re-evaluated on further training scenarios
         # (indices n_train.., still disjoint from the held-out stream) and selected on the pool
-        n_extra = n_train if tspec.finalist_train is None else int(tspec.finalist_train)
+        n_extra = 3 * n_train if tspec.finalist_train is None else int(tspec.finalist_train)
         order = [int(i) for i in np.argsort(train_mean, kind="stable") if i != 0][:tspec.finalists]
         pooled = {i: list(train_rows[i]) for i in range(len(cands))}
         if order and n_extra:

@@ -7,7 +7,7 @@ is in the paper except the Eq. 21 rule for ``e2_ratio`` as a start and the
     [tuning]
     seed = 0                        # job seed (all scenario seeds derive from it)
     train = 32                      # training scenarios (tuning sees only these)
-    validate = 64                   # held-out scenarios (never seen by tuning)
+    validate = 128                  # held-out scenarios (never seen by tuning)
     duration_s = 4.0                # length of one scenario
     step_s = 5.0e-4                 # integration step (= the 2 kHz controller sample period)
     a1 = [0.6, 1.4]                 # a bare [lo, hi] is a fraction of [plant].a1
@@ -34,7 +34,7 @@ is in the paper except the Eq. 21 rule for ``e2_ratio`` as a start and the
     G_m_damping = [0.3, 1.5]        # damping range of G_m's pole pairs
     G_m_scale = [0.5, 1.25]         # Latin-hypercube range of G_m's speed (fast poles x factor)
     finalists = 4                   # best candidates re-evaluated (with the paper's) on more training data
-    finalist_train = 32             # ... on this many further training scenarios (default: = train)
+    finalist_train = 96             # ... on this many further training scenarios (default: 3 x train)
     # G_m's bandwidth (-45 deg, workbench/tune/reference_model.py) stays <= [mrac].noise_limit_hz
 
 Validation happens once, in :func:`parse_tuning`, before any work starts;
@@ -95,7 +95,12 @@ class TuningSpec:
     finalists, finalist_train : int
         Selection on more data: the ``finalists`` best candidates (and the
         paper's) are re-evaluated on ``finalist_train`` further training
-        scenarios (None: as many as ``train``; 0: off).
+        scenarios (None: ``3 * train``; 0: off).  The cost is heavy-tailed
+        (a run at the cost cap moves a 64-scenario mean by 0.3, ~6 % of the
+        paper's mean): with 32 further training and 64 held-out scenarios the
+        third session's re-run selected a point 48 % better on its training
+        pool and 2.8 % better held out (95 % interval -41..+33 %); hence the
+        larger defaults for ``finalist_train`` and ``validate``.
     noise_limit_hz : float
         ``[mrac].noise_limit_hz``: G_m's -45 deg bandwidth stays at or below it
         (Sec. 4); the design's own G_m is checked against it here.
@@ -103,7 +108,7 @@ class TuningSpec:
 
     seed: int = 0
     train: int = 32
-    validate: int = 64
+    validate: int = 128
     duration_s: float = 4.0
     step_s: float = 5.0e-4
     a1_range: tuple = ()
