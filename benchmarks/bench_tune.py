@@ -11,7 +11,8 @@ Measures
    through a 2-worker ``LocalCluster`` (cluster start-up included and
    reported separately);
 2. the wall and CPU time of one full tuning job at the default sizes
-   (``[tuning]`` defaults: 32 training, 64 held-out scenarios, 24 + 1
+   (``[tuning]`` defaults: 32 training, 128 held-out scenarios, 96 further
+   training scenarios for the finalists, 24 + 1
    candidates and the IPOPT proposals), run as the CLI command
    ``python -m workbench.tune designs/zhang2005.toml --out DIR --no-progress``
    with the load average before and after, then the same command again
