@@ -524,13 +524,13 @@ def test_cli_end_to_end_and_rerun(tmp_path, design_path, capsys):
     for k in ("paper", "tuned"):
         assert set(rep[k]) >= {"mean_cost", "worst_cost", "e1", "e2", "t_p", "reference_model"}
     # 13 candidates (less those whose G_m the robustness filter rejects before simulation,
-    # counted in the report) x 4 training scenarios, the paper's and 4 finalists x 4 further
-    # training scenarios, paper and tuned x 8 held-out
+    # counted in the report) x 4 training scenarios, the paper's and 4 finalists x 12 further
+    # training scenarios (finalist_train defaults to 3 x train), paper and tuned x 8 held-out
     nrej = rep["robustness"]["n_rejected"]
     assert nrej == len(rep["robustness"]["rejected"]) and 13 - nrej == len(rep["candidates"])
     assert rep["robustness"]["paper"]["admissible"] and rep["robustness"]["tuned"]["admissible"]
-    assert rep["tasks_total"] == (13 - nrej) * 4 + 5 * 4 + 2 * 8 == rep["tasks_computed_this_run"]
-    assert [f["selection_scenarios"] for f in rep["finalists"]] == [8] * 5 and rep["finalists"][0]["e1"] == 2e-5
+    assert rep["tasks_total"] == (13 - nrej) * 4 + 5 * 12 + 2 * 8 == rep["tasks_computed_this_run"]
+    assert [f["selection_scenarios"] for f in rep["finalists"]] == [16] * 5 and rep["finalists"][0]["e1"] == 2e-5
     assert rep["tuned"]["selection_mean_cost"] == min(f["selection_mean_cost"] for f in rep["finalists"])
     assert rep["paper"]["e1"] == 2.0e-5 and rep["tuned"]["e1"] < rep["tuned"]["e2"]
     assert rep["improvement"] == pytest.approx(1 - rep["tuned"]["mean_cost"] / rep["paper"]["mean_cost"])
@@ -650,7 +650,7 @@ def test_optimizer_hook_is_called_and_competes(tmp_path, design_path, monkeypatc
     nrej = rep["robustness"]["n_rejected"]
     assert calls == {"n": 13 - nrej, "rows": {4}}
     # the invalid (e1 > e2) and the duplicate proposals are dropped: one extra candidate
-    assert rep["tasks_total"] == (14 - nrej) * 4 + 5 * 4 + 2 * 8
+    assert rep["tasks_total"] == (14 - nrej) * 4 + 5 * 12 + 2 * 8
     assert [c["origin"] for c in rep["candidates"]].count("optimize") == 1
     assert "propose_candidates" in rep["optimizer"]
 

@@ -1387,7 +1387,7 @@ def hinfsyn_lmi(P, nmeas, ncon, *, backoff=1.01, precondition=True, solver="CLAR
         want_reg = cur is None or (bool(gopts) and cur.gamma > backoff * min(gopts))
         why = ("no LMI controller verified" if cur is None else
                f"singular plant: the best verified LMI controller ({cur.gamma:.6g}) is more than "
-               f"the back-off above the lowest LMI gamma_opt ({min(gopts):.6g})")
+               f"the back-off above the lowest LMI gamma_opt ({min(gopts):.6g})" if want_reg else "")
     else:
         want_reg, why = False, ""
     if want_reg:
