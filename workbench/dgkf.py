@@ -6,8 +6,9 @@ IEEE TAC 34(8)), in the form without the orthogonality assumptions
 ``D12^T C1 = 0``, ``B1 D21^T = 0`` (Zhou, Doyle & Glover, *Robust and Optimal
 Control*, 1996, Ch. 14), give: after the normalization
 ``u = R_u u~`` (``R_u = (D12^T D12)^{-1/2}``) and ``y~ = R_y y``
-(``R_y = (D21 D21^T)^{-1/2}``), a controller with closed-loop norm < gamma
-exists iff the stabilizing solutions of
+(``R_y = (D21 D21^T)^{-1/2}``), so that below B2, D12, C2, D21 are the
+normalized ones, a controller with closed-loop norm < gamma exists iff the
+stabilizing solutions of
 
 .. math::
 
@@ -33,7 +34,8 @@ COMPleib) are regularized: ``z <- [z; eps x; eps u]`` and
 ``w <- [w; eps w_x; eps w_y]``.  The regularized closed loop contains the
 original one, so a controller with regularized norm < gamma has original norm
 < gamma too; as eps -> 0 the regularized optimum tends to the singular
-infimum, with controller gains growing like 1/eps.  That is the standard
+infimum, with controller gains that grow without bound (NN3: entries
+~1e9 at eps = 1e-6).  That is the standard
 route to singular problems in Riccati-based tools; here it complements the
 LMIs where their interior-point solution cannot follow the growth in double
 precision (COMPleib NN3, see :mod:`workbench.lmi_reduction`).
