@@ -118,6 +118,14 @@ def test_bad_polynomial_entry(raw):
     _expect(raw, "weights.W_d1.den[1]", "expected a number")
 
 
+def test_subnormal_leading_coefficient(raw):
+    """The polynomial's monic form overflows (found by the fuzz test of
+    tests/test_design_fuzz.py): a DesignError at the key, not a LinAlgError
+    from numpy.roots."""
+    raw["filters"]["G_f"]["num"] = [2.225073858507203e-309, 1.0]
+    _expect(raw, "filters.G_f.num", "overflow double precision")
+
+
 def test_complex_pair_shape(raw):
     raw["weights"]["W_d4"]["poles"] = [[-1.0, 2.0, 3.0], -3000.0]
     _expect(raw, "weights.W_d4.poles[0]", "[re, im]")

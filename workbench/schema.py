@@ -75,6 +75,14 @@ def flat_coeffs(raw, path) -> list:
     vals = [number(x, f"{path}[{i}]") for i, x in enumerate(raw)]
     if all(v == 0 for v in vals):
         raise DesignError(path, "polynomial is identically zero")
+    a = np.trim_zeros(np.asarray(vals, dtype=float), "f")
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+        monic = a[1:] / a[0]
+    if not np.all(np.isfinite(monic)):
+        # the roots come from the companion matrix of the monic polynomial
+        # (hypothesis found a leading coefficient of 2.2e-309)
+        raise DesignError(path, f"the coefficients divided by the leading one ({a[0]:.3g}) overflow "
+                                "double precision; rescale the polynomial or drop a negligible leading term")
     return vals
 
 
