@@ -1036,16 +1036,14 @@ def _lmi_result(P, pl, pl_c, sol, gopt, glmi, c, pinfo, Su, Sy, stats, attempts,
 #: coordinates (COMPleib NN3: 1e-5 gives 7.971, 1e-6 7.929 against the
 #: reference 7.936; at 1e-7 the loop no longer evaluates in double precision).
 _REG_EPS = tuple(10.0 ** (-0.5 * k) for k in range(4, 17))
-#: ... scanned from the largest down, until this many in a row brought no
-#: verified improvement.
-_REG_STALL = 3
 
 
 def _regularized_result(P, pl0, D22, nmeas, ncon, *, backoff, upper, t0, why):
     """eps-regularized DGKF (Riccati) controllers, the best one that verifies.
 
-    See :mod:`workbench.dgkf`.  For each eps in ``_REG_EPS`` (from the
-    largest down, until ``_REG_STALL`` in a row improve nothing) the smallest
+    See :mod:`workbench.dgkf`.  For each eps in ``_REG_EPS`` (all of them:
+    stopping after 3 in a row without a verified improvement cost COMPleib
+    AC1 4.9e-13 -> 4.9e-9 and UWV 6.1e-12 -> 1.0e-10 for a second or so) the smallest
     gamma of the regularized plant is found by bisection (``gamma_min``);
     the central controllers at ``gamma_min (1 + (backoff - 1)/10)`` and
     ``gamma_min * backoff`` are verified on the *original* plant against
@@ -1064,11 +1062,7 @@ def _regularized_result(P, pl0, D22, nmeas, ncon, *, backoff, upper, t0, why):
     base = (pl_s.A, pl_s.B1 * sc, pl_s.B2, pl_s.C1 * sc, pl_s.C2, pl_s.D11 / c, pl_s.D12 * sc, pl_s.D21 * sc)
     best = None
     facs = (1.0 + 0.1 * (backoff - 1.0), backoff) if backoff > 1.0 else (1.0,)
-    stall = 0
     for eps in _REG_EPS:
-        if stall >= _REG_STALL:
-            break
-        best_before = None if best is None else best[0]
         A, B1, B2, C1, C2, _D11, D12, D21 = dgkf.regularize(*base, eps)
         ts = time.perf_counter()
         gmin = dgkf.gamma_min(A, B1, B2, C1, C2, D12, D21, 1.0)
@@ -1097,11 +1091,6 @@ def _regularized_result(P, pl0, D22, nmeas, ncon, *, backoff, upper, t0, why):
             if ok and (best is None or g < best[0]):
                 best = (g, K, eps, fac, gmin * c)
         row["time_s"] = time.perf_counter() - ts
-        # Stop once _REG_STALL eps in a row brought no verified improvement
-        # (1e-3 relative): smaller eps only make the loop stiffer (NN3: from
-        # 1e-6.5 on nothing verifies in double precision).
-        improved = best is not None and (best_before is None or best[0] < best_before * (1.0 - 1e-3))
-        stall = 0 if improved else (stall + 1 if best is not None else 0)
     if best is None:
         return None, tried
     g, K, eps, fac, gmin = best
