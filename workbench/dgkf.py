@@ -63,7 +63,7 @@ _PSD_RTOL = 1e-9
 
 def _inv_sqrt(M):
     w, V = np.linalg.eigh(0.5 * (M + M.T))
-    if not w[0] > 1e3 * np.finfo(float).eps * max(float(w[-1]), 1e-300):
+    if not w[0] > 0:
         raise ValueError("matrix is not positive definite")
     return (V / np.sqrt(w)) @ V.T
 
@@ -120,8 +120,11 @@ def solve_ares(A, B1, B2, C1, C2, D12, D21, gamma):
     nw, nz = B1.shape[1], C1.shape[0]
     nu, ny = B2.shape[1], C2.shape[0]
     try:
-        # eps^2 below the rounding level of D12^T D12 leaves it singular in
-        # double precision (a regularized D12 = [[1, 1]; 0; eps I] at eps = 1e-8)
+        # eps^2 below the rounding level of D12^T D12 can leave it singular in
+        # double precision (a regularized D12 = [[1, 1]; 0; eps I] at eps = 1e-8);
+        # a tiny but positive eigenvalue is kept: what comes of it is verified
+        # on the original plant (COMPleib AC1 reaches 4.9e-13 at eps = 1e-8, a
+        # threshold at 1e3 x rounding stopped it at 4.9e-9)
         Ru, Ry = _inv_sqrt(D12.T @ D12), _inv_sqrt(D21 @ D21.T)
     except ValueError:
         return None

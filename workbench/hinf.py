@@ -1042,8 +1042,8 @@ def _regularized_result(P, pl0, D22, nmeas, ncon, *, backoff, upper, t0, why):
     """eps-regularized DGKF (Riccati) controllers, the best one that verifies.
 
     See :mod:`workbench.dgkf`.  For each eps in ``_REG_EPS`` (all of them:
-    stopping after 3 in a row without a verified improvement cost COMPleib
-    AC1 4.9e-13 -> 4.9e-9 and UWV 6.1e-12 -> 1.0e-10 for a second or so) the smallest
+    the verified gamma can fall again after several eps without improvement)
+    the smallest
     gamma of the regularized plant is found by bisection (``gamma_min``);
     the central controllers at ``gamma_min (1 + (backoff - 1)/10)`` and
     ``gamma_min * backoff`` are verified on the *original* plant against
