@@ -159,6 +159,13 @@ def _state_transformed(pl: _Plant, T, Ti) -> _Plant:
                   pl.D22)
 
 
+def _gamma_normalized(pl: _Plant, c) -> _Plant:
+    """z <- z/sqrt(c), w <- w/sqrt(c): the closed-loop norm of any controller
+    is divided by c exactly (so that gamma ~ 1 in the solved problem)."""
+    sc = 1.0 / np.sqrt(c)
+    return _Plant(pl.A, pl.B1 * sc, pl.B2, pl.C1 * sc, pl.C2, pl.D11 / c, pl.D12 * sc, pl.D21 * sc, pl.D22)
+
+
 def partition_plant(P, nmeas, ncon) -> _Plant:
     """Validate P and split it into the blocks of the standard problem.
 
@@ -384,6 +391,18 @@ def _precondition(pl: _Plant, realization: str, omega0):
     info = {"omega0": w0, "realization": used, "u_scaling": Su.tolist(), "y_scaling": Sy.tolist(),
             "state_transform_cond": float(np.linalg.cond(T))}
     return scaled, info, Su, Sy
+
+
+def _controller_for_P(Ak, Bk, Ck, Dk, pinfo, Su, Sy, D22):
+    """K for P from a controller of the preconditioned plant: scalings undone
+    (:func:`_unscale_controller`) and, for a nonzero D22, the loop shift
+    ``u = K0 (y - D22 u)`` (K0 was designed for ``y0 = y - D22 u``).  None if
+    an entry is not finite."""
+    Ak, Bk, Ck, Dk = _unscale_controller(Ak, Bk, Ck, Dk, pinfo["omega0"], Su, Sy)
+    if not all(np.all(np.isfinite(M)) for M in (Ak, Bk, Ck, Dk)):
+        return None
+    K = control.ss(Ak, Bk, Ck, Dk)
+    return _d22_shift(K, D22) if np.any(D22 != 0) else K
 
 
 def _unscale_controller(Ak, Bk, Ck, Dk, w0, Su, Sy):
@@ -1005,16 +1024,13 @@ def _lmi_result(P, pl, pl_c, sol, gopt, glmi, c, pinfo, Su, Sy, stats, attempts,
     """
     Ak, Bk, Ck, Dk, cond_ixy = _reconstruct(pl_c, *sol)
     stats["cond_I_minus_XY"] = cond_ixy
-    Ak, Bk, Ck, Dk = _unscale_controller(Ak, Bk, Ck, Dk, pinfo["omega0"], Su, Sy)
-    if not all(np.all(np.isfinite(M)) for M in (Ak, Bk, Ck, Dk)):
+    K = _controller_for_P(Ak, Bk, Ck, Dk, pinfo, Su, Sy, pl.D22)
+    if K is None:
         attempts[-1]["status"] = "solver_error"
         attempts[-1]["error"] = "controller reconstruction produced non-finite entries"
         return None
-    K = control.ss(Ak, Bk, Ck, Dk)
     info = dict(pinfo, gamma_normalization=c)
     if np.any(pl.D22 != 0):
-        # K0 was designed for y0 = y - D22 u:  u = K0 (y - D22 u).
-        K = _d22_shift(K, pl.D22)
         info["d22_loop_shift"] = True
     stats["attempts"] = list(attempts)
     reason = (f"gamma_opt={gopt:.6g} minimized, re-solved at gamma_lmi={glmi:.6g} "
@@ -1051,15 +1067,14 @@ def _regularized_result(P, pl0, D22, nmeas, ncon, *, backoff, upper, t0, why):
     its gamma bounds the original norm).  ``upper`` (a verified gamma, or
     None) sets the gamma normalization.  Returns a HinfResult
     (``method="riccati_regularized"``) or None if every candidate failed,
-    with the list of candidates tried.
+    with the list of candidates tried.  ``pl0`` must have D11 = 0 (the
+    caller checks it: :func:`workbench.dgkf.solve_ares` assumes it).
     """
     tried = []
-    if np.any(pl0.D11 != 0):
-        return None, [{"error": "D11 != 0: the regularized Riccati route needs D11 = 0"}]
     pl_s, pinfo, Su, Sy = _precondition(pl0, "balanced", None)
     c = float(upper) if upper is not None and np.isfinite(upper) and upper > 0 else 1.0
-    sc = 1.0 / np.sqrt(c)
-    base = (pl_s.A, pl_s.B1 * sc, pl_s.B2, pl_s.C1 * sc, pl_s.C2, pl_s.D11 / c, pl_s.D12 * sc, pl_s.D21 * sc)
+    pn = _gamma_normalized(pl_s, c)
+    base = (pn.A, pn.B1, pn.B2, pn.C1, pn.C2, pn.D11, pn.D12, pn.D21)
     best = None
     facs = (1.0 + 0.1 * (backoff - 1.0), backoff) if backoff > 1.0 else (1.0,)
     for eps in _REG_EPS:
@@ -1078,13 +1093,10 @@ def _regularized_result(P, pl0, D22, nmeas, ncon, *, backoff, upper, t0, why):
             except (np.linalg.LinAlgError, ValueError, sla.LinAlgError) as exc:
                 row["candidates"].append({"factor": fac, "error": f"central controller: {exc}"})
                 continue
-            Ak, Bk, Ck, Dk = _unscale_controller(Ak, Bk, Ck, Dk, pinfo["omega0"], Su, Sy)
-            if not all(np.all(np.isfinite(M)) for M in (Ak, Bk, Ck, Dk)):
+            K = _controller_for_P(Ak, Bk, Ck, Dk, pinfo, Su, Sy, D22)
+            if K is None:
                 row["candidates"].append({"factor": fac, "error": "non-finite controller"})
                 continue
-            K = control.ss(Ak, Bk, Ck, Dk)
-            if np.any(D22 != 0):
-                K = _d22_shift(K, D22)       # designed for y0 = y - D22 u, as in _lmi_result
             _cl, _p, _m, g, ok, vwhy = _verify(P, K, nmeas, ncon, gmin * fac * c)
             row["candidates"].append({"factor": fac, "gamma": float(g), "verified": bool(ok),
                                       "why": vwhy})
@@ -1093,7 +1105,7 @@ def _regularized_result(P, pl0, D22, nmeas, ncon, *, backoff, upper, t0, why):
         row["time_s"] = time.perf_counter() - ts
     if best is None:
         return None, tried
-    g, K, eps, fac, gmin = best
+    _g, K, eps, fac, gmin = best
     stats = {"formulation": "regularized", "solver": "scipy.linalg.solve_continuous_are",
              "regularization_eps": eps, "regularized_scan": tried, "cvxpy_status": "n/a",
              "stage_times_s": {"riccati_scan": sum(r["time_s"] for r in tried)}}
@@ -1284,11 +1296,7 @@ def hinfsyn_lmi(P, nmeas, ncon, *, backoff=1.01, precondition=True, solver="CLAR
         norms_to_try = [1.0]
         while norms_to_try:
             c = norms_to_try.pop(0)
-            # z/w normalization: z <- z/sqrt(c), w <- w/sqrt(c) divides the
-            # closed-loop norm by c exactly, so gamma ~ 1 in the solved problem.
-            sc = 1.0 / np.sqrt(c)
-            pl_c = _Plant(pl_s.A, pl_s.B1 * sc, pl_s.B2, pl_s.C1 * sc, pl_s.C2, pl_s.D11 / c,
-                          pl_s.D12 * sc, pl_s.D21 * sc, pl_s.D22)
+            pl_c = _gamma_normalized(pl_s, c)
             for form in forms:
                 attempt = {"reduced": _reduced_attempt, "projected": _projected_attempt,
                            "sgc": _lmi_attempt}[form]
