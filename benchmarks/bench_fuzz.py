@@ -20,7 +20,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from workbench.design import from_dict  # noqa: E402
+from workbench.design.model import from_dict  # noqa: E402
 from workbench.errors import DesignError  # noqa: E402
 
 JUNK = [0, -1, 1, -1.0, 0.0, 1e300, -1e300, float("nan"), float("inf"), True, "x", "", [], {}, [1.0],

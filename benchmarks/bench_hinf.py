@@ -1,7 +1,7 @@
 """H-infinity synthesis benchmark: workbench LMI vs SLICOT (control.hinfsyn) vs dkpy.
 
 Problems: the paper's design (designs/zhang2005.toml, 16 states) and the 59
-COMPleib problems of /work/shared/benchmarks/compleib.  Every synthesizer
+COMPleib problems of workbench/problems/data/compleib (a copy of COMPleib 1.1).  Every synthesizer
 runs in its own subprocess with a timeout (SB10AD never returns on exactly
 zero D12/D21), and every controller it returns is verified with the same
 independent tools (workbench.norms: stability of F_l(P, K) and its
@@ -32,7 +32,7 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-COMPLEIB = Path(__file__).resolve().parents[2] / "shared" / "benchmarks" / "compleib"
+COMPLEIB = ROOT / "workbench" / "problems" / "data" / "compleib"  # COMPleib 1.1, copied into the package
 STRESS = ["AC3", "HE5", "TF2", "FS", "CSE1", "NN5", "NN7", "NN9", "NN17", "TMD", "BDT1", "UWV", "NN1"]
 KINDS = ("ours", "riccati", "riccati_wb", "dkpy_lmi", "dkpy_bisection")
 
@@ -47,19 +47,19 @@ def _load_plant(name):
 
     if name == "paper":
         sys.path.insert(0, str(ROOT))
-        from workbench.design import load
-        from workbench.interconnect import generalized_plant
+        from workbench.design.model import load
+        from workbench.plant import generalized_plant
 
         P = generalized_plant(load(ROOT / "designs" / "zhang2005.toml"))
         return control.ss(P.A, P.B, P.C, P.D), 2, 1
-    from workbench.compleib import load_problem
+    from workbench.problems.compleib import COMPLEIB_DIR, load_problem
 
     return load_problem(COMPLEIB / f"{name}.json")
 
 
 def _verify(P, K, ny, nu):
     import numpy as np
-    from workbench.norms import hinf_norm, is_stable, lft_lower
+    from workbench.lti.norms import hinf_norm, is_stable, lft_lower
 
     CL = lft_lower(P, K, ny, nu)
     stable = bool(is_stable(CL))
@@ -81,7 +81,7 @@ def worker(kind, name):
     t = time.perf_counter()
     try:
         if kind == "ours":
-            from workbench.hinf import hinfsyn_lmi
+            from workbench.synthesis.strategy import hinfsyn_lmi
 
             r = hinfsyn_lmi(P, ny, nu)
             out["wall_s"] = time.perf_counter() - t
@@ -103,7 +103,7 @@ def worker(kind, name):
                                                           "gamma_not_achieved")
         elif kind == "riccati_wb":
             # workbench.hinf.hinfsyn_riccati: rank guard, preconditioned SB10AD, verified
-            from workbench.hinf import hinfsyn_riccati
+            from workbench.synthesis.strategy import hinfsyn_riccati
 
             r = hinfsyn_riccati(P, ny, nu)
             out["wall_s"] = time.perf_counter() - t

@@ -14,9 +14,9 @@ import time
 
 import numpy as np
 
-from workbench.design import load
-from workbench.hinf import hinfsyn_lmi, hinfsyn_riccati
-from workbench.interconnect import generalized_plant
+from workbench.design.model import load
+from workbench.synthesis.strategy import hinfsyn_lmi, hinfsyn_riccati
+from workbench.plant import generalized_plant
 
 
 def main(argv=None):

@@ -7,9 +7,9 @@ side-by-side comparison with the peers is bench_hinf.py).
 import json, time, sys
 import numpy as np, control
 from pathlib import Path
-from workbench.compleib import load_problem
-from workbench.hinf import hinfsyn_lmi
-root=Path(__file__).resolve().parents[2] / 'shared' / 'benchmarks' / 'compleib'
+from workbench.problems.compleib import COMPLEIB_DIR, load_problem
+from workbench.synthesis.strategy import hinfsyn_lmi
+root=COMPLEIB_DIR
 ref={e['name']:e for e in json.load(open(root/'reference.json'))}
 names=sys.argv[1:]
 for n in names:

@@ -34,7 +34,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 
 import control  # noqa: E402
 
-from workbench import mu  # noqa: E402
+from workbench.analysis import mu  # noqa: E402
 
 DKPY_SSV = textwrap.dedent("""
     import json, sys, time, numpy as np, dkpy
@@ -94,7 +94,7 @@ def crandn(rng, *shape):
 
 def skogestad_p325():
     """The generalized plant of the distillation example (workbench.examples)."""
-    from workbench.examples import skogestad_p325 as example
+    from workbench.problems.examples import skogestad_p325 as example
 
     return example()[0]
 
@@ -138,7 +138,10 @@ def _paper_loop(log, synth_names=("hinfsyn_lmi",)):
     """Closed loop of the paper: a verified K if possible, else the loop with the unverified K."""
     unverified = None
     try:
-        from workbench import design, interconnect, hinf, norms
+        from workbench.design import model as design
+        from workbench import plant as interconnect
+        from workbench.synthesis import strategy as hinf
+        from workbench.lti import norms
         d = design.load(os.path.join(os.path.dirname(__file__), "..", "designs", "zhang2005.toml"))
         P = interconnect.generalized_plant(d)
         for name in synth_names:
@@ -289,7 +292,7 @@ def _progress(case, it):
 
 def _dk_row(label, res, wall, cpu, P, nmeas, ncon, blocks, om):
     """One table row of a workbench D-K run, its K re-verified on the unscaled loop."""
-    from workbench.norms import is_stable, lft_lower
+    from workbench.lti.norms import is_stable, lft_lower
     if res.K is None:
         return (label, np.nan, np.nan, -1, wall, cpu, f"{res.status}: {res.reason[:120]}", "")
     N = lft_lower(P, res.K, nmeas, ncon)
@@ -306,8 +309,9 @@ DK_CASES = ("skogestad_lmi", "skogestad_riccati", "skogestad_dkpy", "paper")
 
 def _dk_case(name, args, have_dkpy, tmp):
     """One D-K case -> list of table rows (tuples) and notes."""
-    from workbench import dk, hinf
-    from workbench.norms import is_stable, lft_lower
+    from workbench.analysis import dk
+    from workbench.synthesis import strategy as hinf
+    from workbench.lti.norms import is_stable, lft_lower
     blocks = [(1, 1), (1, 1), (2, 2)]
     om = np.logspace(-3, 3, 61)
     n_it = 3 if args.quick else 6
@@ -344,7 +348,8 @@ def _dk_case(name, args, have_dkpy, tmp):
     if name == "paper":
         rows = []
         try:
-            from workbench import design, interconnect
+            from workbench.design import model as design
+            from workbench import plant as interconnect
             d = design.load(os.path.join(os.path.dirname(__file__), "..", "designs", "zhang2005.toml"))
             Pp = interconnect.generalized_plant(d)
             bp = list(d.uncertainty_structure)

@@ -21,9 +21,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from workbench.hinf import hinfsyn_lmi  # noqa: E402
-from workbench.mu import mu_bounds  # noqa: E402
-from workbench.norms import hinf_norm, is_stable, lft_lower  # noqa: E402
+from workbench.synthesis.strategy import hinfsyn_lmi  # noqa: E402
+from workbench.analysis.mu import mu_bounds  # noqa: E402
+from workbench.lti.norms import hinf_norm, is_stable, lft_lower  # noqa: E402
 
 
 def random_plant(rng):

@@ -19,7 +19,7 @@ import time  # noqa: E402
 import control  # noqa: E402
 import numpy as np  # noqa: E402
 
-from workbench.design import load  # noqa: E402
+from workbench.design.model import load  # noqa: E402
 from workbench.sim import Scenario, simulate  # noqa: E402
 from workbench.sim.engine import run_batch  # noqa: E402
 from workbench.sim.hinf_ctrl import builtin_controller  # noqa: E402
@@ -61,7 +61,7 @@ def main(argv=None):
     d = load("designs/zhang2005.toml")
     if a.controller:
         from workbench.sim.hinf_ctrl import residualize_fast
-        from workbench.simulate import load_controller
+        from workbench.cli.simulate import load_controller
         K = residualize_fast(load_controller(a.controller), 1e5)   # the -1e8 mode, as for python-control
         kname = f"{a.controller} ({K.nstates} states after residualizing modes > 1e5 rad/s)"
     else:

@@ -16,7 +16,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import argparse  # noqa: E402
 import time  # noqa: E402
 
-from workbench.design import load  # noqa: E402
+from workbench.design.model import load  # noqa: E402
 from workbench.sim import Scenario  # noqa: E402
 from workbench.sim.engine import run_batch  # noqa: E402
 from workbench.sim.hinf_ctrl import builtin_controller  # noqa: E402

@@ -73,10 +73,10 @@ def _rate(tasks, fn, scheduler, tmp, label):
 
 
 def overhead(tmp):
-    from workbench.design import design_hash
+    from workbench.design.model import design_hash
     from workbench.tune.evaluate import synthetic_task
     from workbench.tune.job import make_candidates
-    from workbench.tune.spec import load
+    from workbench.design.tuning import load
 
     d, t = load(DESIGN)
     base = {"design_path": str(DESIGN), "design_hash": design_hash(d), "job_seed": 0, "controller": None}
@@ -92,10 +92,10 @@ def overhead(tmp):
 
 
 def exact(tmp, n_tasks):
-    from workbench.design import design_hash
+    from workbench.design.model import design_hash
     from workbench.tune.evaluate import evaluate_task
     from workbench.tune.job import _controller_dict, make_candidates
-    from workbench.tune.spec import load
+    from workbench.design.tuning import load
 
     try:
         import workbench.sim  # noqa: F401
@@ -181,9 +181,9 @@ def full(tmp, out_dir=None):
 def _robust_summary(rep) -> dict:
     """The job's robustness record (workbench.tune.robust) plus the count of unstable R on the
     5 x 5 x 5 grid over the plant box for the paper's and the tuned G_m."""
-    from workbench.tune.reference_model import ReferenceModelFamily
+    from workbench.design.reference_model import ReferenceModelFamily
     from workbench.tune.robust import grid_report
-    from workbench.tune.spec import load
+    from workbench.design.tuning import load
 
     rb = rep.get("robustness") or {}
     d, t = load(DESIGN)
@@ -383,15 +383,15 @@ def failures(n_val=None, seed=None, candidates=None) -> dict:
 
     import numpy as np
 
-    from workbench import scenarios as S
+    from workbench.tune import scenarios as S
     from workbench import sim
-    from workbench.report import statespace_from_dict
-    from workbench.scenario_spec import JumpSpec
+    from workbench.artefacts import statespace_from_dict
+    from workbench.design.scenarios import JumpSpec
     from workbench.sim.mrac import _big_polys, rst_solve
     from workbench.tune.evaluate import _row, design_with
     from workbench.tune.job import _controller_dict
     from workbench.tune.objective import CostWeights
-    from workbench.tune.spec import load
+    from workbench.design.tuning import load
 
     design, spec = load(DESIGN)
     K = statespace_from_dict(_controller_dict(design))
@@ -523,8 +523,8 @@ def main(argv=None) -> int:
         cands = None
         if a.failures_from:
             rep = json.loads((Path(a.failures_from) / "tuning_report.json").read_text())
-            from workbench.tune.reference_model import ReferenceModelFamily
-            from workbench.tune.spec import load
+            from workbench.design.reference_model import ReferenceModelFamily
+            from workbench.design.tuning import load
 
             names = ReferenceModelFamily.from_tf(load(DESIGN)[0].mrac.G_m).names
             cands = {}

@@ -12,8 +12,8 @@ every attempt.
 import time
 from pathlib import Path
 import numpy as np, control
-from workbench import hinf
-from workbench.norms import lft_lower, hinf_norm, max_real_pole
+from workbench.synthesis import strategy as hinf
+from workbench.lti.norms import lft_lower, hinf_norm, max_real_pole
 z = np.load(Path(__file__).resolve().parent / "cases" / "dk_scaled_paper_plant.npz")
 Ps = control.ss(z["A"], z["B"], z["C"], z["D"])
 K0 = control.ss(z["KA"], z["KB"], z["KC"], z["KD"])

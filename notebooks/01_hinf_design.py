@@ -29,12 +29,12 @@ import control
 import matplotlib.pyplot as plt
 import numpy as np
 
-from workbench.design import load
-from workbench.hinf import hinfsyn_lmi, hinfsyn_riccati
-from workbench.interconnect import NCON, NMEAS, generalized_plant
-from workbench.norms import hinf_norm, lft_lower
-from workbench.reduce import discretize_controller, reduce_controller
-from workbench.report import plot_singular_values
+from workbench.design.model import load
+from workbench.synthesis.strategy import hinfsyn_lmi, hinfsyn_riccati
+from workbench.plant import NCON, NMEAS, generalized_plant
+from workbench.lti.norms import hinf_norm, lft_lower
+from workbench.synthesis.implement import discretize_controller, reduce_controller
+from workbench.artefacts import plot_singular_values
 
 SMALL = os.environ.get("WORKBENCH_NB_SIZE", "full") == "small"
 ROOT = Path.cwd() if (Path.cwd() / "designs").exists() else Path.cwd().parent

@@ -29,14 +29,13 @@ import control
 import matplotlib.pyplot as plt
 import numpy as np
 
-from workbench.analysis import PAPER_MU_PEAK, plant_input_loop, plot_mu
-from workbench.design import load
-from workbench.hinf import hinfsyn_lmi
-from workbench.interconnect import (NCON, NMEAS, PERFORMANCE_COLS, PERFORMANCE_ROWS, UNCERTAINTY_COLS,
-                                    UNCERTAINTY_ROWS, generalized_plant)
-from workbench.margins import loop_margins, robust_report
-from workbench.mu import dk_iteration, mu_bounds
-from workbench.norms import lft_lower
+from workbench.analysis.report import PAPER_MU_PEAK, plant_input_loop, plot_mu
+from workbench.design.model import load
+from workbench.synthesis.strategy import hinfsyn_lmi
+from workbench.plant import NCON, NMEAS, PERFORMANCE_COLS, PERFORMANCE_ROWS, UNCERTAINTY_COLS, UNCERTAINTY_ROWS, generalized_plant
+from workbench.analysis.margins import loop_margins, robust_report
+from workbench.analysis.mu import dk_iteration, mu_bounds
+from workbench.lti.norms import lft_lower
 
 SMALL = os.environ.get("WORKBENCH_NB_SIZE", "full") == "small"
 ROOT = Path.cwd() if (Path.cwd() / "designs").exists() else Path.cwd().parent

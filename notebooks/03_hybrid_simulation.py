@@ -28,7 +28,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from workbench.design import load
+from workbench.design.model import load
 from workbench.pipeline import run
 from workbench.sim import Scenario, simulate
 from workbench.sim.plots import plot_fig8, plot_run

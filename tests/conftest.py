@@ -18,13 +18,13 @@ def design_path():
 
 @pytest.fixture(scope="session")
 def design():
-    from workbench.design import load
+    from workbench.design.model import load
 
     return load(DESIGN)
 
 
 @pytest.fixture(scope="session")
 def paper_plant(design):
-    from workbench.interconnect import generalized_plant
+    from workbench.plant import generalized_plant
 
     return generalized_plant(design)

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from workbench import check
-from workbench.design import Requirement
+from workbench.cli import check
+from workbench.design.model import Requirement
 
 ROOT = Path(__file__).resolve().parents[1]
 DESIGNS = sorted((ROOT / "designs").glob("*.toml"))

@@ -6,7 +6,7 @@ import sys
 
 import pytest
 
-from workbench import synthesize
+from workbench.cli import synthesize
 
 from pathlib import Path
 
@@ -75,7 +75,7 @@ def test_infeasible_and_failure_exit_codes(tmp_path, monkeypatch, capsys):
     """Exit 3 for an infeasible H∞ problem and 4 for a verification failure,
     each with the reason on one line; no report.json vouches for the run's
     controller as a success."""
-    from workbench import hinf
+    from workbench.synthesis import strategy as hinf
 
     real = hinf.hinfsyn
 
@@ -103,7 +103,7 @@ def test_interrupted_synthesize_leaves_no_trusted_report(tmp_path, monkeypatch, 
     """A run killed while writing its artefacts leaves no report.json (the
     file a later run or reader trusts), even where an older one existed, and
     no half-written file under a final name."""
-    from workbench import report as rp
+    from workbench import artefacts as rp
 
     out = tmp_path / "o"
     out.mkdir()

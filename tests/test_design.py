@@ -8,7 +8,7 @@ import tomllib
 import numpy as np
 import pytest
 
-from workbench.design import Design, from_dict, load, loads
+from workbench.design.model import Design, from_dict, load, loads
 from workbench.errors import DesignError
 
 

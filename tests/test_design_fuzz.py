@@ -9,7 +9,7 @@ import tomllib
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from workbench.design import Design, from_dict
+from workbench.design.model import Design, from_dict
 from workbench.errors import DesignError
 
 from pathlib import Path

@@ -10,11 +10,13 @@ import numpy as np
 import pytest
 import control
 
-from workbench import dgkf
-from workbench.hinf import hinfsyn_lmi
-from workbench.norms import hinf_norm, is_stable, lft_lower
+from workbench.synthesis import dgkf
+from workbench.synthesis.strategy import hinfsyn_lmi
+from workbench.lti.norms import hinf_norm, is_stable, lft_lower
 
-COMPLEIB = Path(__file__).resolve().parents[2] / "shared" / "benchmarks" / "compleib"
+from workbench.problems.compleib import COMPLEIB_DIR  # noqa: E402  (the copy in the package)
+
+COMPLEIB = COMPLEIB_DIR
 
 
 def _regular_plant(seed):
@@ -86,12 +88,11 @@ def _reference(name):
     return next(r for r in json.loads((COMPLEIB / "reference.json").read_text()) if r["name"] == name)
 
 
-@pytest.mark.skipif(not COMPLEIB.exists(), reason="COMPleib data not available")
 def test_regularized_route_reaches_nn3_reference():
     """COMPleib NN3 (D12 = D21 = 0, u and y both at x4): the LMI routes stop
     at 1.06-1.09 x the reference; the eps-regularized Riccati controller is
     within the 1.01 target of #2, verified on the original plant."""
-    from workbench.compleib import load_problem
+    from workbench.problems.compleib import load_problem
     P, ny, nu = load_problem(COMPLEIB / "NN3.json")
     ref = _reference("NN3")["reference_gamma_upper"]
     res = hinfsyn_lmi(P, ny, nu, formulation="regularized")
@@ -110,9 +111,8 @@ def test_regularized_route_reaches_nn3_reference():
 
 
 @pytest.mark.slow          # 26-30 s: every LMI realization is tried first
-@pytest.mark.skipif(not COMPLEIB.exists(), reason="COMPleib data not available")
 def test_auto_uses_the_regularized_route_on_nn3():
-    from workbench.compleib import load_problem
+    from workbench.problems.compleib import load_problem
     P, ny, nu = load_problem(COMPLEIB / "NN3.json")
     ref = _reference("NN3")["reference_gamma_upper"]
     res = hinfsyn_lmi(P, ny, nu)

@@ -15,9 +15,9 @@ import pytest
 import control
 
 from workbench.errors import SystemShapeError
-from workbench.mu import dk_iteration, fit_dscale, frequency_response, mu_bounds   # re-exported
-from workbench import dk
-from workbench.norms import is_stable, lft_lower
+from workbench.analysis.mu import dk_iteration, fit_dscale, frequency_response, mu_bounds  # re-exported
+from workbench.analysis import dk
+from workbench.lti.norms import is_stable, lft_lower
 
 
 # ---------------------------------------------------------------------------
@@ -128,7 +128,7 @@ def test_dk_small_fits_stable_min_phase_and_within_tolerance(small_dk):
     reported fit error of the per-frequency μ̄ — recomputed here from the realized
     d(s) (state space), not from the fit's own magnitude formula."""
     P, om, res = small_dk
-    from workbench.mu import _indicators, as_block_structure
+    from workbench.analysis.mu import _indicators, as_block_structure
     bs = as_block_structure([(1, 1), (1, 1)])
     Prow, Pcol = _indicators(bs)
     for prev, it in zip(res.iterations[:-1], res.iterations[1:]):
@@ -182,7 +182,7 @@ def test_dk_first_k_step_failure_is_a_status():
 
 
 def test_dk_fallback_k_step_is_recorded():
-    from workbench.hinf import hinfsyn_lmi
+    from workbench.synthesis.strategy import hinfsyn_lmi
     res = dk_iteration(_small_rp_plant(), 1, 1, [(1, 1), (1, 1)], omega=np.logspace(-2, 2, 20),
                        synthesize=_fail, fallback=hinfsyn_lmi, max_iter=1, final_adaptive=False)
     assert res.ok
@@ -203,9 +203,9 @@ def test_dk_iteration_rejects_bad_input():
 
 def test_dk_report_turns_an_error_into_a_status():
     """`synthesize --dk` must not crash on a D-K failure: the report entry carries it."""
-    from workbench.analysis import dk_report
-    from workbench.design import load
-    from workbench.interconnect import generalized_plant
+    from workbench.analysis.report import dk_report
+    from workbench.design.model import load
+    from workbench.plant import generalized_plant
     design = load("designs/zhang2005.toml")
     out, mu_res = dk_report(design, generalized_plant(design), max_iter=0)
     assert out["status"] == "error" and "max_iter" in out["reason"]
@@ -229,7 +229,7 @@ def test_dk_iteration_skogestad_lmi():
     one that does not improve on the H∞ design (1.19), or does no better than
     the earlier version of this iteration (1.0457 with Riccati K steps), fails.
     """
-    from workbench.examples import skogestad_p325
+    from workbench.problems.examples import skogestad_p325
     P, _ = skogestad_p325()
     res = dk_iteration(P, 2, 2, [(1, 1), (1, 1), (2, 2)], omega=np.logspace(-3, 3, 61), max_iter=4)
     assert res.ok, res.reason

@@ -17,13 +17,14 @@ import numpy as np
 import pytest
 import control
 
-import workbench.hinf as hinf
+import workbench.synthesis.strategy as hinf
 from workbench.errors import SystemShapeError
-from workbench.hinf import HinfResult, hinfsyn, hinfsyn_lmi, hinfsyn_riccati
-from workbench.norms import hinf_norm, is_stable, lft_lower
+from workbench.synthesis.strategy import HinfResult, hinfsyn, hinfsyn_lmi, hinfsyn_riccati
+from workbench.lti.norms import hinf_norm, is_stable, lft_lower
 
-# the shared folder lies beside the checkout (as in CI: a copy of shared/ next to the clone)
-COMPLEIB = Path(__file__).resolve().parents[2] / "shared" / "benchmarks" / "compleib"
+from workbench.problems.compleib import COMPLEIB_DIR  # noqa: E402  (the copy in the package)
+
+COMPLEIB = COMPLEIB_DIR
 
 
 def _assert_verified(res, P, nmeas, ncon):
@@ -86,12 +87,11 @@ def test_peer_mixsyn_skogestad_example_2_11():
 # --------------------------------------------------------------------------
 
 def _load_compleib(name):
-    from workbench.compleib import load_problem
+    from workbench.problems.compleib import load_problem
 
     return load_problem(COMPLEIB / f"{name}.json")
 
 
-@pytest.mark.skipif(not COMPLEIB.exists(), reason="COMPleib data not available")
 def test_known_optimum_compleib_ac4():
     P, ny, nu = _load_compleib("AC4")
     gamma_star = 0.5572907
@@ -102,7 +102,6 @@ def test_known_optimum_compleib_ac4():
     assert res.gamma <= 1.01 * gamma_star * (1 + 1e-3)
 
 
-@pytest.mark.skipif(not COMPLEIB.exists(), reason="COMPleib data not available")
 @pytest.mark.parametrize("formulation", ["projected", "sgc"])
 def test_both_formulations_reach_the_known_optimum(formulation):
     """The projected LMIs (controller in closed form) and the SGC LMIs are two
@@ -119,7 +118,6 @@ def test_both_formulations_reach_the_known_optimum(formulation):
         assert res.solver_stats["explicit_lmi_max_eig"] < 0
 
 
-@pytest.mark.skipif(not COMPLEIB.exists(), reason="COMPleib data not available")
 def test_explicit_controller_solves_the_sgc_lmi():
     """_explicit_controller_variables at a feasible (X, Y) returns Ah..Dh for
     which the SGC LMI, evaluated independently here, is negative definite."""
@@ -331,7 +329,6 @@ def test_paper_plant_against_riccati_live(paper_lmi, paper_plant):
 
 
 @pytest.mark.slow          # 26 s on the third session's machine
-@pytest.mark.skipif(not COMPLEIB.exists(), reason="COMPleib data not available")
 def test_bound_escalation_on_a_singular_problem():
     """COMPleib UWV (D21 = 0, infimum ~ 0): the verified gamma of the first
     pass lies far below its own gamma_opt, i.e. stage 1 was limited by the
@@ -366,7 +363,6 @@ def test_xy_balancing_makes_x_and_y_equal_and_diagonal():
 
 
 @pytest.mark.slow          # 36 s on the third session's machine
-@pytest.mark.skipif(not COMPLEIB.exists(), reason="COMPleib data not available")
 def test_rebalanced_stage1_reaches_nn7_reference():
     """COMPleib NN7 (D21 = 0): the first stage 1 is bound-limited and badly
     conditioned (34.28, 3.7 % above the reference 33.043); re-balancing with

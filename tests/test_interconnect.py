@@ -5,7 +5,7 @@ design file and of workbench.lti)."""
 import numpy as np
 import pytest
 
-from workbench.interconnect import INPUTS, OUTPUTS, generalized_plant
+from workbench.plant import INPUTS, OUTPUTS, generalized_plant
 
 pi = np.pi
 wn, zeta = 10 * pi, 1.0

@@ -13,14 +13,14 @@ import pytest
 import control
 import cvxpy as cp
 
-import workbench.hinf as hinf
-import workbench.lmi_reduction as lr
-from workbench.compleib import load_problem
+import workbench.synthesis.strategy as hinf
+import workbench.synthesis.lmi_reduced as lr
+from workbench.problems.compleib import COMPLEIB_DIR, load_problem
 from workbench.errors import SystemShapeError
-from workbench.hinf import hinfsyn_lmi
-from workbench.norms import hinf_norm, is_stable, lft_lower
+from workbench.synthesis.strategy import hinfsyn_lmi
+from workbench.lti.norms import hinf_norm, is_stable, lft_lower
 
-COMPLEIB = Path(__file__).resolve().parents[2] / "shared" / "benchmarks" / "compleib"
+COMPLEIB = COMPLEIB_DIR  # the copy in the package (workbench/problems/data/compleib)
 
 
 def _ref(name):

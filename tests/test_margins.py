@@ -14,8 +14,8 @@ import pytest
 import control
 
 from workbench.errors import SystemShapeError
-from workbench.margins import break_loop, disk_margin, loop_margins, robust_report
-from workbench.mu import frequency_response
+from workbench.analysis.margins import break_loop, disk_margin, loop_margins, robust_report
+from workbench.analysis.mu import frequency_response
 
 
 LOOPS = [
@@ -113,11 +113,11 @@ def test_classical_margins_on_the_paper_loop_match_a_dense_frd():
     with python-control's FRD-based margins on a dense grid."""
     import control
 
-    from workbench.analysis import plant_input_loop
-    from workbench.design import load
-    from workbench.hinf import hinfsyn_lmi
-    from workbench.interconnect import generalized_plant
-    from workbench.margins import loop_margins
+    from workbench.analysis.report import plant_input_loop
+    from workbench.design.model import load
+    from workbench.synthesis.strategy import hinfsyn_lmi
+    from workbench.plant import generalized_plant
+    from workbench.analysis.margins import loop_margins
 
     from pathlib import Path
 

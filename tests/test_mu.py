@@ -15,8 +15,7 @@ import control
 from hypothesis import given, settings, strategies as st, HealthCheck
 
 from workbench.errors import SystemShapeError
-from workbench.mu import (Block, BlockStructure, as_block_structure, frequency_response, mu_bounds,
-                          mu_upper_lmi)
+from workbench.analysis.mu import Block, BlockStructure, as_block_structure, frequency_response, mu_bounds, mu_upper_lmi
 
 
 def crandn(rng, *shape):
@@ -229,14 +228,14 @@ def test_frequency_response_array_input_and_warm_start_shapes():
 
 
 def skogestad_p325():
-    from workbench.examples import skogestad_p325 as example
+    from workbench.problems.examples import skogestad_p325 as example
 
     return example()
 
 
 def test_skogestad_inverse_controller_mu():
     """The inverse-based controller has RP μ ≈ 5.77 (S&P 2006 §8.12.3 reports 5.78)."""
-    from workbench.norms import lft_lower
+    from workbench.lti.norms import lft_lower
     P, K = skogestad_p325()
     N = lft_lower(P, K, 2, 2)
     r = mu_bounds(N, [(1, 1), (1, 1), (2, 2)], np.logspace(-3, 3, 61))

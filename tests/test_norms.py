@@ -11,8 +11,7 @@ import pytest
 import control
 
 from workbench.errors import SystemShapeError
-from workbench.norms import (IllPosedInterconnectionError, hinf_norm, is_stable, lft_lower,
-                             max_real_pole)
+from workbench.lti.norms import IllPosedInterconnectionError, hinf_norm, is_stable, lft_lower, max_real_pole
 
 RTOL = 1e-6
 
@@ -121,7 +120,7 @@ def test_response_accuracy_benign_and_stiff():
     """The refinement estimate is at rounding level for a benign system and
     reports a large error where the double-precision response is wrong: a
     lightly damped mode behind a near-cancelling stiff pair."""
-    from workbench.norms import response_accuracy
+    from workbench.lti.norms import response_accuracy
     benign = control.ss(control.tf([1, 2], [1, 0.4, 4]))
     err, _ = response_accuracy(benign, np.logspace(-2, 2, 30))
     assert err < 1e-13
@@ -138,7 +137,7 @@ def test_response_accuracy_benign_and_stiff():
 
 
 def test_verification_rejects_an_unreliable_response(monkeypatch):
-    import workbench.hinf as hinf
+    import workbench.synthesis.strategy as hinf
     monkeypatch.setattr(hinf, "response_accuracy", lambda *a, **k: (1e-3, 1.0))
     P = control.ss(-1, [[1, 1]], [[1], [1]], [[0, 1], [1, 0]])
     res = hinf.hinfsyn_lmi(P, 1, 1)

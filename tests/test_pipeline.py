@@ -12,9 +12,9 @@ import control
 import numpy as np
 import pytest
 
-from workbench.analysis import plant_input_loop
-from workbench.interconnect import NCON, NMEAS
-from workbench.norms import hinf_norm, lft_lower
+from workbench.analysis.report import plant_input_loop
+from workbench.plant import NCON, NMEAS
+from workbench.lti.norms import hinf_norm, lft_lower
 from workbench.pipeline import run
 
 GAMMA_RICCATI = 0.985490

@@ -9,9 +9,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from workbench.hinf import hinfsyn_lmi
-from workbench.norms import hinf_norm, is_stable, lft_lower, response_accuracy
-from workbench.report import to_jsonable
+from workbench.synthesis.strategy import hinfsyn_lmi
+from workbench.lti.norms import hinf_norm, is_stable, lft_lower, response_accuracy
+from workbench.artefacts import to_jsonable
 
 COUNTS = {"ok": 0, "not_ok": 0}
 

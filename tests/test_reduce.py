@@ -10,10 +10,9 @@ import pytest
 import control
 
 from workbench.errors import SystemShapeError
-from workbench.hinf import hinfsyn_lmi
-from workbench.norms import hinf_norm, is_stable, lft_lower
-from workbench.reduce import (balanced_reduce, discretize_controller, reduce_controller,
-                              residualize_fast_modes, stable_unstable_split)
+from workbench.synthesis.strategy import hinfsyn_lmi
+from workbench.lti.norms import hinf_norm, is_stable, lft_lower
+from workbench.synthesis.implement import balanced_reduce, discretize_controller, reduce_controller, residualize_fast_modes, stable_unstable_split
 
 
 @pytest.fixture(scope="module")
@@ -128,7 +127,7 @@ def test_hold_equivalent_gamma_matches_a_half_sample_delay_and_converges(paper_p
     rate grows it tends to the continuous γ."""
     import control
 
-    from workbench.reduce import hold_equivalent_gamma
+    from workbench.synthesis.implement import hold_equivalent_gamma
 
     K = reduce_controller(paper_K.K, paper_plant, 2, 1).K
     g_c = hinf_norm(lft_lower(paper_plant, K, 2, 1)).value

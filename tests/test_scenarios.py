@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from workbench import scenarios
-from workbench.scenario_spec import ScenarioSpec, parse_scenario
-from workbench.tune.spec import parse_tuning
+from workbench.tune import scenarios
+from workbench.design.scenarios import ScenarioSpec, parse_scenario
+from workbench.design.tuning import parse_tuning
 
 
 @pytest.fixture(scope="module")

@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from workbench.design import load
+from workbench.design.model import load
 from workbench.sim.bumpless import conditioning, latent_tracking
 from workbench.sim.linear import discretize, lti_output, lti_update, zoh
 from workbench.sim.metrics import theoretical_I, theoretical_II
@@ -250,7 +250,7 @@ def test_lse_update_never_overshoots(phi_n, th0, log_e, neg, kappa, log_eig, see
                                                   ("kappa", 0.01, "unknown key")])
 def test_mrac_estimator_keys_are_validated(key, value, fragment):
     import tomllib
-    from workbench.design import from_dict
+    from workbench.design.model import from_dict
     from workbench.errors import DesignError
     raw = tomllib.loads(open("designs/zhang2005.toml").read())
     raw["mrac"][key] = value

@@ -8,9 +8,9 @@ import control
 import numpy as np
 import pytest
 
-from workbench.design import load
+from workbench.design.model import load
 from workbench.errors import ScenarioError
-from workbench.scenario_spec import DisturbanceSpec, EnvironmentSpec, FaultSpec, JumpSpec
+from workbench.design.scenarios import DisturbanceSpec, EnvironmentSpec, FaultSpec, JumpSpec
 from workbench.sim import Scenario, simulate
 from workbench.sim.engine import EXO_NAMES, Loop, loop_step
 from workbench.sim.hinf_ctrl import builtin_controller
@@ -69,8 +69,8 @@ def test_bumpless_makes_the_switch_jump_smaller():
 def test_bumpless_ratio_with_hinf():
     """Fig. 11 vs Fig. 14 with the Riccati H-inf controller of workbench.hinf:
     the switch jump is >= 10x smaller with bumpless transfer (observed ~36x)."""
-    from workbench import hinf
-    from workbench.interconnect import generalized_plant
+    from workbench.synthesis import strategy as hinf
+    from workbench.plant import generalized_plant
     res = hinf.hinfsyn(generalized_plant(D), 2, 1, method="riccati")
     assert res.ok
     sc = Scenario.from_design(D, "fig14", duration_s=1.5, metric_window_s=None)
@@ -183,7 +183,7 @@ def test_missing_controller():
 
 
 def test_design_scenarios_parse_and_reject_unknown_keys():
-    from workbench.design import loads
+    from workbench.design.model import loads
     from workbench.errors import DesignError
     text = open("designs/zhang2005.toml").read()
     with pytest.raises(DesignError, match=r"scenarios.bad.jumps\[0\].time_s"):
@@ -213,9 +213,9 @@ def test_a_scenario_does_not_depend_on_its_batch():
     tuning job's held-out costs changed with its --chunk size (4.56 vs 5.00 for one candidate).
     casadi path: bitwise; numpy path: 1e-8 V (batched vs single matrix products round
     differently, measured 2e-9 V over 4 s)."""
-    from workbench import scenarios as S
+    from workbench.tune import scenarios as S
     from workbench import sim
-    from workbench.tune.spec import load as tload
+    from workbench.design.tuning import load as tload
 
     design, spec = tload("designs/zhang2005.toml")
     env = design.extra.get("environment")

@@ -23,7 +23,7 @@ from workbench.tune import objective
 from workbench.tune.batch import SchedulerUnreachable, run_tasks
 from workbench.tune.evaluate import synthetic_task
 from workbench.tune.job import Candidate, make_candidates, tuned_design_text
-from workbench.tune.spec import TuningSpec, parse_tuning
+from workbench.design.tuning import TuningSpec, parse_tuning
 from workbench.tune.store import ResultStore, StoreMismatch
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -135,7 +135,7 @@ def test_lhs_candidates_explore_G_m(design):
     every LHS candidate carries G_m parameters = Eq. 9's fast poles times one factor in the
     range (dampings, zeros, the slow pole kept), inside the noise limit; without it none does.
     The supervisor dimensions are the same draws either way."""
-    from workbench.tune.reference_model import ReferenceModelFamily
+    from workbench.design.reference_model import ReferenceModelFamily
 
     fam = ReferenceModelFamily.from_tf(design.mrac.G_m)
     s = _parse(design, {"candidates": 16})
@@ -162,7 +162,7 @@ def test_reference_model_family(design):
     member has unity DC gain, the design's zeros and relative degree 4, stable poles; the
     bandwidth is the paper's -45 deg one (31.6 Hz, "32 Hz" in the paper) and the smooth
     bandwidth constraints agree with it in sign."""
-    from workbench.tune.reference_model import ReferenceModelFamily
+    from workbench.design.reference_model import ReferenceModelFamily
 
     G = design.mrac.G_m
     fam = ReferenceModelFamily.from_tf(G)
@@ -190,7 +190,7 @@ def test_reference_model_family(design):
 
 
 def test_spec_error_before_work_cli(tmp_path, design_path, capsys):
-    from workbench.tune.__main__ import main
+    from workbench.cli.tune import main
 
     bad = tmp_path / "bad.toml"
     bad.write_text(design_path.read_text() + "\n[tuning]\nb = [-0.5, 1.5]\n")
@@ -204,7 +204,7 @@ def test_spec_error_before_work_cli(tmp_path, design_path, capsys):
 
 
 def test_cli_bad_arguments(tmp_path, design_path, capsys):
-    from workbench.tune.__main__ import main
+    from workbench.cli.tune import main
 
     assert main([str(design_path)]) == 2
     assert "--out" in capsys.readouterr().err
@@ -364,7 +364,7 @@ def test_unreachable_scheduler_fails_fast(tmp_path):
 
 
 def test_cli_unreachable_scheduler(tmp_path, design_path, capsys):
-    from workbench.tune.__main__ import main
+    from workbench.cli.tune import main
 
     t0 = time.perf_counter()
     rc = main([str(design_path), "--out", str(tmp_path / "o"), "--train", "1", "--validate", "1",
@@ -441,9 +441,9 @@ def test_candidates_respect_constraints(design):
 def test_tuned_design_with_G_m_loads_and_simulates(design_path, tmp_path, capsys):
     """A tuned G_m is written into [mrac] (roots form); workbench.design.load takes it back
     unchanged (poles 1e-12, DC gain 1) and the simulate CLI runs the file."""
-    from workbench import simulate
-    from workbench.design import load
-    from workbench.tune.reference_model import ReferenceModelFamily
+    from workbench.cli import simulate
+    from workbench.design.model import load
+    from workbench.design.reference_model import ReferenceModelFamily
 
     D = load(design_path)
     fam = ReferenceModelFamily.from_tf(D.mrac.G_m)
@@ -490,7 +490,7 @@ def test_worst_case_criterion_counts_failures_and_caps():
 
 
 def test_tuned_design_loads(design_path, tmp_path):
-    from workbench.design import load
+    from workbench.design.model import load
 
     text = design_path.read_text() + "\n[tuning]\ntrain = 3\n[tuning.extra]\n"
     out = tuned_design_text(text, Candidate(1.25e-5, 2.5e-5, 0.3))
@@ -515,7 +515,7 @@ def _write_design(tmp_path, design_path, extra=""):
 
 
 def test_cli_end_to_end_and_rerun(tmp_path, design_path, capsys):
-    from workbench.tune.__main__ import main
+    from workbench.cli.tune import main
 
     d = _write_design(tmp_path, design_path)
     out = tmp_path / "job"
@@ -628,7 +628,7 @@ def test_optimizer_hook_is_called_and_competes(tmp_path, design_path, monkeypatc
     """A workbench.tune.optimize module with propose_candidates is used when present."""
     import types
 
-    from workbench.tune.__main__ import main
+    from workbench.cli.tune import main
 
     calls = {}
 

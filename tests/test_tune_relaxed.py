@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 
 from workbench import sim
-from workbench.scenario_spec import DisturbanceSpec, JumpSpec
+from workbench.design.scenarios import DisturbanceSpec, JumpSpec
 from workbench.sim.hinf_ctrl import builtin_controller
 from workbench.tune.objective import CostWeights
 from workbench.tune.optimize import propose_candidates, snap_t_p, solve_relaxed
 from workbench.tune.relaxed import RelaxedModel, check_params, exact_costs
-from workbench.tune.spec import load as tload
+from workbench.design.tuning import load as tload
 
 Q = (2.0e-5, 3.5e-5, 0.25)        # the paper's e1, e2; t_p shortened so 1.5 s holds 6 windows
 
@@ -204,7 +204,7 @@ def test_training_batch_exact_and_limit(setup):
     """On the job's first two training scenarios (4 s, 8000 steps each): the exact-operation
     model equals the simulator at the paper's values, and the k = 1e5 relaxation is within
     1e-3 of it."""
-    from workbench import scenarios as _scen
+    from workbench.tune import scenarios as _scen
 
     s = setup
     D, ts = s["D"], s["ts"]

@@ -1,9 +1,74 @@
 """Hybrid robust/adaptive control workbench.
 
-Design files (``designs/*.toml``) are loaded by :func:`workbench.design.load`
-into frozen, validated objects; :mod:`workbench.interconnect` builds the
-generalized plant; :mod:`workbench.hinf` synthesizes and verifies H-infinity
-controllers by LMI; :mod:`workbench.reduce` makes them implementable.
+The pipeline, one way (each layer imports only the layers before it)::
+
+    errors, artefacts -> lti -> design -> plant -> synthesis -> analysis -> sim -> pipeline
+        -> tune -> cli
+
+The flat API below is what a notebook needs, the way ``control.hinfsyn`` works::
+
+    import workbench as wb
+    design = wb.load("designs/zhang2005.toml")
+    P = wb.generalized_plant(design)
+    res = wb.hinfsyn_lmi(P, wb.NMEAS, wb.NCON)
+    mu = wb.mu_bounds(wb.lft_lower(P, res.K, wb.NMEAS, wb.NCON), design.uncertainty_structure)
+
+Names are resolved on first use (PEP 562), so ``import workbench`` and the command-line tools
+do not pay for cvxpy, casadi or dask until a name that needs them is used.
 """
 
-__version__ = "0.1.0"
+import importlib
+
+from workbench.compat import install as _install_old_paths
+
+__version__ = "0.2.0"
+
+# flat name -> module of the layered package that defines it
+_FLAT = {
+    # design
+    "load": "workbench.design.model", "loads": "workbench.design.model", "Design": "workbench.design.model",
+    "design_hash": "workbench.design.model",
+    # lti
+    "TFSpec": "workbench.lti.realize", "hinf_norm": "workbench.lti.norms", "lft_lower": "workbench.lti.norms",
+    "is_stable": "workbench.lti.norms",
+    # plant (Fig. 7(b))
+    "generalized_plant": "workbench.plant", "NMEAS": "workbench.plant", "NCON": "workbench.plant",
+    # synthesis
+    "hinfsyn_lmi": "workbench.synthesis.strategy", "hinfsyn": "workbench.synthesis.strategy",
+    "hinfsyn_riccati": "workbench.synthesis.strategy", "HinfResult": "workbench.synthesis.strategy",
+    "reduce_controller": "workbench.synthesis.implement", "discretize_controller": "workbench.synthesis.implement",
+    # analysis
+    "mu_bounds": "workbench.analysis.mu", "MuResult": "workbench.analysis.mu", "Block": "workbench.analysis.mu",
+    "BlockStructure": "workbench.analysis.mu", "dk_iteration": "workbench.analysis.dk",
+    "fit_dscale": "workbench.analysis.dk", "DKResult": "workbench.analysis.dk",
+    "disk_margin": "workbench.analysis.margins", "loop_margins": "workbench.analysis.margins",
+    "robust_report": "workbench.analysis.margins",
+    # simulation
+    "simulate": "workbench.sim.api", "simulate_batch": "workbench.sim.api", "SimResult": "workbench.sim.api",
+    "validate_controller": "workbench.sim.api", "Scenario": "workbench.sim.scenario",
+    "SimSettings": "workbench.sim.engine",
+    # pipeline
+    "run_pipeline": "workbench.pipeline",
+    # tuning
+    "run_job": "workbench.tune.job",
+}
+# flat names that differ from the defining module's own name
+_RENAMED = {"run_pipeline": "run"}
+
+__all__ = sorted(_FLAT) + ["__version__"]
+
+
+def __getattr__(name):
+    module = _FLAT.get(name)
+    if module is None:
+        raise AttributeError(f"module 'workbench' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), _RENAMED.get(name, name))
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return __all__
+
+
+_install_old_paths()

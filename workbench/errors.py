@@ -1,14 +1,56 @@
-"""Exceptions shared by the whole workbench.
+"""Every exception of the workbench, and the one vocabulary of result statuses.
 
-User mistakes raise subclasses of :class:`ValueError` / :class:`TypeError`
-(as python-control does) so that callers can catch them in the ordinary
-way; solver trouble is *not* an exception but a status on a result object
-(see :class:`workbench.hinf.HinfResult`).
+User mistakes raise subclasses of :class:`ValueError` / :class:`TypeError` (as python-control
+does) so that callers can catch them in the ordinary way. Solver trouble is *not* an exception
+but a status on a result object, a string from the constants below (the model is cvxpy's
+``settings.py``): each result object carries ``.status`` and ``.ok``, and ``.ok`` is
+``status in OK_STATUSES`` unless the result type says more (a synthesis result is also
+verified).
 """
 
 from __future__ import annotations
 
+# --- statuses: what a computation ended with --------------------------------------------------
+# a solver found a solution (cvxpy's names, which the LMI routes pass through)
+OPTIMAL = "optimal"
+OPTIMAL_INACCURATE = "optimal_inaccurate"
+# a solver proved there is none, or stopped
+INFEASIBLE = "infeasible"
+INFEASIBLE_INACCURATE = "infeasible_inaccurate"
+UNBOUNDED = "unbounded"
+SOLVER_ERROR = "solver_error"
+# the answer exists but an independent check refused it
+VERIFICATION_FAILED = "verification_failed"
+UNSTABLE = "unstable"
+POLES_BEYOND_NYQUIST = "poles_beyond_nyquist"
+# a computation that is not an optimisation finished
+OK = "ok"
+# iterations (D-K, IPOPT starts)
+CONVERGED = "converged"
+MAX_ITER = "max_iter"
+SYNTHESIS_FAILED = "synthesis_failed"
+SYNTHESIS_FAILED_LATER = "synthesis_failed_later"
+# μ bounds: upper and lower bounds apart by more than the tolerance, or the grid kept refining
+GAP = "gap"
+GRID_NOT_CONVERGED = "grid_not_converged"
+# an optional route or dependency is missing (slycot), or a stage was not run
+UNAVAILABLE = "unavailable"
+SKIPPED = "skipped"
+# anything else: the result's ``reason`` says what
+FAILED = "failed"
+ERROR = "error"
 
+# --- groups -----------------------------------------------------------------------------------
+SOLUTION_PRESENT = (OPTIMAL, OPTIMAL_INACCURATE)
+INACCURATE = (OPTIMAL_INACCURATE, INFEASIBLE_INACCURATE)
+# statuses a result may carry and still be usable; the result's own ``.ok`` may add checks
+OK_STATUSES = (OK, OPTIMAL, OPTIMAL_INACCURATE, CONVERGED, MAX_ITER, GAP)
+STATUSES = (OPTIMAL, OPTIMAL_INACCURATE, INFEASIBLE, INFEASIBLE_INACCURATE, UNBOUNDED, SOLVER_ERROR,
+            VERIFICATION_FAILED, UNSTABLE, POLES_BEYOND_NYQUIST, OK, CONVERGED, MAX_ITER, SYNTHESIS_FAILED,
+            SYNTHESIS_FAILED_LATER, GAP, GRID_NOT_CONVERGED, UNAVAILABLE, SKIPPED, FAILED, ERROR)
+
+
+# --- exceptions -------------------------------------------------------------------------------
 class WorkbenchError(Exception):
     """Base class of every error the workbench raises on purpose."""
 
@@ -35,5 +77,29 @@ class SystemShapeError(WorkbenchError, ValueError):
     or violates a structural assumption (properness, stability, ...)."""
 
 
+class IllPosedInterconnectionError(SystemShapeError):
+    """``I - D22 Dk`` is singular: the feedback interconnection has no unique solution."""
+
+
 class ScenarioError(WorkbenchError, ValueError):
     """A simulation scenario is invalid (step, duration, jumps, ...)."""
+
+
+class StoreMismatch(WorkbenchError, ValueError):
+    """The store in DIR belongs to a different job (design, seed or sizes)."""
+
+
+class BatchError(WorkbenchError, RuntimeError):
+    """A task raised, or the cluster failed; finished results are kept."""
+
+
+class SchedulerUnreachable(BatchError, ConnectionError):
+    """The ``--scheduler`` address does not answer."""
+
+
+class JobFailed(WorkbenchError, RuntimeError):
+    """The job could not be completed (controller synthesis, simulator, cluster)."""
+
+
+class UsageError(WorkbenchError, ValueError):
+    """A command-line argument is invalid (the CLI turns it into exit status 2)."""

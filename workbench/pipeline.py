@@ -14,8 +14,8 @@ from typing import Any
 
 import numpy as np
 
-from .design import Design
-from .interconnect import NCON, NMEAS, generalized_plant
+from workbench.design.model import Design
+from workbench.plant import NCON, NMEAS, generalized_plant
 
 __all__ = ["PipelineResult", "run", "EXIT_OK", "EXIT_DESIGN", "EXIT_INFEASIBLE", "EXIT_FAILURE"]
 
@@ -160,7 +160,7 @@ def run(design: Design, *, method: str | None = None, riccati: bool = True, anal
     -------
     PipelineResult
     """
-    from . import hinf, reduce
+    from workbench.synthesis import strategy as hinf, implement as reduce
 
     method = method or design.synthesis.method
     stages = 4 + int(analysis) + int(validate)
@@ -213,7 +213,7 @@ def run(design: Design, *, method: str | None = None, riccati: bool = True, anal
 def _analysis(design: Design, res: PipelineResult, *, dk: bool) -> dict:
     """μ bounds and margins, if the analysis module is available."""
     try:
-        from . import analysis as _an
+        from workbench.analysis import report as _an
     except ModuleNotFoundError as exc:
         if exc.name and exc.name.startswith("workbench"):
             return {}
@@ -223,7 +223,7 @@ def _analysis(design: Design, res: PipelineResult, *, dk: bool) -> dict:
 
 def _validation(design: Design, res: PipelineResult) -> dict:
     try:
-        from .sim import validate_controller
+        from workbench.sim import validate_controller
     except (ModuleNotFoundError, ImportError) as exc:
         if getattr(exc, "name", None) and exc.name.startswith("workbench"):
             return {}

@@ -4,9 +4,9 @@
 Does not import cvxpy or :mod:`workbench.hinf`: the controller is passed in.
 """
 
-from .api import SATURATION_LIMIT_S, SimResult, simulate, simulate_batch, validate_controller
-from .engine import SimSettings
-from .scenario import Scenario
+from workbench.sim.api import SATURATION_LIMIT_S, SimResult, simulate, simulate_batch, validate_controller
+from workbench.sim.engine import SimSettings
+from workbench.sim.scenario import Scenario
 
 __all__ = ["Scenario", "simulate", "simulate_batch", "SimResult", "SimSettings", "validate_controller",
            "SATURATION_LIMIT_S"]

@@ -7,10 +7,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import ScenarioError
-from .engine import OUT_NAMES, SimSettings, run_batch
-from .metrics import control_bumps, control_jumps, rms_ratio, switch_times
-from .scenario import Scenario
+from workbench.errors import ScenarioError
+from workbench.sim.engine import OUT_NAMES, SimSettings, run_batch
+from workbench.sim.metrics import control_bumps, control_jumps, rms_ratio, switch_times
+from workbench.sim.scenario import Scenario
 
 __all__ = ["SimResult", "simulate", "simulate_batch", "validate_controller", "SATURATION_LIMIT_S"]
 

@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .engine import EXO_NAMES, OUT_NAMES, loop_step
-from .ops import CasadiOps
+from workbench.sim.engine import EXO_NAMES, OUT_NAMES, loop_step
+from workbench.sim.ops import CasadiOps
 
 __all__ = ["CasadiRunner", "symbolic_step"]
 

@@ -34,16 +34,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import ScenarioError
-from .bumpless import conditioning, latent_tracking, triplet_gains
-from .hinf_ctrl import prepare_controller
-from .linear import DiscreteLTI, discretize, lti_output, lti_update
-from .mrac import lse_step, regressor, regressor_advance, regressor_filters, rst_blocks, rst_solve
-from .ops import NUMPY
-from .plant import BIG, actuator_step, plant_discrete, plant_step
-from .reference import reference_block
-from .scenario import Scenario, exogenous
-from .supervisor import jump_detected, supervisor_step
+from workbench.errors import ScenarioError
+from workbench.sim.bumpless import conditioning, latent_tracking, triplet_gains
+from workbench.sim.hinf_ctrl import prepare_controller
+from workbench.sim.linear import DiscreteLTI, discretize, lti_output, lti_update
+from workbench.sim.mrac import lse_step, regressor, regressor_advance, regressor_filters, rst_blocks, rst_solve
+from workbench.sim.ops import NUMPY
+from workbench.sim.plant import BIG, actuator_step, plant_discrete, plant_step
+from workbench.sim.reference import reference_block
+from workbench.sim.scenario import Scenario, exogenous
+from workbench.sim.supervisor import jump_detected, supervisor_step
 
 __all__ = ["SimSettings", "Loop", "loop_step", "run_batch", "MAX_H_OMEGA", "OUT_NAMES", "EXO_NAMES"]
 
@@ -94,11 +94,11 @@ class Loop:
         self.u_sat = pl.saturation_v if saturation else BIG
         self.du_max = pl.valve_rate_limit_v_per_s * h if (saturation and math.isfinite(pl.valve_rate_limit_v_per_s)) else BIG
         self.ref = reference_block(design, h, settings.reference_form)
-        from ..lti import realize
+        from workbench.lti.realize import realize
         self.Gf = discretize(realize(design.G_f), h)
         self.Fy, self.Fu = regressor_filters(design, h, settings.lse_lambda_1)
         if K is None:
-            from .hinf_ctrl import builtin_controller
+            from workbench.sim.hinf_ctrl import builtin_controller
             K = builtin_controller(design)   # only as a latent placeholder in mode "mrac"
         self.K, self.m_K = prepare_controller(K, h)
         self.F_L, self.T_L, self.Q_L = triplet_gains(design.bumpless)
@@ -356,7 +356,7 @@ def run_batch(design, scenarios, K, *, mode="hybrid", bumpless=True, settings=Si
     alive = np.ones(Bn, bool)
     runner = None
     if backend == "casadi":
-        from .compiled import CasadiRunner
+        from workbench.sim.compiled import CasadiRunner
         runner = CasadiRunner(L, jit=(Bn > 1 and jit))
     guard_prev = ok.copy()
     Xarr = np.stack([X[k] for k in EXO_NAMES])      # (9, B, N)

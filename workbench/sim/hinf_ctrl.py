@@ -19,8 +19,8 @@ import math
 import control
 import numpy as np
 
-from ..errors import ScenarioError
-from .linear import DiscreteLTI, discretize
+from workbench.errors import ScenarioError
+from workbench.sim.linear import DiscreteLTI, discretize
 
 __all__ = ["prepare_controller", "residualize_fast", "builtin_controller"]
 
@@ -81,8 +81,8 @@ def builtin_controller(design, k_p=5000.0):
     limit ``k_p < a1 a2 / b = 11 600``). Used for tests and when no
     synthesized controller is available; inputs ``(y1, y2)``.
     """
-    from ..lti import realize
-    from .reference import reference_tf
+    from workbench.lti.realize import realize
+    from workbench.sim.reference import reference_tf
 
     Gx = realize(reference_tf(design, "eq18"))
     A, B, C, D = (np.asarray(x, float) for x in (Gx.A, Gx.B, Gx.C, Gx.D))

@@ -91,7 +91,7 @@ import math
 
 import numpy as np
 
-from .linear import DiscreteLTI, zoh
+from workbench.sim.linear import DiscreteLTI, zoh
 
 __all__ = ["lambda_poly", "regressor_filters", "regressor", "regressor_advance", "lse_step", "rst_solve", "rst_blocks",
            "rst_linear_map", "rst_from_map", "polymul", "closed_loop_polys"]
@@ -121,7 +121,7 @@ def regressor_filters(design, h, lambda_1=2 * math.pi):
     # first-order hold for the sampled (continuous) y: the interval [t_{k-1}, t_k]
     # is integrated with y linear between y[k-1] and y[k] (both known at t_k);
     # u is truly piecewise constant (ZOH exact). Gam1 = int_0^h e^{A(h-s)} B s/h ds.
-    from .linear import expm_small
+    from workbench.sim.linear import expm_small
     M = np.zeros((5, 5))
     M[:3, :3], M[:3, 3:4], M[3, 4] = A * h, B * h, 1.0
     E = expm_small(M)

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .linear import zoh
+from workbench.sim.linear import zoh
 
 __all__ = ["plant_continuous", "plant_discrete", "actuator_step", "plant_step", "BIG"]
 

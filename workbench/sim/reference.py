@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import math
 
-from ..lti import TFSpec, realize
-from .linear import discretize
+from workbench.lti.realize import TFSpec, realize
+from workbench.sim.linear import discretize
 
 __all__ = ["reference_tf", "reference_block"]
 

@@ -9,8 +9,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from ..errors import ScenarioError
-from ..scenario_spec import DisturbanceSpec, EnvironmentSpec, FaultSpec, JumpSpec, ScenarioSpec
+from workbench.errors import ScenarioError
+from workbench.design.scenarios import DisturbanceSpec, EnvironmentSpec, FaultSpec, JumpSpec, ScenarioSpec
 
 __all__ = ["Scenario", "exogenous"]
 

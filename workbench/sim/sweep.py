@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-from .api import simulate_batch
-from .metrics import theoretical_I, theoretical_II
+from workbench.sim.api import simulate_batch
+from workbench.sim.metrics import theoretical_I, theoretical_II
 
 __all__ = ["rms_ratio_sweep"]
 

@@ -40,7 +40,7 @@ from dataclasses import dataclass, field
 from typing import Callable, Iterable
 from urllib.parse import urlparse
 
-from ..errors import WorkbenchError
+from workbench.errors import BatchError, SchedulerUnreachable, WorkbenchError
 
 __all__ = ["run_tasks", "Session", "BatchResult", "BatchError", "SchedulerUnreachable", "BLAS_ENV"]
 
@@ -53,12 +53,6 @@ BLAS_ENV = {
 }
 
 
-class BatchError(WorkbenchError, RuntimeError):
-    """A task raised, or the cluster failed; finished results are kept."""
-
-
-class SchedulerUnreachable(BatchError, ConnectionError):
-    """The ``--scheduler`` address does not answer."""
 
 
 @dataclass

@@ -27,8 +27,8 @@ from dataclasses import replace
 
 import numpy as np
 
-from .. import scenarios as _scen
-from .objective import CostWeights, cost, metrics_from_result
+from workbench.tune import scenarios as _scen
+from workbench.tune.objective import CostWeights, cost, metrics_from_result
 
 __all__ = ["evaluate_task", "synthetic_task", "simulate_candidate", "design_with", "load_cached", "code_hash"]
 
@@ -65,8 +65,8 @@ def _check_code(payload) -> None:
 @functools.lru_cache(maxsize=8)
 def load_cached(design_path: str, expected_hash: str | None = None):
     """(Design, TuningSpec) of a design file, once per process."""
-    from ..design import design_hash
-    from .spec import load
+    from workbench.design.model import design_hash
+    from workbench.design.tuning import load
 
     design, tspec = load(design_path)
     if expected_hash is not None and design_hash(design) != expected_hash:
@@ -77,7 +77,7 @@ def load_cached(design_path: str, expected_hash: str | None = None):
 
 @functools.lru_cache(maxsize=4)
 def _controller(key: str, text: str):
-    from ..report import statespace_from_dict
+    from workbench.artefacts import statespace_from_dict
 
     return statespace_from_dict(json.loads(text))
 
@@ -96,7 +96,7 @@ def design_with(design, e1: float, e2: float, t_p: float, G_m=None):
     replaced by the unity-DC-gain model at those parameters."""
     d = replace(design, supervisor=replace(design.supervisor, e1=float(e1), e2=float(e2), t_p=float(t_p)))
     if G_m is not None:
-        from .reference_model import ReferenceModelFamily
+        from workbench.design.reference_model import ReferenceModelFamily
 
         fam = ReferenceModelFamily.from_tf(design.mrac.G_m)
         if len(G_m) != fam.n:
@@ -131,7 +131,7 @@ def simulate_candidate(payload):
     -------
     (list of SimResult, list of ScenarioSpec, Design)
     """
-    from .. import sim
+    from workbench import sim
 
     design, tspec = load_cached(payload["design_path"], payload.get("design_hash"))
     scs = [_scen.generate(tspec, design.plant, payload["job_seed"], payload["split"], i)

@@ -51,7 +51,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import DesignError, WorkbenchError
+from workbench.errors import DesignError, JobFailed, WorkbenchError
 
 __all__ = ["Candidate", "make_candidates", "filter_admissible", "run_job", "JobFailed", "plot_cost_landscape",
            "plot_time_histories", "tuned_design_text", "worst_case_no_worse", "IMPROVEMENT_TARGET"]
@@ -59,9 +59,6 @@ __all__ = ["Candidate", "make_candidates", "filter_admissible", "run_job", "JobF
 IMPROVEMENT_TARGET = 0.10   # >= 10 % lower mean held-out cost, worst case no worse
 PROPOSALS_ID = "optimizer/proposals"   # the optimiser hook's proposals, kept in the store (resume)
 
-
-class JobFailed(WorkbenchError, RuntimeError):
-    """The job could not be completed (controller synthesis, simulator, cluster)."""
 
 
 @dataclass(frozen=True)
@@ -113,7 +110,7 @@ def make_candidates(design, tspec, seed: int) -> list:
         if tspec.tune_G_m:
             # a fourth dimension: G_m's speed (Eq. 9 with its fast poles scaled, log-uniform in
             # G_m_scale; the spec checked the range against the noise limit and the step)
-            from .reference_model import ReferenceModelFamily
+            from workbench.design.reference_model import ReferenceModelFamily
 
             fam = ReferenceModelFamily.from_tf(design.mrac.G_m)
             u4 = (rng.permutation(n) + rng.uniform(size=n)) / n
@@ -140,7 +137,7 @@ def filter_admissible(design, tspec, cands: list, log=print, checker=None, keep_
         ``Candidate.as_dict()`` plus ``origin`` and ``reason`` per rejected candidate.
     checker : RobustnessCheck
     """
-    from .robust import RobustnessCheck
+    from workbench.tune.robust import RobustnessCheck
 
     rc = checker if checker is not None else RobustnessCheck(design, tspec)
     cache, kept, rejected = {}, [], []
@@ -256,9 +253,9 @@ def tuned_design_text(text: str, cand: Candidate, note: str = "", G_m=None) -> s
         if section == "mrac" and G_m is not None:
             km = re.match(r"(\s*)G_m(\s*=\s*)(\{[^\n]*\})(\s*#.*)?(\r?\n)?$", ln)
             if km:
-                from .reference_model import toml_table
+                from workbench.design.reference_model import toml_table
 
-                from .reference_model import ReferenceModelFamily
+                from workbench.design.reference_model import ReferenceModelFamily
 
                 fam = ReferenceModelFamily.from_tf(G_m)
                 note_gm = f"  # tuned G_m: bandwidth (-45 deg) {fam.bandwidth_hz(fam.paper):.3g} Hz, unity DC gain"
@@ -372,7 +369,7 @@ def plot_time_histories(series: dict, *, axes=None):
 
 
 def _series_of(res) -> dict | None:
-    from .objective import _get
+    from workbench.tune.objective import _get
 
     src = [_get(res, "series", "signals", "timeseries") or {}, res]
 
@@ -394,8 +391,8 @@ def _series_of(res) -> dict | None:
 # the job
 # ---------------------------------------------------------------------------
 def _controller_dict(design):
-    from .. import pipeline
-    from ..report import statespace_to_dict
+    from workbench import pipeline
+    from workbench.artefacts import statespace_to_dict
 
     try:
         res = pipeline.run(design, riccati=False, analysis=False, validate=False)
@@ -452,12 +449,12 @@ def run_job(design_path, out, *, train=None, validate=None, seed=None, scheduler
     JobFailed, BatchError
         Failures during the job (finished tasks stay in the store).
     """
-    from ..design import design_hash
-    from ..report import atomic_write_json, atomic_write_text
-    from .batch import Session, run_tasks
-    from .evaluate import code_hash, evaluate_task
-    from .spec import load, spec_hash
-    from .store import ResultStore
+    from workbench.design.model import design_hash
+    from workbench.artefacts import atomic_write_json, atomic_write_text
+    from workbench.tune.batch import Session, run_tasks
+    from workbench.tune.evaluate import code_hash, evaluate_task
+    from workbench.design.tuning import load, spec_hash
+    from workbench.tune.store import ResultStore
 
     t0 = time.perf_counter()
     design_path = str(Path(design_path).resolve())
@@ -540,7 +537,7 @@ def run_job(design_path, out, *, train=None, validate=None, seed=None, scheduler
         optimize = None
         if relaxed:
             try:
-                from . import optimize  # noqa: F401  (optional)
+                from workbench.tune import optimize  # noqa: F401  (optional)
             except ImportError:
                 optimize = None
         optimizer_starts = None
@@ -637,7 +634,7 @@ def run_job(design_path, out, *, train=None, validate=None, seed=None, scheduler
         store.close()
         session.close()
 
-    from .reference_model import ReferenceModelFamily
+    from workbench.design.reference_model import ReferenceModelFamily
 
     fam = ReferenceModelFamily.from_tf(design.mrac.G_m)
     noise_hz = float(design.mrac.noise_limit_hz)
@@ -761,7 +758,7 @@ def _plots(out, cands, train_mean, paper, best, which, n_val, val, base, log) ->
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 
-    from ..report import atomic_savefig
+    from workbench.artefacts import atomic_savefig
 
     arts = {}
     fig, axs = plt.subplots(1, 2, figsize=(12, 4.8))
@@ -779,7 +776,7 @@ def _plots(out, cands, train_mean, paper, best, which, n_val, val, base, log) ->
     else:
         idx = 0
     try:
-        from .evaluate import simulate_candidate
+        from workbench.tune.evaluate import simulate_candidate
 
         series = {}
         for lab, c in (("paper", paper), ("tuned", best)):

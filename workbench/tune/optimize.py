@@ -50,8 +50,8 @@ import time
 
 import numpy as np
 
-from ..errors import ScenarioError
-from .relaxed import RelaxedModel, check_params, exact_costs
+from workbench.errors import ScenarioError
+from workbench.tune.relaxed import RelaxedModel, check_params, exact_costs
 
 __all__ = ["solve_relaxed", "optimize_starts", "propose_candidates", "benchmark", "SCHEDULE", "E2_MIN_RATIO", "LAST_RUN", "snap_t_p"]
 
@@ -299,12 +299,12 @@ def optimize_starts(design, scenarios, K, weights, starts, *, t_p_min, t_p_max, 
 
 def _controller(design, log):
     try:
-        from ..report import statespace_from_dict
-        from .job import _controller_dict
+        from workbench.artefacts import statespace_from_dict
+        from workbench.tune.job import _controller_dict
 
         return statespace_from_dict(_controller_dict(design)), "pipeline (as the job's workers)"
     except Exception as exc:  # noqa: BLE001
-        from ..sim.hinf_ctrl import builtin_controller
+        from workbench.sim.hinf_ctrl import builtin_controller
 
         log(f"relaxed optimizer: H-inf synthesis failed ({type(exc).__name__}: {exc}); builtin stand-in")
         return builtin_controller(design), "builtin stand-in"
@@ -331,10 +331,10 @@ def propose_candidates(design, train_results, *, spec, seed, n_train, n_scenario
     failure it logs, records it in :data:`LAST_RUN` and returns the paper's
     point only.
     """
-    from .. import scenarios as _scen
-    from .. import sim
-    from .job import Candidate
-    from .objective import CostWeights
+    from workbench.tune import scenarios as _scen
+    from workbench import sim
+    from workbench.tune.job import Candidate
+    from workbench.tune.objective import CostWeights
 
     sup = design.supervisor
     paper = (float(sup.e1), float(sup.e2), float(sup.t_p))
@@ -369,11 +369,11 @@ def propose_candidates(design, train_results, *, spec, seed, n_train, n_scenario
         gkw = {}
         fam = None
         if tune_gm:
-            from .reference_model import ReferenceModelFamily
+            from workbench.design.reference_model import ReferenceModelFamily
 
             fam = ReferenceModelFamily.from_tf(design.mrac.G_m)
             # fastest G_m pole: h w <= 0.5 (the simulator refuses h w > 1, engine.MAX_H_OMEGA)
-            from .robust import RobustnessCheck
+            from workbench.tune.robust import RobustnessCheck
 
             gkw = dict(tune_G_m=True, gm_bounds=fam.bounds(spec.G_m_factor, spec.G_m_damping, 0.5 / h),
                        noise_limit_hz=float(design.mrac.noise_limit_hz), robust=RobustnessCheck(design, spec))
@@ -421,12 +421,12 @@ def benchmark(design_path="designs/zhang2005.toml", n_train=4, n_val=8, seed=0, 
     IPOPT per start (over e1, e2, t_p and, with ``[tuning].tune_G_m``, G_m's
     poles), relaxed and exact costs (training and held-out) of each solution
     vs the paper's values. Returns a dict."""
-    from .. import scenarios as _scen
-    from .. import sim
-    from .job import make_candidates
-    from .objective import CostWeights
-    from .reference_model import ReferenceModelFamily
-    from .spec import load
+    from workbench.tune import scenarios as _scen
+    from workbench import sim
+    from workbench.tune.job import make_candidates
+    from workbench.tune.objective import CostWeights
+    from workbench.design.reference_model import ReferenceModelFamily
+    from workbench.design.tuning import load
 
     design, spec = load(design_path)
     K, ksrc = _controller(design, log)

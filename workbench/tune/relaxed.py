@@ -90,14 +90,14 @@ import time
 
 import numpy as np
 
-from ..errors import ScenarioError
-from ..sim.compiled import PAR_SHAPES, pack_params
-from ..sim.engine import EXO_NAMES, SimSettings, loop_step, run_batch
-from ..sim.linear import expm_squarings
-from ..sim.mrac import _ccf, rst_blocks, rst_from_map, rst_linear_map, rst_solve
-from ..sim.ops import CasadiOps
-from ..sim.scenario import exogenous
-from .objective import CostWeights
+from workbench.errors import ScenarioError
+from workbench.sim.compiled import PAR_SHAPES, pack_params
+from workbench.sim.engine import EXO_NAMES, SimSettings, loop_step, run_batch
+from workbench.sim.linear import expm_squarings
+from workbench.sim.mrac import _ccf, rst_blocks, rst_from_map, rst_linear_map, rst_solve
+from workbench.sim.ops import CasadiOps
+from workbench.sim.scenario import exogenous
+from workbench.tune.objective import CostWeights
 
 __all__ = ["RelaxedOps", "RelaxedModel", "check_params", "exact_costs", "split_point", "Y_NAMES", "RST_KEYS"]
 
@@ -151,7 +151,7 @@ def check_params(q, h, t_p_min=None):
 
 
 def _design_with(design, q, gm=None):
-    from .evaluate import design_with
+    from workbench.tune.evaluate import design_with
 
     return design_with(design, *q[:3], gm)
 
@@ -199,8 +199,8 @@ def exact_costs(design, scenarios, K, q, weights, settings=SimSettings(), backen
     (``g``: G_m parameters, :mod:`workbench.tune.reference_model`) on
     ``scenarios`` through the exact simulator (the same path as the batch
     job's :func:`~workbench.tune.evaluate.evaluate_task`)."""
-    from .. import sim
-    from .evaluate import _row
+    from workbench import sim
+    from workbench.tune.evaluate import _row
 
     res = sim.simulate_batch(_design_with(design, q, split_point(q)[1]), list(scenarios), controller=K, mode="hybrid",
                              bumpless=True, settings=settings, backend=backend)
@@ -244,7 +244,7 @@ class RelaxedModel:
                  settings=SimSettings(), exact=False, parallel=None):
         import casadi as ca
 
-        from .reference_model import ReferenceModelFamily
+        from workbench.design.reference_model import ReferenceModelFamily
 
         t0 = time.perf_counter()
         scs = list(scenarios)

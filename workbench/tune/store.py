@@ -21,15 +21,12 @@ import time
 from pathlib import Path
 from typing import Iterable, Mapping
 
-from ..errors import WorkbenchError
+from workbench.errors import StoreMismatch, WorkbenchError
 
 __all__ = ["ResultStore", "StoreMismatch", "DB_NAME"]
 
 DB_NAME = "results.sqlite"
 
-
-class StoreMismatch(WorkbenchError, ValueError):
-    """The store in DIR belongs to a different job (design, seed or sizes)."""
 
 
 class ResultStore:

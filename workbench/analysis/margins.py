@@ -1,0 +1,429 @@
+r"""Loop margins (classical and disk) and a μ-based robustness report.
+
+Loop convention: negative feedback around ``L = K G`` broken at the plant
+input; for a MIMO loop a *loop-at-a-time* margin breaks one input channel
+``j`` with the other loops closed:
+
+.. math:: L_j = L_{jj} - L_{j r} (I + L_{r r})^{-1} L_{r j}.
+
+Disk margin (skew σ = 0, "balanced"): the largest α such that the loop stays
+stable for every complex gain in the disk with real-axis intercepts
+``[(1 − α/2)/(1 + α/2), (1 + α/2)/(1 − α/2)]``,
+
+.. math:: α = 1 / \max_ω |S(jω) − ½|, \quad S = (1 + L)^{-1},
+
+(for simultaneous MIMO perturbations ``α = 1/\max_ω μ(S − I/2)`` with a
+diagonal complex structure).  Disk gain margin
+``20 log10((1 + α/2)/(1 − α/2))`` dB, disk phase margin ``2 atan(α/2)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from workbench.errors import SystemShapeError
+
+__all__ = ["LoopMargins", "loop_margins", "classical_margins", "break_loop", "disk_margin", "DiskMargin",
+           "RobustReport", "robust_report"]
+
+
+@dataclass(frozen=True)
+class DiskMargin:
+    """Symmetric (σ = 0) disk margin.
+
+    Attributes
+    ----------
+    alpha : float
+        Disk size α (``inf`` if ``S ≡ ½``, 0 if the loop is unstable).
+    gain_margin_db : float
+        ``20 log10((1 + α/2)/(1 − α/2))`` (``inf`` for α ≥ 2).
+    phase_margin_deg : float
+        ``2 atan(α/2)`` in degrees.
+    frequency : float
+        Where ``|S − ½|`` (or μ) peaks, rad/s.
+    method : str
+        ``"siso"`` (|S − ½| peak, refined) or ``"mu"`` (simultaneous MIMO).
+    """
+
+    alpha: float
+    gain_margin_db: float
+    phase_margin_deg: float
+    frequency: float
+    method: str
+
+
+@dataclass(frozen=True)
+class LoopMargins:
+    """Classical and disk margins of one loop.
+
+    Attributes
+    ----------
+    gain_margin_db : float
+        Classical gain margin in dB (``inf`` when the phase never crosses −180°).
+    phase_crossover : float
+        Frequency of the gain margin (rad/s, ``nan`` if none).
+    phase_margin_deg : float
+        Classical phase margin in degrees (``inf`` when |L| never crosses 1).
+    gain_crossover : float
+        Frequency of the phase margin (rad/s, ``nan`` if none).
+    disk : DiskMargin
+    closed_loop_stable : bool
+        Stability of ``(1 + L)^{-1}`` (margins are meaningful only when True).
+    channel : int or None
+        Broken input channel of a MIMO loop (None for SISO).
+    crosscheck : dict
+        ``control.disk_margins`` on the same grid (``alpha``, ``gm_db``,
+        ``pm_deg``), as independent evidence.
+    """
+
+    gain_margin_db: float
+    phase_crossover: float
+    phase_margin_deg: float
+    gain_crossover: float
+    disk: DiskMargin
+    closed_loop_stable: bool
+    channel: int | None
+    crosscheck: dict
+
+
+def break_loop(L, channel: int):
+    """Loop-at-a-time transfer ``L_j`` (SISO) of a square MIMO loop with the others closed."""
+    import control
+    L = control.ss(L)
+    if L.ninputs != L.noutputs:
+        raise SystemShapeError(f"the loop L = K G must be square, got {L.noutputs}x{L.ninputs}")
+    n = L.ninputs
+    if not (0 <= channel < n):
+        raise SystemShapeError(f"channel must be in 0..{n - 1}, got {channel}")
+    if n == 1:
+        return L
+    r = [i for i in range(n) if i != channel]
+    Ljj = L[channel, channel]
+    Ljr = L[[channel], r]
+    Lrj = L[r, [channel]]
+    Lrr = L[r, r]
+    I = control.ss([], [], [], np.eye(n - 1))
+    out = Ljj - Ljr * control.feedback(I, Lrr) * Lrj
+    try:
+        out = control.minreal(out, verbose=False)
+    except Exception:  # pragma: no cover - minreal is an optional nicety
+        pass
+    return out
+
+
+def _disk_from_alpha(alpha, w, method):
+    a = float(alpha)
+    gm = np.inf if a >= 2 * (1 - 1e-9) else 20 * np.log10((1 + a / 2) / (1 - a / 2))
+    pm = np.degrees(2 * np.arctan(a / 2)) if np.isfinite(a) else 180.0
+    return DiskMargin(alpha=a, gain_margin_db=float(gm), phase_margin_deg=float(pm), frequency=float(w),
+                      method=method)
+
+
+def _grid(L, omega):
+    import control
+    if omega is not None:
+        return np.asarray(omega, float).ravel()
+    p = np.abs(np.asarray(control.ss(L).poles()))
+    p = p[p > 1e-9]
+    lo = np.floor(np.log10(p.min())) - 2 if p.size else -3
+    hi = np.ceil(np.log10(p.max())) + 2 if p.size else 3
+    return np.logspace(lo, hi, 2000)
+
+
+def disk_margin(L, omega=None) -> DiskMargin:
+    r"""Symmetric disk margin of a loop (SISO: exact peak; MIMO: simultaneous, via μ).
+
+    Parameters
+    ----------
+    L : control.StateSpace or TransferFunction
+        Loop transfer (square).
+    omega : array, optional
+        Frequency grid; for SISO the worst grid point is refined by a bounded
+        scalar search between its neighbours.
+
+    Returns
+    -------
+    DiskMargin
+
+    Notes
+    -----
+    SISO: :math:`α = 1/\max_ω |S − ½|`; MIMO: :math:`α = 1/\max_ω μ_Δ(S − I/2)`
+    with Δ = diag(δ_1, ..., δ_n), δ_i complex (μ upper bound, so α is a
+    guaranteed lower bound on the true disk margin on the grid).
+    """
+    import control
+    from scipy.optimize import minimize_scalar
+    from workbench.analysis.mu import frequency_response, mu_bounds
+    from workbench.lti.norms import is_stable
+    L = control.ss(L)
+    if L.ninputs != L.noutputs:
+        raise SystemShapeError(f"the loop must be square, got {L.noutputs}x{L.ninputs}")
+    n = L.ninputs
+    I = control.ss([], [], [], np.eye(n))
+    S = control.feedback(I, L)
+    if not is_stable(S):
+        return _disk_from_alpha(0.0, np.nan, "unstable")
+    w = _grid(L, omega)
+    F = frequency_response(S, w) - 0.5 * np.eye(n)
+    if n == 1:
+        mag = np.abs(F[:, 0, 0])
+        k = int(np.argmax(mag))
+        best_w, best = w[k], mag[k]
+        a, b = w[max(k - 1, 0)], w[min(k + 1, len(w) - 1)]
+        if b > a:
+            f = lambda lw: -abs(frequency_response(S, [np.exp(lw)])[0, 0, 0] - 0.5)
+            r = minimize_scalar(f, bounds=(np.log(max(a, 1e-300)), np.log(b)), method="bounded",
+                                options={"xatol": 1e-10})
+            if -r.fun > best:
+                best_w, best = float(np.exp(r.x)), -r.fun
+        return _disk_from_alpha(np.inf if best == 0 else 1.0 / best, best_w, "siso")
+    res = mu_bounds(F, [(1, 1)] * n, w)
+    return _disk_from_alpha(np.inf if res.peak_upper == 0 else 1.0 / res.peak_upper, res.peak_omega, "mu")
+
+
+def classical_margins(L, omega):
+    r"""Smallest gain margin and phase margin of a SISO loop, from crossings
+    of its frequency response located on ``omega`` and refined by Brent's
+    method on the exact response.
+
+    :func:`control.stability_margins` works on the polynomial form of a
+    state-space model; for the paper's 23-state loop (poles from 1e-5 to
+    3e4 rad/s) that conversion loses the crossings and it returns ``inf``
+    for both margins. Here every crossing is bracketed on the grid:
+    ``|L(jω)| = 1`` (phase margin ``180° + ∠L``) and ``Im L(jω) = 0`` with
+    ``Re L < 0`` (gain margin ``1/|L|``).
+
+    Returns
+    -------
+    (gm, pm_deg, w_pc, w_gc)
+        ``gm`` as a ratio (``inf`` when the phase never crosses −180°),
+        ``pm_deg`` in degrees (``inf`` when |L| never crosses 1).
+    """
+    from scipy.optimize import brentq
+
+    from workbench.analysis.mu import frequency_response
+
+    w = np.asarray(omega, float)
+    Lw = frequency_response(L, w)[:, 0, 0]
+
+    def Lof(x):
+        return frequency_response(L, [x])[0, 0, 0]
+
+    def roots(fun, vals):
+        out = []
+        for k in np.nonzero(np.sign(vals[:-1]) * np.sign(vals[1:]) < 0)[0]:
+            try:
+                out.append(brentq(lambda lw: fun(np.exp(lw)), np.log(w[k]), np.log(w[k + 1]), xtol=1e-13))
+            except ValueError:
+                continue
+        return [float(np.exp(r)) for r in out]
+
+    gm, wpc = np.inf, np.nan
+    for x in roots(lambda x: Lof(x).imag, Lw.imag):
+        Lx = Lof(x)
+        if Lx.real < 0 and 1.0 / abs(Lx) < gm:
+            gm, wpc = 1.0 / abs(Lx), x
+    pm, wgc = np.inf, np.nan
+    for x in roots(lambda x: abs(Lof(x)) - 1.0, np.abs(Lw) - 1.0):
+        ph = float(np.degrees(np.angle(Lof(x))))
+        m = (180.0 + ph) % 360.0
+        m = m - 360.0 if m > 180.0 else m
+        if abs(m) < abs(pm):
+            pm, wgc = m, x
+    return gm, pm, wpc, wgc
+
+
+def loop_margins(L, *, channel: int | None = None, omega=None) -> LoopMargins:
+    r"""Gain, phase and disk margins of ``L = K G`` at the plant input.
+
+    Parameters
+    ----------
+    L : control.StateSpace or TransferFunction
+        Loop transfer, negative feedback.  SISO, or square MIMO with ``channel``.
+    channel : int, optional
+        Input channel broken for a MIMO loop (loop-at-a-time, others closed).
+    omega : array, optional
+        Grid for the disk margin and its cross-check.
+
+    Returns
+    -------
+    LoopMargins
+
+    Notes
+    -----
+    The classical margins come from :func:`classical_margins` (gain margin
+    ``1/|L(jω_pc)|`` at ``∠L = −180°``, phase margin ``180° + ∠L(jω_gc)``
+    at ``|L| = 1``, crossings refined on the exact response); the disk margin from
+    :func:`disk_margin`, cross-checked with :func:`control.disk_margins`.
+    """
+    import control
+    from workbench.lti.norms import is_stable
+    L = control.ss(L)
+    if L.ninputs != L.noutputs:
+        raise SystemShapeError(f"the loop L = K G must be square, got {L.noutputs}x{L.ninputs}")
+    if L.ninputs > 1:
+        if channel is None:
+            raise SystemShapeError("a MIMO loop needs channel= (the plant input to break); "
+                                   "use disk_margin(L) for simultaneous perturbations")
+        Lj = break_loop(L, channel)
+    else:
+        if channel not in (None, 0):
+            raise SystemShapeError(f"a SISO loop has only channel 0, got {channel}")
+        Lj, channel = L, None
+    w = _grid(Lj, omega)
+    gm, pm, wpc, wgc = classical_margins(Lj, w)
+    gm_db = float(np.inf if (gm is None or not np.isfinite(gm)) else 20 * np.log10(gm))
+    pm = float(np.inf if (pm is None or not np.isfinite(pm)) else pm)
+    dm = disk_margin(Lj, w)
+    one = control.ss([], [], [], [[1.0]])
+    stable = bool(is_stable(control.feedback(one, Lj)))
+    try:
+        a, g, p = control.disk_margins(Lj, w)
+        cross = {"alpha": float(a), "gm_db": float(g), "pm_deg": float(p)}
+    except Exception as exc:  # pragma: no cover - evidence only
+        cross = {"error": repr(exc)}
+    return LoopMargins(gain_margin_db=gm_db, phase_crossover=float(wpc) if np.isfinite(gm_db) else np.nan,
+                       phase_margin_deg=pm, gain_crossover=float(wgc) if np.isfinite(pm) else np.nan,
+                       disk=dm, closed_loop_stable=stable, channel=channel, crosscheck=cross)
+
+
+@dataclass(frozen=True)
+class RobustReport:
+    r"""Nominal performance, robust stability and robust performance of a closed loop.
+
+    Attributes
+    ----------
+    omega : ndarray
+        Frequency grid (rad/s) of the three curves.
+    nominal_performance : ndarray
+        σ̄(N_perf(jω)), the performance channel alone.
+    nominal_performance_peak, nominal_performance_omega : float
+    robust_stability : MuResult
+        μ of the uncertainty channel over the uncertainty blocks.
+    robust_performance : MuResult
+        μ of ``[unc; perf]`` over the uncertainty blocks plus the full performance block.
+    stability_margin : float
+        ``1/μ̄_RS`` peak: every structured Δ with σ̄(Δ) < this keeps the loop stable
+        (a guaranteed value because μ̄ is an upper bound).
+    stability_margin_upper : float
+        ``1/μ_RS`` lower-bound peak: a destabilising Δ of this size exists.
+    stability_margin_omega : float
+        Where μ_RS peaks.
+    rp_peak : float
+        Robust performance upper-bound peak (≤ 1: robust performance holds).
+    """
+
+    omega: np.ndarray
+    nominal_performance: np.ndarray
+    nominal_performance_peak: float
+    nominal_performance_omega: float
+    robust_stability: object
+    robust_performance: object
+    stability_margin: float
+    stability_margin_upper: float
+    stability_margin_omega: float
+    rp_peak: float
+
+
+def robust_report(closed_loop, blocks, perf_rows, perf_cols, unc_rows, unc_cols, omega=None, **mu_options):
+    r"""Nominal performance, robust stability (μ_RS), robust performance (μ_RP).
+
+    Parameters
+    ----------
+    closed_loop : control.StateSpace or (n, rows, cols) frequency response
+    blocks : BlockStructure or mussv list
+        Either the uncertainty structure of the ``unc`` channel (the RP
+        structure then adds one complex full ``len(perf_cols) × len(perf_rows)``
+        performance block), or the full RP structure over ``[unc; perf]``
+        (its leading blocks must then exactly cover the ``unc`` channel).
+    perf_rows, perf_cols, unc_rows, unc_cols : sequence of int
+        Index lists into the closed loop's outputs (rows) and inputs (cols).
+        For the paper's loop (rows [z, e1, e2], cols [w, d1..d4]):
+        ``unc_rows=[0], unc_cols=[0], perf_rows=[1, 2], perf_cols=[1, 2, 3, 4]``.
+    omega : array, optional
+        Frequencies (for an array input: labels of its frequencies).
+    **mu_options
+        Passed to :func:`workbench.mu.mu_bounds`.
+
+    Returns
+    -------
+    RobustReport
+
+    Notes
+    -----
+    NP: :math:`\max_ω σ̄(N_{22})`; RS: :math:`\max_ω μ_{Δ_u}(N_{11})`, stability
+    margin :math:`1/\max_ω μ_{Δ_u}(N_{11})`; RP: :math:`\max_ω μ_{diag(Δ_u, Δ_p)}(N)`.
+    """
+    import control
+    from workbench.analysis.mu import as_block_structure, frequency_response, mu_bounds, _default_grid, Block, BlockStructure
+    idx = {}
+    for name, v in (("perf_rows", perf_rows), ("perf_cols", perf_cols), ("unc_rows", unc_rows),
+                    ("unc_cols", unc_cols)):
+        arr = np.asarray(v, dtype=int).ravel()
+        if arr.size == 0:
+            raise SystemShapeError(f"{name} must list at least one index")
+        idx[name] = arr
+    if isinstance(closed_loop, (control.StateSpace, control.TransferFunction)):
+        ss = control.ss(closed_loop)
+        nout, nin = ss.noutputs, ss.ninputs
+    else:
+        arr = np.asarray(closed_loop, complex)
+        if arr.ndim == 2:
+            arr = arr[None]
+        if arr.ndim != 3:
+            raise SystemShapeError(f"closed_loop must be an LTI system or an (n, rows, cols) array, got {arr.shape}")
+        ss = None
+        nout, nin = arr.shape[1:]
+    for name, lim in (("perf_rows", nout), ("unc_rows", nout), ("perf_cols", nin), ("unc_cols", nin)):
+        a = idx[name]
+        if a.min() < 0 or a.max() >= lim:
+            raise SystemShapeError(f"{name}={a.tolist()} out of range for a closed loop with "
+                                   f"{nout} outputs and {nin} inputs")
+    rows = np.concatenate([idx["unc_rows"], idx["perf_rows"]])
+    cols = np.concatenate([idx["unc_cols"], idx["perf_cols"]])
+    if len(set(rows.tolist())) != rows.size or len(set(cols.tolist())) != cols.size:
+        raise SystemShapeError("the uncertainty and performance channels overlap (repeated row/col index)")
+    bs = as_block_structure(blocks)
+    nu_r, nu_c = idx["unc_rows"].size, idx["unc_cols"].size
+    npr, npc = idx["perf_rows"].size, idx["perf_cols"].size
+    if bs.m_shape == (nu_r, nu_c):
+        bs_rs = bs
+        bs_rp = BlockStructure(bs.blocks + (Block("full", npc, npr),))
+    elif bs.m_shape == (nu_r + npr, nu_c + npc):
+        acc_r = acc_c = 0
+        k = 0
+        while k < len(bs.blocks) and (acc_r, acc_c) != (nu_r, nu_c):
+            acc_r += bs.blocks[k].cols
+            acc_c += bs.blocks[k].rows
+            k += 1
+        if (acc_r, acc_c) != (nu_r, nu_c) or k == len(bs.blocks):
+            raise SystemShapeError(f"the leading blocks of {bs.mussv()} do not exactly cover the "
+                                   f"{nu_r}x{nu_c} uncertainty channel")
+        bs_rs = BlockStructure(bs.blocks[:k])
+        bs_rp = bs
+    else:
+        raise SystemShapeError(
+            f"blocks {bs.mussv()} need M of shape {bs.m_shape}; expected the uncertainty channel "
+            f"{(nu_r, nu_c)} or the whole [unc; perf] channel {(nu_r + npr, nu_c + npc)}")
+    if ss is not None:
+        w = _default_grid(ss) if omega is None else np.asarray(omega, float).ravel()
+        F = frequency_response(ss, w)
+    else:
+        F = arr
+        w = np.full(F.shape[0], np.nan) if omega is None else np.asarray(omega, float).ravel()
+    rp = mu_bounds(F[:, rows][:, :, cols], bs_rp, w, **mu_options) if ss is None else \
+        mu_bounds(ss[rows.tolist(), cols.tolist()], bs_rp, w, **mu_options)
+    rs = mu_bounds(F[:, idx["unc_rows"]][:, :, idx["unc_cols"]], bs_rs, w, **mu_options) if ss is None else \
+        mu_bounds(ss[idx["unc_rows"].tolist(), idx["unc_cols"].tolist()], bs_rs, w, **mu_options)
+    wn = rp.omega
+    Fn = F if ss is None else frequency_response(ss, wn)
+    npv = np.linalg.norm(Fn[:, idx["perf_rows"]][:, :, idx["perf_cols"]], 2, axis=(1, 2))
+    k = int(np.argmax(npv))
+    return RobustReport(
+        omega=wn, nominal_performance=npv, nominal_performance_peak=float(npv[k]),
+        nominal_performance_omega=float(wn[k]), robust_stability=rs, robust_performance=rp,
+        stability_margin=float(np.inf if rs.peak_upper == 0 else 1.0 / rs.peak_upper),
+        stability_margin_upper=float(np.inf if rs.peak_lower == 0 else 1.0 / rs.peak_lower),
+        stability_margin_omega=rs.peak_omega, rp_peak=rp.peak_upper)

@@ -1,0 +1,184 @@
+"""``python -m workbench.check DESIGN.toml [--baseline FILE]`` — regression
+test of robustness margins.
+
+Re-synthesizes and re-analyses the design (the same :func:`workbench.pipeline.run`
+that ``synthesize`` uses), then compares
+
+* every entry of the design's ``[requirements]`` table
+  (``<metric>_max`` / ``<metric>_min``), and
+* every metric stored in the baseline file (default
+  ``designs/NAME.baseline.json`` beside the design) within its relative
+  tolerance,
+
+prints one table, and exits non-zero naming each check that failed. This is
+the command to put in a CI job.
+
+Exit status: 0 all checks pass; 1 a requirement or baseline check failed;
+2 bad design or baseline file; 3 infeasible; 4 solver/verification failure.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import traceback
+from dataclasses import dataclass
+from pathlib import Path
+
+from workbench.errors import DesignError, WorkbenchError
+
+EXIT_OK, EXIT_CHECK_FAILED, EXIT_DESIGN = 0, 1, 2
+
+# metrics stored in a baseline, with the relative tolerance used when the
+# baseline file gives none: tight for quantities fixed by linear algebra on
+# the verified controller, looser where an interior-point solver's
+# tolerance enters (γ, μ), exact for the controller order.  The reduced
+# order is the smallest whose truncation stays within the γ budget, so it
+# moves with the solver's last digits: the same code and package versions
+# gave 10 states on one CPU and 8 on another (AMD EPYC) for controllers 4e-5
+# apart in γ; ±25 % keeps a real change (e.g. 10 -> 16) visible.
+BASELINE_METRICS = {
+    "gamma": 0.01, "gamma_reduced": 0.02, "gamma_discrete": 0.02,
+    "mu_upper_peak": 0.02, "robust_performance_mu": 0.02, "robust_stability_margin": 0.02,
+    "gain_margin_db": 0.05, "phase_margin_deg": 0.05, "disk_margin": 0.05,
+    "controller_order": 0.0, "reduced_order": 0.25,
+}
+
+
+@dataclass(frozen=True)
+class CheckRow:
+    """One line of the check table."""
+
+    name: str
+    value: float | None
+    expected: str
+    passed: bool
+    source: str  # "requirement" or "baseline"
+
+
+def _num(v):
+    if isinstance(v, (int, float)) and not isinstance(v, bool):
+        return float(v)
+    if v in ("inf", "-inf", "nan"):
+        return float(v)
+    return None
+
+
+def compare(report: dict, requirements, baseline: dict | None) -> list[CheckRow]:
+    """Compare a pipeline report with requirements and a baseline.
+
+    Parameters
+    ----------
+    report : dict
+        :meth:`workbench.pipeline.PipelineResult.report` output.
+    requirements : sequence of :class:`workbench.design.Requirement`
+    baseline : dict or None
+        ``{"metrics": {name: value}, "rtol": {name: tol}}``.
+
+    Returns
+    -------
+    list of CheckRow
+    """
+    rows = []
+    for r in requirements:
+        v = _num(report.get(r.metric))
+        op = "<=" if r.kind == "max" else ">="
+        rows.append(CheckRow(f"{r.metric}_{r.kind}", v, f"{op} {r.bound:g}",
+                             v is not None and r.holds(v), "requirement"))
+    if baseline:
+        tols = dict(BASELINE_METRICS, **baseline.get("rtol", {}))
+        for name, ref in baseline.get("metrics", {}).items():
+            v = _num(report.get(name))
+            ref = _num(ref)
+            tol = tols.get(name, 0.02)
+            ok = (v is not None and ref is not None and
+                  (v == ref or (math.isfinite(v) and math.isfinite(ref) and abs(v - ref) <= tol * max(abs(ref), 1e-12))))
+            rows.append(CheckRow(name, v, f"{ref:.6g} ± {100 * tol:g}%" if ref is not None else "?", ok, "baseline"))
+    return rows
+
+
+def format_table(rows) -> str:
+    w = max([len(r.name) for r in rows] + [6])
+    out = [f"{'check':{w}s}  {'value':>12s}  {'expected':>18s}  {'source':11s}  result"]
+    for r in rows:
+        val = "missing" if r.value is None else f"{r.value:.6g}"
+        out.append(f"{r.name:{w}s}  {val:>12s}  {r.expected:>18s}  {r.source:11s}  {'ok' if r.passed else 'FAIL'}")
+    return "\n".join(out)
+
+
+def baseline_from_report(report: dict) -> dict:
+    return {"metrics": {k: report[k] for k in BASELINE_METRICS if _num(report.get(k)) is not None},
+            "rtol": dict(BASELINE_METRICS),
+            "note": "written by python -m workbench.check --update-baseline; edit rtol per metric if needed"}
+
+
+def load_baseline(path: Path) -> dict | None:
+    if not path.exists():
+        return None
+    try:
+        data = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise DesignError(str(path), f"baseline is not valid JSON: {exc}") from None
+    if not isinstance(data, dict) or not isinstance(data.get("metrics", {}), dict):
+        raise DesignError(f"{path}.metrics", "expected a table of metric -> value")
+    return data
+
+
+def build_parser():
+    p = argparse.ArgumentParser(prog="python -m workbench.check", description=__doc__.split("\n\n")[0],
+                                epilog="Exit status: 0 pass, 1 a check failed, 2 bad design/baseline, 3 infeasible, 4 solver failure.")
+    p.add_argument("design", help="design file (TOML)")
+    p.add_argument("--baseline", default=None, help="baseline JSON (default: DESIGN with .baseline.json)")
+    p.add_argument("--update-baseline", action="store_true", help="write the current metrics as the new baseline")
+    p.add_argument("--no-baseline", action="store_true", help="check the [requirements] table only")
+    p.add_argument("--debug", action="store_true", help="show tracebacks")
+    return p
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    design_path = Path(args.design)
+    bpath = Path(args.baseline) if args.baseline else design_path.with_suffix(".baseline.json")
+    try:
+        from workbench.design.model import load
+        from workbench.pipeline import run
+        from workbench.artefacts import atomic_write_json, to_jsonable
+
+        design = load(design_path)
+        baseline = None if args.no_baseline else load_baseline(bpath)
+        res = run(design, riccati=False, analysis=True, validate=False)
+        if res.exit_code != 0:
+            print(f"error: {res.failure}", file=sys.stderr)
+            return res.exit_code
+        rep = to_jsonable(res.report())
+    except DesignError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        if args.debug:
+            traceback.print_exc()
+        return EXIT_DESIGN
+    except (WorkbenchError, ValueError, OSError) as exc:
+        print(f"error: {type(exc).__name__}: {exc}", file=sys.stderr)
+        if args.debug:
+            traceback.print_exc()
+        return 4
+    if args.update_baseline:
+        atomic_write_json(bpath, baseline_from_report(rep))
+        print(f"wrote baseline {bpath}")
+        baseline = load_baseline(bpath)
+    rows = compare(rep, design.requirements, baseline)
+    print(f"{design.name}: {len(rows)} checks")
+    if rows:
+        print(format_table(rows))
+    failed = [r.name for r in rows if not r.passed]
+    if failed:
+        print(f"FAILED: {', '.join(failed)}", file=sys.stderr)
+        return EXIT_CHECK_FAILED
+    if not rows:
+        print("note: no [requirements] and no baseline; nothing was checked", file=sys.stderr)
+    return EXIT_OK
+
+
+if __name__ == "__main__":
+    sys.exit(main())

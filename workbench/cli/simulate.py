@@ -1,0 +1,179 @@
+"""``python -m workbench.simulate DESIGN --scenario NAME --out DIR [--controller FILE]``
+
+Runs one named scenario of the design through :func:`workbench.sim.simulate`
+and writes ``DIR/metrics.json`` and ``DIR/<scenario>.png`` (atomically).
+
+``--controller`` is a JSON file ``{"A", "B", "C", "D", "dt"}`` (``dt`` 0 or
+absent = continuous) with inputs ``(y1 = x-z, y2 = z'')``, or the word
+``builtin`` for the stand-in controller of
+:func:`workbench.sim.hinf_ctrl.builtin_controller`. Without it the CLI
+tries the synthesis pipeline (``workbench.hinf``, imported lazily here
+only) and falls back to ``builtin`` if synthesis does not give a verified
+controller (``metrics.json["controller_source"]`` says which).
+
+Exit codes: 0 ok, 2 bad design / scenario / controller file, 4 the
+simulation diverged or failed. ``--debug`` shows tracebacks.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import time
+import traceback
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["main", "load_controller", "write_atomic"]
+
+
+def write_atomic(path: Path, data: bytes):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def load_controller(path):
+    import control
+
+    try:
+        d = json.loads(Path(path).read_text())
+        if "A" not in d and "discrete" in d:
+            # a controller.json written by `python -m workbench.synthesize`:
+            # run the implementable (reduced, discretized) controller
+            d = d["discrete"]
+        A, B, C, D = (np.atleast_2d(np.asarray(d[k], float)) for k in ("A", "B", "C", "D"))
+        dt = d.get("dt", 0) or 0
+    except FileNotFoundError:
+        raise ValueError(f"--controller: file not found: {path}") from None
+    except (KeyError, ValueError, TypeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"--controller: {path} is not a controller JSON with A, B, C, D[, dt]: {exc}") from None
+    if A.size == 0:
+        A = np.zeros((0, 0))
+    return control.ss(A, B, C, D, dt) if dt else control.ss(A, B, C, D)
+
+
+def _synthesize(design):
+    """Lazy synthesis through the same pipeline as ``workbench.synthesize``:
+    the verified, reduced, discretized controller."""
+    try:
+        from workbench.pipeline import run
+    except ImportError as exc:
+        return None, f"no synthesis available ({exc})"
+    try:
+        res = run(design, riccati=False, analysis=False, validate=False)
+    except Exception as exc:  # noqa: BLE001 - any synthesis failure -> fallback, reported
+        return None, f"synthesis failed: {type(exc).__name__}: {exc}"
+    if res.exit_code != 0:
+        return None, f"synthesis failed: {res.failure}"
+    return res.K_implementable, "workbench.pipeline (LMI, reduced, discretized)"
+
+
+def _fig8(design, K, sc):
+    from workbench.sim.sweep import rms_ratio_sweep
+
+    return rms_ratio_sweep(design, K, sc)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m workbench.simulate", description=__doc__.split("\n")[0])
+    ap.add_argument("design")
+    ap.add_argument("--scenario", required=True)
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--controller")
+    ap.add_argument("--mode", choices=("hybrid", "hinf", "mrac"))
+    ap.add_argument("--no-bumpless", action="store_true")
+    ap.add_argument("--debug", action="store_true")
+    a = ap.parse_args(argv)
+    t0 = time.perf_counter()
+    from workbench.design.model import load
+    from workbench.errors import DesignError, ScenarioError
+    from workbench.sim import Scenario, simulate
+    from workbench.sim.hinf_ctrl import builtin_controller
+
+    out = Path(a.out)
+    try:
+        design = load(a.design)
+        sc = Scenario.from_design(design, a.scenario)
+        if a.controller == "builtin":
+            K, src = builtin_controller(design), "builtin stand-in (workbench.sim.hinf_ctrl.builtin_controller)"
+        elif a.controller:
+            K, src = load_controller(a.controller), a.controller
+        else:
+            K, why = _synthesize(design)
+            src = why
+            if K is None:
+                K = builtin_controller(design)
+                src = f"builtin stand-in ({why})"
+                print(f"warning: {why}; using the builtin stand-in controller", file=sys.stderr)
+    except (DesignError, ScenarioError, ValueError, TypeError) as exc:
+        if a.debug:
+            traceback.print_exc()
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    try:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+        from workbench.sim.plots import plot_fig8, plot_run
+
+        metrics = {"scenario": a.scenario, "controller_source": src}
+        if a.scenario == "fig8":
+            freqs, ratios, status = _fig8(design, K, sc)
+            metrics.update(status=status, sim_seconds=sc.duration_s * len(freqs) * 2, frequency_hz=freqs,
+                           rms_ratio=ratios, switch_times_s=[], control_jump_at_switch_v=[],
+                           rms_window_s=list(sc.window))
+            fig, ax = plt.subplots(figsize=(7, 4.5))
+            plot_fig8(freqs, ratios, ax=ax)
+            ax.set_title("Fig. 8: acceleration RMS ratio")
+        else:
+            kw = {}
+            if a.mode:
+                kw["mode"] = a.mode
+            if a.no_bumpless:
+                kw["bumpless"] = False
+            r = simulate(design, sc, controller=K, **kw)
+            metrics.update(r.metrics)
+            metrics["status"] = r.status
+            metrics["events"] = r.events
+            metrics["mode"], metrics["bumpless"] = r.mode, r.bumpless
+            fig, axes = plt.subplots(5, 1, sharex=True, figsize=(9, 12))
+            plot_run(r, axes=axes, design=design)
+            axes[0].set_title(f"{a.scenario}: mode {r.mode}, bumpless {r.bumpless}")
+        import io
+
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=110)
+        plt.close(fig)
+        write_atomic(out / f"{a.scenario}.png", buf.getvalue())
+        metrics["wall_seconds"] = time.perf_counter() - t0
+        write_atomic(out / "metrics.json", json.dumps(metrics, indent=2, default=float).encode())
+    except (ScenarioError, ValueError) as exc:
+        if a.debug:
+            traceback.print_exc()
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except Exception as exc:  # noqa: BLE001
+        if a.debug:
+            traceback.print_exc()
+        print(f"error: simulation failed: {exc}", file=sys.stderr)
+        return 4
+    if metrics.get("status") != "ok":
+        print(f"error: {metrics['status']}", file=sys.stderr)
+        return 4
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,113 @@
+"""``python -m workbench.tune DESIGN.toml --out DIR [options]``.
+
+Tunes the hybrid supervisor's e1, e2, t_p (Sec. 6.1) and the MRAC's
+reference model G_m (Eq. 9; ``[tuning].tune_G_m``) over seeded training
+scenarios and checks the result on held-out scenarios (see
+:mod:`workbench.tune.job`). Results are durable in ``DIR/results.sqlite``:
+rerunning the same command resumes and recomputes nothing already done.
+
+Exit status: 0 ok; 2 bad design file or arguments (one line on stderr);
+4 failure during the job.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import traceback
+
+__all__ = ["main", "build_parser"]
+
+EXIT_OK, EXIT_USAGE, EXIT_FAILURE = 0, 2, 4
+
+
+class _UsageError(Exception):
+    pass
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one clear line instead of usage + message
+        raise _UsageError(message)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="python -m workbench.tune",
+                description="Tune the hybrid supervisor (e1, e2, t_p) and G_m's poles on seeded scenarios; "
+                            "validate on held-out scenarios.")
+    p.add_argument("design", help="design file (TOML), optionally with a [tuning] section")
+    p.add_argument("--out", required=True, help="job directory (result store, report, plots, tuned design)")
+    p.add_argument("--train", type=int, default=None, help="training scenarios (default [tuning].train)")
+    p.add_argument("--validate", type=int, default=None, help="held-out scenarios (default [tuning].validate)")
+    p.add_argument("--seed", type=int, default=None, help="job seed (default [tuning].seed)")
+    p.add_argument("--scheduler", default=None,
+                   help="tcp://HOST:PORT of a running dask scheduler, 'local' (default: a 2-worker "
+                        "LocalCluster) or 'inprocess' (no dask)")
+    p.add_argument("--workers", type=int, default=2, help="workers of the local cluster (default 2)")
+    p.add_argument("--chunk", type=int, default=8,
+                   help="scenarios of one candidate simulated side by side per task (default 8)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    p.add_argument("--no-relaxed", action="store_true",
+                   help="skip the casadi/IPOPT relaxed optimiser (Latin-hypercube candidates only)")
+    p.add_argument("--debug", action="store_true", help="full tracebacks on errors")
+    return p
+
+
+def main(argv=None, *, evaluate=None, payload_extra=None) -> int:
+    """Run the CLI; returns the exit status.
+
+    ``evaluate`` / ``payload_extra`` inject a stand-in task function (tests).
+    """
+    from workbench.errors import DesignError
+
+    try:
+        args = build_parser().parse_args(argv)
+    except _UsageError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except SystemExit as exc:   # --help
+        return int(exc.code or 0)
+    for name, v in (("--workers", args.workers), ("--chunk", args.chunk)):
+        if v < 1:
+            print(f"error: {name}: expected a positive number, got {v}", file=sys.stderr)
+            return EXIT_USAGE
+    from workbench.tune.batch import BatchError, SchedulerUnreachable
+    from workbench.tune.job import JobFailed, run_job
+    from workbench.tune.store import StoreMismatch
+
+    try:
+        rep = run_job(args.design, args.out, train=args.train, validate=args.validate, seed=args.seed,
+                      scheduler=args.scheduler, n_workers=args.workers, progress=not args.no_progress,
+                      evaluate=evaluate, payload_extra=payload_extra, plots=not args.no_plots, chunk=args.chunk,
+                      relaxed=not args.no_relaxed,
+                      log=lambda m: print(m, file=sys.stderr))
+    except (DesignError, StoreMismatch, SchedulerUnreachable) as exc:
+        if args.debug:
+            traceback.print_exc()
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except (JobFailed, BatchError) as exc:
+        if args.debug:
+            traceback.print_exc()
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_FAILURE
+    except KeyboardInterrupt:
+        print("interrupted; finished tasks are stored, rerun the same command to resume", file=sys.stderr)
+        return EXIT_FAILURE
+    except Exception as exc:  # noqa: BLE001
+        if args.debug:
+            traceback.print_exc()
+        print(f"error: unexpected {type(exc).__name__}: {exc} (rerun with --debug for a traceback)",
+              file=sys.stderr)
+        return EXIT_FAILURE
+    print(f"{rep['verdict']}\n"
+          f"paper: mean {rep['paper']['mean_cost']:.4g}, worst {rep['paper']['worst_cost']:.4g}; "
+          f"tuned (e1={rep['tuned']['e1']:.3g}, e2={rep['tuned']['e2']:.3g}, t_p={rep['tuned']['t_p']:.3g}): "
+          f"mean {rep['tuned']['mean_cost']:.4g}, worst {rep['tuned']['worst_cost']:.4g}\n"
+          f"tasks: {rep['tasks_computed_this_run']} computed this run of {rep['tasks_total']}; "
+          f"report {args.out}/tuning_report.json")
+    return EXIT_OK
+
+
+if __name__ == "__main__":
+    sys.exit(main())

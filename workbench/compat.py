@@ -1,0 +1,71 @@
+"""Old module paths of workbench 0.1 (before the layered layout), kept for one release.
+
+``import workbench.hinf`` (and the other paths of :data:`OLD_PATHS`) still works: the import
+finds the module of the new layout that holds those names, warns once with a
+:class:`DeprecationWarning` that names the new path, and registers it under the old name.
+Nothing in the package itself uses these paths; they exist for users' notebooks and scripts.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.abc
+import importlib.util
+import sys
+import warnings
+
+# old path -> the module of the new layout that exports the same public names
+OLD_PATHS = {
+    "workbench.schema": "workbench.design.schema",
+    "workbench.scenario_spec": "workbench.design.scenarios",
+    "workbench.tune.spec": "workbench.design.tuning",
+    "workbench.tune.reference_model": "workbench.design.reference_model",
+    "workbench.norms": "workbench.lti.norms",
+    "workbench.interconnect": "workbench.plant",
+    "workbench.hinf": "workbench.synthesis",
+    "workbench.dgkf": "workbench.synthesis.dgkf",
+    "workbench.lmi_reduction": "workbench.synthesis.lmi_reduced",
+    "workbench.reduce": "workbench.synthesis.implement",
+    "workbench.mu": "workbench.analysis",
+    "workbench.dk": "workbench.analysis",
+    "workbench.margins": "workbench.analysis.margins",
+    "workbench.report": "workbench.artefacts",
+    "workbench.scenarios": "workbench.tune.scenarios",
+    "workbench.compleib": "workbench.problems.compleib",
+    "workbench.examples": "workbench.problems.examples",
+}
+
+
+class _OldPathLoader(importlib.abc.Loader):
+    def __init__(self, new: str):
+        self.new = new
+
+    def create_module(self, spec):
+        return None  # the default module object; exec_module makes it forward to the new one
+
+    def exec_module(self, module):
+        warnings.warn(f"{module.__name__} is deprecated and will be removed in the next release; "
+                      f"import {self.new} (or the flat names of workbench) instead",
+                      DeprecationWarning, stacklevel=2)
+        target = importlib.import_module(self.new)
+        # PEP 562: attribute look-ups on the old module are answered by the new one, so the
+        # new module's own identity (__name__, __spec__) is left untouched
+        module.__getattr__ = lambda name: getattr(target, name)
+        module.__dir__ = lambda: dir(target)
+        module.__doc__ = f"Deprecated alias of {self.new}."
+
+
+class OldPathFinder(importlib.abc.MetaPathFinder):
+    """Resolves the names of :data:`OLD_PATHS` to their new modules."""
+
+    def find_spec(self, fullname, path=None, target=None):
+        new = OLD_PATHS.get(fullname)
+        if new is None:
+            return None
+        return importlib.util.spec_from_loader(fullname, _OldPathLoader(new))
+
+
+def install() -> None:
+    """Put the finder on :data:`sys.meta_path` once (called by ``workbench/__init__.py``)."""
+    if not any(isinstance(f, OldPathFinder) for f in sys.meta_path):
+        sys.meta_path.insert(0, OldPathFinder())

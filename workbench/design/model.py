@@ -1,0 +1,477 @@
+"""Design files: load a TOML design once, validate everything, freeze it.
+
+:func:`load` reads ``designs/NAME.toml`` and returns a :class:`Design`, a
+tree of frozen dataclasses. Validation happens here and only here; every
+error is a :class:`~workbench.errors.DesignError` naming the key path
+(``weights.W_p.den``) and what was expected. Unknown keys are errors.
+
+Transfer functions are written either as coefficients
+``{num = [...], den = [...], gain = k}`` (each of ``num``/``den`` a flat
+coefficient list, highest power first, or a list of factor polynomials) or
+as roots ``{zeros = [...], poles = [...], gain = k}`` where a complex pair is
+written ``[re, im]`` meaning ``re ± j im``. A bare number is a static gain.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+from workbench.errors import DesignError
+from workbench.lti.realize import TFSpec
+from workbench.design.schema import join, number, string, table, tf_spec
+
+__all__ = [
+    "Design", "PlantSpec", "ReferenceSpec", "MracSpec", "WeightsSpec", "SupervisorSpec",
+    "BumplessSpec", "ImplementationSpec", "SynthesisSpec", "Requirement", "load", "loads",
+    "from_dict", "REQUIREMENT_KEYS",
+]
+
+
+# ---------------------------------------------------------------------------
+# frozen, typed objects
+# ---------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Meta:
+    name: str
+    title: str = ""
+    source: str = ""
+
+
+@dataclass(frozen=True)
+class PlantSpec:
+    """Actuator G_p(s) = b / (s (s² + a1 s + a2)) (Eq. 3 / Eq. 7)."""
+
+    a1: float
+    a2: float
+    b: float
+    integrator_pole: float = 1e-5      # Eq. 17
+    saturation_v: float = 5.0          # Sec. 5
+    valve_rate_limit_v_per_s: float = math.inf
+
+    @property
+    def theta(self) -> np.ndarray:
+        """θ = [a1, a2, b] (Sec. 4)."""
+        return np.array([self.a1, self.a2, self.b])
+
+    @property
+    def G_p(self) -> TFSpec:
+        """Eq. 3: b / (s (s² + a1 s + a2)), with the free integrator."""
+        return TFSpec.from_coefficients([self.b], [[1.0, 0.0], [1.0, self.a1, self.a2]])
+
+    @property
+    def G_nom(self) -> TFSpec:
+        """Eq. 17: the integrator approximated by 1/(s + integrator_pole)."""
+        return TFSpec.from_coefficients([self.b], [[1.0, self.integrator_pole], [1.0, self.a1, self.a2]])
+
+
+@dataclass(frozen=True)
+class ReferenceSpec:
+    """Skyhook reference (Eq. 2, Eq. 18)."""
+
+    omega_n: float
+    zeta: float
+    integrator_replacement: float = 2.0
+    synthesis_form: str = "eq18"
+    bandpass_hz: tuple = (0.2, 60.0)
+
+    @property
+    def G_ref_eq2(self) -> TFSpec:
+        """Eq. 2: −(s + 2ζω_n) / (s (s² + 2ζω_n s + ω_n²))."""
+        wn, z = self.omega_n, self.zeta
+        return TFSpec.from_coefficients([-1.0, -2 * z * wn], [[1.0, 0.0], [1.0, 2 * z * wn, wn * wn]])
+
+    @property
+    def G_ref_eq18(self) -> TFSpec:
+        """Eq. 18: −(s + 2ζω_n) / ((s + 2)(s² + 2ζω_n s + ω_n²))."""
+        wn, z = self.omega_n, self.zeta
+        return TFSpec.from_coefficients(
+            [-1.0, -2 * z * wn], [[1.0, self.integrator_replacement], [1.0, 2 * z * wn, wn * wn]])
+
+    @property
+    def G_ref(self) -> TFSpec:
+        """The form used for synthesis (``synthesis_form``)."""
+        return self.G_ref_eq18 if self.synthesis_form == "eq18" else self.G_ref_eq2
+
+    def theoretical_ratio(self, omega) -> np.ndarray:
+        """Ideal skyhook acceleration ratio |ω_n² / (ω_n² − ω² + 2jζω_nω)|
+        ("Theoretical II", NOTES.md §4)."""
+        w = np.asarray(omega, dtype=float)
+        wn, z = self.omega_n, self.zeta
+        return np.abs(wn ** 2 / (wn ** 2 - w ** 2 + 2j * z * wn * w))
+
+
+@dataclass(frozen=True)
+class MracSpec:
+    """MRAC settings (Sec. 4)."""
+
+    G_m: TFSpec                     # Eq. 9
+    forgetting_factor: float = 0.2  # α in Eq. 6
+    p0: float = 100.0
+    b_min_fraction: float = 0.05
+    noise_limit_hz: float = 60.0
+    # normalized least squares (Ioannou & Sun): Eqs. 4, 6 divided by m^2 = 1 + kappa phi^T P phi,
+    # kappa in seconds (the adaptation rate phi^T P phi / m^2 never exceeds 1/kappa); 0 = plain Eqs. 4-6
+    normalization_s: float = 0.0
+    # covariance resetting P <- p0 I when a window's e_max crosses e2 right after a converged
+    # (e_max < e1) window: a parameter jump discards the data recorded before it
+    covariance_reset: bool = False
+
+
+@dataclass(frozen=True)
+class WeightsSpec:
+    """Weighting functions, Eqs. 10-16."""
+
+    W_d1: TFSpec
+    W_d2: TFSpec
+    W_d3: TFSpec
+    W_d4: TFSpec
+    W_u: TFSpec
+    W_p: TFSpec
+    W_Delta: TFSpec
+
+
+@dataclass(frozen=True)
+class SupervisorSpec:
+    """Hybrid supervisor, Sec. 6.1 (Eq. 19, Fig. 10)."""
+
+    t_p: float
+    e1: float
+    e2: float
+    error_filter_hz: float = 100.0
+
+
+@dataclass(frozen=True)
+class BumplessSpec:
+    """Latent tracking triplet and reference conditioning, Sec. 7."""
+
+    F_L: TFSpec
+    T_L: TFSpec
+    Q_L: TFSpec
+    lam: float  # λ of e^{−λ(t−t0)}
+
+
+@dataclass(frozen=True)
+class ImplementationSpec:
+    sample_rate_hz: float
+
+
+@dataclass(frozen=True)
+class SynthesisSpec:
+    method: str = "lmi"
+    backoff: float = 1.01
+    reduce_gamma_tol: float = 0.02
+
+
+@dataclass(frozen=True)
+class Requirement:
+    """One robustness requirement ``<metric>_max`` or ``<metric>_min``."""
+
+    metric: str
+    bound: float
+    kind: str  # "max" or "min"
+
+    def holds(self, value: float) -> bool:
+        if value is None or (isinstance(value, float) and math.isnan(value)):
+            return False
+        return value <= self.bound if self.kind == "max" else value >= self.bound
+
+
+@dataclass(frozen=True)
+class Design:
+    """A validated design. Build with :func:`load`; never mutate (use
+    :func:`dataclasses.replace` to derive a variant)."""
+
+    meta: Meta
+    plant: PlantSpec
+    reference: ReferenceSpec
+    G_f: TFSpec
+    mrac: MracSpec
+    weights: WeightsSpec
+    uncertainty_structure: tuple
+    supervisor: SupervisorSpec
+    bumpless: BumplessSpec
+    implementation: ImplementationSpec
+    synthesis: SynthesisSpec
+    requirements: tuple = ()
+    scenarios: Mapping[str, Any] = field(default_factory=dict)
+    extra: Mapping[str, Any] = field(default_factory=dict)
+    source_path: str | None = None
+    raw: Mapping[str, Any] = field(default_factory=dict, repr=False, compare=False)
+
+    @property
+    def name(self) -> str:
+        return self.meta.name
+
+
+# Metrics a [requirements] table may bound (issue 3); a requirement key is
+# "<metric>_max" or "<metric>_min".
+REQUIREMENT_KEYS = (
+    "gamma", "gamma_reduced", "gamma_discrete", "closed_loop_max_real_pole", "mu_upper_peak",
+    "mu_lower_peak", "robust_stability_margin", "robust_performance_mu", "gain_margin_db",
+    "phase_margin_deg", "disk_margin", "controller_order", "reduced_order",
+)
+
+
+# ---------------------------------------------------------------------------
+# sections
+# ---------------------------------------------------------------------------
+def _meta(raw, path):
+    t = table(raw, path, required=("name",), optional=("title", "source"))
+    return Meta(name=string(t["name"], join(path, "name")),
+                title=string(t.get("title", ""), join(path, "title")),
+                source=string(t.get("source", ""), join(path, "source")))
+
+
+def _plant(raw, path):
+    t = table(raw, path, required=("a1", "a2", "b"),
+               optional=("integrator_pole", "saturation_v", "valve_rate_limit_v_per_s"))
+    a1 = number(t["a1"], join(path, "a1"), positive=True)
+    a2 = number(t["a2"], join(path, "a2"), positive=True)
+    b = number(t["b"], join(path, "b"))
+    if b == 0:
+        raise DesignError(join(path, "b"), "the input gain b must be non-zero (the plant would be uncontrollable)")
+    return PlantSpec(
+        a1=a1, a2=a2, b=b,
+        integrator_pole=number(t.get("integrator_pole", 1e-5), join(path, "integrator_pole"), nonneg=True),
+        saturation_v=number(t.get("saturation_v", 5.0), join(path, "saturation_v"), positive=True),
+        valve_rate_limit_v_per_s=number(t.get("valve_rate_limit_v_per_s", math.inf),
+                                         join(path, "valve_rate_limit_v_per_s"), positive=True, finite=False),
+    )
+
+
+def _reference(raw, path):
+    t = table(raw, path, required=("omega_n", "zeta"),
+               optional=("integrator_replacement", "synthesis_form", "bandpass_hz"))
+    bp = t.get("bandpass_hz", [0.2, 60.0])
+    bpp = join(path, "bandpass_hz")
+    if not isinstance(bp, list) or len(bp) != 2:
+        raise DesignError(bpp, "expected [low_hz, high_hz]")
+    lo, hi = number(bp[0], bpp + "[0]", positive=True), number(bp[1], bpp + "[1]", positive=True)
+    if not lo < hi:
+        raise DesignError(bpp, f"expected low < high, got [{lo}, {hi}]")
+    return ReferenceSpec(
+        omega_n=number(t["omega_n"], join(path, "omega_n"), positive=True),
+        zeta=number(t["zeta"], join(path, "zeta"), positive=True),
+        integrator_replacement=number(t.get("integrator_replacement", 2.0),
+                                       join(path, "integrator_replacement"), positive=True),
+        synthesis_form=string(t.get("synthesis_form", "eq18"), join(path, "synthesis_form"), ("eq18", "eq2")),
+        bandpass_hz=(lo, hi),
+    )
+
+
+def _mrac(raw, path):
+    t = table(raw, path, required=("G_m",),
+               optional=("forgetting_factor", "p0", "b_min_fraction", "noise_limit_hz", "normalization_s",
+                         "covariance_reset"))
+    gm_path = join(path, "G_m")
+    G_m = tf_spec(t["G_m"], gm_path, stable=True)
+    if G_m.relative_degree < 4:
+        raise DesignError(gm_path, f"the reference model must have relative degree >= 4 (that of G_big = G_f G_p, Sec. 4); got {G_m.relative_degree}")
+    dc = G_m.dc_gain()
+    if not abs(dc - 1.0) < 1e-2:
+        raise DesignError(gm_path, f"the reference model must have unity DC gain for tracking; got {dc:.6g}")
+    return MracSpec(
+        G_m=G_m,
+        forgetting_factor=number(t.get("forgetting_factor", 0.2), join(path, "forgetting_factor"), nonneg=True),
+        p0=number(t.get("p0", 100.0), join(path, "p0"), positive=True),
+        b_min_fraction=number(t.get("b_min_fraction", 0.05), join(path, "b_min_fraction"), positive=True, hi=1.0),
+        noise_limit_hz=number(t.get("noise_limit_hz", 60.0), join(path, "noise_limit_hz"), positive=True),
+        normalization_s=number(t.get("normalization_s", 0.0), join(path, "normalization_s"), nonneg=True),
+        covariance_reset=_flag(t.get("covariance_reset", False), join(path, "covariance_reset")),
+    )
+
+
+def _flag(raw, path) -> bool:
+    if not isinstance(raw, bool):
+        raise DesignError(path, f"expected true or false, got {type(raw).__name__} {raw!r}")
+    return raw
+
+
+_WEIGHTS = ("W_d1", "W_d2", "W_d3", "W_d4", "W_u", "W_p", "W_Delta")
+
+
+def _weights(raw, path):
+    t = table(raw, path, required=_WEIGHTS)
+    # weights must be stable and proper: they are realized inside P
+    return WeightsSpec(**{k: tf_spec(t[k], join(path, k), stable=True) for k in _WEIGHTS})
+
+
+def _uncertainty(raw, path):
+    t = table(raw, path, required=("structure",))
+    sp = join(path, "structure")
+    s = t["structure"]
+    if not isinstance(s, list) or not s:
+        raise DesignError(sp, "expected a list of [rows, cols] blocks (MATLAB mussv form)")
+    out = []
+    for i, blk in enumerate(s):
+        bp = f"{sp}[{i}]"
+        if not isinstance(blk, list) or len(blk) != 2 or not all(isinstance(x, int) and not isinstance(x, bool) for x in blk):
+            raise DesignError(bp, "expected [rows, cols] with integer entries")
+        r, c = blk
+        if r == 0 or c < 0 or (c == 0 and r == 0):
+            raise DesignError(bp, "expected rows != 0 and cols >= 0 ([r, c] full, [k, 0] repeated complex, [-k, 0] repeated real)")
+        out.append((r, c))
+    return tuple(out)
+
+
+def _supervisor(raw, path):
+    t = table(raw, path, required=("t_p", "e1", "e2"), optional=("error_filter_hz",))
+    e1 = number(t["e1"], join(path, "e1"), positive=True)
+    e2 = number(t["e2"], join(path, "e2"), positive=True)
+    if not e1 < e2:
+        raise DesignError(join(path, "e2"), f"hysteresis needs e1 < e2 (Fig. 10); got e1 = {e1}, e2 = {e2}")
+    return SupervisorSpec(t_p=number(t["t_p"], join(path, "t_p"), positive=True), e1=e1, e2=e2,
+                          error_filter_hz=number(t.get("error_filter_hz", 100.0), join(path, "error_filter_hz"), positive=True))
+
+
+def _bumpless(raw, path):
+    t = table(raw, path, required=("F_L", "T_L", "Q_L", "lambda"))
+    return BumplessSpec(
+        F_L=tf_spec(t["F_L"], join(path, "F_L"), stable=True),
+        T_L=tf_spec(t["T_L"], join(path, "T_L"), stable=True),
+        Q_L=tf_spec(t["Q_L"], join(path, "Q_L"), stable=True),
+        lam=number(t["lambda"], join(path, "lambda"), positive=True),
+    )
+
+
+def _implementation(raw, path):
+    t = table(raw, path, required=("sample_rate_hz",))
+    return ImplementationSpec(sample_rate_hz=number(t["sample_rate_hz"], join(path, "sample_rate_hz"), positive=True))
+
+
+def _synthesis(raw, path):
+    t = table(raw, path, optional=("method", "backoff", "reduce_gamma_tol"))
+    return SynthesisSpec(
+        method=string(t.get("method", "lmi"), join(path, "method"), ("lmi", "riccati")),
+        backoff=number(t.get("backoff", 1.01), join(path, "backoff"), lo=1.0, hi=2.0),
+        reduce_gamma_tol=number(t.get("reduce_gamma_tol", 0.02), join(path, "reduce_gamma_tol"), nonneg=True, hi=1.0),
+    )
+
+
+def _requirements(raw, path):
+    if not isinstance(raw, Mapping):
+        raise DesignError(path, "expected a table of <metric>_max / <metric>_min = number")
+    out = []
+    for k, v in raw.items():
+        kp = join(path, k)
+        metric, _, kind = k.rpartition("_")
+        if kind not in ("max", "min") or metric not in REQUIREMENT_KEYS:
+            raise DesignError(kp, f"unknown requirement; expected <metric>_max or <metric>_min with metric in {list(REQUIREMENT_KEYS)}")
+        out.append(Requirement(metric=metric, bound=number(v, kp), kind=kind))
+    return tuple(out)
+
+
+_SECTIONS = {
+    "meta": _meta, "plant": _plant, "reference": _reference, "mrac": _mrac, "weights": _weights,
+    "uncertainty": _uncertainty, "supervisor": _supervisor, "bumpless": _bumpless,
+    "implementation": _implementation, "synthesis": _synthesis,
+}
+_OPTIONAL = {"requirements", "synthesis", "filters"}
+
+# Sections that describe later stages (simulation environment and named
+# scenarios, tuning ranges). Their schemas live in their own data modules,
+# which import nothing beyond the design layer, so the data flow stays
+# one-way: design -> spec data -> sim / tune.
+from workbench.design import scenarios as _scenario_spec  # noqa: E402
+
+def _parse_tuning(raw, path, parts):
+    """``[tuning]`` (ranges of the tuning job, workbench.tune.spec): its
+    parser is data-only and imported lazily, so loading a design never
+    imports the tuning machinery."""
+    from workbench.design.tuning import parse_tuning
+
+    return parse_tuning(raw, path, parts)
+
+
+_LATER_SECTIONS = {
+    "environment": _scenario_spec.parse_environment,
+    "scenarios": _scenario_spec.parse_scenarios,
+    "tuning": _parse_tuning,
+}
+
+
+def from_dict(raw: Mapping, source_path: str | None = None) -> Design:
+    """Validate a parsed TOML document and build the :class:`Design`."""
+    if not isinstance(raw, Mapping):
+        raise DesignError("", "a design file must be a TOML document with tables")
+    allowed = set(_SECTIONS) | {"filters", "requirements"} | set(_LATER_SECTIONS)
+    unknown = sorted(set(raw) - allowed)
+    if unknown:
+        raise DesignError(unknown[0], f"unknown top-level section; allowed sections are {sorted(allowed)}")
+    for sec in _SECTIONS:
+        if sec not in raw and sec not in _OPTIONAL:
+            raise DesignError(sec, "missing required section")
+    if "filters" not in raw:
+        raise DesignError("filters", "missing required section (it holds G_f, Eq. 8)")
+    ft = table(raw["filters"], "filters", required=("G_f",))
+    parts = {sec: fn(raw.get(sec, {}), sec) for sec, fn in _SECTIONS.items()}
+    G_f = tf_spec(ft["G_f"], "filters.G_f", stable=True)
+    reqs = _requirements(raw.get("requirements", {}), "requirements")
+    so_far = dict(parts, G_f=G_f)
+    extra = {}
+    for name, parser in _LATER_SECTIONS.items():
+        if name in raw:
+            extra[name] = parser(raw[name], name, so_far)
+    scenarios = extra.pop("scenarios", {})
+    return Design(
+        meta=parts["meta"], plant=parts["plant"], reference=parts["reference"], G_f=G_f,
+        mrac=parts["mrac"], weights=parts["weights"], uncertainty_structure=parts["uncertainty"],
+        supervisor=parts["supervisor"], bumpless=parts["bumpless"],
+        implementation=parts["implementation"], synthesis=parts["synthesis"], requirements=reqs,
+        scenarios=scenarios, extra=extra, source_path=source_path, raw=raw,
+    )
+
+
+def loads(text: str, source_path: str | None = None) -> Design:
+    """Parse TOML text and validate it (see :func:`from_dict`)."""
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise DesignError("", f"not valid TOML: {exc}") from None
+    return from_dict(raw, source_path)
+
+
+def load(path) -> Design:
+    """Load and validate a design file.
+
+    Parameters
+    ----------
+    path : str or Path
+        A ``.toml`` design file.
+
+    Returns
+    -------
+    Design
+
+    Raises
+    ------
+    DesignError
+        With the key path and what was expected; ``FileNotFoundError`` is
+        re-raised as a DesignError naming the file.
+    """
+    return loads(read_text(path), source_path=str(path))
+
+
+def read_text(path) -> str:
+    """The text of a design file, or a DesignError naming the file."""
+    p = Path(path)
+    try:
+        return p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise DesignError("", f"design file not found: {p}") from None
+    except (IsADirectoryError, PermissionError, UnicodeDecodeError) as exc:
+        raise DesignError("", f"cannot read design file {p}: {exc}") from None
+
+
+def design_hash(design: Design) -> str:
+    """A stable hash of the validated content (for result stores)."""
+    import hashlib
+    import json
+
+    return hashlib.sha256(json.dumps(design.raw, sort_keys=True, default=str).encode()).hexdigest()[:16]

@@ -1,0 +1,17 @@
+"""Linear time-invariant tools shared by every later layer.
+
+Modules
+-------
+realize
+    :class:`TFSpec` (zeros, poles, gain) and well-conditioned realizations (sections of order
+    at most 2, balanced).
+norms
+    H∞ norm, lower LFT, stability tests, response accuracy: the verification tools.
+"""
+
+from workbench.lti.norms import (IllPosedInterconnectionError, NormResult, hinf_norm, is_stable, lft_lower,
+                                 max_real_pole, response_accuracy, ss_data)
+from workbench.lti.realize import TFSpec, gramian_factor, realize, section_pairs
+
+__all__ = ["TFSpec", "realize", "section_pairs", "gramian_factor", "NormResult", "IllPosedInterconnectionError",
+           "hinf_norm", "lft_lower", "response_accuracy", "max_real_pole", "is_stable", "ss_data"]

@@ -1,0 +1,186 @@
+"""Seeded generators of plant-parameter jump scenarios for tuning and validation.
+
+A scenario is plain data, a :class:`~workbench.scenario_spec.ScenarioSpec`,
+rebuilt anywhere from ``(tuning spec, job seed, split, index)``: workers get
+a design file and these integers, never pickled objects.
+
+Seed streams
+------------
+Each scenario draws from its own ``numpy.random.SeedSequence(job_seed,
+spawn_key=(SPLIT_KEY[split], index))``. The training (key 0) and held-out
+(key 1) streams are therefore disjoint by construction: no training index
+and no validation index share a spawn key, and tuning only ever asks for
+``split="train"``.
+
+What is drawn (ranges from the ``[tuning]`` section, :mod:`workbench.tune.spec`)
+-------------------------------------------------------------------------------
+* the number of jumps (uniform integer in ``jumps``), their times (uniform in
+  ``jump_time_s``, sorted, at least ``min_gap`` apart when possible) and the
+  values (a1, a2, b) after each jump (uniform in the absolute ranges, Eq. 7);
+* the base-acceleration disturbance: a sine (frequency uniform in
+  ``disturbance_hz``), a multisine (2-4 log-uniform frequencies, random
+  amplitudes normalised to the drawn RMS) or band-limited random noise (a
+  random sub-band of at least one octave inside ``disturbance_hz``);
+* initial estimate errors: each of a1, a2, b multiplied by ``1 ± err`` with
+  ``err`` uniform in ``theta0_error`` and a random sign;
+* a measurement-noise seed.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict
+
+import numpy as np
+
+from workbench.design.scenarios import DisturbanceSpec, JumpSpec, ScenarioSpec
+
+__all__ = ["SPLIT_KEY", "generate", "generate_set", "to_dict", "from_dict", "to_table", "scenario_key"]
+
+SPLIT_KEY = {"train": 0, "validate": 1}
+
+
+def _rng(job_seed: int, split: str, index: int) -> np.random.Generator:
+    if split not in SPLIT_KEY:
+        raise ValueError(f"split must be one of {sorted(SPLIT_KEY)}, got {split!r}")
+    if index < 0:
+        raise ValueError(f"scenario index must be >= 0, got {index}")
+    ss = np.random.SeedSequence(int(job_seed), spawn_key=(SPLIT_KEY[split], int(index)))
+    return np.random.default_rng(ss)
+
+
+def _disturbance(rng, spec, seed) -> DisturbanceSpec:
+    lo, hi = spec.disturbance_hz
+    kind = spec.disturbance_kinds[int(rng.integers(len(spec.disturbance_kinds)))]
+    rms = float(rng.uniform(*spec.disturbance_rms_m_s2))
+    if kind == "sine":
+        f = float(rng.uniform(lo, hi))
+        return DisturbanceSpec(kind="sine", frequency_hz=(f,), amplitude_m_s2=(rms * math.sqrt(2.0),),
+                               rms_m_s2=rms, seed=seed)
+    if kind == "multisine":
+        n = int(rng.integers(2, 5))
+        f = np.sort(np.exp(rng.uniform(math.log(lo), math.log(hi), size=n)))
+        a = rng.uniform(0.3, 1.0, size=n)
+        a *= rms * math.sqrt(2.0) / math.sqrt(float(np.sum(a ** 2)))  # RMS of the sum = rms
+        return DisturbanceSpec(kind="multisine", frequency_hz=tuple(float(x) for x in f),
+                               amplitude_m_s2=tuple(float(x) for x in a), rms_m_s2=rms, seed=seed)
+    # band-limited random: a sub-band of >= one octave (or the whole band if narrower)
+    if hi / lo <= 2.0:
+        band = (lo, hi)
+    else:
+        f_lo = float(math.exp(rng.uniform(math.log(lo), math.log(hi / 2.0))))
+        f_hi = float(math.exp(rng.uniform(math.log(2.0 * f_lo), math.log(hi))))
+        band = (f_lo, min(f_hi, hi))
+    return DisturbanceSpec(kind="random", band_hz=band, rms_m_s2=rms, seed=seed)
+
+
+def generate(spec, plant, job_seed: int, split: str, index: int, *, min_gap_s: float | None = None
+             ) -> ScenarioSpec:
+    """Build one scenario deterministically from its seeds.
+
+    Parameters
+    ----------
+    spec : workbench.tune.spec.TuningSpec
+        Ranges, durations and counts.
+    plant : workbench.design.PlantSpec
+        Nominal a1, a2, b (the values before the first jump and the centre
+        of the initial-estimate errors).
+    job_seed : int
+        Seed of the whole job.
+    split : {"train", "validate"}
+        Which stream; the two are disjoint (see the module docstring).
+    index : int
+        Index within the split.
+    min_gap_s : float, optional
+        Minimum spacing of successive jumps (default: the lower end of the
+        candidate windowing periods, ``spec.t_p_range[0]``); dropped when
+        the jump-time range is too short to honour it.
+
+    Returns
+    -------
+    ScenarioSpec
+        Named ``"{split}-{index:04d}"``, ``mode="hybrid"``, ``bumpless=True``.
+    """
+    rng = _rng(job_seed, split, index)
+    seeds = rng.integers(0, 2 ** 31 - 1, size=2)
+    n_jumps = int(rng.integers(spec.jumps[0], spec.jumps[1] + 1))
+    t_lo, t_hi = spec.jump_time_s
+    gap = spec.t_p_range[0] if min_gap_s is None else float(min_gap_s)
+    if n_jumps > 1 and (t_hi - t_lo) < gap * (n_jumps - 1):
+        gap = 0.0
+    # draw sorted times with spacing >= gap: sample in the shrunk interval, then spread
+    u = np.sort(rng.uniform(t_lo, t_hi - gap * max(n_jumps - 1, 0), size=n_jumps))
+    times = u + gap * np.arange(n_jumps)
+    jumps = []
+    for t in times:
+        a1 = float(rng.uniform(*spec.a1_range))
+        a2 = float(rng.uniform(*spec.a2_range))
+        b = float(rng.uniform(*spec.b_range))
+        jumps.append(JumpSpec(time_s=float(t), a1=a1, a2=a2, b=b))
+    err = rng.uniform(*spec.theta0_error, size=3) * rng.choice([-1.0, 1.0], size=3)
+    theta0 = tuple(float(v) for v in np.array([plant.a1, plant.a2, plant.b]) * (1.0 + err))
+    dist = _disturbance(rng, spec, int(seeds[0]))
+    return ScenarioSpec(
+        name=f"{split}-{index:04d}", duration_s=float(spec.duration_s), step_s=float(spec.step_s),
+        mode="hybrid", bumpless=True, disturbance=dist, jumps=tuple(jumps), theta0=theta0,
+        noise_seed=int(seeds[1]), metric_window_s=None, saturation=True,
+    )
+
+
+def generate_set(spec, plant, job_seed: int, split: str, n: int | None = None) -> list:
+    """The first ``n`` scenarios of a split (default: ``spec.train`` or ``spec.validate``)."""
+    if n is None:
+        n = spec.train if split == "train" else spec.validate
+    return [generate(spec, plant, job_seed, split, i) for i in range(n)]
+
+
+def scenario_key(sc: ScenarioSpec) -> tuple:
+    """A hashable content key (everything but the name), to compare scenarios."""
+    d = to_dict(sc)
+    d.pop("name")
+    return _freeze(d)
+
+
+def _freeze(x):
+    if isinstance(x, dict):
+        return tuple(sorted((k, _freeze(v)) for k, v in x.items()))
+    if isinstance(x, (list, tuple)):
+        return tuple(_freeze(v) for v in x)
+    return x
+
+
+def to_dict(sc: ScenarioSpec) -> dict:
+    """Plain JSON-safe dict of a scenario (round-trips through :func:`from_dict`)."""
+    d = asdict(sc)
+    d["disturbance"] = {k: list(v) if isinstance(v, tuple) else v for k, v in d["disturbance"].items()}
+    d["jumps"] = [dict(j) for j in d["jumps"]]
+    if "faults" in d:
+        d["faults"] = [dict(f) for f in d["faults"]]
+    d["theta0"] = None if sc.theta0 is None else list(sc.theta0)
+    d["metric_window_s"] = None if sc.metric_window_s is None else list(sc.metric_window_s)
+    return d
+
+
+def from_dict(d: dict) -> ScenarioSpec:
+    """Inverse of :func:`to_dict`."""
+    dist = DisturbanceSpec(**{k: tuple(v) if isinstance(v, list) else v for k, v in d["disturbance"].items()})
+    jumps = tuple(JumpSpec(**j) for j in d.get("jumps", ()))
+    rest = {k: v for k, v in d.items() if k not in ("disturbance", "jumps", "faults")}
+    for k in ("theta0", "metric_window_s"):
+        if rest.get(k) is not None:
+            rest[k] = tuple(rest[k])
+    if d.get("faults"):
+        from workbench.design import scenarios as _ss
+
+        rest["faults"] = tuple(_ss.FaultSpec(**f) for f in d["faults"])
+    return ScenarioSpec(disturbance=dist, jumps=jumps, **rest)
+
+
+def to_table(sc: ScenarioSpec) -> dict:
+    """The ``[scenarios.NAME]`` table of a scenario (TOML-safe: no ``None``),
+    accepted by :func:`workbench.scenario_spec.parse_scenario`."""
+    d = to_dict(sc)
+    d.pop("name")
+    if not d.get("faults"):
+        d.pop("faults", None)
+    return {k: v for k, v in d.items() if v is not None}
