@@ -83,7 +83,7 @@ def test_rst_linear_map_and_casadi_blocks_equal_the_numpy_solve():
     import casadi as ca
 
     from workbench.sim.linear import expm_squarings
-    from workbench.sim.mrac import _ccf, _constants, rst_blocks, rst_from_map, rst_linear_map
+    from workbench.sim.mrac import ccf, design_polynomials, rst_blocks, rst_from_map, rst_linear_map
     from workbench.sim.ops import CasadiOps
 
     th = np.array([D.plant.theta, [700.0, 80000.0, 3500.0], [300.0, 160000.0, 6500.0],
@@ -91,7 +91,7 @@ def test_rst_linear_map_and_casadi_blocks_equal_the_numpy_solve():
     R, S, T, ok = rst_solve(th, D)
     W, rhs0, b, ok2 = rst_linear_map(th, D)
     assert ok.tolist() == ok2.tolist() == [True, True, True, False]
-    _, Ao, Am, Bm = _constants(D)
+    _, Ao, Am, Bm = design_polynomials(D)
     ops = CasadiOps()
     blocks = rst_blocks(R[:3], S[:3], T[:3], H)
     for i in range(3):
@@ -99,7 +99,7 @@ def test_rst_linear_map_and_casadi_blocks_equal_the_numpy_solve():
         for got, want in ((Rl, R[i]), (Sl, S[i]), (Tl, T[i])):
             got = np.array([float(ca.DM(x)) for x in got])
             np.testing.assert_allclose(got, want, rtol=1e-10)
-        A1, B1, _, _ = _ccf(T[i:i + 1], R[i:i + 1])
+        A1, B1, _, _ = ccf(T[i:i + 1], R[i:i + 1])
         sq = expm_squarings(np.block([[A1[0] * H, B1[0] * H], [np.zeros((1, 4))]])) + 1
         cb = rst_blocks([ca.DM(x) for x in Rl], [ca.DM(x) for x in Sl], [ca.DM(x) for x in Tl], H, ops, (sq, sq))
         for half_c, half_n in zip(cb, blocks):

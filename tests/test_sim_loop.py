@@ -209,15 +209,15 @@ def test_cli_exit_codes(tmp_path):
 def test_a_scenario_does_not_depend_on_its_batch():
     """simulate_batch: a scenario's run is the same alone and beside others (each scenario
     re-solves its own RST when its own estimate moved; each batched matrix exponential scales
-    by its own norm). Before, one scenario's estimate change re-solved the whole batch, and the
-    tuning job's held-out costs changed with its --chunk size (4.56 vs 5.00 for one candidate).
+    by its own norm): otherwise the tuning job's held-out costs would change with its --chunk size.
     casadi path: bitwise; numpy path: 1e-8 V (batched vs single matrix products round
     differently, measured 2e-9 V over 4 s)."""
     from workbench.tune import scenarios as S
     from workbench import sim
-    from workbench.design.tuning import load as tload
+    from workbench.design.tuning import tuning_spec
 
-    design, spec = tload("designs/zhang2005.toml")
+    design = load("designs/zhang2005.toml")
+    spec = tuning_spec(design)
     env = design.extra.get("environment")
     scs = [sim.Scenario.from_spec(S.generate(spec, design.plant, 0, "validate", i), env) for i in range(3)]
     for backend, tol in (("casadi", 0.0), ("numpy", 1e-8)):

@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from workbench.errors import ScenarioError
+from workbench.errors import OK, OK_STATUSES, ScenarioError
 from workbench.sim.engine import OUT_NAMES, SimSettings, run_batch
 from workbench.sim.metrics import control_bumps, control_jumps, rms_ratio, switch_times
 from workbench.sim.scenario import Scenario
@@ -28,14 +28,15 @@ class SimResult:
 
     Attributes
     ----------
-    t : (N,) s.  series : dict over :data:`~workbench.sim.engine.OUT_NAMES`
+    t : (N,) s.  series : dict over :data:`~workbench.sim.step.OUT_NAMES`
         (``u`` applied valve voltage, ``u_A`` active and ``u_L`` latent
         controller outputs, ``u_L1``/``u_L2`` MRAC halves, ``sigma``
         (0 H-inf, 1 MRAC), ``e`` identification error (m), ``e_max``
         (Eq. 19), ``a1_hat``/``a2_hat``/``b_hat``, ``x_r``, ``x_ref``,
         ``zdd`` base and ``xdd`` isolated-mass acceleration, ``r_in`` input of
         ``C_L1``, ``fault``).
-    status : "ok" or why not. metrics : dict. events : list of dicts.
+    status : :data:`workbench.errors.OK` or why not (``"diverged at t = ..."``).
+    metrics : dict. events : list of dicts.
     """
 
     t: np.ndarray
@@ -55,6 +56,11 @@ class SimResult:
         raise AttributeError(name)
 
     @property
+    def ok(self) -> bool:
+        """True when the run finished without diverging (status in :data:`~workbench.errors.OK_STATUSES`)."""
+        return self.status in OK_STATUSES
+
+    @property
     def theta_hat(self):
         return np.stack([self.series["a1_hat"], self.series["a2_hat"], self.series["b_hat"]], axis=1)
 
@@ -67,13 +73,13 @@ def _metrics(t, o, sc, h, u_sat, status):
     return {
         "status": status,
         "sim_seconds": float(sc.duration_s),
-        "rms_ratio": rms_ratio(o["xdd"], o["zdd"], t, win) if status == "ok" else float("nan"),
+        "rms_ratio": rms_ratio(o["xdd"], o["zdd"], t, win) if status == OK else float("nan"),
         "rms_window_s": list(win),
         "switch_times_s": sw_t,
         "control_jump_at_switch_v": control_jumps(o["u"][fin], sw_k),
         "control_bump_at_switch_v": control_bumps(o["u"][fin], sw_k),
         "peak_tracking_error_m": (float(np.max(np.abs(o["x_ref"][m] - o["x_r"][m])))
-                                  if m.any() and status == "ok" else float("nan")),
+                                  if m.any() and status == OK else float("nan")),
         "saturation_time_s": float(h * np.sum(np.abs(o["u_A"][fin]) >= u_sat * (1 - 1e-12))),
         "saturation_time_hinf_s": float(h * np.sum((np.abs(o["u_A"][fin]) >= u_sat * (1 - 1e-12))
                                                    & (o["sigma"][fin] < 0.5))),
@@ -128,7 +134,7 @@ def simulate(design, scenario, controller=None, mode=None, bumpless=None, settin
     if isinstance(scenario, str):
         scenario = Scenario.from_design(design, scenario)
     if backend == "auto":
-        try:
+        try:  # a probe only: casadi is optional, the numpy backend computes the same run
             import casadi  # noqa: F401
             backend = "casadi"
         except ImportError:
@@ -140,7 +146,7 @@ def validate_controller(design, K, scenarios=None, *, settings=SimSettings()) ->
     """Run ``K`` through the design's validation scenarios.
 
     Returns ``{name: {status, rms_ratio, switch_times_s, max_control_jump_v,
-    saturation_time_s, saturation_time_hinf_s}}``. ``status`` is "ok" unless
+    saturation_time_s, saturation_time_hinf_s}}``. ``status`` is :data:`~workbench.errors.OK` unless
     the run diverged or the H-infinity controller, while active, commanded the
     amplifier limit for more than :data:`SATURATION_LIMIT_S` seconds in total.
     """
@@ -159,7 +165,7 @@ def validate_controller(design, K, scenarios=None, *, settings=SimSettings()) ->
             continue
         m = r.metrics
         st = r.status
-        if st == "ok" and m["saturation_time_hinf_s"] > SATURATION_LIMIT_S:
+        if st == OK and m["saturation_time_hinf_s"] > SATURATION_LIMIT_S:
             st = (f"H-infinity controller saturated for {m['saturation_time_hinf_s']:.3g} s while active "
                   f"(> {SATURATION_LIMIT_S} s)")
         jumps = m["control_jump_at_switch_v"]

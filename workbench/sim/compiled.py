@@ -1,16 +1,20 @@
-"""The fast single-run path: :func:`~workbench.sim.engine.loop_step`
+"""The fast single-run path: :func:`~workbench.sim.step.loop_step`
 traced once with exact casadi operations into an SX function, rolled over
 an RST chunk with ``mapaccum`` and evaluated by casadi's virtual machine.
 Nothing here restates an equation: the only definition of the loop is
 ``loop_step``.
+
+casadi is imported inside the functions that build casadi objects: the numpy
+runner of :mod:`workbench.sim.engine` imports this module but must run (and
+import quickly) without casadi.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from workbench.sim.engine import EXO_NAMES, OUT_NAMES, loop_step
 from workbench.sim.ops import CasadiOps
+from workbench.sim.step import EXO_NAMES, OUT_NAMES, loop_step
 
 __all__ = ["CasadiRunner", "symbolic_step"]
 

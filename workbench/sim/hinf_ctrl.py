@@ -18,9 +18,12 @@ import math
 
 import control
 import numpy as np
+import scipy.linalg as sla
 
 from workbench.errors import ScenarioError
+from workbench.lti.realize import realize
 from workbench.sim.linear import DiscreteLTI, discretize
+from workbench.sim.reference import reference_tf
 
 __all__ = ["prepare_controller", "residualize_fast", "builtin_controller"]
 
@@ -30,7 +33,6 @@ def residualize_fast(K: control.StateSpace, w_max: float) -> control.StateSpace:
     A, B, C, D = (np.asarray(x, float) for x in (K.A, K.B, K.C, K.D))
     if A.shape[0] == 0:
         return K
-    import scipy.linalg as sla
     T_, Z, sdim = sla.schur(A, output="real", sort=lambda re, im: abs(complex(re, im)) <= w_max)
     n1 = sdim
     if n1 == A.shape[0]:
@@ -81,9 +83,6 @@ def builtin_controller(design, k_p=5000.0):
     limit ``k_p < a1 a2 / b = 11 600``). Used for tests and when no
     synthesized controller is available; inputs ``(y1, y2)``.
     """
-    from workbench.lti.realize import realize
-    from workbench.sim.reference import reference_tf
-
     Gx = realize(reference_tf(design, "eq18"))
     A, B, C, D = (np.asarray(x, float) for x in (Gx.A, Gx.B, Gx.C, Gx.D))
     n = A.shape[0]

@@ -52,8 +52,7 @@ resonance ``z = p^3/Lambda y`` is ~3 % of the regressor entries, and the
 direction ``theta -> c theta`` changes the prediction only by ``(1 - c) z``:
 it is excited ~1e-3 as strongly as the others. ``P(0) = p0 I`` is the prior's
 inverse weight; with ``p0 = 100`` the data need tens of seconds to outweigh it
-along ``c theta`` (the old estimator took 12 s to go from +25 % to +4.5 %).
-With the large ``p0`` the normalization is what keeps the strong directions
+along ``c theta``. With the large ``p0`` the normalization is what keeps the strong directions
 from being deadbeat.
 
 Covariance resetting (``[mrac] covariance_reset``): ``P <- p0 I`` on the step
@@ -61,7 +60,7 @@ Covariance resetting (``[mrac] covariance_reset``): ``P <- p0 I`` on the step
 after a converged window). After a plant jump, forgetting alone mixes pre- and
 post-jump data for ~1/alpha = 5 s and their least-squares compromise is
 ``theta_hat -> c theta`` with ``c << 1`` (``phi^T theta ~ 0`` fits both data
-sets to within ``z``): the collapse to ~0.06-0.4 x the truth seen before.
+sets to within ``z``).
 
 No parameter projection: ``b_hat`` near 0 is handled by the Diophantine guard
 below (the RST update is frozen, the supervisor forced to H-infinity).
@@ -91,10 +90,10 @@ import math
 
 import numpy as np
 
-from workbench.sim.linear import DiscreteLTI, zoh
+from workbench.sim.linear import DiscreteLTI, expm_small, zoh
 
 __all__ = ["lambda_poly", "regressor_filters", "regressor", "regressor_advance", "lse_step", "rst_solve", "rst_blocks",
-           "rst_linear_map", "rst_from_map", "polymul", "closed_loop_polys"]
+           "rst_linear_map", "rst_from_map", "polymul", "closed_loop_polys", "ccf", "design_polynomials"]
 
 
 # ---------------------------------------------------------------------------
@@ -121,7 +120,6 @@ def regressor_filters(design, h, lambda_1=2 * math.pi):
     # first-order hold for the sampled (continuous) y: the interval [t_{k-1}, t_k]
     # is integrated with y linear between y[k-1] and y[k] (both known at t_k);
     # u is truly piecewise constant (ZOH exact). Gam1 = int_0^h e^{A(h-s)} B s/h ds.
-    from workbench.sim.linear import expm_small
     M = np.zeros((5, 5))
     M[:3, :3], M[:3, 3:4], M[3, 4] = A * h, B * h, 1.0
     E = expm_small(M)
@@ -201,7 +199,15 @@ def lse_step(th, P, z, phi, p, ops):
 _CONST = {}
 
 
-def _constants(design):
+def design_polynomials(design):
+    """The design's fixed RST polynomials (coefficients high first), cached per design object.
+
+    Returns
+    -------
+    (num(G_f), den(G_f), A_m, B_m)
+        ``den(G_f)`` is also the observer polynomial ``A_o``; ``A_m`` and ``B_m``
+        are the denominator and numerator of the reference model ``G_m`` (Eq. 9).
+    """
     key = id(design)
     if key not in _CONST:
         gf = design.G_f
@@ -212,7 +218,7 @@ def _constants(design):
 
 def _big_polys(theta, design):
     """``A`` (degree 4) and the scalar ``B`` of ``G_big = G_f G_p`` per scenario."""
-    gnum, gden, _, _ = _constants(design)
+    gnum, gden, _, _ = design_polynomials(design)
     if len(gnum) != 1 or len(gden) != 2:
         raise ValueError("the RST design assumes a first-order G_f = k/(s + c) (Eq. 8)")
     th = np.atleast_2d(theta)
@@ -273,7 +279,7 @@ def rst_solve(theta, design):
     """
     th = np.atleast_2d(np.asarray(theta, float))
     M, rhs0, Ao, ok = _sylvester(th, design)
-    _, _, Am, Bm = _constants(design)
+    _, _, Am, Bm = design_polynomials(design)
     Ac = np.polymul(Am, Ao)                                   # degree 7
     rhs = Ac[None, 1:] + rhs0
     nb = th.shape[0]
@@ -361,9 +367,21 @@ def closed_loop_polys(theta, R, S, T, design):
 _W0 = 1000.0   # time scaling of the controller realizations (rad/s)
 
 
-def _ccf(num, den):
-    """Controllable canonical realization of ``num/den`` in scaled time
-    ``s = w0 sigma`` (batched); returns continuous ``A, B, C, D``."""
+def ccf(num, den):
+    """Controllable canonical realization of ``num/den`` in scaled time ``s = w0 sigma``.
+
+    Parameters
+    ----------
+    num, den : (B, m) and (B, n + 1) arrays
+        Numerator and denominator coefficients (highest power first) of ``B``
+        transfer functions; ``m <= n + 1``.
+
+    Returns
+    -------
+    A, B, C, D : (B, n, n), (B, n, 1), (B, 1, n), (B, 1, 1) arrays
+        The continuous realizations; the states are scaled by ``w0`` so that
+        the coefficients of a fast ``den`` stay of order one.
+    """
     nb, nd = den.shape
     n = nd - 1
     k = np.arange(nd)[::-1]                      # powers n..0
@@ -383,8 +401,11 @@ def _ccf(num, den):
     return _W0 * A, _W0 * Bv, C, D[:, None, None]
 
 
+_ccf = ccf   # the former private name (kept for callers not yet updated)
+
+
 def _ccf_casadi(num, den, ca):
-    """:func:`_ccf` of one scenario with casadi (possibly symbolic)
+    """:func:`ccf` of one scenario with casadi (possibly symbolic)
     coefficient lists ``num``, ``den`` (same scaling ``s = w0 sigma``)."""
     nd = len(den)
     n = nd - 1
@@ -421,8 +442,8 @@ def rst_blocks(R, S, T, h, ops=None, squarings=None):
         P1, G1 = zoh(A1, B1, h, ops, sq[0])
         P2, G2 = zoh(A2, B2, h, ops, sq[1])
         return (P1, G1, C1, D1), (P2, G2, C2, D2)
-    A1, B1, C1, D1 = _ccf(T, R)
-    A2, B2, C2, D2 = _ccf(-S, R)
+    A1, B1, C1, D1 = ccf(T, R)
+    A2, B2, C2, D2 = ccf(-S, R)
     P1, G1 = zoh(A1, B1, h)
     P2, G2 = zoh(A2, B2, h)
     return (P1, G1, C1, D1), (P2, G2, C2, D2)

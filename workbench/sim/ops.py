@@ -92,7 +92,7 @@ class CasadiOps:
     """
 
     def __init__(self, sharpness=None):
-        import casadi as ca
+        import casadi as ca  # here, not at module top: the numpy evaluator runs without casadi
 
         self.ca = ca
         self.k = sharpness

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
+# matplotlib is imported by the plotting functions only: the simulator itself
+# (and the tuning workers that import it) never draws.
+
 __all__ = ["plot_fig8", "plot_run"]
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 
+from workbench.errors import OK
 from workbench.sim.api import simulate_batch
 from workbench.sim.metrics import theoretical_I, theoretical_II
 
@@ -36,12 +37,12 @@ def rms_ratio_sweep(design, K, scenario, frequencies_hz=None, modes=("mrac", "hi
     """
     freqs = list(frequencies_hz if frequencies_hz is not None else scenario.disturbance.frequency_hz)
     scs = [scenario.with_(disturbance=replace(scenario.disturbance, kind="sine", frequency_hz=(f,))) for f in freqs]
-    out, status = {}, "ok"
+    out, status = {}, OK
     for mode in modes:
         rs = simulate_batch(design, scs, K, mode=mode, backend="numpy")
         out[mode] = [r.metrics["rms_ratio"] for r in rs]
-        bad = [r.status for r in rs if r.status != "ok"]
-        if bad and status == "ok":
+        bad = [r.status for r in rs if not r.ok]
+        if bad and status == OK:
             status = f"{mode}: {bad[0]}"
     out["theoretical_I"] = theoretical_I(design, freqs).tolist()
     out["theoretical_II"] = theoretical_II(design, freqs).tolist()
