@@ -21,8 +21,8 @@ Measures
    function (no simulation; tasks that take 0 s and 50 s ms), so the cost
    of dask + the SQLite store is known independently of the simulator.
 
-When ``workbench.sim`` is not importable (or the H∞ synthesis fails) items
-1 and 2 are reported as not measured, with the reason.
+When the H∞ synthesis fails, items 1 and 2 are reported as not measured,
+with the reason.
 """
 
 from __future__ import annotations
@@ -74,11 +74,10 @@ def _rate(tasks, fn, scheduler, tmp, label):
 
 def overhead(tmp):
     from workbench.design.model import design_hash
-    from workbench.tune.evaluate import synthetic_task
-    from workbench.tune.job import make_candidates
-    from workbench.design.tuning import load
+    from workbench.tune.candidates import make_candidates
+    from workbench.tune.evaluate import load_cached, synthetic_task
 
-    d, t = load(DESIGN)
+    d, t = load_cached(str(DESIGN))
     base = {"design_path": str(DESIGN), "design_hash": design_hash(d), "job_seed": 0, "controller": None}
     cands = make_candidates(d, t, 0)[:10]
     rows = []
@@ -93,18 +92,14 @@ def overhead(tmp):
 
 def exact(tmp, n_tasks):
     from workbench.design.model import design_hash
-    from workbench.tune.evaluate import evaluate_task
-    from workbench.tune.job import _controller_dict, make_candidates
-    from workbench.design.tuning import load
+    from workbench.tune.candidates import make_candidates
+    from workbench.tune.controller import controller_dict
+    from workbench.tune.evaluate import evaluate_task, load_cached
 
-    try:
-        import workbench.sim  # noqa: F401
-    except ImportError as exc:
-        return {"error": f"workbench.sim not importable: {exc}"}
-    d, t = load(DESIGN)
+    d, t = load_cached(str(DESIGN))
     t0 = time.perf_counter()
     try:
-        K = _controller_dict(d)
+        K = controller_dict(d)
     except Exception as exc:  # noqa: BLE001
         return {"error": f"H-infinity controller unavailable: {exc}"}
     t_K = time.perf_counter() - t0
@@ -182,11 +177,11 @@ def _robust_summary(rep) -> dict:
     """The job's robustness record (workbench.tune.robust) plus the count of unstable R on the
     5 x 5 x 5 grid over the plant box for the paper's and the tuned G_m."""
     from workbench.design.reference_model import ReferenceModelFamily
+    from workbench.tune.evaluate import load_cached
     from workbench.tune.robust import grid_report
-    from workbench.design.tuning import load
 
     rb = rep.get("robustness") or {}
-    d, t = load(DESIGN)
+    d, t = load_cached(str(DESIGN))
     names = ReferenceModelFamily.from_tf(d.mrac.G_m).names
     out = {"n_rejected": rb.get("n_rejected"), "sigma_rad_s": rb.get("sigma_rad_s"),
            "rejected": [{k: r.get(k) for k in ("origin", "stage", "reason")} for r in rb.get("rejected", [])],
@@ -309,8 +304,93 @@ def markdown(res) -> str:
     return "\n".join(L)
 
 
+def relaxed_benchmark(design_path=DESIGN, n_train=4, n_val=8, seed=0, schedule=None, max_iter=10,
+                      n_lhs=2, n_refresh=1, log=print):
+    """Numbers for ``benchmarks/results/tune_relaxed.md``: model build, one
+    objective + gradient, the gradient check (central differences, k = 100),
+    IPOPT per start (over e1, e2, t_p and, with ``[tuning].tune_G_m``, G_m's
+    poles), relaxed and exact costs (training and held-out) of each solution
+    vs the paper's values. Returns a dict."""
+    import numpy as np
+
+    from workbench import sim
+    from workbench.design.model import load
+    from workbench.design.reference_model import ReferenceModelFamily
+    from workbench.design.tuning import tuning_spec
+    from workbench.tune import scenarios as _scen
+    from workbench.tune.candidates import make_candidates
+    from workbench.tune.controller import controller_or_builtin
+    from workbench.tune.objective import CostWeights
+    from workbench.tune.optimize import SCHEDULE, optimize_starts, snap_q
+    from workbench.tune.relaxed import RelaxedModel, exact_costs
+
+    schedule = SCHEDULE if schedule is None else schedule
+    design = load(design_path)
+    spec = tuning_spec(design)
+    K, ksrc = controller_or_builtin(design, log)
+    env = design.extra.get("environment")
+    w = CostWeights.from_spec(spec, design)
+    tr = [sim.Scenario.from_spec(_scen.generate(spec, design.plant, seed, "train", i), env) for i in range(n_train)]
+    va = [sim.Scenario.from_spec(_scen.generate(spec, design.plant, seed, "validate", i), env) for i in range(n_val)]
+    sup = design.supervisor
+    h = spec.step_s
+    fam = ReferenceModelFamily.from_tf(design.mrac.G_m)
+    tune_gm = bool(spec.tune_G_m)
+    gkw = dict(tune_G_m=True, gm_bounds=fam.bounds(spec.G_m_factor, spec.G_m_damping, 0.5 / h),
+               noise_limit_hz=float(design.mrac.noise_limit_hz)) if tune_gm else {}
+    paper = (sup.e1, sup.e2, sup.t_p) + (tuple(fam.paper) if tune_gm else ())
+    model = RelaxedModel(design, tr, K, w, q_ref=paper[:3], tune_G_m=tune_gm)
+    tr = model.scenarios                     # without those that diverged at the paper's point
+    t0 = time.perf_counter()
+    model.value_and_grad(paper, schedule[-1])
+    t_grad = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    model.value(paper, schedule[-1])
+    t_val = time.perf_counter() - t0
+    # gradient check (as tests/test_tune_relaxed.py, here on the training batch)
+    kc, d = 100.0, 1e-6
+    _, g = model.value_and_grad(paper, kc)
+    z, pk = model.to_z(paper), model.sharpness(kc)
+    fd = np.array([(float(model.J(z + d * e, pk)) - float(model.J(z - d * e, pk))) / (2 * d) for e in np.eye(model.nz)])
+    gcheck = dict(k=kc, step=d, grad=g.tolist(), fd=fd.tolist(),
+                  rel_error=float(np.linalg.norm(g - fd) / np.linalg.norm(g)),
+                  rel_error_G_m=float(np.linalg.norm(g[3:] - fd[3:]) / np.linalg.norm(g[3:])) if tune_gm else None)
+    t_p_min = max(spec.min_dwell_s, 2 * h)
+    extra = tuple(fam.paper) if tune_gm else ()
+    starts = [paper] + [(c.e1, c.e2, c.t_p) + extra for c in make_candidates(design, spec, seed)[1:1 + n_lhs]]
+    recs = optimize_starts(design, tr, K, w, starts, t_p_min=t_p_min, t_p_max=spec.t_p_range[1],
+                           e_bounds=(spec.e1_range[0] / 2, spec.e1_range[1] * spec.e2_ratio[1] * 2),
+                           schedule=schedule, max_iter=max_iter, n_refresh=n_refresh, log=log, **gkw)
+    kf = schedule[-1]
+
+    def ex(q, scs):
+        return float(np.mean([r["cost"] for r in exact_costs(design, scs, K, q, w)]))
+
+    def gm_info(q):
+        if len(q) <= 3:
+            return None
+        return dict(bandwidth_hz=fam.bandwidth_hz(q[3:]), natural_frequencies_rad_s=[
+            float(v) for v in fam.describe(q[3:])["natural_frequencies_rad_s"]], dampings=fam.describe(q[3:])["dampings"])
+
+    rows = [dict(point="paper", q=list(paper), relaxed=model.value(paper, kf), exact_train=ex(paper[:3], model.scenarios),
+                 exact_val=ex(paper[:3], va), G_m=gm_info(paper))]
+    for i, r in enumerate(recs):
+        q = snap_q(r["q"], h, t_p_min)
+        rows.append(dict(point=f"start {i}", start=r["start"], q=list(q), status=r["status"],
+                         iterations=r["iterations"], wall_s=r["wall_s"], relaxed_start=r["objective_start"],
+                         relaxed=r["objective"], exact_start_train=ex(snap_q(r["start"], h, t_p_min), tr),
+                         exact_train=ex(q, tr), exact_val=ex(q, va), rounds=r.get("rounds"),
+                         refreshes=r.get("refreshes"), G_m=gm_info(q)))
+    out = dict(controller=ksrc, build_s=model.build_seconds, value_s=t_val, value_grad_s=t_grad,
+               n_train=len(model.scenarios), dropped=model.dropped, n_steps=model.N, n_val=n_val,
+               schedule=list(schedule), tune_G_m=tune_gm, nz=model.nz, gradient_check=gcheck,
+               gm_columns=getattr(model, "gm_columns", None), rows=rows)
+    log(out)
+    return out
+
+
 def relaxed_markdown(b: dict, meta: dict) -> str:
-    """``benchmarks/results/tune_relaxed.md`` from :func:`workbench.tune.optimize.benchmark`."""
+    """``benchmarks/results/tune_relaxed.md`` from :func:`relaxed_benchmark`."""
     gc = b["gradient_check"]
     L = ["# Relaxed (casadi/IPOPT) tuning of e1, e2, t_p and G_m (`workbench.tune.relaxed`, `workbench.tune.optimize`)",
          "", f"Command: `python benchmarks/bench_tune.py --relaxed` (this file is written by it). Machine: "
@@ -319,7 +399,7 @@ def relaxed_markdown(b: dict, meta: dict) -> str:
          "## What is optimized", "",
          f"Decision variables ({b['nz']}): `log e1, log e2, log t_p` and, with `[tuning].tune_G_m`"
          f"{' (on)' if b['tune_G_m'] else ' (off)'}, G_m's pole parameters `log w, log zeta` of both pole pairs and "
-         "`log p` of both real poles (`workbench/tune/reference_model.py`: the paper's zeros kept, unity DC gain, "
+         "`log p` of both real poles (`workbench/design/reference_model.py`: the paper's zeros kept, unity DC gain, "
          "relative degree 4 by construction). Constraints: `e2 >= 1.05 e1`, `min_dwell_s <= t_p <= t_p_s[1]`, "
          "the G_m box (`G_m_factor`, `G_m_damping`, fastest pole <= 0.5/h) and G_m's -45 deg bandwidth <= "
          "`[mrac].noise_limit_hz` (smooth phase constraints at 1, 1.5, 2, 3 x the limit; re-checked numerically). "
@@ -387,14 +467,13 @@ def failures(n_val=None, seed=None, candidates=None) -> dict:
     from workbench import sim
     from workbench.artefacts import statespace_from_dict
     from workbench.design.scenarios import JumpSpec
-    from workbench.sim.mrac import _big_polys, rst_solve
-    from workbench.tune.evaluate import _row, design_with
-    from workbench.tune.job import _controller_dict
+    from workbench.sim.mrac import closed_loop_polys, rst_solve
+    from workbench.tune.controller import controller_dict
+    from workbench.tune.evaluate import cost_row, design_with, load_cached
     from workbench.tune.objective import CostWeights
-    from workbench.design.tuning import load
 
-    design, spec = load(DESIGN)
-    K = statespace_from_dict(_controller_dict(design))
+    design, spec = load_cached(str(DESIGN))
+    K = statespace_from_dict(controller_dict(design))
     env = design.extra.get("environment")
     w = CostWeights.from_spec(spec, design)
     n = int(n_val or spec.validate)
@@ -411,7 +490,7 @@ def failures(n_val=None, seed=None, candidates=None) -> dict:
             for sat in (True, False):
                 rs = sim.simulate_batch(d, [sim.Scenario.from_spec(sp, env).with_(saturation=sat) for sp in specs],
                                         controller=K, mode=mode, bumpless=True, backend="casadi")
-                rows = [_row(r, w, nom) for r in rs]
+                rows = [cost_row(r, w, nom) for r in rs]
                 modes[f"{mode}, saturation {'on' if sat else 'off'}"] = dict(
                     failed=[i for i, r in enumerate(rows) if r["failed"]],
                     capped=[i for i, r in enumerate(rows) if not r["failed"] and r["cost"] >= cap],
@@ -425,7 +504,7 @@ def failures(n_val=None, seed=None, candidates=None) -> dict:
         for mode in ("mrac", "hinf"):
             rs = sim.simulate_batch(d, [sim.Scenario.from_spec(sp, env) for sp in ideal], controller=K, mode=mode,
                                     bumpless=True, backend="casadi")
-            ideal_res[mode] = [_row(r, w, nom) for r in rs]
+            ideal_res[mode] = [cost_row(r, w, nom) for r in rs]
         bad = sorted(set(modes["hybrid, saturation on"]["failed"]) | set(modes["hybrid, saturation on"]["capped"]))
         rs = sim.simulate_batch(d, [sim.Scenario.from_spec(specs[i], env) for i in bad], controller=K, mode="hybrid",
                                 bumpless=True, backend="casadi") if bad else []
@@ -435,15 +514,15 @@ def failures(n_val=None, seed=None, candidates=None) -> dict:
             pre, stale = nom, -np.inf
             for j in sp.jumps:
                 post = np.array([j.a1, j.a2, j.b])
-                R, Sx, _, _ = rst_solve(pre, d)
-                A, B, _ = _big_polys(np.atleast_2d(post), d)
-                stale = max(stale, float(np.max(np.roots(np.polyadd(np.polymul(A[0], R[0]), B[0] * Sx[0])).real)))
+                R, Sx, T, _ = rst_solve(pre, d)
+                _, den = closed_loop_polys(post, R[0], Sx[0], T[0], d)     # A R + B S of the post-jump plant
+                stale = max(stale, float(np.max(np.roots(den).real)))
                 pre = post
             t, sig, u = r.t, r.series["sigma"], r.series["u"]
             after = t > sp.jumps[0].time_s
             th = np.stack([r.series["a1_hat"], r.series["a2_hat"], r.series["b_hat"]], 1)
             fin = th[np.isfinite(th).all(1)][-1] / nom
-            row = _row(r, w, nom)
+            row = cost_row(r, w, nom)
             detail.append(dict(
                 index=i, status=r.status[:60], cost=row["cost"], cost_uncapped=row.get("cost_uncapped"),
                 rms_ratio=row["rms_ratio"],
@@ -509,7 +588,7 @@ def main(argv=None) -> int:
     ap.add_argument("--failures-from", default=None,
                     help="with --failures: a finished job directory; diagnose its paper and tuned points")
     ap.add_argument("--relaxed", action="store_true",
-                    help="instead: the relaxed IPOPT benchmark (workbench.tune.optimize.benchmark) into "
+                    help="instead: the relaxed IPOPT benchmark (relaxed_benchmark) into "
                          "benchmarks/results/tune_relaxed.md")
     ap.add_argument("--full-max-min", type=float, default=30.0,
                     help="skip the full run when its estimate exceeds this many minutes")
@@ -523,10 +602,10 @@ def main(argv=None) -> int:
         cands = None
         if a.failures_from:
             rep = json.loads((Path(a.failures_from) / "tuning_report.json").read_text())
+            from workbench.design.model import load
             from workbench.design.reference_model import ReferenceModelFamily
-            from workbench.design.tuning import load
 
-            names = ReferenceModelFamily.from_tf(load(DESIGN)[0].mrac.G_m).names
+            names = ReferenceModelFamily.from_tf(load(DESIGN).mrac.G_m).names
             cands = {}
             for k in ("paper", "tuned"):
                 x = rep[k]
@@ -539,9 +618,7 @@ def main(argv=None) -> int:
         print(failures_markdown(f, res))
         return 0
     if a.relaxed:
-        from workbench.tune.optimize import benchmark
-
-        b = benchmark(str(DESIGN), log=lambda *x: None)
+        b = relaxed_benchmark(str(DESIGN), log=lambda *x: None)
         res["load_end"] = " ".join(f"{x:.1f}" for x in os.getloadavg())
         out = ROOT / "benchmarks" / "results" / "tune_relaxed.md"
         out.write_text(relaxed_markdown(b, res))

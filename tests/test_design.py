@@ -175,6 +175,10 @@ def test_static_gain_and_factored_forms(raw):
 
 def test_tuning_section_is_validated_by_the_loader(raw):
     raw["tuning"] = {"train": 8}
-    assert from_dict(raw).extra["tuning"].train == 8
+    d = from_dict(raw)
+    assert d.tuning.train == 8 and "tuning" not in d.extra
+    assert d.raw["tuning"] == {"train": 8}            # the design hash covers the tuning ranges
+    del raw["tuning"]
+    assert from_dict(raw).tuning is None
     raw["tuning"] = {"b": {"absolute": [-100.0, 7000.0]}}
     _expect(raw, "tuning.b.absolute", "must not cross (or touch) zero")

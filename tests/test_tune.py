@@ -22,7 +22,8 @@ from workbench.errors import DesignError
 from workbench.tune import objective
 from workbench.tune.batch import SchedulerUnreachable, run_tasks
 from workbench.tune.evaluate import synthetic_task
-from workbench.tune.job import Candidate, make_candidates, tuned_design_text
+from workbench.tune.candidates import Candidate, make_candidates
+from workbench.tune.tuned_design import tuned_design_text
 from workbench.design.tuning import TuningSpec, parse_tuning
 from workbench.tune.store import ResultStore, StoreMismatch
 
@@ -470,21 +471,21 @@ def test_tuned_design_with_G_m_loads_and_simulates(design_path, tmp_path, capsys
 def test_worst_case_criterion_counts_failures_and_caps():
     """The held-out worst-case criterion: failures and capped runs are counted separately and
     the uncapped worst of the live runs compared; a capped worst of 20 = 20 is not "no worse"."""
-    from workbench.tune.job import _components, worst_case_no_worse
+    from workbench.tune.statistics import components, worst_case_no_worse
 
     def row(c, failed=False, sw=2, jump=0.1):
         return {"cost": min(c, 20.0), "cost_uncapped": None if failed else c, "failed": failed,
                 "n_switches": sw, "max_control_jump_v": jump, "rms_ratio": c, "bump": 0.0, "wrong_fraction": 0.0}
 
     paper = [row(1.0), row(25.0), row(20.0, failed=True), row(2.0, jump=0.7)]
-    p = dict(_components(paper, 20.0), n_at_cap=3)
+    p = dict(components(paper, 20.0), n_at_cap=3)
     assert (p["failed"], p["n_capped"], p["worst_cost_uncapped"], p["max_control_jump_v"]) == (1, 1, 25.0, 0.7)
-    better = dict(_components([row(1.0), row(22.0), row(20.0, failed=True), row(1.5)], 20.0), n_at_cap=2)
+    better = dict(components([row(1.0), row(22.0), row(20.0, failed=True), row(1.5)], 20.0), n_at_cap=2)
     assert worst_case_no_worse(p, better)[0]
-    more_failed = dict(_components([row(1.0), row(3.0), row(20.0, True), row(20.0, True)], 20.0), n_at_cap=2)
+    more_failed = dict(components([row(1.0), row(3.0), row(20.0, True), row(20.0, True)], 20.0), n_at_cap=2)
     ok, why = worst_case_no_worse(p, more_failed)
     assert not ok and "failed runs 1 -> 2 (MORE)" in why
-    higher = dict(_components([row(1.0), row(30.0), row(20.0, True), row(1.0)], 20.0), n_at_cap=2)
+    higher = dict(components([row(1.0), row(30.0), row(20.0, True), row(1.0)], 20.0), n_at_cap=2)
     ok, why = worst_case_no_worse(p, higher)
     assert not ok and "(WORSE)" in why
 
@@ -624,11 +625,10 @@ def test_kill_and_resume_localcluster(tmp_path, design_path):
     _kill_and_resume(tmp_path, design_path, "local", min_done=15)
 
 
-def test_optimizer_hook_is_called_and_competes(tmp_path, design_path, monkeypatch):
-    """A workbench.tune.optimize module with propose_candidates is used when present."""
-    import types
-
-    from workbench.cli.tune import main
+def test_optimizer_hook_is_called_and_competes(tmp_path, design_path):
+    """An optimiser given to run_job (``propose=``) is called with the training results, and
+    its proposals compete like every other candidate."""
+    from workbench.tune.job import run_job
 
     calls = {}
 
@@ -638,21 +638,22 @@ def test_optimizer_hook_is_called_and_competes(tmp_path, design_path, monkeypatc
         # the stand-in's bowl has its minimum near e1 = 1.6e-5, e2/e1 = 1.6, t_p = 0.3
         return [(1.6e-5, 2.56e-5, 0.3), (3e-5, 2e-5, 0.3), Candidate(1.6e-5, 2.56e-5, 0.3)]
 
-    mod = types.ModuleType("workbench.tune.optimize")
-    mod.propose_candidates = propose_candidates
-    monkeypatch.setitem(sys.modules, "workbench.tune.optimize", mod)
-    import workbench.tune as pkg
-    monkeypatch.setattr(pkg, "optimize", mod, raising=False)
     d = _write_design(tmp_path, design_path)
     out = tmp_path / "job"
-    assert main([str(d), "--out", str(out), "--scheduler", "inprocess", *SMALL], evaluate=synthetic_task) == 0
-    rep = json.loads((out / "tuning_report.json").read_text())
+    rep = run_job(d, out, train=4, validate=8, scheduler="inprocess", progress=False, evaluate=synthetic_task,
+                  propose=propose_candidates, log=lambda *a: None)
+    assert rep.ok and rep == json.loads((out / "tuning_report.json").read_text())
     nrej = rep["robustness"]["n_rejected"]
     assert calls == {"n": 13 - nrej, "rows": {4}}
     # the invalid (e1 > e2) and the duplicate proposals are dropped: one extra candidate
     assert rep["tasks_total"] == (14 - nrej) * 4 + 5 * 12 + 2 * 8
     assert [c["origin"] for c in rep["candidates"]].count("optimize") == 1
     assert "propose_candidates" in rep["optimizer"]
+    # not called without relaxed
+    calls.clear()
+    rep = run_job(d, tmp_path / "job2", train=4, validate=8, scheduler="inprocess", progress=False,
+                  evaluate=synthetic_task, propose=propose_candidates, relaxed=False, log=lambda *a: None)
+    assert calls == {} and "not requested" in rep["optimizer"]
 
 
 def test_plots_take_ax_and_return_handles():
@@ -661,7 +662,7 @@ def test_plots_take_ax_and_return_handles():
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from workbench.tune.job import plot_cost_landscape, plot_time_histories
+    from workbench.tune.plots import plot_cost_landscape, plot_time_histories
 
     c = [Candidate(1e-5 * (1 + i), 1.7e-5 * (1 + i), 0.1 + 0.05 * i) for i in range(8)]
     fig, axs = plt.subplots(1, 2)

@@ -12,7 +12,14 @@ from workbench.sim.hinf_ctrl import builtin_controller
 from workbench.tune.objective import CostWeights
 from workbench.tune.optimize import propose_candidates, snap_t_p, solve_relaxed
 from workbench.tune.relaxed import RelaxedModel, check_params, exact_costs
-from workbench.design.tuning import load as tload
+from workbench.design.model import load
+from workbench.design.tuning import tuning_spec
+
+
+def tload(path):
+    """``(Design, TuningSpec)`` of a design file."""
+    design = load(path)
+    return design, tuning_spec(design)
 
 Q = (2.0e-5, 3.5e-5, 0.25)        # the paper's e1, e2; t_p shortened so 1.5 s holds 6 windows
 
@@ -173,30 +180,36 @@ def test_snap_t_p():
 
 
 def test_hook_return_shape_and_failure(setup):
-    """propose_candidates returns Candidates the job accepts (e1 < e2, t_p on the step grid,
-    >= min dwell), the paper's point first; a failure returns the paper's point only."""
-    from workbench.tune.job import Candidate
-    from workbench.tune import optimize
+    """propose_candidates returns its run record with Candidates the job accepts (e1 < e2, t_p
+    on the step grid, >= min dwell), the paper's point first; a failure returns the paper's
+    point only."""
+    from workbench.errors import FAILED, OK, SKIPPED
+    from workbench.tune.candidates import Candidate
+    from workbench.tune.optimize import OptimizerRun
 
     D = setup["D"]
     ts = replace(setup["ts"], duration_s=1.5, jump_time_s=(0.5, 1.0), jumps=(1, 1), min_dwell_s=0.05)
     sim_row = {"cost": 1.0, "switch_times_s": []}
     tr = {Candidate(D.supervisor.e1, D.supervisor.e2, D.supervisor.t_p, "paper"): [sim_row]}
-    props = propose_candidates(D, tr, spec=ts, seed=0, n_train=1, n_scenarios=1, schedule=(1000.0,),
-                               max_iter=3, controller=setup["K"], log=lambda *a: None)
+    run = propose_candidates(D, tr, spec=ts, seed=0, n_train=1, n_scenarios=1, schedule=(1000.0,),
+                             max_iter=3, controller=setup["K"], log=lambda *a: None)
+    assert isinstance(run, OptimizerRun) and run.ok and run.status == OK and run.message == OK
+    props = run.candidates
     assert isinstance(props, list) and props and props[0].origin == "paper"
     h = ts.step_s
     for c in props:
         assert isinstance(c, Candidate) and c.e1 < c.e2 and c.t_p >= ts.min_dwell_s - 1e-12
         assert abs(c.t_p / h - round(c.t_p / h)) < 1e-9
-    assert optimize.LAST_RUN["status"] == "ok" and len(optimize.LAST_RUN["starts"]) == 1
-    rec = optimize.LAST_RUN["starts"][0]
+    assert len(run.starts) == 1
+    rec = run.starts[0]
     assert rec["exact_best"] <= rec["exact_start"]          # the exact acceptance check
     bad = propose_candidates(D, tr, spec=ts, seed=0, n_train=1, n_scenarios=1, controller=object(),
                              log=lambda *a: None)
-    assert [c.origin for c in bad] == ["paper"] and optimize.LAST_RUN["status"].startswith("failed")
+    assert [c.origin for c in bad.candidates] == ["paper"] and bad.status == FAILED and not bad.ok
+    assert bad.message.startswith("failed: ")
     # a stand-in evaluator's rows (no simulator output): nothing proposed
-    assert propose_candidates(D, {next(iter(tr)): [{"cost": 1.0}]}, spec=ts, seed=0, n_train=1) == []
+    skip = propose_candidates(D, {next(iter(tr)): [{"cost": 1.0}]}, spec=ts, seed=0, n_train=1)
+    assert skip.candidates == [] and skip.status == SKIPPED and skip.message.startswith("skipped: ")
 
 
 @pytest.mark.slow

@@ -6,9 +6,16 @@ import pytest
 
 from workbench.sim import mrac
 from workbench.tune.evaluate import design_with
-from workbench.tune.job import Candidate, filter_admissible, make_candidates
+from workbench.tune.candidates import Candidate, filter_admissible, make_candidates
 from workbench.tune.robust import RobustnessCheck, box_points, grid_report, hurwitz_margins
-from workbench.design.tuning import load as tload
+from workbench.design.model import load
+from workbench.design.tuning import tuning_spec
+
+
+def tload(path):
+    """``(Design, TuningSpec)`` of a design file."""
+    design = load(path)
+    return design, tuning_spec(design)
 
 # the G_m the previous default tuning job selected (benchmarks/results/tune_failures.md, commit
 # 431ce36): its R has a root at Re s = +137 rad/s at the (a1 low, a2 high) corners

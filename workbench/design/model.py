@@ -22,9 +22,11 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from workbench.design import scenarios as scenario_spec
+from workbench.design.schema import join, number, string, table, tf_spec
+from workbench.design.tuning import TuningSpec, parse_tuning
 from workbench.errors import DesignError
 from workbench.lti.realize import TFSpec
-from workbench.design.schema import join, number, string, table, tf_spec
 
 __all__ = [
     "Design", "PlantSpec", "ReferenceSpec", "MracSpec", "WeightsSpec", "SupervisorSpec",
@@ -185,7 +187,13 @@ class Requirement:
 @dataclass(frozen=True)
 class Design:
     """A validated design. Build with :func:`load`; never mutate (use
-    :func:`dataclasses.replace` to derive a variant)."""
+    :func:`dataclasses.replace` to derive a variant).
+
+    ``scenarios`` holds the ``[scenarios.NAME]`` tables, ``extra`` the
+    ``[environment]`` section, ``tuning`` the ``[tuning]`` section
+    (:class:`~workbench.design.tuning.TuningSpec`, None without one) and
+    ``raw`` the whole parsed document (the design hash covers every section).
+    """
 
     meta: Meta
     plant: PlantSpec
@@ -201,6 +209,7 @@ class Design:
     requirements: tuple = ()
     scenarios: Mapping[str, Any] = field(default_factory=dict)
     extra: Mapping[str, Any] = field(default_factory=dict)
+    tuning: TuningSpec | None = None
     source_path: str | None = None
     raw: Mapping[str, Any] = field(default_factory=dict, repr=False, compare=False)
 
@@ -375,24 +384,12 @@ _SECTIONS = {
 _OPTIONAL = {"requirements", "synthesis", "filters"}
 
 # Sections that describe later stages (simulation environment and named
-# scenarios, tuning ranges). Their schemas live in their own data modules,
-# which import nothing beyond the design layer, so the data flow stays
-# one-way: design -> spec data -> sim / tune.
-from workbench.design import scenarios as _scenario_spec  # noqa: E402
-
-def _parse_tuning(raw, path, parts):
-    """``[tuning]`` (ranges of the tuning job, workbench.tune.spec): its
-    parser is data-only and imported lazily, so loading a design never
-    imports the tuning machinery."""
-    from workbench.design.tuning import parse_tuning
-
-    return parse_tuning(raw, path, parts)
-
-
+# scenarios, tuning ranges). Their schemas live in their own modules of the
+# design layer, which take the already validated sections as arguments.
 _LATER_SECTIONS = {
-    "environment": _scenario_spec.parse_environment,
-    "scenarios": _scenario_spec.parse_scenarios,
-    "tuning": _parse_tuning,
+    "environment": scenario_spec.parse_environment,
+    "scenarios": scenario_spec.parse_scenarios,
+    "tuning": parse_tuning,
 }
 
 
@@ -419,12 +416,13 @@ def from_dict(raw: Mapping, source_path: str | None = None) -> Design:
         if name in raw:
             extra[name] = parser(raw[name], name, so_far)
     scenarios = extra.pop("scenarios", {})
+    tuning = extra.pop("tuning", None)
     return Design(
         meta=parts["meta"], plant=parts["plant"], reference=parts["reference"], G_f=G_f,
         mrac=parts["mrac"], weights=parts["weights"], uncertainty_structure=parts["uncertainty"],
         supervisor=parts["supervisor"], bumpless=parts["bumpless"],
         implementation=parts["implementation"], synthesis=parts["synthesis"], requirements=reqs,
-        scenarios=scenarios, extra=extra, source_path=source_path, raw=raw,
+        scenarios=scenarios, extra=extra, tuning=tuning, source_path=source_path, raw=raw,
     )
 
 

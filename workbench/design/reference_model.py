@@ -122,11 +122,9 @@ class ReferenceModelFamily:
     def polys(self, p):
         """``(B_m, A_m)`` coefficient lists (highest power first) of the
         unity-DC-gain model at parameters ``p`` (floats or casadi)."""
-        from workbench.sim.mrac import polymul
-
         den = [1.0]
         for f in self._factors(p):
-            den = polymul(den, [1.0, 2.0 * f[2] * f[1], f[1] * f[1]] if f[0] == "pair" else [1.0, f[1]])
+            den = _polymul(den, [1.0, 2.0 * f[2] * f[1], f[1] * f[1]] if f[0] == "pair" else [1.0, f[1]])
         zp = list(np.real(np.poly(np.array(self.zeros, dtype=complex)))) if self.zeros else [1.0]
         gain = den[-1] / zp[-1]                              # DC gain B_m(0)/A_m(0) = 1
         return [gain * c for c in zp], den
@@ -258,7 +256,23 @@ def toml_table(tf: TFSpec) -> dict:
     return {"zeros": roots(tf.zeros), "poles": roots(tf.poles), "gain": float(tf.gain)}
 
 
+def _polymul(a, b):
+    """Product of two coefficient lists (highest power first) whose entries may
+    be floats or casadi scalars (``numpy.polymul`` cannot multiply casadi
+    symbols). The same loop, in the same order, as the simulator's
+    :func:`workbench.sim.mrac.polymul`, so ``A_m`` is bit-identical to what
+    the simulator computes; kept here so that the design layer does not import
+    the simulator."""
+    out = [0.0] * (len(a) + len(b) - 1)
+    for i, ai in enumerate(a):
+        for j, bj in enumerate(b):
+            out[i + j] = out[i + j] + ai * bj
+    return out
+
+
 def _casadi_or_none(p):
+    # casadi is heavy and only needed when the parameters are symbolic (the relaxed
+    # optimiser): imported here so that loading a design does not import it
     try:
         import casadi as ca
     except ImportError:      # pragma: no cover

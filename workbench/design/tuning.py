@@ -35,10 +35,14 @@ is in the paper except the Eq. 21 rule for ``e2_ratio`` as a start and the
     G_m_scale = [0.5, 1.25]         # Latin-hypercube range of G_m's speed (fast poles x factor)
     finalists = 4                   # best candidates re-evaluated (with the paper's) on more training data
     finalist_train = 96             # ... on this many further training scenarios (default: 3 x train)
-    # G_m's bandwidth (-45 deg, workbench/tune/reference_model.py) stays <= [mrac].noise_limit_hz
+    # G_m's bandwidth (-45 deg, workbench/design/reference_model.py) stays <= [mrac].noise_limit_hz
 
-Validation happens once, in :func:`parse_tuning`, before any work starts;
-each error is a :class:`~workbench.errors.DesignError` naming the key path.
+Validation happens once, in :func:`parse_tuning`, called by the one design
+loader :func:`workbench.design.model.load` (the result is ``Design.tuning``),
+before any work starts; each error is a :class:`~workbench.errors.DesignError`
+naming the key path. This module takes the already validated design sections
+as arguments and does not import :mod:`workbench.design.model` (which imports
+it).
 """
 
 from __future__ import annotations
@@ -46,15 +50,14 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import tomllib
 from dataclasses import asdict, dataclass
-from pathlib import Path
 from typing import Mapping
 
-from workbench.errors import DesignError
+from workbench.design.reference_model import ReferenceModelFamily
 from workbench.design.schema import join, number, string, table
+from workbench.errors import DesignError
 
-__all__ = ["TuningSpec", "parse_tuning", "load", "spec_hash", "KEYS"]
+__all__ = ["TuningSpec", "parse_tuning", "tuning_spec", "spec_hash", "KEYS"]
 
 _KINDS = ("sine", "multisine", "random")
 
@@ -85,22 +88,21 @@ class TuningSpec:
         Extra candidates ``(e1, e2, t_p)``, each with ``e1 < e2``.
     tune_G_m, G_m_factor, G_m_damping : bool, float, tuple
         Whether the relaxed optimiser also tunes the reference model's poles
-        (Eq. 9, :mod:`workbench.tune.reference_model`), the box of its natural
+        (Eq. 9, :mod:`workbench.design.reference_model`), the box of its natural
         frequencies / real poles (``[1/f, f]`` times the design's) and the
         damping range of its pole pairs.
     G_m_scale : tuple
         With ``tune_G_m``, the Latin hypercube's fourth dimension: a factor
         (log-uniform in this range) on the speed of the design's G_m
-        (:meth:`~workbench.tune.reference_model.ReferenceModelFamily.scaled`).
+        (:meth:`~workbench.design.reference_model.ReferenceModelFamily.scaled`).
     finalists, finalist_train : int
         Selection on more data: the ``finalists`` best candidates (and the
         paper's) are re-evaluated on ``finalist_train`` further training
         scenarios (None: ``3 * train``; 0: off).  The cost is heavy-tailed
-        (a run at the cost cap moves a 64-scenario mean by 0.3, ~6 % of the
-        paper's mean): with 32 further training and 64 held-out scenarios the
-        third session's re-run selected a point 48 % better on its training
-        pool and 2.8 % better held out (95 % interval -41..+33 %); hence the
-        larger defaults for ``finalist_train`` and ``validate``.
+        (one run at the cost cap moves a 64-scenario mean by 0.3, ~6 % of the
+        paper's mean), so a point selected on a small pool is often lucky on
+        that pool and not better held out: hence a selection pool of several
+        times ``train`` and a large ``validate`` (BENCHMARKS.md has the runs).
     noise_limit_hz : float
         ``[mrac].noise_limit_hz``: G_m's -45 deg bandwidth stays at or below it
         (Sec. 4); the design's own G_m is checked against it here.
@@ -220,7 +222,8 @@ def parse_tuning(raw, path: str = "tuning", design_parts: Mapping | None = None)
     design_parts : Mapping
         The already validated design sections; ``design_parts["plant"]``
         (a :class:`~workbench.design.PlantSpec`) gives the nominal a1, a2, b
-        and ``design_parts["supervisor"]`` the paper's e1, e2, t_p.
+        and the saturation, ``design_parts["supervisor"]`` the paper's e1,
+        e2, t_p and ``design_parts["mrac"]`` the design's G_m and noise limit.
 
     Returns
     -------
@@ -237,6 +240,9 @@ def parse_tuning(raw, path: str = "tuning", design_parts: Mapping | None = None)
     if design_parts is None or "plant" not in design_parts:
         raise DesignError(path, "internal: the tuning section needs the validated [plant] section")
     plant = design_parts["plant"]
+    if not math.isfinite(plant.saturation_v):
+        raise DesignError("plant.saturation_v", "the tuning objective normalises control jumps by a finite "
+                                                "saturation")
     t = table(raw, path, optional=KEYS)
     d = TuningSpec()
     p = lambda k: join(path, k)  # noqa: E731
@@ -360,8 +366,6 @@ def parse_tuning(raw, path: str = "tuning", design_parts: Mapping | None = None)
     noise_hz = d.noise_limit_hz
     mr = design_parts.get("mrac")
     if mr is not None:
-        from workbench.design.reference_model import ReferenceModelFamily
-
         noise_hz = float(mr.noise_limit_hz)
         fam = ReferenceModelFamily.from_tf(mr.G_m)
         bw = fam.bandwidth_hz(fam.paper)
@@ -394,37 +398,27 @@ def parse_tuning(raw, path: str = "tuning", design_parts: Mapping | None = None)
     )
 
 
-def load(path):
-    """Load a design file together with its ``[tuning]`` section.
+def tuning_spec(design) -> TuningSpec:
+    """The tuning section of a loaded design.
 
-    The design loader may not (yet) know the ``[tuning]`` section; it is
-    split off here, the rest goes through :func:`workbench.design.from_dict`,
-    and the tuning table is validated against the validated plant.
+    Parameters
+    ----------
+    design : Design
+        As returned by :func:`workbench.design.model.load`.
 
     Returns
     -------
-    (Design, TuningSpec)
+    TuningSpec
+        ``design.tuning`` (its ``[tuning]`` section), or, for a design without
+        one, the defaults validated against the design's plant, supervisor and
+        reference model (as :func:`parse_tuning` of an empty table).
 
     Raises
     ------
     DesignError
-        For any problem in the design or in ``[tuning]``, before any work.
+        The defaults do not fit the design (e.g. its ``t_p`` is not a whole
+        number of default integration steps).
     """
-    from workbench.design import model as _design
-
-    p = Path(path)
-    text = _design.read_text(p)
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise DesignError("", f"not valid TOML: {exc}") from None
-    rest = {k: v for k, v in raw.items() if k != "tuning"}
-    design = _design.from_dict(rest, source_path=str(p))
-    # keep the full document (with [tuning]) as the design's raw content so the
-    # design hash covers the tuning ranges too
-    object.__setattr__(design, "raw", raw)
-    tspec = parse_tuning(raw.get("tuning", {}), "tuning",
-                         {"plant": design.plant, "supervisor": design.supervisor, "mrac": design.mrac})
-    if not math.isfinite(design.plant.saturation_v):
-        raise DesignError("plant.saturation_v", "the objective normalises control jumps by a finite saturation")
-    return design, tspec
+    if design.tuning is not None:
+        return design.tuning
+    return parse_tuning({}, "tuning", {"plant": design.plant, "supervisor": design.supervisor, "mrac": design.mrac})

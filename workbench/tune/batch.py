@@ -40,7 +40,7 @@ from dataclasses import dataclass, field
 from typing import Callable, Iterable
 from urllib.parse import urlparse
 
-from workbench.errors import BatchError, SchedulerUnreachable, WorkbenchError
+from workbench.errors import FAILED, OK, OK_STATUSES, BatchError, SchedulerUnreachable, WorkbenchError
 
 __all__ = ["run_tasks", "Session", "BatchResult", "BatchError", "SchedulerUnreachable", "BLAS_ENV"]
 
@@ -51,8 +51,6 @@ BLAS_ENV = {
     "VECLIB_MAXIMUM_THREADS": "1",
     "NUMEXPR_NUM_THREADS": "1",
 }
-
-
 
 
 @dataclass
@@ -73,6 +71,8 @@ class BatchResult:
         Sum of the tasks' own run times (as measured inside ``fn``'s wrapper).
     startup_s : float
         Time to start the embedded LocalCluster (0 otherwise).
+    requested : int
+        Task ids requested (a group counts its ids).
     """
 
     results: dict = field(default_factory=dict)
@@ -81,6 +81,16 @@ class BatchResult:
     elapsed_s: float = 0.0
     compute_s: float = 0.0
     startup_s: float = 0.0
+    requested: int = 0
+
+    @property
+    def status(self) -> str:
+        """``OK`` when every requested task has its result, else ``FAILED``."""
+        return OK if len(self.results) == self.requested else FAILED
+
+    @property
+    def ok(self) -> bool:
+        return self.status in OK_STATUSES
 
 
 def _call(fn, payload):
@@ -175,7 +185,7 @@ def run_tasks(tasks: Iterable, fn: Callable, store, *, scheduler: str | None = N
     done = store.done_ids()
     todo = [(tid, p) for tid, p in tasks
             if any(i not in done for i in (tid if isinstance(tid, tuple) else (tid,)))]
-    res = BatchResult(skipped=sum(i in done for i in ids))
+    res = BatchResult(skipped=sum(i in done for i in ids), requested=len(ids))
     own = session is None
     if own:   # fails fast on an unreachable scheduler, before any work and even with nothing to do
         session = Session(scheduler, n_workers=n_workers, connect_timeout_s=connect_timeout_s).open()

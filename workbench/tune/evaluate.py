@@ -8,7 +8,7 @@ A task payload is plain data::
      "controller": statespace_to_dict(K) or None}
 
 The worker rebuilds the design (cached per process, checked against
-``design_hash``), the scenario (from the seeds, :mod:`workbench.scenarios`)
+``design_hash``), the scenario (from the seeds, :mod:`workbench.tune.scenarios`)
 and the controller (from its matrices, cached per process), runs the exact
 simulator and returns the cost breakdown of :mod:`workbench.tune.objective`.
 
@@ -21,38 +21,48 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import importlib.util
 import json
 import math
+import time
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 
+from workbench import sim
+from workbench.artefacts import statespace_from_dict
+from workbench.design.model import design_hash, load
+from workbench.design.reference_model import ReferenceModelFamily
+from workbench.design.tuning import tuning_spec
+from workbench.errors import FAILED, OK
 from workbench.tune import scenarios as _scen
 from workbench.tune.objective import CostWeights, cost, metrics_from_result
 
-__all__ = ["evaluate_task", "synthetic_task", "simulate_candidate", "design_with", "load_cached", "code_hash"]
+__all__ = ["evaluate_task", "synthetic_task", "simulate_candidate", "design_with", "load_cached", "code_hash",
+           "cost_row", "controller_from_payload", "CODE_FILES"]
 
-# the source files whose content decides a task's result (besides the design and the controller)
-_CODE = ("sim/*.py", "scenarios.py", "scenario_spec.py", "tune/evaluate.py", "tune/objective.py",
-         "tune/spec.py", "tune/reference_model.py", "design.py", "lti.py", "schema.py")
+# The sources a task's result depends on, besides the design file and the controller
+# matrices (both hashed on their own): the simulator, the design layer that builds the
+# Design it runs, the realizations, the scenario generator, the objective, this module, the
+# status vocabulary and the controller's (de)serialization. Relative to the package root.
+CODE_FILES = ("sim/*.py", "design/*.py", "lti/realize.py", "tune/scenarios.py", "tune/objective.py",
+              "tune/evaluate.py", "errors.py", "artefacts.py")
 
 
 @functools.lru_cache(maxsize=1)
 def code_hash() -> str:
-    """Hash of the simulator / scenario / objective sources, as imported by this process.
+    """Hash of the sources a task's result depends on (:data:`CODE_FILES`).
 
     Recorded in the store's meta (results of another simulator version are
-    refused) and checked by every worker against the parent's value.
+    refused) and checked by every worker against the parent's value. Only
+    file contents enter, as a sorted list of per-file hashes: moving or
+    renaming a module without changing its text is not a new hash.
     """
-    from pathlib import Path
-
     root = Path(__file__).resolve().parents[1]
-    h = hashlib.sha256()
-    for pat in _CODE:
-        for f in sorted(root.glob(pat)):
-            h.update(f.relative_to(root).as_posix().encode())
-            h.update(f.read_bytes())
-    return h.hexdigest()[:16]
+    files = {f for pat in CODE_FILES for f in root.glob(pat)}
+    digests = sorted(hashlib.sha256(f.read_bytes()).digest() for f in files)
+    return hashlib.sha256(b"".join(digests)).hexdigest()[:16]
 
 
 def _check_code(payload) -> None:
@@ -64,25 +74,27 @@ def _check_code(payload) -> None:
 
 @functools.lru_cache(maxsize=8)
 def load_cached(design_path: str, expected_hash: str | None = None):
-    """(Design, TuningSpec) of a design file, once per process."""
-    from workbench.design.model import design_hash
-    from workbench.design.tuning import load
+    """``(Design, TuningSpec)`` of a design file, once per process.
 
-    design, tspec = load(design_path)
+    Raises
+    ------
+    RuntimeError
+        The file's design hash is not ``expected_hash`` (it changed during the job).
+    """
+    design = load(design_path)
     if expected_hash is not None and design_hash(design) != expected_hash:
         raise RuntimeError(f"design file {design_path} changed during the job "
                            f"(hash {design_hash(design)} != {expected_hash})")
-    return design, tspec
+    return design, tuning_spec(design)
 
 
 @functools.lru_cache(maxsize=4)
 def _controller(key: str, text: str):
-    from workbench.artefacts import statespace_from_dict
-
     return statespace_from_dict(json.loads(text))
 
 
 def controller_from_payload(d):
+    """The controller of a payload (``statespace_to_dict`` form; None: none), cached per process."""
     if d is None:
         return None
     text = json.dumps(d, sort_keys=True)
@@ -91,13 +103,11 @@ def controller_from_payload(d):
 
 def design_with(design, e1: float, e2: float, t_p: float, G_m=None):
     """The design with the supervisor's e1, e2, t_p replaced (Sec. 6.1) and,
-    when ``G_m`` (parameters of :class:`~workbench.tune.reference_model.ReferenceModelFamily`
+    when ``G_m`` (parameters of :class:`~workbench.design.reference_model.ReferenceModelFamily`
     through the design's own G_m) is given, the reference model of Eq. 9
     replaced by the unity-DC-gain model at those parameters."""
     d = replace(design, supervisor=replace(design.supervisor, e1=float(e1), e2=float(e2), t_p=float(t_p)))
     if G_m is not None:
-        from workbench.design.reference_model import ReferenceModelFamily
-
         fam = ReferenceModelFamily.from_tf(design.mrac.G_m)
         if len(G_m) != fam.n:
             raise ValueError(f"G_m parameters: expected {fam.n} ({', '.join(fam.names)}), got {len(G_m)}")
@@ -109,14 +119,8 @@ def _backend(payload) -> str:
     b = payload.get("backend", "auto")
     if b != "auto":
         return b
-    import importlib.util
-
-    try:
-        ok = importlib.util.find_spec("workbench.sim.compiled") is not None and \
-            importlib.util.find_spec("casadi") is not None
-    except (ImportError, ValueError):
-        ok = False
-    return "casadi" if ok else "numpy"
+    # the compiled simulator needs casadi, an optional dependency
+    return "casadi" if importlib.util.find_spec("casadi") is not None else "numpy"
 
 
 def _indices(payload) -> list:
@@ -131,8 +135,6 @@ def simulate_candidate(payload):
     -------
     (list of SimResult, list of ScenarioSpec, Design)
     """
-    from workbench import sim
-
     design, tspec = load_cached(payload["design_path"], payload.get("design_hash"))
     scs = [_scen.generate(tspec, design.plant, payload["job_seed"], payload["split"], i)
            for i in _indices(payload)]
@@ -145,7 +147,9 @@ def simulate_candidate(payload):
     return list(res), scs, d
 
 
-def _row(res, w, theta_nom) -> dict:
+def cost_row(res, w: CostWeights, theta_nom) -> dict:
+    """The cost breakdown of one simulator result (:func:`workbench.tune.objective.cost`)
+    with its switch times and the two wrong-controller times, as stored per task."""
     m = metrics_from_result(res, w, theta_nom)
     out = cost(m, w)
     out["switch_times_s"] = m.get("switch_times_s", [])
@@ -165,9 +169,9 @@ def evaluate_task(payload):
     n = len(_indices(payload))
     try:
         results, _, _ = simulate_candidate(payload)
-        rows = [_row(r, w, design.plant.theta) for r in results]
+        rows = [cost_row(r, w, design.plant.theta) for r in results]
     except (FloatingPointError, np.linalg.LinAlgError, OverflowError) as exc:
-        rows = [dict(cost(dict(status=f"failed: {type(exc).__name__}"), w), error=str(exc)[:200])] * n
+        rows = [dict(cost(dict(status=f"{FAILED}: {type(exc).__name__}"), w), error=str(exc)[:200])] * n
     return rows if "indices" in payload else rows[0]
 
 
@@ -179,8 +183,6 @@ def synthetic_task(payload) -> dict:
     bump term growing with the number of jumps. It does not simulate
     anything. ``payload["sleep_s"]`` (optional) makes each task that slow.
     """
-    import time
-
     if "indices" in payload:
         return [synthetic_task(dict({k: v for k, v in payload.items() if k != "indices"}, index=i))
                 for i in payload["indices"]]
@@ -196,4 +198,4 @@ def synthetic_task(payload) -> dict:
     rms = 0.3 + 0.2 * x * x + 0.4 * y * y + 0.1 * z * z
     bump = 0.02 * (1 + int(rng.integers(0, 3)))
     return dict(cost=rms + bump, rms_ratio=rms, bump=bump, wrong_fraction=0.0, wrong_time_available=False,
-                n_switches=1, failed=False, status="ok")
+                n_switches=1, failed=False, status=OK)

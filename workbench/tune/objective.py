@@ -47,7 +47,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["CostWeights", "wrong_controller_time", "cost", "metrics_from_result", "theta_true_from_events"]
+from workbench.errors import OK
+
+__all__ = ["CostWeights", "wrong_controller_time", "cost", "metrics_from_result", "theta_true_from_events", "lookup"]
 
 
 @dataclass(frozen=True)
@@ -146,7 +148,7 @@ def cost(metrics: dict, weights: CostWeights) -> dict:
         (largest plant-input jump at a switch), ``failed``: all JSON-safe
         floats/ints/bools.
     """
-    status = metrics.get("status", "ok")
+    status = metrics.get("status", OK)
     rms = metrics.get("rms_ratio", math.nan)
     rms = math.nan if rms is None else float(rms)
     jumps = [abs(float(x)) for x in (metrics.get("control_jumps_v") or [])]
@@ -154,7 +156,7 @@ def cost(metrics: dict, weights: CostWeights) -> dict:
     wf = metrics.get("wrong_fraction")
     wf_ok = wf is not None and math.isfinite(float(wf))
     wf = float(wf) if wf_ok else 0.0
-    failed = status != "ok" or not math.isfinite(rms) or not math.isfinite(bump)
+    failed = status != OK or not math.isfinite(rms) or not math.isfinite(bump)
     if failed:
         c = float(weights.failure_cost)
         cu = None
@@ -168,7 +170,12 @@ def cost(metrics: dict, weights: CostWeights) -> dict:
                 failed=bool(failed), status=str(status))
 
 
-def _get(obj, *names, default=None):
+def lookup(obj, *names, default=None):
+    """The first of ``names`` that ``obj`` has, as a mapping key or an attribute.
+
+    The simulator's results keep metrics in a ``metrics`` mapping and time
+    series in ``series``; this accepts either place and the older names.
+    """
     for n in names:
         if isinstance(obj, dict) and n in obj:
             return obj[n]
@@ -186,18 +193,18 @@ def metrics_from_result(result, weights: CostWeights, theta_nominal=None) -> dic
     parameter series, it is rebuilt from ``result.events`` ("plant jump")
     starting at ``theta_nominal``.
     """
-    m = _get(result, "metrics", default=None) or {}
+    m = lookup(result, "metrics", default=None) or {}
     src = [m, result]
 
     def pick(*names):
         for s in src:
-            v = _get(s, *names)
+            v = lookup(s, *names)
             if v is not None:
                 return v
         return None
 
     status = pick("status")
-    status = "ok" if status in (None, True, "ok", "OK", "success") else str(status)
+    status = OK if status in (None, True, OK, "OK", "success") else str(status)
     rms = pick("rms_ratio", "acceleration_rms_ratio")
     jumps = pick("control_jump_at_switch_v", "control_jumps_v", "control_jumps", "switch_jumps_v",
                  "switch_control_jumps", "u_jumps")
@@ -212,7 +219,7 @@ def metrics_from_result(result, weights: CostWeights, theta_nominal=None) -> dic
 
     def ser(*names):
         for s in ssrc:
-            v = _get(s, *names)
+            v = lookup(s, *names)
             if v is not None:
                 return v
         return None
@@ -222,7 +229,7 @@ def metrics_from_result(result, weights: CostWeights, theta_nominal=None) -> dic
     th = ser("theta_hat", "theta_est", "estimates")
     tr = ser("theta_true", "theta_plant")
     if tr is None and t is not None and theta_nominal is not None:
-        tr = theta_true_from_events(t, _get(result, "events", default=[]), theta_nominal)
+        tr = theta_true_from_events(t, lookup(result, "events", default=[]), theta_nominal)
     wrong = None
     if all(v is not None for v in (t, sigma, th, tr)):
         try:

@@ -2,7 +2,7 @@
 and the batch job's optimiser hook :func:`propose_candidates`.
 
 Problem (decision variables ``z = (log e1, log e2, log t_p, g)``, ``g`` the
-reference model's pole parameters, :mod:`workbench.tune.reference_model`,
+reference model's pole parameters, :mod:`workbench.design.reference_model`,
 when ``[tuning].tune_G_m``)::
 
     minimize    J_k(z)  = mean over scenarios of
@@ -47,13 +47,22 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from workbench.errors import ScenarioError
+from workbench import sim
+from workbench.design.reference_model import ReferenceModelFamily
+from workbench.errors import FAILED, OK, OK_STATUSES, SKIPPED, ScenarioError
+from workbench.tune import scenarios as tune_scenarios
+from workbench.tune.candidates import Candidate
+from workbench.tune.controller import controller_or_builtin
+from workbench.tune.objective import CostWeights
 from workbench.tune.relaxed import RelaxedModel, check_params, exact_costs
+from workbench.tune.robust import RobustnessCheck
 
-__all__ = ["solve_relaxed", "optimize_starts", "propose_candidates", "benchmark", "SCHEDULE", "E2_MIN_RATIO", "LAST_RUN", "snap_t_p"]
+__all__ = ["solve_relaxed", "optimize_starts", "propose_candidates", "OptimizerRun", "SCHEDULE", "E2_MIN_RATIO",
+           "snap_t_p", "snap_q"]
 
 E2_MIN_RATIO = 1.05                  # e2 >= 1.05 e1
 # sharpness k per annealing round (w_e = 5e-4/k m, k_w = k/25 from RelaxedModel.sharpness). Below
@@ -61,10 +70,49 @@ E2_MIN_RATIO = 1.05                  # e2 >= 1.05 e1
 # exact one (a relaxed sigma blends an unstable MRAC into the loop for longer), so the rounds
 # start there; above 1e4 the cost is piecewise flat in e1, e2 (zero gradient almost everywhere).
 SCHEDULE = (1.0e3, 3.0e3, 1.0e4)
-LAST_RUN: dict = {}                  # the last propose_candidates run (starts, statuses, timings)
 
 _OK = ("Solve_Succeeded", "Solved_To_Acceptable_Level", "Search_Direction_Becomes_Too_Small",
        "Maximum_Iterations_Exceeded", "Maximum_CpuTime_Exceeded")
+
+
+@dataclass
+class OptimizerRun:
+    """The record of one :func:`propose_candidates` call.
+
+    Attributes
+    ----------
+    candidates : list of Candidate
+        The proposals, the paper's point first (empty when skipped).
+    status : str
+        ``OK``, ``SKIPPED`` or ``FAILED`` (:mod:`workbench.errors`).
+    reason : str
+        Why it was skipped or failed ('' when ok).
+    starts : list of dict
+        One record per start (:func:`optimize_starts`).
+    controller : str or None
+        Where the H-infinity controller came from.
+    wall_s : float
+    scenarios : list of str
+        The training scenarios of the relaxed model.
+    """
+
+    candidates: list = field(default_factory=list)
+    status: str = SKIPPED
+    reason: str = "not run"
+    starts: list = field(default_factory=list)
+    controller: str | None = None
+    wall_s: float = 0.0
+    scenarios: list = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        """True when the optimiser ran (some starts may still have failed: see ``starts``)."""
+        return self.status in OK_STATUSES
+
+    @property
+    def message(self) -> str:
+        """``status`` or ``"status: reason"``, as the job reports it."""
+        return f"{self.status}: {self.reason}" if self.reason else self.status
 
 
 def snap_t_p(t_p, h, t_p_min):
@@ -289,7 +337,7 @@ def optimize_starts(design, scenarios, K, weights, starts, *, t_p_min, t_p_max, 
                 rec["exact_start"] = ex[tuple(snap_q(rec["start"], h, t_p_min))]
                 rec["exact_best"] = ex[qb]
         except Exception as exc:  # noqa: BLE001 - keep the start, report why
-            rec = {"start": list(q0), "q": list(q0), "status": f"failed: {type(exc).__name__}: {exc}"[:300],
+            rec = {"start": list(q0), "q": list(q0), "status": f"{FAILED}: {type(exc).__name__}: {exc}"[:300],
                    "objective": math.nan, "objective_start": math.nan, "iterations": 0, "rounds": [],
                    "refreshes": [], "success": False}
         rec["wall_s"] = time.perf_counter() - t0
@@ -297,56 +345,49 @@ def optimize_starts(design, scenarios, K, weights, starts, *, t_p_min, t_p_max, 
     return out
 
 
-def _controller(design, log):
-    try:
-        from workbench.artefacts import statespace_from_dict
-        from workbench.tune.job import _controller_dict
-
-        return statespace_from_dict(_controller_dict(design)), "pipeline (as the job's workers)"
-    except Exception as exc:  # noqa: BLE001
-        from workbench.sim.hinf_ctrl import builtin_controller
-
-        log(f"relaxed optimizer: H-inf synthesis failed ({type(exc).__name__}: {exc}); builtin stand-in")
-        return builtin_controller(design), "builtin stand-in"
-
-
 def propose_candidates(design, train_results, *, spec, seed, n_train, n_scenarios=4, n_starts=3,
-                       schedule=SCHEDULE, max_iter=10, n_refresh=1, controller=None, log=print):
-    """The batch job's optimiser hook (:mod:`workbench.tune.job`).
+                       schedule=SCHEDULE, max_iter=10, n_refresh=1, controller=None, log=print) -> OptimizerRun:
+    """The batch job's optimiser (:func:`workbench.tune.job.run_job`).
 
     Builds the relaxed model on the first ``min(n_scenarios, n_train)``
     training scenarios (the job's own generator and seeds), runs
     :func:`optimize_starts` from the paper's values and the best
     ``n_starts - 1`` evaluated candidates (by mean exact training cost), and
-    returns the solutions (t_p snapped to the step grid, >= the minimum
+    proposes the solutions (t_p snapped to the step grid, >= the minimum
     dwell) as ``Candidate(origin="relaxed-ipopt")``, after the paper's point.
     With ``spec.tune_G_m`` the reference model's poles are decision variables
     too (box ``spec.G_m_factor`` / ``spec.G_m_damping``, bandwidth <=
     ``[mrac].noise_limit_hz``; a solution's bandwidth is re-checked
     numerically and a violating one dropped) and the candidates carry them
     (``Candidate.gm``; None where G_m stayed the design's).
-    The job re-evaluates them on the exact simulator. When the training rows
-    are not the exact simulator's (a stand-in evaluator: rows without
-    ``switch_times_s``) it proposes nothing. Never raises: on any
-    failure it logs, records it in :data:`LAST_RUN` and returns the paper's
-    point only.
-    """
-    from workbench.tune import scenarios as _scen
-    from workbench import sim
-    from workbench.tune.job import Candidate
-    from workbench.tune.objective import CostWeights
+    The job re-evaluates them on the exact simulator.
 
+    Parameters
+    ----------
+    design : Design
+    train_results : dict
+        ``{Candidate: [cost breakdown per training scenario]}``.
+    spec : TuningSpec
+    seed, n_train : int
+        The job's seed and number of training scenarios.
+
+    Returns
+    -------
+    OptimizerRun
+        Status ``SKIPPED`` with no candidates when the training rows are not
+        the exact simulator's (a stand-in evaluator: rows without
+        ``switch_times_s``). Never raises: on any failure it logs and returns
+        status ``FAILED`` with the paper's point only.
+    """
     sup = design.supervisor
     paper = (float(sup.e1), float(sup.e2), float(sup.t_p))
-    LAST_RUN.clear()
-    LAST_RUN.update(starts=[], status="not run")
     rows_all = [r for rows in (train_results or {}).values() for r in (rows or ())]
     if rows_all and not all(isinstance(r, dict) and "switch_times_s" in r for r in rows_all):
         # the job runs a stand-in evaluator (tests, dry runs: no simulator rows); optima of the
         # relaxed SIMULATOR would be meaningless there
-        LAST_RUN.update(status="skipped: training rows are not the exact simulator's (stand-in evaluator)")
         log("relaxed optimizer: skipped (the job's evaluator is not the simulator)")
-        return []
+        return OptimizerRun(status=SKIPPED, reason="training rows are not the exact simulator's (stand-in evaluator)")
+    run = OptimizerRun(status=FAILED, reason="not run")
     try:
         t0 = time.perf_counter()
         h = float(spec.step_s)
@@ -369,32 +410,29 @@ def propose_candidates(design, train_results, *, spec, seed, n_train, n_scenario
         gkw = {}
         fam = None
         if tune_gm:
-            from workbench.design.reference_model import ReferenceModelFamily
-
             fam = ReferenceModelFamily.from_tf(design.mrac.G_m)
             # fastest G_m pole: h w <= 0.5 (the simulator refuses h w > 1, engine.MAX_H_OMEGA)
-            from workbench.tune.robust import RobustnessCheck
-
             gkw = dict(tune_G_m=True, gm_bounds=fam.bounds(spec.G_m_factor, spec.G_m_damping, 0.5 / h),
                        noise_limit_hz=float(design.mrac.noise_limit_hz), robust=RobustnessCheck(design, spec))
             starts = [tuple(q) + tuple(g if g is not None else fam.paper) for q, g in zip(starts, start_gm)]
-        K, ksrc = (controller, "given") if controller is not None else _controller(design, log)
+        K, ksrc = (controller, "given") if controller is not None else controller_or_builtin(design, log)
         env = design.extra.get("environment")
         n = max(1, min(int(n_scenarios), int(n_train)))
-        scs = [sim.Scenario.from_spec(_scen.generate(spec, design.plant, seed, "train", i), env) for i in range(n)]
+        scs = [sim.Scenario.from_spec(tune_scenarios.generate(spec, design.plant, seed, "train", i), env)
+               for i in range(n)]
         w = CostWeights.from_spec(spec, design)
         recs = optimize_starts(design, scs, K, w, starts, t_p_min=t_p_min, t_p_max=t_p_max, e_bounds=(lo, hi),
                                schedule=schedule, max_iter=max_iter, n_refresh=n_refresh, log=log, **gkw)
-        LAST_RUN.update(starts=recs, status="ok", controller=ksrc, wall_s=time.perf_counter() - t0,
-                        scenarios=[s.name for s in scs])
+        run = OptimizerRun(status=OK, reason="", starts=recs, controller=ksrc, wall_s=time.perf_counter() - t0,
+                           scenarios=[s.name for s in scs])
         for r in recs:
             log(f"relaxed optimizer: start {r['start']} -> {r['q']}: {r['status']}, relaxed "
                 f"{r['objective_start']:.4g} -> {r['objective']:.4g}, {r['iterations']} it, {r['wall_s']:.0f} s")
         props = [Candidate(*paper, "paper")]
-        if all(str(r["status"]).startswith("failed") for r in recs):
-            LAST_RUN["status"] = "failed: every start failed: " + str(recs[0]["status"])[:200]
+        if all(str(r["status"]).startswith(FAILED) for r in recs):
+            run.status, run.reason = FAILED, "every start failed: " + str(recs[0]["status"])[:200]
         for r in recs:
-            if str(r["status"]).startswith("failed"):
+            if str(r["status"]).startswith(FAILED):
                 continue
             q = snap_q(r["q"], h, t_p_min)
             gm = None
@@ -407,88 +445,13 @@ def propose_candidates(design, train_results, *, spec, seed, n_train, n_scenario
                     continue
             if q[0] < q[1]:
                 props.append(Candidate(q[0], q[1], q[2], "relaxed-ipopt", gm))
-        return props
-    except Exception as exc:  # noqa: BLE001 - the hook must never fail the job
-        LAST_RUN.update(status=f"failed: {type(exc).__name__}: {exc}"[:300])
+        run.candidates = props
+        return run
+    except Exception as exc:  # noqa: BLE001 - the optimiser must never fail the job
         log(f"relaxed optimizer failed ({type(exc).__name__}: {exc}); proposing the paper's point only")
-        return [Candidate(*paper, "paper")]
-
-
-def benchmark(design_path="designs/zhang2005.toml", n_train=4, n_val=8, seed=0, schedule=SCHEDULE, max_iter=10,
-              n_lhs=2, n_refresh=1, log=print):
-    """Numbers for ``benchmarks/results/tune_relaxed.md``: model build, one
-    objective + gradient, the gradient check (central differences, k = 100),
-    IPOPT per start (over e1, e2, t_p and, with ``[tuning].tune_G_m``, G_m's
-    poles), relaxed and exact costs (training and held-out) of each solution
-    vs the paper's values. Returns a dict."""
-    from workbench.tune import scenarios as _scen
-    from workbench import sim
-    from workbench.tune.job import make_candidates
-    from workbench.tune.objective import CostWeights
-    from workbench.design.reference_model import ReferenceModelFamily
-    from workbench.design.tuning import load
-
-    design, spec = load(design_path)
-    K, ksrc = _controller(design, log)
-    env = design.extra.get("environment")
-    w = CostWeights.from_spec(spec, design)
-    tr = [sim.Scenario.from_spec(_scen.generate(spec, design.plant, seed, "train", i), env) for i in range(n_train)]
-    va = [sim.Scenario.from_spec(_scen.generate(spec, design.plant, seed, "validate", i), env) for i in range(n_val)]
-    sup = design.supervisor
-    h = spec.step_s
-    fam = ReferenceModelFamily.from_tf(design.mrac.G_m)
-    tune_gm = bool(spec.tune_G_m)
-    gkw = dict(tune_G_m=True, gm_bounds=fam.bounds(spec.G_m_factor, spec.G_m_damping, 0.5 / h),
-               noise_limit_hz=float(design.mrac.noise_limit_hz)) if tune_gm else {}
-    paper = (sup.e1, sup.e2, sup.t_p) + (tuple(fam.paper) if tune_gm else ())
-    model = RelaxedModel(design, tr, K, w, q_ref=paper[:3], tune_G_m=tune_gm)
-    tr = model.scenarios                     # without those that diverged at the paper's point
-    t0 = time.perf_counter()
-    model.value_and_grad(paper, schedule[-1])
-    t_grad = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    model.value(paper, schedule[-1])
-    t_val = time.perf_counter() - t0
-    # gradient check (as tests/test_tune_relaxed.py, here on the training batch)
-    kc, d = 100.0, 1e-6
-    _, g = model.value_and_grad(paper, kc)
-    z, pk = model.to_z(paper), model.sharpness(kc)
-    fd = np.array([(float(model.J(z + d * e, pk)) - float(model.J(z - d * e, pk))) / (2 * d) for e in np.eye(model.nz)])
-    gcheck = dict(k=kc, step=d, grad=g.tolist(), fd=fd.tolist(),
-                  rel_error=float(np.linalg.norm(g - fd) / np.linalg.norm(g)),
-                  rel_error_G_m=float(np.linalg.norm(g[3:] - fd[3:]) / np.linalg.norm(g[3:])) if tune_gm else None)
-    t_p_min = max(spec.min_dwell_s, 2 * h)
-    extra = tuple(fam.paper) if tune_gm else ()
-    starts = [paper] + [(c.e1, c.e2, c.t_p) + extra for c in make_candidates(design, spec, seed)[1:1 + n_lhs]]
-    recs = optimize_starts(design, tr, K, w, starts, t_p_min=t_p_min, t_p_max=spec.t_p_range[1],
-                           e_bounds=(spec.e1_range[0] / 2, spec.e1_range[1] * spec.e2_ratio[1] * 2),
-                           schedule=schedule, max_iter=max_iter, n_refresh=n_refresh, log=log, **gkw)
-    kf = schedule[-1]
-
-    def ex(q, scs):
-        return float(np.mean([r["cost"] for r in exact_costs(design, scs, K, q, w)]))
-
-    def gm_info(q):
-        if len(q) <= 3:
-            return None
-        return dict(bandwidth_hz=fam.bandwidth_hz(q[3:]), natural_frequencies_rad_s=[
-            float(v) for v in fam.describe(q[3:])["natural_frequencies_rad_s"]], dampings=fam.describe(q[3:])["dampings"])
-
-    rows = [dict(point="paper", q=list(paper), relaxed=model.value(paper, kf), exact_train=ex(paper[:3], model.scenarios),
-                 exact_val=ex(paper[:3], va), G_m=gm_info(paper))]
-    for i, r in enumerate(recs):
-        q = snap_q(r["q"], h, t_p_min)
-        rows.append(dict(point=f"start {i}", start=r["start"], q=list(q), status=r["status"],
-                         iterations=r["iterations"], wall_s=r["wall_s"], relaxed_start=r["objective_start"],
-                         relaxed=r["objective"], exact_start_train=ex(snap_q(r["start"], h, t_p_min), tr),
-                         exact_train=ex(q, tr), exact_val=ex(q, va), rounds=r.get("rounds"),
-                         refreshes=r.get("refreshes"), G_m=gm_info(q)))
-    out = dict(controller=ksrc, build_s=model.build_seconds, value_s=t_val, value_grad_s=t_grad,
-               n_train=len(model.scenarios), dropped=model.dropped, n_steps=model.N, n_val=n_val,
-               schedule=list(schedule), tune_G_m=tune_gm, nz=model.nz, gradient_check=gcheck,
-               gm_columns=getattr(model, "gm_columns", None), rows=rows)
-    log(out)
-    return out
+        run.status, run.reason = FAILED, f"{type(exc).__name__}: {exc}"[:292]
+        run.candidates = [Candidate(*paper, "paper")]
+        return run
 
 
 def snap_q(q, h, t_p_min):

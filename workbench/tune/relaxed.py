@@ -66,7 +66,7 @@ solved at) and holds the estimates at which the RST is re-solved fixed;
 (an outer fixed-point iteration).
 
 With ``tune_G_m`` the reference model's poles (Eq. 9,
-:class:`~workbench.tune.reference_model.ReferenceModelFamily`) are decision
+:class:`~workbench.design.reference_model.ReferenceModelFamily`) are decision
 variables too: for each RST chunk the Diophantine solve is the linear map
 :func:`~workbench.sim.mrac.rst_linear_map` of ``A_m A_o`` at the chunk's
 frozen estimate, and :func:`~workbench.sim.mrac.rst_from_map` and
@@ -90,13 +90,16 @@ import time
 
 import numpy as np
 
-from workbench.errors import ScenarioError
+from workbench import sim
+from workbench.design.reference_model import ReferenceModelFamily
+from workbench.errors import OK, ScenarioError
 from workbench.sim.compiled import PAR_SHAPES, pack_params
 from workbench.sim.engine import EXO_NAMES, SimSettings, loop_step, run_batch
 from workbench.sim.linear import expm_squarings
-from workbench.sim.mrac import _ccf, rst_blocks, rst_from_map, rst_linear_map, rst_solve
+from workbench.sim.mrac import ccf, rst_blocks, rst_from_map, rst_linear_map, rst_solve
 from workbench.sim.ops import CasadiOps
 from workbench.sim.scenario import exogenous
+from workbench.tune.evaluate import cost_row, design_with
 from workbench.tune.objective import CostWeights
 
 __all__ = ["RelaxedOps", "RelaxedModel", "check_params", "exact_costs", "split_point", "Y_NAMES", "RST_KEYS"]
@@ -151,8 +154,6 @@ def check_params(q, h, t_p_min=None):
 
 
 def _design_with(design, q, gm=None):
-    from workbench.tune.evaluate import design_with
-
     return design_with(design, *q[:3], gm)
 
 
@@ -165,7 +166,7 @@ def _rst_function(family, design, h, squarings):
     Diophantine solve as the linear map of :func:`rst_linear_map` (``W``
     row-major 7x7), ``T = B_m / b``, the controllable-canonical halves and
     their ZOH (:func:`rst_blocks` with casadi ops)."""
-    import casadi as ca
+    import casadi as ca   # optional and heavy: only the relaxed optimiser needs it
 
     ops = CasadiOps()
     g = ca.SX.sym("g", family.n)
@@ -187,7 +188,7 @@ def _squarings(theta, design, h):
     R, S, T, ok = rst_solve(theta, design)
     out = []
     for num, den in ((T[ok], R[ok]), (-S[ok], R[ok])):
-        A, B, _, _ = _ccf(num, den)
+        A, B, _, _ = ccf(num, den)
         M = np.zeros(A.shape[:-2] + (4, 4))
         M[..., :3, :3], M[..., :3, 3:] = A * h, B * h
         out.append(expm_squarings(M) + 1)
@@ -196,15 +197,12 @@ def _squarings(theta, design, h):
 
 def exact_costs(design, scenarios, K, q, weights, settings=SimSettings(), backend="casadi"):
     """Cost rows of :mod:`workbench.tune.objective` for ``q = (e1, e2, t_p[, *g])``
-    (``g``: G_m parameters, :mod:`workbench.tune.reference_model`) on
+    (``g``: G_m parameters, :mod:`workbench.design.reference_model`) on
     ``scenarios`` through the exact simulator (the same path as the batch
     job's :func:`~workbench.tune.evaluate.evaluate_task`)."""
-    from workbench import sim
-    from workbench.tune.evaluate import _row
-
     res = sim.simulate_batch(_design_with(design, q, split_point(q)[1]), list(scenarios), controller=K, mode="hybrid",
                              bumpless=True, settings=settings, backend=backend)
-    return [_row(r, weights, design.plant.theta) for r in res]
+    return [cost_row(r, weights, design.plant.theta) for r in res]
 
 
 
@@ -227,7 +225,7 @@ class RelaxedModel:
     weights : :class:`~workbench.tune.objective.CostWeights`
     q_ref : ``(e1, e2, t_p[, *g])`` of the exact run that fixes the RST
         schedule (default: the design's [supervisor] and G_m); ``g`` are
-        G_m parameters (:class:`~workbench.tune.reference_model.ReferenceModelFamily`
+        G_m parameters (:class:`~workbench.design.reference_model.ReferenceModelFamily`
         through the design's G_m; absent: the design's own Eq. 9).
     tune_G_m : the decision vector also holds ``g`` (module docstring)
     exact : trace with exact casadi operations (for the k -> inf check)
@@ -242,9 +240,7 @@ class RelaxedModel:
 
     def __init__(self, design, scenarios, K, weights: CostWeights, *, q_ref=None, tune_G_m=False,
                  settings=SimSettings(), exact=False, parallel=None):
-        import casadi as ca
-
-        from workbench.design.reference_model import ReferenceModelFamily
+        import casadi as ca   # optional and heavy: only the relaxed optimiser needs it
 
         t0 = time.perf_counter()
         scs = list(scenarios)
@@ -269,7 +265,7 @@ class RelaxedModel:
         dref = _design_with(design, q_ref, gm_ref)
         res = run_batch(dref, scs, K, mode="hybrid", bumpless=True, settings=settings, backend="casadi")
         self.ref_status = list(res["status"])
-        keep = [i for i, st in enumerate(res["status"]) if st == "ok"]
+        keep = [i for i, st in enumerate(res["status"]) if st == OK]
         self.dropped = [scs[i].name for i in range(len(scs)) if i not in keep]
         if not keep:
             raise ScenarioError("every scenario diverged at the reference point; no relaxed model")
@@ -401,7 +397,7 @@ class RelaxedModel:
         """Per-step parameter blocks ``P_exact + E (F(g) - F(g_ref))`` (module
         docstring): ``F`` evaluated once per distinct RST estimate of each
         scenario, spread over that estimate's steps by a 0/1 matrix."""
-        import casadi as ca
+        import casadi as ca   # optional and heavy: only the relaxed optimiser needs it
 
         th_rst = np.asarray(sch["theta_rst"])                      # (nch, B_all, 3)
         cols, col_of = [], []                                      # distinct estimates; per scenario, per chunk

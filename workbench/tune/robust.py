@@ -55,6 +55,10 @@ import math
 
 import numpy as np
 
+from workbench.design.reference_model import ReferenceModelFamily
+from workbench.sim.mrac import closed_loop_polys, polymul, rst_linear_map, rst_solve
+from workbench.tune.evaluate import design_with
+
 __all__ = ["ROBUST_MARGIN_RAD_S", "ROBUST_SCALE_RAD_S", "box_points", "hurwitz_margins", "RobustnessCheck",
            "grid_report"]
 
@@ -103,9 +107,6 @@ class RobustnessCheck:
     """
 
     def __init__(self, design, tspec, sigma: float = ROBUST_MARGIN_RAD_S, scale: float = ROBUST_SCALE_RAD_S):
-        from workbench.sim.mrac import rst_linear_map
-        from workbench.design.reference_model import ReferenceModelFamily
-
         self.design = design
         self.family = ReferenceModelFamily.from_tf(design.mrac.G_m)
         self.sigma, self.scale = float(sigma), float(scale)
@@ -125,8 +126,6 @@ class RobustnessCheck:
     def R_of(self, g) -> list:
         """``R`` coefficient lists ``[1, r2, r1, r0]`` per box point at the
         family parameters ``g`` (floats or casadi), via the linear map."""
-        from workbench.sim.mrac import polymul
-
         _, Am = self.family.polys(g)
         Ac = polymul(list(Am), self.Ao)                       # A_m A_o, degree 7
         out = []
@@ -152,9 +151,6 @@ class RobustnessCheck:
             ``max_re_R`` and ``max_re_closed_loop`` (rad/s, per box point),
             ``sigma``, ``points`` (the box points).
         """
-        from workbench.sim.mrac import closed_loop_polys, rst_solve
-        from workbench.tune.evaluate import design_with
-
         sup = self.design.supervisor
         d = self.design if g is None else design_with(self.design, sup.e1, sup.e2, sup.t_p, tuple(g))
         R, S, T, ok = rst_solve(self.theta, d)
@@ -183,9 +179,6 @@ def grid_report(design, tspec, g=None, grid: int = 5) -> dict:
     """Count of plants of the ``grid^3`` (+ centre) grid over the box where
     ``R`` is unstable (``max Re`` of its roots ``>= 0``) for ``g`` (None: the
     design's ``G_m``)."""
-    from workbench.sim.mrac import rst_solve
-    from workbench.tune.evaluate import design_with
-
     th = box_points(tspec, grid)
     sup = design.supervisor
     d = design if g is None else design_with(design, sup.e1, sup.e2, sup.t_p, tuple(g))

@@ -1,6 +1,6 @@
 """Seeded generators of plant-parameter jump scenarios for tuning and validation.
 
-A scenario is plain data, a :class:`~workbench.scenario_spec.ScenarioSpec`,
+A scenario is plain data, a :class:`~workbench.design.scenarios.ScenarioSpec`,
 rebuilt anywhere from ``(tuning spec, job seed, split, index)``: workers get
 a design file and these integers, never pickled objects.
 
@@ -12,8 +12,8 @@ spawn_key=(SPLIT_KEY[split], index))``. The training (key 0) and held-out
 and no validation index share a spawn key, and tuning only ever asks for
 ``split="train"``.
 
-What is drawn (ranges from the ``[tuning]`` section, :mod:`workbench.tune.spec`)
--------------------------------------------------------------------------------
+What is drawn (ranges from the ``[tuning]`` section, :mod:`workbench.design.tuning`)
+-----------------------------------------------------------------------------------
 * the number of jumps (uniform integer in ``jumps``), their times (uniform in
   ``jump_time_s``, sorted, at least ``min_gap`` apart when possible) and the
   values (a1, a2, b) after each jump (uniform in the absolute ranges, Eq. 7);
@@ -33,7 +33,7 @@ from dataclasses import asdict
 
 import numpy as np
 
-from workbench.design.scenarios import DisturbanceSpec, JumpSpec, ScenarioSpec
+from workbench.design.scenarios import DisturbanceSpec, FaultSpec, JumpSpec, ScenarioSpec
 
 __all__ = ["SPLIT_KEY", "generate", "generate_set", "to_dict", "from_dict", "to_table", "scenario_key"]
 
@@ -80,7 +80,7 @@ def generate(spec, plant, job_seed: int, split: str, index: int, *, min_gap_s: f
 
     Parameters
     ----------
-    spec : workbench.tune.spec.TuningSpec
+    spec : workbench.design.tuning.TuningSpec
         Ranges, durations and counts.
     plant : workbench.design.PlantSpec
         Nominal a1, a2, b (the values before the first jump and the centre
@@ -170,15 +170,13 @@ def from_dict(d: dict) -> ScenarioSpec:
         if rest.get(k) is not None:
             rest[k] = tuple(rest[k])
     if d.get("faults"):
-        from workbench.design import scenarios as _ss
-
-        rest["faults"] = tuple(_ss.FaultSpec(**f) for f in d["faults"])
+        rest["faults"] = tuple(FaultSpec(**f) for f in d["faults"])
     return ScenarioSpec(disturbance=dist, jumps=jumps, **rest)
 
 
 def to_table(sc: ScenarioSpec) -> dict:
     """The ``[scenarios.NAME]`` table of a scenario (TOML-safe: no ``None``),
-    accepted by :func:`workbench.scenario_spec.parse_scenario`."""
+    accepted by :func:`workbench.design.scenarios.parse_scenario`."""
     d = to_dict(sc)
     d.pop("name")
     if not d.get("faults"):
