@@ -98,11 +98,7 @@ def make_candidates(design, tspec, seed: int) -> list:
     # always four dimensions, the fourth unused without tune_G_m: the supervisor points are
     # then the same with and without G_m tuning. ``seed=``: ``rng=`` exists only from scipy
     # 1.15 on, the project's floor is 1.10
-    u = np.empty((n, 4))
-    for j in range(3):
-        u[:, j] = (rng.permutation(n) + rng.uniform(size=n)) / n
-    if tspec.tune_G_m:
-        u[:, 3] = (rng.permutation(n) + rng.uniform(size=n)) / n
+    u = qmc.LatinHypercube(d=4, seed=rng).random(n)
     le1 = np.log(tspec.e1_range[0]) + u[:, 0] * (np.log(tspec.e1_range[1]) - np.log(tspec.e1_range[0]))
     ratio = tspec.e2_ratio[0] + u[:, 1] * (tspec.e2_ratio[1] - tspec.e2_ratio[0])
     tp = tspec.t_p_range[0] + u[:, 2] * (tspec.t_p_range[1] - tspec.t_p_range[0])

@@ -250,7 +250,7 @@ def _reference_model_entry(design, fam, c: Candidate) -> dict:
                     source="[mrac].G_m (Eq. 9, as written in the design file)",
                     G_m_as_written=design.raw.get("mrac", {}).get("G_m"))
     return dict(fam.describe(p=c.gm, noise_limit_hz=noise_hz), tuned=True,
-                source="tuned (workbench.tune.reference_model: the design's zeros, unity DC gain)")
+                source="tuned (workbench.design.reference_model: the design's zeros, unity DC gain)")
 
 
 def _entry(job: _Job, fam, sel: _Selection, val: dict, c: Candidate, ci: int) -> dict:
