@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from workbench.analysis.report import plant_input_loop
+from workbench.errors import OK
 from workbench.plant import NCON, NMEAS
 from workbench.lti.norms import hinf_norm, lft_lower
 from workbench.pipeline import run
@@ -28,6 +29,7 @@ def result(design):
 def test_synthesis_verified_and_near_riccati(result):
     h = result.hinf
     assert result.exit_code == 0, result.failure
+    assert result.ok and result.status == OK
     assert h.status == "optimal" and h.ok
     # independent recomputation, not the solver's number
     cl = lft_lower(result.P, h.K, NMEAS, NCON)

@@ -2,8 +2,14 @@
 
 Both ``python -m workbench.synthesize`` and ``python -m workbench.check``
 call :func:`run`, so no CLI imports another. Each stage returns a result
-object carrying its status; :func:`run` stops at the first stage that
-fails and says which, with the reason, in :attr:`PipelineResult.failure`.
+object carrying its status (:mod:`workbench.errors`); :func:`run` stops at the
+first stage that fails and says which, with the reason, in
+:attr:`PipelineResult.failure`.
+
+Exit statuses. A run's outcome is recorded in ``report.json`` as the process
+exit status the command line gives it, so the statuses a pipeline run can end
+with are defined here, once; :mod:`workbench.cli.common` adds those only the
+command line produces (a failed check, an interrupt) and re-exports these.
 """
 
 from __future__ import annotations
@@ -12,22 +18,34 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
-import numpy as np
+import control
 
+from workbench.analysis import report as analysis_report
 from workbench.design.model import Design
+from workbench.errors import FAILED, INFEASIBLE, OK, OPTIMAL
 from workbench.plant import NCON, NMEAS, generalized_plant
+from workbench.sim.api import validate_controller
+from workbench.synthesis import implement, strategy
 
-__all__ = ["PipelineResult", "run", "EXIT_OK", "EXIT_DESIGN", "EXIT_INFEASIBLE", "EXIT_FAILURE"]
+__all__ = ["PipelineResult", "run", "named_controller", "CONTROLLER_INPUTS", "CONTROLLER_OUTPUTS",
+           "EXIT_OK", "EXIT_DESIGN", "EXIT_INFEASIBLE", "EXIT_FAILURE"]
 
-EXIT_OK, EXIT_DESIGN, EXIT_INFEASIBLE, EXIT_FAILURE = 0, 2, 3, 4
+EXIT_OK = 0           # every stage passed
+EXIT_DESIGN = 2       # the design (or another input file) is invalid: a DesignError before any stage
+EXIT_INFEASIBLE = 3   # the H-infinity problem has no solution at the design's weights
+EXIT_FAILURE = 4      # solver, verification, reduction, discretization or validation failure
+
+# the statuses with which a reduction or discretization stage passes
+STAGE_PASSED = (OK, OPTIMAL)
 
 
 @dataclass
 class PipelineResult:
     """Everything one synthesis run produced.
 
-    ``exit_code`` is 0 on success, 3 when the H∞ problem is infeasible, 4 on
-    solver or verification failure (the CLI maps it to its exit status);
+    ``exit_code`` is :data:`EXIT_OK` (0) on success, :data:`EXIT_INFEASIBLE` (3)
+    when the H∞ problem is infeasible, :data:`EXIT_FAILURE` (4) on solver,
+    verification or validation failure (the CLI's exit status);
     ``failure`` is the one-line reason when ``exit_code != 0``.
     """
 
@@ -42,6 +60,16 @@ class PipelineResult:
     timings_s: dict = field(default_factory=dict)
     exit_code: int = EXIT_OK
     failure: str = ""
+
+    @property
+    def status(self) -> str:
+        """:data:`~workbench.errors.OK` when every stage passed, else :data:`~workbench.errors.FAILED`."""
+        return OK if self.exit_code == EXIT_OK else FAILED
+
+    @property
+    def ok(self) -> bool:
+        """True when every stage that ran passed (``exit_code == EXIT_OK``)."""
+        return self.exit_code == EXIT_OK
 
     @property
     def K_implementable(self):
@@ -62,12 +90,12 @@ class PipelineResult:
 
     def report(self) -> dict:
         """The content of ``report.json`` (JSON-safe after
-        :func:`workbench.report.to_jsonable`)."""
+        :func:`workbench.artefacts.to_jsonable`)."""
         h, r, red, dis = self.hinf, self.riccati, self.reduction, self.discretization
         rep = {
             "design": self.design.name,
             "design_file": self.design.source_path,
-            "status": "ok" if self.exit_code == EXIT_OK else "failed",
+            "status": self.status,
             "failure": self.failure or None,
             "exit_code": self.exit_code,
             "plant_order": None if self.P is None else int(self.P.nstates),
@@ -117,13 +145,12 @@ CONTROLLER_OUTPUTS = ("u",)        # valve voltage [V]
 
 def named_controller(K):
     """K with the paper's signal names (inputs ``y1, y2``, output ``u``)."""
-    import control
-
     return control.ss(K.A, K.B, K.C, K.D, K.dt, inputs=list(CONTROLLER_INPUTS),
                       outputs=list(CONTROLLER_OUTPUTS), name="K")
 
 
 def _stage(result: PipelineResult, name: str, fn, progress):
+    """Run ``fn()``, record its wall time under ``name`` and advance the progress bar."""
     t0 = time.perf_counter()
     if progress is not None:
         progress.set_description(name)
@@ -147,10 +174,10 @@ def run(design: Design, *, method: str | None = None, riccati: bool = True, anal
         Also run the Riccati (SLICOT) synthesis as a cross-check when slycot
         is installed.
     analysis : bool
-        μ bounds and loop margins (when :mod:`workbench.analysis` is present).
+        μ bounds and loop margins (:func:`workbench.analysis.report.analyze`).
     validate : bool
         Run the implementable controller through the design's validation
-        scenarios in the shared simulator (when :mod:`workbench.sim` is present).
+        scenarios in the shared simulator (:func:`workbench.sim.validate_controller`).
     dk : bool
         Also run μ-synthesis by D-K iteration.
     progress : bool
@@ -160,46 +187,46 @@ def run(design: Design, *, method: str | None = None, riccati: bool = True, anal
     -------
     PipelineResult
     """
-    from workbench.synthesis import strategy as hinf, implement as reduce
-
     method = method or design.synthesis.method
     stages = 4 + int(analysis) + int(validate)
     bar = None
     if progress:
-        from tqdm import tqdm
+        from tqdm import tqdm  # only for an interactive run: the library path does not need tqdm
 
         bar = tqdm(total=stages, unit="stage", leave=False, mininterval=1.0, delay=1.0)
     res = PipelineResult(design=design)
     try:
         res.P = _stage(res, "interconnect", lambda: generalized_plant(design), bar)
-        res.hinf = _stage(res, "hinfsyn", lambda: hinf.hinfsyn(res.P, NMEAS, NCON, method=method,
-                                                                 backoff=design.synthesis.backoff), bar)
+        res.hinf = _stage(res, "hinfsyn", lambda: strategy.hinfsyn(res.P, NMEAS, NCON, method=method,
+                                                                   backoff=design.synthesis.backoff), bar)
         if riccati and method != "riccati":
-            res.riccati = _stage(res, "riccati", lambda: hinf.hinfsyn_riccati(res.P, NMEAS, NCON), bar)
+            res.riccati = _stage(res, "riccati", lambda: strategy.hinfsyn_riccati(res.P, NMEAS, NCON), bar)
         elif bar is not None:
             bar.update(1)
         h = res.hinf
         if not h.ok:
-            res.exit_code = EXIT_INFEASIBLE if h.status == "infeasible" else EXIT_FAILURE
+            res.exit_code = EXIT_INFEASIBLE if h.status == INFEASIBLE else EXIT_FAILURE
             res.failure = f"H-infinity synthesis: {h.status}: {h.reason}"
             return res
-        res.reduction = _stage(res, "reduce", lambda: reduce.reduce_controller(
+        res.reduction = _stage(res, "reduce", lambda: implement.reduce_controller(
             h.K, res.P, NMEAS, NCON, gamma_tol=design.synthesis.reduce_gamma_tol), bar)
-        if res.reduction.status not in ("ok", "optimal"):
+        if res.reduction.status not in STAGE_PASSED:
             res.exit_code = EXIT_FAILURE
             res.failure = f"order reduction: {res.reduction.status}: {res.reduction.reason}"
             return res
-        res.discretization = reduce.discretize_controller(
+        res.discretization = implement.discretize_controller(
             res.reduction.K, res.P, NMEAS, NCON, design.implementation.sample_rate_hz)
-        if res.discretization.status not in ("ok", "optimal"):
+        if res.discretization.status not in STAGE_PASSED:
             res.exit_code = EXIT_FAILURE
             res.failure = f"discretization: {res.discretization.status}: {res.discretization.reason}"
             return res
         if analysis:
-            res.analysis = _stage(res, "analysis", lambda: _analysis(design, res, dk=dk), bar)
+            res.analysis = _stage(res, "analysis", lambda: analysis_report.analyze(
+                design, res.P, res.hinf.K, res.reduction.K, dk=dk), bar)
         if validate:
-            res.validation = _stage(res, "validation", lambda: _validation(design, res), bar)
-            bad = {k: v for k, v in res.validation.items() if isinstance(v, dict) and v.get("status") != "ok"}
+            res.validation = _stage(res, "validation",
+                                    lambda: validate_controller(design, res.K_implementable), bar)
+            bad = {k: v for k, v in res.validation.items() if isinstance(v, dict) and v.get("status") != OK}
             if bad:
                 name, v = next(iter(bad.items()))
                 res.exit_code = EXIT_FAILURE
@@ -209,28 +236,3 @@ def run(design: Design, *, method: str | None = None, riccati: bool = True, anal
         if bar is not None:
             bar.close()
 
-
-def _analysis(design: Design, res: PipelineResult, *, dk: bool) -> dict:
-    """μ bounds and margins, if the analysis module is available."""
-    try:
-        from workbench.analysis import report as _an
-    except ModuleNotFoundError as exc:
-        if exc.name and exc.name.startswith("workbench"):
-            return {}
-        raise
-    return _an.analyze(design, res.P, res.hinf.K, res.reduction.K, dk=dk)
-
-
-def _validation(design: Design, res: PipelineResult) -> dict:
-    try:
-        from workbench.sim import validate_controller
-    except (ModuleNotFoundError, ImportError) as exc:
-        if getattr(exc, "name", None) and exc.name.startswith("workbench"):
-            return {}
-        raise
-    return validate_controller(design, res.K_implementable)
-
-
-def closed_loop_summary(sys) -> dict:
-    poles = np.linalg.eigvals(np.asarray(sys.A)) if sys.nstates else np.array([])
-    return {"order": int(sys.nstates), "max_real_pole": float(np.max(poles.real)) if poles.size else None}
