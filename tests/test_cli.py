@@ -125,3 +125,63 @@ def test_interrupted_synthesize_leaves_no_trusted_report(tmp_path, monkeypatch, 
     assert not (out / "report.json").exists()
     assert not [p for p in out.iterdir() if p.name.endswith(".tmp")]
     json.loads((out / "controller.json").read_text())  # complete, not truncated
+
+
+COMMANDS = ("synthesize", "check", "simulate", "tune")
+
+
+@pytest.mark.parametrize("command", COMMANDS)
+def test_python_m_help(command):
+    """``python -m workbench.X --help`` (the documented entry points) exits 0 with the usage."""
+    r = subprocess.run([sys.executable, "-m", f"workbench.{command}", "--help"], capture_output=True, text=True,
+                       timeout=120, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.startswith(f"usage: python -m workbench.{command}")
+    assert "--debug" in r.stdout and "Traceback" not in r.stderr
+
+
+@pytest.mark.parametrize("command", COMMANDS)
+def test_console_script_help(command, capsys):
+    """``workbench X --help`` runs the same parser as ``python -m workbench.X --help``."""
+    from workbench.cli.main import main
+
+    assert main([command, "--help"]) == 0
+    assert capsys.readouterr().out.startswith(f"usage: python -m workbench.{command}")
+
+
+def test_console_script_top_level(capsys):
+    from workbench.cli.main import main
+
+    assert main(["--help"]) == 0
+    out = capsys.readouterr().out
+    assert all(c in out for c in COMMANDS)
+    assert main(["--version"]) == 0
+    assert capsys.readouterr().out.startswith("workbench ")
+    assert main([]) == 2 and "a command is required" in capsys.readouterr().err
+    assert main(["nonsense"]) == 2 and "invalid choice" in capsys.readouterr().err
+
+
+def test_console_script_passes_exit_status_through(tmp_path, capsys):
+    from workbench.cli.main import main
+
+    assert main(["synthesize", str(tmp_path / "none.toml"), "--out", str(tmp_path / "o"), "--quiet"]) == 2
+    assert "design file not found" in capsys.readouterr().err
+
+
+def test_simulate_help_does_not_import_the_synthesis_solver():
+    """The dispatcher imports only the chosen subcommand: ``workbench simulate --help`` stays free of cvxpy."""
+    code = ("import sys\nfrom workbench.cli.main import main\nrc = main(['simulate', '--help'])\n"
+            "sys.exit(10 if 'cvxpy' in sys.modules else rc)")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+
+
+def test_exit_codes_defined_once():
+    """The README's table: one definition, the same objects in every tool."""
+    from workbench import pipeline
+    from workbench.cli import check, common, synthesize, tune
+
+    assert (common.EXIT_OK, common.EXIT_CHECK_FAILED, common.EXIT_DESIGN, common.EXIT_INFEASIBLE,
+            common.EXIT_FAILURE, common.EXIT_USAGE) == (0, 1, 2, 3, 4, 2)
+    assert common.EXIT_FAILURE is pipeline.EXIT_FAILURE is synthesize.EXIT_FAILURE is tune.EXIT_FAILURE
+    assert check.EXIT_CHECK_FAILED is common.EXIT_CHECK_FAILED

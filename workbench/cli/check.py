@@ -23,13 +23,17 @@ import argparse
 import json
 import math
 import sys
-import traceback
 from dataclasses import dataclass
 from pathlib import Path
 
+from workbench.artefacts import atomic_write_json, to_jsonable
+from workbench.cli.common import EXIT_CHECK_FAILED, EXIT_DESIGN, EXIT_FAILURE, EXIT_OK, debug_parent, report_error
+from workbench.design.model import load
 from workbench.errors import DesignError, WorkbenchError
+from workbench.pipeline import run
 
-EXIT_OK, EXIT_CHECK_FAILED, EXIT_DESIGN = 0, 1, 2
+__all__ = ["main", "build_parser", "compare", "format_table", "baseline_from_report", "load_baseline", "CheckRow",
+           "BASELINE_METRICS", "EXIT_OK", "EXIT_CHECK_FAILED", "EXIT_DESIGN"]
 
 # metrics stored in a baseline, with the relative tolerance used when the
 # baseline file gives none: tight for quantities fixed by linear algebra on
@@ -37,8 +41,8 @@ EXIT_OK, EXIT_CHECK_FAILED, EXIT_DESIGN = 0, 1, 2
 # tolerance enters (γ, μ), exact for the controller order.  The reduced
 # order is the smallest whose truncation stays within the γ budget, so it
 # moves with the solver's last digits: the same code and package versions
-# gave 10 states on one CPU and 8 on another (AMD EPYC) for controllers 4e-5
-# apart in γ; ±25 % keeps a real change (e.g. 10 -> 16) visible.
+# can give 10 states on one CPU and 8 on another for controllers 4e-5 apart
+# in γ; ±25 % keeps a real change (e.g. 10 -> 16) visible.
 BASELINE_METRICS = {
     "gamma": 0.01, "gamma_reduced": 0.02, "gamma_discrete": 0.02,
     "mu_upper_peak": 0.02, "robust_performance_mu": 0.02, "robust_stability_margin": 0.02,
@@ -100,6 +104,7 @@ def compare(report: dict, requirements, baseline: dict | None) -> list[CheckRow]
 
 
 def format_table(rows) -> str:
+    """The check table as printed (one line per :class:`CheckRow`)."""
     w = max([len(r.name) for r in rows] + [6])
     out = [f"{'check':{w}s}  {'value':>12s}  {'expected':>18s}  {'source':11s}  result"]
     for r in rows:
@@ -109,12 +114,14 @@ def format_table(rows) -> str:
 
 
 def baseline_from_report(report: dict) -> dict:
+    """The baseline file content (metrics of :data:`BASELINE_METRICS` present in ``report``, their tolerances)."""
     return {"metrics": {k: report[k] for k in BASELINE_METRICS if _num(report.get(k)) is not None},
             "rtol": dict(BASELINE_METRICS),
             "note": "written by python -m workbench.check --update-baseline; edit rtol per metric if needed"}
 
 
 def load_baseline(path: Path) -> dict | None:
+    """The baseline at ``path`` (None if there is none); a malformed file is a :class:`DesignError`."""
     if not path.exists():
         return None
     try:
@@ -128,12 +135,12 @@ def load_baseline(path: Path) -> dict | None:
 
 def build_parser():
     p = argparse.ArgumentParser(prog="python -m workbench.check", description=__doc__.split("\n\n")[0],
-                                epilog="Exit status: 0 pass, 1 a check failed, 2 bad design/baseline, 3 infeasible, 4 solver failure.")
+                                epilog="Exit status: 0 pass, 1 a check failed, 2 bad design/baseline, 3 infeasible, "
+                                       "4 solver failure.", parents=[debug_parent()])
     p.add_argument("design", help="design file (TOML)")
     p.add_argument("--baseline", default=None, help="baseline JSON (default: DESIGN with .baseline.json)")
     p.add_argument("--update-baseline", action="store_true", help="write the current metrics as the new baseline")
     p.add_argument("--no-baseline", action="store_true", help="check the [requirements] table only")
-    p.add_argument("--debug", action="store_true", help="show tracebacks")
     return p
 
 
@@ -142,27 +149,16 @@ def main(argv=None) -> int:
     design_path = Path(args.design)
     bpath = Path(args.baseline) if args.baseline else design_path.with_suffix(".baseline.json")
     try:
-        from workbench.design.model import load
-        from workbench.pipeline import run
-        from workbench.artefacts import atomic_write_json, to_jsonable
-
         design = load(design_path)
         baseline = None if args.no_baseline else load_baseline(bpath)
         res = run(design, riccati=False, analysis=True, validate=False)
-        if res.exit_code != 0:
-            print(f"error: {res.failure}", file=sys.stderr)
-            return res.exit_code
+        if not res.ok:
+            return report_error(res.failure, code=res.exit_code)
         rep = to_jsonable(res.report())
     except DesignError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        if args.debug:
-            traceback.print_exc()
-        return EXIT_DESIGN
+        return report_error(f"{exc}", debug=args.debug, code=EXIT_DESIGN)
     except (WorkbenchError, ValueError, OSError) as exc:
-        print(f"error: {type(exc).__name__}: {exc}", file=sys.stderr)
-        if args.debug:
-            traceback.print_exc()
-        return 4
+        return report_error(f"{type(exc).__name__}: {exc}", debug=args.debug, code=EXIT_FAILURE)
     if args.update_baseline:
         atomic_write_json(bpath, baseline_from_report(rep))
         print(f"wrote baseline {bpath}")

@@ -7,8 +7,7 @@ and writes ``DIR/metrics.json`` and ``DIR/<scenario>.png`` (atomically).
 absent = continuous) with inputs ``(y1 = x-z, y2 = z'')``, or the word
 ``builtin`` for the stand-in controller of
 :func:`workbench.sim.hinf_ctrl.builtin_controller`. Without it the CLI
-tries the synthesis pipeline (``workbench.hinf``, imported lazily here
-only) and falls back to ``builtin`` if synthesis does not give a verified
+tries the synthesis pipeline (:func:`workbench.pipeline.run`) and falls back to ``builtin`` if synthesis does not give a verified
 controller (``metrics.json["controller_source"]`` says which).
 
 Exit codes: 0 ok, 2 bad design / scenario / controller file, 4 the
@@ -18,20 +17,32 @@ simulation diverged or failed. ``--debug`` shows tracebacks.
 from __future__ import annotations
 
 import argparse
+import io
 import json
 import os
 import sys
 import tempfile
 import time
-import traceback
 from pathlib import Path
 
+import control
 import numpy as np
 
-__all__ = ["main", "load_controller", "write_atomic"]
+from workbench.cli.common import EXIT_DESIGN, EXIT_FAILURE, EXIT_OK, debug_parent, report_error
+from workbench.design.model import load
+from workbench.errors import OK, DesignError, ScenarioError
+from workbench.pipeline import run
+from workbench.sim.api import simulate
+from workbench.sim.hinf_ctrl import builtin_controller
+from workbench.sim.plots import plot_fig8, plot_run
+from workbench.sim.scenario import Scenario
+from workbench.sim.sweep import rms_ratio_sweep
+
+__all__ = ["main", "build_parser", "load_controller", "write_atomic"]
 
 
 def write_atomic(path: Path, data: bytes):
+    """Write ``data`` to ``path`` through a temporary file in the same folder and a rename."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
@@ -45,8 +56,12 @@ def write_atomic(path: Path, data: bytes):
 
 
 def load_controller(path):
-    import control
+    """The controller in the JSON file ``path`` as a ``control.StateSpace``.
 
+    ``{"A", "B", "C", "D"[, "dt"]}``, or a ``controller.json`` of
+    ``python -m workbench.synthesize`` (its ``"discrete"`` entry is used);
+    anything else is a :class:`ValueError` naming the file.
+    """
     try:
         d = json.loads(Path(path).read_text())
         if "A" not in d and "discrete" in d:
@@ -68,40 +83,29 @@ def _synthesize(design):
     """Lazy synthesis through the same pipeline as ``workbench.synthesize``:
     the verified, reduced, discretized controller."""
     try:
-        from workbench.pipeline import run
-    except ImportError as exc:
-        return None, f"no synthesis available ({exc})"
-    try:
         res = run(design, riccati=False, analysis=False, validate=False)
     except Exception as exc:  # noqa: BLE001 - any synthesis failure -> fallback, reported
         return None, f"synthesis failed: {type(exc).__name__}: {exc}"
-    if res.exit_code != 0:
+    if not res.ok:
         return None, f"synthesis failed: {res.failure}"
     return res.K_implementable, "workbench.pipeline (LMI, reduced, discretized)"
 
 
-def _fig8(design, K, sc):
-    from workbench.sim.sweep import rms_ratio_sweep
-
-    return rms_ratio_sweep(design, K, sc)
-
-
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m workbench.simulate", description=__doc__.split("\n")[0])
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="python -m workbench.simulate", description=__doc__.split("\n")[0],
+                                 parents=[debug_parent()])
     ap.add_argument("design")
     ap.add_argument("--scenario", required=True)
     ap.add_argument("--out", required=True)
     ap.add_argument("--controller")
     ap.add_argument("--mode", choices=("hybrid", "hinf", "mrac"))
     ap.add_argument("--no-bumpless", action="store_true")
-    ap.add_argument("--debug", action="store_true")
-    a = ap.parse_args(argv)
-    t0 = time.perf_counter()
-    from workbench.design.model import load
-    from workbench.errors import DesignError, ScenarioError
-    from workbench.sim import Scenario, simulate
-    from workbench.sim.hinf_ctrl import builtin_controller
+    return ap
 
+
+def main(argv=None) -> int:
+    a = build_parser().parse_args(argv)
+    t0 = time.perf_counter()
     out = Path(a.out)
     try:
         design = load(a.design)
@@ -118,19 +122,15 @@ def main(argv=None) -> int:
                 src = f"builtin stand-in ({why})"
                 print(f"warning: {why}; using the builtin stand-in controller", file=sys.stderr)
     except (DesignError, ScenarioError, ValueError, TypeError) as exc:
-        if a.debug:
-            traceback.print_exc()
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return report_error(f"{exc}", debug=a.debug, code=EXIT_DESIGN)
     try:
-        import matplotlib
+        import matplotlib  # here, after the input checks: a bad input fails fast
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
-        from workbench.sim.plots import plot_fig8, plot_run
 
         metrics = {"scenario": a.scenario, "controller_source": src}
         if a.scenario == "fig8":
-            freqs, ratios, status = _fig8(design, K, sc)
+            freqs, ratios, status = rms_ratio_sweep(design, K, sc)
             metrics.update(status=status, sim_seconds=sc.duration_s * len(freqs) * 2, frequency_hz=freqs,
                            rms_ratio=ratios, switch_times_s=[], control_jump_at_switch_v=[],
                            rms_window_s=list(sc.window))
@@ -151,8 +151,6 @@ def main(argv=None) -> int:
             fig, axes = plt.subplots(5, 1, sharex=True, figsize=(9, 12))
             plot_run(r, axes=axes, design=design)
             axes[0].set_title(f"{a.scenario}: mode {r.mode}, bumpless {r.bumpless}")
-        import io
-
         buf = io.BytesIO()
         fig.savefig(buf, format="png", dpi=110)
         plt.close(fig)
@@ -160,19 +158,12 @@ def main(argv=None) -> int:
         metrics["wall_seconds"] = time.perf_counter() - t0
         write_atomic(out / "metrics.json", json.dumps(metrics, indent=2, default=float).encode())
     except (ScenarioError, ValueError) as exc:
-        if a.debug:
-            traceback.print_exc()
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    except Exception as exc:  # noqa: BLE001
-        if a.debug:
-            traceback.print_exc()
-        print(f"error: simulation failed: {exc}", file=sys.stderr)
-        return 4
-    if metrics.get("status") != "ok":
-        print(f"error: {metrics['status']}", file=sys.stderr)
-        return 4
-    return 0
+        return report_error(f"{exc}", debug=a.debug, code=EXIT_DESIGN)
+    except Exception as exc:  # noqa: BLE001 - any other failure of the run is exit status 4, one line
+        return report_error(f"simulation failed: {exc}", debug=a.debug, code=EXIT_FAILURE)
+    if metrics.get("status") != OK:
+        return report_error(f"{metrics['status']}", code=EXIT_FAILURE)
+    return EXIT_OK
 
 
 if __name__ == "__main__":

@@ -23,12 +23,17 @@ from __future__ import annotations
 
 import argparse
 import sys
-import traceback
 from pathlib import Path
 
+from workbench import artefacts as rp
+from workbench.analysis.plots import plot_controller_bode, plot_singular_values
+from workbench.cli.common import (EXIT_DESIGN, EXIT_FAILURE, EXIT_INFEASIBLE, EXIT_INTERRUPTED, EXIT_OK,
+                                  debug_parent, report_error)
+from workbench.design.model import load
 from workbench.errors import DesignError, WorkbenchError
+from workbench.pipeline import run
 
-EXIT_OK, EXIT_DESIGN, EXIT_INFEASIBLE, EXIT_FAILURE = 0, 2, 3, 4
+__all__ = ["main", "build_parser", "write_outputs", "EXIT_OK", "EXIT_DESIGN", "EXIT_INFEASIBLE", "EXIT_FAILURE"]
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -36,7 +41,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="python -m workbench.synthesize",
         description=__doc__.split("\n\n")[1],
         epilog="Exit status: 0 success, 2 bad design file, 3 infeasible, 4 solver/verification/validation failure.",
-        formatter_class=argparse.RawDescriptionHelpFormatter)
+        formatter_class=argparse.RawDescriptionHelpFormatter, parents=[debug_parent()])
     p.add_argument("design", help="design file (TOML), e.g. designs/zhang2005.toml")
     p.add_argument("--out", required=True, help="output folder (created if missing)")
     p.add_argument("--method", choices=("lmi", "riccati"), default=None,
@@ -49,14 +54,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--dk", action="store_true", help="also run mu-synthesis by D-K iteration")
     p.add_argument("--no-plots", action="store_true", help="write report.json and controller.json only")
     p.add_argument("--quiet", action="store_true", help="no progress bar, no summary on stdout")
-    p.add_argument("--debug", action="store_true", help="show tracebacks of unexpected errors")
     return p
 
 
 def write_outputs(res, out: Path, *, plots: bool = True) -> dict:
     """Write controller.json, plots and finally report.json into ``out``."""
-    from workbench import artefacts as rp
-
     out.mkdir(parents=True, exist_ok=True)
     # A stale report.json from an earlier run must not vouch for the new
     # artefacts while they are being replaced: remove it first.
@@ -70,19 +72,19 @@ def write_outputs(res, out: Path, *, plots: bool = True) -> dict:
         rp.atomic_write_json(out / "controller.json", ctrl)
         artefacts["controller.json"] = rp.sha256_file(out / "controller.json")
     if plots and res.hinf is not None and res.hinf.K is not None:
-        import matplotlib
+        import matplotlib  # only when plotting: --no-plots runs never import it
 
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
 
         fig, ax = plt.subplots(figsize=(7, 4.5))
-        rp.plot_singular_values(res.hinf.closed_loop, res.hinf.gamma, ax=ax, label="full-order K")
+        plot_singular_values(res.hinf.closed_loop, res.hinf.gamma, ax=ax, label="full-order K")
         ax.set_title(f"{res.design.name}: closed-loop singular values")
         rp.atomic_savefig(fig, out / "sv.png", dpi=110)
         plt.close(fig)
         artefacts["sv.png"] = rp.sha256_file(out / "sv.png")
         fig, axes = plt.subplots(2, 1, sharex=True, figsize=(7, 6))
-        rp.plot_controller_bode(ks, axes=axes)
+        plot_controller_bode(ks, axes=axes)
         axes[0].set_title(f"{res.design.name}: controller")
         rp.atomic_savefig(fig, out / "controller_bode.png", dpi=110)
         plt.close(fig)
@@ -113,36 +115,25 @@ def _summary(rep: dict) -> str:
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        from workbench.design.model import load
-        from workbench.pipeline import run
-
         design = load(args.design)
         res = run(design, method=args.method, riccati=not args.no_riccati, analysis=not args.no_analysis,
                   validate=not args.no_validate, dk=args.dk, progress=not args.quiet)
         rep = write_outputs(res, Path(args.out), plots=not args.no_plots)
     except DesignError as exc:
-        print(f"error: {args.design}: {exc}", file=sys.stderr)
-        if args.debug:
-            traceback.print_exc()
-        return EXIT_DESIGN
+        return report_error(f"{args.design}: {exc}", debug=args.debug, code=EXIT_DESIGN)
     except (WorkbenchError, ValueError, OSError) as exc:
-        print(f"error: {type(exc).__name__}: {exc}", file=sys.stderr)
-        if args.debug:
-            traceback.print_exc()
-        return EXIT_FAILURE
+        return report_error(f"{type(exc).__name__}: {exc}", debug=args.debug, code=EXIT_FAILURE)
     except KeyboardInterrupt:
-        print("interrupted: no report.json was written for this run", file=sys.stderr)
-        return 130
+        return report_error("no report.json was written for this run", code=EXIT_INTERRUPTED,
+                            prefix="interrupted: ")
     except Exception as exc:  # an internal error: one line unless --debug
-        print(f"internal error: {type(exc).__name__}: {exc} (rerun with --debug for the traceback)", file=sys.stderr)
-        if args.debug:
-            traceback.print_exc()
-        return EXIT_FAILURE
+        return report_error(f"{type(exc).__name__}: {exc} (rerun with --debug for the traceback)",
+                            debug=args.debug, code=EXIT_FAILURE, prefix="internal error: ")
     if not args.quiet:
         print(f"{design.name}: wrote {args.out}/report.json")
         print(_summary(rep))
     if res.exit_code != EXIT_OK:
-        print(f"error: {res.failure}", file=sys.stderr)
+        report_error(res.failure)
     return res.exit_code
 
 

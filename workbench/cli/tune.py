@@ -14,26 +14,18 @@ from __future__ import annotations
 
 import argparse
 import sys
-import traceback
 
-__all__ = ["main", "build_parser"]
+from workbench.cli.common import EXIT_FAILURE, EXIT_OK, EXIT_USAGE, UsageParser, debug_parent, report_error
+from workbench.errors import BatchError, DesignError, JobFailed, SchedulerUnreachable, StoreMismatch, UsageError
+from workbench.tune.job import run_job
 
-EXIT_OK, EXIT_USAGE, EXIT_FAILURE = 0, 2, 4
-
-
-class _UsageError(Exception):
-    pass
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):  # one clear line instead of usage + message
-        raise _UsageError(message)
+__all__ = ["main", "build_parser", "EXIT_OK", "EXIT_USAGE", "EXIT_FAILURE"]
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="python -m workbench.tune",
-                description="Tune the hybrid supervisor (e1, e2, t_p) and G_m's poles on seeded scenarios; "
-                            "validate on held-out scenarios.")
+    p = UsageParser(prog="python -m workbench.tune",
+                    description="Tune the hybrid supervisor (e1, e2, t_p) and G_m's poles on seeded scenarios; "
+                                "validate on held-out scenarios.", parents=[debug_parent()])
     p.add_argument("design", help="design file (TOML), optionally with a [tuning] section")
     p.add_argument("--out", required=True, help="job directory (result store, report, plots, tuned design)")
     p.add_argument("--train", type=int, default=None, help="training scenarios (default [tuning].train)")
@@ -49,7 +41,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.add_argument("--no-relaxed", action="store_true",
                    help="skip the casadi/IPOPT relaxed optimiser (Latin-hypercube candidates only)")
-    p.add_argument("--debug", action="store_true", help="full tracebacks on errors")
     return p
 
 
@@ -58,23 +49,15 @@ def main(argv=None, *, evaluate=None, payload_extra=None) -> int:
 
     ``evaluate`` / ``payload_extra`` inject a stand-in task function (tests).
     """
-    from workbench.errors import DesignError
-
     try:
         args = build_parser().parse_args(argv)
-    except _UsageError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
+    except UsageError as exc:
+        return report_error(f"{exc}", code=EXIT_USAGE)
     except SystemExit as exc:   # --help
         return int(exc.code or 0)
     for name, v in (("--workers", args.workers), ("--chunk", args.chunk)):
         if v < 1:
-            print(f"error: {name}: expected a positive number, got {v}", file=sys.stderr)
-            return EXIT_USAGE
-    from workbench.tune.batch import BatchError, SchedulerUnreachable
-    from workbench.tune.job import JobFailed, run_job
-    from workbench.tune.store import StoreMismatch
-
+            return report_error(f"{name}: expected a positive number, got {v}", code=EXIT_USAGE)
     try:
         rep = run_job(args.design, args.out, train=args.train, validate=args.validate, seed=args.seed,
                       scheduler=args.scheduler, n_workers=args.workers, progress=not args.no_progress,
@@ -82,24 +65,16 @@ def main(argv=None, *, evaluate=None, payload_extra=None) -> int:
                       relaxed=not args.no_relaxed,
                       log=lambda m: print(m, file=sys.stderr))
     except (DesignError, StoreMismatch, SchedulerUnreachable) as exc:
-        if args.debug:
-            traceback.print_exc()
-        print(f"error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
+        return report_error(f"{exc}", debug=args.debug, code=EXIT_USAGE)
     except (JobFailed, BatchError) as exc:
-        if args.debug:
-            traceback.print_exc()
-        print(f"error: {exc}", file=sys.stderr)
-        return EXIT_FAILURE
+        return report_error(f"{exc}", debug=args.debug, code=EXIT_FAILURE)
     except KeyboardInterrupt:
-        print("interrupted; finished tasks are stored, rerun the same command to resume", file=sys.stderr)
-        return EXIT_FAILURE
-    except Exception as exc:  # noqa: BLE001
-        if args.debug:
-            traceback.print_exc()
-        print(f"error: unexpected {type(exc).__name__}: {exc} (rerun with --debug for a traceback)",
-              file=sys.stderr)
-        return EXIT_FAILURE
+        # exit status 4, not 130: the job failed to finish, and its stored tasks make a rerun cheap
+        return report_error("finished tasks are stored, rerun the same command to resume", code=EXIT_FAILURE,
+                            prefix="interrupted; ")
+    except Exception as exc:  # noqa: BLE001 - an internal error: one line unless --debug
+        return report_error(f"unexpected {type(exc).__name__}: {exc} (rerun with --debug for a traceback)",
+                            debug=args.debug, code=EXIT_FAILURE)
     print(f"{rep['verdict']}\n"
           f"paper: mean {rep['paper']['mean_cost']:.4g}, worst {rep['paper']['worst_cost']:.4g}; "
           f"tuned (e1={rep['tuned']['e1']:.3g}, e2={rep['tuned']['e2']:.3g}, t_p={rep['tuned']['t_p']:.3g}): "

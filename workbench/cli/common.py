@@ -1,0 +1,77 @@
+"""What the four command-line tools share: exit statuses, the ``--debug``
+option and the turning of an error into one line on stderr.
+
+Exit statuses (the README's table):
+
+====  =====================================================================
+0     ok
+1     a requirement or baseline check failed (``check`` only)
+2     bad input: design file, scenario, controller or baseline file, argument
+3     the H∞ problem is infeasible (``synthesize``, ``check``)
+4     solver, verification, validation or simulation failure; a failed job
+130   interrupted (Ctrl-C)
+====  =====================================================================
+
+Those a pipeline run can end with (0, 2, 3, 4) are recorded in
+``report.json`` and so are defined in :mod:`workbench.pipeline`; this module
+re-exports them and adds the ones only the command line produces.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import traceback
+
+from workbench.errors import UsageError
+from workbench.pipeline import EXIT_DESIGN, EXIT_FAILURE, EXIT_INFEASIBLE, EXIT_OK
+
+__all__ = ["EXIT_OK", "EXIT_CHECK_FAILED", "EXIT_DESIGN", "EXIT_USAGE", "EXIT_INFEASIBLE", "EXIT_FAILURE",
+           "EXIT_INTERRUPTED", "debug_parent", "report_error", "UsageParser"]
+
+EXIT_CHECK_FAILED = 1
+EXIT_USAGE = EXIT_DESIGN      # a bad argument is bad input, like a bad design file
+EXIT_INTERRUPTED = 130        # the shell's convention for SIGINT (128 + 2)
+
+
+def debug_parent() -> argparse.ArgumentParser:
+    """An argparse parent parser holding ``--debug`` (``parents=[debug_parent()]``)."""
+    p = argparse.ArgumentParser(add_help=False)
+    p.add_argument("--debug", action="store_true", help="show the traceback of an error")
+    return p
+
+
+def report_error(message: str, *, debug: bool = False, code: int = EXIT_FAILURE, prefix: str = "error: ") -> int:
+    """Print ``prefix + message`` as one line on stderr and return ``code``.
+
+    With ``debug`` the traceback of the exception being handled comes first
+    (call it inside the ``except`` block), so the last line is always the reason.
+
+    Parameters
+    ----------
+    message : str
+        The reason, e.g. ``f"{exc}"``; newlines are kept out of it by the caller.
+    debug : bool
+        The tool's ``--debug`` flag.
+    code : int
+        The exit status to return.
+    prefix : str
+        ``"error: "`` for a user error; an internal error passes its own.
+
+    Returns
+    -------
+    int
+        ``code``.
+    """
+    if debug and sys.exc_info()[0] is not None:
+        traceback.print_exc()
+    print(f"{prefix}{message}", file=sys.stderr)
+    return code
+
+
+class UsageParser(argparse.ArgumentParser):
+    """An ``ArgumentParser`` whose errors raise :class:`~workbench.errors.UsageError`
+    (one clear line, exit status 2) instead of printing the usage and exiting."""
+
+    def error(self, message):
+        raise UsageError(message)
