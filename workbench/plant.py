@@ -25,9 +25,9 @@ from __future__ import annotations
 
 import control
 import numpy as np
-import scipy.linalg
 
 from workbench.design.model import Design
+from workbench.lti.balance import shifted_balancing
 from workbench.lti.realize import TFSpec, realize
 
 __all__ = ["generalized_plant", "shifted_balance", "INPUTS", "OUTPUTS", "NMEAS", "NCON",
@@ -64,19 +64,9 @@ def shifted_balance(sys: control.StateSpace, shift: float = 10.0) -> control.Sta
         the shift only needs to make A − shift·I comfortably stable).
     """
     A, B, C, D = (np.asarray(x, float) for x in (sys.A, sys.B, sys.C, sys.D))
-    n = A.shape[0]
-    As = A - shift * np.eye(n)
-    Wc = scipy.linalg.solve_continuous_lyapunov(As, -B @ B.T)
-    Wo = scipy.linalg.solve_continuous_lyapunov(As.T, -C.T @ C)
-    # square-root factor by eigen-decomposition: robust when Wc is only
-    # semi-definite numerically (Eq. 2's exact integrator)
-    ew, ev = np.linalg.eigh((Wc + Wc.T) / 2)
-    floor = 1e-14 * ew.max()
-    Lc = ev * np.sqrt(np.maximum(ew, floor))
-    U, sv, _ = np.linalg.svd(Lc.T @ ((Wo + Wo.T) / 2) @ Lc)
-    sv = np.maximum(sv, 1e-28 * sv.max())
-    T = Lc @ U @ np.diag(sv ** -0.25)
-    Ti = np.linalg.solve(T, np.eye(n))
+    # the eigen-factor of Wc is robust when Wc is only semi-definite numerically (Eq. 2's exact
+    # integrator); see workbench.lti.balance.shifted_balancing, method "product"
+    T, Ti = shifted_balancing(A, B, C, shift, method="product")
     return control.ss(Ti @ A @ T, Ti @ B, C @ T, D, inputs=list(sys.input_labels),
                       outputs=list(sys.output_labels), name=sys.name)
 
@@ -105,7 +95,7 @@ def generalized_plant(design: Design, *, reference_form: str | None = None,
         become about 3e3) at the price of a similarity with condition number
         ~2e9 (relative accuracy ~1e-4 where |G_nom| ~ 4e3). SLICOT's SB10AD
         did not return within 300 s on the sectioned form and returns in
-        5-25 s on the balanced one. :mod:`workbench.hinf` preconditions
+        5-25 s on the balanced one. :mod:`workbench.synthesis` preconditions
         whatever realization it is given.
 
     Returns
