@@ -34,10 +34,13 @@ from workbench.synthesis.strategy import hinfsyn_lmi, hinfsyn_riccati
 from workbench.plant import NCON, NMEAS, generalized_plant
 from workbench.lti.norms import hinf_norm, lft_lower
 from workbench.synthesis.implement import discretize_controller, reduce_controller
-from workbench.artefacts import plot_singular_values
+from workbench.analysis.plots import plot_singular_values
 
 SMALL = os.environ.get("WORKBENCH_NB_SIZE", "full") == "small"
-ROOT = Path.cwd() if (Path.cwd() / "designs").exists() else Path.cwd().parent
+# the repository root: found from this file when run as a script (any working folder), from the
+# kernel's working folder (the repository or notebooks/) in Jupyter, where __file__ is not defined
+HERE = Path(__file__).resolve().parent if "__file__" in globals() else Path.cwd()
+ROOT = HERE if (HERE / "designs").exists() else HERE.parent
 design = load(ROOT / "designs" / "zhang2005.toml")
 design.meta
 

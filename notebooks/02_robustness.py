@@ -29,16 +29,21 @@ import control
 import matplotlib.pyplot as plt
 import numpy as np
 
-from workbench.analysis.report import PAPER_MU_PEAK, plant_input_loop, plot_mu
+from workbench.analysis.plots import PAPER_MU_PEAK, plot_mu
+from workbench.analysis.report import plant_input_loop
 from workbench.design.model import load
 from workbench.synthesis.strategy import hinfsyn_lmi
 from workbench.plant import NCON, NMEAS, PERFORMANCE_COLS, PERFORMANCE_ROWS, UNCERTAINTY_COLS, UNCERTAINTY_ROWS, generalized_plant
 from workbench.analysis.margins import loop_margins, robust_report
-from workbench.analysis.mu import dk_iteration, mu_bounds
+from workbench.analysis.dk import dk_iteration
+from workbench.analysis.mu import mu_bounds
 from workbench.lti.norms import lft_lower
 
 SMALL = os.environ.get("WORKBENCH_NB_SIZE", "full") == "small"
-ROOT = Path.cwd() if (Path.cwd() / "designs").exists() else Path.cwd().parent
+# the repository root: found from this file when run as a script (any working folder), from the
+# kernel's working folder (the repository or notebooks/) in Jupyter, where __file__ is not defined
+HERE = Path(__file__).resolve().parent if "__file__" in globals() else Path.cwd()
+ROOT = HERE if (HERE / "designs").exists() else HERE.parent
 design = load(ROOT / "designs" / "zhang2005.toml")
 P = generalized_plant(design)
 hinf = hinfsyn_lmi(P, NMEAS, NCON)

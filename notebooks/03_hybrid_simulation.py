@@ -35,7 +35,10 @@ from workbench.sim.plots import plot_fig8, plot_run
 from workbench.sim.sweep import rms_ratio_sweep
 
 SMALL = os.environ.get("WORKBENCH_NB_SIZE", "full") == "small"
-ROOT = Path.cwd() if (Path.cwd() / "designs").exists() else Path.cwd().parent
+# the repository root: found from this file when run as a script (any working folder), from the
+# kernel's working folder (the repository or notebooks/) in Jupyter, where __file__ is not defined
+HERE = Path(__file__).resolve().parent if "__file__" in globals() else Path.cwd()
+ROOT = HERE if (HERE / "designs").exists() else HERE.parent
 design = load(ROOT / "designs" / "zhang2005.toml")
 syn = run(design, riccati=False, analysis=False, validate=False)
 K = syn.K_implementable

@@ -21,6 +21,12 @@
 #
 # `WORKBENCH_NB_SIZE=small` (the test suite) uses a handful of short scenarios; the full
 # size is what `python -m workbench.tune designs/zhang2005.toml --out DIR` runs.
+#
+# Run as a script (`python notebooks/04_tuning.py`) each Dask worker process starts by
+# re-importing this file (multiprocessing's spawn), so every cell that does work sits under
+# `if __name__ == "__main__":` — true in a Jupyter kernel and in the script's own process,
+# false in a worker, which needs only the imports. Without it every worker would start a
+# cluster of its own and the nannies would fail to start.
 
 # %%
 import json
@@ -33,11 +39,12 @@ from IPython.display import Image, display
 from workbench.tune.job import run_job
 
 SMALL = os.environ.get("WORKBENCH_NB_SIZE", "full") == "small"
-ROOT = Path.cwd() if (Path.cwd() / "designs").exists() else Path.cwd().parent
-work = Path(tempfile.mkdtemp(prefix="wb_tune_"))
+# the repository root: found from this file when run as a script (any working folder), from the
+# kernel's working folder (the repository or notebooks/) in Jupyter, where __file__ is not defined
+HERE = Path(__file__).resolve().parent if "__file__" in globals() else Path.cwd()
+ROOT = HERE if (HERE / "designs").exists() else HERE.parent
 size = dict(train=4, validate=4, candidates=4, duration_s=2.0) if SMALL else dict(train=32, validate=64, candidates=24, duration_s=4.0)
-design_file = work / "zhang2005_tuning.toml"
-design_file.write_text((ROOT / "designs" / "zhang2005.toml").read_text() + f"""
+TUNING = f"""
 [tuning]
 seed = 1
 train = {size['train']}
@@ -45,35 +52,42 @@ validate = {size['validate']}
 candidates = {size['candidates']}
 duration_s = {size['duration_s']}
 jump_time_s = [0.5, {size['duration_s'] - 1.0}]
-""")
+"""
+if __name__ == "__main__":
+    work = Path(tempfile.mkdtemp(prefix="wb_tune_"))
+    design_file = work / "zhang2005_tuning.toml"
+    design_file.write_text((ROOT / "designs" / "zhang2005.toml").read_text() + TUNING)
 
 # %% [markdown]
 # ## Run the batch (interrupt and re-run: finished tasks are not recomputed)
 
 # %%
-out = work / "job"
-# the casadi/IPOPT relaxed optimiser (minutes per start) runs at full size only
-report = run_job(design_file, out, scheduler=None, n_workers=2, progress=False, relaxed=not SMALL)
-print("optimizer:", report["optimizer"])
-print(json.dumps({k: report[k] for k in ("paper", "tuned", "improvement", "tasks_total", "tasks_computed_this_run")},
-                 indent=1, default=str)[:2000])
-assert report["tasks_computed_this_run"] == report["tasks_total"]
-assert report["tuned"]["e1"] < report["tuned"]["e2"]
+if __name__ == "__main__":
+    out = work / "job"
+    # the casadi/IPOPT relaxed optimiser (minutes per start) runs at full size only
+    report = run_job(design_file, out, scheduler=None, n_workers=2, progress=False, relaxed=not SMALL)
+    print("optimizer:", report["optimizer"])
+    print(json.dumps({k: report[k] for k in ("paper", "tuned", "improvement", "tasks_total",
+                                             "tasks_computed_this_run")}, indent=1, default=str)[:2000])
+    assert report["tasks_computed_this_run"] == report["tasks_total"]
+    assert report["tuned"]["e1"] < report["tuned"]["e2"]
 
 # %% [markdown]
 # ## Resume: the same command again computes nothing and gives the same numbers
 
 # %%
-again = run_job(design_file, out, scheduler=None, n_workers=2, progress=False, relaxed=not SMALL)
-assert again["tasks_computed_this_run"] == 0
-assert again["paper"]["mean_cost"] == report["paper"]["mean_cost"]
-assert again["tuned"]["mean_cost"] == report["tuned"]["mean_cost"]
+if __name__ == "__main__":
+    again = run_job(design_file, out, scheduler=None, n_workers=2, progress=False, relaxed=not SMALL)
+    assert again["tasks_computed_this_run"] == 0
+    assert again["paper"]["mean_cost"] == report["paper"]["mean_cost"]
+    assert again["tuned"]["mean_cost"] == report["tuned"]["mean_cost"]
 
 # %% [markdown]
 # ## Cost landscape and before/after
 
 # %%
-for png in ("cost_landscape.png", "time_histories.png"):
-    if (out / png).exists():
-        display(Image(filename=str(out / png)))
-print("tuned design file:", out / "tuned_design.toml")
+if __name__ == "__main__":
+    for png in ("cost_landscape.png", "time_histories.png"):
+        if (out / png).exists():
+            display(Image(filename=str(out / png)))
+    print("tuned design file:", out / "tuned_design.toml")

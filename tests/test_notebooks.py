@@ -1,8 +1,12 @@
-"""Execute every notebook (jupytext percent-format .py) top to bottom in a
-fresh kernel. Each notebook asserts its own key numbers, so a notebook that
-drifts fails here. WORKBENCH_NB_SIZE=small keeps the default run fast."""
+"""Execute every notebook (jupytext percent-format .py) top to bottom both ways the README
+promises: in a fresh Jupyter kernel, and as a plain script (``python notebooks/NN.py``, from an
+unrelated working folder, so a notebook must find the repository itself and must guard what
+spawned worker processes would re-run). Each notebook asserts its own key numbers, so a
+notebook that drifts fails here. WORKBENCH_NB_SIZE=small keeps the default run fast."""
 
 import os
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -12,7 +16,7 @@ NOTEBOOKS = sorted((ROOT / "notebooks").glob("[0-9][0-9]_*.py"))
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
-def test_notebook_runs(path, tmp_path, monkeypatch):
+def test_notebook_runs_in_a_kernel(path, tmp_path, monkeypatch):
     jupytext = pytest.importorskip("jupytext")
     nbclient = pytest.importorskip("nbclient")
     monkeypatch.setenv("WORKBENCH_NB_SIZE", "small")
@@ -23,3 +27,19 @@ def test_notebook_runs(path, tmp_path, monkeypatch):
     client.execute()
     errors = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []) if o.get("output_type") == "error"]
     assert not errors
+
+
+# As a script, 04 (Dask workers re-import the script: its __main__ guards) and 01 (the fastest, ~12 s:
+# the repository found from any working folder) run by default; 02 and 03 repeat what 01 tests
+# (no worker processes) at ~20 s and ~33 s and are marked slow. The kernel runs take ~15/20/28/55 s.
+SCRIPT_SLOW = {"02_robustness", "03_hybrid_simulation"}
+SCRIPTS = [pytest.param(p, id=p.stem, marks=[pytest.mark.slow] if p.stem in SCRIPT_SLOW else [])
+           for p in NOTEBOOKS]
+
+
+@pytest.mark.parametrize("path", SCRIPTS)
+def test_notebook_runs_as_a_script(path, tmp_path):
+    env = dict(os.environ, WORKBENCH_NB_SIZE="small", MPLBACKEND="Agg")
+    r = subprocess.run([sys.executable, str(path)], cwd=tmp_path, env=env, capture_output=True, text=True,
+                       timeout=900)
+    assert r.returncode == 0, r.stderr[-4000:]
