@@ -1,7 +1,7 @@
 """Simulator of the hybrid H-infinity / MRAC vibration-isolation loop
 (plant, skyhook reference, H-infinity, MRAC, supervisor, bumpless transfer).
 
-Does not import cvxpy or :mod:`workbench.hinf`: the controller is passed in.
+Imports nothing of the synthesis layer (and so not cvxpy): the controller is passed in.
 """
 
 from workbench.sim.api import SATURATION_LIMIT_S, SimResult, simulate, simulate_batch, validate_controller
