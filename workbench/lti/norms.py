@@ -1,7 +1,7 @@
 """Independent verification tools: H-infinity norm, lower LFT, stability.
 
 Everything here is deliberately independent of the synthesis code in
-:mod:`workbench.hinf`: a controller is only called verified when *these*
+:mod:`workbench.synthesis`: a controller is only called verified when *these*
 functions say the closed loop is stable and its norm is below the bound.
 
 The H-infinity norm uses the Hamiltonian level-set iteration of Boyd and
@@ -17,11 +17,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-import scipy.linalg as sla
 import control
+import numpy as np
+from scipy.optimize import minimize_scalar
 
-from workbench.errors import IllPosedInterconnectionError, SystemShapeError, WorkbenchError
+from workbench.errors import IllPosedInterconnectionError, SystemShapeError
+from workbench.lti.freq import transfer_matrix
 
 __all__ = [
     "NormResult",
@@ -30,7 +31,6 @@ __all__ = [
     "lft_lower",
     "response_accuracy",
     "max_real_pole",
-    "spectral_radius",
     "is_stable",
     "ss_data",
 ]
@@ -94,14 +94,6 @@ def max_real_pole(sys) -> float:
     return float(np.max(np.linalg.eigvals(A).real))
 
 
-def spectral_radius(sys) -> float:
-    """Largest eigenvalue modulus of ``sys.A`` (0 for a static gain)."""
-    A = ss_data(sys)[0]
-    if A.shape[0] == 0:
-        return 0.0
-    return float(np.max(np.abs(np.linalg.eigvals(A))))
-
-
 def is_stable(sys, rtol: float = 1e-9, atol: float = 1e-12) -> bool:
     """Internal (eigenvalue) stability with a stated tolerance.
 
@@ -137,14 +129,15 @@ def is_stable(sys, rtol: float = 1e-9, atol: float = 1e-12) -> bool:
 # ---------------------------------------------------------------------------
 
 def _sigma_max(A, B, C, D, omega: float) -> float:
-    """Largest singular value of G(j omega) = C (j omega I - A)^{-1} B + D."""
+    """Largest singular value of G(j omega) = C (j omega I - A)^{-1} B + D.
+
+    One point of the realization the level-set iteration works on (scaled by the caller):
+    :func:`workbench.lti.freq.transfer_matrix` directly, since a Hessenberg reduction of
+    ``A`` for every single point would cost more than the solve it prepares.
+    """
     if not np.isfinite(omega):
         return float(np.linalg.norm(D, 2)) if D.size else 0.0
-    n = A.shape[0]
-    if n == 0:
-        G = D
-    else:
-        G = C @ np.linalg.solve(1j * omega * np.eye(n) - A, B) + D
+    G = transfer_matrix(A, B, C, D, 1j * omega)
     return float(np.linalg.norm(G, 2)) if G.size else 0.0
 
 
@@ -247,8 +240,6 @@ def _hinf_continuous(A, B, C, D, rtol: float, maxiter: int = 200):
     # low). Any evaluated frequency is a valid lower bound, so this can only
     # move the value up towards the true norm.
     if np.isfinite(wpk) and wpk > 0:
-        from scipy.optimize import minimize_scalar
-
         for half in (0.4, 0.05):
             r = minimize_scalar(lambda lw: -_sigma_max(A, B, C, D, float(np.exp(lw))),
                                 bounds=(np.log(wpk) - half, np.log(wpk) + half), method="bounded",
