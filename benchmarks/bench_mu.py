@@ -35,6 +35,8 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 import control  # noqa: E402
 
 from workbench.analysis import mu  # noqa: E402
+from workbench.analysis.blocks import as_block_structure  # noqa: E402
+from workbench.lti.freq import default_grid, frequency_response  # noqa: E402
 
 DKPY_SSV = textwrap.dedent("""
     import json, sys, time, numpy as np, dkpy
@@ -191,12 +193,12 @@ def bench_bounds(args, log, have_dkpy, tmp):
         sys3x5, label = paper_loop(log, args.paper_cache or None,
                                    ("hinfsyn_lmi", "hinfsyn_riccati") if args.paper_riccati else ("hinfsyn_lmi",))
     omega = np.logspace(-2, 4, nf)
-    cases = {"paper": (mu.frequency_response(sys3x5, omega), [(1, 1), (4, 2)])}
+    cases = {"paper": (frequency_response(sys3x5, omega), [(1, 1), (4, 2)])}
     rng = np.random.default_rng(1)
     rand_structs = {"rand_1x1_4x2": [(1, 1), (4, 2)], "rand_2x2_1x1_2x1": [(2, 2), (1, 1), (2, 1)],
                     "rand_3scalars": [(1, 1), (1, 1), (1, 1)], "rand_2x2_x3": [(2, 2), (2, 2), (2, 2)]}
     for name, blocks in rand_structs.items():
-        bs = mu.as_block_structure(blocks)
+        bs = as_block_structure(blocks)
         cases[name] = (crandn(rng, nrand, *bs.m_shape), blocks)
     npz = os.path.join(tmp, "cases.npz")
     np.savez(npz, **{f"M_{k}": v[0] for k, v in cases.items()}, **{f"B_{k}": np.array(v[1]) for k, v in cases.items()})
@@ -233,7 +235,7 @@ def bench_bounds(args, log, have_dkpy, tmp):
                    "[(2,2)]*4 (not exact)": [(2, 2)] * 4, "[(1,2),(2,1),(1,1),(2,2)] (not exact)":
                    [(1, 2), (2, 1), (1, 1), (2, 2)]}
     for name, blocks in gap_structs.items():
-        bs = mu.as_block_structure(blocks)
+        bs = as_block_structure(blocks)
         Ms = crandn(rng, ngap, *bs.m_shape)
         t0 = time.perf_counter()
         r = mu.mu_bounds(Ms, bs)
@@ -243,7 +245,7 @@ def bench_bounds(args, log, have_dkpy, tmp):
     # mixed real/complex (LMI path): small sample
     mixed = []
     for name, blocks in {"[(-1,0),(1,1),(2,2)]": [(-1, 0), (1, 1), (2, 2)], "[(2,0),(1,1)]": [(2, 0), (1, 1)]}.items():
-        bs = mu.as_block_structure(blocks)
+        bs = as_block_structure(blocks)
         nm = 10 if args.quick else 40
         Ms = crandn(rng, nm, *bs.m_shape)
         t0 = time.perf_counter()
@@ -363,7 +365,7 @@ def _dk_case(name, args, have_dkpy, tmp):
                 rows.append(("H∞ controller (hinfsyn_lmi, iteration 0)", r0.peak_upper, r0.peak_lower,
                              first.controller_order, np.nan, np.nan, first.synthesis_status, ""))
             rows.append(_dk_row(f"workbench dk_iteration (hinfsyn_lmi K step, max_iter={n_it})", res, wall, cpu,
-                                Pp, 2, 1, bp, mu._default_grid(Pp, 80)))
+                                Pp, 2, 1, bp, default_grid(Pp, 80)))
         except Exception as exc:
             rows.append(("workbench dk_iteration on the paper design", np.nan, np.nan, -1, np.nan, np.nan,
                          repr(exc)[:120], ""))

@@ -1,4 +1,4 @@
-"""Tests of workbench.dk: D-scale fits and μ-synthesis by D-K iteration.
+"""Tests of workbench.analysis.dk: μ-synthesis by D-K iteration (D-scale fits: tests/test_dscale.py).
 
 Tolerances: μ bounds are certified (lower ≤ μ ≤ upper), so "upper ≥ lower" is
 asserted up to 1e-9 rounding; with ≤ 3 full blocks the D-scaled bound is
@@ -15,52 +15,17 @@ import pytest
 import control
 
 from workbench.errors import SystemShapeError
-from workbench.analysis.mu import dk_iteration, fit_dscale, frequency_response, mu_bounds  # re-exported
-from workbench.analysis import dk
+import workbench.analysis
+from workbench.analysis.blocks import as_block_structure, indicator_matrices
+from workbench.analysis.dk import dk_iteration
+from workbench.analysis.mu import mu_bounds
+from workbench.lti.freq import frequency_response
 from workbench.lti.norms import is_stable, lft_lower
 
 
-# ---------------------------------------------------------------------------
-# D-scale fitting
-# ---------------------------------------------------------------------------
-def test_reexport_is_the_dk_module():
-    assert dk_iteration is dk.dk_iteration and fit_dscale is dk.fit_dscale
-
-
-def test_fit_dscale_recovers_first_order_scale():
-    w = np.logspace(-2, 3, 200)
-    d = 3.0 * np.abs((1j * w + 1.0) / (1j * w + 10.0))
-    f = fit_dscale(w, d)
-    assert f.order == 1 and f.within_tol
-    assert f.max_log_error < np.log1p(1e-3)
-    assert np.all(f.poles < 0) and np.all(f.zeros < 0)
-    mag = np.abs(frequency_response(f.tf, w)[:, 0, 0])
-    assert np.allclose(mag, d, rtol=1e-3)
-    assert np.allclose(f.magnitude(w), mag, rtol=1e-9)      # the model formula is the realized system
-    inv = np.abs(frequency_response(f.inverse, w)[:, 0, 0])
-    assert np.allclose(inv * mag, 1.0, rtol=1e-9)
-
-
-def test_fit_dscale_constant_and_bad_input():
-    f = fit_dscale(np.logspace(0, 1, 5), np.full(5, 2.0))
-    assert f.order == 0 and np.isclose(f.gain, 2.0)
-    with pytest.raises(SystemShapeError, match="equal-length"):
-        fit_dscale([1, 2], [1.0])
-    with pytest.raises(SystemShapeError, match="weights"):
-        fit_dscale([1, 2], [1.0, 2.0], weights=[1.0])
-    with pytest.raises(SystemShapeError, match="tol"):
-        fit_dscale([1, 2], [1.0, 2.0], tol=0.0)
-
-
-def test_fit_dscale_roots_stay_in_the_data_range():
-    """Data that ask for a root far outside the grid (here a slope that never
-    ends) get roots clamped to one decade beyond it: no 1e14 rad/s poles."""
-    w = np.logspace(-1, 2, 60)
-    d = w ** 1.5
-    f = fit_dscale(w, d, order=3, root_range=10.0)
-    roots = np.abs(np.r_[f.zeros, f.poles])
-    assert roots.min() >= 1e-2 * (1 - 1e-9) and roots.max() <= 1e3 * (1 + 1e-9)
-    assert is_stable(f.tf) and is_stable(f.inverse)
+def test_dk_names_are_exported_by_the_package():
+    assert workbench.analysis.dk_iteration is dk_iteration
+    assert workbench.analysis.fit_dscale is workbench.analysis.dscale.fit_dscale
 
 
 # ---------------------------------------------------------------------------
@@ -128,9 +93,8 @@ def test_dk_small_fits_stable_min_phase_and_within_tolerance(small_dk):
     reported fit error of the per-frequency μ̄ — recomputed here from the realized
     d(s) (state space), not from the fit's own magnitude formula."""
     P, om, res = small_dk
-    from workbench.analysis.mu import _indicators, as_block_structure
     bs = as_block_structure([(1, 1), (1, 1)])
-    Prow, Pcol = _indicators(bs)
+    Prow, Pcol = indicator_matrices(bs)
     for prev, it in zip(res.iterations[:-1], res.iterations[1:]):
         fits = it.fits
         assert fits[-1] is None                   # the last block is normalised to d = 1

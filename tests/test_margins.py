@@ -15,7 +15,7 @@ import control
 
 from workbench.errors import SystemShapeError
 from workbench.analysis.margins import break_loop, disk_margin, loop_margins, robust_report
-from workbench.analysis.mu import frequency_response
+from workbench.lti.freq import frequency_response
 
 
 LOOPS = [

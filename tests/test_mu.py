@@ -1,4 +1,4 @@
-"""Tests of workbench.mu: block structures, certified μ bounds (D-K iteration: tests/test_dk.py).
+"""Tests of workbench.analysis.mu (and blocks, mu_upper, mu_lower): certified μ bounds (D-K: tests/test_dk.py).
 
 Tolerances: the upper bound is an exact σ̄ at the returned D (so "equal to a
 known value" is asserted to 1e-6 relative where the optimum is attained by a
@@ -15,7 +15,10 @@ import control
 from hypothesis import given, settings, strategies as st, HealthCheck
 
 from workbench.errors import SystemShapeError
-from workbench.analysis.mu import Block, BlockStructure, as_block_structure, frequency_response, mu_bounds, mu_upper_lmi
+from workbench.analysis.blocks import Block, BlockStructure, as_block_structure
+from workbench.analysis.mu import mu_bounds
+from workbench.analysis.mu_upper import mu_upper_lmi
+from workbench.lti.freq import frequency_response
 
 
 def crandn(rng, *shape):

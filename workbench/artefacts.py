@@ -1,4 +1,4 @@
-"""Artefacts: atomic file writes, JSON encoding of systems, and plots.
+"""Artefacts: atomic file writes and the JSON encoding of systems.
 
 Every file is written to a temporary name in the destination folder and
 then renamed over the target (:func:`os.replace` is atomic on POSIX), so an
@@ -6,8 +6,7 @@ interrupted run never leaves a half-written file. A run's ``report.json``
 is written last and lists the SHA-256 of every other artefact it made, so
 a later reader can tell a consistent set from a mixture of two runs.
 
-Plotting helpers take ``ax=``, return the artists, and never call
-``plt.show()``.
+The figures written beside them are drawn by :mod:`workbench.analysis.plots`.
 """
 
 from __future__ import annotations
@@ -26,8 +25,7 @@ _UMASK = os.umask(0)
 os.umask(_UMASK)
 
 __all__ = ["atomic_write_bytes", "atomic_write_text", "atomic_write_json", "atomic_savefig",
-           "statespace_to_dict", "statespace_from_dict", "to_jsonable", "sha256_file",
-           "plot_singular_values", "plot_controller_bode"]
+           "statespace_to_dict", "statespace_from_dict", "to_jsonable", "sha256_file"]
 
 
 @contextlib.contextmanager
@@ -126,78 +124,3 @@ def statespace_from_dict(d: dict):
     D = np.asarray(d["D"], float).reshape(no, ni)
     dt = d.get("dt", 0.0) or 0
     return control.ss(A, B, C, D, dt, inputs=d["inputs"], outputs=d["outputs"])
-
-
-def _freq_response(sys, omega):
-    """Frequency response (n_freq, outputs, inputs) by dense solves; for a
-    discrete system at z = exp(jωT)."""
-    A, B, C, D = (np.asarray(x, float) for x in (sys.A, sys.B, sys.C, sys.D))
-    n = A.shape[0]
-    dt = sys.dt if sys.dt not in (None, 0, True, False) else None
-    pts = np.exp(1j * omega * dt) if dt else 1j * omega
-    if n == 0:
-        return np.repeat(D[None], len(omega), axis=0).astype(complex)
-    return np.array([C @ np.linalg.solve(p * np.eye(n) - A, B) + D for p in pts])
-
-
-def plot_singular_values(closed_loop, gamma=None, *, omega=None, ax=None, label=None, hz=True):
-    """Singular values of a closed loop against frequency, with γ marked.
-
-    Returns
-    -------
-    list of matplotlib artists
-    """
-    import matplotlib.pyplot as plt
-
-    ax = ax or plt.gca()
-    omega = np.logspace(-2, 5, 400) if omega is None else np.asarray(omega)
-    H = _freq_response(closed_loop, omega)
-    sv = np.linalg.svd(H, compute_uv=False)
-    x = omega / (2 * np.pi) if hz else omega
-    arts = ax.semilogx(x, 20 * np.log10(np.maximum(sv, 1e-300)), color="C0", lw=1)
-    if label:
-        arts[0].set_label(label)
-    if gamma is not None and math.isfinite(gamma):
-        arts.append(ax.axhline(20 * np.log10(gamma), color="C3", ls="--", label=f"γ = {gamma:.4g}"))
-    ax.set_xlabel("frequency [Hz]" if hz else "frequency [rad/s]")
-    ax.set_ylabel("singular values [dB]")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(loc="best", fontsize="small")
-    return arts
-
-
-def plot_controller_bode(controllers: dict, *, omega=None, axes=None, hz=True):
-    """Bode magnitude and phase of each controller channel.
-
-    Parameters
-    ----------
-    controllers : dict
-        ``label -> control.StateSpace`` (continuous or discrete).
-    axes : (ax_mag, ax_phase), optional
-    """
-    import matplotlib.pyplot as plt
-
-    if axes is None:
-        _, axes = plt.subplots(2, 1, sharex=True)
-    ax_m, ax_p = axes
-    arts = []
-    for k, (lab, K) in enumerate(controllers.items()):
-        om = np.logspace(-2, 5, 400) if omega is None else np.asarray(omega)
-        dt = K.dt if K.dt not in (None, 0, True, False) else None
-        if dt:
-            om = om[om < np.pi / dt]
-        H = _freq_response(K, om)
-        x = om / (2 * np.pi) if hz else om
-        for j in range(H.shape[2]):
-            h = H[:, 0, j]
-            name = f"{lab}: {K.output_labels[0]} ← {K.input_labels[j]}"
-            ls = "-" if j == 0 else "--"
-            arts += ax_m.semilogx(x, 20 * np.log10(np.maximum(np.abs(h), 1e-300)), color=f"C{k}", ls=ls, label=name)
-            arts += ax_p.semilogx(x, np.degrees(np.unwrap(np.angle(h))), color=f"C{k}", ls=ls)
-    ax_m.set_ylabel("magnitude [dB]")
-    ax_p.set_ylabel("phase [deg]")
-    ax_p.set_xlabel("frequency [Hz]" if hz else "frequency [rad/s]")
-    for a in axes:
-        a.grid(True, which="both", alpha=0.3)
-    ax_m.legend(fontsize="x-small", loc="best")
-    return arts

@@ -1,13 +1,36 @@
 """Robustness analysis: μ bounds, μ-synthesis by D-K iteration, loop margins, and the numbers of
-``report.json``."""
+``report.json``.
 
-from workbench.analysis.dk import DKIteration, DKResult, DScaleFit, dk_iteration, fit_dscale
+Modules, in import order
+------------------------
+blocks
+    Uncertainty block structures (the ``mussv`` conventions).
+mu_upper, mu_lower
+    The μ upper bounds (fast D-scaled bound, D–G LMI) and certified lower bounds.
+mu
+    The driver :func:`mu_bounds` and :class:`MuResult`.
+dscale, dk
+    D-scale fits and the D step; μ-synthesis by D-K iteration.
+margins
+    Classical and disk loop margins, nominal/robust stability/robust performance.
+plots, report
+    The report's figures; its numbers (:func:`analyze`).
+"""
+
+from workbench.analysis.blocks import Block, BlockStructure, as_block_structure, indicator_matrices
+from workbench.analysis.dk import DKIteration, DKResult, dk_iteration
+from workbench.analysis.dscale import DScaleFit, d_step, fit_dscale
 from workbench.analysis.margins import (DiskMargin, LoopMargins, RobustReport, break_loop, classical_margins,
                                         disk_margin, loop_margins, robust_report)
-from workbench.analysis.mu import Block, BlockStructure, MuResult, as_block_structure, mu_bounds, mu_upper_lmi
-from workbench.analysis.report import PAPER_MU_PEAK, analyze, dk_report, plant_input_loop
+from workbench.analysis.mu import MuResult, mu_bounds
+from workbench.analysis.mu_upper import mu_upper_lmi
+from workbench.analysis.plots import PAPER_MU_PEAK, plot_controller_bode, plot_mu, plot_singular_values
+from workbench.analysis.report import analyze, dk_report, plant_input_loop
+# the old ``workbench.mu`` path resolves to this package; its frequency_response lives in lti now
+from workbench.lti.freq import frequency_response
 
-__all__ = ["Block", "BlockStructure", "as_block_structure", "MuResult", "mu_bounds", "mu_upper_lmi",
-           "DScaleFit", "fit_dscale", "DKIteration", "DKResult", "dk_iteration", "LoopMargins", "loop_margins",
-           "classical_margins", "break_loop", "disk_margin", "DiskMargin", "RobustReport", "robust_report",
-           "analyze", "dk_report", "plant_input_loop", "PAPER_MU_PEAK"]
+__all__ = ["Block", "BlockStructure", "as_block_structure", "indicator_matrices", "MuResult", "mu_bounds",
+           "mu_upper_lmi", "DScaleFit", "fit_dscale", "d_step", "DKIteration", "DKResult", "dk_iteration",
+           "LoopMargins", "loop_margins", "classical_margins", "break_loop", "disk_margin", "DiskMargin",
+           "RobustReport", "robust_report", "analyze", "dk_report", "plant_input_loop", "PAPER_MU_PEAK",
+           "plot_mu", "plot_singular_values", "plot_controller_bode", "frequency_response"]

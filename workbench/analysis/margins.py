@@ -21,9 +21,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import control
 import numpy as np
+from scipy.optimize import brentq, minimize_scalar
 
-from workbench.errors import SystemShapeError
+from workbench.analysis.blocks import Block, BlockStructure, as_block_structure
+from workbench.analysis.mu import MuResult, mu_bounds
+from workbench.errors import OK, OK_STATUSES, UNSTABLE, SystemShapeError
+from workbench.lti.freq import default_grid, frequency_response
+from workbench.lti.norms import is_stable
 
 __all__ = ["LoopMargins", "loop_margins", "classical_margins", "break_loop", "disk_margin", "DiskMargin",
            "RobustReport", "robust_report"]
@@ -44,7 +50,8 @@ class DiskMargin:
     frequency : float
         Where ``|S − ½|`` (or μ) peaks, rad/s.
     method : str
-        ``"siso"`` (|S − ½| peak, refined) or ``"mu"`` (simultaneous MIMO).
+        ``"siso"`` (|S − ½| peak, refined), ``"mu"`` (simultaneous MIMO) or
+        ``"unstable"`` (the closed loop is unstable: α = 0).
     """
 
     alpha: float
@@ -52,6 +59,16 @@ class DiskMargin:
     phase_margin_deg: float
     frequency: float
     method: str
+
+    @property
+    def status(self) -> str:
+        """``UNSTABLE`` for an unstable closed loop, else ``OK``."""
+        return UNSTABLE if self.method == "unstable" else OK
+
+    @property
+    def ok(self) -> bool:
+        """The margin is of a stable closed loop."""
+        return self.status in OK_STATUSES
 
 
 @dataclass(frozen=True)
@@ -87,10 +104,19 @@ class LoopMargins:
     channel: int | None
     crosscheck: dict
 
+    @property
+    def status(self) -> str:
+        """``UNSTABLE`` when the closed loop is unstable (the margins mean nothing), else ``OK``."""
+        return OK if self.closed_loop_stable and self.disk.ok else UNSTABLE
+
+    @property
+    def ok(self) -> bool:
+        """The loop is closed-loop stable, so its margins are meaningful."""
+        return self.status in OK_STATUSES
+
 
 def break_loop(L, channel: int):
     """Loop-at-a-time transfer ``L_j`` (SISO) of a square MIMO loop with the others closed."""
-    import control
     L = control.ss(L)
     if L.ninputs != L.noutputs:
         raise SystemShapeError(f"the loop L = K G must be square, got {L.noutputs}x{L.ninputs}")
@@ -122,14 +148,12 @@ def _disk_from_alpha(alpha, w, method):
 
 
 def _grid(L, omega):
-    import control
+    """``omega``, or the margins' grid: dense (2000 points) and two decades beyond the
+    loop's poles, so every crossing is bracketed before it is refined; poles within 1e-9
+    of the origin are integrators and do not stretch it."""
     if omega is not None:
         return np.asarray(omega, float).ravel()
-    p = np.abs(np.asarray(control.ss(L).poles()))
-    p = p[p > 1e-9]
-    lo = np.floor(np.log10(p.min())) - 2 if p.size else -3
-    hi = np.ceil(np.log10(p.max())) + 2 if p.size else 3
-    return np.logspace(lo, hi, 2000)
+    return default_grid(L, 2000, decades=2, zeros=False, include_resonances=False, min_magnitude=1e-9)
 
 
 def disk_margin(L, omega=None) -> DiskMargin:
@@ -153,10 +177,6 @@ def disk_margin(L, omega=None) -> DiskMargin:
     with Δ = diag(δ_1, ..., δ_n), δ_i complex (μ upper bound, so α is a
     guaranteed lower bound on the true disk margin on the grid).
     """
-    import control
-    from scipy.optimize import minimize_scalar
-    from workbench.analysis.mu import frequency_response, mu_bounds
-    from workbench.lti.norms import is_stable
     L = control.ss(L)
     if L.ninputs != L.noutputs:
         raise SystemShapeError(f"the loop must be square, got {L.noutputs}x{L.ninputs}")
@@ -201,10 +221,6 @@ def classical_margins(L, omega):
         ``gm`` as a ratio (``inf`` when the phase never crosses −180°),
         ``pm_deg`` in degrees (``inf`` when |L| never crosses 1).
     """
-    from scipy.optimize import brentq
-
-    from workbench.analysis.mu import frequency_response
-
     w = np.asarray(omega, float)
     Lw = frequency_response(L, w)[:, 0, 0]
 
@@ -258,8 +274,6 @@ def loop_margins(L, *, channel: int | None = None, omega=None) -> LoopMargins:
     at ``|L| = 1``, crossings refined on the exact response); the disk margin from
     :func:`disk_margin`, cross-checked with :func:`control.disk_margins`.
     """
-    import control
-    from workbench.lti.norms import is_stable
     L = control.ss(L)
     if L.ninputs != L.noutputs:
         raise SystemShapeError(f"the loop L = K G must be square, got {L.noutputs}x{L.ninputs}")
@@ -319,12 +333,25 @@ class RobustReport:
     nominal_performance: np.ndarray
     nominal_performance_peak: float
     nominal_performance_omega: float
-    robust_stability: object
-    robust_performance: object
+    robust_stability: MuResult
+    robust_performance: MuResult
     stability_margin: float
     stability_margin_upper: float
     stability_margin_omega: float
     rp_peak: float
+
+    @property
+    def status(self) -> str:
+        """The first status of (robust stability, robust performance) that is not ``OK``."""
+        for s in (self.robust_stability.status, self.robust_performance.status):
+            if s != OK:
+                return s
+        return OK
+
+    @property
+    def ok(self) -> bool:
+        """Both μ analyses are usable (:attr:`MuResult.ok`)."""
+        return bool(self.robust_stability.ok and self.robust_performance.ok)
 
 
 def robust_report(closed_loop, blocks, perf_rows, perf_cols, unc_rows, unc_cols, omega=None, **mu_options):
@@ -345,7 +372,7 @@ def robust_report(closed_loop, blocks, perf_rows, perf_cols, unc_rows, unc_cols,
     omega : array, optional
         Frequencies (for an array input: labels of its frequencies).
     **mu_options
-        Passed to :func:`workbench.mu.mu_bounds`.
+        Passed to :func:`workbench.analysis.mu.mu_bounds`.
 
     Returns
     -------
@@ -356,8 +383,6 @@ def robust_report(closed_loop, blocks, perf_rows, perf_cols, unc_rows, unc_cols,
     NP: :math:`\max_ω σ̄(N_{22})`; RS: :math:`\max_ω μ_{Δ_u}(N_{11})`, stability
     margin :math:`1/\max_ω μ_{Δ_u}(N_{11})`; RP: :math:`\max_ω μ_{diag(Δ_u, Δ_p)}(N)`.
     """
-    import control
-    from workbench.analysis.mu import as_block_structure, frequency_response, mu_bounds, _default_grid, Block, BlockStructure
     idx = {}
     for name, v in (("perf_rows", perf_rows), ("perf_cols", perf_cols), ("unc_rows", unc_rows),
                     ("unc_cols", unc_cols)):
@@ -408,7 +433,7 @@ def robust_report(closed_loop, blocks, perf_rows, perf_cols, unc_rows, unc_cols,
             f"blocks {bs.mussv()} need M of shape {bs.m_shape}; expected the uncertainty channel "
             f"{(nu_r, nu_c)} or the whole [unc; perf] channel {(nu_r + npr, nu_c + npc)}")
     if ss is not None:
-        w = _default_grid(ss) if omega is None else np.asarray(omega, float).ravel()
+        w = default_grid(ss) if omega is None else np.asarray(omega, float).ravel()
         F = frequency_response(ss, w)
     else:
         F = arr

@@ -23,12 +23,15 @@ import time
 import control
 import numpy as np
 
-from workbench.plant import NCON, NMEAS, PERFORMANCE_COLS, PERFORMANCE_ROWS, UNCERTAINTY_COLS, UNCERTAINTY_ROWS
+from workbench.analysis.dk import dk_iteration
+from workbench.analysis.margins import loop_margins, robust_report
+from workbench.analysis.mu import mu_bounds
+from workbench.analysis.plots import PAPER_MU_PEAK, plot_mu
+from workbench.lti.norms import lft_lower
 from workbench.lti.realize import realize
+from workbench.plant import NCON, NMEAS, PERFORMANCE_COLS, PERFORMANCE_ROWS, UNCERTAINTY_COLS, UNCERTAINTY_ROWS
 
 __all__ = ["analyze", "dk_report", "plant_input_loop", "PAPER_MU_PEAK"]
-
-PAPER_MU_PEAK = 0.994  # Sec. 5: "a maximum μ value at 0.994" (MATLAB μ-tools)
 
 
 def plant_input_loop(design, K) -> control.StateSpace:
@@ -50,7 +53,7 @@ def analyze(design, P, K, K_reduced=None, *, dk: bool = False, omega=None) -> di
     ----------
     design : Design
     P : control.StateSpace
-        The generalized plant (``workbench.interconnect.generalized_plant``).
+        The generalized plant (``workbench.plant.generalized_plant``).
     K : control.StateSpace
         The verified full-order controller.
     K_reduced : control.StateSpace, optional
@@ -71,13 +74,10 @@ def analyze(design, P, K, K_reduced=None, *, dk: bool = False, omega=None) -> di
         ... and a private ``_figures`` entry (name -> callable returning a
         matplotlib figure) for the CLI.
     """
-    from workbench.analysis import margins, mu
-    from workbench.lti.norms import lft_lower
-
     t0 = time.perf_counter()
     N = lft_lower(P, K, NMEAS, NCON)
-    rr = margins.robust_report(N, list(design.uncertainty_structure), list(PERFORMANCE_ROWS),
-                               list(PERFORMANCE_COLS), list(UNCERTAINTY_ROWS), list(UNCERTAINTY_COLS), omega=omega)
+    rr = robust_report(N, list(design.uncertainty_structure), list(PERFORMANCE_ROWS),
+                       list(PERFORMANCE_COLS), list(UNCERTAINTY_ROWS), list(UNCERTAINTY_COLS), omega=omega)
     rp = rr.robust_performance
     out = {
         "mu_upper_peak": rp.peak_upper,
@@ -95,7 +95,7 @@ def analyze(design, P, K, K_reduced=None, *, dk: bool = False, omega=None) -> di
         "paper_mu_peak": PAPER_MU_PEAK,
     }
     L = plant_input_loop(design, K)
-    lm = margins.loop_margins(L)
+    lm = loop_margins(L)
     out.update({
         "gain_margin_db": lm.gain_margin_db,
         "phase_margin_deg": lm.phase_margin_deg,
@@ -110,7 +110,7 @@ def analyze(design, P, K, K_reduced=None, *, dk: bool = False, omega=None) -> di
     curves = {"K": rp}
     if K_reduced is not None:
         Nr = lft_lower(P, K_reduced, NMEAS, NCON)
-        rpr = mu.mu_bounds(Nr, list(design.uncertainty_structure), omega=omega)
+        rpr = mu_bounds(Nr, list(design.uncertainty_structure), omega=omega)
         out["mu_upper_peak_reduced"] = rpr.peak_upper
         out["mu_lower_peak_reduced"] = rpr.peak_lower
         curves["K reduced"] = rpr
@@ -135,7 +135,7 @@ def dk_report(design, P, hinf_mu=None, **options):
         Robust-performance μ of the H∞ controller, reported beside the D-K
         result (``hinf_mu_upper_peak``, ``hinf_mu_lower_peak``).
     **options
-        Passed to :func:`workbench.dk.dk_iteration`.
+        Passed to :func:`workbench.analysis.dk.dk_iteration`.
 
     Returns
     -------
@@ -151,8 +151,6 @@ def dk_report(design, P, hinf_mu=None, **options):
         iteration), ``wall_time_s``, ``cpu_time_s``; and the μ analysis of the
         best loop (for the plot).
     """
-    from workbench.analysis import dk as _dk
-
     out = {"status": None, "reason": "", "mu_upper_peak": None, "mu_lower_peak": None,
            "mu_peak_frequency_rad_s": None, "controller_order": None, "best_iteration": None,
            "iterations": []}
@@ -161,7 +159,7 @@ def dk_report(design, P, hinf_mu=None, **options):
         out["hinf_mu_lower_peak"] = hinf_mu.peak_lower
     t0, c0 = time.perf_counter(), time.process_time()
     try:
-        res = _dk.dk_iteration(P, NMEAS, NCON, list(design.uncertainty_structure), **options)
+        res = dk_iteration(P, NMEAS, NCON, list(design.uncertainty_structure), **options)
     except Exception as exc:  # a D-K failure is a status in the report, not a crash of synthesize
         out.update(status="error", reason=f"dk_iteration raised {type(exc).__name__}: {exc}",
                    wall_time_s=time.perf_counter() - t0, cpu_time_s=time.process_time() - c0)
@@ -187,32 +185,3 @@ def dk_report(design, P, hinf_mu=None, **options):
     if hinf_mu is not None and res.K is not None:
         out["improvement"] = 1.0 - res.mu_peak / hinf_mu.peak_upper
     return out, (res.mu if res.K is not None else None)
-
-
-def plot_mu(curves: dict, *, ax=None, paper_peak: float = PAPER_MU_PEAK, hz: bool = True):
-    """Upper and lower μ bounds against frequency, the paper's 0.994 marked.
-
-    Parameters
-    ----------
-    curves : dict
-        ``label -> MuResult``.
-    ax : matplotlib Axes, optional
-
-    Returns
-    -------
-    matplotlib Axes
-    """
-    import matplotlib.pyplot as plt
-
-    if ax is None:
-        _, ax = plt.subplots(figsize=(7, 4.5))
-    for k, (lab, r) in enumerate(curves.items()):
-        x = r.omega / (2 * np.pi) if hz else r.omega
-        ax.semilogx(x, r.upper, color=f"C{k}", lw=1.5, label=f"{lab}: upper (peak {r.peak_upper:.4f})")
-        ax.semilogx(x, r.lower, color=f"C{k}", lw=1, ls="--", label=f"{lab}: lower (peak {r.peak_lower:.4f})")
-    ax.axhline(paper_peak, color="k", ls=":", lw=1, label=f"paper's μ peak {paper_peak}")
-    ax.set_xlabel("frequency [Hz]" if hz else "frequency [rad/s]")
-    ax.set_ylabel("μ (robust performance)")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize="small")
-    return ax
