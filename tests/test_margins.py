@@ -132,3 +132,10 @@ def test_classical_margins_on_the_paper_loop_match_a_dense_frd():
     assert lm.gain_margin_db == pytest.approx(20 * np.log10(gm), rel=1e-3)
     assert lm.gain_crossover == pytest.approx(wgc, rel=1e-3)
     assert lm.phase_crossover == pytest.approx(wpc, rel=1e-3)
+
+
+def test_margin_results_say_whether_they_are_ok():
+    good = loop_margins(control.tf([1.0], [1.0, 1.0]))
+    assert good.ok and good.disk.ok and good.status == "ok"
+    bad = disk_margin(control.tf([-2.0], [1.0, 1.0]))          # 1 + L = (s - 1)/(s + 1): S unstable
+    assert not bad.ok and bad.status == "unstable" and bad.alpha == 0.0

@@ -217,9 +217,8 @@ def _hinf_continuous(A, B, C, D, rtol: float, maxiter: int = 200):
     if best == 0.0:
         return 0.0, 0.0, 0
     # Normalize to a level near 1 (B, C by 1/sqrt(best), D by 1/best: the
-    # norm scales by 1/best exactly). Without it a tiny norm (γ ~ 4e-6 for a
-    # random plant in tests/test_properties.py) makes R = D'D − γ²I ~ 1e-11,
-    # the Hamiltonian badly scaled, and crossings were missed: 0.2 % low.
+    # norm scales by 1/best exactly). For a tiny norm, R = D'D − γ²I would be
+    # of order γ², the Hamiltonian badly scaled, and its crossings missed.
     g0 = best
     B, C, D = B / np.sqrt(g0), C / np.sqrt(g0), D / g0
     best, dnorm = 1.0, dnorm / g0
@@ -235,10 +234,10 @@ def _hinf_continuous(A, B, C, D, rtol: float, maxiter: int = 200):
             v2, w2, it2 = _level_set(A, B, C, D, sw, float(w), rtol, maxiter)
             val, wpk, it = v2, w2, it + it2
     # Polish the peak by a bounded scalar search around it: the level set's
-    # crossings lose accuracy when the poles span many decades (a 2.9e7
-    # rad/s controller mode next to 1 rad/s dynamics left the value 1e-4
-    # low). Any evaluated frequency is a valid lower bound, so this can only
-    # move the value up towards the true norm.
+    # crossings lose accuracy when the poles span many decades (a fast
+    # controller mode beside slow plant dynamics). Any evaluated frequency is
+    # a valid lower bound, so this can only move the value up towards the
+    # true norm.
     if np.isfinite(wpk) and wpk > 0:
         for half in (0.4, 0.05):
             r = minimize_scalar(lambda lw: -_sigma_max(A, B, C, D, float(np.exp(lw))),
