@@ -38,9 +38,9 @@ _FLAT = {
     "hinfsyn_riccati": "workbench.synthesis.strategy", "HinfResult": "workbench.synthesis.strategy",
     "reduce_controller": "workbench.synthesis.implement", "discretize_controller": "workbench.synthesis.implement",
     # analysis
-    "mu_bounds": "workbench.analysis.mu", "MuResult": "workbench.analysis.mu", "Block": "workbench.analysis.mu",
-    "BlockStructure": "workbench.analysis.mu", "dk_iteration": "workbench.analysis.dk",
-    "fit_dscale": "workbench.analysis.dk", "DKResult": "workbench.analysis.dk",
+    "mu_bounds": "workbench.analysis.mu", "MuResult": "workbench.analysis.mu", "Block": "workbench.analysis.blocks",
+    "BlockStructure": "workbench.analysis.blocks", "dk_iteration": "workbench.analysis.dk",
+    "fit_dscale": "workbench.analysis.dscale", "DKResult": "workbench.analysis.dk",
     "disk_margin": "workbench.analysis.margins", "loop_margins": "workbench.analysis.margins",
     "robust_report": "workbench.analysis.margins",
     # simulation

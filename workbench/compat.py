@@ -14,7 +14,7 @@ import importlib.util
 import sys
 import warnings
 
-# old path -> the module of the new layout that exports the same public names
+# old path -> the module(s) of the new layout that export the same public names (searched in order)
 OLD_PATHS = {
     "workbench.schema": "workbench.design.schema",
     "workbench.scenario_spec": "workbench.design.scenarios",
@@ -29,7 +29,7 @@ OLD_PATHS = {
     "workbench.mu": "workbench.analysis",
     "workbench.dk": "workbench.analysis",
     "workbench.margins": "workbench.analysis.margins",
-    "workbench.report": "workbench.artefacts",
+    "workbench.report": ("workbench.artefacts", "workbench.analysis.plots"),
     "workbench.scenarios": "workbench.tune.scenarios",
     "workbench.compleib": "workbench.problems.compleib",
     "workbench.examples": "workbench.problems.examples",
@@ -37,22 +37,30 @@ OLD_PATHS = {
 
 
 class _OldPathLoader(importlib.abc.Loader):
-    def __init__(self, new: str):
-        self.new = new
+    def __init__(self, new):
+        self.new = (new,) if isinstance(new, str) else tuple(new)
 
     def create_module(self, spec):
         return None  # the default module object; exec_module makes it forward to the new one
 
     def exec_module(self, module):
+        new = " / ".join(self.new)
         warnings.warn(f"{module.__name__} is deprecated and will be removed in the next release; "
-                      f"import {self.new} (or the flat names of workbench) instead",
+                      f"import {new} (or the flat names of workbench) instead",
                       DeprecationWarning, stacklevel=2)
-        target = importlib.import_module(self.new)
-        # PEP 562: attribute look-ups on the old module are answered by the new one, so the
-        # new module's own identity (__name__, __spec__) is left untouched
-        module.__getattr__ = lambda name: getattr(target, name)
-        module.__dir__ = lambda: dir(target)
-        module.__doc__ = f"Deprecated alias of {self.new}."
+        targets = [importlib.import_module(m) for m in self.new]
+
+        # PEP 562: attribute look-ups on the old module are answered by the new one(s), so the
+        # new modules' own identity (__name__, __spec__) is left untouched
+        def forward(name):
+            for t in targets:
+                if hasattr(t, name):
+                    return getattr(t, name)
+            raise AttributeError(f"{module.__name__} (deprecated alias of {new}) has no attribute {name!r}")
+
+        module.__getattr__ = forward
+        module.__dir__ = lambda: sorted({n for t in targets for n in dir(t)})
+        module.__doc__ = f"Deprecated alias of {new}."
 
 
 class OldPathFinder(importlib.abc.MetaPathFinder):
