@@ -44,6 +44,7 @@ def test_gamma_min_and_central_controller_on_regular_plants(seed):
     # the central controller at 1.01 g: stabilizing, closed-loop norm below
     # that level, recomputed independently (Riccati theory: strictly below)
     sol = dgkf.solve_ares(A, B1, B2, C1, C2, D12, D21, 1.01 * g)
+    assert sol.ok and sol.status == "ok"
     K = control.ss(*dgkf.central_controller(A, B1, C1, sol))
     CL = lft_lower(P, K, 1, 1)
     assert is_stable(CL)
@@ -104,7 +105,7 @@ def test_regularized_route_reaches_nn3_reference():
     assert g == pytest.approx(res.gamma, rel=1e-6)
     assert g <= res.gamma_lmi * (1 + 1e-3)
     assert g <= 1.01 * ref
-    # The reduced LMIs put NN3's infimum near 7.90 (test_lmi_reduction):
+    # The reduced LMIs put NN3's infimum near 7.90 (test_lmi_reduced):
     # nothing verified can be below it.
     assert g >= 7.85
     assert res.solver_stats["regularization_eps"] in [r["eps"] for r in res.solver_stats["regularized_scan"]]

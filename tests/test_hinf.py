@@ -1,4 +1,4 @@
-"""Tests for workbench.hinf (LMI and verified Riccati synthesis).
+"""Tests for workbench.synthesis (LMI and verified Riccati synthesis, the strategy and its options).
 
 Tolerances used below, and why:
 
@@ -17,8 +17,9 @@ import numpy as np
 import pytest
 import control
 
-import workbench.synthesis.strategy as hinf
 from workbench.errors import SystemShapeError
+from workbench.synthesis import lmi_projected, lmi_sgc
+from workbench.synthesis.partition import partition_plant
 from workbench.synthesis.strategy import HinfResult, hinfsyn, hinfsyn_lmi, hinfsyn_riccati
 from workbench.lti.norms import hinf_norm, is_stable, lft_lower
 
@@ -122,13 +123,13 @@ def test_explicit_controller_solves_the_sgc_lmi():
     """_explicit_controller_variables at a feasible (X, Y) returns Ah..Dh for
     which the SGC LMI, evaluated independently here, is negative definite."""
     P, ny, nu = _load_compleib("AC4")
-    pl = hinf.partition_plant(P, ny, nu)
-    s1, *_ = hinf._stage1_projected(pl, 1e4, 1e-8, "CLARABEL", False, {})
+    pl = partition_plant(P, ny, nu)
+    s1, *_ = lmi_projected.stage1(pl, 1e4, 1e-8, "CLARABEL", False, {})
     gopt = s1[0]
     xy = (np.trace(s1[1][0]) + np.trace(s1[1][1])) / pl.A.shape[0]
-    (X, Y), *_ = hinf._stage2_projected(pl, 1.01 * gopt, gopt, 1.02, 1e4, xy, 1e-8, "CLARABEL", False, {})
-    (Ah, Bh, Ch, Dh), lmax, _ = hinf._explicit_controller_variables(pl, X, Y, 1.01 * gopt)
-    Psi, Gam, Lam = hinf._sgc_basic_lmi(pl, X, Y, 1.01 * gopt)
+    (X, Y), *_ = lmi_projected.stage2(pl, 1.01 * gopt, gopt, 1.02, 1e4, xy, 1e-8, "CLARABEL", False, {})
+    (Ah, Bh, Ch, Dh), lmax, _ = lmi_sgc.explicit_controller_variables(pl, X, Y, 1.01 * gopt)
+    Psi, Gam, Lam = lmi_sgc.sgc_basic_lmi(pl, X, Y, 1.01 * gopt)
     Th = np.block([[Ah, Bh], [Ch, Dh]])
     L = Psi + Gam @ Th @ Lam + (Gam @ Th @ Lam).T
     assert np.linalg.eigvalsh(L)[-1] == pytest.approx(lmax, rel=1e-6, abs=1e-12)
@@ -136,7 +137,8 @@ def test_explicit_controller_solves_the_sgc_lmi():
 
 
 def test_projected_failure_falls_back_to_sgc(monkeypatch):
-    monkeypatch.setattr(hinf, "_explicit_controller_variables", lambda *a, **k: None)
+    # the projected attempt looks the name up in its own module
+    monkeypatch.setattr(lmi_projected, "explicit_controller_variables", lambda *a, **k: None)
     P = _robust_test_plant()
     res = hinfsyn_lmi(P, 1, 1)
     _assert_verified(res, P, 1, 1)
@@ -231,13 +233,13 @@ def test_bad_input_errors():
 
 def test_verification_failure_path(monkeypatch):
     P = _robust_test_plant()
-    real = hinf._reconstruct
+    real = lmi_sgc.reconstruct
 
     def corrupt(*args, **kw):
         Ak, Bk, Ck, Dk, c = real(*args, **kw)
         return -Ak + 50.0 * np.eye(Ak.shape[0]), Bk, Ck, Dk, c   # unstable controller
 
-    monkeypatch.setattr(hinf, "_reconstruct", corrupt)
+    monkeypatch.setattr(lmi_sgc, "reconstruct", corrupt)
     res = hinfsyn_lmi(P, 1, 1)
     assert res.status == "verification_failed"
     assert not res.ok and not res.verified
@@ -260,7 +262,7 @@ def test_verification_catches_wrong_riccati_gamma(monkeypatch):
         K, CL, gam, rc = true(P_, ny, nu)
         return K, CL, 0.5 * gam, rc        # report half the achieved gamma
 
-    monkeypatch.setattr(hinf.control, "hinfsyn", lying)
+    monkeypatch.setattr(control, "hinfsyn", lying)
     res = hinfsyn_riccati(P, 1, 1)
     assert res.status == "verification_failed"
     assert "exceeds the certified bound" in res.reason
@@ -353,7 +355,7 @@ def test_xy_balancing_makes_x_and_y_equal_and_diagonal():
     X = M @ M.T + 0.1 * np.eye(5)
     N = rng.standard_normal((5, 5))
     Y = N @ N.T + 1e-3 * np.eye(5)
-    T, Ti = hinf._xy_balancing(X, Y)
+    T, Ti = lmi_projected.xy_balancing(X, Y)
     np.testing.assert_allclose(T @ Ti, np.eye(5), atol=1e-10)
     Xb, Yb = T.T @ X @ T, Ti @ Y @ Ti.T
     np.testing.assert_allclose(Xb, Yb, atol=1e-9 * np.linalg.norm(Xb))
@@ -374,3 +376,47 @@ def test_rebalanced_stage1_reaches_nn7_reference():
     assert is_stable(CL)
     assert hinf_norm(CL).value == pytest.approx(res.gamma, rel=1e-6)
     assert res.gamma <= 1.01 * 33.04267022942148
+
+
+def test_options_are_validated_once_with_the_field_named():
+    from workbench.synthesis.strategy import HinfOptions
+    for kw, field in (({"backoff": 0.5}, "backoff"), ({"formulation": "magic"}, "formulation"),
+                      ({"omega0": -1.0}, "omega0"), ({"bound": 0}, "bound"),
+                      ({"realizations": ["upside_down"]}, "realizations")):
+        with pytest.raises(ValueError, match=field):
+            HinfOptions(**kw)
+    opts = HinfOptions.from_kwargs(backoff=1.02, tol_gap_rel=1e-7, realizations=["balanced"])
+    assert opts.backoff == 1.02 and opts.solver_options == {"tol_gap_rel": 1e-7}
+    assert opts.realizations == (("balanced", 1.0),)
+    assert HinfOptions.from_kwargs(opts, max_iter=50).solver_options == {"tol_gap_rel": 1e-7, "max_iter": 50}
+
+
+def test_options_object_and_keywords_give_the_same_controller():
+    from workbench.synthesis.strategy import HinfOptions
+    P = _robust_test_plant()
+    a = hinfsyn_lmi(P, 1, 1, backoff=1.02, formulation="projected")
+    b = hinfsyn_lmi(P, 1, 1, HinfOptions(backoff=1.02, formulation="projected"))
+    assert a.ok and b.ok and a.gamma == b.gamma
+    np.testing.assert_array_equal(a.K.A, b.K.A)
+
+
+def test_solver_stats_are_typed_and_read_like_a_dict():
+    import pickle
+    from workbench.synthesis.result import SolverStats
+    res = hinfsyn_lmi(_robust_test_plant(), 1, 1)
+    st = res.solver_stats
+    assert isinstance(st, SolverStats) and isinstance(st, dict)
+    assert st["formulation"] == st.formulation and st.get("no such key") is None
+    assert dict(st) == st.to_dict() and "regularized_scan" not in st      # fields that do not apply are left out
+    assert pickle.loads(pickle.dumps(st)) == st
+    with pytest.raises(TypeError):
+        st["beta"] = 2.0
+    assert SolverStats.from_dict({"solver": "x", "custom": 1}).to_dict() == {"solver": "x", "custom": 1}
+
+
+def test_riccati_without_slycot_is_unavailable(monkeypatch):
+    import sys
+    monkeypatch.setitem(sys.modules, "slycot", None)      # makes "import slycot" raise ImportError
+    res = hinfsyn_riccati(_robust_test_plant(), 1, 1)
+    assert res.status == "unavailable" and not res.ok
+    assert "pip install workbench[slycot]" in res.reason

@@ -1,4 +1,4 @@
-"""Tests for workbench.reduce (order reduction and discretization).
+"""Tests for workbench.synthesis.implement (order reduction and discretization).
 
 All gammas are recomputed here with norms.hinf_norm(lft_lower(P, K)) and
 compared with what the result objects claim (1e-6 relative: both come from
@@ -31,6 +31,7 @@ def _gamma(P, K):
 def test_reduce_paper_controller(paper_K, paper_plant):
     red = reduce_controller(paper_K.K, paper_plant, 2, 1, gamma_tol=0.02)
     assert red.status == "ok", red.reason
+    assert red.ok
     assert red.order < paper_K.K.nstates
     assert red.K.nstates == red.order
     g = _gamma(paper_plant, red.K)
@@ -90,6 +91,7 @@ def test_discretize_paper(paper_K, paper_plant):
     red = reduce_controller(paper_K.K, paper_plant, 2, 1)
     d = discretize_controller(red.K, paper_plant, 2, 1, 2000.0)
     assert d.status == "ok", d.reason
+    assert d.ok
     assert d.Kd.dt == pytest.approx(1 / 2000.0)
     assert d.closed_loop_stable and np.isfinite(d.gamma_discrete)
     assert d.gamma_continuous == pytest.approx(red.gamma, rel=1e-6)
@@ -106,6 +108,7 @@ def test_discretize_flags_poles_beyond_nyquist(paper_K, paper_plant):
     fast = control.ss([[-1e5]], [[1e-3, 0.0]], [[1e-3]], [[0.0, 0.0]])
     d = discretize_controller(paper_K.K + fast, paper_plant, 2, 1, 2000.0)
     assert d.status in ("poles_beyond_nyquist", "unstable")
+    assert not d.ok
     assert d.poles_beyond_nyquist.size >= 1
     assert np.all(np.abs(d.poles_beyond_nyquist) > np.pi * 2000.0)
     assert np.any(np.isclose(np.abs(d.poles_beyond_nyquist), 1e5, rtol=1e-6))

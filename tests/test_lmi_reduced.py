@@ -1,4 +1,4 @@
-"""Tests for workbench.lmi_reduction (structural reduction of the projected LMIs).
+"""Tests for workbench.synthesis.lmi_reduced (structural reduction of the projected LMIs).
 
 Tolerances: the reduction itself is exact linear algebra (bases from SVDs),
 so identities are checked to 1e-9 relative; LMI optima from Clarabel to
@@ -13,7 +13,8 @@ import pytest
 import control
 import cvxpy as cp
 
-import workbench.synthesis.strategy as hinf
+from workbench.synthesis import lmi_projected
+from workbench.synthesis.partition import partition_plant
 import workbench.synthesis.lmi_reduced as lr
 from workbench.problems.compleib import COMPLEIB_DIR, load_problem
 from workbench.errors import SystemShapeError
@@ -29,7 +30,7 @@ def _ref(name):
 
 def _plant(name):
     P, ny, nu = load_problem(COMPLEIB / f"{name}.json")
-    return P, ny, nu, hinf.partition_plant(P, ny, nu)
+    return P, ny, nu, partition_plant(P, ny, nu)
 
 
 def test_nn3_structure():
@@ -63,7 +64,7 @@ def test_eliminated_blocks_do_not_enter_the_lmi():
 
 def test_regular_plant_is_not_reducible():
     P = control.ss(-1, [[1, 1]], [[1], [1]], [[0, 1], [1, 0]])
-    pl = hinf.partition_plant(P, 1, 1)
+    pl = partition_plant(P, 1, 1)
     assert not lr.reducible((lr.chain(pl, "X"), lr.chain(pl, "Y")))
     with pytest.raises(SystemShapeError, match="formulation='reduced' needs a plant"):
         hinfsyn_lmi(P, 1, 1, formulation="reduced")
@@ -88,7 +89,7 @@ def test_reduced_optimum_below_the_bounded_projected_one_on_nn3():
     regularized Riccati controller); the reduced LMI at the same bound goes
     below it, i.e. the reference is not the infimum."""
     _, _, _, pl = _plant("NN3")
-    s1 = hinf._stage1_projected(pl, 1e4, 1e-8, "CLARABEL", False, {})[0]
+    s1 = lmi_projected.stage1(pl, 1e4, 1e-8, "CLARABEL", False, {})[0]
     g_red = _reduced_gamma(pl, 1e4)
     assert g_red < s1[0] * (1 - 0.1)            # 7.905 against 9.040
     assert g_red < _ref("NN3")

@@ -137,9 +137,11 @@ def test_response_accuracy_benign_and_stiff():
 
 
 def test_verification_rejects_an_unreliable_response(monkeypatch):
-    import workbench.synthesis.strategy as hinf
-    monkeypatch.setattr(hinf, "response_accuracy", lambda *a, **k: (1e-3, 1.0))
+    from workbench.synthesis import result as synthesis_result
+    from workbench.synthesis.strategy import hinfsyn_lmi
+    # verify() looks response_accuracy up in workbench.synthesis.result
+    monkeypatch.setattr(synthesis_result, "response_accuracy", lambda *a, **k: (1e-3, 1.0))
     P = control.ss(-1, [[1, 1]], [[1], [1]], [[0, 1], [1, 0]])
-    res = hinf.hinfsyn_lmi(P, 1, 1)
+    res = hinfsyn_lmi(P, 1, 1)
     assert not res.ok and res.status in ("verification_failed", "solver_error")
     assert "cannot be evaluated reliably in double precision" in res.reason

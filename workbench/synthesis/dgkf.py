@@ -38,13 +38,13 @@ infimum, with controller gains that grow without bound (NN3: entries
 ~1e9 at eps = 1e-6).  That is the standard
 route to singular problems in Riccati-based tools; here it complements the
 LMIs where their interior-point solution cannot follow the growth in double
-precision (COMPleib NN3, see :mod:`workbench.lmi_reduction`).
+precision (COMPleib NN3, see :mod:`workbench.synthesis.lmi_reduced`).
 
 The ARE solutions come from :func:`scipy.linalg.solve_continuous_are` with
 the indefinite weight ``diag(-gamma^2 I, I)``; each is checked here
 (finite, stabilizing, positive semidefinite) rather than trusted.  Plain
 matrices in and out; nothing here knows about HinfResult or verification,
-which the caller (:mod:`workbench.hinf`) does on the original plant.
+which the caller (:mod:`workbench.synthesis.regularized`) does on the original plant.
 """
 
 from __future__ import annotations
@@ -53,6 +53,8 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg as sla
+
+from workbench.errors import OK
 
 __all__ = ["RegularSolution", "central_controller", "gamma_min", "regularize", "solve_ares"]
 
@@ -99,6 +101,17 @@ class RegularSolution:
     Ru: np.ndarray
     Ry: np.ndarray
 
+    @property
+    def status(self) -> str:
+        """Always "ok": :func:`solve_ares` returns None instead of a failed solution."""
+        return OK
+
+    @property
+    def ok(self) -> bool:
+        """X, Y finite and ``rho(XY) < gamma^2`` (what :func:`solve_ares` checked)."""
+        return bool(np.all(np.isfinite(self.X)) and np.all(np.isfinite(self.Y))
+                    and np.max(np.abs(np.linalg.eigvals(self.X @ self.Y))) < self.gamma ** 2)
+
 
 def _stabilizing_psd(a, b, r, X):
     """X finite, positive semidefinite and stabilizing for ``a - b r^-1 b^T X``."""
@@ -123,8 +136,8 @@ def solve_ares(A, B1, B2, C1, C2, D12, D21, gamma):
         # eps^2 below the rounding level of D12^T D12 can leave it singular in
         # double precision (a regularized D12 = [[1, 1]; 0; eps I] at eps = 1e-8);
         # a tiny but positive eigenvalue is kept: what comes of it is verified
-        # on the original plant (COMPleib AC1 reaches 4.9e-13 at eps = 1e-8, a
-        # threshold at 1e3 x rounding stopped it at 4.9e-9)
+        # on the original plant, and a threshold above the rounding level would
+        # refuse the smallest eps, where near-zero optima are reached (COMPleib AC1)
         Ru, Ry = _inv_sqrt(D12.T @ D12), _inv_sqrt(D21 @ D21.T)
     except ValueError:
         return None

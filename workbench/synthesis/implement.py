@@ -1,7 +1,7 @@
 """Making an H-infinity controller implementable: order reduction and discretization.
 
 Every step reports the closed-loop H-infinity norm it costs, recomputed with
-:func:`workbench.norms.hinf_norm` on :func:`workbench.norms.lft_lower` of the
+:func:`workbench.lti.norms.hinf_norm` on :func:`workbench.lti.norms.lft_lower` of the
 *original* generalized plant, never estimated from error bounds.
 
 Order reduction (:func:`reduce_controller`)
@@ -28,13 +28,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import control
 import numpy as np
 import scipy.linalg as sla
-import control
+from scipy.optimize import minimize_scalar
 
-from workbench.errors import SystemShapeError, WorkbenchError
-from workbench.lti.realize import gramian_factor
+from workbench.errors import OK, OK_STATUSES, POLES_BEYOND_NYQUIST, UNSTABLE, VERIFICATION_FAILED, SystemShapeError
+from workbench.lti.balance import sqrt_balancing
 from workbench.lti.norms import hinf_norm, is_stable, lft_lower, ss_data
+from workbench.lti.realize import gramian_factor
 
 __all__ = ["ReductionResult", "DiscretizationResult", "reduce_controller", "discretize_controller",
            "stable_unstable_split", "residualize_fast_modes", "balanced_reduce"]
@@ -90,6 +92,11 @@ class ReductionResult:
     method: str
     tried: list = field(default_factory=list)
 
+    @property
+    def ok(self) -> bool:
+        """True iff the status is in the OK group and the returned K gives a finite gamma."""
+        return self.status in OK_STATUSES and self.K is not None and bool(np.isfinite(self.gamma))
+
 
 @dataclass(frozen=True)
 class DiscretizationResult:
@@ -137,6 +144,11 @@ class DiscretizationResult:
     reason: str
     closed_loop: object = None
     gamma_zoh: float = float("nan")
+
+    @property
+    def ok(self) -> bool:
+        """True iff the status is "ok" (no pole beyond Nyquist) and the discrete loop is stable."""
+        return self.status in OK_STATUSES and self.closed_loop_stable
 
 
 # ---------------------------------------------------------------------------
@@ -222,12 +234,6 @@ def residualize_fast_modes(K, limit):
     return control.ss(As, Bs, Cs, Dn), removed
 
 
-def _chol_gramian(As, B):
-    """L with L L^T = W, As W + W As^T + B B^T = 0 (As stable); rank-deficient
-    when W is (see :func:`workbench.lti.gramian_factor`)."""
-    return gramian_factor(As, B)
-
-
 def balanced_reduce(Ks, r, method="matchdc"):
     """Balanced truncation / singular perturbation of a *stable* system.
 
@@ -250,21 +256,19 @@ def balanced_reduce(Ks, r, method="matchdc"):
     n = A.shape[0]
     if n == 0:
         return Ks, np.array([])
-    Lc = _chol_gramian(A, B)
-    Lo = _chol_gramian(A.T, C.T)
-    U, s, Vt = np.linalg.svd(Lo.T @ Lc)
-    hsv = s.copy()
+    # Gramian factors rank-deficient when the Gramians are (no floor: a non-minimal
+    # state must show as a zero Hankel singular value)
+    Lc = gramian_factor(A, B)
+    Lo = gramian_factor(A.T, C.T)
     # States with negligible Hankel singular values are non-minimal: they
-    # are always removed (their balancing transform would be singular).
-    nmin = int(np.sum(s > 1e-13 * max(s[0], 1e-300)))
+    # are always removed (their balancing transform would be singular), so
+    # T holds the balanced coordinates of the minimal part only.
+    T, Ti, hsv = sqrt_balancing(Lc, Lo, rank_rtol=1e-13)
+    nmin = T.shape[1]
     r = int(min(max(r, 0), nmin))
     if r == 0:
         Dn = D if method == "truncate" else D - C @ np.linalg.solve(A, B)
         return control.ss([], [], [], Dn), hsv
-    # Balanced coordinates of the minimal part.
-    sm = s[:nmin]
-    T = Lc @ Vt[:nmin].T / np.sqrt(sm)
-    Ti = (U[:, :nmin] / np.sqrt(sm)).T @ Lo.T
     Ab, Bb, Cb = Ti @ A @ T, Ti @ B, C @ T
     if method == "truncate" or r == nmin:
         # The discarded non-minimal states carry (numerically) nothing.
@@ -332,7 +336,7 @@ def reduce_controller(K, P, nmeas, ncon, *, order=None, gamma_tol=0.02, method="
     g_full, st_full = _cl_gamma(P, K, nmeas, ncon)
     if not st_full:
         return ReductionResult(K, n_full, n_full, np.inf, np.inf, np.nan, np.inf, np.array([]), 0,
-                               np.array([]), "verification_failed",
+                               np.array([]), VERIFICATION_FAILED,
                                "the full-order controller does not stabilize P; nothing to reduce", method)
     target = (1.0 + gamma_tol) * g_full
     tried = []
@@ -377,17 +381,17 @@ def reduce_controller(K, P, nmeas, ncon, *, order=None, gamma_tol=0.02, method="
     cost = gb / g_full - 1.0 if np.isfinite(gb) else np.inf
     if order is not None:
         ok = np.isfinite(gb)
-        status = "ok" if ok else "verification_failed"
+        status = OK if ok else VERIFICATION_FAILED
         reason = (f"requested order {order}: closed-loop gamma {gb:.6g} vs full {g_full:.6g} "
                   f"({100 * cost:+.2f} %)" if ok else
                   f"requested order {order} does not stabilize the closed loop; choose a higher order")
     elif ob < n_full:
-        status = "ok"
+        status = OK
         reason = (f"order {n_full} -> {ob} ({removed.size} fast modes above {fast_pole_limit:.3g} rad/s "
                   f"residualized, {nu} unstable states kept); gamma {g_full:.6g} -> {gb:.6g} "
                   f"({100 * cost:+.2f} %, tolerance {100 * gamma_tol:g} %)")
     else:
-        status = "ok"
+        status = OK
         reason = (f"no reduction: no lower order keeps gamma within {100 * gamma_tol:g} % of {g_full:.6g} "
                   "with a stable closed loop; the full-order controller is returned")
     return ReductionResult(Kb, int(ob), int(n_full), float(gb), float(g_full), float(cost), float(g1), hsv,
@@ -418,8 +422,6 @@ def hold_equivalent_gamma(P, Kd, nmeas, ncon, *, n_grid: int = 2000) -> tuple:
     -------
     (gamma, omega_peak)
     """
-    from scipy.optimize import minimize_scalar
-
     A, B, C, D = ss_data(P)
     Ak, Bk, Ck, Dk = ss_data(Kd)
     T = float(Kd.dt)
@@ -497,16 +499,16 @@ def discretize_controller(K, P, nmeas, ncon, sample_rate_hz, *, method="tustin",
     g_d = hold_equivalent_gamma(P, Kd, nmeas, ncon)[0] if stable else np.inf
     cost = g_d / g_c - 1.0 if np.isfinite(g_c) and np.isfinite(g_d) else np.inf
     if not stable:
-        status = "unstable"
+        status = UNSTABLE
         reason = (f"the discrete closed loop at {sample_rate_hz:g} Hz ({method}) is unstable; raise the "
                   "sample rate or reduce the controller bandwidth")
     elif beyond.size:
-        status = "poles_beyond_nyquist"
+        status = POLES_BEYOND_NYQUIST
         reason = (f"{beyond.size} controller poles are beyond Nyquist ({nyq:.4g} rad/s), fastest "
                   f"{np.abs(beyond).max():.3g} rad/s; discrete gamma {g_d:.6g} vs continuous {g_c:.6g} "
                   f"({100 * cost:+.2f} %). Reduce with fast_pole_limit below Nyquist or raise the rate")
     else:
-        status = "ok"
+        status = OK
         reason = (f"{method} at {sample_rate_hz:g} Hz: hold-equivalent closed-loop gamma {g_d:.6g} vs continuous "
                   f"{g_c:.6g} ({100 * cost:+.2f} %); all-discrete F_l(P_zoh, Kd) gamma {g_zoh:.6g}")
     return DiscretizationResult(Kd, float(sample_rate_hz), method, float(g_c), float(g_d), float(cost),

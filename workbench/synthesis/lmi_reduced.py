@@ -50,39 +50,37 @@ along x4 with two levels on each side: the lifted sizes cascade (eigenvalues
 gamma = 1.008 x reference, X with eigenvalues up to 1.6e10 and Y up to 5e12
 satisfy the coupling, but cond(I - XY) is 1e26 and the reconstructed
 controller does not stabilize.)  NN3 is solved by eps-regularized Riccati
-controllers instead (:mod:`workbench.dgkf`).
+controllers instead (:mod:`workbench.synthesis.regularized`).
 """
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg as sla
 
-__all__ = ["Chain", "PROJECTION_TOL", "central_solution", "chain", "kernel_basis", "lift",
+from workbench.errors import INFEASIBLE, OPTIMAL, SOLUTION_PRESENT, SOLVER_ERROR
+from workbench.synthesis.lmi_projected import solver_options, xy_balancing
+from workbench.synthesis.lmi_sgc import coupling_holds, explicit_controller_variables
+from workbench.synthesis.partition import state_transformed
+# kernel_basis, PROJECTION_TOL and central_solution are imported from here by older code
+from workbench.synthesis.projection import PROJECTION_TOL, RANK_TOL, central_solution, kernel_basis, max_eig
+from workbench.synthesis.sdp import BETAS, map_status, record, solve, stage1_with_bounds
+
+__all__ = ["Chain", "LIFT_TAUS", "PROJECTION_TOL", "attempt", "central_solution", "chain", "kernel_basis", "lift",
            "projected_lmi_max_eig", "reduced_lmis", "reducible"]
 
-_RANK_TOL = 1e-9
-#: Relative rank tolerance of the kernels of [C2 D21] and [B2^T D12^T] that
-#: define the projected LMIs (here and in workbench.hinf: the same LMIs).
-PROJECTION_TOL = 1e-10
+#: Schur margins of the eliminated blocks when a reduced solution is lifted
+#: (:func:`lift`), raised until the coupling holds.
+LIFT_TAUS = (1e-2, 1.0, 1e2, 1e4)
 
-
-def _split(G, tol=_RANK_TOL):
+def _split(G, tol=RANK_TOL):
     """Orthonormal bases of range(G) and of its complement."""
     U, s, _ = np.linalg.svd(G)
     r = int(np.sum(s > tol * max(float(s[0]), 1e-300))) if s.size else 0
     return U[:, :r], U[:, r:]
-
-
-def kernel_basis(M, tol=_RANK_TOL):
-    """Orthonormal basis of ker M (columns); M with no rows has the identity."""
-    if M.shape[0] == 0 or M.size == 0:
-        return np.eye(M.shape[1])
-    _, s, Vt = np.linalg.svd(M)
-    r = int(np.sum(s > tol * max(float(s[0]), 1e-300))) if s.size else 0
-    return Vt[r:].T
 
 
 @dataclass(frozen=True)
@@ -189,69 +187,13 @@ def reduced_lmis(chains, gamma, Xf, Yf, eps):
     return cons
 
 
-def central_solution(Psi, Gam, Lam):
-    r"""Closed-form Th with ``Psi + Gam Th Lam + (Gam Th Lam)^T < 0``.
-
-    The central solution of Iwasaki & Skelton (1994, Automatica 30(8),
-    Thm. 1), for ``Gam`` of full column rank and ``Lam`` of full row rank:
-
-    .. math::
-
-        \Phi = (\rho^{-1}\Gamma\Gamma^T - \Psi)^{-1} \succ 0,\qquad
-        \Theta = -\rho^{-1}\Gamma^T\Phi\Lambda^T(\Lambda\Phi\Lambda^T)^{-1};
-
-    it exists exactly when the two projections of Psi are negative definite.
-    rho is decreased until Phi > 0 and the LMI's largest eigenvalue is
-    negative; the result is accepted only if that eigenvalue (computed here,
-    not assumed) is below minus the rounding level of Psi.
-
-    Returns ``(Th, max_eig, rho_inv)`` or None.
-    """
-    if np.linalg.matrix_rank(Gam) < Gam.shape[1] or np.linalg.matrix_rank(Lam) < Lam.shape[0]:
-        return None
-    scale = np.linalg.norm(Psi, 2) / max(np.linalg.norm(Gam, 2) ** 2, 1e-300)
-    best = None
-    first_pd = None
-    for k in range(40):
-        rinv = scale * 10.0 ** (0.5 * k - 3.0)
-        if first_pd is not None and rinv > first_pd * 1e3:
-            break
-        Q = rinv * (Gam @ Gam.T) - Psi
-        Q = 0.5 * (Q + Q.T)
-        try:
-            Lc = np.linalg.cholesky(Q)
-        except np.linalg.LinAlgError:
-            continue
-        first_pd = rinv if first_pd is None else first_pd
-        Phi = sla.cho_solve((Lc, True), np.eye(Q.shape[0]))
-        Phi = 0.5 * (Phi + Phi.T)
-        try:
-            Th = -rinv * (Gam.T @ Phi @ Lam.T) @ np.linalg.inv(Lam @ Phi @ Lam.T)
-        except np.linalg.LinAlgError:
-            continue
-        GTL = Gam @ Th @ Lam
-        lmax = _max_eig(Psi + GTL + GTL.T)
-        if best is None or lmax < best[1]:
-            best = (Th, lmax, rinv)
-        if lmax < 0:
-            break
-    roundoff = 100.0 * np.finfo(float).eps * Psi.shape[0] * np.linalg.norm(Psi, 2)
-    if best is None or not np.all(np.isfinite(best[0])) or best[1] >= -roundoff:
-        return None
-    return best
-
-
-def _max_eig(S):
-    return float(np.linalg.eigvalsh(0.5 * (S + S.T))[-1])
-
-
 def _inner_margin(ch: Chain, Vf, gamma) -> float:
     """-max eig over the innermost and the gamma-only LMIs at (Vf, gamma)."""
     Lg = ch.L0 + gamma * ch.L1
-    m = [-_max_eig(Ti.T @ Lg @ Ti) for Ti in ch.consts]
+    m = [-max_eig(Ti.T @ Lg @ Ti) for Ti in ch.consts]
     if ch.G is not None:
         S = ch.G.T @ Vf @ ch.H
-        m.append(-_max_eig(S + S.T + ch.T.T @ Lg @ ch.T))
+        m.append(-max_eig(S + S.T + ch.T.T @ Lg @ ch.T))
     return min(m) if m else np.inf
 
 
@@ -295,7 +237,7 @@ def lift(ch: Chain, Vf, gamma, tau, solve):
                                                    cp.norm(X12, "fro") <= cap, m <= margin]))
             if st in ("optimal", "optimal_inaccurate") and X12.value is not None:
                 Sv = lv.W.T @ np.array(X12.value) @ lv.H2
-                if _max_eig(Sv + Sv.T + S0) < -0.5 * margin:
+                if max_eig(Sv + Sv.T + S0) < -0.5 * margin:
                     X12v = np.array(X12.value)
                     break
         if X12v is None and np.linalg.matrix_rank(lv.H2) == lv.H2.shape[0]:
@@ -321,5 +263,114 @@ def projected_lmi_max_eig(pl, X, Y, gamma) -> float:
     for side, V in (("X", X), ("Y", Y)):
         G, H, L0, L1 = _base_lmi(pl, side)
         S = G.T @ V @ H
-        out = max(out, _max_eig(S + S.T + L0 + gamma * L1))
+        out = max(out, max_eig(S + S.T + L0 + gamma * L1))
     return out
+
+
+def attempt(pl_s, *, backoff, solver, verbose, options, bound, eps):
+    """Stage 1 and 2 on the structurally reduced projected LMIs (singular problems).
+
+    See the module docstring: the X, Y directions that the
+    projected LMIs do not constrain (and along which a singular problem's
+    X, Y grow without bound) are eliminated; stage 1 and the back-off stage
+    run on the innermost blocks X_f, Y_f; the full X, Y are lifted back
+    (X12 per level from a small margin SDP, X22 by a Schur margin tau
+    raised until ``[[Y, I], [I, X]] > 0``), and Ah..Dh follow in closed form in the
+    X/Y-balanced basis, as in :func:`workbench.synthesis.lmi_projected.attempt`.  Same return
+    convention, with the plant of that basis as a fourth element of ``out``.
+    """
+    # cvxpy is imported here, not at module top: see workbench.synthesis.lmi_sgc
+    import cvxpy as cp
+
+    stats = {"formulation": "reduced", "stage_times_s": {}, "iterations": {}, "cvxpy_status": {}}
+    chains = (chain(pl_s, "X"), chain(pl_s, "Y"))
+    stats["reduction"] = {c.side: {"levels": c.depth, "dim": int(c.Q.shape[1])} for c in chains}
+    rx, ry = (c.Q.shape[1] for c in chains)
+    C = chains[1].Q.T @ chains[0].Q
+    opts = solver_options(solver, options)
+
+    def variables():
+        return cp.Variable((rx, rx), symmetric=True), cp.Variable((ry, ry), symmetric=True)
+
+    def coupling(Xf, Yf, beta, margin):
+        M = cp.bmat([[Yf, beta * C], [beta * C.T, Xf]])
+        return 0.5 * (M + M.T) >> margin * np.eye(rx + ry)
+
+    def stage1(pl_, b, eps_, solver_, verbose_, options_):
+        Xf, Yf = variables()
+        g = cp.Variable()
+        cons = reduced_lmis(chains, g, Xf, Yf, eps_) + [
+            coupling(Xf, Yf, 1.0, eps_), cp.trace(Xf) <= rx * b, cp.trace(Yf) <= ry * b]
+        prob = cp.Problem(cp.Minimize(g), cons)
+        st, err, t, it = solve(prob, solver_, verbose_, opts)
+        if map_status(st) not in SOLUTION_PRESENT or g.value is None or Xf.value is None:
+            return None, st, err, t, it
+        Xv, Yv = np.array(Xf.value), np.array(Yf.value)
+        active = bool(np.trace(Xv) > 0.95 * rx * b or np.trace(Yv) > 0.95 * ry * b)
+        return (float(g.value), (Xv, Yv), active), st, err, t, it
+
+    s1, st, err = stage1_with_bounds(stage1, pl_s, bound, eps, solver, verbose, options, stats)
+    if s1 is None:
+        return None, stats, map_status(st), err
+    gopt, (X1, Y1), _active = s1
+    stats["stage1_status"] = st
+    stats["gamma_opt"] = gopt      # kept even if the lift fails: an estimate of the infimum
+    gb = backoff * gopt
+    cap = stats["stage1_bound"]
+
+    def isolve(prob):
+        return solve(prob, solver, False, opts)[0]
+
+    err2 = "stage 2 failed for every coupling margin beta"
+    for beta in BETAS:
+        # At the fixed gb, the most negative reduced LMIs: the lift below
+        # needs a margin (X12 grows like 1/margin), a minimal-gamma solution
+        # would have none.
+        Xf, Yf = variables()
+        mu = cp.Variable()
+        cons = reduced_lmis(chains, gb, Xf, Yf, mu) + [
+            mu <= 1.0, coupling(Xf, Yf, beta, eps), cp.trace(Xf) <= rx * cap, cp.trace(Yf) <= ry * cap]
+        prob = cp.Problem(cp.Maximize(mu), cons)
+        st2, e2, t2, it2 = solve(prob, solver, verbose, opts)
+        if mu.value is not None and not float(mu.value) > 0:
+            st2 = INFEASIBLE
+        record(stats, f"stage2_beta{beta:g}", t2, it2, st2)
+        if map_status(st2) not in SOLUTION_PRESENT or Xf.value is None:
+            err2 = e2 or err2
+            continue
+        Xf2, Yf2 = np.array(Xf.value), np.array(Yf.value)
+        tl = time.perf_counter()
+        ex = None
+        for tau in LIFT_TAUS:
+            X, Y = (lift(ch, V, gb, tau, isolve) for ch, V in zip(chains, (Xf2, Yf2)))
+            if X is None or Y is None:
+                err2 = "the reduced solution could not be lifted to full X, Y"
+                break
+            if not coupling_holds(X, Y):
+                err2 = f"the lifted X, Y do not satisfy [[Y, I], [I, X]] > 0 up to tau={tau:g}"
+                continue
+            # X, Y are huge along the eliminated directions (the high gain):
+            # Ah..Dh are computed in the basis that balances them.
+            try:
+                T, Ti = xy_balancing(X, Y)
+            except np.linalg.LinAlgError:
+                err2 = "the lifted X, Y could not be balanced"
+                continue
+            pl_r = state_transformed(pl_s, T, Ti)
+            Xr, Yr = T.T @ X @ T, Ti @ Y @ Ti.T
+            Xr, Yr = 0.5 * (Xr + Xr.T), 0.5 * (Yr + Yr.T)
+            stats["lifted_projected_lmi_max_eig"] = projected_lmi_max_eig(pl_r, Xr, Yr, gb)
+            ex = explicit_controller_variables(pl_r, Xr, Yr, gb)
+            if ex is not None:
+                stats["lift_tau"] = tau
+                break
+            err2 = ("the SGC LMI at the lifted X, Y has no numerically certified explicit "
+                    "solution (margin too small)")
+        stats["stage_times_s"]["lift_and_explicit"] = time.perf_counter() - tl
+        if ex is None:
+            continue
+        (Ah, Bh, Ch, Dh), lmax, _rinv = ex
+        stats.update(beta=beta, explicit_lmi_max_eig=lmax, stage1_bound_active=bool(_active),
+                     lifted_basis_cond=float(np.linalg.cond(T)))
+        return ((Xr, Yr, Ah, Bh, Ch, Dh), gopt, gb, pl_r), stats, OPTIMAL, None
+    return None, stats, SOLVER_ERROR, err2

@@ -1,0 +1,276 @@
+"""The result of an H∞ synthesis and the rule that verifies it.
+
+Every route (LMI, ε-regularized Riccati, SB10AD) returns a :class:`HinfResult` built by
+:func:`build_result`, whose ``gamma`` is *recomputed* independently
+(:func:`workbench.lti.norms.hinf_norm` of :func:`workbench.lti.norms.lft_lower`) and whose
+``status`` is data, never an exception. :func:`verify` is the one verification rule: a
+stable closed loop, a frequency response that double precision can evaluate, and a norm within
+``VERIFY_NORM_RTOL`` of the bound the solver certified.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from workbench.errors import SOLUTION_PRESENT, VERIFICATION_FAILED, IllPosedInterconnectionError
+from workbench.lti.norms import hinf_norm, is_stable, lft_lower, response_accuracy, ss_data
+
+__all__ = ["HinfResult", "SolverStats", "build_result", "verify", "controller_fastest_pole",
+           "VERIFY_NORM_RTOL", "VERIFY_RESPONSE_RTOL", "VERIFY_STABILITY_RTOL"]
+
+#: A controller is verified only if the recomputed closed-loop norm is
+#: <= gamma_lmi * (1 + VERIFY_NORM_RTOL).
+VERIFY_NORM_RTOL = 1e-3
+#: ... and the double-precision closed-loop response it rests on is accurate
+#: to this relative error (:func:`workbench.lti.norms.response_accuracy`), a
+#: tenth of VERIFY_NORM_RTOL: SB10AD's controller for Skogestad's Example
+#: 2.11 (a pole at -5.3e8 rad/s) has 3.4e-6 and passes; a -1.6e12 rad/s
+#: controller pole on a plant with O(1) dynamics gave 7e-4 and fails.
+VERIFY_RESPONSE_RTOL = 1e-4
+#: ... and every closed-loop pole p satisfies Re p < -VERIFY_STABILITY_RTOL*|p| - 1e-12.
+VERIFY_STABILITY_RTOL = 1e-9
+
+
+def _read_only(self, *args, **kwargs):
+    raise TypeError("SolverStats is read-only; build a new one with dataclasses.replace")
+
+
+@dataclass(frozen=True, eq=False)
+class SolverStats(dict):
+    """What the solvers of one synthesis did: stages, times, iterations, attempts.
+
+    A frozen dataclass that is also a read-only ``dict`` of :meth:`to_dict`, so that code
+    that indexes it (``stats["attempts"]``, ``stats.get("beta")``) and JSON writers keep
+    working. A field that does not apply to the route is None and is left out of the dict.
+
+    Attributes
+    ----------
+    solver : str
+        cvxpy solver name, ``"SB10AD"`` or ``"scipy.linalg.solve_continuous_are"``.
+    formulation : str
+        ``"sgc"``, ``"projected"``, ``"reduced"`` or ``"regularized"``.
+    stage_times_s, iterations, cvxpy_status : dict
+        Per solve (keyed ``stage1_bound1e+04``, ``stage2_beta1.02``, ...): wall time,
+        interior-point iterations and the solver's status (``cvxpy_status`` is ``"n/a"`` for
+        the Riccati routes).
+    attempts : list of dict
+        Every (realization, formulation, gamma normalization) tried by :func:`hinfsyn_lmi`.
+    stage1_bound, stage1_bound_active, stage1_status, stage1_rebalanced
+        The compactness bound stage 1 succeeded at, whether it was active, stage 1's solver
+        status, and the X/Y re-balancing rounds.
+    beta, explicit_lmi_max_eig, cond_I_minus_XY, stage2_fallback
+        Stage 2's coupling margin, the certificate of the explicit controller variables,
+        the condition of ``I - XY`` in the reconstruction, and why stage 1 was used instead.
+    gamma_opt, reduction, lift_tau, lifted_projected_lmi_max_eig, lifted_basis_cond
+        Of the reduced LMIs.
+    regularization_eps, regularized_scan
+        Of the ε-regularized Riccati route.
+    rcond, refused
+        Of SB10AD: its condition estimates, or the regularity conditions it was refused for.
+    extra : dict
+        Any other key (kept, so that no statistic is lost).
+    """
+
+    solver: Any = None
+    formulation: Any = None
+    stage_times_s: Any = None
+    iterations: Any = None
+    cvxpy_status: Any = None
+    attempts: Any = None
+    stage1_bound: Any = None
+    stage1_bound_active: Any = None
+    stage1_status: Any = None
+    stage1_rebalanced: Any = None
+    beta: Any = None
+    explicit_lmi_max_eig: Any = None
+    cond_I_minus_XY: Any = None
+    stage2_fallback: Any = None
+    gamma_opt: Any = None
+    reduction: Any = None
+    lift_tau: Any = None
+    lifted_projected_lmi_max_eig: Any = None
+    lifted_basis_cond: Any = None
+    regularization_eps: Any = None
+    regularized_scan: Any = None
+    rcond: Any = None
+    refused: Any = None
+    extra: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        dict.update(self, self.to_dict())
+
+    @classmethod
+    def from_dict(cls, d) -> "SolverStats":
+        """The statistics of a plain dict (unknown keys go to ``extra``)."""
+        names = {f.name for f in dataclasses.fields(cls)} - {"extra"}
+        return cls(**{k: v for k, v in d.items() if k in names},
+                   extra={k: v for k, v in d.items() if k not in names})
+
+    def to_dict(self) -> dict:
+        """The plain dict of the statistics (fields that are None left out)."""
+        out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "extra"}
+        return {**{k: v for k, v in out.items() if v is not None}, **self.extra}
+
+    def __reduce__(self):
+        return (type(self).from_dict, (self.to_dict(),))
+
+    def __eq__(self, other):
+        return dict.__eq__(self, other)
+
+    __hash__ = None
+    __setitem__ = __delitem__ = update = setdefault = pop = popitem = clear = __ior__ = _read_only
+
+
+@dataclass(frozen=True)
+class HinfResult:
+    """Result of an H-infinity synthesis (LMI or Riccati), with its evidence.
+
+    Attributes
+    ----------
+    K : control.StateSpace or None
+        Controller from the ``nmeas`` measurements to the ``ncon`` controls.
+    gamma : float
+        Closed-loop H-infinity norm of ``lft_lower(P, K)``, recomputed with
+        :func:`workbench.lti.norms.hinf_norm` (``inf`` if unstable, ``nan`` if no K).
+    gamma_lmi : float
+        The bound certified for the returned K by the solver (LMI: the
+        stage-2 level, at most ``backoff * gamma_opt``; Riccati: SB10AD's
+        reported gamma).
+    gamma_opt : float
+        The minimized gamma before back-off.
+    backoff : float
+    closed_loop : control.StateSpace or None
+    closed_loop_poles : numpy.ndarray
+    closed_loop_max_real_pole : float
+    controller_fastest_pole : float
+        Largest ``|p|`` over the controller poles, rad/s (0 for a static K).
+    controller_order : int
+    status : str
+        "optimal", "optimal_inaccurate", "infeasible", "verification_failed",
+        "solver_error" or "unavailable" (constants of :mod:`workbench.errors`).
+    reason : str
+        What happened and what to do next.
+    verified : bool
+        Closed loop stable and ``gamma <= gamma_lmi * (1 + VERIFY_NORM_RTOL)``.
+    method : str
+    solve_time_s : float
+        Wall time of the whole call.
+    solver_stats : SolverStats
+        A dict given here is converted.
+    preconditioning : dict
+    """
+
+    K: Any
+    gamma: float
+    gamma_lmi: float
+    gamma_opt: float
+    backoff: float
+    closed_loop: Any
+    closed_loop_poles: np.ndarray
+    closed_loop_max_real_pole: float
+    controller_fastest_pole: float
+    controller_order: int
+    status: str
+    reason: str
+    verified: bool
+    method: str
+    solve_time_s: float
+    solver_stats: SolverStats = field(default_factory=SolverStats)
+    preconditioning: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        if not isinstance(self.solver_stats, SolverStats):
+            object.__setattr__(self, "solver_stats", SolverStats.from_dict(self.solver_stats or {}))
+
+    @property
+    def ok(self) -> bool:
+        """True iff the solve succeeded *and* the controller was verified."""
+        return self.status in SOLUTION_PRESENT and self.verified
+
+
+def controller_fastest_pole(K) -> float:
+    """Largest ``|p|`` over the poles of K, rad/s (0 for None or a static K)."""
+    if K is None or K.nstates == 0:
+        return 0.0
+    return float(np.max(np.abs(np.linalg.eigvals(K.A))))
+
+
+def verify(P, K, nmeas, ncon, gamma_bound):
+    """Check K on P independently of the solver that produced it.
+
+    Returns
+    -------
+    (closed_loop, poles, max_real_pole, gamma, verified, why)
+        ``why`` says what failed ("" if verified). With a non-finite ``gamma_bound`` only
+        stability and the accuracy of the response are checked.
+    """
+    try:
+        CL = lft_lower(P, K, nmeas, ncon)
+    except IllPosedInterconnectionError as exc:
+        return None, np.array([]), np.nan, np.inf, False, f"closed loop is ill posed: {exc}"
+    poles = np.linalg.eigvals(CL.A) if CL.nstates else np.array([])
+    mrp = float(np.max(poles.real)) if poles.size else -np.inf
+    stable = is_stable(CL, rtol=VERIFY_STABILITY_RTOL)
+    if not stable:
+        return CL, poles, mrp, np.inf, False, (
+            f"closed loop is not stable (max real pole {mrp:.3e} with the stability tolerance "
+            f"Re p < -{VERIFY_STABILITY_RTOL:g}|p| - 1e-12)")
+    hn = hinf_norm(CL)
+    g = hn.value
+    # The norm is only as good as double-precision evaluations of the
+    # closed-loop response; a very stiff loop (a high-gain controller with
+    # poles decades beyond the plant's) can make them wrong by more than the
+    # verification tolerance, so estimate that error at the peak and on a
+    # grid over the closed-loop pole magnitudes.
+    mags = np.abs(poles[np.abs(poles) > 0]) if poles.size else np.array([1.0])
+    lo, hi = (float(np.min(mags)), float(np.max(mags))) if mags.size else (1.0, 1.0)
+    grid = np.concatenate([[0.0, hn.peak_omega], np.logspace(np.log10(lo) - 1, np.log10(hi) + 1, 24)])
+    # below ~1e-9 of the plant's own gain scale a closed-loop gain is zero to
+    # working precision (the plant of python-control's hinfsyn test: 4e-16)
+    Ap, Bp, Cp, Dp = ss_data(P)
+    scale = max(np.linalg.norm(Dp, 2) if Dp.size else 0.0,
+                np.linalg.norm(Cp, 2) * np.linalg.norm(Bp, 2) / max(np.linalg.norm(Ap, 2), 1e-300))
+    acc, wacc = response_accuracy(CL, grid, atol=1e-9 * scale)
+    if not acc <= VERIFY_RESPONSE_RTOL:
+        return CL, poles, mrp, g, False, (
+            f"the closed-loop frequency response cannot be evaluated reliably in double precision "
+            f"(estimated relative error {acc:.1e} at {wacc:.3g} rad/s > {VERIFY_RESPONSE_RTOL:g}; closed-loop "
+            f"poles span {lo:.2e}..{hi:.2e} rad/s), so its norm {g:.6g} is not trustworthy")
+    if not np.isfinite(gamma_bound):
+        return CL, poles, mrp, g, True, ""
+    if g > gamma_bound * (1.0 + VERIFY_NORM_RTOL):
+        return CL, poles, mrp, g, False, (
+            f"recomputed closed-loop norm {g:.6g} exceeds the certified bound {gamma_bound:.6g} "
+            f"by more than {VERIFY_NORM_RTOL:g} (relative)")
+    return CL, poles, mrp, g, True, ""
+
+
+def build_result(P, K, nmeas, ncon, *, gamma_lmi, gamma_opt, backoff, status, reason, method, t0,
+                 solver_stats, preconditioning) -> HinfResult:
+    """Verify K (if any) and build the HinfResult; demote the status on failure.
+
+    ``solver_stats`` is the route's working dict (its ``stage_times_s`` gains the
+    verification time); ``t0`` the ``time.perf_counter()`` at the start of the call.
+    """
+    if K is None:
+        return HinfResult(None, np.nan, gamma_lmi, gamma_opt, backoff, None, np.array([]), np.nan, 0.0, 0,
+                          status, reason, False, method, time.perf_counter() - t0, solver_stats,
+                          preconditioning)
+    tv = time.perf_counter()
+    CL, poles, mrp, g, ok, why = verify(P, K, nmeas, ncon, gamma_lmi)
+    solver_stats = dict(solver_stats)
+    solver_stats.setdefault("stage_times_s", {})["verify"] = time.perf_counter() - tv
+    if not ok and status in SOLUTION_PRESENT:
+        status = VERIFICATION_FAILED
+        reason = (f"{why}. The solver reported '{solver_stats.get('cvxpy_status', status)}' but the "
+                  "controller does not pass independent verification; do not use it. Try a larger "
+                  "backoff, a better-scaled realization of P, or check stabilizability/detectability.")
+    return HinfResult(K, float(g), float(gamma_lmi), float(gamma_opt), float(backoff), CL, poles, mrp,
+                      controller_fastest_pole(K), int(K.nstates), status, reason,
+                      bool(ok and status in SOLUTION_PRESENT), method, time.perf_counter() - t0,
+                      SolverStats.from_dict(solver_stats), preconditioning)
