@@ -235,7 +235,7 @@ def lift(ch: Chain, Vf, gamma, tau, solve):
         for cap in s * 10.0 ** np.arange(0, 9, 2):
             st = solve(cp.Problem(cp.Maximize(m), [0.5 * (S + S.T) << -m * np.eye(S0.shape[0]),
                                                    cp.norm(X12, "fro") <= cap, m <= margin]))
-            if st in ("optimal", "optimal_inaccurate") and X12.value is not None:
+            if st in SOLUTION_PRESENT and X12.value is not None:
                 Sv = lv.W.T @ np.array(X12.value) @ lv.H2
                 if max_eig(Sv + Sv.T + S0) < -0.5 * margin:
                     X12v = np.array(X12.value)
