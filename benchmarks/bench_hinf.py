@@ -4,7 +4,7 @@ Problems: the paper's design (designs/zhang2005.toml, 16 states) and the 59
 COMPleib problems of workbench/problems/data/compleib (a copy of COMPleib 1.1).  Every synthesizer
 runs in its own subprocess with a timeout (SB10AD never returns on exactly
 zero D12/D21), and every controller it returns is verified with the same
-independent tools (workbench.norms: stability of F_l(P, K) and its
+independent tools (workbench.lti.norms: stability of F_l(P, K) and its
 recomputed H-infinity norm).  Wall time is measured inside the worker
 around the synthesis call only.
 
@@ -102,7 +102,7 @@ def worker(kind, name):
             out["status"] = "verified" if out["ok"] else ("unstable" if not out["stable"] else
                                                           "gamma_not_achieved")
         elif kind == "riccati_wb":
-            # workbench.hinf.hinfsyn_riccati: rank guard, preconditioned SB10AD, verified
+            # workbench.synthesis.riccati.hinfsyn_riccati: rank guard, preconditioned SB10AD, verified
             from workbench.synthesis.strategy import hinfsyn_riccati
 
             r = hinfsyn_riccati(P, ny, nu)
@@ -242,7 +242,7 @@ def main(argv=None):
             refg = ric.get("gamma") if ric.get("ok") else None
             row["reference_gamma_upper"] = refg
             row["reference_status"] = ("SB10AD recomputed gamma (" + ("control.hinfsyn" if ric is row.get("riccati")
-                                       else "workbench.hinf.hinfsyn_riccati, preconditioned") + ")")
+                                       else "workbench.synthesis.riccati.hinfsyn_riccati, preconditioned") + ")")
         row["ratio_to_reference"] = (ours.get("gamma") / refg) if (ours.get("ok") and refg) else None
         tol = 1.002 if row["name"] == "paper" else 1.01
         row["target"] = tol

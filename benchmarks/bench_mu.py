@@ -1,4 +1,4 @@
-"""Benchmark workbench.mu against dkpy 0.1.9 (SsvLmiBisection, DkIterAutoOrder).
+"""Benchmark workbench.analysis (mu_bounds, dk_iteration) against dkpy 0.1.9 (SsvLmiBisection, DkIterAutoOrder).
 
 dkpy lives in its own interpreter (``/work/venv-bench``: ``python3 -m venv
 --system-site-packages /work/venv-bench && /work/venv-bench/bin/pip install
@@ -95,7 +95,7 @@ def crandn(rng, *shape):
 
 
 def skogestad_p325():
-    """The generalized plant of the distillation example (workbench.examples)."""
+    """The generalized plant of the distillation example (workbench.problems.examples)."""
     from workbench.problems.examples import skogestad_p325 as example
 
     return example()[0]
@@ -460,7 +460,7 @@ def main(argv=None):
                                                 f"{'Earlier ' + notes if notes else ''})\n")
         L = L_bounds
     else:
-        L = ["## μ bounds and D-K iteration (workbench.mu, workbench.dk vs dkpy 0.1.9)\n",
+        L = ["## μ bounds and D-K iteration (workbench.analysis: mu_bounds, dk_iteration vs dkpy 0.1.9)\n",
              f"Command: `{cmd}`  ",
              f"Machine: {platform.machine()}, {os.cpu_count()} CPUs, Python {platform.python_version()}, "
              f"numpy {np.__version__}; run {started}; load average at start {load0:.1f} (shared machine: wall "

@@ -1,4 +1,4 @@
-"""Tests of workbench.dgkf (the Riccati central controller, eps-regularized
+"""Tests of workbench.synthesis.dgkf (the Riccati central controller, eps-regularized
 for singular plants) and of its use by hinfsyn_lmi."""
 
 from __future__ import annotations

@@ -157,3 +157,25 @@ def test_no_private_names_outside_the_package(path):
 def test_no_module_over_800_lines():
     long = {m: n for m, p in MODULES.items() if (n := len(p.read_text().splitlines())) > 800}
     assert not long, f"modules over 800 lines: {long}"
+
+
+# stricter than the layer order, and stated in ARCHITECTURE.md: the simulator takes the controller
+# as data (it never imports synthesis, analysis or the generalized plant), and the peer problems are
+# for tests and benchmarks only
+INDEPENDENT = {
+    "workbench.sim": {"errors", "lti", "design", "sim"},
+}
+
+
+@pytest.mark.parametrize("prefix", sorted(INDEPENDENT))
+def test_independent_layers(prefix):
+    allowed = INDEPENDENT[prefix]
+    bad = [f"{m} imports {t}" for m, p in MODULES.items() if m == prefix or m.startswith(prefix + ".")
+           for t, _, _, _ in imports_of(p) if LAYERS[layer_of(t)][0] not in allowed]
+    assert not bad, "; ".join(bad)
+
+
+def test_runtime_does_not_import_the_test_problems():
+    bad = [f"{m} imports {t}" for m, p in MODULES.items() if not m.startswith("workbench.problems")
+           for t, _, _, _ in imports_of(p) if t.startswith("workbench.problems")]
+    assert not bad, "; ".join(bad)

@@ -1,4 +1,4 @@
-"""Tests of workbench.margins, cross-checked against python-control.
+"""Tests of workbench.analysis.margins, cross-checked against python-control.
 
 Tolerances: classical margins come from control.stability_margins itself, so
 they are compared with control.margin to 1e-9; the disk margin is an

@@ -1,4 +1,4 @@
-"""Tests for workbench.norms: H-infinity norm, lower LFT, stability checks.
+"""Tests for workbench.lti.norms: H-infinity norm, lower LFT, stability checks.
 
 Tolerances: hinf_norm is run at rtol=1e-7, which certifies the value to
 within 2e-7 relative; python-control's AB13DD is run at tol=1e-10.  The

@@ -3,7 +3,7 @@ verification, reduction, discretization, μ and margins.
 
 Reference values: γ_riccati = 0.985490 is the H∞ norm, recomputed with
 control.norm (AB13DD), of SLICOT SB10AD's controller for this P (shifted
-balanced realization; see workbench.interconnect.shifted_balance), which
+balanced realization; see workbench.plant.shifted_balance), which
 took 5-25 s; it is an upper bound on γ_opt. The paper reports a μ peak of
 0.994 for its (sub-optimal) μ-tools controller.
 """

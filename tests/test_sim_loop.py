@@ -67,7 +67,7 @@ def test_bumpless_makes_the_switch_jump_smaller():
 
 @pytest.mark.slow
 def test_bumpless_ratio_with_hinf():
-    """Fig. 11 vs Fig. 14 with the Riccati H-inf controller of workbench.hinf:
+    """Fig. 11 vs Fig. 14 with the Riccati H-inf controller of workbench.synthesis:
     the switch jump is >= 10x smaller with bumpless transfer (observed ~36x)."""
     from workbench.synthesis import strategy as hinf
     from workbench.plant import generalized_plant

@@ -1,4 +1,5 @@
-"""Every exception of the workbench, and the one vocabulary of result statuses.
+"""Every exception of the workbench, the one vocabulary of result statuses, and the exit
+statuses of the command-line tools.
 
 User mistakes raise subclasses of :class:`ValueError` / :class:`TypeError` (as python-control
 does) so that callers can catch them in the ordinary way. Solver trouble is *not* an exception
@@ -48,6 +49,16 @@ OK_STATUSES = (OK, OPTIMAL, OPTIMAL_INACCURATE, CONVERGED, MAX_ITER, GAP)
 STATUSES = (OPTIMAL, OPTIMAL_INACCURATE, INFEASIBLE, INFEASIBLE_INACCURATE, UNBOUNDED, SOLVER_ERROR,
             VERIFICATION_FAILED, UNSTABLE, POLES_BEYOND_NYQUIST, OK, CONVERGED, MAX_ITER, SYNTHESIS_FAILED,
             SYNTHESIS_FAILED_LATER, GAP, GRID_NOT_CONVERGED, UNAVAILABLE, SKIPPED, FAILED, ERROR)
+
+
+# --- exit statuses of the command-line tools (README, "The command-line tools") -------------
+EXIT_OK = 0              # every stage passed
+EXIT_CHECK_FAILED = 1    # a requirement or baseline check failed (check only)
+EXIT_DESIGN = 2          # bad input: design file, scenario, controller or baseline file
+EXIT_USAGE = EXIT_DESIGN  # a bad argument is bad input, like a bad design file
+EXIT_INFEASIBLE = 3      # the H-infinity problem has no solution at the design's weights
+EXIT_FAILURE = 4         # solver, verification, reduction, discretization, validation or simulation failure
+EXIT_INTERRUPTED = 130   # the shell's convention for SIGINT (128 + 2)
 
 
 # --- exceptions -------------------------------------------------------------------------------

@@ -22,18 +22,13 @@ import control
 
 from workbench.analysis import report as analysis_report
 from workbench.design.model import Design
-from workbench.errors import FAILED, INFEASIBLE, OK, OPTIMAL
+from workbench.errors import EXIT_DESIGN, EXIT_FAILURE, EXIT_INFEASIBLE, EXIT_OK, FAILED, INFEASIBLE, OK, OPTIMAL
 from workbench.plant import NCON, NMEAS, generalized_plant
 from workbench.sim.api import validate_controller
 from workbench.synthesis import implement, strategy
 
 __all__ = ["PipelineResult", "run", "named_controller", "CONTROLLER_INPUTS", "CONTROLLER_OUTPUTS",
            "EXIT_OK", "EXIT_DESIGN", "EXIT_INFEASIBLE", "EXIT_FAILURE"]
-
-EXIT_OK = 0           # every stage passed
-EXIT_DESIGN = 2       # the design (or another input file) is invalid: a DesignError before any stage
-EXIT_INFEASIBLE = 3   # the H-infinity problem has no solution at the design's weights
-EXIT_FAILURE = 4      # solver, verification, reduction, discretization or validation failure
 
 # the statuses with which a reduction or discretization stage passes
 STAGE_PASSED = (OK, OPTIMAL)

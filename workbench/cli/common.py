@@ -12,9 +12,9 @@ Exit statuses (the README's table):
 130   interrupted (Ctrl-C)
 ====  =====================================================================
 
-Those a pipeline run can end with (0, 2, 3, 4) are recorded in
-``report.json`` and so are defined in :mod:`workbench.pipeline`; this module
-re-exports them and adds the ones only the command line produces.
+They are defined once, in :mod:`workbench.errors` (a pipeline run records its exit
+status in ``report.json``, so the pipeline layer needs them too); this module
+re-exports them for the four tools.
 """
 
 from __future__ import annotations
@@ -23,15 +23,12 @@ import argparse
 import sys
 import traceback
 
-from workbench.errors import UsageError
-from workbench.pipeline import EXIT_DESIGN, EXIT_FAILURE, EXIT_INFEASIBLE, EXIT_OK
+from workbench.errors import (EXIT_CHECK_FAILED, EXIT_DESIGN, EXIT_FAILURE, EXIT_INFEASIBLE, EXIT_INTERRUPTED,
+                              EXIT_OK, EXIT_USAGE, UsageError)
 
 __all__ = ["EXIT_OK", "EXIT_CHECK_FAILED", "EXIT_DESIGN", "EXIT_USAGE", "EXIT_INFEASIBLE", "EXIT_FAILURE",
            "EXIT_INTERRUPTED", "debug_parent", "report_error", "UsageParser"]
 
-EXIT_CHECK_FAILED = 1
-EXIT_USAGE = EXIT_DESIGN      # a bad argument is bad input, like a bad design file
-EXIT_INTERRUPTED = 130        # the shell's convention for SIGINT (128 + 2)
 
 
 def debug_parent() -> argparse.ArgumentParser:

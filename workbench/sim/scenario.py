@@ -1,5 +1,5 @@
 """Simulation scenarios (issue item 7): built directly in Python or from a
-design's named :class:`~workbench.scenario_spec.ScenarioSpec`, and the
+design's named :class:`~workbench.design.scenarios.ScenarioSpec`, and the
 seeded exogenous signals they define."""
 
 from __future__ import annotations
