@@ -1,4 +1,4 @@
-"""Reproducer (python benchmarks/repro_dk_scaled_plant.py): hinfsyn_lmi on the D-scaled paper plant of D-K iteration 1 (workbench.dk).
+"""Reproducer (python benchmarks/repro_dk_scaled_plant.py): hinfsyn_lmi on the D-scaled paper plant of D-K iteration 1 (workbench.analysis.dk).
 
 The plant is the paper's generalized plant (16 states, nmeas=2, ncon=1) with
 the D-scale fit d(s) (order 4, zeros 7.08 (double), 6.1e4, 9.1e4; poles 96.39
