@@ -123,6 +123,20 @@ class MracSpec:
     # covariance resetting P <- p0 I when a window's e_max crosses e2 right after a converged
     # (e_max < e1) window: a parameter jump discards the data recorded before it
     covariance_reset: bool = False
+    # issue 13 (not in the paper): P-weighted projection of the LSE estimates onto a plant box,
+    # "none" (the paper; b_hat near 0 handled by the b_min_fraction guard) or "box"
+    projection: str = "none"
+    # the box ((a1_lo, a1_hi), (a2_lo, a2_hi), (b_lo, b_hi)), absolute; resolved at load time from
+    # [mrac] theta_box, else from the [tuning] a1/a2/b ranges (default 0.6-1.4 x nominal)
+    theta_box: tuple | None = None
+    # root lambda_1 (rad/s) of the regressor filter Lambda (workbench/sim/mrac.py); None = the
+    # simulator default SimSettings.lse_lambda_1 (2 pi)
+    regressor_root: float | None = None
+    # issue 13 (not in the paper): while MRAC is active, an RST re-solve whose estimate moved by
+    # more than this (max relative change per re-solve) is not applied: the active RST is kept
+    # and the supervisor falls back as if e_max > e2 (a fast estimate move = a plant jump);
+    # None = off (every change is applied, the paper's certainty equivalence)
+    rst_max_step: float | None = None
 
 
 @dataclass(frozen=True)
@@ -146,6 +160,24 @@ class SupervisorSpec:
     e1: float
     e2: float
     error_filter_hz: float = 100.0
+    # issue 13 (not in the paper): fall back to H-infinity inside a window as soon as the window's
+    # running max of |e_f| exceeds e2 (the paper waits for the window end); MRAC returns only
+    # after a full window with e_max < e1
+    immediate_fallback: bool = False
+    # issue 13 (not in the paper): performance monitor. Under MRAC the running mean square of
+    # the payload acceleration x'' relative to that of z'' (time constant perf_time_s) is compared
+    # with the same ratio recorded while H-infinity was last active; above perf_margin times it
+    # (after perf_settle_s under MRAC) the supervisor falls back and locks MRAC out until a
+    # plant jump is detected (jump_detected)
+    performance_monitor: bool = False
+    perf_margin: float = 1.1
+    perf_time_s: float = 0.25
+    perf_settle_s: float = 0.25
+    # issue 13 (not in the paper): robust-stability check before MRAC is allowed in: the RST from
+    # the current estimate must stabilize every plant c theta_hat on the segment of the weakly
+    # identifiable direction theta -> c theta inside the plant box ([mrac] theta_box or the
+    # [tuning] ranges), else sigma = 0 (workbench/sim/mrac.py rst_robust)
+    robust_check: bool = False
 
 
 @dataclass(frozen=True)
@@ -156,6 +188,12 @@ class BumplessSpec:
     T_L: TFSpec
     Q_L: TFSpec
     lam: float  # λ of e^{−λ(t−t0)}
+    # issue 13: form of the conditioning r1 after a switch, per direction. "exponential" is the
+    # paper's r1(t0) e^{-lambda (t - t0)}; "double_pole" continues r1 with a double pole at
+    # e^{-lambda h} (matches r1(t0) and its rate, but extrapolates the rate: it ran away to
+    # +-0.3 m after MRAC -> H-inf hand-overs at |x_r| ~ 1 mm, issue 13 item 1)
+    conditioning_to_hinf: str = "exponential"
+    conditioning_to_mrac: str = "double_pole"
 
 
 @dataclass(frozen=True)
@@ -277,7 +315,7 @@ def _reference(raw, path):
 def _mrac(raw, path):
     t = table(raw, path, required=("G_m",),
                optional=("forgetting_factor", "p0", "b_min_fraction", "noise_limit_hz", "normalization_s",
-                         "covariance_reset"))
+                         "covariance_reset", "projection", "theta_box", "regressor_root", "rst_max_step"))
     gm_path = join(path, "G_m")
     G_m = tf_spec(t["G_m"], gm_path, stable=True)
     if G_m.relative_degree < 4:
@@ -293,7 +331,63 @@ def _mrac(raw, path):
         noise_limit_hz=number(t.get("noise_limit_hz", 60.0), join(path, "noise_limit_hz"), positive=True),
         normalization_s=number(t.get("normalization_s", 0.0), join(path, "normalization_s"), nonneg=True),
         covariance_reset=_flag(t.get("covariance_reset", False), join(path, "covariance_reset")),
+        projection=string(t.get("projection", "none"), join(path, "projection"), ("none", "box")),
+        theta_box=_theta_box(t["theta_box"], join(path, "theta_box")) if "theta_box" in t else None,
+        regressor_root=(number(t["regressor_root"], join(path, "regressor_root"), positive=True)
+                        if "regressor_root" in t else None),
+        rst_max_step=(number(t["rst_max_step"], join(path, "rst_max_step"), positive=True)
+                      if "rst_max_step" in t else None),
     )
+
+
+def _theta_box(raw, path):
+    """``[[a1_lo, a1_hi], [a2_lo, a2_hi], [b_lo, b_hi]]`` (absolute) of [mrac] theta_box."""
+    if not isinstance(raw, list) or len(raw) != 3:
+        raise DesignError(path, "expected [[a1_lo, a1_hi], [a2_lo, a2_hi], [b_lo, b_hi]] (absolute values)")
+    out = []
+    for i, name in enumerate(("a1", "a2", "b")):
+        r, rp = raw[i], f"{path}[{i}]"
+        if not isinstance(r, list) or len(r) != 2:
+            raise DesignError(rp, f"expected [{name}_lo, {name}_hi]")
+        lo, hi = (number(v, f"{rp}[{j}]") for j, v in enumerate(r))
+        if not lo < hi:
+            raise DesignError(rp, f"expected {name}_lo < {name}_hi, got [{lo}, {hi}]")
+        if name in ("a1", "a2") and not lo > 0:
+            raise DesignError(rp, f"{name} must stay > 0 over the box (stable plant, Eq. 7); got [{lo}, {hi}]")
+        if name == "b" and lo <= 0 <= hi:
+            raise DesignError(rp, f"b must not cross zero over the box; got [{lo}, {hi}]")
+        out.append((lo, hi))
+    return tuple(out)
+
+
+# the [tuning] a1/a2/b ranges' default (workbench/design/tuning.py: fractions of the nominal
+# value), the projection box of a design without a [tuning] section
+_DEFAULT_BOX_FRACTION = (0.6, 1.4)
+
+
+def _resolve_theta_box(mrac, plant, supervisor, tuning):
+    """The projection box (``[mrac] projection = "box"`` or ``[supervisor] robust_check``):
+    explicit ``[mrac] theta_box``, else the ``[tuning]`` a1/a2/b ranges of the loaded
+    section (``tuning``, a :class:`~workbench.design.tuning.TuningSpec`; their default,
+    0.6-1.4 x nominal, without one). The box must contain the nominal plant and keep the
+    sign of b. Unchanged when neither option asks for a box."""
+    if not (mrac.projection == "box" or supervisor.robust_check):
+        return mrac
+    box, where = mrac.theta_box, "mrac.theta_box"
+    if box is None:
+        if tuning is not None:
+            box = (tuning.a1_range, tuning.a2_range, tuning.b_range)
+        else:
+            box = tuple(tuple(sorted((_DEFAULT_BOX_FRACTION[0] * nom, _DEFAULT_BOX_FRACTION[1] * nom)))
+                        for nom in plant.theta)
+        where = "mrac.projection" if mrac.projection == "box" else "supervisor.robust_check"
+    if (box[2][0] > 0) != (plant.b > 0):
+        raise DesignError(where, f"the projection box must keep the sign of b = {plant.b}; got b in {list(box[2])}")
+    for (lo, hi), nom, k in zip(box, plant.theta, ("a1", "a2", "b")):
+        if not lo <= nom <= hi:
+            raise DesignError(where, f"the projection box must contain the nominal plant; {k} = {nom} "
+                                     f"is outside [{lo}, {hi}]")
+    return replace(mrac, theta_box=tuple(tuple(float(v) for v in r) for r in box))
 
 
 def _flag(raw, path) -> bool:
@@ -330,18 +424,33 @@ def _uncertainty(raw, path):
 
 
 def _supervisor(raw, path):
-    t = table(raw, path, required=("t_p", "e1", "e2"), optional=("error_filter_hz",))
+    t = table(raw, path, required=("t_p", "e1", "e2"),
+              optional=("error_filter_hz", "immediate_fallback", "performance_monitor", "perf_margin",
+                        "perf_time_s", "perf_settle_s", "robust_check"))
     e1 = number(t["e1"], join(path, "e1"), positive=True)
     e2 = number(t["e2"], join(path, "e2"), positive=True)
     if not e1 < e2:
         raise DesignError(join(path, "e2"), f"hysteresis needs e1 < e2 (Fig. 10); got e1 = {e1}, e2 = {e2}")
     return SupervisorSpec(t_p=number(t["t_p"], join(path, "t_p"), positive=True), e1=e1, e2=e2,
-                          error_filter_hz=number(t.get("error_filter_hz", 100.0), join(path, "error_filter_hz"), positive=True))
+                          error_filter_hz=number(t.get("error_filter_hz", 100.0), join(path, "error_filter_hz"), positive=True),
+                          immediate_fallback=_flag(t.get("immediate_fallback", False), join(path, "immediate_fallback")),
+                          performance_monitor=_flag(t.get("performance_monitor", False),
+                                                    join(path, "performance_monitor")),
+                          perf_margin=number(t.get("perf_margin", 1.1), join(path, "perf_margin"), positive=True),
+                          perf_time_s=number(t.get("perf_time_s", 0.25), join(path, "perf_time_s"), positive=True),
+                          perf_settle_s=number(t.get("perf_settle_s", 0.25), join(path, "perf_settle_s"), nonneg=True),
+                          robust_check=_flag(t.get("robust_check", False), join(path, "robust_check")))
 
 
 def _bumpless(raw, path):
-    t = table(raw, path, required=("F_L", "T_L", "Q_L", "lambda"))
+    t = table(raw, path, required=("F_L", "T_L", "Q_L", "lambda"),
+              optional=("conditioning_to_hinf", "conditioning_to_mrac"))
+    forms = ("exponential", "double_pole")
     return BumplessSpec(
+        conditioning_to_hinf=string(t.get("conditioning_to_hinf", "exponential"),
+                                    join(path, "conditioning_to_hinf"), forms),
+        conditioning_to_mrac=string(t.get("conditioning_to_mrac", "double_pole"),
+                                    join(path, "conditioning_to_mrac"), forms),
         F_L=tf_spec(t["F_L"], join(path, "F_L"), stable=True),
         T_L=tf_spec(t["T_L"], join(path, "T_L"), stable=True),
         Q_L=tf_spec(t["Q_L"], join(path, "Q_L"), stable=True),
@@ -417,6 +526,8 @@ def from_dict(raw: Mapping, source_path: str | None = None) -> Design:
             extra[name] = parser(raw[name], name, so_far)
     scenarios = extra.pop("scenarios", {})
     tuning = extra.pop("tuning", None)
+    # the box of [mrac] projection / [supervisor] robust_check: theta_box, else the loaded [tuning] ranges
+    parts["mrac"] = _resolve_theta_box(parts["mrac"], parts["plant"], parts["supervisor"], tuning)
     return Design(
         meta=parts["meta"], plant=parts["plant"], reference=parts["reference"], G_f=G_f,
         mrac=parts["mrac"], weights=parts["weights"], uncertainty_structure=parts["uncertainty"],
