@@ -32,10 +32,17 @@ controller keeps receiving a decaying ``r1`` added to its input. The paper's
 ``r1(t0) e^{-lambda (t - t0)}`` (:func:`conditioning`) keeps the value but
 cuts the rate of ``r1`` to ``-lambda r1(t0)``; since ``C_L1 = T/R`` has a
 high-frequency gain of ~3e7/s this rate step alone kicks ``u`` (0.05 V per
-step in Fig. 14's setting). The engine therefore uses the double-pole
-continuation ``r[k] = 2a r[k-1] - a^2 r[k-2]``, ``a = e^{-lambda h}``: the
-same decay rate ``lambda`` but matching both ``r1(t0)`` and its rate. Both directions are handled (two sets of
-loops, Sec. 7.2 "doubled").
+step in Fig. 14's setting). The double-pole continuation
+``r[k] = 2a r[k-1] - a^2 r[k-2]``, ``a = e^{-lambda h}`` has the same decay rate
+``lambda`` but matches both ``r1(t0)`` and its rate; it also EXTRAPOLATES that
+rate, ``r(t) = (r0 + (r0' + lambda r0)(t - t0)) e^{-lambda (t - t0)}``, which peaks
+near ``r0'/(lambda e)``: after MRAC -> H-infinity hand-overs at |x_r| ~ 1-2 mm the
+latent r_K's rate (~1 m/s) drove the H-infinity input to +-0.3 m and the loop out
+of the stroke (issue 13). The form is chosen per direction (``[bumpless]
+conditioning_to_hinf`` / ``conditioning_to_mrac``, "exponential" or
+"double_pole"): MRAC -> H-infinity defaults to the paper's exponential (then
+``|r1| <= |r1(t0)|``), H-infinity -> MRAC to the double pole (the C_L1 kick above).
+Both directions are handled (two sets of loops, Sec. 7.2 "doubled").
 """
 
 from __future__ import annotations

@@ -19,7 +19,8 @@ from workbench.sim.step import EXO_NAMES, OUT_NAMES, loop_step
 __all__ = ["CasadiRunner", "symbolic_step"]
 
 PAR_SHAPES = (("g1", (1, 1)), ("Ad", (3, 3)), ("Bd", (3, 1)), ("P1", (3, 3)), ("G1", (3, 1)), ("C1", (1, 3)),
-              ("P2", (3, 3)), ("G2", (3, 1)), ("C2", (1, 3)), ("D2", (1, 1)), ("guard", (1, 1)))
+              ("P2", (3, 3)), ("G2", (3, 1)), ("C2", (1, 3)), ("D2", (1, 1)), ("guard", (1, 1)),
+              ("hold", (1, 1)), ("rob", (1, 1)))
 
 
 def symbolic_step(L, ops=None):
@@ -58,7 +59,7 @@ def pack_params(P, b=0):
     parts = []
     for k, (r, c) in PAR_SHAPES:
         a = np.asarray(P[k])
-        if k in ("g1", "guard"):
+        if k in ("g1", "guard", "hold", "rob"):
             a = a[:, b].reshape(1, 1)
         elif a.ndim == 3:
             a = a[b]

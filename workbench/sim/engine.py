@@ -14,6 +14,13 @@ with numpy operations, batched over scenarios) and casadi
 (:class:`~workbench.sim.compiled.CasadiRunner`, the same step traced into a
 generated function). The loop definition and its signal names live in
 :mod:`workbench.sim.step` and are re-exported here.
+
+Issue 13 options (design keys, all off in designs/zhang2005.toml): most are
+inside :func:`~workbench.sim.step.loop_step`, so every runner gets them; two are
+evaluated here at the RST re-solves and passed to the step as per-chunk
+parameters: ``[mrac] rst_max_step`` (``hold``: under MRAC a re-solve whose
+estimate moved faster than that is not applied and the supervisor falls back)
+and ``[supervisor] robust_check`` (``rob``, :func:`~workbench.sim.mrac.rst_robust`).
 """
 
 from __future__ import annotations
@@ -25,7 +32,7 @@ import numpy as np
 
 from workbench.errors import OK, ScenarioError
 from workbench.sim.compiled import CasadiRunner
-from workbench.sim.mrac import rst_blocks, rst_solve
+from workbench.sim.mrac import rst_blocks, rst_robust, rst_solve
 from workbench.sim.ops import NUMPY
 from workbench.sim.plant import plant_discrete
 from workbench.sim.scenario import Scenario, exogenous
@@ -98,6 +105,9 @@ def run_batch(design, scenarios, K, *, mode="hybrid", bumpless=True, settings=Si
     theta_nom = np.array(design.plant.theta)
     theta_plant = np.tile(theta_nom, (Bn, 1))
     theta0 = np.array([s.theta0 if s.theta0 is not None else theta_nom for s in scs], float)
+    if L.box is not None:       # P(0) = p0 I: the P-weighted projection of theta0 is plain clipping
+        mb = np.array(design.mrac.theta_box, float)
+        theta0 = np.clip(theta0, mb[:, 0], mb[:, 1])
     s = L.initial_state(theta0)
     bounds = chunk_bounds(N, L.n_rst)
     sched = [_jump_schedule(sc, design, bounds, h) for sc in scs]
@@ -109,6 +119,9 @@ def run_batch(design, scenarios, K, *, mode="hybrid", bumpless=True, settings=Si
     theta_rst = np.where(ok[:, None], theta0, theta_nom[None, :])
     blocks = rst_blocks(R, S, T, h)
     cur = [R, S, T]
+    # issue 13: robust-stability flag of each row's RST (1 = MRAC allowed), hold flag of the chunk
+    rob = rst_robust(R, S, theta_rst, design, design.mrac.theta_box) if L.robust_check else np.ones(Bn, bool)
+    hold = np.zeros(Bn, bool)
     sched_out = {"bounds": bounds, "theta_rst": [], "theta_plant": [], "guard": [], "params": []}
     outs = {k: np.zeros((Bn, N)) for k in OUT_NAMES} if record else None
     status = [OK] * Bn
@@ -134,6 +147,15 @@ def run_batch(design, scenarios, K, *, mode="hybrid", bumpless=True, settings=Si
         # would make a scenario's run depend on the other scenarios simulated beside it
         rows = np.flatnonzero(np.max(np.abs(th_hat - th_solved) / np.abs(np.array(L.theta_s)), axis=1)
                               > settings.rst_rel_change) if c > 0 else np.zeros(0, int)
+        hold_prev = hold
+        hold = np.zeros(Bn, bool)
+        if L.rst_max_step and rows.size:
+            # [mrac] rst_max_step (issue 13): under MRAC a fast estimate move is not applied to the
+            # active RST; the chunk's hold flag makes the supervisor fall back (as for e_max > e2)
+            step = np.max(np.abs(th_hat[rows] - th_solved[rows]) / np.abs(np.array(L.theta_s)), axis=1)
+            fast = (s["sigma"][0, rows] > 0.5) & (step > L.rst_max_step)
+            hold[rows[fast]] = True
+            rows = rows[~fast]
         changed = rows.size > 0
         if c == 0:
             th_solved = theta0.copy()
@@ -149,6 +171,10 @@ def run_batch(design, scenarios, K, *, mode="hybrid", bumpless=True, settings=Si
             theta_rst = theta_rst.copy()
             theta_rst[good] = th_hat[good]
             cur = [R, S, T]
+            if L.robust_check:
+                rob = rob.copy()
+                rob[rows] = False
+                rob[good] = rst_robust(Rn[okn], Sn[okn], th_hat[good], design, design.mrac.theta_box)
             # only the re-solved rows' blocks change: each row's ZOH depends on its own
             # coefficients alone (per-matrix expm scaling), so scattering them is exact
             fresh = rst_blocks(R[rows], S[rows], T[rows], h)
@@ -160,8 +186,8 @@ def run_batch(design, scenarios, K, *, mode="hybrid", bumpless=True, settings=Si
             guard_prev = ok.copy()
         if c == 0 or jumped:
             plant_d = plant_discrete(theta_plant, h)     # exact ZOH of every scenario's plant
-        if c == 0 or changed or jumped:
-            P = L.params(theta_plant, blocks, ok, plant_d=plant_d)
+        if c == 0 or changed or jumped or hold.any() or hold_prev.any():
+            P = L.params(theta_plant, blocks, ok, plant_d=plant_d, hold=hold, rob=rob)
             rec = (theta_rst.copy(), theta_plant.copy(), ok.copy())
         for key, v in zip(("theta_rst", "theta_plant", "guard"), rec):
             sched_out[key].append(v)

@@ -62,8 +62,17 @@ post-jump data for ~1/alpha = 5 s and their least-squares compromise is
 ``theta_hat -> c theta`` with ``c << 1`` (``phi^T theta ~ 0`` fits both data
 sets to within ``z``).
 
-No parameter projection: ``b_hat`` near 0 is handled by the Diophantine guard
-below (the RST update is frozen, the supervisor forced to H-infinity).
+Parameter projection (``[mrac] projection``, issue 13): "none" (the paper):
+``b_hat`` near 0 is handled by the Diophantine guard below (the RST update is
+frozen, the supervisor forced to H-infinity). "box": after every LSE step the
+estimate is replaced by its projection onto the plant box ``[mrac] theta_box``
+(default: the ``[tuning]`` a1/a2/b ranges) in the metric of the covariance,
+``argmin_{theta in box} (theta - theta_hat)^T P^-1 (theta - theta_hat)``
+(:func:`project_box`, exact). Along the weakly excited direction ``theta -> c theta``
+``P`` is large, so an estimate collapsed towards ``c theta`` after a jump is
+moved back mostly along that direction, not coordinate-wise as plain clipping
+would. With a box whose b range excludes 0 the ``b_min_fraction`` guard never
+trips (it is kept for the condition-number test).
 
 RST controller
 --------------
@@ -86,14 +95,16 @@ finite, the RST update is frozen (previous controller kept) and
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
 
 from workbench.sim.linear import DiscreteLTI, expm_small, zoh
 
-__all__ = ["lambda_poly", "regressor_filters", "regressor", "regressor_advance", "lse_step", "rst_solve", "rst_blocks",
-           "rst_linear_map", "rst_from_map", "polymul", "closed_loop_polys", "ccf", "design_polynomials"]
+__all__ = ["lambda_poly", "regressor_filters", "regressor", "regressor_advance", "lse_step", "project_box", "rst_robust",
+           "rst_solve", "rst_blocks", "rst_linear_map", "rst_from_map", "polymul", "closed_loop_polys", "ccf",
+           "design_polynomials"]
 
 
 # ---------------------------------------------------------------------------
@@ -190,6 +201,82 @@ def lse_step(th, P, z, phi, p, ops):
     Pnext = ops.vcat([(Pn[i][j] * grow - h * beta * P2[i][j]) * keep + Pm[i][j] * (1.0 - keep)
                       for i in range(3) for j in range(3)])
     return ops.vcat(thn), Pnext, en * ys
+
+
+def _inv2(a, b, c, d):
+    """Inverse of [[a, b], [c, d]] as nested lists."""
+    det = a * d - b * c
+    return [[d / det, -b / det], [-c / det, a / det]]
+
+
+def project_box(th, P, lo, hi, ops):
+    """P-weighted projection of the estimate onto a box (generic over ``ops``).
+
+    ``argmin_{lo <= t <= hi} (t - th)^T P^-1 (t - th)`` for each column, exact:
+    the 26 active sets (each coordinate free, at its lower or at its upper
+    bound, not all free) are enumerated. For active set ``A`` (coordinates at
+    bounds ``c_A``, ``d_A = c_A - th_A``) and free set ``F`` the restricted
+    minimizer is ``t_F = th_F + P_FA P_AA^-1 d_A`` (conditioning of a Gaussian:
+    no inverse of the possibly ill-conditioned ``P`` itself, only of ``P_AA``) with
+    cost ``d_A^T P_AA^-1 d_A``; the optimum is the cheapest candidate whose
+    ``t_F`` lies in the box (the optimum's own active set gives a feasible
+    candidate, every feasible candidate is a point of the box). Inside the box
+    ``th`` is returned unchanged. Fixed operation count: the same expression
+    in numpy and casadi (the smooth op set blends the comparisons; the cost
+    comparison is scale-free, ``J_c / (J_c + J_best) < 1/2``).
+
+    Parameters
+    ----------
+    th : (3, B) estimates; P : (9, B) row-major covariance (same units);
+    lo, hi : 3 floats each (same units).
+    """
+    t = [th[i:i + 1] for i in range(3)]
+    Pm = [[P[3 * i + j:3 * i + j + 1] for j in range(3)] for i in range(3)]
+    eps = 1e-12
+
+    def in_box(v, i):
+        return ops.lt(lo[i] - eps, v) * ops.lt(v, hi[i] + eps)
+
+    inside = in_box(t[0], 0) * in_box(t[1], 1) * in_box(t[2], 2)
+    zero = 0.0 * t[0]
+    best = list(t)
+    bestJ = ops.where(inside, zero, zero + 1e300)
+    # 3x3 inverse (adjugate) for the corner candidates
+    a = Pm
+    c00 = a[1][1] * a[2][2] - a[1][2] * a[2][1]
+    c01 = a[1][2] * a[2][0] - a[1][0] * a[2][2]
+    c02 = a[1][0] * a[2][1] - a[1][1] * a[2][0]
+    det = a[0][0] * c00 + a[0][1] * c01 + a[0][2] * c02
+    inv3 = [[c00, a[0][2] * a[2][1] - a[0][1] * a[2][2], a[0][1] * a[1][2] - a[0][2] * a[1][1]],
+            [c01, a[0][0] * a[2][2] - a[0][2] * a[2][0], a[0][2] * a[1][0] - a[0][0] * a[1][2]],
+            [c02, a[0][1] * a[2][0] - a[0][0] * a[2][1], a[0][0] * a[1][1] - a[0][1] * a[1][0]]]
+    inv3 = [[inv3[i][j] / det for j in range(3)] for i in range(3)]
+    invs = {}
+    for A in ((0,), (1,), (2,), (0, 1), (0, 2), (1, 2), (0, 1, 2)):
+        if len(A) == 1:
+            invs[A] = [[1.0 / Pm[A[0]][A[0]]]]
+        elif len(A) == 2:
+            i, j = A
+            invs[A] = _inv2(Pm[i][i], Pm[i][j], Pm[j][i], Pm[j][j])
+        else:
+            invs[A] = inv3
+        Ainv = invs[A]
+        F = [f for f in range(3) if f not in A]
+        for bnds in itertools.product(*[(lo[i], hi[i]) for i in A]):
+            d = [bnds[k] - t[i] for k, i in enumerate(A)]
+            v = [sum(Ainv[k][m] * d[m] for m in range(len(A))) for k in range(len(A))]      # P_AA^-1 d_A
+            J = sum(d[k] * v[k] for k in range(len(A)))
+            cand = [None] * 3
+            feas = 1.0
+            for k, i in enumerate(A):
+                cand[i] = zero + bnds[k]
+            for f in F:
+                cand[f] = t[f] + sum(Pm[f][i] * v[k] for k, i in enumerate(A))
+                feas = feas * in_box(cand[f], f)
+            take = feas * ops.lt((J + 1e-300) / (J + bestJ + 2e-300), 0.5)
+            best = [ops.where(take, cand[i], best[i]) for i in range(3)]
+            bestJ = ops.where(take, J, bestJ)
+    return ops.vcat(best)
 
 
 # ---------------------------------------------------------------------------
@@ -298,6 +385,56 @@ def rst_solve(theta, design):
         S[idx] = x[:, 3:]
         T[idx] = Bm[None, :] / th[idx, 2:3]                    # T = B_m / b
     return R, S, T, ok
+
+
+def rst_robust(R, S, theta_hat, design, box, n_grid=7, margin=0.2):
+    """Robust-stability check of RST controllers (issue 13, ``[supervisor] robust_check``).
+
+    Below the plant's resonance only ``b/a2`` is identifiable, so the estimate is
+    least certain along ``theta -> c theta`` (module docstring). Each row's RST
+    (solved at ``theta_hat``) is checked against the plants ``c theta_hat`` for
+    ``n_grid`` values of ``c`` spanning the segment of that line inside ``box``
+    (``((a1_lo, a1_hi), (a2_lo, a2_hi), (b_lo, b_hi))``, absolute; c = 1 always
+    included): the continuous closed-loop polynomial ``A_big(c theta) R +
+    B_big(c theta) S`` (degree 7) must have all roots in ``Re s < -margin``
+    (rad/s; the nominal closed loop ``A_m A_o`` has its slowest pole at -1).
+
+    Returns
+    -------
+    ok : (B,) bool
+    """
+    th = np.atleast_2d(np.asarray(theta_hat, float))
+    nb = th.shape[0]
+    bx = np.asarray(box, float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r1, r2 = bx[None, :, 0] / th, bx[None, :, 1] / th
+    clo = np.max(np.minimum(r1, r2), axis=1)
+    chi = np.min(np.maximum(r1, r2), axis=1)
+    clo, chi = np.minimum(clo, 1.0), np.maximum(chi, 1.0)          # outside the box: still check c = 1
+    cs = np.concatenate([clo[:, None] + (chi - clo)[:, None] * np.linspace(0, 1, n_grid)[None, :],
+                         np.ones((nb, 1))], axis=1)                 # (B, n)
+    thc = (cs[:, :, None] * th[:, None, :]).reshape(-1, 3)
+    A, Bg, _ = _big_polys(thc, design)                              # (B n, 5), (B n,)
+    Rr = np.repeat(np.asarray(R, float), cs.shape[1], axis=0)
+    Sr = np.repeat(np.asarray(S, float), cs.shape[1], axis=0)
+    ch = np.zeros((thc.shape[0], 8))
+    for i in range(5):
+        for j in range(4):
+            ch[:, i + j] += A[:, i] * Rr[:, j]
+    ch[:, 4:] += Bg[:, None] * Sr
+    ok = np.all(np.isfinite(ch), axis=1) & (ch[:, 0] != 0)
+    chn = np.where(ok[:, None], ch, 1.0)
+    # roots in scaled time s = w0 sigma (coefficients span many decades), companion eigenvalues
+    w0 = 1000.0
+    k = np.arange(7, -1, -1)
+    cc = chn * (w0 ** k)[None, :] / w0 ** 7
+    cc = cc / cc[:, :1]
+    comp = np.zeros((cc.shape[0], 7, 7))
+    comp[:, 0, :] = -cc[:, 1:]
+    comp[:, 1:, :-1] = np.eye(6)
+    re = np.max(np.linalg.eigvals(comp).real, axis=1) * w0
+    good = ok & (re < -margin)
+    return np.all(good.reshape(nb, cs.shape[1]), axis=1)
 
 
 def rst_linear_map(theta, design):

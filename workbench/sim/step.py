@@ -18,6 +18,17 @@ One definition, three evaluators: :func:`loop_step` is generic over ``ops``
 :func:`workbench.sim.engine.run_batch`), casadi exact (generated into a
 function evaluated by casadi's virtual machine, :mod:`workbench.sim.compiled`:
 the fast single-run path) and casadi smooth (tuning, :mod:`workbench.tune.relaxed`).
+
+Issue 13 options (design keys, all off in designs/zhang2005.toml; every one is
+inside :func:`loop_step` except where noted, so all three evaluators get it):
+``[bumpless] conditioning_to_hinf / conditioning_to_mrac`` (form of the reference
+conditioning), ``[mrac] projection = "box"`` (P-weighted projection of the
+estimate after each LSE step, :func:`~workbench.sim.mrac.project_box`),
+``[mrac] regressor_root`` (Lambda's root), ``[supervisor] immediate_fallback``,
+``[supervisor] performance_monitor`` (:func:`~workbench.sim.supervisor.performance_step`,
+extra states ``pm_*``); evaluated in :func:`workbench.sim.engine.run_batch` at the
+RST re-solves and passed to the step as per-chunk parameters: ``[mrac] rst_max_step``
+(``hold``) and ``[supervisor] robust_check`` (``rob``, :func:`~workbench.sim.mrac.rst_robust`).
 """
 
 from __future__ import annotations
@@ -32,11 +43,11 @@ from workbench.lti.realize import realize
 from workbench.sim.bumpless import conditioning, latent_tracking, triplet_gains
 from workbench.sim.hinf_ctrl import builtin_controller, prepare_controller
 from workbench.sim.linear import discretize, lti_output, lti_update
-from workbench.sim.mrac import lse_step, regressor, regressor_advance, regressor_filters
+from workbench.sim.mrac import lse_step, project_box, regressor, regressor_advance, regressor_filters
 from workbench.sim.ops import NUMPY
 from workbench.sim.plant import BIG, actuator_step, plant_discrete, plant_step
 from workbench.sim.reference import reference_block
-from workbench.sim.supervisor import jump_detected, supervisor_step
+from workbench.sim.supervisor import jump_detected, performance_step, supervisor_step
 
 __all__ = ["SimSettings", "Loop", "loop_step", "MAX_H_OMEGA", "OUT_NAMES", "EXO_NAMES"]
 
@@ -88,17 +99,28 @@ class Loop:
         self.du_max = pl.valve_rate_limit_v_per_s * h if (saturation and math.isfinite(pl.valve_rate_limit_v_per_s)) else BIG
         self.ref = reference_block(design, h, settings.reference_form)
         self.Gf = discretize(realize(design.G_f), h)
-        self.Fy, self.Fu = regressor_filters(design, h, settings.lse_lambda_1)
+        # [mrac] regressor_root (issue 13) overrides the simulator default of Lambda's root
+        self.lambda_1 = settings.lse_lambda_1 if design.mrac.regressor_root is None else design.mrac.regressor_root
+        self.Fy, self.Fu = regressor_filters(design, h, self.lambda_1)
         if K is None:
             K = builtin_controller(design)   # only as a latent placeholder in mode "mrac"
         self.K, self.m_K = prepare_controller(K, h)
         self.F_L, self.T_L, self.Q_L = triplet_gains(design.bumpless)
         self.lam = design.bumpless.lam
+        # issue 13: conditioning form per direction ("exponential" = the paper's, "double_pole")
+        self.cond_to_hinf = design.bumpless.conditioning_to_hinf
+        self.cond_to_mrac = design.bumpless.conditioning_to_mrac
         sup = design.supervisor
         self.a_f = math.exp(-2 * math.pi * sup.error_filter_hz * h)
         self.theta_s = tuple(float(x) for x in pl.theta)
         self.sup = dict(a_f=self.a_f, e1=sup.e1, e2=sup.e2, lock={"hybrid": -1, "hinf": 0, "mrac": 1}[mode],
-                        e_scale=settings.e_scale_m)
+                        e_scale=settings.e_scale_m, immediate=bool(sup.immediate_fallback) and mode == "hybrid")
+        # performance monitor (issue 13); only in mode "hybrid"
+        self.perf = bool(sup.performance_monitor) and mode == "hybrid"
+        self.robust_check = bool(sup.robust_check)
+        self.rst_max_step = design.mrac.rst_max_step if mode == "hybrid" else None
+        self.perf_p = dict(pm_a=math.exp(-h / sup.perf_time_s), pm_margin2=sup.perf_margin ** 2,
+                           pm_settle=sup.perf_settle_s, h=h)
         self.n_rst = max(1, int(round(settings.rst_period_s / h)))
         mr = design.mrac
         self.kappa = float(mr.normalization_s)
@@ -106,9 +128,18 @@ class Loop:
         self.p0 = float(mr.p0)
         self.p_max = settings.p_cap_factor * self.p0
         self.P0_flat = (self.p0 * np.eye(3)).reshape(9, 1)
+        # [mrac] projection = "box" (issue 13): the box in the estimator's normalized units
+        self.box = None
+        if mr.projection == "box":
+            self.box = (tuple(lo / t for (lo, _), t in zip(mr.theta_box, pl.theta)),
+                        tuple(hi / t for (_, hi), t in zip(mr.theta_box, pl.theta)))
+            if any(t < 0 for t in pl.theta):       # a negative nominal flips the normalized bounds
+                self.box = (tuple(min(a, b) for a, b in zip(*self.box)), tuple(max(a, b) for a, b in zip(*self.box)))
         self.sizes = {"xp": 3, "up": 1, "xr": self.ref.n, "xf": self.Gf.n, "xK": self.K.n, "uKh": 1,
                       "xly": 3, "xlu": 3, "th": 3, "P": 9, "xC1": 3, "xC2": 3, "e_f": 1, "run": 1,
                       "e_max": 1, "sigma": 1, "rK": 1, "rM": 1, "rKp": 1, "rMp": 1, "y1h": 1, "y2h": 1}
+        if self.perf:
+            self.sizes.update({"pm_x": 1, "pm_z": 1, "pm_q": 1, "pm_t": 1, "pm_lock": 1})
 
     @staticmethod
     def check_step(design, h):
@@ -134,14 +165,16 @@ class Loop:
         s["sigma"][:] = 1.0 if self.mode == "mrac" else 0.0
         return s
 
-    def params(self, theta_plant, Rst_blocks, guard_ok, plant_d=None):
+    def params(self, theta_plant, Rst_blocks, guard_ok, plant_d=None, hold=None, rob=None):
         """Per-chunk parameters; ``plant_d`` = ``plant_discrete(theta_plant, h)``
         if the caller already has it (it changes only at plant jumps)."""
         Ad, Bd = plant_discrete(theta_plant, self.h) if plant_d is None else plant_d
         (P1, G1, C1, D1), (P2, G2, C2, D2) = Rst_blocks
         g1 = np.einsum("bij,bjk->b", C1, G1)[None, :]
         return {"g1": g1, "Ad": Ad, "Bd": Bd, "P1": P1, "G1": G1, "C1": C1, "P2": P2, "G2": G2, "C2": C2, "D2": D2,
-                "guard": np.asarray(guard_ok, float)[None, :]}
+                "guard": np.asarray(guard_ok, float)[None, :],
+                "hold": (np.zeros(g1.shape[1]) if hold is None else np.asarray(hold, float))[None, :],
+                "rob": (np.ones(g1.shape[1]) if rob is None else np.asarray(rob, float))[None, :]}
 
 
 def _row(x, i):
@@ -196,8 +229,10 @@ def loop_step(L: Loop, s: dict, x: dict, P: dict, ops=NUMPY):
     # r[k] = 2a r[k-1] - a^2 r[k-2] matches r1(t0) AND its rate at the switch, then
     # decays like (1 + c (t - t0)) e^{-lambda (t - t0)}; holding r1(t0) with its rate cut
     # to zero (the plain r1(t0) e^{-lambda(t-t0)}) kicks C_L1, whose gain is ~3e7/s.
-    condK = 2.0 * decay * s["rK"] - decay * decay * s["rKp"]
-    condM = 2.0 * decay * s["rM"] - decay * decay * s["rMp"]
+    # issue 13: MRAC -> H-inf defaults to the paper's r1(t0) e^{-lambda (t - t0)}; the double-pole
+    # continuation extrapolates r_K's rate and ran away to +-0.3 m at |x_r| ~ 1 mm hand-overs
+    condK = (2.0 * decay * s["rK"] - decay * decay * s["rKp"]) if L.cond_to_hinf == "double_pole" else decay * s["rK"]
+    condM = (2.0 * decay * s["rM"] - decay * decay * s["rMp"]) if L.cond_to_mrac == "double_pole" else decay * s["rM"]
     rK = ops.where(sigma, bl * rK_track, bl * condK)
     yK = ops.vcat([y1 + rK, y2])
     tick = x["tick"]
@@ -230,8 +265,12 @@ def loop_step(L: Loop, s: dict, x: dict, P: dict, ops=NUMPY):
                           "alpha": L.design.mrac.forgetting_factor,
                           "p_max": L.p_max, "freeze": freeze,
                           "kappa": L.kappa}, ops)
+    if L.box is not None:
+        th = project_box(th, Pc, L.box[0], L.box[1], ops)       # [mrac] projection = "box" (issue 13)
     # -- supervisor (Eq. 19, Fig. 10) -----------------------------------------
-    sup = supervisor_step({k: s[k] for k in ("e_f", "run", "e_max", "sigma")}, e, x["win_end"], bad, L.sup, ops)
+    sup = supervisor_step({k: s[k] for k in ("e_f", "run", "e_max", "sigma")}, e, x["win_end"], bad, L.sup, ops,
+                          hold=P["hold"] if L.rst_max_step else None,
+                          block=(1.0 - P["rob"]) if L.robust_check and L.mode == "hybrid" else None)
     # covariance resetting (plant-jump detection, design key mrac.covariance_reset): on the
     # step at which the window's running max of |e_f| first exceeds e2 (so that this window's
     # Eq. 19 value will exceed e2) right after a converged window (last e_max < e1), and not in
@@ -240,11 +279,18 @@ def loop_step(L: Loop, s: dict, x: dict, P: dict, ops=NUMPY):
     # and post-jump data, whose least-squares compromise is theta_hat -> c theta with c << 1
     # (phi^T theta ~ 0 fits both data sets to within z = p^3/Lambda y, ~3 % of the regressor).
     # It is not deferred to the window end: 0.5 s of mixed data already collapse theta_hat.
-    if L.cov_reset:
+    if L.cov_reset or L.perf:
         reset = jump_detected(s, sup, x["win_end"], L.sup, ops)
+    if L.cov_reset:
         Pc = ops.where(reset, 0.0 * Pc + L.P0_flat, Pc)
-    # -- state update ----------------------------------------------------------
     xp = s["xp"]
+    xdd = x["zdd"] + _row(xp, 2) + x["bear_acc"]           # payload acceleration (isolated mass)
+    pm = {}
+    if L.perf:                                             # [supervisor] performance_monitor (issue 13)
+        pm, sig_pm = performance_step({k: s[k] for k in ("pm_x", "pm_z", "pm_q", "pm_t", "pm_lock", "sigma")},
+                                      xdd, x["zdd"], sup["sigma"], reset, L.perf_p, ops)
+        sup = dict(sup, sigma=sig_pm)
+    # -- state update ----------------------------------------------------------
     sn = {
         "xp": plant_step(xp, u_p, P["Ad"], P["Bd"], ops), "up": u_p,
         "xr": lti_update(s["xr"], y2, L.ref, ops), "xf": xf_next,
@@ -254,12 +300,12 @@ def loop_step(L: Loop, s: dict, x: dict, P: dict, ops=NUMPY):
         "th": th, "P": Pc,
         "xC1": ops.mv(P["P1"], s["xC1"]) + ops.mv(P["G1"], r_in),
         "xC2": ops.mv(P["P2"], s["xC2"]) + ops.mv(P["G2"], y_f),
-        "rK": rK, "rM": rM, "rKp": s["rK"], "rMp": s["rM"], "y1h": y1, "y2h": y2, **sup,
+        "rK": rK, "rM": rM, "rKp": s["rK"], "rMp": s["rM"], "y1h": y1, "y2h": y2, **sup, **pm,
     }
     ths = L.theta_s
     out = {"u": u_p, "u_A": u_A, "u_L": u_L, "u_K": u_K, "u_M": u_M, "u_L1": u_L1, "u_L2": u_L2,
            "sigma": sigma, "e": e, "e_max": s["e_max"], "a1_hat": _row(s["th"], 0) * ths[0],
            "a2_hat": _row(s["th"], 1) * ths[1], "b_hat": _row(s["th"], 2) * ths[2],
            "x_r": _row(xp, 0), "x_ref": x_ref, "zdd": x["zdd"],
-           "xdd": x["zdd"] + _row(xp, 2) + x["bear_acc"], "r_in": r_in, "fault": bad}
+           "xdd": xdd, "r_in": r_in, "fault": bad}
     return sn, out
