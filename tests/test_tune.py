@@ -86,7 +86,10 @@ def test_spec_defaults_and_forms(design):
     ({"t_p_s": [0.01, 1.0], "min_dwell_s": 0.05}, "tuning.t_p_s", "dwell"),
     ({"step_s": 0.6, "disturbance_hz": [0.1, 0.5], "t_p_s": [1.2, 1.8], "min_dwell_s": 0.6},
      "supervisor.t_p", "integration step"),
-    ({"jump_time_s": [1.0, 5.0]}, "tuning.jump_time_s", "inside the scenario"),
+    ({"jump_time_s": [1.0, 13.0]}, "tuning.jump_time_s", "inside the scenario"),
+    ({"stroke_weight": -1.0}, "tuning.stroke_weight", "non-negative"),
+    ({"outside_share": 1.5}, "tuning.outside_share", "<="),
+    ({"outside_range": [0.8, 1.2]}, "tuning.outside_range", "inside the a1, a2, b box"),
     ({"disturbance_kinds": ["sine", "chirp"]}, "tuning.disturbance_kinds[1]", "one of"),
     ({"theta0_error": [0.0, 1.5]}, "tuning.theta0_error", "sign"),
     ({"train": 0}, "tuning.train", ">= 1"),
@@ -495,7 +498,7 @@ def test_tuned_design_loads(design_path, tmp_path):
 
     text = design_path.read_text() + "\n[tuning]\ntrain = 3\n[tuning.extra]\n"
     out = tuned_design_text(text, Candidate(1.25e-5, 2.5e-5, 0.3))
-    assert "[tuning" not in out
+    assert not any(line.startswith("[tuning") for line in out.splitlines())
     p = tmp_path / "t.toml"
     p.write_text(out)
     d = load(p)
@@ -526,11 +529,26 @@ def test_cli_end_to_end_and_rerun(tmp_path, design_path, capsys):
         assert set(rep[k]) >= {"mean_cost", "worst_cost", "e1", "e2", "t_p", "reference_model"}
     # 13 candidates (less those whose G_m the robustness filter rejects before simulation,
     # counted in the report) x 4 training scenarios, the paper's and 4 finalists x 12 further
-    # training scenarios (finalist_train defaults to 3 x train), paper and tuned x 8 held-out
+    # training scenarios (finalist_train defaults to 3 x train), paper and tuned x 8 held-out;
+    # H-inf alone once per training (4 + 12) and held-out (8) scenario, MRAC alone on the 8 held-out
     nrej = rep["robustness"]["n_rejected"]
     assert nrej == len(rep["robustness"]["rejected"]) and 13 - nrej == len(rep["candidates"])
     assert rep["robustness"]["paper"]["admissible"] and rep["robustness"]["tuned"]["admissible"]
-    assert rep["tasks_total"] == (13 - nrej) * 4 + 5 * 12 + 2 * 8 == rep["tasks_computed_this_run"]
+    assert rep["tasks_total"] == (13 - nrej) * 4 + 5 * 12 + 2 * 8 + 16 + 16 == rep["tasks_computed_this_run"]
+    # the four-loop table (issue 13 item 4)
+    for k in ("hinf_alone", "mrac_alone", "paper", "tuned"):
+        for key in ("isolation_vs_hinf", "isolation_vs_hinf_below_8hz", "isolation_vs_hinf_above_8hz"):
+            assert set(rep[k][key]) == {"geometric_mean", "median", "mean", "n"}
+        assert {"failed", "n_at_cap", "worst_stroke_m", "mean_switches", "mrac_share"} <= set(rep[k])
+        assert rep["isolation_vs_hinf"][k] == rep[k]["isolation_vs_hinf"]["geometric_mean"]
+        assert rep["failed"][k] == rep[k]["failed"] == 0
+    assert rep["hinf_alone"]["isolation_vs_hinf"]["geometric_mean"] == 1.0
+    assert rep["mrac_alone"]["isolation_vs_hinf"]["geometric_mean"] == pytest.approx(1.1)
+    n_b = rep["hinf_alone"]["isolation_vs_hinf_below_8hz"]["n"]
+    assert n_b + rep["hinf_alone"]["isolation_vs_hinf_above_8hz"]["n"] == 8
+    for k in ("tuned_vs_hinf", "tuned_vs_paper"):
+        lo, hi = rep[k]["all"]["ratio_ci95"]
+        assert lo <= rep[k]["all"]["geometric_mean_ratio"] <= hi
     assert [f["selection_scenarios"] for f in rep["finalists"]] == [16] * 5 and rep["finalists"][0]["e1"] == 2e-5
     assert rep["tuned"]["selection_mean_cost"] == min(f["selection_mean_cost"] for f in rep["finalists"])
     assert rep["paper"]["e1"] == 2.0e-5 and rep["tuned"]["e1"] < rep["tuned"]["e2"]
@@ -646,7 +664,7 @@ def test_optimizer_hook_is_called_and_competes(tmp_path, design_path):
     nrej = rep["robustness"]["n_rejected"]
     assert calls == {"n": 13 - nrej, "rows": {4}}
     # the invalid (e1 > e2) and the duplicate proposals are dropped: one extra candidate
-    assert rep["tasks_total"] == (14 - nrej) * 4 + 5 * 12 + 2 * 8
+    assert rep["tasks_total"] == (14 - nrej) * 4 + 5 * 12 + 2 * 8 + 16 + 16
     assert [c["origin"] for c in rep["candidates"]].count("optimize") == 1
     assert "propose_candidates" in rep["optimizer"]
     # not called without relaxed

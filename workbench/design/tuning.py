@@ -8,7 +8,8 @@ is in the paper except the Eq. 21 rule for ``e2_ratio`` as a start and the
     seed = 0                        # job seed (all scenario seeds derive from it)
     train = 32                      # training scenarios (tuning sees only these)
     validate = 128                  # held-out scenarios (never seen by tuning)
-    duration_s = 4.0                # length of one scenario
+    duration_s = 12.0               # length of one scenario (>= 9 s after the last jump: the converged
+                                    # MRAC's steady state counts; 12 s keeps the default job <= 15 min)
     step_s = 5.0e-4                 # integration step (= the 2 kHz controller sample period)
     a1 = [0.6, 1.4]                 # a bare [lo, hi] is a fraction of [plant].a1
     a2 = { fraction = [0.6, 1.4] }  # the same, written out
@@ -25,8 +26,14 @@ is in the paper except the Eq. 21 rule for ``e2_ratio`` as a start and the
     min_dwell_s = 0.05              # no candidate t_p below this dwell time (Sec. 6.2)
     candidates = 24                 # Latin-hypercube candidates (besides the paper's values)
     starts = [[2.0e-5, 3.5e-5, 0.5]]  # extra candidates [e1, e2, t_p]
-    bump_weight = 1.0               # objective: weight of sum |du| / u_sat at switches
-    wrong_controller_weight = 0.5   # objective: weight of the wrong-controller time fraction
+    bump_weight = 1.0               # objective: weight of sum |second difference of u| / u_sat at switches
+    stroke_weight = 5.0             # objective: weight of (max|x_r| - H-inf alone's) / stroke limit (50 mm)
+    saturation_weight = 5.0         # objective: weight of (saturated time - H-inf alone's) / duration
+    effort_weight = 0.2             # objective: weight of max(0, rms(u) / H-inf alone's - 1)
+    band_split_hz = 8.0             # report: isolation below / above this dominant disturbance frequency
+    wrong_controller_weight = 0.0   # objective: weight of the wrong-controller time fraction (0: diagnostic)
+    outside_share = 0.25            # share of scenarios whose jumps leave the plant box (outside W_Delta's set)
+    outside_range = [0.4, 2.0]      # ... drawn log-uniformly in this range (x nominal), outside [a1], [a2], [b]
     failure_cost = 20.0             # cost of a diverged / failed run (and the cap of any run)
     convergence_tol = 0.1           # estimates "converged" when max |rel. error| <= this
     tune_G_m = true                 # the relaxed optimiser also tunes G_m's poles (Eq. 9)
@@ -65,7 +72,8 @@ KEYS = (
     "seed", "train", "validate", "duration_s", "step_s", "a1", "a2", "b", "jumps", "jump_time_s",
     "disturbance_hz", "disturbance_kinds", "disturbance_rms_m_s2", "theta0_error", "e1",
     "e2_ratio", "t_p_s", "min_dwell_s", "candidates", "starts", "bump_weight",
-    "wrong_controller_weight", "failure_cost", "convergence_tol", "tune_G_m", "G_m_factor", "G_m_damping",
+    "wrong_controller_weight", "stroke_weight", "saturation_weight", "effort_weight", "band_split_hz",
+    "outside_share", "outside_range", "failure_cost", "convergence_tol", "tune_G_m", "G_m_factor", "G_m_damping",
     "G_m_scale", "finalists", "finalist_train",
 )
 
@@ -103,6 +111,30 @@ class TuningSpec:
         paper's mean), so a point selected on a small pool is often lucky on
         that pool and not better held out: hence a selection pool of several
         times ``train`` and a large ``validate`` (BENCHMARKS.md has the runs).
+    stroke_weight, saturation_weight, effort_weight, bump_weight : float
+        Weights of the paired objective (:mod:`workbench.tune.objective`): each
+        term is the excess over the H-infinity controller alone on the same
+        scenario, so H-infinity alone costs 1.
+    wrong_controller_weight : float
+        Weight of the wrong-controller time fraction; 0 by default (a
+        diagnostic, reported, not a cost).
+    band_split_hz : float
+        The report's isolation per band: scenarios whose dominant disturbance
+        frequency is below / above this (issue 13: the MRAC beats H-infinity
+        only below ~8 Hz in this simulator).
+    outside_share, outside_range : float, tuple
+        A share of the scenarios (drawn per scenario from its own seed stream)
+        has every jump drawn log-uniformly in ``outside_range`` x the nominal
+        a1, a2, b with at least one parameter outside the ``a1``/``a2``/``b``
+        box: plants outside the set the H-infinity controller was designed
+        for. That set is G_nom (1 + W_Delta Delta), |Delta| <= 1 (Eq. 16,
+        input multiplicative): a relative plant error within |W_Delta(jw)|,
+        10 % below ~10 rad/s, 23 % at 20 Hz, 200 % at high frequency. The box
+        (+-40 %) already exceeds it at low frequency for most plants (the H-inf
+        loop is robust well beyond its certificate), so "outside" here means
+        beyond the box the design is validated on; each scenario reports
+        nu = max_w |G/G_nom - 1| / |W_Delta| of its jumps (nu > 1: outside
+        W_Delta's set).
     noise_limit_hz : float
         ``[mrac].noise_limit_hz``: G_m's -45 deg bandwidth stays at or below it
         (Sec. 4); the design's own G_m is checked against it here.
@@ -111,7 +143,7 @@ class TuningSpec:
     seed: int = 0
     train: int = 32
     validate: int = 128
-    duration_s: float = 4.0
+    duration_s: float = 12.0
     step_s: float = 5.0e-4
     a1_range: tuple = ()
     a2_range: tuple = ()
@@ -129,7 +161,13 @@ class TuningSpec:
     candidates: int = 24
     starts: tuple = ()
     bump_weight: float = 1.0
-    wrong_controller_weight: float = 0.5
+    wrong_controller_weight: float = 0.0
+    stroke_weight: float = 5.0
+    saturation_weight: float = 5.0
+    effort_weight: float = 0.2
+    band_split_hz: float = 8.0
+    outside_share: float = 0.25
+    outside_range: tuple = (0.4, 2.0)
     failure_cost: float = 20.0
     convergence_tol: float = 0.1
     tune_G_m: bool = True
@@ -352,6 +390,19 @@ def parse_tuning(raw, path: str = "tuning", design_parts: Mapping | None = None)
     w_bump = number(t.get("bump_weight", d.bump_weight), p("bump_weight"), nonneg=True)
     w_wrong = number(t.get("wrong_controller_weight", d.wrong_controller_weight),
                      p("wrong_controller_weight"), nonneg=True)
+    w_stroke = number(t.get("stroke_weight", d.stroke_weight), p("stroke_weight"), nonneg=True)
+    w_sat = number(t.get("saturation_weight", d.saturation_weight), p("saturation_weight"), nonneg=True)
+    w_eff = number(t.get("effort_weight", d.effort_weight), p("effort_weight"), nonneg=True)
+    split = number(t.get("band_split_hz", d.band_split_hz), p("band_split_hz"), positive=True)
+    oshare = number(t.get("outside_share", d.outside_share), p("outside_share"), nonneg=True, hi=1.0)
+    orange = _pair(t.get("outside_range", list(d.outside_range)), p("outside_range"), positive=True,
+                   allow_equal=False)
+    nom = {"a1": plant.a1, "a2": plant.a2, "b": plant.b}
+    box = {"a1": a1, "a2": a2, "b": b}
+    if oshare > 0 and all(orange[0] * abs(nom[k]) >= min(abs(box[k][0]), abs(box[k][1])) and
+                          orange[1] * abs(nom[k]) <= max(abs(box[k][0]), abs(box[k][1])) for k in nom):
+        raise DesignError(p("outside_range"), f"the range {list(orange)} x nominal lies inside the a1, a2, b box: "
+                                              f"no plant outside it can be drawn")
     fail = number(t.get("failure_cost", d.failure_cost), p("failure_cost"), positive=True)
     tol = number(t.get("convergence_tol", d.convergence_tol), p("convergence_tol"), positive=True, hi=1.0)
 
@@ -392,7 +443,8 @@ def parse_tuning(raw, path: str = "tuning", design_parts: Mapping | None = None)
         a1_range=a1, a2_range=a2, b_range=b, jumps=jumps, jump_time_s=jt, disturbance_hz=fz,
         disturbance_kinds=kinds, disturbance_rms_m_s2=rms, theta0_error=th, e1_range=e1r,
         e2_ratio=ratio, t_p_range=tpr, min_dwell_s=dwell, candidates=ncand, starts=tuple(starts),
-        bump_weight=w_bump, wrong_controller_weight=w_wrong, failure_cost=fail, convergence_tol=tol,
+        bump_weight=w_bump, wrong_controller_weight=w_wrong, stroke_weight=w_stroke, saturation_weight=w_sat,
+        effort_weight=w_eff, band_split_hz=split, outside_share=oshare, outside_range=orange, failure_cost=fail, convergence_tol=tol,
         tune_G_m=tune_gm, G_m_factor=gm_factor, G_m_damping=gm_damp, G_m_scale=gm_scale, noise_limit_hz=noise_hz,
         finalists=nfin, finalist_train=nfin_train,
     )

@@ -5,7 +5,13 @@ A task payload is plain data::
     {"design_path": str, "design_hash": str, "job_seed": int,
      "split": "train" | "validate", "index": int,
      "candidate": {"e1": float, "e2": float, "t_p": float[, "G_m": [float, ...]]},
-     "controller": statespace_to_dict(K) or None}
+     "controller": statespace_to_dict(K) or None
+     [, "mode": "hybrid" | "hinf" | "mrac"]        # default "hybrid"
+     [, "reference": [row of H-inf alone per index]]}
+
+``reference`` (the stored rows of H-inf alone on the same scenarios, tasks
+``ref/<split>/hinf/sNNNN`` of the job) makes the cost paired
+(:mod:`workbench.tune.objective`).
 
 The worker rebuilds the design (cached per process, checked against
 ``design_hash``), the scenario (from the seeds, :mod:`workbench.tune.scenarios`)
@@ -37,10 +43,10 @@ from workbench.design.reference_model import ReferenceModelFamily
 from workbench.design.tuning import tuning_spec
 from workbench.errors import FAILED, OK
 from workbench.tune import scenarios as _scen
-from workbench.tune.objective import CostWeights, cost, metrics_from_result
+from workbench.tune.objective import CostWeights, band_of, cost, dominant_frequency_hz, metrics_from_result
 
 __all__ = ["evaluate_task", "synthetic_task", "simulate_candidate", "design_with", "load_cached", "code_hash",
-           "cost_row", "controller_from_payload", "CODE_FILES"]
+           "cost_row", "scenario_info", "controller_from_payload", "CODE_FILES"]
 
 # The sources a task's result depends on, besides the design file and the controller
 # matrices (both hashed on their own): the simulator, the design layer that builds the
@@ -143,35 +149,55 @@ def simulate_candidate(payload):
     K = controller_from_payload(payload.get("controller"))
     env = design.extra.get("environment")
     S = [sim.Scenario.from_spec(sc, env) for sc in scs]
-    res = sim.simulate_batch(d, S, controller=K, mode="hybrid", bumpless=True, backend=_backend(payload))
+    res = sim.simulate_batch(d, S, controller=K, mode=payload.get("mode", "hybrid"), bumpless=True,
+                             backend=_backend(payload))
     return list(res), scs, d
 
 
-def cost_row(res, w: CostWeights, theta_nom) -> dict:
-    """The cost breakdown of one simulator result (:func:`workbench.tune.objective.cost`)
-    with its switch times and the two wrong-controller times, as stored per task."""
+def cost_row(res, w: CostWeights, theta_nom, reference=None, scenario=None, design=None) -> dict:
+    """The cost breakdown of one simulator result (:func:`workbench.tune.objective.cost`,
+    paired with ``reference``, H-inf alone's row on the same scenario) with its
+    switch times, the two wrong-controller times and, given the scenario spec, its
+    dominant disturbance frequency, band, whether it is outside the plant box and
+    nu (:func:`workbench.tune.scenarios.uncertainty_excess`) of its jumps."""
     m = metrics_from_result(res, w, theta_nom)
-    out = cost(m, w)
+    out = cost(m, w, reference)
     out["switch_times_s"] = m.get("switch_times_s", [])
     for k in ("mrac_unconverged_s", "hinf_converged_s"):
         if k in m:
             out[k] = m[k]
+    if scenario is not None:
+        out.update(scenario_info(scenario, w, design))
+    return out
+
+
+def scenario_info(sc, w: CostWeights, design=None) -> dict:
+    """``f_dom_hz``, ``band``, ``outside`` and (with the design) ``nu`` of a scenario spec."""
+    f = dominant_frequency_hz(sc.disturbance)
+    out = {"f_dom_hz": f, "band": band_of(f, w.band_split_hz), "outside": _scen.is_outside(sc)}
+    if design is not None:
+        nus = [_scen.uncertainty_excess(design, (j.a1, j.a2, j.b)) for j in sc.jumps]
+        out["nu"] = float(max(nus)) if nus else 0.0
     return out
 
 
 def evaluate_task(payload):
-    """Cost of one candidate on one scenario (``index``: returns a dict) or on
-    several side by side (``indices``: returns a list of dicts), through the
-    exact simulator."""
+    """Cost of one candidate (or of H-inf / MRAC alone, ``mode``) on one scenario
+    (``index``: returns a dict) or on several side by side (``indices``: returns a
+    list of dicts), through the exact simulator; paired with ``reference`` when
+    the payload has it."""
     _check_code(payload)
     design, tspec = load_cached(payload["design_path"], payload.get("design_hash"))
     w = CostWeights.from_spec(tspec, design)
-    n = len(_indices(payload))
+    idx = _indices(payload)
+    refs = payload.get("reference") or [None] * len(idx)
+    scs = [_scen.generate(tspec, design.plant, payload["job_seed"], payload["split"], i) for i in idx]
     try:
         results, _, _ = simulate_candidate(payload)
-        rows = [cost_row(r, w, design.plant.theta) for r in results]
+        rows = [cost_row(r, w, design.plant.theta, ref, sc, design) for r, ref, sc in zip(results, refs, scs)]
     except (FloatingPointError, np.linalg.LinAlgError, OverflowError) as exc:
-        rows = [dict(cost(dict(status=f"{FAILED}: {type(exc).__name__}"), w), error=str(exc)[:200])] * n
+        rows = [dict(cost(dict(status=f"{FAILED}: {type(exc).__name__}"), w, ref), error=str(exc)[:200],
+                     **scenario_info(sc, w, design)) for ref, sc in zip(refs, scs)]
     return rows if "indices" in payload else rows[0]
 
 
@@ -191,11 +217,21 @@ def synthetic_task(payload) -> dict:
     rng = np.random.default_rng(np.random.SeedSequence(
         int(payload["job_seed"]), spawn_key=(_scen.SPLIT_KEY[payload["split"]], int(payload["index"]))))
     off = rng.normal(0.0, 0.15, size=3)
+    f_dom = float(np.exp(rng.uniform(0.0, math.log(20.0))))
+    info = {"f_dom_hz": f_dom, "band": band_of(f_dom, 8.0), "outside": False}
+    ref_rms = 0.8 + 0.1 * off[0]
+    mode = payload.get("mode", "hybrid")
+    if mode != "hybrid":     # H-inf alone: the reference (cost 1); MRAC alone: 1.1 x worse
+        rms = ref_rms * (1.0 if mode == "hinf" else 1.1)
+        return dict(cost=rms / ref_rms, isolation=rms / ref_rms, rms_ratio=rms, bump=0.0, stroke_m=1e-3,
+                    wrong_fraction=0.0, wrong_time_available=False, n_switches=0, mrac_share=float(mode == "mrac"),
+                    failed=False, status=OK, **info)
     c = payload["candidate"]
     x = math.log10(c["e1"] / 1.0e-5) - 0.2 - off[0]
     y = math.log(c["e2"] / c["e1"]) - math.log(1.6) - off[1]
     z = (c["t_p"] - 0.3 - 0.1 * off[2]) / 0.3
     rms = 0.3 + 0.2 * x * x + 0.4 * y * y + 0.1 * z * z
     bump = 0.02 * (1 + int(rng.integers(0, 3)))
-    return dict(cost=rms + bump, rms_ratio=rms, bump=bump, wrong_fraction=0.0, wrong_time_available=False,
-                n_switches=1, failed=False, status=OK)
+    iso = rms / ref_rms
+    return dict(cost=iso + bump, isolation=iso, rms_ratio=rms, bump=bump, stroke_m=1e-3, wrong_fraction=0.0,
+                wrong_time_available=False, n_switches=1, mrac_share=0.5, failed=False, status=OK, **info)

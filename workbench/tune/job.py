@@ -36,7 +36,7 @@ from __future__ import annotations
 import hashlib
 import json
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -51,6 +51,7 @@ from workbench.tune.batch import BatchResult, Session, run_tasks
 from workbench.tune.candidates import Candidate, candidate_from_dict, filter_admissible, make_candidates
 from workbench.tune.controller import controller_dict
 from workbench.tune.evaluate import code_hash, evaluate_task
+from workbench.tune.report import LOOPS, four_loops
 from workbench.tune.plots import plot_cost_landscape, plot_time_histories, save_job_plots
 from workbench.tune.statistics import components, paired_bootstrap, summary, worst_case_no_worse
 from workbench.tune.store import ResultStore
@@ -106,15 +107,36 @@ class _Job:
     n_train: int
     computed: int = 0
     total: int = 0
+    paper: Candidate | None = None
+    refs: dict = field(default_factory=dict)
 
-    def tasks(self, c: Candidate, prefix: str, split: str, n: int, start: int = 0) -> list:
-        """(tuple of ids, payload) per chunk of scenarios start..start+n-1 of candidate c."""
+    def tasks(self, c: Candidate, prefix: str, split: str, n: int, start: int = 0, mode: str = "hybrid") -> list:
+        """(tuple of ids, payload) per chunk of scenarios start..start+n-1 of candidate c;
+        a hybrid task carries H-inf alone's rows of its scenarios (paired cost)."""
         out = []
         for a in range(start, start + n, self.chunk):
             idx = list(range(a, min(a + self.chunk, start + n)))
+            extra = {} if mode == "hybrid" else {"mode": mode}
+            if mode != "hinf":
+                extra["reference"] = [self.refs[("hinf", split, i)] for i in idx]
             out.append((tuple(f"{prefix}/s{i:04d}" for i in idx),
-                        dict(self.base, candidate=c.as_dict(), split=split, indices=idx)))
+                        dict(self.base, candidate=c.as_dict(), split=split, indices=idx, **extra)))
         return out
+
+    def reference(self, split: str, n: int, start: int = 0, mode: str = "hinf") -> list:
+        """The rows of H-inf alone (``mode="hinf"``, the paired objective's reference,
+        run once per scenario: it does not depend on the candidate) or MRAC alone
+        on scenarios start..start+n-1 of ``split`` (tasks ``ref/<split>/<mode>/sNNNN``)."""
+        todo = [i for i in range(start, start + n) if (mode, split, i) not in self.refs]
+        if mode != "hinf":
+            self.reference(split, n, start, "hinf")
+        if todo:
+            lo, hi = min(todo), max(todo) + 1
+            r = self.run(self.tasks(self.paper, f"ref/{split}/{mode}", split, hi - lo, lo, mode), hi - lo,
+                         f"{mode} alone ({split})")
+            for i in range(lo, hi):
+                self.refs[(mode, split, i)] = r.results[f"ref/{split}/{mode}/s{i:04d}"]
+        return [self.refs[(mode, split, i)] for i in range(start, start + n)]
 
     def run(self, tasks: list, n_ids: int, desc: str) -> BatchResult:
         """Run (or find in the store) ``tasks`` of ``n_ids`` task ids on the job's workers."""
@@ -144,6 +166,7 @@ class _Selection:
 def _train(job: _Job, cands: list) -> dict:
     """Step 2: every candidate on every training scenario; ``{index: rows}``."""
     n = job.n_train
+    job.reference("train", n)
     tasks = [t for ci, c in enumerate(cands) for t in job.tasks(c, f"train/c{ci:03d}", "train", n)]
     r = job.run(tasks, len(cands) * n, "train")
     return {ci: [r.results[f"train/c{ci:03d}/s{i:04d}"] for i in range(n)] for ci in range(len(cands))}
@@ -208,6 +231,7 @@ def _select(job: _Job, cands: list, train_rows: dict, robust, log) -> _Selection
     pooled = {i: list(train_rows[i]) for i in range(len(cands))}
     if order and n_extra:
         finalists = [0] + order
+        job.reference("train", n_extra, n_train)
         tasks = [t for i in finalists
                  for t in job.tasks(cands[i], f"train2/{cands[i].key}", "train", n_extra, start=n_train)]
         r = job.run(tasks, len(finalists) * n_extra, "train (finalists)")
@@ -237,7 +261,10 @@ def _select(job: _Job, cands: list, train_rows: dict, robust, log) -> _Selection
 
 
 def _held_out(job: _Job, which: list, n_val: int) -> dict:
-    """Step 5: ``{candidate key: rows}`` of ``which`` on the held-out scenarios."""
+    """Step 5: ``{candidate key: rows}`` of ``which`` on the held-out scenarios
+    (and H-inf alone and MRAC alone: ``job.refs``)."""
+    job.reference("validate", n_val, 0, "hinf")
+    job.reference("validate", n_val, 0, "mrac")
     tasks = [t for c in which for t in job.tasks(c, f"val/{c.key}", "validate", n_val)]
     r = job.run(tasks, len(which) * n_val, "held-out")
     return {c.key: [r.results[f"val/{c.key}/s{i:04d}"] for i in range(n_val)] for c in which}
@@ -308,7 +335,15 @@ def _report(job: _Job, fam, cands, sel: _Selection, val, robust, rejected, opt, 
     # evidence on the paper's near-optimality: its rank among candidates on training data
     rank = int(np.sum(sel.train_mean < sel.train_mean[0]))
     finalists, i_u = sel.finalists, sel.best_unconstrained_i
+    fl = four_loops([job.refs[("hinf", "validate", i)] for i in range(n_val)],
+                    [job.refs[("mrac", "validate", i)] for i in range(n_val)], val[paper.key], val[best.key],
+                    seed=seed, failure_cost=tspec.failure_cost, split_hz=tspec.band_split_hz)
+    for k, e in zip(LOOPS, (None, None, rep_paper, rep_tuned)):
+        if e is not None:
+            e.update(fl["loops"][k])
     return {
+        "hinf_alone": fl["loops"]["hinf_alone"], "mrac_alone": fl["loops"]["mrac_alone"],
+        **{k: v for k, v in fl.items() if k != "loops"},
         "paper": rep_paper, "tuned": rep_tuned, "improvement": float(improvement), "held_out_paired": paired,
         "target": {"min_improvement": IMPROVEMENT_TARGET, "worst_case_no_worse": True, "met": bool(met),
                    "worst_case_ok": bool(worst_ok), "worst_case": worst_why,
@@ -344,9 +379,16 @@ def _report(job: _Job, fam, cands, sel: _Selection, val, robust, rejected, opt, 
         "optimizer": opt["used"] or ("none (derivative-free Latin-hypercube baseline; casadi/IPOPT "
                                      f"relaxed optimisation {opt['note']})"),
         "objective": {"bump_weight": tspec.bump_weight, "wrong_controller_weight": tspec.wrong_controller_weight,
+                      "stroke_weight": tspec.stroke_weight, "saturation_weight": tspec.saturation_weight,
+                      "effort_weight": tspec.effort_weight, "band_split_hz": tspec.band_split_hz,
                       "failure_cost": tspec.failure_cost, "convergence_tol": tspec.convergence_tol,
-                      "definition": "rms_ratio + bump_weight * sum|du|/u_sat + wrong_controller_weight * "
-                                    "T_wrong/T (see workbench/tune/objective.py)"},
+                      "duration_s": tspec.duration_s, "outside_share": tspec.outside_share,
+                      "outside_range": list(tspec.outside_range),
+                      "definition": "rms_ratio / rms_ratio(H-inf alone, same scenario) + stroke_weight * "
+                                    "excess max|x_r| / 50 mm + saturation_weight * excess saturated time / T + "
+                                    "effort_weight * excess rms(u) ratio + bump_weight * sum|d2u| at switches / "
+                                    "u_sat + wrong_controller_weight * T_wrong/T; H-inf alone costs 1 "
+                                    "(see workbench/tune/objective.py)"},
         "candidates": [dict(c.as_dict(), origin=c.origin, train_mean_cost=float(sel.train_mean[i]),
                             train_worst_cost=float(sel.train_worst[i]), train_n_at_cap=int(sel.train_ncap[i]))
                        for i, c in enumerate(cands)],
@@ -460,7 +502,8 @@ def run_job(design_path, out, *, train=None, validate=None, seed=None, scheduler
         snapshot, src_text = _snapshot(out, design_path, dh)
         base = {"design_path": str(snapshot.resolve()), "design_hash": dh, "job_seed": job_seed,
                 "controller": controller, "code_hash": c_hash, **(payload_extra or {})}
-        job = _Job(design, tspec, store, session, evaluate, base, max(int(chunk), 1), progress, n_train)
+        job = _Job(design, tspec, store, session, evaluate, base, max(int(chunk), 1), progress, n_train,
+                   paper=cands[0])
         train_rows = _train(job, cands)
         opt = {"used": None, "note": "not requested", "starts": None, "rejected": []}
         if relaxed:

@@ -1,43 +1,49 @@
-"""Cost of one scenario evaluation, from the simulator's metrics.
+"""Cost of one scenario evaluation: isolation against the H∞ controller alone (paired).
 
 Definition
 ----------
-For one scenario simulated with the hybrid controller (Secs. 6-7)::
+Every scenario is simulated twice: with the loop under test (the hybrid at a
+candidate's e1, e2, t_p, G_m; or MRAC alone) and with the H∞ controller alone
+(``mode="hinf"``). H∞ alone does not depend on the candidate, so the job runs it
+once per scenario and keeps it in the store (``ref/<split>/hinf/sNNNN``). With
+``c`` the loop under test and ``h`` H∞ alone on the *same* scenario::
 
-    cost = rms_ratio
-         + bump_weight             * sum_k |u(t_k+) - u(t_k-)| / u_sat
-         + wrong_controller_weight * T_wrong / T
+    cost = isolation
+         + stroke_weight     * max(0, stroke_c - stroke_h) / stroke_limit
+         + saturation_weight * max(0, T_sat,c - T_sat,h) / T
+         + effort_weight     * max(0, u_rms,c / u_rms,h - 1)
+         + bump_weight       * sum_k bump_k / u_sat
 
-* ``rms_ratio``: ‖ẍ_isolated‖₂ / ‖z̈‖₂ over the simulator's metric window
-  (the paper's acceleration RMS ratio, NOTES.md §4). Lower is better; 1 is
-  "no isolation".
-* the bump term: the plant-input jump at every supervisor switch t_k,
-  normalised by the saturation limit ``u_sat`` ([plant].saturation_v). With
-  working bumpless transfer (Sec. 7) it is near zero.
-* ``T_wrong``, the time on the wrong controller. Let θ(t) = [a1, a2, b](t)
-  be the true plant parameters (piecewise constant, Eq. 7 with jumps) and
-  θ̂(t) the LSE estimates (Eqs. 4-6). The estimates are *converged* at t when
-  ``max_i |θ̂_i(t) − θ_i(t)| / |θ_i(t)| <= convergence_tol``. The oracle
-  choice is σ*(t) = MRAC when converged, H∞ otherwise (the premise of
-  Sec. 6: MRAC performs well only after parameter convergence, H∞ is the
-  safe choice before). Then ::
+    isolation = rms_ratio_c / rms_ratio_h
 
-      T_wrong = |{t : σ(t) = MRAC and not converged(t)}|      (mrac_unconverged_s)
-              + |{t : σ(t) = H∞   and converged(t)}|           (hinf_converged_s)
+* ``rms_ratio``: ‖ẍ_isolated‖₂ / ‖z̈‖₂ over the simulator's metric window (the
+  paper's acceleration RMS ratio, NOTES.md §4). ``isolation`` < 1: the loop
+  isolates better than H∞ alone on this scenario; H∞ alone itself costs exactly 1
+  (every term is an excess over it). When H∞ alone failed on the scenario its RMS
+  ratio is taken as 1 (no isolation).
+* stroke: max |x_r| over the run; ``stroke_limit`` is the simulator's divergence
+  limit (``SimSettings.diverge_limit_m``, the cylinder stroke, 50 mm).
+* saturation: time the active controller's command is at ``u_sat``
+  (``[plant].saturation_v``); ``T`` the scenario duration.
+* effort: RMS of the applied valve voltage u over the run.
+* bump_k: the second difference of u at each supervisor switch
+  (:func:`workbench.sim.metrics.control_bumps`; the first difference is floored by
+  the ordinary slope of a smooth u and capped by the valve's rate limit).
+* the scenario's band: below or above ``band_split_hz`` (8 Hz) by its dominant
+  disturbance frequency (:func:`dominant_frequency_hz`); the cost is the same
+  formula in both bands, the report splits the isolation by band.
+* a run that failed (status other than ``"ok"``, e.g. the stroke-limit
+  divergence, or a non-finite RMS ratio) costs ``failure_cost``, and a live run's
+  cost is capped at ``failure_cost``.
+* the time on the wrong controller (``T_wrong``: MRAC while the estimates are
+  not converged, H∞ while they are, :func:`wrong_controller_time`) is reported as
+  a diagnostic, ``wrong_fraction``; it enters the cost only with a nonzero
+  ``wrong_controller_weight`` (default 0: the premise that H∞ is "wrong" once the
+  estimates converged is not what an isolation engineer measures).
 
-  and ``T`` is the scenario duration, so the term is a fraction in [0, 1].
-  No grace period is given: the detection delay the windowing period t_p
-  causes (Eq. 19 decides only at window ends) is exactly part of what is
-  being traded off.
-* a simulation that failed (status other than ``"ok"``, e.g. the
-  simulator's stroke-limit divergence, or a non-finite RMS ratio) costs
-  ``failure_cost``, and a live run's cost is capped at ``failure_cost``:
-  failing is never cheaper than any run that stays alive, and one
-  pathological scenario cannot dominate a mean without bound.
-
-If the simulator does not return the time series needed for ``T_wrong``
-(σ, θ̂, θ), the term is 0 and ``wrong_time_available`` is False in the
-breakdown, so that a report can say so.
+Without a reference (``reference=None``) the isolation term is the absolute RMS
+ratio and the stroke, saturation and effort terms are 0 (the objective of a
+single run, e.g. the relaxed optimiser's exact check).
 """
 
 from __future__ import annotations
@@ -48,25 +54,58 @@ from dataclasses import dataclass
 import numpy as np
 
 from workbench.errors import OK
+from workbench.sim.engine import SimSettings
 
-__all__ = ["CostWeights", "wrong_controller_time", "cost", "metrics_from_result", "theta_true_from_events", "lookup"]
+STROKE_LIMIT_M = SimSettings().diverge_limit_m   # the simulator's stroke (divergence) limit
+
+__all__ = ["CostWeights", "dominant_frequency_hz", "band_of", "STROKE_LIMIT_M", "RAW_KEYS", "wrong_controller_time", "cost", "metrics_from_result", "theta_true_from_events", "lookup"]
 
 
 @dataclass(frozen=True)
 class CostWeights:
-    """Weights of the objective (from the ``[tuning]`` section)."""
+    """Weights of the objective (from the ``[tuning]`` section; defaults as there)."""
 
     bump_weight: float = 1.0
-    wrong_controller_weight: float = 0.5
+    wrong_controller_weight: float = 0.0
     failure_cost: float = 20.0
     convergence_tol: float = 0.1
     saturation_v: float = 5.0
+    stroke_weight: float = 5.0
+    saturation_weight: float = 5.0
+    effort_weight: float = 0.2
+    band_split_hz: float = 8.0
+    stroke_limit_m: float = STROKE_LIMIT_M
 
     @classmethod
     def from_spec(cls, spec, design) -> "CostWeights":
         return cls(bump_weight=spec.bump_weight, wrong_controller_weight=spec.wrong_controller_weight,
                    failure_cost=spec.failure_cost, convergence_tol=spec.convergence_tol,
-                   saturation_v=float(design.plant.saturation_v))
+                   saturation_v=float(design.plant.saturation_v), stroke_weight=spec.stroke_weight,
+                   saturation_weight=spec.saturation_weight, effort_weight=spec.effort_weight,
+                   band_split_hz=spec.band_split_hz)
+
+
+def dominant_frequency_hz(disturbance) -> float:
+    """The dominant frequency of a scenario's base acceleration (a
+    :class:`~workbench.design.scenarios.DisturbanceSpec`): the sine's frequency,
+    the multisine's component of largest amplitude, the geometric centre of a
+    random disturbance's band."""
+    kind = getattr(disturbance, "kind", None)
+    f = tuple(getattr(disturbance, "frequency_hz", ()) or ())
+    if kind == "random" or not f:
+        lo, hi = getattr(disturbance, "band_hz", None) or (math.nan, math.nan)
+        return float(math.sqrt(lo * hi))
+    amp = tuple(getattr(disturbance, "amplitude_m_s2", ()) or ())
+    if len(amp) == len(f) and amp:
+        return float(f[int(np.argmax(np.abs(amp)))])
+    return float(f[0])
+
+
+def band_of(f_hz, split_hz: float) -> str | None:
+    """``"below"`` / ``"above"`` ``split_hz`` (None for an unknown frequency)."""
+    if f_hz is None or not math.isfinite(float(f_hz)):
+        return None
+    return "below" if float(f_hz) < split_hz else "above"
 
 
 def wrong_controller_time(t, sigma, theta_hat, theta_true, tol: float) -> dict:
@@ -128,46 +167,85 @@ def theta_true_from_events(t, events, theta_nominal) -> np.ndarray:
     return th
 
 
-def cost(metrics: dict, weights: CostWeights) -> dict:
-    """Scalar cost and its breakdown for one evaluation.
+RAW_KEYS = ("status", "rms_ratio", "stroke_m", "saturation_s", "effort_rms_v", "duration_s")
+
+
+def _num(x):
+    try:
+        x = float(x)
+    except (TypeError, ValueError):
+        return math.nan
+    return x
+
+
+def cost(metrics: dict, weights: CostWeights, reference: dict | None = None) -> dict:
+    """Scalar cost and its breakdown for one evaluation (module docstring).
 
     Parameters
     ----------
     metrics : dict
-        As returned by :func:`metrics_from_result`: ``status``,
-        ``rms_ratio``, ``control_jumps_v`` (list), and optionally
-        ``wrong_fraction`` (with ``wrong_time_available``).
+        As returned by :func:`metrics_from_result`: ``status``, ``rms_ratio``,
+        ``control_bumps_v`` (list; else ``control_jumps_v``), optionally
+        ``stroke_m``, ``saturation_s``, ``effort_rms_v``, ``duration_s``,
+        ``wrong_fraction``.
     weights : CostWeights
+    reference : dict, optional
+        The same metrics (or the stored row) of H∞ alone on the same scenario.
 
     Returns
     -------
     dict
-        ``cost`` (capped at ``failure_cost``), ``cost_uncapped`` (the same
-        sum without the cap; None for a failed run) plus ``rms_ratio``,
-        ``bump``, ``wrong_fraction``, ``n_switches``, ``max_control_jump_v``
-        (largest plant-input jump at a switch), ``failed``: all JSON-safe
-        floats/ints/bools.
+        ``cost`` (capped at ``failure_cost``), ``cost_uncapped`` (None for a
+        failed run), ``isolation`` (the paired RMS ratio; None for a failed run),
+        ``rms_ratio`` (absolute), ``rms_ratio_hinf``, the terms ``stroke_term``,
+        ``saturation_term``, ``effort_term``, ``bump``, the raw ``stroke_m``,
+        ``saturation_s``, ``effort_rms_v``, ``duration_s``, and ``wrong_fraction``,
+        ``n_switches``, ``max_control_jump_v``, ``failed``, ``status``, ``paired``:
+        all JSON-safe.
     """
     status = metrics.get("status", OK)
-    rms = metrics.get("rms_ratio", math.nan)
-    rms = math.nan if rms is None else float(rms)
-    jumps = [abs(float(x)) for x in (metrics.get("control_jumps_v") or [])]
-    bump = float(sum(jumps)) / weights.saturation_v
+    rms = _num(metrics.get("rms_ratio"))
+    bumps = metrics.get("control_bumps_v")
+    if bumps is None:
+        bumps = metrics.get("control_jumps_v") or []
+    bumps = [abs(float(x)) for x in bumps]
+    jumps = [abs(float(x)) for x in (metrics.get("control_jumps_v") or bumps)]
+    bump = float(sum(bumps)) / weights.saturation_v
     wf = metrics.get("wrong_fraction")
     wf_ok = wf is not None and math.isfinite(float(wf))
     wf = float(wf) if wf_ok else 0.0
+    raw = {k: _num(metrics.get(k)) for k in ("stroke_m", "saturation_s", "effort_rms_v", "duration_s")}
     failed = status != OK or not math.isfinite(rms) or not math.isfinite(bump)
+    paired = reference is not None
+    rms_h = _num(reference.get("rms_ratio")) if paired else math.nan
+    ref_ok = paired and reference.get("status", OK) == OK and math.isfinite(rms_h) and rms_h > 0
+    terms = dict(stroke_term=0.0, saturation_term=0.0, effort_term=0.0)
+    iso = None
     if failed:
-        c = float(weights.failure_cost)
-        cu = None
+        c, cu = float(weights.failure_cost), None
     else:
-        cu = rms + weights.bump_weight * bump + weights.wrong_controller_weight * wf
+        iso = rms / (rms_h if ref_ok else 1.0) if paired else rms
+        if paired:
+            def excess(k):
+                a, b = raw[k], _num(reference.get(k))
+                return max(0.0, a - b) if math.isfinite(a) and math.isfinite(b) else 0.0
+            T = raw["duration_s"]
+            terms["stroke_term"] = excess("stroke_m") / weights.stroke_limit_m
+            terms["saturation_term"] = excess("saturation_s") / T if math.isfinite(T) and T > 0 else 0.0
+            ua, ub = raw["effort_rms_v"], _num(reference.get("effort_rms_v"))
+            terms["effort_term"] = (max(0.0, ua / ub - 1.0)
+                                    if math.isfinite(ua) and math.isfinite(ub) and ub > 0 else 0.0)
+        cu = (iso + weights.stroke_weight * terms["stroke_term"]
+              + weights.saturation_weight * terms["saturation_term"] + weights.effort_weight * terms["effort_term"]
+              + weights.bump_weight * bump + weights.wrong_controller_weight * wf)
         c = min(cu, float(weights.failure_cost))
-    return dict(cost=c, cost_uncapped=cu, rms_ratio=rms if math.isfinite(rms) else None,
-                bump=bump if math.isfinite(bump) else None,
-                wrong_fraction=wf, wrong_time_available=bool(wf_ok), n_switches=len(jumps),
+    fin = lambda x: x if x is not None and math.isfinite(x) else None  # noqa: E731
+    return dict(cost=c, cost_uncapped=cu, isolation=iso, rms_ratio=fin(rms),
+                rms_ratio_hinf=fin(rms_h) if ref_ok else None, paired=bool(paired), reference_failed=paired and not ref_ok,
+                bump=fin(bump), **terms, **{k: fin(v) for k, v in raw.items()},
+                wrong_fraction=wf, wrong_time_available=bool(wf_ok), n_switches=len(bumps),
                 max_control_jump_v=float(max(jumps)) if jumps and math.isfinite(max(jumps)) else 0.0,
-                failed=bool(failed), status=str(status))
+                mrac_share=metrics.get("mrac_share"), failed=bool(failed), status=str(status))
 
 
 def lookup(obj, *names, default=None):
@@ -212,7 +290,11 @@ def metrics_from_result(result, weights: CostWeights, theta_nominal=None) -> dic
         jumps = list(jumps.values())
     jumps = [] if jumps is None else [float(x) for x in np.atleast_1d(np.asarray(jumps, dtype=float))]
     switches = pick("switch_times_s", "switch_times")
+    bumps = pick("control_bump_at_switch_v", "control_bumps_v")
+    bumps = None if bumps is None else [float(x) for x in np.atleast_1d(np.asarray(bumps, dtype=float))]
     out = dict(status=status, rms_ratio=None if rms is None else float(rms), control_jumps_v=jumps,
+               control_bumps_v=bumps, saturation_s=pick("saturation_time_s"),
+               duration_s=pick("sim_seconds", "duration_s"),
                switch_times_s=[] if switches is None else [float(x) for x in np.atleast_1d(switches)])
     series = pick("series", "signals", "timeseries") or {}
     ssrc = [series, result]
@@ -225,9 +307,22 @@ def metrics_from_result(result, weights: CostWeights, theta_nominal=None) -> dic
         return None
 
     t = ser("t", "time", "t_s")
+    xr, u = ser("x_r"), ser("u")
+    if xr is not None:
+        xr = np.asarray(xr, dtype=float)
+        xr = xr[np.isfinite(xr)]
+        out["stroke_m"] = float(np.max(np.abs(xr))) if xr.size else None
+    if u is not None:
+        u = np.asarray(u, dtype=float)
+        u = u[np.isfinite(u)]
+        out["effort_rms_v"] = float(np.sqrt(np.mean(u ** 2))) if u.size else None
     sigma = ser("sigma", "active", "mode_index")
     th = ser("theta_hat", "theta_est", "estimates")
     tr = ser("theta_true", "theta_plant")
+    if sigma is not None:
+        sg = np.asarray(sigma, dtype=float)
+        sg = sg[np.isfinite(sg)]
+        out["mrac_share"] = float(np.mean(sg > 0.5)) if sg.size else None
     if tr is None and t is not None and theta_nominal is not None:
         tr = theta_true_from_events(t, lookup(result, "events", default=[]), theta_nominal)
     wrong = None

@@ -23,7 +23,15 @@ What is drawn (ranges from the ``[tuning]`` section, :mod:`workbench.design.tuni
   random sub-band of at least one octave inside ``disturbance_hz``);
 * initial estimate errors: each of a1, a2, b multiplied by ``1 ± err`` with
   ``err`` uniform in ``theta0_error`` and a random sign;
-* a measurement-noise seed.
+* a measurement-noise seed;
+* whether the scenario is *outside* (a draw of probability ``outside_share`` from
+  a second stream, ``spawn_key=(split, index, 1)``, so that the other draws of a
+  scenario do not depend on it): then every jump's (a1, a2, b) is redrawn from
+  that stream, log-uniformly in ``outside_range`` x nominal with at least one
+  parameter outside the ``a1``/``a2``/``b`` box (the plants the H-infinity
+  controller was not designed for; :func:`uncertainty_excess` measures how far
+  outside W_Delta's set, Eq. 16, a plant is). Outside scenarios are named
+  ``"{split}-{index:04d}-out"``.
 """
 
 from __future__ import annotations
@@ -35,9 +43,10 @@ import numpy as np
 
 from workbench.design.scenarios import DisturbanceSpec, FaultSpec, JumpSpec, ScenarioSpec
 
-__all__ = ["SPLIT_KEY", "generate", "generate_set", "to_dict", "from_dict", "to_table", "scenario_key"]
+__all__ = ["SPLIT_KEY", "OUTSIDE_TRIES", "is_outside", "uncertainty_excess", "generate", "generate_set", "to_dict", "from_dict", "to_table", "scenario_key"]
 
 SPLIT_KEY = {"train": 0, "validate": 1}
+OUTSIDE_TRIES = 1000    # rejection draws of an outside plant (a draw lands outside with probability >= ~0.5)
 
 
 def _rng(job_seed: int, split: str, index: int) -> np.random.Generator:
@@ -72,6 +81,44 @@ def _disturbance(rng, spec, seed) -> DisturbanceSpec:
         f_hi = float(math.exp(rng.uniform(math.log(2.0 * f_lo), math.log(hi))))
         band = (f_lo, min(f_hi, hi))
     return DisturbanceSpec(kind="random", band_hz=band, rms_m_s2=rms, seed=seed)
+
+
+def _outside_rng(job_seed: int, split: str, index: int) -> np.random.Generator:
+    ss = np.random.SeedSequence(int(job_seed), spawn_key=(SPLIT_KEY[split], int(index), 1))
+    return np.random.default_rng(ss)
+
+
+def _outside_theta(rng, spec, plant) -> tuple:
+    nom = np.array([plant.a1, plant.a2, plant.b], dtype=float)
+    box = np.array([spec.a1_range, spec.a2_range, spec.b_range], dtype=float)
+    lo, hi = math.log(spec.outside_range[0]), math.log(spec.outside_range[1])
+    th = nom
+    for _ in range(OUTSIDE_TRIES):
+        th = nom * np.exp(rng.uniform(lo, hi, size=3))
+        if np.any((th < box[:, 0]) | (th > box[:, 1])):
+            break
+    return tuple(float(x) for x in th)
+
+
+def is_outside(sc) -> bool:
+    """Whether a generated scenario's jumps were drawn outside the plant box."""
+    return str(sc.name).endswith("-out")
+
+
+def uncertainty_excess(design, theta, n: int = 400) -> float:
+    """nu = max_w |G_theta(jw) / G_nom(jw) - 1| / |W_Delta(jw)| over 0.1..1e4 rad/s.
+
+    The H-infinity controller is designed for G = G_nom (1 + W_Delta Delta),
+    |Delta| <= 1 (Eq. 16, input multiplicative): nu <= 1 is inside that set.
+    ``theta = (a1, a2, b)`` of Eq. 7; G_nom is the design's [plant] (the common
+    integrator cancels)."""
+    pl, W = design.plant, design.weights.W_Delta
+    s = 1j * np.logspace(-1, 4, n)
+    a1, a2, b = (float(x) for x in theta)
+    rel = (b / pl.b) * (s ** 2 + pl.a1 * s + pl.a2) / (s ** 2 + a1 * s + a2) - 1.0
+    w = float(W.gain) * np.prod([s - complex(z) for z in W.zeros], axis=0) / np.prod(
+        [s - complex(p) for p in W.poles], axis=0)
+    return float(np.max(np.abs(rel) / np.abs(w)))
 
 
 def generate(spec, plant, job_seed: int, split: str, index: int, *, min_gap_s: float | None = None
@@ -120,8 +167,16 @@ def generate(spec, plant, job_seed: int, split: str, index: int, *, min_gap_s: f
     err = rng.uniform(*spec.theta0_error, size=3) * rng.choice([-1.0, 1.0], size=3)
     theta0 = tuple(float(v) for v in np.array([plant.a1, plant.a2, plant.b]) * (1.0 + err))
     dist = _disturbance(rng, spec, int(seeds[0]))
+    name = f"{split}-{index:04d}"
+    share = float(getattr(spec, "outside_share", 0.0))
+    if share > 0 and jumps:
+        orng = _outside_rng(job_seed, split, index)
+        if orng.uniform() < share:
+            name += "-out"
+            jumps = [JumpSpec(time_s=j.time_s, **dict(zip(("a1", "a2", "b"), _outside_theta(orng, spec, plant))))
+                     for j in jumps]
     return ScenarioSpec(
-        name=f"{split}-{index:04d}", duration_s=float(spec.duration_s), step_s=float(spec.step_s),
+        name=name, duration_s=float(spec.duration_s), step_s=float(spec.step_s),
         mode="hybrid", bumpless=True, disturbance=dist, jumps=tuple(jumps), theta0=theta0,
         noise_seed=int(seeds[1]), metric_window_s=None, saturation=True,
     )

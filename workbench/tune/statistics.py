@@ -11,7 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["summary", "components", "paired_bootstrap", "worst_case_no_worse", "BOOTSTRAP_SPAWN_KEY",
+__all__ = ["summary", "components", "paired_bootstrap", "worst_case_no_worse", "geometric_mean",
+           "paired_ratio_bootstrap", "BOOTSTRAP_SPAWN_KEY",
            "BOOTSTRAP_RESAMPLES"]
 
 BOOTSTRAP_SPAWN_KEY = 7       # the bootstrap's seed stream: SeedSequence(job seed, spawn_key=(7,))
@@ -103,3 +104,35 @@ def worst_case_no_worse(paper: dict, tuned: dict) -> tuple:
     parts.append(f"worst uncapped live-run cost {wp if wp is None else f'{wp:.4g}'} -> "
                  f"{wt if wt is None else f'{wt:.4g}'}{'' if good else ' (WORSE)'}")
     return bool(ok), "; ".join(parts)
+
+
+def geometric_mean(x) -> float | None:
+    """exp(mean(log x)) of positive values (None for none)."""
+    v = np.asarray([float(a) for a in x], dtype=float)
+    return float(np.exp(np.mean(np.log(v)))) if v.size else None
+
+
+def paired_ratio_bootstrap(ratios_a, ratios_b, seed: int, n_resamples: int = BOOTSTRAP_RESAMPLES) -> dict:
+    """95 % interval of the geometric mean of ``a_i / b_i`` over paired scenarios.
+
+    ``ratios_a``, ``ratios_b``: per-scenario isolation of two loops relative to the
+    same reference (index ``i`` is the same scenario). Each resample draws scenario
+    indices with replacement; the statistic is ``exp(mean(log a_i - log b_i))``
+    (< 1: a isolates better than b). ``improvement_ci95`` is ``1 - `` that interval.
+    """
+    la = np.log(np.asarray(ratios_a, dtype=float))
+    lb = np.log(np.asarray(ratios_b, dtype=float))
+    d = la - lb
+    n = d.size
+    if n == 0:
+        return {"geometric_mean_ratio": None, "ratio_ci95": None, "improvement_ci95": None, "a_better": 0,
+                "a_worse": 0, "n": 0, "method": "no paired scenarios"}
+    rs = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(BOOTSTRAP_SPAWN_KEY, 1)))
+    idx = rs.integers(0, n, size=(n_resamples, n))
+    boot = np.exp(d[idx].mean(axis=1))
+    lo, hi = float(np.quantile(boot, 0.025)), float(np.quantile(boot, 0.975))
+    return {"geometric_mean_ratio": float(np.exp(d.mean())), "ratio_ci95": [lo, hi],
+            "improvement_ci95": [1.0 - hi, 1.0 - lo], "a_better": int(np.sum(d < -1e-12)),
+            "a_worse": int(np.sum(d > 1e-12)), "n": int(n),
+            "method": f"paired bootstrap of the geometric mean ratio over the held-out scenarios, "
+                      f"{n_resamples} resamples"}
