@@ -575,6 +575,66 @@ def failures_markdown(f: dict, meta: dict) -> str:
     return "\n".join(L)
 
 
+FOUR_LOOPS_HEADING = "## Four loops on the held-out set (issue 13)"
+
+
+def four_loops_markdown(rep: dict, command: str, res: dict) -> str:
+    """The four-loop table of a finished job's tuning_report.json (workbench/tune/report.py)."""
+    loops = (("hinf_alone", "H∞ alone"), ("mrac_alone", "MRAC alone"), ("paper", "hybrid, paper's e1, e2, t_p"),
+             ("tuned", "hybrid, tuned"))
+    ob = rep.get("objective", {})
+    L = [FOUR_LOOPS_HEADING, "", f"Command: `{command}`", "",
+         f"{res['machine']}; {res['date']}; load at the end {res['load']}; job wall time "
+         f"{rep.get('elapsed_s', float('nan')) / 60:.1f} min; {rep['train']} training, {rep['validate']} held-out "
+         f"scenarios of {ob.get('duration_s')} s, outside share {ob.get('outside_share')}; tuned: e1 = "
+         f"{rep['tuned']['e1']:.3g}, e2 = {rep['tuned']['e2']:.3g}, t_p = {rep['tuned']['t_p']:.3g} s, G_m "
+         f"{'tuned' if rep['tuned']['reference_model'].get('tuned') else 'as designed'}.", "",
+         "Isolation = acceleration RMS ratio / H∞ alone's on the same scenario (geometric mean over the held-out "
+         "scenarios; failed runs enter at the cost cap); below / above 8 Hz by the dominant disturbance frequency; "
+         "outside: plants drawn outside the [tuning] box.", "",
+         "| held-out | " + " | ".join(lab for _, lab in loops) + " |", "|---" * (len(loops) + 1) + "|"]
+
+    def g(x, key, sub="geometric_mean", fmt=".3f"):
+        v = x.get(key, {}).get(sub) if isinstance(x.get(key), dict) else x.get(key)
+        return "—" if v is None else format(v, fmt)
+    rows = [("isolation vs H∞, geometric mean", lambda x: g(x, "isolation_vs_hinf")),
+            ("isolation vs H∞, median", lambda x: g(x, "isolation_vs_hinf", "median")),
+            ("below 8 Hz (geometric mean)", lambda x: g(x, "isolation_vs_hinf_below_8hz")
+             + f" (n={x['isolation_vs_hinf_below_8hz']['n']})"),
+            ("above 8 Hz (geometric mean)", lambda x: g(x, "isolation_vs_hinf_above_8hz")
+             + f" (n={x['isolation_vs_hinf_above_8hz']['n']})"),
+            ("outside the box (geometric mean)", lambda x: g(x, "isolation_vs_hinf_outside")
+             + f" (n={x['isolation_vs_hinf_outside']['n']})"),
+            ("diverged / failed", lambda x: str(x["failed"])), ("runs at the cost cap", lambda x: str(x["n_at_cap"])),
+            ("runs amplifying (RMS ratio >= 1)", lambda x: str(x["n_amplified"])),
+            ("worst stroke max|x_r| (mm)", lambda x: "—" if x["worst_stroke_m"] is None
+             else f"{1e3 * x['worst_stroke_m']:.2f}"),
+            ("switches (mean / max)", lambda x: f"{x['mean_switches']:.2f} / {x['max_switches']}"),
+            ("MRAC share of time", lambda x: "—" if x["mrac_share"] is None else f"{x['mrac_share']:.3f}")]
+    for lab, fn in rows:
+        L.append(f"| {lab} | " + " | ".join(fn(rep[k]) for k, _ in loops) + " |")
+    L += ["", "Paired bootstrap (95 %) of the geometric mean isolation ratio:", "",
+          "| | all | below 8 Hz | above 8 Hz |", "|---|---|---|---|"]
+    for k, lab in (("tuned_vs_hinf", "tuned / H∞ alone"), ("tuned_vs_paper", "tuned / paper")):
+        cells = []
+        for band in ("all", "below_8hz", "above_8hz"):
+            b = rep[k][band]
+            cells.append("—" if b["geometric_mean_ratio"] is None else
+                         f"{b['geometric_mean_ratio']:.3f} [{b['ratio_ci95'][0]:.3f}, {b['ratio_ci95'][1]:.3f}]")
+        L.append(f"| {lab} | " + " | ".join(cells) + " |")
+    L += ["", f"Verdict (mean paired cost): {rep['verdict']}", ""]
+    return "\n".join(L)
+
+
+def splice_section(text: str, section: str, heading: str = FOUR_LOOPS_HEADING) -> str:
+    """``text`` with the section under ``heading`` replaced by ``section`` (appended if absent)."""
+    i = text.find(heading)
+    if i < 0:
+        return text.rstrip() + "\n\n" + section
+    j = text.find("\n## ", i + len(heading))
+    return text[:i] + section + ("" if j < 0 else text[j:])
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "tune.md"))
@@ -592,12 +652,23 @@ def main(argv=None) -> int:
                          "benchmarks/results/tune_relaxed.md")
     ap.add_argument("--full-max-min", type=float, default=30.0,
                     help="skip the full run when its estimate exceeds this many minutes")
+    ap.add_argument("--four-loops", default=None, metavar="JOBDIR",
+                    help="instead: the four-loop table of a finished job into --out (its own section)")
+    ap.add_argument("--command", default=None, help="with --four-loops: the command that ran the job")
     a = ap.parse_args(argv)
     import os
 
     res = {"machine": f"{platform.platform()}, {os.cpu_count()} CPUs, Python {platform.python_version()}",
            "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
            "load": " ".join(f"{x:.1f}" for x in os.getloadavg())}
+    if a.four_loops:
+        rep = json.loads((Path(a.four_loops) / "tuning_report.json").read_text())
+        cmd = a.command or f"python -m workbench.tune {rep['design_file']} --out {a.four_loops}"
+        sec = four_loops_markdown(rep, cmd, res)
+        out = Path(a.out)
+        out.write_text(splice_section(out.read_text() if out.exists() else "", sec))
+        print(sec)
+        return 0
     if a.failures:
         cands = None
         if a.failures_from:

@@ -83,8 +83,11 @@ def test_relaxed_converges_to_exact(setup):
     s = setup
     ex = exact_costs(s["D"], [s["sc"]], s["K"], Q, s["w"])[0]["cost"]
     err = [abs(s["model"].value(Q, k) - ex) / ex for k in (3.0e3, 1.0e4, 1.0e5)]
-    assert err[0] > err[1] > err[2]
-    assert err[2] < 1e-4
+    # with the issue-13 objective the wrong-controller time is a diagnostic (weight 0), so the
+    # relaxed "converged" indicator no longer enters the cost: past k = 1e4 the error sits at
+    # rounding level (measured 8e-6 at 3e3, 5e-12 at 1e4 and 1e5)
+    assert err[0] > err[1] and err[0] > err[2]
+    assert max(err[1:]) < 1e-4
 
 
 def test_gradient_matches_central_differences(setup):

@@ -41,8 +41,8 @@ Relaxations (sharpness ``k``, annealed by :mod:`workbench.tune.optimize`)
   the exact indicator equals the simulator's ``win_end`` row;
 * objective pieces: the switch indicator is ``|sigma_i - sigma_{i-1}|``
   (exact for 0/1 sigma), the bump of one switch is a log-sum-exp maximum
-  (sharpness ``k`` per volt) of ``|du|`` over the +-2 steps of
-  :func:`workbench.sim.metrics.control_jumps`, and "converged" is
+  (sharpness ``k`` per volt) of ``|d2u|`` over the +-2 steps of
+  :func:`workbench.sim.metrics.control_bumps` (second difference), and "converged" is
   ``sigmoid(k (tol - r) / tol)`` with ``r = max_i |theta_hat_i - theta_i| /
   |theta_i|``. The per-scenario cap at ``failure_cost`` is kept exact
   (``fmin``). The relaxed ``|du|`` is ``sqrt(du^2 + 1e-12)``.
@@ -362,12 +362,14 @@ class RelaxedModel:
             u, sig, xdd, zdd = Yb[0, :], Yb[1, :], Yb[2, :], Yb[3, :]
             m = ca.DM(self._data["masks"][b]).T
             rms = ca.sqrt(ca.sum2(m * xdd ** 2)) / ca.sqrt(ca.sum2(m * zdd ** 2))
-            du = ca.sqrt((u[:, 1:] - u[:, :-1]) ** 2 + 1e-12)                      # |du_i|, i = 1..N-1
+            dus = u[:, 1:] - u[:, :-1]                                              # du_i, i = 1..N-1
+            eps = 1e-30 if exact else 1e-12
+            d2 = ca.sqrt((dus[:, 1:] - dus[:, :-1]) ** 2 + eps)                     # |d2u_m|, m = 2..N-1
             dsig = ca.fabs(sig[:, 1:] - sig[:, :-1])                                # switch indicator at i
-            pad = ca.DM.zeros(1, 2)
-            dp = ca.horzcat(pad, du, pad)
+            # control_bumps (the objective's bump term): max |d2u_m| over m = k-2..k+2, m >= 2,
+            # at a switch step k = i + 1; dp's index j holds m = j - 1
+            dp = ca.horzcat(ca.DM.zeros(1, 3), d2, ca.DM.zeros(1, 2))
             n1 = N - 1
-            # control_jumps: max |du| over steps i-2..i+2 (du of step 0 is 0)
             M = dp[:, 0:n1]
             for j in range(1, 5):
                 M = ca.fmax(M, dp[:, j:j + n1])
