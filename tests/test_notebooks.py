@@ -31,8 +31,8 @@ def test_notebook_runs_in_a_kernel(path, tmp_path, monkeypatch):
 
 # As a script, 04 (Dask workers re-import the script: its __main__ guards) and 01 (the fastest, ~12 s:
 # the repository found from any working folder) run by default; 02 and 03 repeat what 01 tests
-# (no worker processes) at ~20 s and ~33 s and are marked slow. The kernel runs take ~15/20/28/55 s.
-SCRIPT_SLOW = {"02_robustness", "03_hybrid_simulation"}
+# (no worker processes) at ~20 s and ~33 s and are marked slow, as is 05 (no workers either). The kernel runs take ~15/20/28/55 s.
+SCRIPT_SLOW = {"02_robustness", "03_hybrid_simulation", "05_hybrid_vs_hinf"}
 SCRIPTS = [pytest.param(p, id=p.stem, marks=[pytest.mark.slow] if p.stem in SCRIPT_SLOW else [])
            for p in NOTEBOOKS]
 
