@@ -43,7 +43,7 @@ SMALL = os.environ.get("WORKBENCH_NB_SIZE", "full") == "small"
 # kernel's working folder (the repository or notebooks/) in Jupyter, where __file__ is not defined
 HERE = Path(__file__).resolve().parent if "__file__" in globals() else Path.cwd()
 ROOT = HERE if (HERE / "designs").exists() else HERE.parent
-size = dict(train=4, validate=4, candidates=4, duration_s=2.0) if SMALL else dict(train=32, validate=64, candidates=24, duration_s=4.0)
+size = dict(train=4, validate=4, candidates=4, duration_s=2.0) if SMALL else dict(train=32, validate=64, candidates=24, duration_s=12.0)
 TUNING = f"""
 [tuning]
 seed = 1
@@ -71,6 +71,63 @@ if __name__ == "__main__":
                                              "tasks_computed_this_run")}, indent=1, default=str)[:2000])
     assert report["tasks_computed_this_run"] == report["tasks_total"]
     assert report["tuned"]["e1"] < report["tuned"]["e2"]
+
+# %% [markdown]
+# ## Does the hybrid earn its place? The four loops on the held-out set
+#
+# Isolation relative to the H∞ controller alone on the same scenario (geometric mean of the
+# per-scenario ratios; < 1: better than H∞ alone), per band of the dominant disturbance frequency
+# and on the plants outside the `[tuning]` box, with the failures, the worst stroke and the MRAC's
+# share of time (`workbench/tune/report.py`).
+
+# %%
+LOOPS = ("hinf_alone", "mrac_alone", "paper", "tuned")
+if __name__ == "__main__":
+    keys = ("isolation_vs_hinf", "isolation_vs_hinf_below_8hz", "isolation_vs_hinf_above_8hz",
+            "isolation_vs_hinf_outside")
+    print(f"{'':28s}" + "".join(f"{k:>12s}" for k in LOOPS))
+    for key in keys:
+        vals = [report[k][key]["geometric_mean"] for k in LOOPS]
+        print(f"{key:28s}" + "".join(f"{'-':>12s}" if v is None else f"{v:12.3f}" for v in vals))
+    for key in ("failed", "n_at_cap", "worst_stroke_m", "mean_switches", "mrac_share"):
+        vals = [report[k][key] for k in LOOPS]
+        print(f"{key:28s}" + "".join(f"{'-':>12s}" if v is None else f"{v:12.4g}" for v in vals))
+    print("tuned / H-inf alone, 95 % interval:", report["tuned_vs_hinf"]["all"]["ratio_ci95"])
+    print("tuned / paper, 95 % interval:", report["tuned_vs_paper"]["all"]["ratio_ci95"])
+    assert report["hinf_alone"]["isolation_vs_hinf"]["geometric_mean"] == 1.0
+
+# %% [markdown]
+# The four loops side by side on one held-out jump scenario (time histories of the isolated
+# mass's acceleration and of the stroke x_r).
+
+# %%
+if __name__ == "__main__":
+    import matplotlib.pyplot as plt
+
+    from workbench import sim
+    from workbench.design.model import load
+    from workbench.design.tuning import tuning_spec
+    from workbench.tune import scenarios as tune_scenarios
+    from workbench.tune.controller import controller_or_builtin
+
+    d_tuned = load(out / "tuned_design.toml")
+    d_paper = load(design_file)
+    K, _ = controller_or_builtin(d_paper, log=lambda *a: None)
+    sc = sim.Scenario.from_spec(tune_scenarios.generate(tuning_spec(d_paper), d_paper.plant, 1, "validate", 0),
+                                d_paper.extra.get("environment"))
+    runs = {"H∞ alone": sim.simulate(d_paper, sc, controller=K, mode="hinf"),
+            "MRAC alone": sim.simulate(d_paper, sc, controller=K, mode="mrac"),
+            "hybrid, paper": sim.simulate(d_paper, sc, controller=K, mode="hybrid"),
+            "hybrid, tuned": sim.simulate(d_tuned, sc, controller=K, mode="hybrid")}
+    fig, ax = plt.subplots(2, 1, figsize=(9, 5), sharex=True)
+    for lab, r in runs.items():
+        ax[0].plot(r.t, r.series["xdd"], lw=0.7, label=f"{lab} (RMS ratio {r.metrics['rms_ratio']:.3f})")
+        ax[1].plot(r.t, 1e3 * r.series["x_r"], lw=0.7, label=lab)
+    ax[0].set_ylabel("x'' (m/s²)")
+    ax[1].set_ylabel("x_r (mm)")
+    ax[1].set_xlabel("t (s)")
+    ax[0].legend(fontsize=7)
+    plt.show()
 
 # %% [markdown]
 # ## Resume: the same command again computes nothing and gives the same numbers
