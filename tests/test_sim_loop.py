@@ -2,6 +2,7 @@
 faults, bad input, the casadi paths (issue items 7-12)."""
 
 import subprocess
+from dataclasses import replace
 import sys
 
 import control
@@ -11,8 +12,9 @@ import pytest
 from workbench.design.model import load
 from workbench.errors import ScenarioError
 from workbench.design.scenarios import DisturbanceSpec, EnvironmentSpec, FaultSpec, JumpSpec
-from workbench.sim import Scenario, simulate
+from workbench.sim import Scenario, simulate, simulate_batch
 from workbench.sim.engine import EXO_NAMES, Loop, loop_step
+from workbench.sim.step import SimSettings
 from workbench.sim.hinf_ctrl import builtin_controller
 from workbench.sim.ops import NUMPY, CasadiOps
 
@@ -226,3 +228,25 @@ def test_a_scenario_does_not_depend_on_its_batch():
         assert batch[0].metrics["switch_times_s"] == alone.metrics["switch_times_s"]
         assert np.nanmax(np.abs(batch[0].series["u"] - alone.series["u"])) <= tol
         assert len(batch[0].metrics["switch_times_s"]) >= 1          # the scenario exercises the supervisor
+
+
+def test_a_diverged_run_records_nan_after_divergence_not_its_frozen_state(design):
+    """After divergence the engine zeroes a row's state to keep the batch finite; those steps must
+    not appear as a trajectory (the failure report once read 'final estimates 0.0' from them)."""
+    sc = Scenario.from_design(design, "jump").with_(duration_s=1.0, jumps=(), metric_window_s=(0.5, 1.0))
+    d = sc.disturbance
+    quiet = sc.with_(disturbance=replace(d, amplitude_m_s2=tuple(1e-4 * a for a in d.amplitude_m_s2),
+                                         rms_m_s2=1e-4 * d.rms_m_s2), environment=EnvironmentSpec(
+        lvdt_noise_std_m=0.0, accel_noise_std_m_s2=0.0, bearing_disturbance_std_m=0.0))
+    tight = SimSettings(diverge_limit_m=2e-5)      # x_r reaches 20 µm within the first cycles
+    # the quiet row stays alive, so the batch keeps stepping after the loud row diverged
+    r, q = simulate_batch(design, [sc, quiet], controller=None, mode="mrac", settings=tight, backend="numpy")
+    assert q.status == "ok", q.status
+    assert r.status.startswith("diverged")
+    t_div = float(r.status.split("t = ")[1].split(" s")[0])
+    after = r.t > t_div + 1e-9
+    assert after.any() and np.all(np.isnan(r.series["b_hat"][after])) and np.all(np.isnan(r.series["u"][after]))
+    before = r.t < t_div - 0.05
+    assert np.all(np.isfinite(r.series["b_hat"][before]))
+    # the final estimates are the last ones the run really had, not the zeroed state
+    assert r.metrics["final_theta_hat"] and all(v != 0.0 for v in r.metrics["final_theta_hat"])

@@ -204,6 +204,12 @@ def run_batch(design, scenarios, K, *, mode="hybrid", bumpless=True, settings=Si
                 if record:
                     for n in OUT_NAMES:
                         outs[n][:, k] = o[n][0]
+        if record and not alive.all():
+            # a diverged row keeps stepping on its zeroed (frozen) state so the batch stays finite;
+            # what that produces is not a trajectory: its series stay NaN after the divergence,
+            # and metrics of the run (final estimates, ...) come from what it did before
+            for n in OUT_NAMES:
+                outs[n][~alive, k0:k1] = np.nan
         # divergence / garbage check at each chunk end
         bad = ~(np.all(np.isfinite(s["xp"]), axis=0) & np.all(np.isfinite(s["th"]), axis=0)
                 & np.all(np.isfinite(s["xK"]), axis=0) & np.all(np.isfinite(s["xC1"]), axis=0)) | \
