@@ -1,4 +1,5 @@
 import os
+import tempfile
 from pathlib import Path
 
 import matplotlib
@@ -6,6 +7,9 @@ import pytest
 
 matplotlib.use("Agg")
 os.environ.setdefault("MPLBACKEND", "Agg")
+# the controller cache of synthesize/simulate (workbench.cli.cache) goes to a folder of this test
+# session, never into the user's ~/.cache (subprocesses inherit it)
+os.environ.setdefault("WORKBENCH_CACHE_DIR", tempfile.mkdtemp(prefix="workbench-test-cache-"))
 
 ROOT = Path(__file__).resolve().parents[1]
 DESIGN = ROOT / "designs" / "zhang2005.toml"

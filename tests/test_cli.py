@@ -3,12 +3,15 @@
 import json
 import subprocess
 import sys
+from pathlib import Path
 
+import numpy as np
 import pytest
 
-from workbench.cli import synthesize
-
-from pathlib import Path
+from workbench.cli import cache, synthesize
+from workbench.cli import simulate as simulate_cli
+from workbench.design.model import load
+from workbench.sim.plots import envelope
 
 ROOT = Path(__file__).resolve().parents[1]
 DESIGN = ROOT / "designs" / "zhang2005.toml"
@@ -185,3 +188,71 @@ def test_exit_codes_defined_once():
             common.EXIT_FAILURE, common.EXIT_USAGE) == (0, 1, 2, 3, 4, 2)
     assert common.EXIT_FAILURE is pipeline.EXIT_FAILURE is synthesize.EXIT_FAILURE is tune.EXIT_FAILURE
     assert check.EXIT_CHECK_FAILED is common.EXIT_CHECK_FAILED
+
+
+# --- simulate reuses what exists (issue 15 item 2) --------------------------------------------
+GOLDEN_CONTROLLER = Path(__file__).resolve().parent / "golden" / "controller.json"
+
+
+def test_simulate_takes_a_synthesize_output_folder(tmp_path, design_path):
+    syn = tmp_path / "syn"
+    syn.mkdir()
+    (syn / "controller.json").write_bytes(GOLDEN_CONTROLLER.read_bytes())
+    out = tmp_path / "sim"
+    assert simulate_cli.main([str(design_path), "--scenario", "fig14", "--out", str(out), "--controller", str(syn),
+                              "--no-plots"]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["status"] == "ok" and m["controller_source"] == str(syn)
+    assert not list(out.glob("*.png"))          # --no-plots
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert simulate_cli.main([str(design_path), "--scenario", "fig14", "--out", str(out), "--controller",
+                              str(empty)]) == 2
+
+
+def test_simulate_reuses_the_cached_controller_and_no_cache_forces_synthesis(tmp_path, design_path, monkeypatch,
+                                                                              capsys):
+    monkeypatch.setenv("WORKBENCH_CACHE_DIR", str(tmp_path / "cache"))
+    design = load(design_path)
+    assert not cache.controller_path(design).exists()
+    # what synthesize leaves behind: its controller.json under the design's content hash
+    stored = cache.store_controller(design, GOLDEN_CONTROLLER)
+    assert stored == cache.controller_path(design) and stored.read_bytes() == GOLDEN_CONTROLLER.read_bytes()
+
+    def no_synthesis(*a, **k):
+        raise AssertionError("simulate synthesized although the cache holds this design's controller")
+
+    monkeypatch.setattr(simulate_cli, "run", no_synthesis)
+    out = tmp_path / "sim"
+    assert simulate_cli.main([str(design_path), "--scenario", "fig14", "--out", str(out), "--no-plots"]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["controller_source"].startswith("cache: ")
+    golden = json.loads((Path(__file__).resolve().parent / "golden" / "fig14.json").read_text())
+    assert m["rms_ratio"] == golden["rms_ratio"]         # the same controller as the golden run
+    calls = []
+    monkeypatch.setattr(simulate_cli, "run", lambda *a, **k: calls.append(1) or (_ for _ in ()).throw(
+        RuntimeError("synthesis stand-in failure")))
+    assert simulate_cli.main([str(design_path), "--scenario", "fig14", "--out", str(out), "--no-plots",
+                              "--no-cache"]) == 0
+    assert calls == [1]
+    assert json.loads((out / "metrics.json").read_text())["controller_source"].startswith("builtin stand-in")
+
+
+def test_synthesize_stores_its_controller_in_the_cache(tmp_path, design_path, monkeypatch):
+    monkeypatch.setenv("WORKBENCH_CACHE_DIR", str(tmp_path / "cache"))
+    out = tmp_path / "syn"
+    assert synthesize.main([str(design_path), "--out", str(out), "--quiet", "--no-plots", "--no-riccati",
+                                "--no-analysis", "--no-validate"]) == 0
+    cached = cache.controller_path(load(design_path))
+    assert cached.read_bytes() == (out / "controller.json").read_bytes()
+
+
+def test_envelope_keeps_peaks_and_time_order():
+    t = np.arange(40000) * 5e-4
+    y = np.sin(2 * np.pi * 3 * t)
+    y[12345], y[30001] = 9.0, -7.0
+    tt, yy = envelope(t, y, 4000)
+    assert len(tt) <= 4000 + 2 and yy.max() == 9.0 and yy.min() == -7.0
+    assert np.all(np.diff(tt) >= 0) and tt[0] == t[0]
+    short_t, short_y = envelope(t[:100], y[:100], 4000)
+    assert np.array_equal(short_y, y[:100])

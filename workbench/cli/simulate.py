@@ -4,11 +4,15 @@ Runs one named scenario of the design through :func:`workbench.sim.simulate`
 and writes ``DIR/metrics.json`` and ``DIR/<scenario>.png`` (atomically).
 
 ``--controller`` is a JSON file ``{"A", "B", "C", "D", "dt"}`` (``dt`` 0 or
-absent = continuous) with inputs ``(y1 = x-z, y2 = z'')``, or the word
-``builtin`` for the stand-in controller of
-:func:`workbench.sim.hinf_ctrl.builtin_controller`. Without it the CLI
-tries the synthesis pipeline (:func:`workbench.pipeline.run`) and falls back to ``builtin`` if synthesis does not give a verified
-controller (``metrics.json["controller_source"]`` says which).
+absent = continuous) with inputs ``(y1 = x-z, y2 = z'')``, a ``controller.json`` of
+``synthesize`` or the output folder that holds it, or the word ``builtin`` for the
+stand-in controller of :func:`workbench.sim.hinf_ctrl.builtin_controller`. Without it
+the CLI reuses the controller of the last ``synthesize`` of the same design content from
+the user's cache (:mod:`workbench.cli.cache`; ``--no-cache`` forces a new synthesis), else
+runs the synthesis pipeline (:func:`workbench.pipeline.run`, and caches its result), and
+falls back to ``builtin`` if synthesis does not give a verified controller
+(``metrics.json["controller_source"]`` says which). ``--no-plots`` skips the PNG; the plot
+shows at most :data:`PLOT_POINTS` samples per curve (min/max envelope).
 
 Exit codes: 0 ok, 2 bad design / scenario / controller file, 4 the
 simulation diverged or failed. ``--debug`` shows tracebacks.
@@ -28,6 +32,8 @@ from pathlib import Path
 import control
 import numpy as np
 
+from workbench.artefacts import atomic_write_json, statespace_to_dict
+from workbench.cli.cache import controller_path, store_controller
 from workbench.cli.common import EXIT_DESIGN, EXIT_FAILURE, EXIT_OK, debug_parent, report_error
 from workbench.design.model import load
 from workbench.errors import OK, DesignError, ScenarioError
@@ -38,7 +44,10 @@ from workbench.sim.plots import plot_fig8, plot_run
 from workbench.sim.scenario import Scenario
 from workbench.sim.sweep import rms_ratio_sweep
 
-__all__ = ["main", "build_parser", "load_controller", "write_atomic"]
+__all__ = ["main", "build_parser", "load_controller", "write_atomic", "PLOT_POINTS"]
+
+# samples per plotted curve: about what a screen's width shows (a 20 s run has 40 000)
+PLOT_POINTS = 4000
 
 
 def write_atomic(path: Path, data: bytes):
@@ -59,9 +68,15 @@ def load_controller(path):
     """The controller in the JSON file ``path`` as a ``control.StateSpace``.
 
     ``{"A", "B", "C", "D"[, "dt"]}``, or a ``controller.json`` of
-    ``python -m workbench.synthesize`` (its ``"discrete"`` entry is used);
-    anything else is a :class:`ValueError` naming the file.
+    ``python -m workbench.synthesize`` (its ``"discrete"`` entry is used), or the
+    ``synthesize`` output folder that holds one; anything else is a
+    :class:`ValueError` naming the file.
     """
+    if Path(path).is_dir():
+        if not (Path(path) / "controller.json").exists():
+            raise ValueError(f"--controller: folder {path} holds no controller.json "
+                             "(give a `python -m workbench.synthesize --out` folder or a controller file)")
+        path = Path(path) / "controller.json"
     try:
         d = json.loads(Path(path).read_text())
         if "A" not in d and "discrete" in d:
@@ -81,14 +96,40 @@ def load_controller(path):
 
 def _synthesize(design):
     """Lazy synthesis through the same pipeline as ``workbench.synthesize``:
-    the verified, reduced, discretized controller."""
+    the verified, reduced, discretized controller, stored in the user's cache."""
     try:
         res = run(design, riccati=False, analysis=False, validate=False)
     except Exception as exc:  # noqa: BLE001 - any synthesis failure -> fallback, reported
         return None, f"synthesis failed: {type(exc).__name__}: {exc}"
     if not res.ok:
         return None, f"synthesis failed: {res.failure}"
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "controller.json"
+        atomic_write_json(path, {name: statespace_to_dict(K) for name, K in res.controllers().items()})
+        store_controller(design, path)
     return res.K_implementable, "workbench.pipeline (LMI, reduced, discretized)"
+
+
+def _cached(design):
+    """The cached controller of this design's content, or None (absent or unreadable)."""
+    path = controller_path(design)
+    if not path.exists():
+        return None, None
+    try:
+        return load_controller(path), f"cache: {path} (the last synthesize of this design's content)"
+    except ValueError:
+        return None, None
+
+
+def _pyplot():
+    """matplotlib.pyplot with the file backend, imported only when a plot is drawn (an import of
+    a second or more that `--no-plots` runs never pay)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -100,6 +141,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--controller")
     ap.add_argument("--mode", choices=("hybrid", "hinf", "mrac"))
     ap.add_argument("--no-bumpless", action="store_true")
+    ap.add_argument("--no-cache", action="store_true",
+                    help="synthesize the controller even if the cache holds one for this design")
+    ap.add_argument("--no-plots", action="store_true", help="write metrics.json only")
     return ap
 
 
@@ -115,6 +159,8 @@ def main(argv=None) -> int:
         elif a.controller:
             K, src = load_controller(a.controller), a.controller
         else:
+            K, src = (None, None) if a.no_cache else _cached(design)
+        if K is None:
             K, why = _synthesize(design)
             src = why
             if K is None:
@@ -124,19 +170,18 @@ def main(argv=None) -> int:
     except (DesignError, ScenarioError, ValueError, TypeError) as exc:
         return report_error(f"{exc}", debug=a.debug, code=EXIT_DESIGN)
     try:
-        import matplotlib  # here, after the input checks: a bad input fails fast
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
         metrics = {"scenario": a.scenario, "controller_source": src}
+        fig = None
         if a.scenario == "fig8":
             freqs, ratios, status = rms_ratio_sweep(design, K, sc)
             metrics.update(status=status, sim_seconds=sc.duration_s * len(freqs) * 2, frequency_hz=freqs,
                            rms_ratio=ratios, switch_times_s=[], control_jump_at_switch_v=[],
                            rms_window_s=list(sc.window))
-            fig, ax = plt.subplots(figsize=(7, 4.5))
-            plot_fig8(freqs, ratios, ax=ax)
-            ax.set_title("Fig. 8: acceleration RMS ratio")
+            if not a.no_plots:
+                plt = _pyplot()
+                fig, ax = plt.subplots(figsize=(7, 4.5))
+                plot_fig8(freqs, ratios, ax=ax)
+                ax.set_title("Fig. 8: acceleration RMS ratio")
         else:
             kw = {}
             if a.mode:
@@ -148,13 +193,16 @@ def main(argv=None) -> int:
             metrics["status"] = r.status
             metrics["events"] = r.events
             metrics["mode"], metrics["bumpless"] = r.mode, r.bumpless
-            fig, axes = plt.subplots(5, 1, sharex=True, figsize=(9, 12))
-            plot_run(r, axes=axes, design=design)
-            axes[0].set_title(f"{a.scenario}: mode {r.mode}, bumpless {r.bumpless}")
-        buf = io.BytesIO()
-        fig.savefig(buf, format="png", dpi=110)
-        plt.close(fig)
-        write_atomic(out / f"{a.scenario}.png", buf.getvalue())
+            if not a.no_plots:
+                plt = _pyplot()
+                fig, axes = plt.subplots(5, 1, sharex=True, figsize=(9, 12))
+                plot_run(r, axes=axes, design=design, max_points=PLOT_POINTS)
+                axes[0].set_title(f"{a.scenario}: mode {r.mode}, bumpless {r.bumpless}")
+        if fig is not None:
+            buf = io.BytesIO()
+            fig.savefig(buf, format="png", dpi=110)
+            plt.close(fig)
+            write_atomic(out / f"{a.scenario}.png", buf.getvalue())
         metrics["wall_seconds"] = time.perf_counter() - t0
         write_atomic(out / "metrics.json", json.dumps(metrics, indent=2, default=float).encode())
     except (ScenarioError, ValueError) as exc:

@@ -27,6 +27,7 @@ from pathlib import Path
 
 from workbench import artefacts as rp
 from workbench.analysis.plots import plot_controller_bode, plot_singular_values
+from workbench.cli.cache import store_controller
 from workbench.cli.common import (EXIT_DESIGN, EXIT_FAILURE, EXIT_INFEASIBLE, EXIT_INTERRUPTED, EXIT_OK,
                                   debug_parent, report_error)
 from workbench.design.model import load
@@ -71,6 +72,9 @@ def write_outputs(res, out: Path, *, plots: bool = True) -> dict:
                         "z'' [m/s^2]; u = valve voltage [V]")
         rp.atomic_write_json(out / "controller.json", ctrl)
         artefacts["controller.json"] = rp.sha256_file(out / "controller.json")
+        if res.ok:
+            # the user's cache: `simulate` of the same design content reuses it (no re-synthesis)
+            store_controller(res.design, out / "controller.json")
     if plots and res.hinf is not None and res.hinf.K is not None:
         import matplotlib  # only when plotting: --no-plots runs never import it
 

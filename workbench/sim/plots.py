@@ -7,7 +7,36 @@ import numpy as np
 # matplotlib is imported by the plotting functions only: the simulator itself
 # (and the tuning workers that import it) never draws.
 
-__all__ = ["plot_fig8", "plot_run"]
+__all__ = ["plot_fig8", "plot_run", "envelope"]
+
+
+def envelope(t, y, max_points):
+    """``(t, y)`` reduced to at most about ``max_points`` samples that draw the same picture.
+
+    Consecutive samples are grouped in buckets of equal size; each bucket gives its minimum and
+    maximum (in the order they occur), placed at the bucket's first and last time, so peaks and
+    bursts survive (a plain stride would drop them). A bucket spans less than a pixel at
+    ``max_points`` of the order of a screen's width, so the placement is invisible. The times
+    depend only on ``len(t)`` and ``max_points``: every curve of a run gets the same ``t``.
+    Series with at most ``max_points`` samples are returned as they are.
+    """
+    t, y = np.asarray(t, float), np.asarray(y, float)
+    n = len(t)
+    if max_points is None or n <= max_points:
+        return t, y
+    per = int(np.ceil(2 * n / max_points))
+    m = n // per
+    tb, yb = t[:m * per].reshape(m, per), y[:m * per].reshape(m, per)
+    with np.errstate(invalid="ignore"):
+        i_lo = np.argmin(np.where(np.isnan(yb), np.inf, yb), axis=1)
+        i_hi = np.argmax(np.where(np.isnan(yb), -np.inf, yb), axis=1)
+    rows = np.arange(m)
+    lo, hi = yb[rows, i_lo], yb[rows, i_hi]
+    first = np.where(i_lo <= i_hi, lo, hi)
+    second = np.where(i_lo <= i_hi, hi, lo)
+    tt = np.column_stack([tb[:, 0], tb[:, -1]]).ravel()
+    yy = np.column_stack([first, second]).ravel()
+    return np.r_[tt, t[m * per:]], np.r_[yy, y[m * per:]]
 
 
 def plot_fig8(freq, ratios: dict, ax=None):
@@ -26,14 +55,16 @@ def plot_fig8(freq, ratios: dict, ax=None):
     return hs
 
 
-def plot_run(res, axes=None, design=None):
+def plot_run(res, axes=None, design=None, max_points=None):
     """Time histories of one run on 5 axes: accelerations, control, C_L1 input,
-    supervisor, estimates."""
+    supervisor, estimates. ``max_points`` limits each curve to about that many samples
+    (:func:`envelope`); None draws every sample."""
     import matplotlib.pyplot as plt
 
     if axes is None:
         _, axes = plt.subplots(5, 1, sharex=True, figsize=(9, 12))
-    t, s = res.t, res.series
+    t = envelope(res.t, res.t, max_points)[0]
+    s = {k: envelope(res.t, v, max_points)[1] for k, v in res.series.items() if np.shape(v) == np.shape(res.t)}
     h = []
     a = axes[0]
     h += a.plot(t, s["zdd"], lw=0.5, label="base z''")
