@@ -56,11 +56,19 @@ def _check_ranges(sc, tspec, plant):
     assert lo <= len(sc.jumps) <= hi
     times = [j.time_s for j in sc.jumps]
     assert times == sorted(times)
+    box = np.array([tspec.a1_range, tspec.a2_range, tspec.b_range])
+    nom = np.array([plant.a1, plant.a2, plant.b])
     for j in sc.jumps:
         assert tspec.jump_time_s[0] <= j.time_s <= tspec.jump_time_s[1] < sc.duration_s
-        assert tspec.a1_range[0] <= j.a1 <= tspec.a1_range[1] and j.a1 > 0
-        assert tspec.a2_range[0] <= j.a2 <= tspec.a2_range[1] and j.a2 > 0
-        assert tspec.b_range[0] <= j.b <= tspec.b_range[1] and j.b * plant.b > 0
+        th = np.array([j.a1, j.a2, j.b])
+        assert np.all(th > 0) and j.b * plant.b > 0
+        if scenarios.is_outside(sc):
+            # [tuning] outside_share: within outside_range x nominal, at least one parameter off the box
+            lo, hi = tspec.outside_range
+            assert np.all(th >= lo * nom * (1 - 1e-12)) and np.all(th <= hi * nom * (1 + 1e-12))
+            assert np.any((th < box[:, 0]) | (th > box[:, 1]))
+        else:
+            assert np.all((box[:, 0] <= th) & (th <= box[:, 1]))
     nom = np.array([plant.a1, plant.a2, plant.b])
     err = np.abs(np.array(sc.theta0) / nom - 1.0)
     assert np.all(err >= tspec.theta0_error[0] - 1e-12) and np.all(err <= tspec.theta0_error[1] + 1e-12)
