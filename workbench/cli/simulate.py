@@ -23,7 +23,6 @@ from __future__ import annotations
 import argparse
 import io
 import json
-import os
 import sys
 import tempfile
 import time
@@ -32,7 +31,7 @@ from pathlib import Path
 import control
 import numpy as np
 
-from workbench.artefacts import atomic_write_json, statespace_to_dict
+from workbench.artefacts import atomic_write_bytes, atomic_write_json, statespace_to_dict
 from workbench.cli.cache import controller_path, store_controller
 from workbench.cli.common import EXIT_DESIGN, EXIT_FAILURE, EXIT_OK, debug_parent, report_error
 from workbench.design.model import load
@@ -44,24 +43,10 @@ from workbench.sim.plots import plot_fig8, plot_run
 from workbench.sim.scenario import Scenario
 from workbench.sim.sweep import rms_ratio_sweep
 
-__all__ = ["main", "build_parser", "load_controller", "write_atomic", "PLOT_POINTS"]
+__all__ = ["main", "build_parser", "load_controller", "PLOT_POINTS"]
 
 # samples per plotted curve: about what a screen's width shows (a 20 s run has 40 000)
 PLOT_POINTS = 4000
-
-
-def write_atomic(path: Path, data: bytes):
-    """Write ``data`` to ``path`` through a temporary file in the same folder and a rename."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def load_controller(path):
@@ -202,9 +187,9 @@ def main(argv=None) -> int:
             buf = io.BytesIO()
             fig.savefig(buf, format="png", dpi=110)
             plt.close(fig)
-            write_atomic(out / f"{a.scenario}.png", buf.getvalue())
+            atomic_write_bytes(out / f"{a.scenario}.png", buf.getvalue())
         metrics["wall_seconds"] = time.perf_counter() - t0
-        write_atomic(out / "metrics.json", json.dumps(metrics, indent=2, default=float).encode())
+        atomic_write_bytes(out / "metrics.json", json.dumps(metrics, indent=2, default=float).encode())
     except (ScenarioError, ValueError) as exc:
         return report_error(f"{exc}", debug=a.debug, code=EXIT_DESIGN)
     except Exception as exc:  # noqa: BLE001 - any other failure of the run is exit status 4, one line
