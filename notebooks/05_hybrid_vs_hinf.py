@@ -43,6 +43,8 @@ from workbench.design.tuning import tuning_spec
 from workbench.pipeline import run
 from workbench.sim import Scenario, simulate_batch
 from workbench.tune import scenarios as S
+from workbench.tune.objective import dominant_frequency_hz
+from workbench.tune.statistics import geometric_mean
 
 SMALL = os.environ.get("WORKBENCH_NB_SIZE", "full") == "small"
 HERE = Path(__file__).resolve().parent if "__file__" in globals() else Path.cwd()
@@ -70,18 +72,8 @@ env = paper.extra.get("environment")
 scenarios = [Scenario.from_spec(sc, env) for sc in specs]
 
 
-def dominant_hz(spec):
-    """The disturbance's dominant frequency: the sine's, the largest multisine component's, or the
-    centre of the random band."""
-    d = spec.disturbance
-    if d.kind == "multisine":
-        return float(np.asarray(d.frequency_hz)[np.argmax(np.asarray(d.amplitude_m_s2))])
-    if d.kind == "sine":
-        return float(np.atleast_1d(d.frequency_hz)[0])
-    return float(np.mean(d.band_hz))
-
-
-f_dom = np.array([dominant_hz(sc) for sc in specs])
+# the tuning objective's own definition (sine, largest multisine component, centre of a random band)
+f_dom = np.array([dominant_frequency_hz(sc.disturbance) for sc in specs])
 results = {}
 for name, (design, mode) in LOOPS.items():
     out = []
@@ -94,8 +86,8 @@ diverged = {name: sum(not r.ok for r in out) for name, out in results.items()}
 
 
 def gmean(x):
-    x = x[np.isfinite(x)]
-    return float(np.exp(np.mean(np.log(x)))) if x.size else float("nan")
+    """Geometric mean of the runs that did not diverge (those are counted apart)."""
+    return geometric_mean(x[np.isfinite(x)])
 
 
 low = f_dom < 8.0
