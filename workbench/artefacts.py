@@ -25,7 +25,17 @@ _UMASK = os.umask(0)
 os.umask(_UMASK)
 
 __all__ = ["atomic_write_bytes", "atomic_write_text", "atomic_write_json", "atomic_savefig",
-           "statespace_to_dict", "statespace_from_dict", "to_jsonable", "sha256_file"]
+           "statespace_to_dict", "statespace_from_dict", "to_jsonable", "sha256_file", "user_cache_dir"]
+
+
+def user_cache_dir() -> Path:
+    """The user's cache folder (not created here): ``$WORKBENCH_CACHE_DIR``, else
+    ``$XDG_CACHE_HOME/workbench``, else ``~/.cache/workbench``. Shared by the controller cache
+    of the command-line tools and the compiled simulator's libraries."""
+    if os.environ.get("WORKBENCH_CACHE_DIR"):
+        return Path(os.environ["WORKBENCH_CACHE_DIR"])
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "workbench"
 
 
 @contextlib.contextmanager

@@ -10,21 +10,17 @@ name and renamed, so a reader never sees half a controller; a corrupt or foreign
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
-from workbench.artefacts import atomic_write_bytes
+from workbench.artefacts import atomic_write_bytes, user_cache_dir
 from workbench.design.model import design_hash
 
 __all__ = ["cache_dir", "controller_path", "store_controller"]
 
 
 def cache_dir() -> Path:
-    """The cache folder (not created here)."""
-    if os.environ.get("WORKBENCH_CACHE_DIR"):
-        return Path(os.environ["WORKBENCH_CACHE_DIR"])
-    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
-    return Path(base) / "workbench"
+    """The cache folder (not created here): :func:`workbench.artefacts.user_cache_dir`."""
+    return user_cache_dir()
 
 
 def controller_path(design) -> Path:
