@@ -11,7 +11,7 @@ import control
 import numpy as np
 import pytest
 
-from workbench.lti.freq import default_grid, frequency_response, resonances, transfer_matrix
+from workbench.lti.freq import default_grid, frequency_response, has_integrator, resonances, transfer_matrix
 
 
 @pytest.fixture
@@ -45,8 +45,20 @@ def test_default_grid_spans_the_dynamics_and_hits_resonances():
     G = control.ss(control.tf([wn ** 2], [1.0, 2 * z * wn, wn ** 2]) * control.tf([1.0], [1.0, 0.1]))
     w = default_grid(G)
     assert np.all(np.diff(w) > 0)
-    assert w[0] == pytest.approx(1e-2) and w[-1] == pytest.approx(1e2)   # |p| in [0.1, 7] -> 1e-1..1e1, ± 1 decade
+    # DC first, then a tail 3 decades below the log part (|p| in [0.1, 7] -> 1e-1..1e1, ± 1 decade)
+    assert w[0] == 0.0 and w[1] == pytest.approx(1e-5) and w[-1] == pytest.approx(1e2)
+    assert np.sum((w > 0) & (w < 1e-2)) == 6                  # two tail points a decade
     assert np.any(w == resonances(G)[0]) and resonances(G)[0] == pytest.approx(wn)
-    coarse = default_grid(G, 2000, decades=2, zeros=False, include_resonances=False)
+    coarse = default_grid(G, 2000, decades=2, zeros=False, include_resonances=False, dc=False, tail_decades=0)
     assert coarse.size == 2000 and coarse[0] == pytest.approx(1e-3) and coarse[-1] == pytest.approx(1e3)
-    assert np.all(default_grid(control.ss([], [], [], [[1.0]]), 5) == np.logspace(-2, 2, 5))
+    static = default_grid(control.ss([], [], [], [[1.0]]), 5, tail_decades=0)
+    assert static[0] == 0.0 and np.all(static[1:] == np.logspace(-2, 2, 5))
+
+
+def test_default_grid_leaves_out_dc_for_an_integrator():
+    """The response of 1/s is infinite at ω = 0: its grid stops at the tail instead."""
+    G = control.ss(control.tf([1.0], [1.0, 1.0, 0.0]))
+    assert has_integrator(G) and not has_integrator(control.ss(control.tf([1.0], [1.0, 1.0])))
+    w = default_grid(G)
+    assert w[0] == pytest.approx(1e-4) and np.all(np.isfinite(frequency_response(G, w)))
+    assert default_grid(control.ss(control.tf([1.0], [1.0, 1.0])))[0] == 0.0

@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import control
+from scipy.optimize import minimize_scalar
 
 from workbench.errors import SystemShapeError
 from workbench.analysis.margins import break_loop, disk_margin, loop_margins, robust_report
@@ -70,8 +71,14 @@ def test_mimo_disk_margin_and_loop_at_a_time():
     L = P * K
     w = np.logspace(-1, 3, 1001)
     d = disk_margin(L, w)
+    # the minimum of this textbook loop is at DC, below the given grid: the peak at the
+    # grid's bottom adds ω = 0, where the margin equals the closed form of the 2x2 μ
+    assert d.frequency == 0.0
+    assert np.isclose(d.alpha, 1.0 / mu2_diag(_s_minus_half(L, 0.0)), rtol=1e-6)
     a, _, _ = control.disk_margins(L, w)  # SLICOT AB13MD upper bound: same D-scaled bound
-    assert np.isclose(d.alpha, a, rtol=1e-4)
+    assert d.alpha < a * (1 - 1e-3)        # python-control on the grid alone is optimistic (0.2 %)
+    a0, _, _ = control.disk_margins(L, np.append(w, 0.0))
+    assert np.isclose(d.alpha, a0, rtol=1e-4)
     # loop-at-a-time on channel 0 equals the SISO loop built by closing channel 1 by hand
     L0 = break_loop(L, 0)
     I = control.ss([], [], [], [[1.0]])
@@ -139,3 +146,69 @@ def test_margin_results_say_whether_they_are_ok():
     assert good.ok and good.disk.ok and good.status == "ok"
     bad = disk_margin(control.tf([-2.0], [1.0, 1.0]))          # 1 + L = (s - 1)/(s + 1): S unstable
     assert not bad.ok and bad.status == "unstable" and bad.alpha == 0.0
+
+
+def mu2_diag(M):
+    """μ of a 2x2 matrix over two complex scalars, independently of workbench.analysis.mu:
+    for two complex blocks μ equals its D-scaled upper bound (Doyle 1982), minimized over
+    d in diag(d, 1) by a bounded scalar search after a coarse scan."""
+    def f(ld):
+        D = np.diag([np.exp(ld), 1.0])
+        return np.linalg.norm(D @ M @ np.linalg.inv(D), 2)
+    xs = np.linspace(-15, 15, 121)
+    k = int(np.argmin([f(x) for x in xs]))
+    r = minimize_scalar(f, bounds=(xs[max(k - 1, 0)], xs[min(k + 1, 120)]), method="bounded",
+                        options={"xatol": 1e-12})
+    return min(r.fun, f(xs[k]))
+
+
+def _s_minus_half(L, w):
+    L = control.ss(L)
+    n = L.ninputs
+    Lw = frequency_response(L, [w])[0]
+    return np.linalg.inv(np.eye(n) + Lw) - 0.5 * np.eye(n)
+
+
+def test_disk_margin_minimum_at_dc_siso():
+    """L = −0.99/(s + 1): S = (s + 1)/(s + 0.01) peaks at DC, |S(0) − ½| = 99.5, but the loop's
+    own pole (1 rad/s) put the old grid's bottom at 1e-2 rad/s, where |S − ½| ≈ 70.2: the
+    old margin was 42 % optimistic. The classical gain margin is at DC too (1/0.99), which
+    the crossings of Im L on a grid without DC never see."""
+    L = control.tf([-0.99], [1.0, 1.0])
+    d = disk_margin(L)
+    assert d.frequency == 0.0 and np.isclose(d.alpha, 1 / 99.5, rtol=1e-12)
+    dense = np.concatenate([[0.0], np.logspace(-8, 4, 20001)])
+    ref = np.max(np.abs(frequency_response(control.feedback(1, L), dense)[:, 0, 0] - 0.5))
+    assert np.isclose(d.alpha, 1 / ref, rtol=1e-12)
+    old = 1 / np.max(np.abs(frequency_response(control.feedback(1, L), np.logspace(-2, 2, 2000))[:, 0, 0] - 0.5))
+    assert old > 1.4 * d.alpha                      # what the grid without DC reported
+    m = loop_margins(L)
+    assert m.closed_loop_stable and m.phase_crossover == 0.0
+    assert np.isclose(m.gain_margin_db, 20 * np.log10(1 / 0.99), rtol=1e-12)
+    assert m.disk.gain_margin_db <= m.gain_margin_db + 1e-12
+
+
+def test_disk_margin_minimum_at_dc_mimo():
+    """A coupled two-input loop whose weakest channel peaks at DC, below its poles: the μ
+    path must include ω = 0 and agree with the independent 2x2 μ there."""
+    s = control.tf("s")
+    L = control.ss(control.append(control.ss(-0.99 / (s + 1)), control.ss(2 / (s + 1))))
+    L = control.ss(L.A, L.B, L.C, 0) + control.ss(control.tf([[[0.0], [0.1]], [[0.0], [0.0]]],
+                                                            [[[1.0], [1.0, 1.0]], [[1.0], [1.0]]]))
+    d = disk_margin(L)
+    assert d.method == "mu" and d.frequency == 0.0
+    assert np.isclose(d.alpha, 1.0 / mu2_diag(_s_minus_half(L, 0.0)), rtol=1e-5)
+    # no frequency of a dense grid has a larger μ (within the bound's tolerance)
+    dense = np.logspace(-8, 3, 200)
+    worst = max(mu2_diag(_s_minus_half(L, w)) for w in dense)
+    assert 1.0 / d.alpha >= worst * (1 - 1e-5)
+
+
+def test_disk_margin_integrator_default_grid():
+    """A loop with an integrator: L has a pole at 0 but S does not, so S(0) = 0 is evaluated
+    and α is the closed form 2 of L = 1/s (|S − ½| = ½ on [0, ∞])."""
+    d = disk_margin(control.tf([1.0], [1.0, 0.0]))
+    assert np.isclose(d.alpha, 2.0, rtol=1e-12)
+    m = loop_margins(control.tf([4.0], [1.0, 1.0, 0.0]))
+    gm, pm, wpc, wgc = control.margin(control.tf([4.0], [1.0, 1.0, 0.0]))
+    assert np.isclose(m.phase_margin_deg, pm, rtol=1e-9) and m.gain_margin_db == np.inf

@@ -373,7 +373,9 @@ def dk_iteration(P, nmeas: int, ncon: int, blocks, *, max_iter: int = 6, fit_ord
     elif fallback is not None and not callable(fallback):
         raise SystemShapeError(f"fallback must be 'auto', None or a callable, got {fallback!r}")
     synth_options = dict(synth_options or {})
-    omega = default_grid(P, 80) if omega is None else np.asarray(omega, float)
+    # the D fits work in log ω over the dynamics: no DC point, no tail (the reported μ of the
+    # result is re-analysed on it too; report.analyze gives the H∞ loop its own DC-up grid)
+    omega = default_grid(P, 80, dc=False, tail_decades=0) if omega is None else np.asarray(omega, float)
     m = len(bs.blocks)
     Ps, fits = P, [None] * m
     gamma_bound, fit_peak, fit_err = np.nan, np.nan, np.nan

@@ -28,7 +28,7 @@ from scipy.optimize import brentq, minimize_scalar
 from workbench.analysis.blocks import Block, BlockStructure, as_block_structure
 from workbench.analysis.mu import MuResult, mu_bounds
 from workbench.errors import OK, OK_STATUSES, UNSTABLE, SystemShapeError
-from workbench.lti.freq import default_grid, frequency_response
+from workbench.lti.freq import default_grid, frequency_response, has_integrator
 from workbench.lti.norms import is_stable
 
 __all__ = ["LoopMargins", "loop_margins", "classical_margins", "break_loop", "disk_margin", "DiskMargin",
@@ -147,13 +147,53 @@ def _disk_from_alpha(alpha, w, method):
                       method=method)
 
 
-def _grid(L, omega):
-    """``omega``, or the margins' grid: dense (2000 points) and two decades beyond the
-    loop's poles, so every crossing is bracketed before it is refined; poles within 1e-9
-    of the origin are integrators and do not stretch it."""
+#: Decades the margins' default grid reaches beyond the loop's and the closed loop's poles
+#: (above the fastest; below the slowest the tail of :func:`default_grid` adds its decades).
+GRID_DECADES = 2
+#: Log points of the margins' default grid.
+GRID_POINTS = 2000
+
+
+def _grid(L, omega, S=None):
+    """``omega``, or the margins' grid: ω = 0, then dense (2000 log points) from well below the
+    slowest to two decades beyond the fastest pole of the loop ``L`` *and* of the closed loop
+    ``S`` (a slow closed-loop pole, e.g. of a loop with ``L(0)`` near −1, is where ``S`` peaks;
+    the loop's own poles would not show it), so every crossing is bracketed before it is
+    refined. Poles within 1e-9 of the origin are integrators and do not stretch it; ω = 0 is
+    kept for them too (``S`` is finite there; ``L`` itself is then evaluated at ω > 0 only)."""
     if omega is not None:
         return np.asarray(omega, float).ravel()
-    return default_grid(L, 2000, decades=2, zeros=False, include_resonances=False, min_magnitude=1e-9)
+    sys = L if S is None else control.append(control.ss(L), control.ss(S))
+    w = default_grid(sys, GRID_POINTS, decades=GRID_DECADES, zeros=False, include_resonances=False,
+                     min_magnitude=1e-9, dc=False)
+    return np.concatenate([[0.0], w])
+
+
+def _sensitivity(L):
+    """``S = (I + L)^{-1}`` of a square loop."""
+    n = L.ninputs
+    return control.feedback(control.ss([], [], [], np.eye(n)), L)
+
+
+def _refine_peak(fun, w, k):
+    """The largest ``fun(ω)`` near grid point ``k``: a bounded scalar search between its
+    neighbours (in log ω, or in ω when the left neighbour is DC), the upper end pushed a decade
+    out when the peak is the grid's last point. Returns ``(ω, value)``."""
+    a = w[max(k - 1, 0)]
+    b = w[k + 1] if k + 1 < len(w) else 10.0 * w[k]
+    best_w, best = w[k], fun(w[k])
+    if not b > a:
+        return best_w, best
+    if a > 0:
+        r = minimize_scalar(lambda lw: -fun(np.exp(lw)), bounds=(np.log(a), np.log(b)), method="bounded",
+                            options={"xatol": 1e-10})
+        x = float(np.exp(r.x))
+    else:
+        r = minimize_scalar(lambda x: -fun(x), bounds=(0.0, b), method="bounded", options={"xatol": 1e-12 * b})
+        x = float(r.x)
+    if -r.fun > best:
+        best_w, best = x, -r.fun
+    return best_w, best
 
 
 def disk_margin(L, omega=None) -> DiskMargin:
@@ -164,8 +204,11 @@ def disk_margin(L, omega=None) -> DiskMargin:
     L : control.StateSpace or TransferFunction
         Loop transfer (square).
     omega : array, optional
-        Frequency grid; for SISO the worst grid point is refined by a bounded
-        scalar search between its neighbours.
+        Frequency grid (used as given). Default: ω = 0, a tail five decades below the
+        slowest pole of ``L`` and of ``S = (I + L)^{-1}``, and 2000 log points up to two
+        decades beyond the fastest (:func:`workbench.lti.freq.default_grid`). A loop with an
+        integrator is no exception: ``S`` has no pole at the origin (``S(0)`` is finite, 0 in
+        the integrating channel), so ω = 0 is evaluated on ``S`` as every other point.
 
     Returns
     -------
@@ -174,33 +217,43 @@ def disk_margin(L, omega=None) -> DiskMargin:
     Notes
     -----
     SISO: :math:`α = 1/\max_ω |S − ½|`; MIMO: :math:`α = 1/\max_ω μ_Δ(S − I/2)`
-    with Δ = diag(δ_1, ..., δ_n), δ_i complex (μ upper bound, so α is a
-    guaranteed lower bound on the true disk margin on the grid).
+    with Δ = diag(δ_1, ..., δ_n), δ_i complex.
+
+    *Over what set the result holds*: the maximum is taken over the grid, ω → ∞
+    (``S(∞) = (I + D_L)^{-1}``) and refinements of the grid's peak: SISO, a bounded scalar
+    search between the peak's neighbours (from DC when the peak is at ω = 0, a decade beyond
+    the grid when it is at its upper end); MIMO, the adaptive grid of
+    :func:`~workbench.analysis.mu.mu_bounds` around every local maximum. Since the μ value
+    used is an upper bound, α is a guaranteed lower bound on the disk margin *restricted to
+    those frequencies*; between grid points it is not certified (a peak narrower than the
+    grid spacing that the refinement does not find could lower the true margin). With the
+    default grid a DC minimum is always seen, and a minimum below the grid's lowest
+    nonzero point is within the tail's relative resolution (see ``tail_decades`` of
+    :func:`~workbench.lti.freq.default_grid`) of the DC value.
     """
     L = control.ss(L)
     if L.ninputs != L.noutputs:
         raise SystemShapeError(f"the loop must be square, got {L.noutputs}x{L.ninputs}")
     n = L.ninputs
-    I = control.ss([], [], [], np.eye(n))
-    S = control.feedback(I, L)
+    S = _sensitivity(L)
     if not is_stable(S):
         return _disk_from_alpha(0.0, np.nan, "unstable")
-    w = _grid(L, omega)
-    F = frequency_response(S, w) - 0.5 * np.eye(n)
+    w = np.unique(_grid(L, omega, S))
+    S_inf = np.asarray(S.D, float) - 0.5 * np.eye(n)
     if n == 1:
-        mag = np.abs(F[:, 0, 0])
+        mag = np.abs(frequency_response(S, w)[:, 0, 0] - 0.5)
         k = int(np.argmax(mag))
-        best_w, best = w[k], mag[k]
-        a, b = w[max(k - 1, 0)], w[min(k + 1, len(w) - 1)]
-        if b > a:
-            f = lambda lw: -abs(frequency_response(S, [np.exp(lw)])[0, 0, 0] - 0.5)
-            r = minimize_scalar(f, bounds=(np.log(max(a, 1e-300)), np.log(b)), method="bounded",
-                                options={"xatol": 1e-10})
-            if -r.fun > best:
-                best_w, best = float(np.exp(r.x)), -r.fun
+        best_w, best = _refine_peak(lambda x: abs(frequency_response(S, [x])[0, 0, 0] - 0.5), w, k)
+        if abs(S_inf[0, 0]) > best:
+            best_w, best = np.inf, abs(S_inf[0, 0])
         return _disk_from_alpha(np.inf if best == 0 else 1.0 / best, best_w, "siso")
-    res = mu_bounds(F, [(1, 1)] * n, w)
-    return _disk_from_alpha(np.inf if res.peak_upper == 0 else 1.0 / res.peak_upper, res.peak_omega, "mu")
+    Sh = S - control.ss([], [], [], 0.5 * np.eye(n))
+    res = mu_bounds(Sh, [(1, 1)] * n, w, include_resonances=False)
+    best, best_w = res.peak_upper, res.peak_omega
+    at_inf = mu_bounds(S_inf, [(1, 1)] * n)
+    if at_inf.peak_upper > best:
+        best, best_w = at_inf.peak_upper, np.inf
+    return _disk_from_alpha(np.inf if best == 0 else 1.0 / best, best_w, "mu")
 
 
 def classical_margins(L, omega):
@@ -215,6 +268,13 @@ def classical_margins(L, omega):
     ``|L(jω)| = 1`` (phase margin ``180° + ∠L``) and ``Im L(jω) = 0`` with
     ``Re L < 0`` (gain margin ``1/|L|``).
 
+    The real axis is also met at the two ends of the Nyquist curve: at ω = 0 (when ``L`` has
+    no integrator and ``omega`` contains 0) and at ω → ∞ (``L(∞) = D``); where ``L(0)`` or
+    ``D`` is negative it is a phase crossover too (gain margin ``1/|L(0)|`` at
+    ``ω_pc = 0``, ``1/|D|`` at ``ω_pc = inf``). A loop with an integrator is evaluated at
+    ``ω > 0`` only. The margins are those of the crossings bracketed on ``omega`` (a sign
+    change between neighbours) plus the two ends.
+
     Returns
     -------
     (gm, pm_deg, w_pc, w_gc)
@@ -222,21 +282,30 @@ def classical_margins(L, omega):
         ``pm_deg`` in degrees (``inf`` when |L| never crosses 1).
     """
     w = np.asarray(omega, float)
-    Lw = frequency_response(L, w)[:, 0, 0]
+    Lss = control.ss(L)
+    if has_integrator(Lss, 1e-9):
+        w = w[w > 0]
+    Lw = frequency_response(Lss, w)[:, 0, 0]
 
     def Lof(x):
-        return frequency_response(L, [x])[0, 0, 0]
+        return frequency_response(Lss, [x])[0, 0, 0]
 
     def roots(fun, vals):
         out = []
         for k in np.nonzero(np.sign(vals[:-1]) * np.sign(vals[1:]) < 0)[0]:
+            lo = np.log(w[k]) if w[k] > 0 else np.log(w[k + 1]) - 40.0
             try:
-                out.append(brentq(lambda lw: fun(np.exp(lw)), np.log(w[k]), np.log(w[k + 1]), xtol=1e-13))
+                out.append(brentq(lambda lw: fun(np.exp(lw)), lo, np.log(w[k + 1]), xtol=1e-13))
             except ValueError:
                 continue
         return [float(np.exp(r)) for r in out]
 
     gm, wpc = np.inf, np.nan
+    ends = [(float(x), complex(v)) for x, v in zip(w[w == 0], Lw[w == 0])]
+    ends.append((np.inf, complex(np.asarray(Lss.D, float)[0, 0])))
+    for x, Lx in ends:
+        if Lx.real < 0 and 1.0 / abs(Lx) < gm:
+            gm, wpc = 1.0 / abs(Lx), x
     for x in roots(lambda x: Lof(x).imag, Lw.imag):
         Lx = Lof(x)
         if Lx.real < 0 and 1.0 / abs(Lx) < gm:
@@ -261,7 +330,9 @@ def loop_margins(L, *, channel: int | None = None, omega=None) -> LoopMargins:
     channel : int, optional
         Input channel broken for a MIMO loop (loop-at-a-time, others closed).
     omega : array, optional
-        Grid for the disk margin and its cross-check.
+        Grid for the classical and disk margins and the cross-check (used as given).
+        Default: ω = 0, a tail below the slowest pole of the loop and the closed loop,
+        2000 log points to two decades beyond the fastest (see :func:`disk_margin`).
 
     Returns
     -------
@@ -286,15 +357,18 @@ def loop_margins(L, *, channel: int | None = None, omega=None) -> LoopMargins:
         if channel not in (None, 0):
             raise SystemShapeError(f"a SISO loop has only channel 0, got {channel}")
         Lj, channel = L, None
-    w = _grid(Lj, omega)
+    one = control.ss([], [], [], [[1.0]])
+    Lj = control.ss(Lj)
+    Sj = control.feedback(one, Lj)
+    stable = bool(is_stable(Sj))
+    w = _grid(Lj, omega, Sj if stable else None)
     gm, pm, wpc, wgc = classical_margins(Lj, w)
     gm_db = float(np.inf if (gm is None or not np.isfinite(gm)) else 20 * np.log10(gm))
     pm = float(np.inf if (pm is None or not np.isfinite(pm)) else pm)
     dm = disk_margin(Lj, w)
-    one = control.ss([], [], [], [[1.0]])
-    stable = bool(is_stable(control.feedback(one, Lj)))
     try:
-        a, g, p = control.disk_margins(Lj, w)
+        # python-control evaluates L itself: not at the DC point of an integrating loop
+        a, g, p = control.disk_margins(Lj, w[w > 0] if has_integrator(Lj, 1e-9) else w)
         cross = {"alpha": float(a), "gm_db": float(g), "pm_deg": float(p)}
     except Exception as exc:  # pragma: no cover - evidence only
         cross = {"error": repr(exc)}

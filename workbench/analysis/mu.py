@@ -23,9 +23,12 @@ from workbench.analysis.blocks import Block, BlockStructure, as_block_structure,
 from workbench.analysis.mu_lower import certify, power_lower, real_search
 from workbench.analysis.mu_upper import fast_upper_bound, hermitian_sqrt, mu_upper_lmi
 from workbench.errors import GAP, GRID_NOT_CONVERGED, OK, OK_STATUSES, SystemShapeError
-from workbench.lti.freq import default_grid, frequency_response, resonances
+from workbench.lti.freq import default_grid, frequency_response, has_integrator, resonances
 
-__all__ = ["MuResult", "mu_bounds"]
+__all__ = ["MuResult", "mu_bounds", "END_DECADES"]
+
+#: Decades the adaptive grid may push an open end out when the peak sits on it.
+END_DECADES = 3.0
 
 
 @dataclass(frozen=True)
@@ -252,9 +255,11 @@ def mu_bounds(system_or_response, blocks, omega=None, *, rtol: float = 1e-4, ada
     blocks : BlockStructure, list of Block, or mussv list of (r, c)
         Uncertainty structure; M must be ``Σc × Σr``.
     omega : array_like, optional
-        Frequencies (rad/s).  For a system: the initial grid (default: a
-        log grid spanning the poles/zeros ± one decade plus every lightly
-        damped resonance).  For an array: labels of its frequencies.
+        Frequencies (rad/s).  For a system: the initial grid (default:
+        :func:`workbench.lti.freq.default_grid`: ω = 0 unless the system has
+        a pole there, a sparse tail three decades below a log grid that spans
+        the poles/zeros ± one decade, and every lightly damped resonance).
+        For an array: labels of its frequencies.
     rtol : float
         Adaptive grid: refinement stops when the peak upper bound changes by
         less than ``rtol`` (relative) between two rounds.
@@ -264,7 +269,11 @@ def mu_bounds(system_or_response, blocks, omega=None, *, rtol: float = 1e-4, ada
         and the vertex of the parabola through the three points; the grid is
         converged when the peak changed by less than ``rtol`` in the last
         round *and* both neighbours of every refined maximum are within
-        ``rtol`` of it (the peak is resolved, not just unchanged).
+        ``rtol`` of it (the peak is resolved, not just unchanged).  A maximum
+        at the grid's top (or at a bottom above DC) pushes that end out half
+        a decade a round, up to :data:`END_DECADES` decades; a maximum at a
+        bottom above DC adds ω = 0 itself (unless the system has a pole there,
+        then the bottom moves down like the top).
     include_resonances : bool
         Add the natural frequencies of lightly damped poles (ζ < 0.5) of a
         system that lie inside a user-given ``omega`` range.
@@ -290,8 +299,13 @@ def mu_bounds(system_or_response, blocks, omega=None, *, rtol: float = 1e-4, ada
     :math:`\underline μ = ρ(MΔ̃)/σ̄(Δ̃)` for the Δ̃ found by power iteration
     (complex) or real-perturbation search (real blocks); the Δ = Δ̃/λ is
     checked to satisfy det(I − MΔ) ≈ 0.  ``upper ≥ lower`` is asserted.
-    The peak values are maxima over the (refined) grid, not a guaranteed
-    supremum over all frequencies.
+    *Over what set the bounds hold*: ``upper`` and ``lower`` bound μ at each
+    grid point, so ``peak_lower`` is a certified lower bound on
+    :math:`\sup_ω μ`, while ``peak_upper`` bounds μ on the evaluated points
+    only (ω = 0 included with the default grid, the adaptive refinements
+    around every resolved local maximum); it is not a certified bound
+    between grid points (a peak narrower than the refined spacing could be
+    missed).
     """
     bs = as_block_structure(blocks)
     if method not in ("auto", "fast", "lmi"):
@@ -330,6 +344,9 @@ def mu_bounds(system_or_response, blocks, omega=None, *, rtol: float = 1e-4, ada
         converged = False
         prev_peak = data["upper"].max()
         calm = 0
+        top_limit = float(omega[-1]) * 10 ** END_DECADES
+        bottom_limit = float(omega[0]) / 10 ** END_DECADES if omega[0] > 0 else np.inf
+        dc_ok = not has_integrator(ss)
         for n_ref in range(1, max_refine + 1):
             up = data["upper"]
             lo_sorted = omega
@@ -343,6 +360,22 @@ def mu_bounds(system_or_response, blocks, omega=None, *, rtol: float = 1e-4, ada
             lw = np.log(np.maximum(lo_sorted, 1e-300))
             new_w, warm = [], []
             resolved = True
+            # a maximum at an open end of the grid (its top, or a bottom above DC) may lie
+            # beyond it: push that end out half a decade a round, up to END_DECADES in all
+            if cand and cand[0] == len(up) - 1 and omega[-1] < top_limit:
+                new_w.append(float(omega[-1]) * 10 ** 0.5)
+                warm.append(cand[0])
+                resolved = False
+            if cand and cand[0] == 0 and omega[0] > 0:
+                # the bottom end: DC itself when the response is finite there, else downwards
+                if dc_ok:
+                    new_w.append(0.0)
+                    warm.append(0)
+                    resolved = False
+                elif omega[0] > bottom_limit:
+                    new_w.append(float(omega[0]) / 10 ** 0.5)
+                    warm.append(0)
+                    resolved = False
             for k in cand:
                 nb = [j for j in (k - 1, k + 1) if 0 <= j < len(up)]
                 if min(up[j] for j in nb) < up[k] * (1 - rtol):
@@ -394,8 +427,10 @@ def mu_bounds(system_or_response, blocks, omega=None, *, rtol: float = 1e-4, ada
             calm = calm + 1 if change < rtol else 0
         if not converged:
             notes.append(f"adaptive grid stopped after max_refine={max_refine} rounds")
-        if int(np.argmax(data["upper"])) in (0, len(omega) - 1):
-            notes.append("the peak is at an end of the frequency grid: widen omega")
+        kmax = int(np.argmax(data["upper"]))
+        if kmax == len(omega) - 1 or (kmax == 0 and omega[0] > 0):
+            notes.append("the peak is at an open end of the frequency grid (pushed out by "
+                         f"{END_DECADES:g} decades at most): widen omega")
     upper, lower = data["upper"], data["lower"]
     viol = lower > upper * (1 + 1e-8) + 1e-12
     if np.any(viol):

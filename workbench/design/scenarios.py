@@ -9,14 +9,19 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from workbench.errors import DesignError
 from workbench.design.schema import join, number, string, table
 
-__all__ = ["EnvironmentSpec", "DisturbanceSpec", "JumpSpec", "FaultSpec", "ScenarioSpec",
-           "parse_environment", "parse_scenarios", "parse_scenario"]
+__all__ = ["EnvironmentSpec", "DisturbanceSpec", "JumpSpec", "FaultSpec", "ScenarioSpec", "TruthComponent",
+           "TruthSpec", "parse_environment", "parse_scenarios", "parse_scenario", "parse_truth", "TRUTH_KINDS"]
 
 MODES = ("hybrid", "hinf", "mrac")
 DISTURBANCE_KINDS = ("sine", "multisine", "random", "sweep")
+# truth-plant components (issue 14): the LTI ones multiply the model plant, G_p(s) T(s)
+TRUTH_LTI_KINDS = ("random", "valve", "delay", "mode", "delta")
+TRUTH_KINDS = TRUTH_LTI_KINDS + ("quantization",)
 
 
 @dataclass(frozen=True)
@@ -29,6 +34,10 @@ class EnvironmentSpec:
     bearing_disturbance_std_m: float = 0.0
     # scenarios the synthesis pipeline's validate_controller runs by default
     validation_scenarios: tuple = ("fig14", "jump")
+    # issue 14: size ||Delta||_inf of the randomized truth plants G_p (1 + W_Delta Delta) the
+    # synthesis pipeline's validation draws (1: the design's uncertainty set, Eq. 16), and how many
+    delta_scale: float = 1.0
+    monte_carlo_draws: int = 8
 
 
 @dataclass(frozen=True)
@@ -70,6 +79,104 @@ FAULT_KINDS = ("nan", "drop")
 
 
 @dataclass(frozen=True)
+class TruthComponent:
+    """One factor of a truth plant beyond the model (issue 14).
+
+    The simulated plant is ``G_p(s) T(s)`` with ``T`` the product of the LTI
+    components (input side: ``T`` acts on the valve voltage, so the model's
+    phase-variable states keep their meaning), which is the model times
+    ``1 + W_Delta Delta`` with ``Delta = (T - 1) / W_Delta`` (Eq. 16):
+
+    * ``random``: ``T = 1 + W_Delta Delta``, ``Delta`` a seeded random stable
+      real-rational function of McMillan degree ``order`` scaled to
+      ``||Delta||_inf = delta_scale``; its poles' natural frequencies are
+      log-uniform in ``band_hz``;
+    * ``valve``: servo-valve lag ``w^2 / (s^2 + 2 zeta w s + w^2)``,
+      ``w = 2 pi bandwidth_hz``, ``zeta = damping``;
+    * ``delay``: transport delay ``delay_s`` by its ``pade_order`` Pade approximant;
+    * ``mode``: lightly damped structural mode, a fraction ``gain`` of the
+      motion through ``w^2 / (s^2 + 2 zeta w s + w^2)`` (``w = 2 pi frequency_hz``):
+      ``T = 1 - gain + gain w^2 / (...)`` (DC gain 1, peak ~ gain / (2 zeta));
+    * ``delta``: an explicit ``Delta`` (``A, B, C, D`` of a stable SISO system),
+      ``T = 1 + W_Delta Delta`` (the worst case of :mod:`workbench.analysis.worst_case`);
+    * ``quantization``: sensor quantization (not LTI): the LVDT sample rounded
+      to ``lvdt_lsb_m``, the accelerometer's to ``accel_lsb_m_s2`` (0: none).
+    """
+
+    kind: str
+    delta_scale: float = 0.0
+    order: int = 2
+    seed: int = 0
+    band_hz: tuple = (1.0, 500.0)
+    bandwidth_hz: float = 0.0
+    damping: float = 0.0
+    delay_s: float = 0.0
+    pade_order: int = 2
+    frequency_hz: float = 0.0
+    gain: float = 0.0
+    A: tuple = ()
+    B: tuple = ()
+    C: tuple = ()
+    D: tuple = ()
+    lvdt_lsb_m: float = 0.0
+    accel_lsb_m_s2: float = 0.0
+
+    def describe(self) -> dict:
+        """The keys that define this component (JSON-safe), for ``metrics.json``."""
+        keys = {"random": ("delta_scale", "order", "seed", "band_hz"), "valve": ("bandwidth_hz", "damping"),
+                "delay": ("delay_s", "pade_order"), "mode": ("frequency_hz", "damping", "gain"),
+                "delta": ("A", "B", "C", "D"), "quantization": ("lvdt_lsb_m", "accel_lsb_m_s2")}[self.kind]
+        out = {"kind": self.kind}
+        for k in keys:
+            v = getattr(self, k)
+            out[k] = [list(r) if isinstance(r, tuple) else r for r in v] if isinstance(v, tuple) else v
+        return out
+
+
+def _nonzero(rows) -> bool:
+    return any(v != 0 for row in rows for v in row)
+
+
+def _zero_size(c: TruthComponent) -> bool:
+    """Whether the component changes nothing (T = 1 and no quantization)."""
+    return {"random": lambda: c.delta_scale == 0,
+            "delta": lambda: not _nonzero(c.D) and not (_nonzero(c.B) and _nonzero(c.C)),
+            "delay": lambda: c.delay_s == 0, "mode": lambda: c.gain == 0, "valve": lambda: False,
+            "quantization": lambda: c.lvdt_lsb_m == 0 and c.accel_lsb_m_s2 == 0}[c.kind]()
+
+
+@dataclass(frozen=True)
+class TruthSpec:
+    """A truth plant: the product of its LTI components times the model plant,
+    and sensor quantization (``components`` of :class:`TruthComponent`)."""
+
+    components: tuple = ()
+    name: str = ""
+
+    @property
+    def lti(self) -> tuple:
+        return tuple(c for c in self.components if c.kind != "quantization")
+
+    @property
+    def lvdt_lsb_m(self) -> float:
+        return max([c.lvdt_lsb_m for c in self.components if c.kind == "quantization"], default=0.0)
+
+    @property
+    def accel_lsb_m_s2(self) -> float:
+        return max([c.accel_lsb_m_s2 for c in self.components if c.kind == "quantization"], default=0.0)
+
+    @property
+    def trivial(self) -> bool:
+        """No dynamics beyond the model and no quantization (``random`` of size 0 and a zero
+        ``delta`` count as none): the simulator then runs exactly the model plant."""
+        return all(_zero_size(c) for c in self.components)
+
+    def describe(self) -> dict:
+        """JSON-safe description (``metrics.json["truth_plant"]``)."""
+        return {"name": self.name, "components": [c.describe() for c in self.components]}
+
+
+@dataclass(frozen=True)
 class ScenarioSpec:
     """One named simulation scenario."""
 
@@ -85,6 +192,7 @@ class ScenarioSpec:
     metric_window_s: tuple | None = None
     saturation: bool = True
     faults: tuple = ()
+    truth: TruthSpec | None = None   # issue 14: a plant beyond the model; None = the model plant
 
 
 def _bool(raw, path) -> bool:
@@ -113,8 +221,11 @@ def _numbers(raw, path, *, positive=False, n=None) -> tuple:
 
 def parse_environment(raw, path, design_parts=None) -> EnvironmentSpec:
     t = table(raw, path, optional=("lvdt_noise_std_m", "accel_noise_std_m_s2", "bearing_disturbance_std_m",
-                                   "validation_scenarios"))
-    kw = {k: number(v, join(path, k), nonneg=True) for k, v in t.items() if k != "validation_scenarios"}
+                                   "validation_scenarios", "delta_scale", "monte_carlo_draws"))
+    kw = {k: number(v, join(path, k), nonneg=True) for k, v in t.items()
+          if k not in ("validation_scenarios", "monte_carlo_draws")}
+    if "monte_carlo_draws" in t:
+        kw["monte_carlo_draws"] = _int(t["monte_carlo_draws"], join(path, "monte_carlo_draws"))
     if "validation_scenarios" in t:
         vp = join(path, "validation_scenarios")
         v = t["validation_scenarios"]
@@ -141,11 +252,96 @@ def _disturbance(raw, path) -> DisturbanceSpec:
                            seed=_int(t.get("seed", 0), join(path, "seed")))
 
 
+TRUTH_KEYS = {
+    "random": (("delta_scale",), ("order", "seed", "band_hz")),
+    "valve": (("bandwidth_hz", "damping"), ()),
+    "delay": (("delay_s",), ("pade_order",)),
+    "mode": (("frequency_hz", "damping", "gain"), ()),
+    "delta": (("A", "B", "C", "D"), ()),
+    "quantization": ((), ("lvdt_lsb_m", "accel_lsb_m_s2")),
+}
+MAX_TRUTH_ORDER = 12     # random Delta order and Pade order: beyond it the realization is ill-conditioned
+
+
+def _matrix(raw, path, shape=None) -> tuple:
+    if not isinstance(raw, list) or not all(isinstance(r, list) for r in raw):
+        raise DesignError(path, "expected a matrix (a list of rows)")
+    rows = tuple(tuple(number(v, f"{path}[{i}][{j}]") for j, v in enumerate(r)) for i, r in enumerate(raw))
+    if len({len(r) for r in rows}) > 1:
+        raise DesignError(path, "rows of different lengths")
+    if shape is not None:
+        got = (len(rows), len(rows[0]) if rows else shape[1])
+        if got != shape:
+            raise DesignError(path, f"expected shape {shape[0]}x{shape[1]}, got {got[0]}x{got[1]}")
+    return rows
+
+
+def _truth_component(raw, path) -> TruthComponent:
+    if not isinstance(raw, dict) or "kind" not in raw:
+        raise DesignError(path, f"expected a table with a kind out of {list(TRUTH_KINDS)}")
+    kind = string(raw["kind"], join(path, "kind"), TRUTH_KINDS)
+    req, opt = TRUTH_KEYS[kind]
+    t = table(raw, path, required=("kind",) + req, optional=opt)
+    p = lambda k: join(path, k)  # noqa: E731
+    kw = {"kind": kind}
+    if kind == "random":
+        kw["delta_scale"] = number(t["delta_scale"], p("delta_scale"), nonneg=True)
+        kw["order"] = _int(t.get("order", 2), p("order"))
+        if not 1 <= kw["order"] <= MAX_TRUTH_ORDER:
+            raise DesignError(p("order"), f"expected an order in 1..{MAX_TRUTH_ORDER}, got {kw['order']}")
+        kw["seed"] = _int(t.get("seed", 0), p("seed"))
+        band = _numbers(t.get("band_hz", [1.0, 500.0]), p("band_hz"), positive=True, n=2)
+        if not band[0] < band[1]:
+            raise DesignError(p("band_hz"), f"expected [low, high] with low < high, got {list(band)}")
+        kw["band_hz"] = band
+    elif kind == "valve":
+        kw["bandwidth_hz"] = number(t["bandwidth_hz"], p("bandwidth_hz"), positive=True)
+        kw["damping"] = number(t["damping"], p("damping"), positive=True)
+    elif kind == "delay":
+        kw["delay_s"] = number(t["delay_s"], p("delay_s"), nonneg=True)
+        kw["pade_order"] = _int(t.get("pade_order", 2), p("pade_order"))
+        if not 1 <= kw["pade_order"] <= MAX_TRUTH_ORDER:
+            raise DesignError(p("pade_order"), f"expected an order in 1..{MAX_TRUTH_ORDER}, got {kw['pade_order']}")
+    elif kind == "mode":
+        kw["frequency_hz"] = number(t["frequency_hz"], p("frequency_hz"), positive=True)
+        kw["damping"] = number(t["damping"], p("damping"), positive=True)
+        kw["gain"] = number(t["gain"], p("gain"), nonneg=True, hi=1.0)
+    elif kind == "delta":
+        A = _matrix(t["A"], p("A"))
+        n = len(A)
+        if any(len(r) != n for r in A):
+            raise DesignError(p("A"), f"expected a square matrix, got {n} rows of {len(A[0])}")
+        B = _matrix(t["B"], p("B"), (n, 1)) if n else ()
+        C = _matrix(t["C"], p("C"), (1, n)) if n else ()
+        D = _matrix(t["D"], p("D"), (1, 1))
+        if n:
+            ev = np.linalg.eigvals(np.array(A, float))
+            if not np.all(ev.real < 0):
+                raise DesignError(p("A"), f"Delta must be stable; A has an eigenvalue at {ev[np.argmax(ev.real)]:.6g}")
+        kw.update(A=A, B=B, C=C, D=D)
+    else:
+        kw["lvdt_lsb_m"] = number(t.get("lvdt_lsb_m", 0.0), p("lvdt_lsb_m"), nonneg=True)
+        kw["accel_lsb_m_s2"] = number(t.get("accel_lsb_m_s2", 0.0), p("accel_lsb_m_s2"), nonneg=True)
+    return TruthComponent(**kw)
+
+
+def parse_truth(raw, path, name="") -> TruthSpec:
+    """Validate a truth plant: one component table or a list of them (:class:`TruthComponent`)."""
+    items = raw if isinstance(raw, list) else [raw]
+    if not items:
+        raise DesignError(path, "expected a component table or a non-empty list of them")
+    comps = tuple(_truth_component(c, f"{path}[{i}]" if isinstance(raw, list) else path)
+                  for i, c in enumerate(items))
+    if sum(c.kind == "quantization" for c in comps) > 1:
+        raise DesignError(path, "at most one quantization component")
+    return TruthSpec(components=comps, name=name)
+
+
 def parse_scenario(raw, path, name) -> ScenarioSpec:
     """Validate one ``[scenarios.NAME]`` table."""
     t = table(raw, path, required=("duration_s",),
               optional=("step_s", "mode", "bumpless", "disturbance", "jumps", "theta0", "noise_seed",
-                        "metric_window_s", "saturation", "faults"))
+                        "metric_window_s", "saturation", "faults", "truth"))
     dur = number(t["duration_s"], join(path, "duration_s"), positive=True)
     step = number(t.get("step_s", 1e-4), join(path, "step_s"), positive=True)
     if step > dur:
@@ -196,6 +392,7 @@ def parse_scenario(raw, path, name) -> ScenarioSpec:
         metric_window_s=win,
         saturation=_bool(t.get("saturation", True), join(path, "saturation")),
         faults=tuple(faults),
+        truth=parse_truth(t["truth"], join(path, "truth"), name) if "truth" in t else None,
     )
 
 

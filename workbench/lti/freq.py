@@ -4,9 +4,11 @@ Every later layer evaluates ``G(s) = C (sI − A)^{-1} B + D`` through this modu
 D-scale fits (:mod:`workbench.analysis`), loop margins, the report's plots, and the point
 evaluations of the H∞ norm's level-set iteration (:mod:`workbench.lti.norms`).
 
-:func:`default_grid` is the one rule that turns a system's dynamics into a log grid: the
-magnitudes of its poles (and zeros) widened by whole decades, plus a point on every lightly
-damped resonance, so a sharp peak is never stepped over.
+:func:`default_grid` is the one rule that turns a system's dynamics into a grid: ``ω = 0``
+(unless the system has a pole there), a sparse tail that reaches decades below the slowest
+pole, a log grid over the magnitudes of its poles (and zeros) widened by whole decades, and a
+point on every lightly damped resonance, so neither a sharp peak nor a DC extreme is stepped
+over.
 """
 
 from __future__ import annotations
@@ -15,10 +17,12 @@ import control
 import numpy as np
 import scipy.linalg as sla
 
-__all__ = ["transfer_matrix", "frequency_response", "default_grid", "resonances"]
+__all__ = ["transfer_matrix", "frequency_response", "default_grid", "resonances", "has_integrator", "TAIL_DECADES"]
 
 #: Damping ratio below which a pole counts as a resonance that the grid must hit.
 RESONANCE_ZETA = 0.5
+#: Decades of the sparse tail that continues a default grid below its log part.
+TAIL_DECADES = 3.0
 
 
 def transfer_matrix(A, B, C, D, s) -> np.ndarray:
@@ -102,14 +106,15 @@ def resonances(sys, zeta_max: float = RESONANCE_ZETA) -> np.ndarray:
 
 
 def default_grid(sys, n: int = 120, *, decades: float = 1.0, zeros: bool = True,
-                 include_resonances: bool = True, min_magnitude: float = 1e-12) -> np.ndarray:
-    """Log frequency grid (rad/s, sorted, unique) that spans a system's dynamics.
+                 include_resonances: bool = True, min_magnitude: float = 1e-12, dc: bool = True,
+                 tail_decades: float = TAIL_DECADES) -> np.ndarray:
+    """Frequency grid (rad/s, sorted, unique) that spans a system's dynamics from DC up.
 
     Parameters
     ----------
     sys : control.StateSpace or control.TransferFunction
     n : int
-        Points of the log grid (before the resonances are added).
+        Points of the log grid over the dynamics (before the tail, DC and the resonances).
     decades : float
         Whole decades added on either side of the range of pole (and zero) magnitudes,
         which is first rounded outwards to whole decades. A static system (no dynamics)
@@ -122,6 +127,17 @@ def default_grid(sys, n: int = 120, *, decades: float = 1.0, zeros: bool = True,
     min_magnitude : float
         Magnitudes at or below it are roots at the origin (integrators, computed as tiny
         nonzero numbers): they would stretch the grid towards zero without bound.
+    dc : bool
+        Add ``ω = 0`` (default), unless the system has a pole at the origin (a magnitude
+        ``≤ min_magnitude``), where its response is infinite: the grid of such a system
+        ends at the tail's lowest point. Pass False for a grid that is used on a log scale
+        (D-scale fits).
+    tail_decades : float
+        A sparse tail (two points a decade) continues the grid this many decades below its
+        log part, so the grid reaches well below the slowest pole: between ``ω = 0`` and the
+        tail's lowest point ``ω_t`` a response whose poles and zeros all have magnitude
+        ``≥ p_min`` varies relatively by about ``Σ ω_t / |p_i| ≤ n_roots · 10^{-(decades +
+        tail_decades)}``, so an extreme there is at DC to that precision.
 
     Returns
     -------
@@ -142,7 +158,17 @@ def default_grid(sys, n: int = 120, *, decades: float = 1.0, zeros: bool = True,
     else:
         lo = np.floor(np.log10(mags.min())) - decades
         hi = np.ceil(np.log10(mags.max())) + decades
-    grid = np.logspace(lo, hi, n)
-    if not include_resonances:
-        return grid
-    return np.unique(np.concatenate([grid, _lightly_damped(p, RESONANCE_ZETA)]))
+    parts = [np.logspace(lo, hi, n)]
+    if tail_decades > 0:
+        parts.append(np.logspace(lo - tail_decades, lo, int(np.ceil(2 * tail_decades)) + 1)[:-1])
+    if dc and not np.any(np.abs(p) <= min_magnitude):
+        parts.append([0.0])
+    if include_resonances:
+        parts.append(_lightly_damped(p, RESONANCE_ZETA))
+    return np.unique(np.concatenate(parts))
+
+
+def has_integrator(sys, min_magnitude: float = 1e-12) -> bool:
+    """True when the system has a pole at the origin (``|p| ≤ min_magnitude``)."""
+    p = np.asarray(control.ss(sys).poles())
+    return bool(p.size and np.any(np.abs(p) <= min_magnitude))

@@ -11,6 +11,7 @@ from workbench.errors import OK, OK_STATUSES, ScenarioError
 from workbench.sim.engine import OUT_NAMES, SimSettings, run_batch
 from workbench.sim.metrics import control_bumps, control_jumps, rms_ratio, switch_times
 from workbench.sim.scenario import Scenario
+from workbench.sim.truth import describe as describe_truth
 
 __all__ = ["SimResult", "simulate", "simulate_batch", "validate_controller", "SATURATION_LIMIT_S"]
 
@@ -104,6 +105,7 @@ def simulate_batch(design, scenarios, controller=None, mode=None, bumpless=None,
         o = {k: r["out"][k][b] for k in OUT_NAMES}
         met = _metrics(r["t"], o, sc, sc.step_s, L.u_sat, r["status"][b])
         met["wall_seconds"] = r["wall_seconds"] / len(scs)
+        met["truth_plant"] = describe_truth(sc.truth, design)     # issue 14: which plant ran
         res.append(SimResult(r["t"], o, r["status"][b], met, r["events"][b], sc, mode, bumpless,
                              r["wall_seconds"] / len(scs)))
     return res

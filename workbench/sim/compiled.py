@@ -18,9 +18,15 @@ from workbench.sim.step import EXO_NAMES, OUT_NAMES, loop_step
 
 __all__ = ["CasadiRunner", "symbolic_step"]
 
-PAR_SHAPES = (("g1", (1, 1)), ("Ad", (3, 3)), ("Bd", (3, 1)), ("P1", (3, 3)), ("G1", (3, 1)), ("C1", (1, 3)),
-              ("P2", (3, 3)), ("G2", (3, 1)), ("C2", (1, 3)), ("D2", (1, 1)), ("guard", (1, 1)),
-              ("hold", (1, 1)), ("rob", (1, 1)))
+def par_shapes(n_xp=3):
+    """Shapes of the per-chunk parameters for a plant state of ``n_xp`` rows (3, or 3 plus
+    the order of a truth plant's ``T(s)``, issue 14)."""
+    return (("g1", (1, 1)), ("Ad", (n_xp, n_xp)), ("Bd", (n_xp, 1)), ("P1", (3, 3)), ("G1", (3, 1)), ("C1", (1, 3)),
+            ("P2", (3, 3)), ("G2", (3, 1)), ("C2", (1, 3)), ("D2", (1, 1)), ("guard", (1, 1)),
+            ("hold", (1, 1)), ("rob", (1, 1)))
+
+
+PAR_SHAPES = par_shapes(3)     # the model plant's
 
 
 def symbolic_step(L, ops=None):
@@ -37,7 +43,8 @@ def symbolic_step(L, ops=None):
     ns = sum(L.sizes.values())
     S = ca.SX.sym("s", ns)
     X = ca.SX.sym("x", len(EXO_NAMES))
-    npar = sum(r * c for _, (r, c) in PAR_SHAPES)
+    shapes = par_shapes(L.sizes["xp"])
+    npar = sum(r * c for _, (r, c) in shapes)
     Pv = ca.SX.sym("p", npar)
     s, i = {}, 0
     for k, n in L.sizes.items():
@@ -45,7 +52,7 @@ def symbolic_step(L, ops=None):
         i += n
     x = {k: X[j] for j, k in enumerate(EXO_NAMES)}
     P, i = {}, 0
-    for k, (r, c) in PAR_SHAPES:
+    for k, (r, c) in shapes:
         P[k] = ca.reshape(Pv[i:i + r * c], r, c)
         i += r * c
     sn, out = loop_step(L, s, x, P, ops)
@@ -57,7 +64,7 @@ def symbolic_step(L, ops=None):
 def pack_params(P, b=0):
     """Per-chunk numpy parameters of scenario ``b`` as the flat vector ``p``."""
     parts = []
-    for k, (r, c) in PAR_SHAPES:
+    for k, (r, c) in par_shapes(np.shape(P["Ad"])[-1]):
         a = np.asarray(P[k])
         if k in ("g1", "guard", "hold", "rob"):
             a = a[:, b].reshape(1, 1)

@@ -95,7 +95,8 @@ def run_batch(design, scenarios, K, *, mode="hybrid", bumpless=True, settings=Si
     if any(abs(s.step_s - h) > 0 or s.n_steps != N for s in scs):
         raise ScenarioError("a batch needs scenarios of equal step_s and duration_s")
     sat = scs[0].saturation
-    L = Loop(design, K, h, settings=settings, saturation=sat, bumpless=bumpless, mode=mode)
+    L = Loop(design, K, h, settings=settings, saturation=sat, bumpless=bumpless, mode=mode,
+             truth=[s.truth for s in scs])     # issue 14: truth plants beyond the model (None: the model)
     Bn = len(scs)
     ex = [exogenous(s, design.supervisor.t_p) for s in scs]
     X = {k: np.stack([e[k] for e in ex]) for k in EXO_NAMES if k != "tick"}      # (B, N)
@@ -185,7 +186,7 @@ def run_batch(design, scenarios, K, *, mode="hybrid", bumpless=True, settings=Si
                                   "tripped (b_hat below b_min or ill-posed Diophantine): forced H-inf")})
             guard_prev = ok.copy()
         if c == 0 or jumped:
-            plant_d = plant_discrete(theta_plant, h)     # exact ZOH of every scenario's plant
+            plant_d = plant_discrete(theta_plant, h, L.truth)     # exact ZOH of every scenario's plant
         if c == 0 or changed or jumped or hold.any() or hold_prev.any():
             P = L.params(theta_plant, blocks, ok, plant_d=plant_d, hold=hold, rob=rob)
             rec = (theta_rst.copy(), theta_plant.copy(), ok.copy())

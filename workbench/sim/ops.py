@@ -71,6 +71,11 @@ class NumpyOps:
         return np.exp(x)
 
     @staticmethod
+    def quantize(x, q):
+        """``x`` rounded to the nearest multiple of the step ``q > 0`` (a constant)."""
+        return q * np.floor(x / q + 0.5)
+
+    @staticmethod
     def vcat(rows):
         return np.concatenate([np.atleast_2d(r) if np.ndim(r) < 2 else r for r in rows], axis=0)
 
@@ -138,6 +143,13 @@ class CasadiOps:
 
     def exp(self, x):
         return self.ca.exp(x)
+
+    def quantize(self, x, q):
+        """Exact: ``x`` rounded to the nearest multiple of ``q > 0``; smooth: ``x``, the
+        staircase's mean line (its derivative is zero almost everywhere, useless to a gradient)."""
+        if not self.exact:
+            return x
+        return q * self.ca.floor(x / q + 0.5)
 
     def vcat(self, rows):
         return self.ca.vertcat(*rows)

@@ -7,7 +7,9 @@ acceleration is a state and the isolated mass's absolute acceleration
 ``x'' = z'' + d^2(x - z)/dt^2`` is exact at each sample. The amplifier
 saturates at ``+-saturation_v`` and the valve slews at most
 ``valve_rate_limit_v_per_s``. Parameter jumps swap the discretized matrices
-between steps (the state is continuous across a jump).
+between steps (the state is continuous across a jump). A truth plant beyond
+the model (issue 14, :mod:`workbench.sim.truth`) appends the states of its
+``T(s)`` after the three model states.
 """
 
 from __future__ import annotations
@@ -28,9 +30,14 @@ def plant_continuous(a1, a2, b):
     return A, B
 
 
-def plant_discrete(theta, h):
+def plant_discrete(theta, h, truth=None):
     """Exact ZOH matrices ``(Ad, Bd)`` of Eq. 7 for ``theta = (a1, a2, b)``;
-    ``theta`` may be ``(B, 3)`` (one plant per scenario) giving ``(B, 3, 3)``."""
+    ``theta`` may be ``(B, 3)`` (one plant per scenario) giving ``(B, 3, 3)``.
+
+    ``truth`` (a :class:`workbench.sim.truth.BatchTruth`, issue 14): the plant
+    driven through each row's ``T(s)``, state ``[x_p; x_T]``, ZOH of the
+    augmented state; ``None``: the model plant (the same operations as before
+    truth plants existed)."""
     th = np.atleast_2d(np.asarray(theta, float))
     # plant_continuous, batched (same entries, built without a Python loop)
     As = np.zeros((th.shape[0], 3, 3))
@@ -38,6 +45,8 @@ def plant_discrete(theta, h):
     As[:, 2, 1], As[:, 2, 2] = -th[:, 1], -th[:, 0]
     Bs = np.zeros((th.shape[0], 3, 1))
     Bs[:, 2, 0] = th[:, 2]
+    if truth is not None:
+        As, Bs = truth.augment(As, Bs)
     return zoh(As, Bs, h)
 
 

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from workbench.errors import ScenarioError
-from workbench.design.scenarios import DisturbanceSpec, EnvironmentSpec, FaultSpec, JumpSpec, ScenarioSpec
+from workbench.design.scenarios import DisturbanceSpec, EnvironmentSpec, FaultSpec, JumpSpec, ScenarioSpec, TruthSpec
 
 __all__ = ["Scenario", "exogenous"]
 
@@ -34,6 +34,8 @@ class Scenario:
         the last ``min(5 s, duration/2)``.
     saturation : amplifier saturation and valve rate limit on/off.
     mode, bumpless : defaults for :func:`~workbench.sim.simulate`.
+    truth : a plant beyond the model (``TruthSpec``, issue 14; :mod:`workbench.sim.truth`);
+        ``None``: the model plant of Eq. 7.
     """
 
     duration_s: float
@@ -49,6 +51,7 @@ class Scenario:
     mode: str = "hybrid"
     bumpless: bool = True
     name: str = "scenario"
+    truth: TruthSpec | None = None
 
     def __post_init__(self):
         if not (self.step_s > 0 and math.isfinite(self.step_s)):
@@ -86,6 +89,7 @@ class Scenario:
                   jumps=tuple(spec.jumps), theta0=spec.theta0, noise_seed=spec.noise_seed,
                   metric_window_s=spec.metric_window_s, saturation=spec.saturation, mode=spec.mode,
                   bumpless=spec.bumpless, name=spec.name, faults=tuple(getattr(spec, "faults", ())),
+                  truth=getattr(spec, "truth", None),
                   environment=environment or EnvironmentSpec())
         kw.update(overrides)
         return cls(**kw)

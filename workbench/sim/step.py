@@ -29,6 +29,11 @@ estimate after each LSE step, :func:`~workbench.sim.mrac.project_box`),
 extra states ``pm_*``); evaluated in :func:`workbench.sim.engine.run_batch` at the
 RST re-solves and passed to the step as per-chunk parameters: ``[mrac] rst_max_step``
 (``hold``) and ``[supervisor] robust_check`` (``rob``, :func:`~workbench.sim.mrac.rst_robust`).
+
+Truth plants (issue 14, :mod:`workbench.sim.truth`): the plant state ``xp`` is the
+model's three states followed by those of the truth plant's ``T(s)`` (the per-chunk
+``Ad``, ``Bd`` are the augmented ZOH matrices; rows 0 and 2 stay ``x_r`` and
+``x_r''``), and sensor quantization rounds the LVDT / accelerometer samples.
 """
 
 from __future__ import annotations
@@ -48,6 +53,7 @@ from workbench.sim.ops import NUMPY
 from workbench.sim.plant import BIG, actuator_step, plant_discrete, plant_step
 from workbench.sim.reference import reference_block
 from workbench.sim.supervisor import jump_detected, performance_step, supervisor_step
+from workbench.sim.truth import BatchTruth, batch_truth
 
 __all__ = ["SimSettings", "Loop", "loop_step", "MAX_H_OMEGA", "OUT_NAMES", "EXO_NAMES"]
 
@@ -85,7 +91,8 @@ class SimSettings:
 class Loop:
     """Constant (per design/controller/step) data of the loop."""
 
-    def __init__(self, design, K, h, *, settings=SimSettings(), saturation=True, bumpless=True, mode="hybrid"):
+    def __init__(self, design, K, h, *, settings=SimSettings(), saturation=True, bumpless=True, mode="hybrid",
+                 truth=None):
         if mode not in ("hybrid", "hinf", "mrac"):
             raise ValueError(f"mode must be 'hybrid', 'hinf' or 'mrac', got {mode!r}")
         if K is None and mode != "mrac":
@@ -95,6 +102,16 @@ class Loop:
         pl = design.plant
         self.check_step(design, h)
         self.mode, self.bumpless = mode, bool(bumpless)
+        # issue 14: the batch's truth plants (one TruthSpec or None per row, or a BatchTruth); None:
+        # the model plant (no augmentation, the operations of the model-only loop)
+        self.truth = truth if (truth is None or isinstance(truth, BatchTruth)) else batch_truth(truth, design)
+        self.q1 = self.q2 = 0.0
+        if self.truth is not None and self.truth.quantized:
+            q1, q2 = np.unique(self.truth.q1), np.unique(self.truth.q2)
+            if q1.size > 1 or q2.size > 1:   # the steps are constants of the traced loop, not parameters
+                raise ScenarioError("a batch needs scenarios of equal sensor quantization (truth plant "
+                                    f"quantization steps {q1.tolist()} m, {q2.tolist()} m/s^2)")
+            self.q1, self.q2 = float(q1[0]), float(q2[0])
         self.u_sat = pl.saturation_v if saturation else BIG
         self.du_max = pl.valve_rate_limit_v_per_s * h if (saturation and math.isfinite(pl.valve_rate_limit_v_per_s)) else BIG
         self.ref = reference_block(design, h, settings.reference_form)
@@ -135,7 +152,8 @@ class Loop:
                         tuple(hi / t for (_, hi), t in zip(mr.theta_box, pl.theta)))
             if any(t < 0 for t in pl.theta):       # a negative nominal flips the normalized bounds
                 self.box = (tuple(min(a, b) for a, b in zip(*self.box)), tuple(max(a, b) for a, b in zip(*self.box)))
-        self.sizes = {"xp": 3, "up": 1, "xr": self.ref.n, "xf": self.Gf.n, "xK": self.K.n, "uKh": 1,
+        n_xp = 3 + (self.truth.n if self.truth is not None else 0)      # model states, then T(s)'s
+        self.sizes = {"xp": n_xp, "up": 1, "xr": self.ref.n, "xf": self.Gf.n, "xK": self.K.n, "uKh": 1,
                       "xly": 3, "xlu": 3, "th": 3, "P": 9, "xC1": 3, "xC2": 3, "e_f": 1, "run": 1,
                       "e_max": 1, "sigma": 1, "rK": 1, "rM": 1, "rKp": 1, "rMp": 1, "y1h": 1, "y2h": 1}
         if self.perf:
@@ -168,7 +186,7 @@ class Loop:
     def params(self, theta_plant, Rst_blocks, guard_ok, plant_d=None, hold=None, rob=None):
         """Per-chunk parameters; ``plant_d`` = ``plant_discrete(theta_plant, h)``
         if the caller already has it (it changes only at plant jumps)."""
-        Ad, Bd = plant_discrete(theta_plant, self.h) if plant_d is None else plant_d
+        Ad, Bd = plant_discrete(theta_plant, self.h, self.truth) if plant_d is None else plant_d
         (P1, G1, C1, D1), (P2, G2, C2, D2) = Rst_blocks
         g1 = np.einsum("bij,bjk->b", C1, G1)[None, :]
         return {"g1": g1, "Ad": Ad, "Bd": Bd, "P1": P1, "G1": G1, "C1": C1, "P2": P2, "G2": G2, "C2": C2, "D2": D2,
@@ -196,8 +214,13 @@ def loop_step(L: Loop, s: dict, x: dict, P: dict, ops=NUMPY):
     """
     h = L.h
     # -- sensors (issue item 1) with the fault reaction (hold last sample) --
-    y1 = ops.where(x["ok1"], _row(s["xp"], 0) + x["bear"] + x["n1"], s["y1h"])
-    y2 = ops.where(x["ok2"], x["zdd"] + x["n2"], s["y2h"])
+    m1, m2 = _row(s["xp"], 0) + x["bear"] + x["n1"], x["zdd"] + x["n2"]
+    if L.q1:                                       # truth plant: quantized LVDT samples (issue 14)
+        m1 = ops.quantize(m1, L.q1)
+    if L.q2:
+        m2 = ops.quantize(m2, L.q2)
+    y1 = ops.where(x["ok1"], m1, s["y1h"])
+    y2 = ops.where(x["ok2"], m2, s["y2h"])
     fault = 1.0 - x["ok1"] * x["ok2"]
     bad = fault + (1.0 - P["guard"]) - fault * (1.0 - P["guard"])      # logical OR of indicators
     sigma = s["sigma"]
