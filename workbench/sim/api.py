@@ -92,8 +92,11 @@ def simulate_batch(design, scenarios, controller=None, mode=None, bumpless=None,
                    backend="numpy", jit=False):
     """Several scenarios side by side (equal step and duration), one result each.
 
-    ``backend="casadi", jit=True`` compiles the step with the system C compiler
-    (casadi JIT, a few seconds once per loop structure) and maps it over the batch."""
+    ``backend``: ``"numpy"`` (the reference, default), ``"casadi"`` (casadi's virtual
+    machine; ``jit=True`` JIT-compiles the mapped step), ``"compiled"`` (generated C, built
+    once per loop structure and cached under the user's cache folder; falls back to
+    ``"casadi"`` with a warning without a C compiler) or ``"auto"`` (compiled when possible,
+    :func:`workbench.sim.engine.resolve_backend`)."""
     scs = list(scenarios)
     mode = mode or scs[0].mode
     bumpless = scs[0].bumpless if bumpless is None else bumpless
@@ -125,9 +128,13 @@ def simulate(design, scenario, controller=None, mode=None, bumpless=None, settin
         ``(y1 = x-z, y2 = z'')``). Required unless ``mode == "mrac"``.
     mode : {"hybrid", "hinf", "mrac"}, default the scenario's.
     bumpless : bool, default the scenario's.
-    backend : {"auto", "numpy", "casadi"}
+    backend : {"auto", "numpy", "casadi", "compiled"}
         "casadi" evaluates the same step definition as a generated casadi
-        function (fast); "auto" uses it when casadi imports.
+        function on casadi's virtual machine; "compiled" generates it as C,
+        builds it with the system compiler once per loop structure (cached on
+        disk) and runs whole chunks of the horizon in it; "auto" picks
+        "compiled" when casadi imports and a C compiler is present, else
+        "casadi", else "numpy" (:func:`workbench.sim.engine.resolve_backend`).
 
     Returns
     -------
@@ -135,12 +142,6 @@ def simulate(design, scenario, controller=None, mode=None, bumpless=None, settin
     """
     if isinstance(scenario, str):
         scenario = Scenario.from_design(design, scenario)
-    if backend == "auto":
-        try:  # a probe only: casadi is optional, the numpy backend computes the same run
-            import casadi  # noqa: F401
-            backend = "casadi"
-        except ImportError:
-            backend = "numpy"
     return simulate_batch(design, [scenario], controller, mode, bumpless, settings, backend)[0]
 
 

@@ -1,8 +1,21 @@
-"""The fast single-run path: :func:`~workbench.sim.step.loop_step`
-traced once with exact casadi operations into an SX function, rolled over
-an RST chunk with ``mapaccum`` and evaluated by casadi's virtual machine.
+"""The casadi paths: :func:`~workbench.sim.step.loop_step` traced once with
+exact casadi operations into an SX function, then either
+
+* compiled (:class:`CompiledRunner`): the trace generated as C with the chunk
+  driver of :mod:`workbench.sim.codegen`, built by the system C compiler once per
+  loop structure (cached on disk) and run over whole chunks of the horizon for
+  the whole batch; or
+* evaluated by casadi's virtual machine (:class:`CasadiRunner`): unrolled over an
+  RST chunk for one scenario, mapped over the batch and rolled with ``mapaccum``
+  for several (no C compiler needed).
+
 Nothing here restates an equation: the only definition of the loop is
-``loop_step``.
+``loop_step``. The library runs casadi's own generated code of the trace, built
+without fused multiply-add (:data:`workbench.sim.codegen.FLAGS`), so it gives the
+virtual machine's numbers bit for bit. Against the numpy step both differ by rounding
+(the traced graph groups some sums and products otherwise than numpy's matrix
+products), which the loop amplifies to 1e-13 .. 1e-10 relative over a few seconds
+(largest where the estimator is poorly excited; ``tests/test_compiled.py``).
 
 casadi is imported inside the functions that build casadi objects: the numpy
 runner of :mod:`workbench.sim.engine` imports this module but must run (and
@@ -11,12 +24,17 @@ import quickly) without casadi.
 
 from __future__ import annotations
 
+import ctypes
+import warnings
+
 import numpy as np
 
+from workbench.sim.codegen import library
 from workbench.sim.ops import CasadiOps
 from workbench.sim.step import EXO_NAMES, OUT_NAMES, loop_step
 
-__all__ = ["CasadiRunner", "symbolic_step"]
+__all__ = ["CasadiRunner", "CompiledRunner", "symbolic_step", "pack_params", "pack_params_batch",
+           "compiled_runner"]
 
 def par_shapes(n_xp=3):
     """Shapes of the per-chunk parameters for a plant state of ``n_xp`` rows (3, or 3 plus
@@ -72,6 +90,74 @@ def pack_params(P, b=0):
             a = a[b]
         parts.append(np.asarray(a, float).reshape(r, c).ravel(order="F"))
     return np.concatenate(parts)
+
+
+def pack_params_batch(P, B):
+    """Every scenario's :func:`pack_params` at once: ``(B, n_p)``, C-contiguous."""
+    parts = []
+    for k, (r, c) in par_shapes(np.shape(P["Ad"])[-1]):
+        a = np.asarray(P[k], float)
+        if k in ("g1", "guard", "hold", "rob"):
+            a = a.reshape(B, 1)
+        else:
+            a = np.broadcast_to(a, (B, r, c)) if a.ndim == 2 else a.reshape(B, r, c)
+            a = a.transpose(0, 2, 1).reshape(B, r * c)        # column-major per scenario
+        parts.append(a)
+    return np.ascontiguousarray(np.concatenate(parts, axis=1))
+
+
+class CompiledRunner:
+    """Runs whole chunks of the horizon in the compiled library of the loop.
+
+    :meth:`run_chunks` steps every scenario of the batch through chunk ``c`` and
+    on through the following chunks with the same parameters while the engine
+    would do nothing between them: it stops at the end of the horizon, after
+    ``max_chunks``, before a chunk with a plant jump, and after a chunk at whose
+    end a scenario's state is non-finite or beyond the divergence limit or its
+    estimate has moved enough for the engine to re-solve its RST controller (the
+    engine's own tests, evaluated the same way in C). The engine then does what
+    it does at that boundary and calls again.
+    """
+
+    def __init__(self, L, lib):
+        self.L = L
+        self.lib = lib
+        self.keys = list(L.sizes)
+        self.fn = lib.wb_run
+
+    def run_chunks(self, s, X, P, bounds, c, max_chunks, th_solved, jump, O):
+        """Step chunks ``c, c+1, ...`` (at most ``max_chunks``); returns ``(s_next, chunks run)``.
+
+        ``X`` (9, B, N) and ``O`` (19, B, N) (or None: not recorded) are C-contiguous and
+        written in place; ``bounds`` int64, ``jump`` uint8 per chunk, ``th_solved`` (B, 3)."""
+        L = self.L
+        B = next(iter(s.values())).shape[1]
+        S = np.ascontiguousarray(np.concatenate([s[k] for k in self.keys], axis=0).T)     # (B, ns)
+        if P.get("_rows") is None:
+            P["_rows"] = pack_params_batch(P, B)
+        ths = np.ascontiguousarray(th_solved, dtype=float)
+        ts = np.asarray(L.theta_s, float)
+        ptr = lambda a: a.ctypes.data_as(ctypes.c_void_p)          # noqa: E731
+        n = self.fn(B, X.shape[2], ptr(bounds), len(bounds) - 1, c, max_chunks, ptr(S), ptr(X), ptr(P["_rows"]),
+                    None if O is None else ptr(O), ptr(ths), ptr(ts), float(L.settings.rst_rel_change),
+                    float(L.settings.diverge_limit_m), ptr(jump))
+        s_next, i = {}, 0
+        for k in self.keys:
+            m = L.sizes[k]
+            s_next[k] = np.ascontiguousarray(S[:, i:i + m].T)
+            i += m
+        return s_next, int(n)
+
+
+def compiled_runner(L):
+    """A :class:`CompiledRunner` for loop ``L``, or None after a one-line warning (no C
+    compiler, or it failed): the caller then runs casadi's virtual machine."""
+    lib, where = library(symbolic_step(L), L)
+    if lib is None:
+        warnings.warn(f"compiled simulator unavailable ({where}); using casadi's virtual machine", RuntimeWarning,
+                      stacklevel=3)
+        return None
+    return CompiledRunner(L, lib)
 
 
 class CasadiRunner:

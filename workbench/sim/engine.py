@@ -9,10 +9,12 @@ estimate moved by more than ``rst_rel_change``) and every batched matrix
 exponential scales each matrix by its own norm, so a scenario's run does not
 depend on the scenarios simulated beside it.
 
-Two runners step a chunk between RST boundaries: numpy (:func:`loop_step`
-with numpy operations, batched over scenarios) and casadi
+Three runners step the chunks between RST boundaries: numpy (:func:`loop_step`
+with numpy operations, batched over scenarios; the reference), casadi
 (:class:`~workbench.sim.compiled.CasadiRunner`, the same step traced into a
-generated function). The loop definition and its signal names live in
+generated function evaluated by casadi's virtual machine) and compiled
+(:class:`~workbench.sim.compiled.CompiledRunner`, the trace as C built by the system
+compiler, which runs on through the chunks at whose boundaries nothing happens). The loop definition and its signal names live in
 :mod:`workbench.sim.step` and are re-exported here.
 
 Issue 13 options (design keys, all off in designs/zhang2005.toml): most are
@@ -25,13 +27,15 @@ and ``[supervisor] robust_check`` (``rob``, :func:`~workbench.sim.mrac.rst_robus
 
 from __future__ import annotations
 
+import importlib.util
 import math
 import time
 
 import numpy as np
 
 from workbench.errors import OK, ScenarioError
-from workbench.sim.compiled import CasadiRunner
+from workbench.sim.codegen import find_compiler
+from workbench.sim.compiled import CasadiRunner, compiled_runner
 from workbench.sim.mrac import rst_blocks, rst_robust, rst_solve
 from workbench.sim.ops import NUMPY
 from workbench.sim.plant import plant_discrete
@@ -39,7 +43,9 @@ from workbench.sim.scenario import Scenario, exogenous
 from workbench.sim.step import EXO_NAMES, MAX_H_OMEGA, OUT_NAMES, Loop, SimSettings, loop_step
 
 __all__ = ["SimSettings", "Loop", "loop_step", "run_batch", "chunk_bounds", "MAX_H_OMEGA", "OUT_NAMES",
-           "EXO_NAMES"]
+           "EXO_NAMES", "BACKENDS", "resolve_backend"]
+
+BACKENDS = ("numpy", "casadi", "compiled")
 
 
 # ---------------------------------------------------------------------------
@@ -72,9 +78,28 @@ def _scatter_rows(old, rows, new):
     return out
 
 
+def resolve_backend(backend="auto"):
+    """The runner ``backend`` names: ``"auto"`` is ``"compiled"`` when casadi imports and a C
+    compiler is on the PATH, else ``"casadi"`` (virtual machine) when casadi imports, else
+    ``"numpy"``; the others are returned as they are (all compute the same run)."""
+    if backend != "auto":
+        if backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {', '.join(BACKENDS)} or 'auto', got {backend!r}")
+        return backend
+    if importlib.util.find_spec("casadi") is None:
+        return "numpy"
+    return "compiled" if find_compiler() else "casadi"
+
+
 def run_batch(design, scenarios, K, *, mode="hybrid", bumpless=True, settings=SimSettings(), backend="numpy",
               record=True, jit=False):
     """Simulate several scenarios side by side (same step and duration).
+
+    ``backend``: ``"numpy"`` (the reference), ``"casadi"`` (the same step generated and
+    evaluated by casadi's virtual machine; ``jit=True`` compiles the mapped step of a batch),
+    ``"compiled"`` (generated C, built once per loop structure and cached on disk, run over
+    whole chunks of the horizon; falls back to ``"casadi"`` with a warning where no C compiler
+    works) or ``"auto"`` (:func:`resolve_backend`).
 
     Returns
     -------
@@ -99,10 +124,16 @@ def run_batch(design, scenarios, K, *, mode="hybrid", bumpless=True, settings=Si
              truth=[s.truth for s in scs])     # issue 14: truth plants beyond the model (None: the model)
     Bn = len(scs)
     ex = [exogenous(s, design.supervisor.t_p) for s in scs]
-    X = {k: np.stack([e[k] for e in ex]) for k in EXO_NAMES if k != "tick"}      # (B, N)
-    tick = np.zeros(N)
-    tick[::L.m_K] = 1.0
-    X["tick"] = np.tile(tick, (Bn, 1))
+    # one (9, B, N) array (the runners read it whole); X[name] are its (B, N) views
+    Xarr = np.empty((len(EXO_NAMES), Bn, N))
+    for j, k in enumerate(EXO_NAMES):
+        if k == "tick":
+            Xarr[j] = 0.0
+            Xarr[j, :, ::L.m_K] = 1.0
+        else:
+            for b, e in enumerate(ex):
+                Xarr[j, b] = e[k]
+    X = {k: Xarr[j] for j, k in enumerate(EXO_NAMES)}
     theta_nom = np.array(design.plant.theta)
     theta_plant = np.tile(theta_nom, (Bn, 1))
     theta0 = np.array([s.theta0 if s.theta0 is not None else theta_nom for s in scs], float)
@@ -129,12 +160,26 @@ def run_batch(design, scenarios, K, *, mode="hybrid", bumpless=True, settings=Si
     events = [[] for _ in range(Bn)]
     n_chunks = len(bounds) - 1
     alive = np.ones(Bn, bool)
-    runner = None
+    runner = compiled = None
+    backend = resolve_backend(backend)
+    if backend == "compiled":
+        compiled = compiled_runner(L)
+        if compiled is None:
+            backend = "casadi"
     if backend == "casadi":
         runner = CasadiRunner(L, jit=(Bn > 1 and jit))
     guard_prev = ok.copy()
-    Xarr = np.stack([X[k] for k in EXO_NAMES])      # (9, B, N)
-    for c in range(n_chunks):
+    if compiled is not None:
+        bounds_c = np.ascontiguousarray(bounds, dtype=np.int64)
+        jump_c = np.zeros(n_chunks + 1, np.uint8)
+        for sch in sched:
+            for cj, _ in sch:
+                jump_c[min(cj, n_chunks)] = 1
+        O_all = np.zeros((len(OUT_NAMES), Bn, N)) if record else None
+        if record:
+            outs = {k: O_all[j] for j, k in enumerate(OUT_NAMES)}
+    c = 0
+    while c < n_chunks:
         k0, k1 = int(bounds[c]), int(bounds[c + 1])
         # plant jumps at this RST boundary
         for b in range(Bn):
@@ -190,10 +235,14 @@ def run_batch(design, scenarios, K, *, mode="hybrid", bumpless=True, settings=Si
         if c == 0 or changed or jumped or hold.any() or hold_prev.any():
             P = L.params(theta_plant, blocks, ok, plant_d=plant_d, hold=hold, rob=rob)
             rec = (theta_rst.copy(), theta_plant.copy(), ok.copy())
-        for key, v in zip(("theta_rst", "theta_plant", "guard"), rec):
-            sched_out[key].append(v)
-        sched_out["params"].append(P)
-        if runner is not None:
+        n_run = 1
+        if compiled is not None:
+            # the library runs on through the following chunks while nothing would happen at their
+            # boundaries (see CompiledRunner); a held chunk's successor rebuilds P, so it runs alone
+            s, n_run = compiled.run_chunks(s, Xarr, P, bounds_c, c, 1 if hold.any() else n_chunks, th_solved,
+                                           jump_c, O_all)
+            k1 = int(bounds[c + n_run])
+        elif runner is not None:
             s, o = runner.run_chunk(s, Xarr[:, :, k0:k1], P)
             if record:
                 for k in OUT_NAMES:
@@ -205,6 +254,11 @@ def run_batch(design, scenarios, K, *, mode="hybrid", bumpless=True, settings=Si
                 if record:
                     for n in OUT_NAMES:
                         outs[n][:, k] = o[n][0]
+        for _ in range(n_run):
+            for key, v in zip(("theta_rst", "theta_plant", "guard"), rec):
+                sched_out[key].append(v)
+            sched_out["params"].append(P)
+        c += n_run
         if record and not alive.all():
             # a diverged row keeps stepping on its zeroed (frozen) state so the batch stays finite;
             # what that produces is not a trajectory: its series stay NaN after the divergence,

@@ -1,0 +1,171 @@
+"""The compiled simulator (backend "compiled", workbench/sim/compiled.py and codegen.py)
+against the numpy reference, casadi's virtual machine, its disk cache and its fallback.
+
+The libraries go to the test session's cache folder ($WORKBENCH_CACHE_DIR, tests/conftest.py).
+Horizons are 3.5 s: long enough for the first switch (0.5-1.0 s), a plant jump (moved to 2.0 s
+in `jump`), the fault at 3.0 s and the RST re-solves between; the numpy reference steps at about
+1x real time, so the named scenarios run as one numpy batch.
+"""
+
+import warnings
+
+import numpy as np
+import pytest
+
+from workbench.design.model import load
+from workbench.design.scenarios import JumpSpec
+from workbench.design.tuning import tuning_spec
+from workbench.sim import Scenario, simulate_batch
+from workbench.sim import codegen, engine
+from workbench.sim.hinf_ctrl import builtin_controller
+from workbench.tune import scenarios as gen
+
+pytest.importorskip("casadi")
+needs_cc = pytest.mark.skipif(codegen.find_compiler() is None, reason="no C compiler")
+
+D = load("designs/zhang2005.toml")
+K = builtin_controller(D)
+T = 3.5
+
+
+def _named():
+    """Every named scenario of the paper design in hybrid mode, T long (the jump moved inside)."""
+    out = []
+    for name in D.scenarios:
+        sc = Scenario.from_design(D, name)
+        if sc.jumps:
+            sc = sc.with_(jumps=tuple(JumpSpec(time_s=2.0, a1=j.a1, a2=j.a2, b=j.b) for j in sc.jumps))
+        out.append(sc.with_(duration_s=T, metric_window_s=None, mode="hybrid"))
+    return out
+
+
+def _rel(a, b):
+    """max over the recorded signals of max|a - b| / max|b| (signals that are 0 throughout: absolute)."""
+    worst = {}
+    for k in b.series:
+        scale = np.nanmax(np.abs(b.series[k])) or 1.0
+        worst[k] = float(np.nanmax(np.abs(a.series[k] - b.series[k])) / scale)
+    return max(worst.values()), worst
+
+
+@pytest.fixture(scope="module")
+def named_runs():
+    scs = _named()
+    ref = simulate_batch(D, scs, K, mode="hybrid", bumpless=True, backend="numpy")
+    comp = simulate_batch(D, scs, K, mode="hybrid", bumpless=True, backend="compiled")
+    return scs, ref, comp
+
+
+@needs_cc
+def test_compiled_equals_numpy_on_every_named_scenario(named_runs):
+    """Relative agreement on every recorded signal and identical switch times. The bound is
+    1e-12 except where the loop itself amplifies rounding: fig8 (theta_hat(0) = the truth: the
+    estimator's unexcited direction) is reproduced by numpy itself only to ~3e-10 when the same
+    run is stepped alone instead of in a batch (next test); `jump` measured 2.7e-12 (after the
+    jump the estimator re-converges from a reset covariance)."""
+    scs, ref, comp = named_runs
+    assert [s.name for s in scs] == ["fig8", "fig11", "fig14", "jump", "fault"]
+    tol = {"fig8": 2e-9, "jump": 1e-11}
+    for sc, r, c in zip(scs, ref, comp):
+        assert r.status == c.status == "ok", sc.name
+        assert c.metrics["switch_times_s"] == r.metrics["switch_times_s"], sc.name
+        assert len(r.metrics["switch_times_s"]) >= 1, sc.name           # the supervisor switched
+        worst, per = _rel(c, r)
+        assert worst <= tol.get(sc.name, 1e-12), (sc.name, worst, per)
+    assert len(ref[3].metrics["switch_times_s"]) == 3                    # jump: MRAC, back to H-inf, MRAC
+
+
+@needs_cc
+@pytest.mark.slow
+def test_numpy_reproduces_fig8_only_to_1e_10_itself(named_runs):
+    """Why fig8's bound is looser: numpy alone vs numpy in a batch (matrix products rounded in
+    another order) already differ by more than 1e-12 there, and by as much as compiled vs numpy."""
+    scs, ref, comp = named_runs
+    alone = simulate_batch(D, scs[:1], K, mode="hybrid", bumpless=True, backend="numpy")[0]
+    spread, _ = _rel(alone, ref[0])
+    worst, _ = _rel(comp[0], ref[0])
+    assert spread > 1e-11 and worst < 10 * spread, (spread, worst)
+
+
+@needs_cc
+def test_compiled_equals_numpy_on_a_mixed_batch():
+    """A batch of generated tuning scenarios (sines, multisines, random bands; one or two jumps,
+    some outside the plant box; wrong theta_hat(0)) in one run, each row against numpy's.
+    Measured 2.5e-12 .. 1.4e-10 (largest on u_K / u_L right after a jump, when the estimator
+    re-converges: the same amplification of rounding as fig8's); 1e-9 leaves a margin of 7 and
+    still fails on any real difference of the loop (a wrong constant or branch moves u by 1e-3
+    and more), and the switch times must be equal."""
+    spec = tuning_spec(D)
+    env = D.extra.get("environment")
+    specs = [gen.generate(spec, D.plant, 0, "validate", i) for i in range(6)]
+    assert any(gen.is_outside(s) for s in specs) and len({s.disturbance.kind for s in specs}) >= 2
+    scs = [Scenario.from_spec(s, env).with_(duration_s=T) for s in specs]
+    ref = simulate_batch(D, scs, K, mode="hybrid", backend="numpy")
+    comp = simulate_batch(D, scs, K, mode="hybrid", backend="compiled")
+    for sc, r, c in zip(scs, ref, comp):
+        assert c.status == r.status
+        assert c.metrics["switch_times_s"] == r.metrics["switch_times_s"], sc.name
+        worst, per = _rel(c, r)
+        assert worst <= 1e-9, (sc.name, worst, per)
+
+
+@needs_cc
+def test_compiled_is_bitwise_casadi_vm_and_independent_of_its_batch():
+    """The library runs casadi's own generated code of the same trace (no fused multiply-add):
+    the numbers of the virtual machine, bit for bit (the golden simulate outputs rely on it);
+    and a scenario's run does not depend on the batch beside it."""
+    scs = _named()[1:3]
+    vm = simulate_batch(D, scs, K, bumpless=True, backend="casadi")
+    comp = simulate_batch(D, scs, K, bumpless=True, backend="compiled")
+    alone = simulate_batch(D, scs[1:], K, bumpless=True, backend="compiled")[0]
+    for a, b in zip(comp, vm):
+        for k in a.series:
+            np.testing.assert_array_equal(a.series[k], b.series[k], err_msg=k)
+    for k in alone.series:
+        np.testing.assert_array_equal(alone.series[k], comp[1].series[k], err_msg=k)
+
+
+@needs_cc
+def test_second_build_is_a_cache_hit(monkeypatch, tmp_path):
+    """The library is compiled once per loop structure: a second run (another process would find
+    the same file) loads it without calling the compiler; no temporary file is left behind."""
+    monkeypatch.setenv("WORKBENCH_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(codegen, "_LOADED", {})
+    sc = _named()[2].with_(duration_s=0.2)
+    r1 = simulate_batch(D, [sc], K, backend="compiled")[0]
+    libs = list((tmp_path / "sim").glob("loop_*.so"))
+    assert len(libs) == 1 and not [p for p in (tmp_path / "sim").iterdir() if p.name.startswith(".")]
+    monkeypatch.setattr(codegen, "_LOADED", {})
+
+    def no_compiler(*a, **k):
+        raise AssertionError("the compiler ran on a cache hit")
+
+    monkeypatch.setattr(codegen.subprocess, "run", no_compiler)
+    r2 = simulate_batch(D, [sc], K, backend="compiled")[0]
+    np.testing.assert_array_equal(r1.series["u"], r2.series["u"])
+    # another loop structure (mode H-inf alone, another controller) is another library
+    monkeypatch.undo()
+    monkeypatch.setenv("WORKBENCH_CACHE_DIR", str(tmp_path))
+    simulate_batch(D, [sc], builtin_controller(D, k_p=4000.0), backend="compiled")
+    assert len(list((tmp_path / "sim").glob("loop_*.so"))) == 2
+
+
+def test_without_a_compiler_auto_is_the_vm_and_compiled_falls_back_with_a_warning(monkeypatch):
+    monkeypatch.setattr(codegen, "find_compiler", lambda: None)
+    monkeypatch.setattr(engine, "find_compiler", lambda: None)
+    assert engine.resolve_backend("auto") == "casadi"
+    sc = _named()[2].with_(duration_s=0.2)
+    with warnings.catch_warnings(record=True) as w:
+        warnings.simplefilter("always")
+        r = simulate_batch(D, [sc], K, backend="compiled")[0]
+    msgs = [str(x.message) for x in w if issubclass(x.category, RuntimeWarning)]
+    assert len(msgs) == 1 and "no C compiler" in msgs[0] and "virtual machine" in msgs[0]
+    vm = simulate_batch(D, [sc], K, backend="casadi")[0]
+    np.testing.assert_array_equal(r.series["u"], vm.series["u"])
+
+
+@needs_cc
+def test_auto_is_compiled_with_a_compiler_and_bad_names_are_refused():
+    assert engine.resolve_backend("auto") == "compiled"
+    with pytest.raises(ValueError, match="backend"):
+        engine.resolve_backend("fortran")
