@@ -14,6 +14,7 @@ command line produces (a failed check, an interrupt) and re-exports these.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -25,7 +26,7 @@ from workbench.design.model import Design
 from workbench.errors import EXIT_DESIGN, EXIT_FAILURE, EXIT_INFEASIBLE, EXIT_OK, FAILED, INFEASIBLE, OK, OPTIMAL
 from workbench.plant import NCON, NMEAS, generalized_plant
 from workbench.sim.api import validate_controller
-from workbench.synthesis import implement, strategy
+from workbench.synthesis import discrete, implement, strategy
 
 __all__ = ["PipelineResult", "run", "named_controller", "CONTROLLER_INPUTS", "CONTROLLER_OUTPUTS",
            "EXIT_OK", "EXIT_DESIGN", "EXIT_INFEASIBLE", "EXIT_FAILURE"]
@@ -50,6 +51,8 @@ class PipelineResult:
     riccati: Any = None
     reduction: Any = None
     discretization: Any = None
+    discrete: Any = None
+    discrete_reduction: Any = None
     analysis: dict = field(default_factory=dict)
     validation: dict = field(default_factory=dict)
     timings_s: dict = field(default_factory=dict)
@@ -67,19 +70,35 @@ class PipelineResult:
         return self.exit_code == EXIT_OK
 
     @property
+    def implementation(self) -> str:
+        """Where the implemented controller comes from: "direct" (the reduced direct discrete
+        design) or "tustin" (the reduced continuous controller discretized; also when the
+        direct design was not asked for or did not verify)."""
+        dr = self.discrete_reduction
+        return "direct" if dr is not None and dr.ok else "tustin"
+
+    @property
     def K_implementable(self):
-        """The reduced, discretized controller (what the simulator runs),
+        """The discrete controller the simulator runs (see :attr:`implementation`),
         with named signals ``y1, y2 -> u``."""
+        if self.implementation == "direct":
+            return named_controller(self.discrete_reduction.K)
         return None if self.discretization is None else named_controller(self.discretization.Kd)
 
     def controllers(self) -> dict:
-        """``{"full", "reduced", "discrete"}`` -> named controller (those that exist)."""
+        """``{"full", "reduced", "discrete", "discretized"}`` -> named controller (those that
+        exist): "discrete" is the implemented one (:attr:`K_implementable`), "discretized" the
+        discretized continuous controller when the direct design is implemented."""
         out = {}
         if self.hinf is not None and self.hinf.K is not None:
             out["full"] = named_controller(self.hinf.K)
         if self.reduction is not None and self.reduction.K is not None:
             out["reduced"] = named_controller(self.reduction.K)
-        if self.discretization is not None and self.discretization.Kd is not None:
+        if self.implementation == "direct":
+            out["discrete"] = self.K_implementable
+            if self.discretization is not None and self.discretization.Kd is not None:
+                out["discretized"] = named_controller(self.discretization.Kd)
+        elif self.discretization is not None and self.discretization.Kd is not None:
             out["discrete"] = named_controller(self.discretization.Kd)
         return out
 
@@ -125,9 +144,24 @@ class PipelineResult:
             rep.update({"reduced_order": red.order, "gamma_reduced": red.gamma,
                         "reduction_status": red.status, "reduction_reason": red.reason})
         if dis is not None:
-            rep.update({"gamma_discrete": dis.gamma_discrete, "gamma_discrete_zoh": dis.gamma_zoh,
+            # the discretized continuous controller (always computed: the comparison)
+            rep.update({"gamma_discretized": dis.gamma_discrete, "gamma_discretized_zoh": dis.gamma_zoh,
                         "discretization_status": dis.status,
                         "discretization_reason": dis.reason, "discretization_method": getattr(dis, "method", None)})
+        dd, ddr = self.discrete, self.discrete_reduction
+        if dd is not None:
+            rep.update({"gamma_discrete_opt": dd.gamma_opt, "gamma_discrete_lmi": dd.gamma_lmi,
+                        "gamma_discrete_design": dd.gamma_design, "gamma_discrete_full": dd.gamma_sampled,
+                        "discrete_order_full": dd.controller_order, "discrete_exogenous": dd.exogenous,
+                        "discrete_status": dd.status, "discrete_reason": dd.reason,
+                        "discrete_solve_time_s": dd.solve_time_s})
+        if ddr is not None:
+            rep.update({"discrete_order": ddr.order, "discrete_reduction_status": ddr.status,
+                        "discrete_reduction_reason": ddr.reason})
+        if dis is not None or dd is not None:
+            rep["implementation"] = self.implementation
+            # gamma_discrete: the implemented controller's sampled-data gamma, whichever route
+            rep["gamma_discrete"] = ddr.gamma if self.implementation == "direct" else dis.gamma_discrete
         rep.update({k: v for k, v in self.analysis.items() if not k.startswith("_")})
         if self.validation:
             rep["validation"] = self.validation
@@ -156,9 +190,27 @@ def _stage(result: PipelineResult, name: str, fn, progress):
     return out
 
 
+def _direct(design: Design, res: PipelineResult):
+    """The direct discrete design and its reduction: the smallest order whose sampled-data
+    gamma is within ``reduce_gamma_tol`` of the continuous gamma_opt, or of the full
+    discrete controller's own if that is above it. ``(DiscreteHinfResult, ReductionResult
+    or None)``; a failed direct design leaves the discretized controller implemented."""
+    imp = design.implementation
+    dd = discrete.hinfsyn_discrete(res.P, NMEAS, NCON, imp.sample_rate_hz, backoff=design.synthesis.backoff,
+                                   exogenous=imp.exogenous)
+    if not dd.ok:
+        return dd, None
+    limit = (1.0 + imp.reduce_gamma_tol) * res.hinf.gamma_opt
+    if not (math.isfinite(limit) and dd.gamma_sampled <= limit):
+        limit = None    # relative to the full discrete controller's own gamma
+    return dd, implement.reduce_discrete_controller(dd.Kd, res.P, NMEAS, NCON, gamma_max=limit,
+                                                    gamma_tol=imp.reduce_gamma_tol)
+
+
 def run(design: Design, *, method: str | None = None, riccati: bool = True, analysis: bool = True,
         validate: bool = True, dk: bool = False, progress: bool = False) -> PipelineResult:
-    """Synthesize, verify, reduce, discretize, analyse and validate.
+    """Synthesize, verify, reduce, discretize (and, by default, design the discrete
+    controller directly at the sample rate), analyse and validate.
 
     Parameters
     ----------
@@ -183,7 +235,8 @@ def run(design: Design, *, method: str | None = None, riccati: bool = True, anal
     PipelineResult
     """
     method = method or design.synthesis.method
-    stages = 4 + int(analysis) + int(validate)
+    direct = design.implementation.discretization == "direct"
+    stages = 4 + int(direct) + int(analysis) + int(validate)
     bar = None
     if progress:
         from tqdm import tqdm  # only for an interactive run: the library path does not need tqdm
@@ -211,7 +264,9 @@ def run(design: Design, *, method: str | None = None, riccati: bool = True, anal
             return res
         res.discretization = implement.discretize_controller(
             res.reduction.K, res.P, NMEAS, NCON, design.implementation.sample_rate_hz)
-        if res.discretization.status not in STAGE_PASSED:
+        if direct:
+            res.discrete, res.discrete_reduction = _stage(res, "discrete", lambda: _direct(design, res), bar)
+        if res.implementation != "direct" and res.discretization.status not in STAGE_PASSED:
             res.exit_code = EXIT_FAILURE
             res.failure = f"discretization: {res.discretization.status}: {res.discretization.reason}"
             return res

@@ -198,7 +198,20 @@ class BumplessSpec:
 
 @dataclass(frozen=True)
 class ImplementationSpec:
+    """``[implementation]``: how the controller that runs at ``sample_rate_hz`` is obtained.
+
+    ``discretization``: "direct" (default: discrete H∞ synthesis at the sample rate,
+    :mod:`workbench.synthesis.discrete`, then discrete order reduction) or "tustin" (the
+    reduced continuous controller discretized). ``exogenous``: discretization of the exogenous
+    inputs in the direct design ("foh" or "zoh"). ``reduce_gamma_tol``: the direct route's
+    reduced controller is the smallest order with a sampled-data gamma within this fraction
+    of the continuous gamma_opt (or of the full discrete controller's, if that is above it).
+    """
+
     sample_rate_hz: float
+    discretization: str = "direct"
+    exogenous: str = "foh"
+    reduce_gamma_tol: float = 0.005
 
 
 @dataclass(frozen=True)
@@ -459,8 +472,13 @@ def _bumpless(raw, path):
 
 
 def _implementation(raw, path):
-    t = table(raw, path, required=("sample_rate_hz",))
-    return ImplementationSpec(sample_rate_hz=number(t["sample_rate_hz"], join(path, "sample_rate_hz"), positive=True))
+    t = table(raw, path, required=("sample_rate_hz",), optional=("discretization", "exogenous", "reduce_gamma_tol"))
+    return ImplementationSpec(
+        sample_rate_hz=number(t["sample_rate_hz"], join(path, "sample_rate_hz"), positive=True),
+        discretization=string(t.get("discretization", "direct"), join(path, "discretization"), ("direct", "tustin")),
+        exogenous=string(t.get("exogenous", "foh"), join(path, "exogenous"), ("foh", "zoh")),
+        reduce_gamma_tol=number(t.get("reduce_gamma_tol", 0.005), join(path, "reduce_gamma_tol"), nonneg=True,
+                                hi=1.0))
 
 
 def _synthesis(raw, path):

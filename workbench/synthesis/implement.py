@@ -22,6 +22,14 @@ Discretization (:func:`discretize_controller`): Tustin (default) or any
 method of ``control.StateSpace.sample``; the discrete closed loop is formed
 with the plant discretized by zero-order hold at the same rate and its
 norm and stability are checked.
+
+A discrete controller designed directly at the sample rate
+(:mod:`workbench.synthesis.discrete`) is checked the same way
+(:func:`sampled_data_check`) and reduced by :func:`reduce_discrete_controller`:
+balanced truncation of its exact bilinear (Tustin) image in continuous time,
+mapped back; the bilinear map preserves the Hankel singular values and the
+H∞ norm of the error, and the residualized truncation keeps the gain at
+z = 1 (s = 0).
 """
 
 from __future__ import annotations
@@ -39,7 +47,8 @@ from workbench.lti.norms import hinf_norm, is_stable, lft_lower, ss_data
 from workbench.lti.realize import gramian_factor
 
 __all__ = ["ReductionResult", "DiscretizationResult", "reduce_controller", "discretize_controller",
-           "stable_unstable_split", "residualize_fast_modes", "balanced_reduce"]
+           "stable_unstable_split", "residualize_fast_modes", "balanced_reduce", "hold_equivalent_gamma",
+           "sampled_data_check", "tustin_to_continuous", "tustin_to_discrete", "reduce_discrete_controller"]
 
 
 @dataclass(frozen=True)
@@ -513,3 +522,149 @@ def discretize_controller(K, P, nmeas, ncon, sample_rate_hz, *, method="tustin",
                   f"{g_c:.6g} ({100 * cost:+.2f} %); all-discrete F_l(P_zoh, Kd) gamma {g_zoh:.6g}")
     return DiscretizationResult(Kd, float(sample_rate_hz), method, float(g_c), float(g_d), float(cost),
                                 bool(stable), float(nyq), beyond, status, reason, CLd, float(g_zoh))
+
+
+def sampled_data_check(P, Kd, nmeas, ncon):
+    """The verification of a discrete controller on the continuous plant.
+
+    Returns
+    -------
+    (gamma_sampled, omega_peak, stable, max_abs_pole)
+        Stability of ``F_l(P_zoh, Kd)`` (exact at the sampling instants, P
+        discretized by ZOH at ``Kd.dt``) and its largest |z|; if stable, the
+        closed-loop norm of the continuous P with Kd behind sampler and hold
+        (:func:`hold_equivalent_gamma`), else ``inf``.
+    """
+    if not isinstance(Kd, control.StateSpace) or not (isinstance(Kd.dt, (int, float)) and Kd.dt > 0
+                                                       and Kd.dt is not True):
+        raise SystemShapeError(f"Kd must be a discrete control.StateSpace with a numeric dt > 0, got "
+                               f"{type(Kd).__name__} dt={getattr(Kd, 'dt', None)!r}")
+    A, B, C, D = ss_data(P)
+    Pz = control.ss(A, B, C, D).sample(float(Kd.dt), method="zoh")
+    CL = lft_lower(Pz, Kd, nmeas, ncon)
+    stable = is_stable(CL)
+    rho = float(np.max(np.abs(np.linalg.eigvals(CL.A)))) if CL.nstates else 0.0
+    if not stable:
+        return np.inf, np.nan, False, rho
+    g, w = hold_equivalent_gamma(P, Kd, nmeas, ncon)
+    return float(g), float(w), True, rho
+
+
+def tustin_to_continuous(Kd):
+    """The exact bilinear image of a discrete system: ``z = (1 + sT/2)/(1 - sT/2)``.
+
+    With ``a = 2/T``: ``Ac = a (Ad + I)^{-1}(Ad - I)``, ``Bc = sqrt(2a) (Ad + I)^{-1} Bd``,
+    ``Cc = sqrt(2a) Cd (Ad + I)^{-1}``, ``Dc = Dd - Cd (Ad + I)^{-1} Bd``; the inverse of
+    :func:`tustin_to_discrete`. Raises SystemShapeError for a pole at z = -1.
+    """
+    A, B, C, D = ss_data(Kd)
+    T = float(Kd.dt)
+    n = A.shape[0]
+    if n == 0:
+        return control.ss([], [], [], D)
+    a = 2.0 / T
+    Ip = A + np.eye(n)
+    if np.linalg.cond(Ip) > 1e12:
+        raise SystemShapeError("Kd has a pole at z = -1: it has no bilinear image in continuous time")
+    IB = np.linalg.solve(Ip, B)
+    Ci = np.linalg.solve(Ip.T, C.T).T
+    return control.ss(a * np.linalg.solve(Ip, A - np.eye(n)), np.sqrt(2 * a) * IB, np.sqrt(2 * a) * Ci, D - C @ IB)
+
+
+def tustin_to_discrete(Kc, dt):
+    """The inverse of :func:`tustin_to_continuous` (Tustin without prewarping, period ``dt``)."""
+    A, B, C, D = ss_data(Kc)
+    n = A.shape[0]
+    if n == 0:
+        return control.ss([], [], [], D, dt)
+    a = 2.0 / dt
+    Im = a * np.eye(n) - A
+    IB = np.linalg.solve(Im, B)
+    Ci = np.linalg.solve(Im.T, C.T).T
+    # (aI + A)(aI - A)^{-1} = (aI - A)^{-1}(aI + A): the two factors commute
+    return control.ss(np.linalg.solve(Im, a * np.eye(n) + A), np.sqrt(2 * a) * IB, np.sqrt(2 * a) * Ci,
+                      D + C @ IB, dt)
+
+
+def reduce_discrete_controller(Kd, P, nmeas, ncon, *, gamma_max=None, gamma_tol=0.005, order=None,
+                               method="balanced") -> ReductionResult:
+    """Reduce a discrete controller, each candidate verified on the continuous plant.
+
+    Parameters
+    ----------
+    Kd : control.StateSpace
+        Discrete controller (``dt`` the sample period).
+    P : control.StateSpace
+        Continuous generalized plant.
+    nmeas, ncon : int
+    gamma_max : float, optional
+        Accept the smallest order whose sampled-data gamma
+        (:func:`sampled_data_check`) is at most this; default
+        ``(1 + gamma_tol)`` times that of the full-order Kd.
+    gamma_tol : float
+    order : int, optional
+        A requested order instead (counting the kept unstable part).
+    method : {"balanced", "matchdc", "truncate"}
+        As in :func:`reduce_controller`, applied to the bilinear image.
+
+    Returns
+    -------
+    ReductionResult
+        ``gamma`` / ``gamma_full`` are sampled-data gammas; ``tried`` lists every order
+        evaluated. Status "ok" (the full Kd when no lower order qualifies: ``order ==
+        order_full`` and the reason says so) or "verification_failed" (the full Kd, or the
+        requested order, is unstable in the sampled loop).
+    """
+    if not isinstance(Kd, control.StateSpace) or not (isinstance(Kd.dt, (int, float)) and Kd.dt > 0):
+        raise SystemShapeError(f"Kd must be a discrete control.StateSpace, got {type(Kd).__name__}")
+    if Kd.ninputs != nmeas or Kd.noutputs != ncon:
+        raise SystemShapeError(f"Kd must have nmeas={nmeas} inputs and ncon={ncon} outputs, got {Kd.ninputs} "
+                               f"inputs and {Kd.noutputs} outputs")
+    if method not in ("balanced", "matchdc", "truncate"):
+        raise SystemShapeError(f"method must be 'balanced', 'matchdc' or 'truncate', got {method!r}")
+    if not (np.isfinite(gamma_tol) and gamma_tol >= 0):
+        raise SystemShapeError(f"gamma_tol must be a finite number >= 0, got {gamma_tol!r}")
+    bt = "truncate" if method == "truncate" else "matchdc"
+    dt = float(Kd.dt)
+    n_full = Kd.nstates
+    g_full, _, st_full, _ = sampled_data_check(P, Kd, nmeas, ncon)
+    if not st_full:
+        return ReductionResult(Kd, n_full, n_full, np.inf, np.inf, np.nan, np.inf, np.array([]), 0, np.array([]),
+                               VERIFICATION_FAILED, "the full-order discrete controller is unstable in the sampled "
+                               "loop; nothing to reduce", method)
+    target = float(gamma_max) if gamma_max is not None else (1.0 + gamma_tol) * g_full
+    Ks, Ku = stable_unstable_split(tustin_to_continuous(Kd))
+    nu = 0 if Ku is None else Ku.nstates
+    ns = Ks.nstates
+    _, hsv = balanced_reduce(Ks, ns, bt) if ns else (None, np.array([]))
+    if order is not None and not (nu <= order <= nu + ns):
+        raise SystemShapeError(f"order={order} is out of range: the controller has {nu} unstable states (kept) and "
+                               f"{ns} stable states, so order must be in {nu}..{nu + ns}")
+    orders = [order - nu] if order is not None else list(range(0, ns + 1))
+    tried, best = [], None
+    for r in orders:
+        Kr = Kd if r == ns and order is None else tustin_to_discrete(_combine(balanced_reduce(Ks, r, bt)[0], Ku), dt)
+        g, _, st, _ = sampled_data_check(P, Kr, nmeas, ncon) if Kr is not Kd else (g_full, None, True, None)
+        tried.append({"step": "balanced", "order": Kr.nstates, "gamma": g, "stable": st})
+        if order is not None or (st and g <= target):
+            best = (Kr, Kr.nstates, g)
+            break
+    if best is None:
+        best = (Kd, n_full, g_full)
+    Kb, ob, gb = best
+    cost = gb / g_full - 1.0 if np.isfinite(gb) else np.inf
+    if order is not None:
+        ok = np.isfinite(gb)
+        status = OK if ok else VERIFICATION_FAILED
+        reason = (f"requested order {order}: sampled-data gamma {gb:.6g} vs full {g_full:.6g} ({100 * cost:+.2f} %)"
+                  if ok else f"requested order {order} is unstable in the sampled loop; choose a higher order")
+    elif ob < n_full:
+        status = OK
+        reason = (f"order {n_full} -> {ob} ({nu} unstable states kept): sampled-data gamma {g_full:.6g} -> "
+                  f"{gb:.6g} ({100 * cost:+.2f} %), limit {target:.6g}")
+    else:
+        status = OK
+        reason = (f"no reduction: no lower order keeps the sampled-data gamma at or below {target:.6g} with a "
+                  f"stable loop; the full-order controller ({g_full:.6g}) is returned")
+    return ReductionResult(Kb, int(ob), int(n_full), float(gb), float(g_full), float(cost), float(g_full), hsv,
+                           int(nu), np.array([]), status, reason, method, tried)

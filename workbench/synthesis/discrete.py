@@ -1,0 +1,523 @@
+r"""Discrete-time H∞ synthesis at the implementation rate (δ-operator LMIs).
+
+Instead of designing in continuous time and discretizing the controller (which costs the
+half-sample delay of the hold and the frequency warping of the discretization),
+:func:`hinfsyn_discrete` designs the discrete controller Kd for a discretized generalized
+plant directly, and then verifies it the way it will run: on the *continuous* plant, behind a
+sampler and a zero-order hold (:func:`workbench.synthesis.implement.hold_equivalent_gamma`).
+
+The design plant (:func:`sampled_plant`)
+    The columns of P fed by the control u are discretized by **zero-order hold**: u really is
+    held, so this part is exact at the sampling instants. The exogenous inputs w are *not*
+    held; discretizing their columns by ZOH too (the all-discrete loop ``F_l(P_zoh, Kd)``)
+    multiplies the strictly proper part of each weight by the hold's ``e^{-jωT/2}`` but not its
+    feedthrough, which distorts weights with D ≠ 0 (W_d1 by 16 % at 79 Hz at 2 kHz) and
+    inflated the paper design's discrete γ from 1.01 to 1.30. Their columns are discretized by
+    the **triangle (first-order) hold** instead (``exogenous="foh"``, the default): its
+    frequency response is ``Σ_k P_w(j(ω + kω_s)) sinc²((ω + kω_s)T/2)`` - no phase error, the
+    feedthrough exact, the dynamic part drooped by ``sinc²(ωT/2)`` (0.8 % at 100 Hz at
+    2 kHz) plus aliasing of the strictly proper part. Both discretizations share ``Ad = e^{AT}``
+    and ``C``, so the design plant has the states of P, no more.
+
+What is and is not guaranteed
+    The LMI certifies the discrete design-model norm ``||F_l(Pd, Kd)||∞ ≤ gamma_lmi``
+    (recomputed here by a Hamiltonian test, independent of the solver: ``gamma_design``). The
+    design model is an *approximation* of the sampled-data loop, not a bound on it: the
+    triangle hold droops the weights on w slightly and the ZOH columns count the whole
+    staircase u (harmonics included) in the rows of z fed by u. No discrete problem bounds
+    the sampled-data L2 gain of this plant, because that gain is unbounded (P21 has a direct
+    feedthrough: an ideal sampler behind it is not a bounded operator on L2). What the user
+    gets instead is the verification: ``gamma_sampled`` is the closed-loop norm of the
+    continuous P with Kd behind sampler and hold, over 0 < ω < π/T, measurement aliasing
+    neglected (ideal anti-aliasing), recomputed on a dense grid; closed-loop stability is that
+    of ``F_l(P_zoh, Kd)``, exact at the sampling instants. Those two numbers are the ones
+    reported, and they are the same check the discretized continuous controller gets.
+
+The δ-operator form
+    At 2 kHz the plant's poles map to ``z = e^{pT}`` within 1e-8 of z = 1 (Eq. 17's
+    integrator at 1e-5 rad/s), and the z-domain bounded-real LMI, whose blocks are
+    ``P - A^T P A ≈ -T (A^T P + P A)``, loses those digits. Written with
+    ``δ = (z - 1)/T`` (``Ad = I + T Aδ``, ``Bd = T Bδ``) and the Lyapunov matrix scaled by T,
+    the same LMI becomes
+
+    .. math::
+
+        \begin{bmatrix} A_δ^T P + P A_δ + T A_δ^T P A_δ & (I + T A_δ^T) P B_δ & C^T \\
+        \star & T B_δ^T P B_δ - γ I & D^T \\ \star & \star & -γ I \end{bmatrix} \prec 0,
+
+    which tends to the continuous one as T → 0 and has O(1) entries at any rate. ``Aδ`` is
+    computed as ``A ∫_0^T e^{Aτ}dτ / T`` (no cancellation). The plant is then preconditioned
+    like a continuous one (:func:`workbench.synthesis.precondition.precondition_plant`: the
+    frequency scaling δ → δ/ω0 is exact in δ form with ``T → ω0 T``).
+
+The LMIs
+    Gahinet & Apkarian (1994, Thm. 5.1), discrete, in δ form: with ``N_X`` a basis of
+    ker [B2δ^T D12^T] and ``N_Y`` of ker [C2 D21],
+
+    .. math::
+
+        \begin{bmatrix} N_X & 0 \\ 0 & I\end{bmatrix}^T
+        \begin{bmatrix} A_δ X + X A_δ^T + T A_δ X A_δ^T & (I + T A_δ) X C_1^T & B_{1δ} \\
+        \star & T C_1 X C_1^T - γ I & D_{11} \\ \star & \star & -γ I\end{bmatrix}
+        \begin{bmatrix} N_X & 0 \\ 0 & I\end{bmatrix} \prec 0,
+
+    the primal form above in Y projected on ``N_Y``, and ``[[X, I], [I, Y]] ⪰ 0``. The controller
+    variables follow in closed form (:func:`workbench.synthesis.projection.central_solution`)
+    from the discrete Scherer-Gahinet-Chilali LMI at the stage-2 (X, Y) (:func:`sgc_lmi`),
+    which is affine in ``Θ = [[Â, B̂], [Ĉ, D̂]]`` and is checked, in numpy, to hold.
+
+cvxpy is imported inside the functions that solve (it costs about a second to import).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import control
+import numpy as np
+import scipy.linalg as sla
+
+from workbench.errors import (OPTIMAL, SOLUTION_PRESENT, SOLVER_ERROR, UNSTABLE, VERIFICATION_FAILED,
+                              SystemShapeError)
+from workbench.lti.balance import shifted_balancing
+from workbench.lti.norms import hinf_norm, is_stable, lft_lower, ss_data
+from workbench.synthesis.implement import sampled_data_check
+from workbench.synthesis.lmi_projected import solver_options
+from workbench.synthesis.partition import PartitionedPlant, partition_plant
+from workbench.synthesis.precondition import controller_for_plant, precondition_plant
+from workbench.synthesis.projection import PROJECTION_TOL, central_solution, kernel_basis
+from workbench.synthesis.result import VERIFY_NORM_RTOL
+from workbench.synthesis.sdp import BETAS, BOUNDS, map_status, record, solve
+
+__all__ = ["EXOGENOUS_METHODS", "SampledPlant", "DiscreteHinfResult", "sampled_plant", "projected_lmis",
+           "sgc_lmi", "reconstruct", "hinfsyn_discrete"]
+
+#: Discretizations of the exogenous columns of P: "foh" (triangle hold, the default) or
+#: "zoh" (exogenous inputs held too: the all-discrete loop, kept to show the pitfall).
+EXOGENOUS_METHODS = ("foh", "zoh")
+
+
+@dataclass(frozen=True)
+class SampledPlant:
+    """The generalized plant discretized at period ``T``, in δ form.
+
+    ``pl`` holds ``(Aδ, Bδ, C, D)``: the discrete plant is ``(I + T Aδ, T Bδ, C, D)``;
+    the exogenous columns by ``exogenous`` ("foh" or "zoh"), the control columns by ZOH.
+    """
+
+    pl: PartitionedPlant
+    T: float
+    exogenous: str
+
+    def z_form(self) -> control.StateSpace:
+        """The discrete plant ``(I + T Aδ, T [B1δ B2δ], C, D)`` with ``dt = T``."""
+        P = self.pl.ss()
+        n = P.nstates
+        return control.ss(np.eye(n) + self.T * P.A, self.T * P.B, P.C, P.D, self.T)
+
+
+@dataclass(frozen=True)
+class DiscreteHinfResult:
+    """Result of :func:`hinfsyn_discrete`.
+
+    Attributes
+    ----------
+    Kd : control.StateSpace or None
+        Discrete controller, ``dt = 1/sample_rate_hz``.
+    status : str
+        "optimal" when solved and verified; "verification_failed", "unstable",
+        "infeasible", "solver_error" otherwise (a status, never an exception).
+    reason : str
+    sample_rate_hz : float
+    exogenous : str
+    gamma_opt : float
+        Stage-1 optimum of the discrete design-model LMI (the solver's number).
+    gamma_lmi : float
+        The backed-off level of stage 2, ``backoff * gamma_opt``.
+    gamma_design : float
+        ``||F_l(Pd, Kd)||∞`` on the design plant, recomputed (Hamiltonian test).
+    gamma_sampled : float
+        The sampled-data check: continuous P, Kd behind sampler and ZOH
+        (:func:`workbench.synthesis.implement.sampled_data_check`); ``inf`` if unstable.
+    omega_peak : float
+        rad/s where ``gamma_sampled`` peaks.
+    closed_loop_stable : bool
+        ``F_l(P_zoh, Kd)`` stable (exact at the sampling instants).
+    closed_loop_max_abs_pole : float
+        Largest |z| of ``F_l(P_zoh, Kd)``.
+    controller_order : int
+    cond_I_minus_XY : float
+        Of the reconstruction (large values mean fast, ill-conditioned controller modes).
+    solve_time_s : float
+        Wall time of the whole call (solves, reconstruction, verification).
+    stats : dict
+        Per-stage wall times, iterations and cvxpy statuses; preconditioning.
+    """
+
+    Kd: object
+    status: str
+    reason: str
+    sample_rate_hz: float
+    exogenous: str
+    gamma_opt: float = float("nan")
+    gamma_lmi: float = float("nan")
+    gamma_design: float = float("inf")
+    gamma_sampled: float = float("inf")
+    omega_peak: float = float("nan")
+    closed_loop_stable: bool = False
+    closed_loop_max_abs_pole: float = float("nan")
+    controller_order: int = 0
+    cond_I_minus_XY: float = float("nan")
+    solve_time_s: float = 0.0
+    stats: dict = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        """True iff solved and verified (stable sampled loop, design norm within the LMI bound)."""
+        return self.status in SOLUTION_PRESENT and self.Kd is not None and self.closed_loop_stable
+
+
+# ---------------------------------------------------------------------------
+# The design plant
+# ---------------------------------------------------------------------------
+
+def _check_rate(sample_rate_hz):
+    if isinstance(sample_rate_hz, bool) or not isinstance(sample_rate_hz, (int, float, np.floating)) \
+            or not np.isfinite(sample_rate_hz) or sample_rate_hz <= 0:
+        raise SystemShapeError(f"sample_rate_hz must be a positive finite number, got {sample_rate_hz!r}")
+    return float(sample_rate_hz)
+
+
+def sampled_plant(P, nmeas, ncon, sample_rate_hz, *, exogenous="foh") -> SampledPlant:
+    """Discretize the generalized plant for the sampled-data design (module docstring).
+
+    Parameters
+    ----------
+    P : control.StateSpace
+        Continuous generalized plant, inputs ``[w; u]``, outputs ``[z; y]``.
+    nmeas, ncon : int
+    sample_rate_hz : float
+    exogenous : {"foh", "zoh"}
+        Discretization of the columns of w; the columns of u are always ZOH.
+
+    Returns
+    -------
+    SampledPlant
+
+    Raises
+    ------
+    SystemShapeError
+        P not continuous, bad sizes, a non-positive rate or an unknown ``exogenous``.
+    """
+    pl = partition_plant(P, nmeas, ncon)
+    T = 1.0 / _check_rate(sample_rate_hz)
+    if exogenous not in EXOGENOUS_METHODS:
+        raise SystemShapeError(f"exogenous must be one of {EXOGENOUS_METHODS}, got {exogenous!r}")
+    Pss = pl.ss()
+    A, B, C, D = ss_data(Pss)
+    n, m = A.shape[0], B.shape[1]
+    nw = pl.B1.shape[1]
+    # A balanced basis first: the sectioned realization couples blocks with entries up to
+    # ~1e5, which expm would carry into every entry of e^{AT}.
+    try:
+        Tb, Tbi = shifted_balancing(A, B, C, "auto", method="product")
+        if not (np.all(np.isfinite(Tb)) and np.linalg.cond(Tb) < 1e10):
+            raise np.linalg.LinAlgError("ill-conditioned balancing")
+        A, B, C = Tbi @ A @ Tb, Tbi @ B, C @ Tb
+    except (np.linalg.LinAlgError, ValueError, sla.LinAlgError):
+        pass
+    # expm of [[A T, I T, 0], [0, 0, I], [0, 0, 0]]: G1 = int_0^T e^{As} ds, G2 the
+    # triangle-hold integral (scipy.signal.cont2discrete's 'foh' with B = I)
+    M = np.zeros((3 * n, 3 * n))
+    M[:n, :n] = A * T
+    M[:n, n:2 * n] = np.eye(n) * T
+    M[n:2 * n, 2 * n:] = np.eye(n)
+    E = sla.expm(M)
+    G1, G2 = E[:n, n:2 * n], E[:n, 2 * n:]
+    Ad = A @ G1 / T                                  # (e^{AT} - I)/T without cancellation
+    Bz = G1 @ B / T                                  # ZOH
+    Bf = (G1 @ B + T * Ad @ (G2 @ B)) / T            # FOH: G1 B - G2 B + e^{AT} G2 B
+    Df = D + C @ (G2 @ B)
+    cols = np.arange(m) < nw
+    if exogenous == "foh":
+        Bd = np.where(cols[None, :], Bf, Bz)
+        Dd = np.where(cols[None, :], Df, D)
+    else:
+        Bd, Dd = Bz, D.copy()
+    nz = pl.C1.shape[0]
+    dpl = PartitionedPlant(Ad, Bd[:, :nw], Bd[:, nw:], C[:nz], C[nz:], Dd[:nz, :nw], Dd[:nz, nw:],
+                           Dd[nz:, :nw], Dd[nz:, nw:])
+    return SampledPlant(dpl, T, exogenous)
+
+
+# ---------------------------------------------------------------------------
+# The LMIs
+# ---------------------------------------------------------------------------
+
+def projected_lmis(pl: PartitionedPlant, T, gamma, X, Y, eps):
+    """The two projected δ-form LMIs in X, Y (module docstring), as cvxpy constraints.
+
+    ``pl`` is a δ-form plant (any preconditioning applied), ``T`` its (scaled) period.
+    """
+    import cvxpy as cp  # heavy import, only when an SDP is built
+    n, nw, nu, nz, ny = pl.dims
+    A, B1, C1, D11 = pl.A, pl.B1, pl.C1, pl.D11
+    NX = kernel_basis(np.hstack([pl.B2.T, pl.D12.T]), PROJECTION_TOL)
+    NY = kernel_basis(np.hstack([pl.C2, pl.D21]), PROJECTION_TOL)
+    In = np.eye(n)
+    AT = In + T * A
+    dual = cp.bmat([[A @ X + X @ A.T + T * (A @ X @ A.T), AT @ X @ C1.T, B1],
+                    [C1 @ X @ AT.T, T * (C1 @ X @ C1.T) - gamma * np.eye(nz), D11],
+                    [B1.T, D11.T, -gamma * np.eye(nw)]])
+    primal = cp.bmat([[A.T @ Y + Y @ A + T * (A.T @ Y @ A), AT.T @ Y @ B1, C1.T],
+                      [B1.T @ Y @ AT, T * (B1.T @ Y @ B1) - gamma * np.eye(nw), D11.T],
+                      [C1, D11, -gamma * np.eye(nz)]])
+    cons = []
+    for L, W in ((dual, sla.block_diag(NX, np.eye(nw))), (primal, sla.block_diag(NY, np.eye(nz)))):
+        S = W.T @ L @ W
+        S = 0.5 * (S + S.T)
+        cons.append(S << -eps * np.eye(S.shape[0]))
+    return cons
+
+
+def sgc_lmi(pl: PartitionedPlant, T, X, Y, gamma):
+    r"""The discrete SGC LMI in δ form at fixed X, Y as ``Psi + Gam Th Lam + (Gam Th Lam)^T < 0``.
+
+    With ``𝕏 = [[X, I], [I, Y]]``, ``𝔸 = [[Aδ X + B2 Ĉ, Aδ + B2 D̂ C2], [Â, Y Aδ + B̂ C2]]``,
+    ``𝔹 = [[B1 + B2 D̂ D21], [Y B1 + B̂ D21]]``, ``ℂ = [C1 X + D12 Ĉ, C1 + D12 D̂ C2]``,
+    ``𝔻 = D11 + D12 D̂ D21`` and ``s = sqrt(T)``, the closed-loop δ-form bounded-real LMI after
+    the SGC congruence is
+
+    .. math::
+
+        \begin{bmatrix} 𝕏 & s𝔸 & s𝔹 & 0 \\ s𝔸^T & -(𝔸 + 𝔸^T) & -𝔹 & ℂ^T \\
+        s𝔹^T & -𝔹^T & γI & 𝔻^T \\ 0 & ℂ & 𝔻 & γI \end{bmatrix} \succ 0
+
+    (the z-domain LMI ``[[P, P A_cl, P B_cl, 0], [*, P, 0, C_cl^T], [*, *, γI, D_cl^T],
+    [*, *, *, γI]] > 0`` after ``[[I, -I], [0, I]]`` on its first two block rows, ``P = P~/T``
+    and ``A_cl = I + T A_cl,δ``). Returned negated, rows ordered as above; ``Th`` is
+    ``[[Â, B̂], [Ĉ, D̂]]``.
+    """
+    n, nw, nu, nz, ny = pl.dims
+    A, B1, B2, C1, C2, D11, D12, D21 = pl.A, pl.B1, pl.B2, pl.C1, pl.C2, pl.D11, pl.D12, pl.D21
+    Z, I = np.zeros, np.eye
+    s = np.sqrt(T)
+    XX = np.block([[X, I(n)], [I(n), Y]])
+    A0 = np.block([[A @ X, A], [Z((n, n)), Y @ A]])
+    B0 = np.vstack([B1, Y @ B1])
+    C0 = np.hstack([C1 @ X, C1])
+    L0 = np.block([[XX, s * A0, s * B0, Z((2 * n, nz))],
+                   [s * A0.T, -(A0 + A0.T), -B0, C0.T],
+                   [s * B0.T, -B0.T, gamma * I(nw), D11.T],
+                   [Z((nz, 2 * n)), C0, D11, gamma * I(nz)]])
+    GA = np.block([[Z((n, n)), B2], [I(n), Z((n, nu))]])
+    GC = np.hstack([Z((nz, n)), D12])
+    HA = np.block([[I(n), Z((n, n))], [Z((ny, n)), C2]])
+    HB = np.vstack([Z((n, nw)), D21])
+    Gt = np.vstack([s * GA, -GA, Z((nw, n + nu)), GC])
+    Lt = np.hstack([Z((n + ny, 2 * n)), HA, HB, Z((n + ny, nz))])
+    Psi = -0.5 * (L0 + L0.T)
+    return Psi, -Gt, Lt
+
+
+def reconstruct(pl: PartitionedPlant, X, Y, Ah, Bh, Ch, Dh):
+    """The δ-form controller from the SGC variables (``N M^T = I - Y X``).
+
+    ``Dk = D̂``, ``Ck = (Ĉ - Dk C2 X) M^{-T}``, ``Bk = N^{-1}(B̂ - Y B2 Dk)``,
+    ``Ak = N^{-1}(Â - N Bk C2 X - Y B2 Ck M^T - Y (Aδ + B2 Dk C2) X) M^{-T}`` (the inverse of the
+    change of variables of :func:`sgc_lmi`). Returns ``(Ak, Bk, Ck, Dk, cond(I - YX))``.
+    """
+    n = X.shape[0]
+    X, Y = 0.5 * (X + X.T), 0.5 * (Y + Y.T)
+    U, sv, Vt = np.linalg.svd(np.eye(n) - Y @ X)
+    rs = np.sqrt(sv)
+    N, M = U * rs, Vt.T * rs
+    MinvT, Ninv = Vt.T / rs, (U / rs).T
+    Dk = Dh
+    Ck = (Ch - Dk @ pl.C2 @ X) @ MinvT
+    Bk = Ninv @ (Bh - Y @ pl.B2 @ Dk)
+    Ak = Ninv @ (Ah - N @ Bk @ pl.C2 @ X - Y @ pl.B2 @ Ck @ M.T
+                 - Y @ (pl.A + pl.B2 @ Dk @ pl.C2) @ X) @ MinvT
+    return Ak, Bk, Ck, Dk, float(sv[0] / sv[-1]) if sv[-1] > 0 else np.inf
+
+
+# ---------------------------------------------------------------------------
+# Stages
+# ---------------------------------------------------------------------------
+
+def _stage1(pl, T, bound, eps, solver, verbose, options):
+    import cvxpy as cp  # heavy import, only when an SDP is built
+    n = pl.A.shape[0]
+    X = cp.Variable((n, n), symmetric=True, name="X")
+    Y = cp.Variable((n, n), symmetric=True, name="Y")
+    g = cp.Variable(name="gamma")
+    In = np.eye(n)
+    Pm = cp.bmat([[X, In], [In, Y]])
+    cons = projected_lmis(pl, T, g, X, Y, eps) + [0.5 * (Pm + Pm.T) >> eps * np.eye(2 * n),
+                                                 cp.trace(X) <= n * bound, cp.trace(Y) <= n * bound]
+    prob = cp.Problem(cp.Minimize(g), cons)
+    st, err, t, it = solve(prob, solver, verbose, solver_options(solver, options))
+    if map_status(st) not in SOLUTION_PRESENT or g.value is None or X.value is None:
+        return None, st, err, t, it
+    Xv, Yv = np.array(X.value), np.array(Y.value)
+    active = bool(np.trace(Xv) > 0.95 * n * bound or np.trace(Yv) > 0.95 * n * bound)
+    return (float(g.value), Xv, Yv, active), st, err, t, it
+
+
+def _stage2(pl, T, gb, gopt, beta, cap, xy1, eps, solver, verbose, options):
+    import cvxpy as cp  # heavy import, only when an SDP is built
+    n = pl.A.shape[0]
+    X = cp.Variable((n, n), symmetric=True, name="X")
+    Y = cp.Variable((n, n), symmetric=True, name="Y")
+    g2 = cp.Variable(name="gamma2")
+    In = np.eye(n)
+    Pb = cp.bmat([[X, beta * In], [beta * In, Y]])
+    cons = projected_lmis(pl, T, g2, X, Y, eps) + [g2 <= gb, 0.5 * (Pb + Pb.T) >> eps * np.eye(2 * n),
+                                                  cp.trace(X) <= n * cap, cp.trace(Y) <= n * cap]
+    # the small size penalty keeps X, Y (hence the controller) from drifting large, as in
+    # the continuous stage 2 (workbench.synthesis.lmi_projected.stage2)
+    obj = cp.Minimize(g2 / gopt + 1e-3 * (cp.trace(X) + cp.trace(Y)) / (n * max(xy1, 1e-12)))
+    prob = cp.Problem(obj, cons)
+    st, err, t, it = solve(prob, solver, verbose, solver_options(solver, options))
+    if map_status(st) not in SOLUTION_PRESENT or X.value is None or g2.value is None:
+        return None, st, err, t, it
+    return (np.array(X.value), np.array(Y.value)), st, err, t, it
+
+
+def _controller_variables(pl, T, X, Y, gamma):
+    n = pl.A.shape[0]
+    Psi, Gam, Lam = sgc_lmi(pl, T, X, Y, gamma)
+    best = central_solution(Psi, Gam, Lam)
+    if best is None:
+        return None
+    Th = best[0]
+    return (Th[:n, :n], Th[:n, n:], Th[n:, :n], Th[n:, n:]), best[1]
+
+
+# ---------------------------------------------------------------------------
+# Public API
+# ---------------------------------------------------------------------------
+
+def hinfsyn_discrete(P, nmeas, ncon, sample_rate_hz, *, backoff=1.01, exogenous="foh", solver="CLARABEL",
+                     verbose=False, bound=None, eps=1e-8, solver_options_=None) -> DiscreteHinfResult:
+    """Discrete H∞ controller for the sampled-data loop, verified on the continuous plant.
+
+    Parameters
+    ----------
+    P : control.StateSpace
+        Continuous generalized plant (inputs ``[w; u]``, outputs ``[z; y]``).
+    nmeas, ncon : int
+    sample_rate_hz : float
+        Controller rate; the controller's ``dt`` is its inverse.
+    backoff : float
+        Stage 2 solves at ``backoff * gamma_opt`` (>= 1; 1.01 as the continuous route) with a
+        coupling margin, so that ``I - XY`` and the controller stay well conditioned.
+    exogenous : {"foh", "zoh"}
+        Discretization of the exogenous columns (:func:`sampled_plant`).
+    solver : str
+        cvxpy solver (Clarabel by default).
+    verbose : bool
+    bound : float, optional
+        Compactness bound on tr X, tr Y (scaled problem), default 1e4 then 1e3, 1e2 on failure.
+    eps : float
+        LMI strictness margin.
+    solver_options_ : dict, optional
+        Passed to ``cvxpy.Problem.solve``.
+
+    Returns
+    -------
+    DiscreteHinfResult
+        Status "optimal" only if the controller is stable in the sampled loop and the
+        recomputed design-model norm is within ``VERIFY_NORM_RTOL`` of the LMI level.
+
+    Raises
+    ------
+    SystemShapeError
+        Bad P, sizes, rate, backoff or ``exogenous`` (user mistakes, not solver trouble).
+    """
+    t0 = time.perf_counter()
+    if isinstance(backoff, bool) or not isinstance(backoff, (int, float)) or not (1.0 <= backoff <= 2.0):
+        raise SystemShapeError(f"backoff must be a number in [1, 2], got {backoff!r}")
+    sp = sampled_plant(P, nmeas, ncon, sample_rate_hz, exogenous=exogenous)
+    rate = float(sample_rate_hz)
+    T = sp.T
+    options = dict(solver_options_ or {})
+    stats = {"stage_times_s": {}, "iterations": {}, "cvxpy_status": {}}
+    if np.any(sp.pl.D22 != 0):
+        # the ZOH columns of u keep P's D22, which the routes design around by a loop shift
+        pl0 = sp.pl.without_d22()
+    else:
+        pl0 = sp.pl
+    tp = time.perf_counter()
+    pl_s, pinfo, Su, Sy = precondition_plant(pl0, "balanced", "auto")
+    Tt = T * pinfo["omega0"]             # δ -> δ/ω0 is T -> ω0 T in the δ-form LMIs
+    stats["stage_times_s"]["precondition"] = time.perf_counter() - tp
+    stats["preconditioning"] = pinfo
+
+    def fail(status, reason, **kw):
+        return DiscreteHinfResult(None, status, reason, rate, exogenous, solve_time_s=time.perf_counter() - t0,
+                                  stats=stats, **kw)
+
+    s1 = st = err = None
+    bounds = ([bound] + [x for x in BOUNDS if x < bound]) if bound is not None else list(BOUNDS)
+    for b in bounds:
+        s1, st, err, t, it = _stage1(pl_s, Tt, b, eps, solver, verbose, options)
+        record(stats, f"stage1_bound{b:g}", t, it, st)
+        if s1 is not None:
+            stats["stage1_bound"] = b
+            break
+    if s1 is None:
+        return fail(map_status(st), f"stage 1 of the discrete LMIs failed ({st}){': ' + err if err else ''}")
+    gopt, X1, Y1, active = s1
+    stats["stage1_bound_active"] = active
+    gb = backoff * gopt
+    n = pl_s.A.shape[0]
+    xy1 = (np.trace(X1) + np.trace(Y1)) / n
+    found = None
+    for beta in BETAS:
+        out2, st2, err2, t2, it2 = _stage2(pl_s, Tt, gb, gopt, beta, stats["stage1_bound"], xy1, eps, solver,
+                                           verbose, options)
+        record(stats, f"stage2_beta{beta:g}", t2, it2, st2)
+        if out2 is None:
+            continue
+        X2, Y2 = out2
+        ex = _controller_variables(pl_s, Tt, X2, Y2, gb)
+        if ex is not None:
+            found = (X2, Y2, ex, beta)
+            break
+    if found is None:
+        return fail(SOLVER_ERROR, "stage 2 gave no (X, Y) whose SGC LMI has a certified explicit solution",
+                    gamma_opt=gopt, gamma_lmi=gb)
+    X2, Y2, ((Ah, Bh, Ch, Dh), lmax), beta = found
+    stats["beta"], stats["sgc_lmi_max_eig"] = beta, lmax
+    Ak, Bk, Ck, Dk, cond_ixy = reconstruct(pl_s, X2, Y2, Ah, Bh, Ch, Dh)
+    Kdelta = controller_for_plant(Ak, Bk, Ck, Dk, pinfo, Su, Sy, sp.pl.D22)
+    if Kdelta is None:
+        return fail(VERIFICATION_FAILED, "the reconstructed controller has non-finite entries",
+                    gamma_opt=gopt, gamma_lmi=gb, cond_I_minus_XY=cond_ixy)
+    a, b_, c, d = ss_data(Kdelta)
+    nk = a.shape[0]
+    Kd = control.ss(np.eye(nk) + T * a, T * b_, c, d, T)
+    tv = time.perf_counter()
+    # verification, independent of the solver: the design-model norm by a Hamiltonian test
+    # (discrete, via the bilinear map), then the sampled-data check on the continuous P
+    CLd = lft_lower(sp.z_form(), Kd, nmeas, ncon)
+    g_design = hinf_norm(CLd).value
+    g_s, w_s, stable, rho = sampled_data_check(P, Kd, nmeas, ncon)
+    stats["stage_times_s"]["verify"] = time.perf_counter() - tv
+    common = dict(gamma_opt=gopt, gamma_lmi=gb, gamma_design=float(g_design), gamma_sampled=g_s, omega_peak=w_s,
+                  closed_loop_stable=stable, closed_loop_max_abs_pole=rho, controller_order=nk,
+                  cond_I_minus_XY=cond_ixy)
+    if not stable:
+        return DiscreteHinfResult(Kd, UNSTABLE, f"the sampled loop F_l(P_zoh, Kd) is unstable (max |z| {rho:.9f})",
+                                  rate, exogenous, solve_time_s=time.perf_counter() - t0, stats=stats, **common)
+    if not g_design <= gb * (1.0 + VERIFY_NORM_RTOL):
+        return DiscreteHinfResult(
+            Kd, VERIFICATION_FAILED, f"recomputed design-model norm {g_design:.6g} exceeds the LMI level {gb:.6g}",
+            rate, exogenous, solve_time_s=time.perf_counter() - t0, stats=stats, **common)
+    reason = (f"discrete H-infinity at {rate:g} Hz (exogenous {exogenous}, control ZOH): design-model "
+              f"gamma_opt {gopt:.6g}, controller {g_design:.6g} (level {gb:.6g}); sampled-data check on the "
+              f"continuous plant {g_s:.6g} at {w_s:.3g} rad/s, order {nk}")
+    return DiscreteHinfResult(Kd, OPTIMAL, reason, rate, exogenous, solve_time_s=time.perf_counter() - t0,
+                              stats=stats, **common)
