@@ -42,6 +42,12 @@ is in the paper except the Eq. 21 rule for ``e2_ratio`` as a start and the
     G_m_scale = [0.5, 1.25]         # Latin-hypercube range of G_m's speed (fast poles x factor)
     finalists = 4                   # best candidates re-evaluated (with the paper's) on more training data
     finalist_train = 96             # ... on this many further training scenarios (default: 3 x train)
+    # truth plants beyond the model (issue 14; off unless share > 0): a share of the scenarios runs the
+    # plant G_p T(s) = G_p (1 + W_Delta Delta), one component drawn per scenario from its own seed stream
+    truth = { share = 0.25, kinds = ["random", "valve", "delay", "mode"], delta_scale = [0.5, 1.0],
+              order = [1, 4], valve_bandwidth_hz = [80.0, 300.0], valve_damping = [0.4, 0.9],
+              delay_s = [2.0e-4, 1.0e-3], pade_order = 2, mode_frequency_hz = [100.0, 400.0],
+              mode_damping = [0.01, 0.05], mode_gain = [0.01, 0.1] }
     # G_m's bandwidth (-45 deg, workbench/design/reference_model.py) stays <= [mrac].noise_limit_hz
 
 Validation happens once, in :func:`parse_tuning`, called by the one design
@@ -64,7 +70,7 @@ from workbench.design.reference_model import ReferenceModelFamily
 from workbench.design.schema import join, number, string, table
 from workbench.errors import DesignError
 
-__all__ = ["TuningSpec", "parse_tuning", "tuning_spec", "spec_hash", "KEYS"]
+__all__ = ["TuningSpec", "TruthDraws", "parse_tuning", "tuning_spec", "spec_hash", "KEYS", "TRUTH_DRAW_KEYS"]
 
 _KINDS = ("sine", "multisine", "random")
 
@@ -74,8 +80,31 @@ KEYS = (
     "e2_ratio", "t_p_s", "min_dwell_s", "candidates", "starts", "bump_weight",
     "wrong_controller_weight", "stroke_weight", "saturation_weight", "effort_weight", "band_split_hz",
     "outside_share", "outside_range", "failure_cost", "convergence_tol", "tune_G_m", "G_m_factor", "G_m_damping",
-    "G_m_scale", "finalists", "finalist_train",
+    "G_m_scale", "finalists", "finalist_train", "truth",
 )
+TRUTH_DRAW_KINDS = ("random", "valve", "delay", "mode")
+TRUTH_DRAW_KEYS = ("share", "kinds", "delta_scale", "order", "valve_bandwidth_hz", "valve_damping", "delay_s",
+                   "pade_order", "mode_frequency_hz", "mode_damping", "mode_gain")
+
+
+@dataclass(frozen=True)
+class TruthDraws:
+    """The ``[tuning] truth`` table (issue 14): which truth plants beyond the model the
+    scenario generator draws (:func:`workbench.tune.scenarios.generate`), and from which
+    ranges (uniform; the random Delta's ``||Delta||_inf`` uniform in ``delta_scale`` and its
+    order an integer in ``order``)."""
+
+    share: float = 0.25
+    kinds: tuple = TRUTH_DRAW_KINDS
+    delta_scale: tuple = (0.5, 1.0)
+    order: tuple = (1, 4)
+    valve_bandwidth_hz: tuple = (80.0, 300.0)
+    valve_damping: tuple = (0.4, 0.9)
+    delay_s: tuple = (2.0e-4, 1.0e-3)
+    pade_order: int = 2
+    mode_frequency_hz: tuple = (100.0, 400.0)
+    mode_damping: tuple = (0.01, 0.05)
+    mode_gain: tuple = (0.01, 0.1)
 
 
 @dataclass(frozen=True)
@@ -135,6 +164,9 @@ class TuningSpec:
         beyond the box the design is validated on; each scenario reports
         nu = max_w |G/G_nom - 1| / |W_Delta| of its jumps (nu > 1: outside
         W_Delta's set).
+    truth : TruthDraws or None
+        Truth plants beyond the model for a share of the scenarios (issue 14);
+        None (no ``truth`` table): every scenario runs the model plant.
     noise_limit_hz : float
         ``[mrac].noise_limit_hz``: G_m's -45 deg bandwidth stays at or below it
         (Sec. 4); the design's own G_m is checked against it here.
@@ -177,10 +209,15 @@ class TuningSpec:
     finalists: int = 4
     finalist_train: int | None = None
     noise_limit_hz: float = 60.0
+    truth: TruthDraws | None = None
 
     def to_dict(self) -> dict:
-        """Plain, JSON-safe dict (tuples become lists)."""
-        return json.loads(json.dumps(asdict(self)))
+        """Plain, JSON-safe dict (tuples become lists); ``truth`` only when set (so that the
+        hash of a section without it is the one it had before truth plants existed)."""
+        d = json.loads(json.dumps(asdict(self)))
+        if self.truth is None:
+            d.pop("truth")
+        return d
 
 
 def spec_hash(spec: TuningSpec) -> str:
@@ -438,8 +475,10 @@ def parse_tuning(raw, path: str = "tuning", design_parts: Mapping | None = None)
             raise DesignError(p("G_m_scale"), f"scaled by {gm_scale[1]:g}, G_m's bandwidth (-45 deg) {bw:.4g} Hz "
                                               f"is above the noise limit mrac.noise_limit_hz = {noise_hz:g} Hz")
 
+    truth = _truth_draws(t["truth"], p("truth")) if "truth" in t else None
+
     return TuningSpec(
-        seed=seed, train=train, validate=validate, duration_s=duration, step_s=step,
+        truth=truth, seed=seed, train=train, validate=validate, duration_s=duration, step_s=step,
         a1_range=a1, a2_range=a2, b_range=b, jumps=jumps, jump_time_s=jt, disturbance_hz=fz,
         disturbance_kinds=kinds, disturbance_rms_m_s2=rms, theta0_error=th, e1_range=e1r,
         e2_ratio=ratio, t_p_range=tpr, min_dwell_s=dwell, candidates=ncand, starts=tuple(starts),
@@ -448,6 +487,40 @@ def parse_tuning(raw, path: str = "tuning", design_parts: Mapping | None = None)
         tune_G_m=tune_gm, G_m_factor=gm_factor, G_m_damping=gm_damp, G_m_scale=gm_scale, noise_limit_hz=noise_hz,
         finalists=nfin, finalist_train=nfin_train,
     )
+
+
+def _truth_draws(raw, path) -> TruthDraws:
+    """Validate the ``[tuning] truth`` table (:class:`TruthDraws`)."""
+    t = table(raw, path, optional=TRUTH_DRAW_KEYS)
+    d = TruthDraws()
+    p = lambda k: join(path, k)  # noqa: E731
+    share = number(t.get("share", d.share), p("share"), nonneg=True, hi=1.0)
+    kinds = t.get("kinds", list(d.kinds))
+    if not isinstance(kinds, list) or not kinds:
+        raise DesignError(p("kinds"), f"expected a non-empty list out of {list(TRUTH_DRAW_KINDS)}")
+    kinds = tuple(string(k, f"{p('kinds')}[{i}]", TRUTH_DRAW_KINDS) for i, k in enumerate(kinds))
+    pair = lambda k, **kw: _pair(t.get(k, list(getattr(d, k))), p(k), **kw)  # noqa: E731
+    ds = pair("delta_scale", nonneg=True)
+    orr = t.get("order", list(d.order))
+    if not isinstance(orr, list) or len(orr) != 2:
+        raise DesignError(p("order"), f"expected [min, max] integers, got {orr!r}")
+    order = (_int(orr[0], p("order") + "[0]", lo=1), _int(orr[1], p("order") + "[1]", lo=1))
+    if order[0] > order[1] or order[1] > 12:
+        raise DesignError(p("order"), f"expected 1 <= min <= max <= 12, got {list(order)}")
+    vb = pair("valve_bandwidth_hz", positive=True)
+    vd = pair("valve_damping", positive=True)
+    dl = pair("delay_s", nonneg=True)
+    po = _int(t.get("pade_order", d.pade_order), p("pade_order"), lo=1)
+    if po > 12:
+        raise DesignError(p("pade_order"), f"expected an order <= 12, got {po}")
+    mf = pair("mode_frequency_hz", positive=True)
+    md = pair("mode_damping", positive=True)
+    mg = pair("mode_gain", nonneg=True)
+    if mg[1] > 1.0:
+        raise DesignError(p("mode_gain"), f"the share of the motion through the mode is at most 1, got {mg[1]}")
+    return TruthDraws(share=share, kinds=kinds, delta_scale=ds, order=order, valve_bandwidth_hz=vb,
+                      valve_damping=vd, delay_s=dl, pade_order=po, mode_frequency_hz=mf, mode_damping=md,
+                      mode_gain=mg)
 
 
 def tuning_spec(design) -> TuningSpec:

@@ -31,7 +31,13 @@ What is drawn (ranges from the ``[tuning]`` section, :mod:`workbench.design.tuni
   parameter outside the ``a1``/``a2``/``b`` box (the plants the H-infinity
   controller was not designed for; :func:`uncertainty_excess` measures how far
   outside W_Delta's set, Eq. 16, a plant is). Outside scenarios are named
-  ``"{split}-{index:04d}-out"``.
+  ``"{split}-{index:04d}-out"``;
+* with a ``[tuning] truth`` table (issue 14), whether the scenario runs a truth
+  plant beyond the model (probability ``truth.share``, from a third stream
+  ``spawn_key=(split, index, 2)``, so again the other draws do not depend on it)
+  and which: one component, its kind uniform in ``truth.kinds``, its parameters
+  uniform in their ranges (:class:`~workbench.design.tuning.TruthDraws`); a
+  random Delta's seed from that stream.
 """
 
 from __future__ import annotations
@@ -41,7 +47,7 @@ from dataclasses import asdict
 
 import numpy as np
 
-from workbench.design.scenarios import DisturbanceSpec, FaultSpec, JumpSpec, ScenarioSpec
+from workbench.design.scenarios import DisturbanceSpec, FaultSpec, JumpSpec, ScenarioSpec, TruthComponent, TruthSpec
 
 __all__ = ["SPLIT_KEY", "OUTSIDE_TRIES", "is_outside", "uncertainty_excess", "generate", "generate_set", "to_dict", "from_dict", "to_table", "scenario_key"]
 
@@ -98,6 +104,27 @@ def _outside_theta(rng, spec, plant) -> tuple:
         if np.any((th < box[:, 0]) | (th > box[:, 1])):
             break
     return tuple(float(x) for x in th)
+
+
+def _truth(job_seed: int, split: str, index: int, draws) -> TruthSpec | None:
+    """The truth plant of a scenario (or None), from its own stream ``(split, index, 2)``."""
+    rng = np.random.default_rng(np.random.SeedSequence(int(job_seed), spawn_key=(SPLIT_KEY[split], int(index), 2)))
+    if not rng.uniform() < draws.share:
+        return None
+    kind = draws.kinds[int(rng.integers(len(draws.kinds)))]
+    u = lambda r: float(rng.uniform(*r))  # noqa: E731
+    if kind == "random":
+        c = TruthComponent(kind="random", delta_scale=u(draws.delta_scale),
+                           order=int(rng.integers(draws.order[0], draws.order[1] + 1)),
+                           seed=int(rng.integers(0, 2 ** 31 - 1)))
+    elif kind == "valve":
+        c = TruthComponent(kind="valve", bandwidth_hz=u(draws.valve_bandwidth_hz), damping=u(draws.valve_damping))
+    elif kind == "delay":
+        c = TruthComponent(kind="delay", delay_s=u(draws.delay_s), pade_order=draws.pade_order)
+    else:
+        c = TruthComponent(kind="mode", frequency_hz=u(draws.mode_frequency_hz), damping=u(draws.mode_damping),
+                           gain=u(draws.mode_gain))
+    return TruthSpec(components=(c,))
 
 
 def is_outside(sc) -> bool:
@@ -175,10 +202,14 @@ def generate(spec, plant, job_seed: int, split: str, index: int, *, min_gap_s: f
             name += "-out"
             jumps = [JumpSpec(time_s=j.time_s, **dict(zip(("a1", "a2", "b"), _outside_theta(orng, spec, plant))))
                      for j in jumps]
+    draws = getattr(spec, "truth", None)
+    truth = _truth(job_seed, split, index, draws) if draws is not None and draws.share > 0 else None
+    if truth is not None:
+        truth = TruthSpec(truth.components, name=name)      # named like the scenario (as in a design file)
     return ScenarioSpec(
         name=name, duration_s=float(spec.duration_s), step_s=float(spec.step_s),
         mode="hybrid", bumpless=True, disturbance=dist, jumps=tuple(jumps), theta0=theta0,
-        noise_seed=int(seeds[1]), metric_window_s=None, saturation=True,
+        noise_seed=int(seeds[1]), metric_window_s=None, saturation=True, truth=truth,
     )
 
 
@@ -213,6 +244,10 @@ def to_dict(sc: ScenarioSpec) -> dict:
         d["faults"] = [dict(f) for f in d["faults"]]
     d["theta0"] = None if sc.theta0 is None else list(sc.theta0)
     d["metric_window_s"] = None if sc.metric_window_s is None else list(sc.metric_window_s)
+    # a scenario without a truth plant has the dict (and content key) it had before truth plants existed
+    d.pop("truth", None)
+    if sc.truth is not None:
+        d["truth"] = {"name": sc.truth.name, "components": [c.describe() for c in sc.truth.components]}
     return d
 
 
@@ -220,13 +255,28 @@ def from_dict(d: dict) -> ScenarioSpec:
     """Inverse of :func:`to_dict`."""
     dist = DisturbanceSpec(**{k: tuple(v) if isinstance(v, list) else v for k, v in d["disturbance"].items()})
     jumps = tuple(JumpSpec(**j) for j in d.get("jumps", ()))
-    rest = {k: v for k, v in d.items() if k not in ("disturbance", "jumps", "faults")}
+    rest = {k: v for k, v in d.items() if k not in ("disturbance", "jumps", "faults", "truth")}
     for k in ("theta0", "metric_window_s"):
         if rest.get(k) is not None:
             rest[k] = tuple(rest[k])
     if d.get("faults"):
         rest["faults"] = tuple(FaultSpec(**f) for f in d["faults"])
+    if d.get("truth") is not None:
+        rest["truth"] = TruthSpec(components=tuple(_component(c) for c in d["truth"]["components"]),
+                                  name=d["truth"].get("name", ""))
     return ScenarioSpec(disturbance=dist, jumps=jumps, **rest)
+
+
+def _component(c: dict) -> TruthComponent:
+    """A :class:`TruthComponent` from its :meth:`~TruthComponent.describe` dict."""
+    kw = {}
+    for k, v in c.items():
+        if k in ("A", "B", "C", "D"):
+            v = tuple(tuple(float(x) for x in r) for r in v)
+        elif isinstance(v, list):
+            v = tuple(v)
+        kw[k] = v
+    return TruthComponent(**kw)
 
 
 def to_table(sc: ScenarioSpec) -> dict:
@@ -236,4 +286,6 @@ def to_table(sc: ScenarioSpec) -> dict:
     d.pop("name")
     if not d.get("faults"):
         d.pop("faults", None)
+    if d.get("truth") is not None:
+        d["truth"] = d["truth"]["components"]      # the [scenarios.NAME] form: a list of component tables
     return {k: v for k, v in d.items() if v is not None}
