@@ -1,7 +1,21 @@
-"""``python -m workbench.simulate DESIGN --scenario NAME --out DIR [--controller FILE]``
+"""``python -m workbench.simulate DESIGN (--scenario NAME | --monte-carlo N) --out DIR [--controller FILE]``
 
-Runs one named scenario of the design through :func:`workbench.sim.simulate`
+``--scenario`` runs one named scenario of the design through :func:`workbench.sim.simulate`
 and writes ``DIR/metrics.json`` and ``DIR/<scenario>.png`` (atomically).
+
+``--monte-carlo N`` draws N scenarios from the design's ``[tuning]`` box with the tuning's
+generator (:func:`workbench.tune.scenarios.generate`, the held-out stream ``validate`` of job
+seed ``--seed``, default ``[tuning].seed``: scenario i is the tuning's held-out scenario i),
+runs them ``--chunk`` at a time side by side on the compiled path
+(:func:`workbench.sim.montecarlo.run_task`) through :func:`workbench.tune.batch.run_tasks`
+(``--scheduler``: ``inprocess`` (default), ``local`` or ``tcp://HOST:PORT``, as for ``tune``),
+with a progress bar, and writes ``DIR/montecarlo.json`` (``scenarios``: one entry each with
+its seeds, parameters, status, ``sim_seconds``, isolation, stroke, switches; ``summary``:
+counts, failures, percentiles) and ``DIR/montecarlo.png`` (histograms; ``--no-plots``
+skips it). Finished tasks are kept in ``DIR/results.sqlite``
+(:class:`workbench.tune.store.ResultStore`): the same command resumes an interrupted run
+and recomputes nothing finished; another design, seed, N, controller or mode in the same
+folder is refused (exit 2).
 
 ``--controller`` is a JSON file ``{"A", "B", "C", "D", "dt"}`` (``dt`` 0 or
 absent = continuous) with inputs ``(y1 = x-z, y2 = z'')``, a ``controller.json`` of
@@ -14,13 +28,15 @@ falls back to ``builtin`` if synthesis does not give a verified controller
 (``metrics.json["controller_source"]`` says which). ``--no-plots`` skips the PNG; the plot
 shows at most :data:`PLOT_POINTS` samples per curve (min/max envelope).
 
-Exit codes: 0 ok, 2 bad design / scenario / controller file, 4 the
+Exit codes: 0 ok (a Monte Carlo run: every task finished, whatever its scenarios' statuses;
+they are in ``summary``), 2 bad design / scenario / controller file / arguments, 4 the
 simulation diverged or failed. ``--debug`` shows tracebacks.
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import io
 import json
 import sys
@@ -33,15 +49,20 @@ import numpy as np
 
 from workbench.artefacts import atomic_write_bytes, atomic_write_json, statespace_to_dict
 from workbench.cli.cache import controller_path, store_controller
-from workbench.cli.common import EXIT_DESIGN, EXIT_FAILURE, EXIT_OK, debug_parent, report_error
-from workbench.design.model import load
-from workbench.errors import OK, DesignError, ScenarioError
+from workbench.cli.common import EXIT_DESIGN, EXIT_FAILURE, EXIT_OK, EXIT_USAGE, debug_parent, report_error
+from workbench.design.model import design_hash, load
+from workbench.design.tuning import tuning_spec
+from workbench.errors import OK, BatchError, DesignError, ScenarioError, SchedulerUnreachable, StoreMismatch
 from workbench.pipeline import run
+from workbench.sim import montecarlo
 from workbench.sim.api import simulate
 from workbench.sim.hinf_ctrl import builtin_controller
 from workbench.sim.plots import plot_fig8, plot_run
 from workbench.sim.scenario import Scenario
 from workbench.sim.sweep import rms_ratio_sweep
+from workbench.tune import scenarios as scenario_generator
+from workbench.tune.batch import run_tasks
+from workbench.tune.store import ResultStore
 
 __all__ = ["main", "build_parser", "load_controller", "PLOT_POINTS"]
 
@@ -121,15 +142,92 @@ def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m workbench.simulate", description=__doc__.split("\n")[0],
                                  parents=[debug_parent()])
     ap.add_argument("design")
-    ap.add_argument("--scenario", required=True)
+    what = ap.add_mutually_exclusive_group(required=True)
+    what.add_argument("--scenario", help="a named scenario of the design ([scenarios.NAME])")
+    what.add_argument("--monte-carlo", type=int, metavar="N",
+                      help="N scenarios drawn from the design's [tuning] box, run batched")
     ap.add_argument("--out", required=True)
     ap.add_argument("--controller")
     ap.add_argument("--mode", choices=("hybrid", "hinf", "mrac"))
     ap.add_argument("--no-bumpless", action="store_true")
     ap.add_argument("--no-cache", action="store_true",
                     help="synthesize the controller even if the cache holds one for this design")
-    ap.add_argument("--no-plots", action="store_true", help="write metrics.json only")
+    ap.add_argument("--no-plots", action="store_true", help="write the JSON only")
+    mc = ap.add_argument_group("Monte Carlo (--monte-carlo)")
+    mc.add_argument("--seed", type=int, help="job seed of the scenario draws (default [tuning].seed)")
+    mc.add_argument("--chunk", type=int, default=16, help="scenarios simulated side by side per task (default 16)")
+    mc.add_argument("--scheduler", default="inprocess",
+                    help="'inprocess' (default), 'local' (a LocalCluster of --workers) or tcp://HOST:PORT")
+    mc.add_argument("--workers", type=int, default=2, help="workers of the local cluster (default 2)")
+    mc.add_argument("--no-progress", action="store_true", help="no progress bar")
     return ap
+
+
+def resolve_controller(design, a):
+    """``(K, source)`` of the command line ``a``: ``--controller`` (file, folder, ``builtin``), else
+    the user's cache, else a synthesis, else the builtin stand-in (with a warning)."""
+    if a.controller == "builtin":
+        return builtin_controller(design), "builtin stand-in (workbench.sim.hinf_ctrl.builtin_controller)"
+    if a.controller:
+        return load_controller(a.controller), a.controller
+    K, src = (None, None) if a.no_cache else _cached(design)
+    if K is None:
+        K, src = _synthesize(design)
+        if K is None:
+            print(f"warning: {src}; using the builtin stand-in controller", file=sys.stderr)
+            K, src = builtin_controller(design), f"builtin stand-in ({src})"
+    return K, src
+
+
+def monte_carlo(design, K, src, a) -> dict:
+    """Run (or resume) the Monte Carlo job of the command line ``a`` in ``a.out``; returns the
+    ``montecarlo.json`` document (also written there, with the histogram PNG unless --no-plots)."""
+    t0, c0 = time.perf_counter(), time.process_time()
+    n, out = a.monte_carlo, Path(a.out)
+    if n < 1 or a.chunk < 1:
+        raise ValueError(f"--monte-carlo and --chunk must be positive, got {n} and {a.chunk}")
+    spec = tuning_spec(design)
+    seed = spec.seed if a.seed is None else a.seed
+    mode = a.mode or "hybrid"
+    specs = [scenario_generator.generate(spec, design.plant, seed, "validate", i) for i in range(n)]
+    kdict = statespace_to_dict(K)
+    meta = {"kind": "montecarlo", "design_hash": design_hash(design), "seed": seed, "n": n, "mode": mode,
+            "controller": hashlib.sha256(json.dumps(kdict, sort_keys=True).encode()).hexdigest()[:16]}
+    base = {"design_path": str(Path(a.design).resolve()), "design_hash": meta["design_hash"], "controller": kdict,
+            "backend": "auto", "mode": mode}
+    tasks = []
+    for i in range(0, n, a.chunk):
+        group = specs[i:i + a.chunk]
+        tasks.append((tuple(s.name for s in group),
+                      dict(base, scenarios=[[s.name, scenario_generator.to_table(s)] for s in group])))
+    with ResultStore(out, meta) as store:
+        res = run_tasks(tasks, montecarlo.run_task, store, scheduler=a.scheduler, n_workers=a.workers,
+                        progress=not a.no_progress, desc="monte carlo")
+    entries = []
+    for i, s in enumerate(specs):
+        e = dict(res.results[s.name])
+        params = scenario_generator.to_dict(s)
+        entries.append({"name": s.name, "seed": {"job_seed": seed, "split": "validate", "index": i,
+                                                 "noise_seed": s.noise_seed, "disturbance_seed": s.disturbance.seed},
+                        "outside": scenario_generator.is_outside(s),
+                        "parameters": {k: params[k] for k in ("theta0", "jumps", "disturbance", "duration_s",
+                                                                "step_s")}, **e})
+    summary = montecarlo.summarize(entries)
+    summary.update(computed_this_run=res.computed, reused=res.skipped, wall_seconds=time.perf_counter() - t0,
+                   cpu_seconds_this_process=time.process_time() - c0)
+    doc = {"design": str(a.design), "design_hash": meta["design_hash"], "controller_source": src, "mode": mode,
+           "seed": seed, "split": "validate", "summary": summary, "scenarios": entries}
+    if not a.no_plots:
+        plt = _pyplot()
+        fig, axes = plt.subplots(1, 3, figsize=(12, 3.8))
+        montecarlo.plot_histograms(entries, axes=axes)
+        fig.tight_layout()
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=100)
+        plt.close(fig)
+        atomic_write_bytes(out / "montecarlo.png", buf.getvalue())
+    atomic_write_json(out / "montecarlo.json", doc)
+    return doc
 
 
 def main(argv=None) -> int:
@@ -138,22 +236,24 @@ def main(argv=None) -> int:
     out = Path(a.out)
     try:
         design = load(a.design)
-        sc = Scenario.from_design(design, a.scenario)
-        if a.controller == "builtin":
-            K, src = builtin_controller(design), "builtin stand-in (workbench.sim.hinf_ctrl.builtin_controller)"
-        elif a.controller:
-            K, src = load_controller(a.controller), a.controller
-        else:
-            K, src = (None, None) if a.no_cache else _cached(design)
-        if K is None:
-            K, why = _synthesize(design)
-            src = why
-            if K is None:
-                K = builtin_controller(design)
-                src = f"builtin stand-in ({why})"
-                print(f"warning: {why}; using the builtin stand-in controller", file=sys.stderr)
+        sc = None if a.monte_carlo is not None else Scenario.from_design(design, a.scenario)
+        K, src = resolve_controller(design, a)
     except (DesignError, ScenarioError, ValueError, TypeError) as exc:
         return report_error(f"{exc}", debug=a.debug, code=EXIT_DESIGN)
+    if a.monte_carlo is not None:
+        try:
+            doc = monte_carlo(design, K, src, a)
+        except (DesignError, ScenarioError, ValueError, StoreMismatch, SchedulerUnreachable) as exc:
+            return report_error(f"{exc}", debug=a.debug, code=EXIT_USAGE)
+        except KeyboardInterrupt:
+            return report_error("finished tasks are stored in the --out folder, rerun the same command to resume",
+                                code=EXIT_FAILURE, prefix="interrupted; ")
+        except (BatchError, Exception) as exc:  # noqa: BLE001 - a failed task or run: exit status 4, one line
+            return report_error(f"monte carlo failed: {exc}", debug=a.debug, code=EXIT_FAILURE)
+        s = doc["summary"]
+        print(f"{s['ok']} of {s['scenarios']} scenarios ok, {s['failed']} failed; isolation median "
+              f"{s['percentiles']['isolation']['p50']}; {out / 'montecarlo.json'}")
+        return EXIT_OK
     try:
         metrics = {"scenario": a.scenario, "controller_source": src}
         fig = None

@@ -1,0 +1,116 @@
+"""``python -m workbench.simulate DESIGN --monte-carlo N`` (cli/simulate.py, sim/montecarlo.py):
+the scenarios are the tuning generator's, each entry is what the simulator gives for that
+scenario alone, the store resumes and refuses another job, and the summary counts right."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from workbench.cli import simulate as cli
+from workbench.design.model import load
+from workbench.design.tuning import tuning_spec
+from workbench.sim import Scenario, montecarlo, simulate
+from workbench.sim.hinf_ctrl import builtin_controller
+from workbench.tune import scenarios as gen
+
+DESIGN = "designs/zhang2005.toml"
+
+
+def _run(out, *extra):
+    return cli.main([DESIGN, "--monte-carlo", "4", "--chunk", "2", "--out", str(out), "--controller", "builtin",
+                     "--scheduler", "inprocess", "--no-progress", *extra])
+
+
+@pytest.fixture(scope="module")
+def first(tmp_path_factory):
+    out = tmp_path_factory.mktemp("mc")
+    assert _run(out) == 0
+    return out, json.loads((out / "montecarlo.json").read_text())
+
+
+def test_entries_are_the_generators_scenarios_each_as_simulated_alone(first):
+    out, doc = first
+    d = load(DESIGN)
+    spec = tuning_spec(d)
+    assert doc["seed"] == spec.seed and doc["split"] == "validate" and len(doc["scenarios"]) == 4
+    assert (out / "montecarlo.png").stat().st_size > 5000
+    for i, e in enumerate(doc["scenarios"]):
+        s = gen.generate(spec, d.plant, spec.seed, "validate", i)
+        assert e["name"] == s.name and e["seed"]["index"] == i and e["seed"]["noise_seed"] == s.noise_seed
+        assert e["parameters"]["jumps"] == gen.to_dict(s)["jumps"] and e["outside"] == gen.is_outside(s)
+        for k in ("status", "sim_seconds", "isolation", "stroke_m", "switches", "switch_times_s"):
+            assert k in e, k
+    # independent check of one entry: the same scenario simulated alone (a compiled run does not
+    # depend on the batch beside it, bit for bit) gives the entry's numbers
+    s0 = gen.generate(spec, d.plant, spec.seed, "validate", 1)
+    r = simulate(d, Scenario.from_spec(s0, d.extra.get("environment")), controller=builtin_controller(d),
+                 mode="hybrid", bumpless=True)
+    e = doc["scenarios"][1]
+    assert e["status"] == r.status and e["switch_times_s"] == r.metrics["switch_times_s"]
+    assert e["stroke_m"] == float(np.nanmax(np.abs(r.series["x_r"])))
+    if r.ok:
+        assert e["isolation"] == r.metrics["rms_ratio"]
+    sm = doc["summary"]
+    assert sm["scenarios"] == 4 and sm["ok"] + sm["failed"] == 4 and sm["computed_this_run"] == 4
+    assert sm["sim_seconds"] == pytest.approx(4 * spec.duration_s)
+    iso = sorted(float(x["isolation"]) for x in doc["scenarios"] if x["status"] == "ok")
+    assert sm["percentiles"]["isolation"]["p50"] == pytest.approx(float(np.median(iso)), rel=1e-15)
+    assert sm["percentiles"]["isolation"]["p100"] == iso[-1]
+
+
+def test_the_same_command_recomputes_nothing(first, capsys):
+    out, doc = first
+    assert _run(out) == 0
+    again = json.loads((out / "montecarlo.json").read_text())
+    assert again["summary"]["computed_this_run"] == 0 and again["summary"]["reused"] == 4
+    assert again["scenarios"] == doc["scenarios"]
+
+
+def test_an_interrupted_run_resumes_where_it_stopped(tmp_path, monkeypatch):
+    real = montecarlo.run_task
+    calls = []
+
+    def dies_on_the_second_task(payload):
+        calls.append(1)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return real(payload)
+
+    monkeypatch.setattr(montecarlo, "run_task", dies_on_the_second_task)
+    assert _run(tmp_path, "--no-plots") == 4
+    assert not (tmp_path / "montecarlo.json").exists()
+    monkeypatch.setattr(montecarlo, "run_task", real)
+    assert _run(tmp_path, "--no-plots") == 0
+    doc = json.loads((tmp_path / "montecarlo.json").read_text())
+    assert doc["summary"]["computed_this_run"] == 2 and doc["summary"]["reused"] == 2
+    assert not (tmp_path / "montecarlo.png").exists()
+
+
+@pytest.mark.parametrize("extra, key", [(("--seed", "7"), "seed"), (("--mode", "hinf"), "mode")])
+def test_another_job_in_the_same_folder_is_refused(first, capsys, extra, key):
+    out, _ = first
+    assert _run(out, *extra) == 2
+    err = capsys.readouterr().err
+    assert "different job" in err and key in err
+
+
+def test_another_n_is_refused(first, capsys):
+    out, _ = first
+    rc = cli.main([DESIGN, "--monte-carlo", "5", "--out", str(out), "--controller", "builtin",
+                   "--scheduler", "inprocess", "--no-progress"])
+    assert rc == 2 and "n: stored 4, now 5" in capsys.readouterr().err
+
+
+def test_summary_counts_failures_and_ignores_them_in_percentiles():
+    rows = [{"name": "a", "status": "ok", "sim_seconds": 1.0, "isolation": 0.5, "stroke_m": 1e-3, "switches": 1},
+            {"name": "b", "status": "ok", "sim_seconds": 1.0, "isolation": 0.7, "stroke_m": 3e-3, "switches": 3},
+            {"name": "c", "status": "diverged at t = 0.5 s", "sim_seconds": 1.0, "isolation": math.nan,
+             "stroke_m": 0.06, "switches": 9}]
+    s = montecarlo.summarize(rows)
+    assert (s["scenarios"], s["ok"], s["failed"]) == (3, 2, 1)
+    assert s["failures"] == [{"name": "c", "status": "diverged at t = 0.5 s"}]
+    assert s["percentiles"]["isolation"]["p50"] == pytest.approx(0.6)
+    assert s["percentiles"]["stroke_m"]["p100"] == 3e-3
+    assert s["percentiles"]["switches"]["p5"] == pytest.approx(1.1)       # 1 + 0.05 (3 - 1)
