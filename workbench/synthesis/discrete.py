@@ -91,7 +91,7 @@ from workbench.synthesis.result import VERIFY_NORM_RTOL
 from workbench.synthesis.sdp import BETAS, BOUNDS, map_status, record, solve
 
 __all__ = ["EXOGENOUS_METHODS", "SampledPlant", "DiscreteHinfResult", "sampled_plant", "projected_lmis",
-           "sgc_lmi", "reconstruct", "hinfsyn_discrete"]
+           "sgc_lmi", "reconstruct", "delta_form", "hinfsyn_discrete", "hinfsyn_sampled"]
 
 #: Discretizations of the exogenous columns of P: "foh" (triangle hold, the default) or
 #: "zoh" (exogenous inputs held too: the all-discrete loop, kept to show the pitfall).
@@ -103,7 +103,8 @@ class SampledPlant:
     """The generalized plant discretized at period ``T``, in δ form.
 
     ``pl`` holds ``(Aδ, Bδ, C, D)``: the discrete plant is ``(I + T Aδ, T Bδ, C, D)``;
-    the exogenous columns by ``exogenous`` ("foh" or "zoh"), the control columns by ZOH.
+    the exogenous columns by ``exogenous`` ("foh" or "zoh"), the control columns by ZOH
+    (``exogenous = "given"`` for a plant that came discrete, :func:`delta_form`).
     """
 
     pl: PartitionedPlant
@@ -399,8 +400,32 @@ def _controller_variables(pl, T, X, Y, gamma):
 # Public API
 # ---------------------------------------------------------------------------
 
+def delta_form(Pd, nmeas, ncon) -> SampledPlant:
+    """A discrete generalized plant ``Pd`` (numeric ``dt``) as a :class:`SampledPlant`:
+    ``Aδ = (Ad - I)/T``, ``Bδ = Bd/T`` (``exogenous = "given"``).
+
+    Raises
+    ------
+    SystemShapeError
+        Pd not a discrete ``control.StateSpace`` or sizes inconsistent with nmeas/ncon.
+    """
+    if not isinstance(Pd, control.StateSpace) or isinstance(Pd.dt, bool) or not isinstance(Pd.dt, (int, float)) \
+            or not Pd.dt > 0:
+        raise SystemShapeError(f"Pd must be a discrete control.StateSpace with a numeric dt > 0, got "
+                               f"{type(Pd).__name__} dt={getattr(Pd, 'dt', None)!r}")
+    A, B, C, D = ss_data(Pd)
+    T = float(Pd.dt)
+    pl = partition_plant(control.ss((A - np.eye(A.shape[0])) / T, B / T, C, D), nmeas, ncon)
+    return SampledPlant(pl, T, "given")
+
+
+def _check_backoff(backoff):
+    if isinstance(backoff, bool) or not isinstance(backoff, (int, float)) or not (1.0 <= backoff <= 2.0):
+        raise SystemShapeError(f"backoff must be a number in [1, 2], got {backoff!r}")
+
+
 def hinfsyn_discrete(P, nmeas, ncon, sample_rate_hz, *, backoff=1.01, exogenous="foh", solver="CLARABEL",
-                     verbose=False, bound=None, eps=1e-8, solver_options_=None) -> DiscreteHinfResult:
+                     verbose=False, bound=None, eps=1e-8, solver_options=None) -> DiscreteHinfResult:
     """Discrete H∞ controller for the sampled-data loop, verified on the continuous plant.
 
     Parameters
@@ -411,8 +436,8 @@ def hinfsyn_discrete(P, nmeas, ncon, sample_rate_hz, *, backoff=1.01, exogenous=
     sample_rate_hz : float
         Controller rate; the controller's ``dt`` is its inverse.
     backoff : float
-        Stage 2 solves at ``backoff * gamma_opt`` (>= 1; 1.01 as the continuous route) with a
-        coupling margin, so that ``I - XY`` and the controller stay well conditioned.
+        Stage 2 solves at ``backoff * gamma_opt`` (in [1, 2]; 1.01 as the continuous route) with
+        a coupling margin, so that ``I - XY`` and the controller stay well conditioned.
     exogenous : {"foh", "zoh"}
         Discretization of the exogenous columns (:func:`sampled_plant`).
     solver : str
@@ -422,33 +447,47 @@ def hinfsyn_discrete(P, nmeas, ncon, sample_rate_hz, *, backoff=1.01, exogenous=
         Compactness bound on tr X, tr Y (scaled problem), default 1e4 then 1e3, 1e2 on failure.
     eps : float
         LMI strictness margin.
-    solver_options_ : dict, optional
+    solver_options : dict, optional
         Passed to ``cvxpy.Problem.solve``.
 
     Returns
     -------
     DiscreteHinfResult
         Status "optimal" only if the controller is stable in the sampled loop and the
-        recomputed design-model norm is within ``VERIFY_NORM_RTOL`` of the LMI level.
+        recomputed design-model norm is within ``VERIFY_NORM_RTOL`` of the LMI level;
+        ``gamma_sampled`` is the check on the continuous plant.
 
     Raises
     ------
     SystemShapeError
         Bad P, sizes, rate, backoff or ``exogenous`` (user mistakes, not solver trouble).
     """
-    t0 = time.perf_counter()
-    if isinstance(backoff, bool) or not isinstance(backoff, (int, float)) or not (1.0 <= backoff <= 2.0):
-        raise SystemShapeError(f"backoff must be a number in [1, 2], got {backoff!r}")
+    _check_backoff(backoff)
     sp = sampled_plant(P, nmeas, ncon, sample_rate_hz, exogenous=exogenous)
-    rate = float(sample_rate_hz)
+    return hinfsyn_sampled(sp, nmeas, ncon, P=P, backoff=backoff, solver=solver, verbose=verbose, bound=bound,
+                           eps=eps, solver_options=solver_options)
+
+
+def hinfsyn_sampled(sp: SampledPlant, nmeas, ncon, *, P=None, backoff=1.01, solver="CLARABEL", verbose=False,
+                    bound=None, eps=1e-8, solver_options=None) -> DiscreteHinfResult:
+    """The discrete synthesis on a design plant already in δ form (:func:`sampled_plant`,
+    :func:`delta_form`); with the continuous ``P`` also the sampled-data check, without it
+    stability is that of the discrete design loop and ``gamma_sampled`` is nan.
+
+    Same parameters and result as :func:`hinfsyn_discrete`.
+    """
+    t0 = time.perf_counter()
+    _check_backoff(backoff)
+    if not isinstance(sp, SampledPlant):
+        raise SystemShapeError(f"sp must be a SampledPlant, got {type(sp).__name__}")
+    rate = 1.0 / sp.T
     T = sp.T
-    options = dict(solver_options_ or {})
+    exogenous = sp.exogenous
+    options = dict(solver_options or {})
     stats = {"stage_times_s": {}, "iterations": {}, "cvxpy_status": {}}
-    if np.any(sp.pl.D22 != 0):
-        # the ZOH columns of u keep P's D22, which the routes design around by a loop shift
-        pl0 = sp.pl.without_d22()
-    else:
-        pl0 = sp.pl
+    # a D22 != 0 is designed around by the loop shift of the continuous routes (static algebra,
+    # the same in δ form)
+    pl0 = sp.pl.without_d22() if np.any(sp.pl.D22 != 0) else sp.pl
     tp = time.perf_counter()
     pl_s, pinfo, Su, Sy = precondition_plant(pl0, "balanced", "auto")
     Tt = T * pinfo["omega0"]             # δ -> δ/ω0 is T -> ω0 T in the δ-form LMIs
@@ -481,10 +520,9 @@ def hinfsyn_discrete(P, nmeas, ncon, sample_rate_hz, *, backoff=1.01, exogenous=
         record(stats, f"stage2_beta{beta:g}", t2, it2, st2)
         if out2 is None:
             continue
-        X2, Y2 = out2
-        ex = _controller_variables(pl_s, Tt, X2, Y2, gb)
+        ex = _controller_variables(pl_s, Tt, out2[0], out2[1], gb)
         if ex is not None:
-            found = (X2, Y2, ex, beta)
+            found = (out2[0], out2[1], ex, beta)
             break
     if found is None:
         return fail(SOLVER_ERROR, "stage 2 gave no (X, Y) whose SGC LMI has a certified explicit solution",
@@ -504,20 +542,26 @@ def hinfsyn_discrete(P, nmeas, ncon, sample_rate_hz, *, backoff=1.01, exogenous=
     # (discrete, via the bilinear map), then the sampled-data check on the continuous P
     CLd = lft_lower(sp.z_form(), Kd, nmeas, ncon)
     g_design = hinf_norm(CLd).value
-    g_s, w_s, stable, rho = sampled_data_check(P, Kd, nmeas, ncon)
+    if P is not None:
+        g_s, w_s, stable, rho = sampled_data_check(P, Kd, nmeas, ncon)
+    else:
+        stable = is_stable(CLd)
+        g_s, w_s = np.nan, np.nan
+        rho = float(np.max(np.abs(np.linalg.eigvals(CLd.A)))) if CLd.nstates else 0.0
     stats["stage_times_s"]["verify"] = time.perf_counter() - tv
     common = dict(gamma_opt=gopt, gamma_lmi=gb, gamma_design=float(g_design), gamma_sampled=g_s, omega_peak=w_s,
                   closed_loop_stable=stable, closed_loop_max_abs_pole=rho, controller_order=nk,
                   cond_I_minus_XY=cond_ixy)
+    done = dict(solve_time_s=time.perf_counter() - t0, stats=stats, **common)
     if not stable:
-        return DiscreteHinfResult(Kd, UNSTABLE, f"the sampled loop F_l(P_zoh, Kd) is unstable (max |z| {rho:.9f})",
-                                  rate, exogenous, solve_time_s=time.perf_counter() - t0, stats=stats, **common)
+        return DiscreteHinfResult(Kd, UNSTABLE, f"the sampled loop is unstable (max |z| {rho:.9f})", rate, exogenous,
+                                  **done)
     if not g_design <= gb * (1.0 + VERIFY_NORM_RTOL):
         return DiscreteHinfResult(
             Kd, VERIFICATION_FAILED, f"recomputed design-model norm {g_design:.6g} exceeds the LMI level {gb:.6g}",
-            rate, exogenous, solve_time_s=time.perf_counter() - t0, stats=stats, **common)
+            rate, exogenous, **done)
     reason = (f"discrete H-infinity at {rate:g} Hz (exogenous {exogenous}, control ZOH): design-model "
-              f"gamma_opt {gopt:.6g}, controller {g_design:.6g} (level {gb:.6g}); sampled-data check on the "
-              f"continuous plant {g_s:.6g} at {w_s:.3g} rad/s, order {nk}")
-    return DiscreteHinfResult(Kd, OPTIMAL, reason, rate, exogenous, solve_time_s=time.perf_counter() - t0,
-                              stats=stats, **common)
+              f"gamma_opt {gopt:.6g}, controller {g_design:.6g} (level {gb:.6g})")
+    if P is not None:
+        reason += f"; sampled-data check on the continuous plant {g_s:.6g} at {w_s:.3g} rad/s"
+    return DiscreteHinfResult(Kd, OPTIMAL, reason + f", order {nk}", rate, exogenous, **done)
