@@ -12,7 +12,8 @@ RES = ROOT / "benchmarks" / "results"
 SECTIONS = (("hinf_time", "H∞ synthesis time, paper design (issue #2)"), ("hinf", "H∞ synthesis (issue #2)"), ("mu", "μ bounds and D-K iteration (issue #3)"),
             ("sim", "Closed-loop simulator (issue #4)"), ("tune", "Tuning batch jobs (issue #5)"),
             ("tune_relaxed", "Relaxed casadi/IPOPT tuning (issue #5)"),
-            ("handover", "Hybrid hand-over and supervisor options (issue #13)"))
+            ("handover", "Hybrid hand-over and supervisor options (issue #13)"),
+            ("discrete", "Discrete γ of the implemented controller (issue #16)"))
 
 
 def main():
