@@ -24,7 +24,7 @@ LAYERS = [
     ("analysis", ["workbench.analysis"]),
     ("problems", ["workbench.problems"]),
     ("sim", ["workbench.sim"]),
-    ("pipeline", ["workbench.pipeline"]),
+    ("pipeline", ["workbench.pipeline", "workbench.validation"]),
     ("tune", ["workbench.tune.__main__"]),  # placeholder, reassigned below
     ("cli", ["workbench.cli", "workbench.synthesize", "workbench.check", "workbench.simulate",
              "workbench.tune.__main__"]),

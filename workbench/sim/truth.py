@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import control
 import numpy as np
@@ -122,10 +123,30 @@ def _nontrivial(c: TruthComponent) -> bool:
 
 def truth_system(truth: TruthSpec, design) -> control.StateSpace:
     """``T(s)``: the product of the truth plant's LTI components (static 1 if none)."""
+    return _truth_cached(truth, design.weights.W_Delta)
+
+
+class _Weights:
+    """The one part of a design the components need (hashable, for the cache)."""
+
+    def __init__(self, W_Delta):
+        self.W_Delta = W_Delta
+
+
+class _DesignView:
+    def __init__(self, W_Delta):
+        self.weights = _Weights(W_Delta)
+
+
+# a batch realizes each row's T(s) for the loop, the metrics and the norm: realizing (and the
+# certified norm of a random Delta) costs ~0.1 s, so each (spec, W_Delta) is realized once
+@lru_cache(maxsize=256)
+def _truth_cached(truth: TruthSpec, W_Delta) -> control.StateSpace:
+    view = _DesignView(W_Delta)
     T = _ss([], [], [], [[1.0]])
     for c in truth.lti:
         if _nontrivial(c):
-            T = control.series(T, component_system(c, design))
+            T = control.series(T, component_system(c, view))
     return T
 
 
@@ -139,14 +160,18 @@ def delta_system(truth: TruthSpec, design) -> control.StateSpace:
 
 
 def delta_norm(truth: TruthSpec, design) -> dict:
-    """``||Delta||_inf`` of the truth plant and where it peaks (rad/s); the
-    Hamiltonian value cross-checked on a grid."""
-    D = delta_system(truth, design)
+    """``||Delta||_inf`` of the truth plant and where it peaks (rad/s), by the
+    Hamiltonian test (:func:`workbench.lti.norms.hinf_norm`)."""
+    return dict(_norm_cached(truth, design.weights.W_Delta))
+
+
+@lru_cache(maxsize=256)
+def _norm_cached(truth: TruthSpec, W_Delta) -> tuple:
+    D = delta_system(truth, _DesignView(W_Delta))
     if D.nstates == 0:
-        v = float(abs(np.asarray(D.D)[0, 0]))
-        return {"delta_hinf_norm": v, "delta_peak_rad_s": 0.0}
+        return (("delta_hinf_norm", float(abs(np.asarray(D.D)[0, 0]))), ("delta_peak_rad_s", 0.0))
     r = hinf_norm(D)
-    return {"delta_hinf_norm": float(r.value), "delta_peak_rad_s": float(r.peak_omega)}
+    return (("delta_hinf_norm", float(r.value)), ("delta_peak_rad_s", float(r.peak_omega)))
 
 
 def explicit_truth(delta: control.StateSpace, name: str = "delta") -> TruthSpec:
