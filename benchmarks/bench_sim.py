@@ -1,11 +1,18 @@
-"""Simulator speed (issue item 10): single 30 s hybrid run, a batch of
-scenarios, and python-control's input_output_response on the same
-(plant + saturation + H-inf) loop, side by side in one run.
+"""Simulator speed (issues 4 and 15), side by side in one run with python-control's
+input_output_response on the same plant + saturation + K loop:
 
-    OMP_NUM_THREADS=1 /work/venv/bin/python benchmarks/bench_sim.py [--out benchmarks/results/sim.md]
+* one 30 s hybrid run (fig14 conditions) on each backend (compiled after its one-off build),
+* a batch of 1024 x 2 s scenarios on the compiled path,
+* the commands as a user meets them: ``python -m workbench.simulate --scenario fig14`` and
+  ``--scenario jump`` with a saved controller, and ``--monte-carlo 1024`` over the default box,
+  each minus the bare ``import control`` of a fresh interpreter,
+* where the milliseconds of the fig14 command go (``--phases``: a fresh interpreter timing
+  each phase of what the command does).
 
-CPU seconds (time.process_time, all threads of this process) are the
-"one core" measure; wall seconds are shown too (the machine may be shared).
+    OMP_NUM_THREADS=1 python benchmarks/bench_sim.py [--out benchmarks/results/sim.md] [--controller K.json]
+
+CPU seconds (``time.process_time``; for commands, the child's user + system time) are the
+one-core measure: the machine may be shared. Wall seconds are shown beside them.
 """
 
 import os
@@ -14,15 +21,17 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse  # noqa: E402
+import json  # noqa: E402
+import resource  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import tempfile  # noqa: E402
 import time  # noqa: E402
+from pathlib import Path  # noqa: E402
 
-import control  # noqa: E402
-import numpy as np  # noqa: E402
-
-from workbench.design.model import load  # noqa: E402
-from workbench.sim import Scenario, simulate  # noqa: E402
-from workbench.sim.engine import run_batch  # noqa: E402
-from workbench.sim.hinf_ctrl import builtin_controller  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
+DESIGN = ROOT / "designs" / "zhang2005.toml"
+CONTROLLER = ROOT / "tests" / "golden" / "controller.json"    # a `synthesize` output of this design
 
 
 def timed(fn):
@@ -31,8 +40,74 @@ def timed(fn):
     return out, time.process_time() - c0, time.perf_counter() - w0
 
 
+def command(args):
+    """CPU (user + system of the child) and wall seconds of a fresh interpreter running ``args``."""
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    w0 = time.perf_counter()
+    p = subprocess.run([sys.executable, *args], cwd=ROOT, capture_output=True, text=True)
+    w = time.perf_counter() - w0
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if p.returncode != 0:
+        raise RuntimeError(f"{' '.join(args)} -> {p.returncode}: {p.stderr[-500:]}")
+    return (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime), w, p.stdout
+
+
+def phases(controller):
+    """Print (JSON) the CPU seconds of each phase of `simulate --scenario fig14`, in a fresh process."""
+    out = {}
+    c = time.process_time()
+
+    def mark(name):
+        nonlocal c
+        now = time.process_time()
+        out[name] = now - c
+        c = now
+
+    import control  # noqa: F401
+    mark("import control (scipy.signal, matplotlib.pyplot)")
+    from workbench.cli import simulate as cli
+    from workbench.sim.api import simulate
+    mark("import workbench.cli.simulate (the rest)")
+    from workbench.design.model import load
+    d = load(DESIGN)
+    sc = cli.Scenario.from_design(d, "fig14")
+    mark("load design")
+    K = cli.load_controller(controller)
+    mark("load controller")
+    from workbench.sim import api
+    engine_cpu = []
+    run_batch = api.run_batch
+
+    def timed_run_batch(*args, **kw):          # the engine's own CPU, inside simulate()
+        c0 = time.process_time()
+        res = run_batch(*args, **kw)
+        engine_cpu.append(time.process_time() - c0)
+        return res
+
+    api.run_batch = timed_run_batch
+    r = simulate(d, sc, controller=K)
+    mark("simulate")
+    out["simulate: engine (run_batch: set-up, trace, library load, stepping, RST re-solves)"] = engine_cpu[0]
+    out["simulate: metrics"] = out.pop("simulate") - engine_cpu[0]
+    with tempfile.TemporaryDirectory() as tmp:
+        cli.atomic_write_bytes(Path(tmp) / "metrics.json", json.dumps(r.metrics, default=float).encode())
+        mark("write metrics.json")
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+        fig, axes = plt.subplots(5, 1, sharex=True, figsize=(9, 12))
+        cli.plot_run(r, axes=axes, design=d, max_points=cli.PLOT_POINTS)
+        mark("plot: draw")
+        fig.savefig(Path(tmp) / "fig14.png", dpi=110)
+        mark("plot: render + write PNG")
+    print(json.dumps(out))
+
+
 def pc_loop(design, K, T, h):
     """python-control nonlinear I/O closed loop: saturated plant + K, base sine."""
+    import control
+    import numpy as np
+
     pl = design.plant
     G = control.ss(control.tf([pl.b], [1, pl.a1, pl.a2, 0]))
     A, B, C = (np.asarray(x) for x in (G.A, G.B, G.C))
@@ -48,64 +123,104 @@ def pc_loop(design, K, T, h):
     Kc = control.ss(K.A, K.B, K.C, K.D, inputs=["x_r", "zdd"], outputs=["u"], name="K")
     cl = control.interconnect([plant, Kc], inplist=["zdd"], outlist=["x_r"])
     t = np.arange(int(round(T / h))) * h
-    zdd = np.sin(2 * np.pi * 10 * t)
-    return control.input_output_response(cl, t, zdd, solve_ivp_method="LSODA")
+    return control.input_output_response(cl, t, np.sin(2 * np.pi * 10 * t), solve_ivp_method="LSODA")
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--out", default="benchmarks/results/sim.md")
     ap.add_argument("--batch", type=int, default=1024)
-    ap.add_argument("--controller", help="controller JSON (as for workbench.simulate); default: builtin stand-in")
+    ap.add_argument("--mc", type=int, default=1024, help="scenarios of the --monte-carlo command")
+    ap.add_argument("--controller", default=str(CONTROLLER), help="controller.json (default: the golden synthesize output)")
+    ap.add_argument("--phases", action="store_true", help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
-    d = load("designs/zhang2005.toml")
-    if a.controller:
-        from workbench.sim.hinf_ctrl import residualize_fast
-        from workbench.cli.simulate import load_controller
-        K = residualize_fast(load_controller(a.controller), 1e5)   # the -1e8 mode, as for python-control
-        kname = f"{a.controller} ({K.nstates} states after residualizing modes > 1e5 rad/s)"
-    else:
-        K = builtin_controller(d)
-        kname = "the builtin stand-in (5 states)"
+    if a.phases:
+        return phases(a.controller)
+    from workbench.artefacts import statespace_from_dict
+    from workbench.cli.simulate import load_controller
+    from workbench.design.model import load
+    from workbench.sim import Scenario, simulate
+    from workbench.sim.engine import run_batch
+    from workbench.sim.hinf_ctrl import residualize_fast
+
+    d = load(DESIGN)
+    K = load_controller(a.controller)
+    # python-control interconnects continuous systems only: the continuous reduced controller of
+    # the same file (the discrete one is its ZOH), its fast modes residualized
+    doc = json.loads(Path(a.controller).read_text())
+    Kc = statespace_from_dict(doc["reduced"]) if "reduced" in doc else K
+    Kc = residualize_fast(Kc, 1e5) if Kc.dt == 0 else Kc
     rows = []
     sc30 = Scenario.from_design(d, "fig14", duration_s=30.0, metric_window_s=None)
-    simulate(d, sc30.with_(duration_s=1.0), controller=K)                  # warm-up (imports, casadi build)
+    _, c_build, w_build = timed(lambda: simulate(d, sc30.with_(duration_s=0.1), controller=K, backend="compiled"))
+    r, c, w = timed(lambda: simulate(d, sc30, controller=K, backend="compiled"))
+    rows.append(("hybrid 30 s, compiled (library cached)", 1, 30.0, c, w, r.status))
     r, c, w = timed(lambda: simulate(d, sc30, controller=K, backend="casadi"))
-    rows.append(("hybrid 30 s, casadi generated step (VM)", 1, 30.0, c, w, r.status))
+    rows.append(("hybrid 30 s, casadi virtual machine", 1, 30.0, c, w, r.status))
     r, c, w = timed(lambda: simulate(d, sc30.with_(duration_s=3.0), controller=K, backend="numpy"))
-    rows.append(("hybrid 3 s, numpy step (reference path)", 1, 3.0, c, w, r.status))
-    B = a.batch
-    scb = [sc30.with_(duration_s=2.0, noise_seed=i) for i in range(B)]
-    rb, c, w = timed(lambda: run_batch(d, scb, K, record=False))
-    rows.append((f"hybrid 2 s x {B} scenarios, numpy vectorized", B, 2.0 * B, c, w,
-                 f"{sum(s == 'ok' for s in rb['status'])}/{B} ok"))
-    Tpc = 1.0
-    _, c_pc, w_pc = timed(lambda: pc_loop(d, K, Tpc, 5e-4))
-    rows.append(("python-control input_output_response (LSODA), plant+sat+K only, 1 s", 1, Tpc, c_pc, w_pc, "-"))
-    r, c, w = timed(lambda: simulate(d, sc30.with_(duration_s=Tpc), controller=K, mode="hinf", backend="casadi"))
-    rows.append(("workbench.sim same plant+sat+K (mode hinf, full loop evaluated), 1 s", 1, Tpc, c, w, r.status))
+    rows.append(("hybrid 3 s, numpy (the reference)", 1, 3.0, c, w, r.status))
+    scb = [sc30.with_(duration_s=2.0, noise_seed=i) for i in range(a.batch)]
+    rb, c, w = timed(lambda: run_batch(d, scb, K, record=False, backend="compiled"))
+    rows.append((f"hybrid 2 s x {a.batch}, compiled batch", a.batch, 2.0 * a.batch, c, w,
+                 f"{sum(s == 'ok' for s in rb['status'])}/{a.batch} ok"))
+    _, c, w = timed(lambda: pc_loop(d, Kc, 1.0, 5e-4))
+    rows.append((f"python-control input_output_response (LSODA), plant+sat+K only ({Kc.nstates}-state continuous "
+                 "K of the same file), 1 s", 1, 1.0, c, w, "-"))
+    pc_rate = 1.0 / c
+    r, c, w = timed(lambda: simulate(d, sc30, controller=K, mode="hinf", backend="compiled"))
+    rows.append(("workbench compiled, same plant+sat+K (mode hinf, whole loop evaluated), 30 s", 1, 30.0, c, w,
+                 r.status))
+    # the commands, each in a fresh interpreter
+    c_ctl, w_ctl, _ = min((command(["-c", "import control"]) for _ in range(2)), key=lambda x: x[0])
+    ctl = str(Path(a.controller).resolve())
+    cmds = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for name, args, sim_s in (
+                ("simulate --scenario fig14", ["--scenario", "fig14"], 20.0),
+                ("simulate --scenario fig14 --no-plots", ["--scenario", "fig14", "--no-plots"], 20.0),
+                ("simulate --scenario jump", ["--scenario", "jump"], 30.0),
+                ("simulate --scenario jump --no-plots", ["--scenario", "jump", "--no-plots"], 30.0)):
+            c, w, _ = min((command(["-m", "workbench.simulate", str(DESIGN), *args, "--out", f"{tmp}/{i}",
+                                    "--controller", ctl]) for i in range(2)), key=lambda x: x[0])
+            cmds.append((name, sim_s, c, w))
+        mc_args = ["-m", "workbench.simulate", str(DESIGN), "--monte-carlo", str(a.mc), "--chunk", "64",
+                   "--out", f"{tmp}/mc", "--controller", ctl, "--no-progress"]
+        c, w, _ = command(mc_args)
+        mc = json.loads(Path(f"{tmp}/mc/montecarlo.json").read_text())["summary"]
+        cmds.append((f"simulate --monte-carlo {a.mc} --chunk 64 (in process)", mc["sim_seconds"], c, w))
+    ph = json.loads(command([str(Path(__file__).resolve()), "--phases", "--controller", ctl])[2])
     load1 = os.getloadavg()[0]
-    lines = ["## Simulator speed (`workbench.sim`)", "",
-             "Command: `OMP_NUM_THREADS=1 /work/venv/bin/python benchmarks/bench_sim.py`", "",
-             f"Integration step h = 5e-4 s (2 kHz = the implementation rate); controller: {kname}. Machine load average during the run: {load1:.1f} on {os.cpu_count()} cores "
-             "(shared), so CPU seconds are the one-core measure.", "",
-             "| run | scenarios | simulated s | CPU s | wall s | x real time (CPU) | status |",
-             "| --- | ---: | ---: | ---: | ---: | ---: | --- |"]
+    cmd = "OMP_NUM_THREADS=1 python benchmarks/bench_sim.py" + (
+        f" --controller {a.controller}" if a.controller != str(CONTROLLER) else "")
+    L = ["## Simulator speed (`workbench.sim`, issue 15)", "", f"Command: `{cmd}`", "",
+         f"Integration step h = 5e-4 s (2 kHz); controller `{Path(a.controller).name}` (the design's "
+         f"`synthesize` output, {K.nstates} states, discrete). Machine: {os.cpu_count()} cores, load average "
+         f"{load1:.1f} during the run (shared), so CPU seconds are the one-core measure. The compiled "
+         f"library's one-off build: {w_build:.2f} s wall (trace, C generation, gcc -O3 in a child process; "
+         f"{c_build:.2f} s CPU of this process), cached on disk afterwards.", "",
+         "| run | scenarios | simulated s | CPU s | wall s | x real time (CPU) | x python-control | status |",
+         "| --- | ---: | ---: | ---: | ---: | ---: | ---: | --- |"]
     for name, n, sim, c, w, st in rows:
-        lines.append(f"| {name} | {n} | {sim:g} | {c:.3f} | {w:.3f} | {sim / c:.1f} | {st} |")
-    ours = rows[-1][2] / rows[-1][3]
-    pcx = rows[-2][2] / rows[-2][3]
-    full = rows[0][2] / rows[0][3]
-    lines += ["", f"Ratio: on the same 1 s plant+sat+K loop workbench.sim runs {ours:.1f}x real time vs "
-              f"python-control {pcx:.2f}x ({ours / pcx:.1f}x; our 1 s figure includes ~0.04 s of fixed set-up); "
-              f"per simulated second the 30 s full hybrid run ({full:.0f}x) is {full / pcx:.1f}x python-control's "
-              "plant+K-only rate, while also running the LSE, RST, supervisor and both latent loops.", ""]
-    text = "\n".join(lines)
+        L.append(f"| {name} | {n} | {sim:g} | {c:.3f} | {w:.3f} | {sim / c:.1f} | {sim / c / pc_rate:.1f} | {st} |")
+    L += ["", f"Commands (fresh interpreter each, best CPU of 2 except Monte Carlo; `import control` alone: "
+          f"{c_ctl:.2f} s CPU / {w_ctl:.2f} s wall, subtracted in the last two columns):", "",
+          "| command | simulated s | CPU s | wall s | CPU s minus import control | x real time (CPU minus import control) |",
+          "| --- | ---: | ---: | ---: | ---: | ---: |"]
+    for name, sim, c, w in cmds:
+        L.append(f"| `{name}` | {sim:g} | {c:.2f} | {w:.2f} | {c - c_ctl:.2f} | {sim / (c - c_ctl):.0f} |")
+    L += ["", "Where the CPU of `simulate --scenario fig14` goes (a fresh interpreter timing each phase, "
+          "`bench_sim.py --phases`):", "", "| phase | CPU ms |", "| --- | ---: |"]
+    for k, v in ph.items():
+        L.append(f"| {k} | {1e3 * v:.0f} |")
+    L.append("")
+    text = "\n".join(L)
     print(text)
+    prev = Path(a.out).read_text() if Path(a.out).exists() else ""
+    keep = prev[prev.index("### Fig. 8"):] if "### Fig. 8" in prev else ""
     os.makedirs(os.path.dirname(a.out), exist_ok=True)
     tmp = a.out + ".tmp"
     with open(tmp, "w") as f:
-        f.write(text)
+        f.write(text + ("\n(Sections below are earlier sessions' results.)\n\n" + keep if keep else ""))
     os.replace(tmp, a.out)
 
 
