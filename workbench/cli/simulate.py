@@ -1,4 +1,4 @@
-"""``python -m workbench.simulate DESIGN (--scenario NAME | --monte-carlo N) --out DIR [--controller FILE]``
+"""``python -m workbench.simulate DESIGN (--scenario NAME | --monte-carlo N | --worst-case-delta K) --out DIR [--controller FILE]``
 
 ``--scenario`` runs one named scenario of the design through :func:`workbench.sim.simulate`
 and writes ``DIR/metrics.json`` and ``DIR/<scenario>.png`` (atomically).
@@ -16,6 +16,10 @@ skips it). Finished tasks are kept in ``DIR/results.sqlite``
 (:class:`workbench.tune.store.ResultStore`): the same command resumes an interrupted run
 and recomputes nothing finished; another design, seed, N, controller or mode in the same
 folder is refused (exit 2).
+
+``--worst-case-delta K`` (issue 14, :mod:`workbench.cli.worst_case`) runs the H-infinity loop
+with the mu worst-case Delta scaled to K x the robust-stability margin and says whether it
+stays bounded (``DIR/metrics.json``, exit 4 when the verdict is not the expected one).
 
 ``--controller`` is a JSON file ``{"A", "B", "C", "D", "dt"}`` (``dt`` 0 or
 absent = continuous) with inputs ``(y1 = x-z, y2 = z'')``, a ``controller.json`` of
@@ -48,6 +52,7 @@ import control
 import numpy as np
 
 from workbench.artefacts import atomic_write_bytes, atomic_write_json, statespace_to_dict
+from workbench.cli import worst_case
 from workbench.cli.cache import controller_path, store_controller
 from workbench.cli.common import EXIT_DESIGN, EXIT_FAILURE, EXIT_OK, EXIT_USAGE, debug_parent, report_error
 from workbench.design.model import design_hash, load
@@ -146,6 +151,7 @@ def build_parser() -> argparse.ArgumentParser:
     what.add_argument("--scenario", help="a named scenario of the design ([scenarios.NAME])")
     what.add_argument("--monte-carlo", type=int, metavar="N",
                       help="N scenarios drawn from the design's [tuning] box, run batched")
+    worst_case.add_arguments(what, ap)      # issue 14: --worst-case-delta K_SCALE (cli/worst_case.py)
     ap.add_argument("--out", required=True)
     ap.add_argument("--controller")
     ap.add_argument("--mode", choices=("hybrid", "hinf", "mrac"))
@@ -236,10 +242,13 @@ def main(argv=None) -> int:
     out = Path(a.out)
     try:
         design = load(a.design)
-        sc = None if a.monte_carlo is not None else Scenario.from_design(design, a.scenario)
+        sc = None if (a.monte_carlo is not None or a.worst_case_delta is not None) else \
+            Scenario.from_design(design, a.scenario)
         K, src = resolve_controller(design, a)
     except (DesignError, ScenarioError, ValueError, TypeError) as exc:
         return report_error(f"{exc}", debug=a.debug, code=EXIT_DESIGN)
+    if a.worst_case_delta is not None:
+        return worst_case.run(design, K, a, src)
     if a.monte_carlo is not None:
         try:
             doc = monte_carlo(design, K, src, a)
