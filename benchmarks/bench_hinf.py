@@ -85,7 +85,7 @@ def worker(kind, name):
 
             r = hinfsyn_lmi(P, ny, nu)
             out["wall_s"] = time.perf_counter() - t
-            out.update({"status": r.status, "ok": r.ok, "gamma_opt": r.gamma_opt, "gamma_lmi": r.gamma_lmi,
+            out.update({"status": r.status, "ok": r.ok, "gamma_opt": r.gamma_solver_min, "gamma_lmi": r.gamma_lmi,
                         "gamma": r.gamma, "method": r.method, "controller_fastest_pole": r.controller_fastest_pole,
                         "reason": r.reason, "realization": r.preconditioning.get("realization"),
                         "omega0": r.preconditioning.get("omega0"),

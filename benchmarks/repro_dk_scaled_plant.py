@@ -20,7 +20,7 @@ K0 = control.ss(z["KA"], z["KB"], z["KC"], z["KD"])
 print("states", Ps.nstates, "gamma bound (K0 on Ps):", float(hinf_norm(lft_lower(Ps, K0, 2, 1))))
 t = time.perf_counter()
 r = hinf.hinfsyn_lmi(Ps, 2, 1, backoff=1.01)
-print("lmi:", r.status, r.ok, "gamma", r.gamma, "gamma_lmi", r.gamma_lmi, "gamma_opt", r.gamma_opt,
+print("lmi:", r.status, r.ok, "gamma", r.gamma, "gamma_lmi", r.gamma_lmi, "gamma_opt", r.gamma_solver_min,
       "max real cl pole", r.closed_loop_max_real_pole, f"{time.perf_counter() - t:.0f} s")
 print(r.reason)
 for a in r.solver_stats.get("attempts", []):

@@ -57,7 +57,7 @@ def test_gamma_min_and_central_controller_on_regular_plants(seed):
     # LMI's solver accuracy (its stage 1 is an interior-point optimum:
     # 2e-3, the tolerance of the known-optimum LMI tests).
     r = hinfsyn_lmi(P, 1, 1)
-    assert r.gamma_opt == pytest.approx(g, rel=2e-3)
+    assert r.gamma_solver_min == pytest.approx(g, rel=2e-3)
 
 
 @pytest.mark.parametrize("seed", [3, 4])

@@ -37,7 +37,7 @@ def _assert_verified(res, P, nmeas, ncon):
     g = hinf_norm(CL).value
     assert g == pytest.approx(res.gamma, rel=1e-6)
     assert g <= res.gamma_lmi * (1 + 1e-3)
-    assert res.gamma_lmi <= res.backoff * res.gamma_opt * (1 + 1e-9)
+    assert res.gamma_lmi <= res.backoff * res.gamma_solver_min * (1 + 1e-9)
     assert res.closed_loop_max_real_pole < 0
 
 
@@ -75,10 +75,10 @@ def test_peer_mixsyn_skogestad_example_2_11():
     P = control.augw(g, w1, w2)
     res = hinfsyn(P, 1, 1)
     _assert_verified(res, P, 1, 1)
-    assert res.gamma_opt == pytest.approx(1.37, abs=1e-2)
+    assert res.gamma_solver_min == pytest.approx(1.37, abs=1e-2)
     ric = hinfsyn_riccati(P, 1, 1)
     assert ric.ok
-    assert res.gamma_opt == pytest.approx(ric.gamma, rel=2e-3)
+    assert res.gamma_solver_min == pytest.approx(ric.gamma, rel=2e-3)
     assert res.gamma <= 1.01 * ric.gamma * (1 + 1e-3)
 
 
@@ -98,8 +98,8 @@ def test_known_optimum_compleib_ac4():
     gamma_star = 0.5572907
     res = hinfsyn_lmi(P, ny, nu)
     _assert_verified(res, P, ny, nu)
-    assert res.gamma_opt == pytest.approx(gamma_star, rel=2e-3)
-    assert res.gamma_opt >= gamma_star * (1 - 1e-4)          # cannot beat the certified optimum
+    assert res.gamma_solver_min == pytest.approx(gamma_star, rel=2e-3)
+    assert res.gamma_solver_min >= gamma_star * (1 - 1e-4)          # cannot beat the certified optimum
     assert res.gamma <= 1.01 * gamma_star * (1 + 1e-3)
 
 
@@ -112,8 +112,8 @@ def test_both_formulations_reach_the_known_optimum(formulation):
     res = hinfsyn_lmi(P, ny, nu, formulation=formulation)
     _assert_verified(res, P, ny, nu)
     assert res.solver_stats["formulation"] == formulation
-    assert res.gamma_opt == pytest.approx(gamma_star, rel=2e-3)
-    assert res.gamma_opt >= gamma_star * (1 - 1e-4)
+    assert res.gamma_solver_min == pytest.approx(gamma_star, rel=2e-3)
+    assert res.gamma_solver_min >= gamma_star * (1 - 1e-4)
     if formulation == "projected":
         # the closed-form controller variables satisfy the SGC LMI strictly
         assert res.solver_stats["explicit_lmi_max_eig"] < 0
@@ -154,8 +154,8 @@ def test_known_optimum_closed_form_static_plant():
     P = control.ss([[-1.0]], [[0.0, 0.0, 1.0]], [[0.0], [0.0]], [[1.0, 0.0, 1.0], [0.0, 1.0, 0.0]])
     res = hinfsyn_lmi(P, 1, 1)
     _assert_verified(res, P, 1, 1)
-    assert res.gamma_opt == pytest.approx(1.0, rel=2e-3)
-    assert res.gamma_opt >= 1.0 - 1e-6
+    assert res.gamma_solver_min == pytest.approx(1.0, rel=2e-3)
+    assert res.gamma_solver_min >= 1.0 - 1e-6
 
 
 # --------------------------------------------------------------------------
@@ -199,7 +199,7 @@ def test_d22_nonzero_same_optimum():
     _assert_verified(r1, P1, 1, 1)
     assert r1.preconditioning.get("d22_loop_shift") is True
     # the loop transformation is exact: same optimum
-    assert r1.gamma_opt == pytest.approx(r0.gamma_opt, rel=1e-4)
+    assert r1.gamma_solver_min == pytest.approx(r0.gamma_solver_min, rel=1e-4)
 
 
 # --------------------------------------------------------------------------

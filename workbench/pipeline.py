@@ -121,7 +121,11 @@ class PipelineResult:
                 "method": h.method,
                 "gamma": h.gamma,
                 "gamma_lmi": h.gamma_lmi,
-                "gamma_opt": h.gamma_opt,
+                "gamma_solver_min": h.gamma_solver_min,
+                "gamma_opt": h.gamma_solver_min,   # the 0.1 name of gamma_solver_min, kept one release
+                "gamma_lower": h.gamma_lower,
+                "gamma_lower_method": h.gamma_lower_method,
+                "gamma_bounds_note": h.bounds_note,
                 "backoff": h.backoff,
                 "controller_order": h.controller_order,
                 "controller_fastest_pole_rad_s": h.controller_fastest_pole,
@@ -200,7 +204,7 @@ def _direct(design: Design, res: PipelineResult):
                                    exogenous=imp.exogenous)
     if not dd.ok:
         return dd, None
-    limit = (1.0 + imp.reduce_gamma_tol) * res.hinf.gamma_opt
+    limit = (1.0 + imp.reduce_gamma_tol) * res.hinf.gamma_solver_min
     if not (math.isfinite(limit) and dd.gamma_sampled <= limit):
         limit = None    # relative to the full discrete controller's own gamma
     return dd, implement.reduce_discrete_controller(dd.Kd, res.P, NMEAS, NCON, gamma_max=limit,

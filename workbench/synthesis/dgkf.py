@@ -56,7 +56,8 @@ import scipy.linalg as sla
 
 from workbench.errors import OK
 
-__all__ = ["RegularSolution", "central_controller", "gamma_min", "regularize", "solve_ares"]
+__all__ = ["RegularSolution", "central_controller", "gamma_min", "regularize", "solve_ares", "gamma_test",
+           "riccati_bracket", "riccati_assumptions", "GammaBracket", "FEASIBLE", "INFEASIBLE", "UNKNOWN"]
 
 #: Relative tolerance on the eigenvalues of X, Y (>= -tol * max eig) and on
 #: the closed-loop Hamiltonian being stable (Re < 0).
@@ -220,3 +221,233 @@ def _schur_balanced(Ak, Bk, Ck):
     T, U = sla.schur(Ak, output="real")
     _, (d, _perm) = sla.matrix_balance(T, permute=False, separate=True)
     return T * (d[None, :] / d[:, None]), (U.T @ Bk) / d[:, None], (Ck @ U) * d[None, :]
+
+
+# ---------------------------------------------------------------------------
+# The gamma test of the general problem (D11 != 0), and a certified bracket
+# ---------------------------------------------------------------------------
+#: Verdicts of :func:`gamma_test`.
+FEASIBLE, INFEASIBLE, UNKNOWN = "feasible", "infeasible", "unknown"
+#: Relative margins an "infeasible" verdict of :func:`gamma_test` must clear to be more than
+#: rounding: an eigenvalue of X or Y below ``-_PSD_CERT_RTOL`` times its scale (a genuine
+#: failure near the optimum is X blowing up through infinity, an eigenvalue of the order of
+#: the largest; a near-integrator weight at 1e-8 rad/s gave spurious -1e-6 of the scale in
+#: Y), ``rho(XY)`` beyond ``gamma^2 (1 + _CERT_RTOL)``, a Hamiltonian eigenvalue with
+#: ``|Re λ| <= _AXIS_RTOL |λ|``.
+_PSD_CERT_RTOL = 1e-3
+_CERT_RTOL = 1e-4
+_AXIS_RTOL = 1e-10
+
+
+def _orth_complement(M, side):
+    """Orthonormal basis of the left (``side="left"``: columns U with U^T M = 0) or right
+    (rows V with M V^T = 0) complement of a full-rank real matrix."""
+    if side == "left":
+        U, _, _ = np.linalg.svd(M, full_matrices=True)
+        return U[:, M.shape[1]:]
+    _, _, Vt = np.linalg.svd(M, full_matrices=True)
+    return Vt[M.shape[0]:, :]
+
+
+def _ric_general(a, b, q, r, s):
+    """Stabilizing solution of ``a^T X + X a − (X b + s) r^{-1} (b^T X + s^T) + q = 0`` or
+    ``(None, verdict, why)``: INFEASIBLE when the Hamiltonian has an eigenvalue on the
+    imaginary axis (no stabilizing solution exists), UNKNOWN when the solver failed otherwise."""
+    try:
+        with np.errstate(all="ignore"):
+            X = sla.solve_continuous_are(a, b, 0.5 * (q + q.T), 0.5 * (r + r.T), s=s)
+        if np.all(np.isfinite(X)):
+            X = 0.5 * (X + X.T)
+            lam = np.linalg.eigvals(a - b @ np.linalg.solve(r, b.T @ X + s.T))
+            if np.all(lam.real < -_PSD_RTOL * np.maximum(np.abs(lam), 1e-12)):
+                return X, FEASIBLE, ""
+    except (np.linalg.LinAlgError, ValueError):
+        pass
+    ri = np.linalg.inv(r)
+    a1 = a - b @ ri @ s.T
+    H = np.block([[a1, -b @ ri @ b.T], [-(q - s @ ri @ s.T), -a1.T]])
+    lam = np.linalg.eigvals(H)
+    # relative to |λ| itself: a slow but genuine mode (a weight's pole at -1e-6 rad/s gives
+    # ±1e-6) is off the axis however large ||H|| is; only an exact 0 needs the absolute term
+    if np.any(np.abs(lam.real) <= _AXIS_RTOL * np.abs(lam) + 1e-15 * np.linalg.norm(H, 1)):
+        return None, INFEASIBLE, "the Hamiltonian has an eigenvalue on the imaginary axis"
+    return None, UNKNOWN, "no stabilizing ARE solution found, and no imaginary-axis eigenvalue"
+
+
+def gamma_test(A, B1, B2, C1, C2, D11, D12, D21, gamma):
+    r"""Does a stabilizing controller with ``||T_zw||_inf < gamma`` exist? ``(verdict, why)``.
+
+    The general (``D11 != 0``) conditions of Glover & Doyle (1988, Syst. Control Lett. 11) in
+    the form of Zhou, Doyle & Glover (1996, §17.1; the form SB10AD implements): with the
+    controls and measurements normalized (``D12^T D12 = I``, ``D21 D21^T = I``), a
+    controller exists iff
+
+    (i) ``gamma > max(σ̄(D12⊥^T D11), σ̄(D11 D21⊥^T))``;
+    (ii) the stabilizing solution X of the ARE of
+    ``R = [D11 D12]^T [D11 D12] − diag(γ² I, 0)`` exists and ``X ⪰ 0``;
+    (iii) likewise Y of the dual ARE; (iv) ``ρ(XY) < γ²``;
+
+    under the standing assumptions: (A, B2) stabilizable, (C2, A) detectable, D12 full
+    column rank, D21 full row rank, and the pencils ``[A − jωI, B2; C1, D12]``,
+    ``[A − jωI, B1; C2, D21]`` of full column / row rank for every ω.
+
+    Returns
+    -------
+    (str, str)
+        ``"feasible"``, ``"infeasible"`` (one of the conditions fails by more than rounding:
+        then no controller reaches gamma, so gamma is a lower bound on the optimum when the
+        standing assumptions hold) or ``"unknown"`` (a condition is within rounding of its
+        limit, or the ARE solver failed for no reason that certifies anything); and why.
+    """
+    nw, nz = B1.shape[1], C1.shape[0]
+    nu, ny = B2.shape[1], C2.shape[0]
+    g2 = float(gamma) ** 2
+    try:
+        Ru, Ry = _inv_sqrt(D12.T @ D12), _inv_sqrt(D21 @ D21.T)
+    except ValueError:
+        return UNKNOWN, "D12 or D21 is rank deficient (a singular problem)"
+    B2n, D12n, C2n, D21n = B2 @ Ru, D12 @ Ru, Ry @ C2, Ry @ D21
+    d_row = _orth_complement(D12n, "left").T @ D11 if nz > nu else np.zeros((0, nw))
+    d_col = D11 @ _orth_complement(D21n, "right").T if nw > ny else np.zeros((nz, 0))
+    dmax = max([np.linalg.norm(d_row, 2) if d_row.size else 0.0, np.linalg.norm(d_col, 2) if d_col.size else 0.0])
+    if gamma <= dmax:
+        return INFEASIBLE, f"gamma is not above the D11 bound {dmax:.6g} (Parrott at infinite frequency)"
+    D1 = np.hstack([D11, D12n])
+    R = D1.T @ D1 - sla.block_diag(g2 * np.eye(nw), np.zeros((nu, nu)))
+    X, v, why = _ric_general(A, np.hstack([B1, B2n]), C1.T @ C1, R, C1.T @ D1)
+    if X is None:
+        return v, "X: " + why
+    Dc = np.vstack([D11, D21n])
+    Rt = Dc @ Dc.T - sla.block_diag(g2 * np.eye(nz), np.zeros((ny, ny)))
+    Y, v, why = _ric_general(A.T, np.hstack([C1.T, C2n.T]), B1 @ B1.T, Rt, B1 @ Dc.T)
+    if Y is None:
+        return v, "Y: " + why
+    for name, M, q, a in (("X", X, C1.T @ C1, A), ("Y", Y, B1 @ B1.T, A)):
+        ev = np.linalg.eigvalsh(M)
+        # the size of a solution the data can produce (||q|| / ||a||), so that a solution
+        # that is 0 to rounding (Y of a plant with D21 square: no measurement-free noise)
+        # is not read as indefinite
+        scale = max(np.max(np.abs(ev)), np.linalg.norm(q, 2) / max(np.linalg.norm(a, 2), 1e-300), 1e-300)
+        # a solution with a null space (Y of a plant whose D21 is square) has eigenvalues
+        # that are 0 to rounding: only a clearly negative one is a certificate
+        if ev[0] < -_PSD_CERT_RTOL * scale:
+            return INFEASIBLE, f"{name} is indefinite (eigenvalue {ev[0]:.3e}, scale {scale:.3e})"
+    rho = float(np.max(np.abs(np.linalg.eigvals(X @ Y))))
+    if rho >= g2 * (1 + _CERT_RTOL):
+        return INFEASIBLE, f"rho(XY) = {rho:.6g} >= gamma^2 = {g2:.6g}"
+    # "feasible" within rounding: only the infeasible verdicts are certificates (the
+    # bracket's lower end); the feasible end is an estimate, the verified controller is not
+    return FEASIBLE, ""
+
+
+@dataclass(frozen=True)
+class GammaBracket:
+    """A Riccati γ bisection: ``lower`` certified infeasible, ``upper`` feasible.
+
+    Attributes
+    ----------
+    lower : float
+        The largest γ at which :func:`gamma_test` said "infeasible" (0 if none).
+    upper : float
+        The smallest γ at which it said "feasible" (``inf`` if none).
+    lower_why : str
+        The failed condition at ``lower``.
+    tests : int
+        γ tests run.
+    note : str
+        Why the bisection stopped short of ``rtol`` (an "unknown" verdict), or "".
+    """
+    lower: float
+    upper: float
+    lower_why: str
+    tests: int
+    note: str = ""
+
+    @property
+    def status(self) -> str:
+        """"ok" when both ends are finite and positive (a bracket), else "unknown"."""
+        return OK if 0 < self.lower <= self.upper < np.inf else UNKNOWN
+
+    @property
+    def ok(self) -> bool:
+        """Both ends certified."""
+        return self.status == OK
+
+
+def riccati_bracket(A, B1, B2, C1, C2, D11, D12, D21, upper, *, lower=0.0, rtol=1e-4, max_doublings=40,
+                    max_tests=80) -> GammaBracket:
+    """Bisection of :func:`gamma_test` from a first guess ``upper`` (doubled while not
+    feasible), in log γ, to the relative width ``rtol``; ``lower`` is a level already known
+    to be infeasible (0 if none). An "unknown" verdict ends the bisection there: the bracket
+    is what has been certified."""
+    lo, why_lo, hi = float(lower), "", np.inf
+    g, n = float(upper), 0
+    for _ in range(max_doublings):
+        v, why = gamma_test(A, B1, B2, C1, C2, D11, D12, D21, g)
+        n += 1
+        if v == FEASIBLE:
+            hi = g
+            break
+        if v == UNKNOWN:
+            return GammaBracket(lo, hi, why_lo, n, note=f"unknown verdict at gamma {g:.6g}: {why}")
+        lo, why_lo = g, why
+        g *= 2.0
+    unknown = []
+    if not np.isfinite(hi):
+        return GammaBracket(lo, hi, why_lo, n, note="no feasible gamma found")
+    while (hi - lo) > rtol * hi and n < max_tests:
+        mid = np.sqrt(lo * hi) if lo > 0 else 0.5 * hi
+        v, why = gamma_test(A, B1, B2, C1, C2, D11, D12, D21, mid)
+        n += 1
+        if v == INFEASIBLE:
+            lo, why_lo = mid, why
+        else:
+            # an unknown verdict moves the upper end like a feasible one: only certified
+            # verdicts raise the lower end, so the lower end stays a certificate
+            hi = mid
+            if v == UNKNOWN:
+                unknown.append(f"{mid:.6g} ({why})")
+    note = f"unknown verdicts at gamma {', '.join(unknown)}; the upper end is not a test's" if unknown else ""
+    return GammaBracket(lo, hi, why_lo, n, note=note)
+
+
+def riccati_assumptions(A, B1, B2, C1, C2, D12, D21, *, rank_rtol=1e-8, axis_rtol=1e-9):
+    """Whether the standing assumptions of :func:`gamma_test` hold, ``(bool, why)``.
+
+    D12 full column rank and D21 full row rank (condition below ``1/rank_rtol``), and no
+    invariant zero of ``(A, B2, C1, D12)`` or ``(A, B1, C2, D21)`` on the imaginary axis: with
+    D12 of full column rank the first pencil loses rank exactly at the unobservable modes of
+    ``(D12⊥^T C1, A − B2 D12^+ C1)`` (dually for D21), found by the PBH test at each
+    eigenvalue with ``|Re λ| ≤ axis_rtol |λ|`` (plus rounding at λ = 0). An integrator of the
+    plant that w does not drive (a DC motor's angle) fails it: its Riccati tests are then no
+    certificates, whatever they say.
+    """
+    for name, M in (("D12", D12), ("D21", D21)):
+        s = np.linalg.svd(M, compute_uv=False)
+        if s.size == 0 or s[-1] <= rank_rtol * s[0] or min(M.shape) < (M.shape[1] if name == "D12" else M.shape[0]):
+            return False, f"{name} is not of full {'column' if name == 'D12' else 'row'} rank (a singular problem)"
+    scale = max(np.linalg.norm(A, 2), 1.0)
+
+    def axis_modes(a, c):
+        lam = np.linalg.eigvals(a)
+        bad = []
+        for l in lam[np.abs(lam.real) <= axis_rtol * np.abs(lam) + 1e-13 * scale]:
+            M = np.vstack([a - l * np.eye(a.shape[0]), c]) if c.size else a - l * np.eye(a.shape[0])
+            sv = np.linalg.svd(M, compute_uv=False)
+            if sv[-1] <= 1e-10 * max(sv[0], 1e-300):
+                bad.append(l)
+        return bad
+
+    D12p = np.linalg.pinv(D12)
+    U = _orth_complement(D12, "left")
+    bad = axis_modes(A - B2 @ D12p @ C1, U.T @ C1)
+    if bad:
+        return False, (f"[A - sI, B2; C1, D12] loses rank on the imaginary axis at s = {complex(bad[0]):.3g} "
+                       "(a mode on the axis that z does not see through u)")
+    D21p = np.linalg.pinv(D21)
+    V = _orth_complement(D21, "right")
+    bad = axis_modes((A - B1 @ D21p @ C2).T, (B1 @ V.T).T)
+    if bad:
+        return False, (f"[A - sI, B1; C2, D21] loses rank on the imaginary axis at s = {complex(bad[0]):.3g} "
+                       "(a mode on the axis that w does not drive)")
+    return True, ""

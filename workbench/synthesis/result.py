@@ -12,15 +12,17 @@ from __future__ import annotations
 
 import dataclasses
 import time
+import warnings
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from workbench.errors import SOLUTION_PRESENT, VERIFICATION_FAILED, IllPosedInterconnectionError
+from workbench.lti.freq import default_grid, frequency_response
 from workbench.lti.norms import hinf_norm, is_stable, lft_lower, response_accuracy, ss_data
 
-__all__ = ["HinfResult", "SolverStats", "build_result", "verify", "controller_fastest_pole",
+__all__ = ["HinfResult", "SolverStats", "build_result", "verify", "controller_fastest_pole", "parrott_lower_bound",
            "VERIFY_NORM_RTOL", "VERIFY_RESPONSE_RTOL", "VERIFY_STABILITY_RTOL"]
 
 #: A controller is verified only if the recomputed closed-loop norm is
@@ -139,10 +141,13 @@ class HinfResult:
         :func:`workbench.lti.norms.hinf_norm` (``inf`` if unstable, ``nan`` if no K).
     gamma_lmi : float
         The bound certified for the returned K by the solver (LMI: the
-        stage-2 level, at most ``backoff * gamma_opt``; Riccati: SB10AD's
+        stage-2 level, at most ``backoff * gamma_solver_min``; Riccati: SB10AD's
         reported gamma).
-    gamma_opt : float
-        The minimized gamma before back-off.
+    gamma_solver_min : float
+        The smallest level the solver reported (LMI: the stage-1 minimum before the back-off;
+        SB10AD: its gamma; regularized Riccati: the minimum at the chosen eps). An estimate of
+        the optimum, *not* a bound on it: an ill-conditioned stage 1 can report far more than
+        a verified controller achieves. Its old name ``gamma_opt`` is a deprecated alias.
     backoff : float
     closed_loop : control.StateSpace or None
     closed_loop_poles : numpy.ndarray
@@ -163,12 +168,22 @@ class HinfResult:
     solver_stats : SolverStats
         A dict given here is converted.
     preconditioning : dict
+    gamma_lower : float
+        A certified lower bound on the optimal γ over every stabilizing controller of any
+        order (``nan`` when none was computed): see :attr:`gamma_lower_method`.
+    gamma_lower_method : str
+        ``"riccati"`` (the largest γ the checked Riccati test of
+        :func:`workbench.synthesis.dgkf.gamma_test` rejected, on a plant that meets its
+        assumptions), ``"parrott"`` (:func:`parrott_lower_bound`) or ``""``.
+    bounds_note : str
+        What the bracket ``[gamma_lower, gamma]`` rests on, and whether ``gamma_solver_min``
+        is consistent with it (e.g. "the stage-1 value is not trustworthy").
     """
 
     K: Any
     gamma: float
     gamma_lmi: float
-    gamma_opt: float
+    gamma_solver_min: float
     backoff: float
     closed_loop: Any
     closed_loop_poles: np.ndarray
@@ -182,6 +197,24 @@ class HinfResult:
     solve_time_s: float
     solver_stats: SolverStats = field(default_factory=SolverStats)
     preconditioning: dict = field(default_factory=dict)
+    gamma_lower: float = np.nan
+    gamma_lower_method: str = ""
+    bounds_note: str = ""
+
+    @property
+    def gamma_opt(self) -> float:
+        """Deprecated alias of :attr:`gamma_solver_min` (it was never a bound on the optimum;
+        the certified lower bound is :attr:`gamma_lower`)."""
+        warnings.warn("HinfResult.gamma_opt is deprecated: it is the solver's own minimum "
+                      "(gamma_solver_min), not a bound on the optimum; the certified bracket is "
+                      "[gamma_lower, gamma]", DeprecationWarning, stacklevel=2)
+        return self.gamma_solver_min
+
+    @property
+    def gamma_bracket(self) -> tuple:
+        """``(gamma_lower, gamma)``: the optimum lies in it (lower certified, upper achieved
+        by the verified K); ``(nan, gamma)`` when no lower bound was computed."""
+        return (float(self.gamma_lower), float(self.gamma))
 
     def __post_init__(self):
         if not isinstance(self.solver_stats, SolverStats):
@@ -274,3 +307,35 @@ def build_result(P, K, nmeas, ncon, *, gamma_lmi, gamma_opt, backoff, status, re
                       controller_fastest_pole(K), int(K.nstates), status, reason,
                       bool(ok and status in SOLUTION_PRESENT), method, time.perf_counter() - t0,
                       SolverStats.from_dict(solver_stats), preconditioning)
+
+
+def parrott_lower_bound(P, nmeas, ncon, omega=None):
+    r"""A lower bound on ``||F_l(P, K)||_∞`` for *every* controller K, ``(value, ω)``.
+
+    At each frequency the closed loop is ``P11 + P12 Q P21`` for some matrix Q, and by
+    Parrott's theorem no Q gives less than
+    ``max(σ̄(U⊥^H P11), σ̄(P11 V⊥))`` with ``U⊥`` orthogonal to the columns of ``P12`` and
+    ``V⊥`` to the rows of ``P21`` (0 where ``P12`` has full row and ``P21`` full column
+    rank). Each evaluated point is a valid bound, independently of any solver; the value is
+    the largest over ``omega`` (default :func:`workbench.lti.freq.default_grid` of P, ω = 0
+    included unless P has a pole there) and ω → ∞ (the D matrices). Complements are taken
+    of generic rank (``min`` of the dimensions), which can only make the bound smaller.
+    """
+    A, B, C, D = ss_data(P)
+    nz, nw = C.shape[0] - nmeas, B.shape[1] - ncon
+    w = default_grid(P, 200) if omega is None else np.asarray(omega, float).ravel()
+    F = frequency_response(P, w)
+    mats = [(F[k], float(w[k])) for k in range(len(w))] + [(D.astype(complex), np.inf)]
+    best, where = 0.0, np.nan
+    for M, wk in mats:
+        P11, P12, P21 = M[:nz, :nw], M[:nz, nw:], M[nz:, :nw]
+        val = 0.0
+        if nz > ncon:
+            U, _, _ = np.linalg.svd(P12, full_matrices=True)
+            val = max(val, np.linalg.norm(U[:, ncon:].conj().T @ P11, 2))
+        if nw > nmeas:
+            _, _, Vh = np.linalg.svd(P21, full_matrices=True)
+            val = max(val, np.linalg.norm(P11 @ Vh[nmeas:, :].conj().T, 2))
+        if val > best:
+            best, where = float(val), wk
+    return best, where

@@ -27,16 +27,16 @@ import numpy as np
 
 from workbench.errors import (INFEASIBLE, OPTIMAL, OPTIMAL_INACCURATE, SOLUTION_PRESENT, SOLVER_ERROR, UNAVAILABLE,
                               VERIFICATION_FAILED, SystemShapeError)
-from workbench.synthesis import lmi_projected, lmi_reduced, lmi_sgc
+from workbench.synthesis import dgkf, lmi_projected, lmi_reduced, lmi_sgc
 from workbench.synthesis.partition import gamma_normalized, partition_plant
 from workbench.synthesis.precondition import auto_omega0, controller_for_plant, precondition_plant
 from workbench.synthesis.regularized import regularized_result
 from workbench.synthesis.result import (VERIFY_NORM_RTOL, VERIFY_RESPONSE_RTOL, VERIFY_STABILITY_RTOL, HinfResult,
-                                        build_result)
+                                        build_result, parrott_lower_bound)
 from workbench.synthesis.riccati import hinfsyn_riccati, riccati_regularity
 
 __all__ = ["HinfOptions", "HinfResult", "hinfsyn", "hinfsyn_lmi", "hinfsyn_riccati", "partition_plant",
-           "controller_result", "ESCALATED_BOUNDS", "VERIFY_NORM_RTOL", "VERIFY_RESPONSE_RTOL",
+           "controller_result", "with_certified_bracket", "certified_lower_bound", "ESCALATED_BOUNDS", "VERIFY_NORM_RTOL", "VERIFY_RESPONSE_RTOL",
            "VERIFY_STABILITY_RTOL"]
 
 #: Looser stage-1 bounds tried in turn while the best verified controller's
@@ -103,6 +103,9 @@ class HinfOptions:
         bound raised to 1e5, 1e6, 1e7 and keep the best verified.
     solver_options : dict
         Passed to ``cvxpy.Problem.solve`` (e.g. Clarabel's ``tol_gap_rel``, ``max_iter``).
+    bracket : bool
+        Default True: give the verified result a certified lower bound on the optimum
+        (:func:`with_certified_bracket`: ``gamma_lower``, ``bounds_note``).
 
     Raises
     ------
@@ -122,6 +125,7 @@ class HinfOptions:
     regularize: bool = True
     escalate: bool = True
     solver_options: dict = field(default_factory=dict)
+    bracket: bool = True
 
     def __post_init__(self):
         def bad(name, want):
@@ -155,7 +159,7 @@ class HinfOptions:
             object.__setattr__(self, "realizations", reals)
         if not isinstance(self.solver_options, dict):
             bad("solver_options", "a dict")
-        for name in ("precondition", "verbose", "regularize", "escalate"):
+        for name in ("precondition", "verbose", "regularize", "escalate", "bracket"):
             object.__setattr__(self, name, bool(getattr(self, name)))
         object.__setattr__(self, "solver_options", dict(self.solver_options))
 
@@ -307,8 +311,10 @@ def hinfsyn_lmi(P, nmeas, ncon, options: HinfOptions | None = None, **kw) -> Hin
 
     if verified:
         res = min(verified, key=lambda r: r.gamma)
-        return dataclasses.replace(res, solver_stats=dataclasses.replace(res.solver_stats, attempts=attempts),
-                                   solve_time_s=time.perf_counter() - t0)
+        res = dataclasses.replace(res, solver_stats=dataclasses.replace(res.solver_stats, attempts=attempts))
+        if opts.bracket:
+            res = with_certified_bracket(P, pl0, nmeas, ncon, res)
+        return dataclasses.replace(res, solve_time_s=time.perf_counter() - t0)
     if best is not None:
         return best
     return _failure(P, nmeas, ncon, opts, attempts, t0)
@@ -374,7 +380,7 @@ def _try_realization(P, pl, pl0, real, w_use, forms, opts, nmeas, ncon, attempts
                 # estimate of the infimum; the projected route may do
                 # better otherwise, as on COMPleib HE1).
                 near_inf = (form != "reduced"
-                            or res.gamma <= res.gamma_opt * (1.0 + 0.5 * (opts.backoff - 1.0)))
+                            or res.gamma <= res.gamma_solver_min * (1.0 + 0.5 * (opts.backoff - 1.0)))
                 if near_inf and not res.solver_stats.get("stage1_bound_active"):
                     break
             elif best is None:
@@ -398,13 +404,13 @@ def _escalated(P, nmeas, ncon, opts, verified, attempts):
         # A verified gamma below gamma_opt shows the same thing: a better
         # controller exists outside the bounded feasible set of stage 1.
         limited = (cur.solver_stats.get("stage1_bound_active")
-                   or cur.gamma < cur.gamma_opt * (1.0 - 1e-3))
+                   or cur.gamma < cur.gamma_solver_min * (1.0 - 1e-3))
         if not limited:
             break
         pc = cur.preconditioning
         sub = hinfsyn_lmi(P, nmeas, ncon, dataclasses.replace(
             opts, omega0=pc["omega0"], bound=b, realizations=((pc["realization"], 1.0),), escalate=False,
-            regularize=False))
+            regularize=False, bracket=False))
         attempts.extend(dict(a, escalated_bound=b) for a in sub.solver_stats.get("attempts", []))
         if sub.ok:
             found.append(sub)
@@ -497,6 +503,72 @@ def controller_result(P, pl, pl_c, sol, gopt, glmi, c, pinfo, Su, Sy, stats, att
     return build_result(P, K, nmeas, ncon, gamma_lmi=glmi, gamma_opt=gopt, backoff=backoff,
                         status=status, reason=reason, method="lmi", t0=t0, solver_stats=stats,
                         preconditioning=info)
+
+
+#: Relative slack above which the solver's minimum counts as inconsistent with the bracket.
+BRACKET_RTOL = 1e-3
+#: cond(I − XY) above which the LMI reconstruction is reported as badly conditioned.
+ILL_CONDITIONED_IXY = 1e8
+
+
+def certified_lower_bound(P, pl0, nmeas, ncon, upper):
+    """The best certified lower bound on the optimal γ: ``(value, method, note, riccati upper)``.
+
+    The Parrott bound (:func:`workbench.synthesis.result.parrott_lower_bound`, valid for any
+    plant), raised by a Riccati γ bisection (:func:`workbench.synthesis.dgkf.riccati_bracket`
+    between it and ``upper``) when the plant meets the Riccati assumptions
+    (:func:`workbench.synthesis.dgkf.riccati_assumptions`); the bisection runs in the
+    balanced and the diagonally scaled realizations (the optimum does not depend on the
+    realization, the rounding of the AREs does) and the larger certified end is kept.
+    """
+    parrott, wp = parrott_lower_bound(P, nmeas, ncon)
+    lower, method = parrott, "parrott"
+    notes = [f"Parrott bound {parrott:.6g} (at {wp:.3g} rad/s)"]
+    ric_upper = np.nan
+    ok, why = dgkf.riccati_assumptions(pl0.A, pl0.B1, pl0.B2, pl0.C1, pl0.C2, pl0.D12, pl0.D21)
+    if not ok:
+        notes.append(f"no Riccati bound: {why}")
+        return lower, method, "; ".join(notes), ric_upper
+    best = None
+    for real in ("balanced", "scaled"):
+        ps, _, _, _ = precondition_plant(pl0, real, None)
+        br = dgkf.riccati_bracket(ps.A, ps.B1, ps.B2, ps.C1, ps.C2, ps.D11, ps.D12, ps.D21,
+                                  upper if np.isfinite(upper) else 1.0, lower=parrott)
+        if best is None or br.lower > best.lower:
+            best = br
+    if best.lower > upper * (1 + 1e-6):
+        notes.append(f"Riccati bisection discarded: its certified end {best.lower:.6g} is above the verified "
+                     f"{upper:.6g} (the ARE tests were not reliable on this plant)")
+    elif best.lower > lower:
+        lower, method = best.lower, "riccati"
+        ric_upper = best.upper
+        notes.append(f"Riccati bisection: infeasible at {best.lower:.6g} ({best.lower_why}), "
+                     f"feasible at {best.upper:.6g}" + (f"; {best.note}" if best.note else ""))
+    return lower, method, "; ".join(notes), ric_upper
+
+
+def with_certified_bracket(P, pl0, nmeas, ncon, res: HinfResult) -> HinfResult:
+    """``res`` with ``gamma_lower`` (:func:`certified_lower_bound`) and a ``bounds_note``
+    that says whether the solver's own minimum ``gamma_solver_min`` is consistent with the
+    bracket ``[gamma_lower, gamma]`` (the reason gains the note when it is not)."""
+    lower, method, note, _ = certified_lower_bound(P, pl0, nmeas, ncon, res.gamma)
+    g, gs = res.gamma, res.gamma_solver_min
+    cond = res.solver_stats.get("cond_I_minus_XY")
+    trouble = []
+    if np.isfinite(gs) and gs > g * (1 + BRACKET_RTOL):
+        trouble.append(f"the solver's minimum {gs:.6g} is above what the verified controller achieves "
+                       f"({g:.6g}): the stage-1 value is not trustworthy")
+    if np.isfinite(gs) and gs < lower * (1 - BRACKET_RTOL):
+        trouble.append(f"the solver's minimum {gs:.6g} is below the certified lower bound {lower:.6g}: "
+                       "the stage-1 value is not trustworthy")
+    if cond is not None and np.isfinite(cond) and cond > ILL_CONDITIONED_IXY:
+        trouble.append(f"the controller reconstruction was badly conditioned (cond(I - XY) = {cond:.2e})")
+    head = (f"certified bracket on the optimum [{lower:.6g}, {g:.6g}] (lower: {method}; upper: the verified "
+            f"controller)")
+    full = "; ".join([head] + trouble + [note])
+    reason = res.reason + ("; " + "; ".join(trouble) + "; " + head if trouble else "")
+    return dataclasses.replace(res, gamma_lower=float(lower), gamma_lower_method=method, bounds_note=full,
+                               reason=reason)
 
 
 def hinfsyn(P, nmeas, ncon, method="lmi", **options) -> HinfResult:
