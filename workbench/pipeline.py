@@ -27,6 +27,7 @@ from workbench.errors import EXIT_DESIGN, EXIT_FAILURE, EXIT_INFEASIBLE, EXIT_OK
 from workbench.plant import NCON, NMEAS, generalized_plant
 from workbench.sim.api import validate_controller
 from workbench.synthesis import discrete, implement, strategy
+from workbench.validation import truth_validation
 
 __all__ = ["PipelineResult", "run", "named_controller", "CONTROLLER_INPUTS", "CONTROLLER_OUTPUTS",
            "EXIT_OK", "EXIT_DESIGN", "EXIT_INFEASIBLE", "EXIT_FAILURE"]
@@ -228,7 +229,9 @@ def run(design: Design, *, method: str | None = None, riccati: bool = True, anal
         μ bounds and loop margins (:func:`workbench.analysis.report.analyze`).
     validate : bool
         Run the implementable controller through the design's validation
-        scenarios in the shared simulator (:func:`workbench.sim.validate_controller`).
+        scenarios in the shared simulator (:func:`workbench.sim.validate_controller`), with the
+        mu worst-case Delta at 0.95 x the robust-stability margin and random truth plants of the
+        design's ``[environment] delta_scale`` (:func:`workbench.validation.truth_validation`).
     dk : bool
         Also run μ-synthesis by D-K iteration.
     progress : bool
@@ -280,6 +283,9 @@ def run(design: Design, *, method: str | None = None, riccati: bool = True, anal
         if validate:
             res.validation = _stage(res, "validation",
                                     lambda: validate_controller(design, res.K_implementable), bar)
+            # issue 14: the worst-case Delta at 0.95 x the margin of mu (full K) and random truth plants
+            res.validation.update(_stage(res, "validation_truth", lambda: truth_validation(
+                design, res.K_implementable, res.hinf.K, P=res.P), None))
             bad = {k: v for k, v in res.validation.items() if isinstance(v, dict) and v.get("status") != OK}
             if bad:
                 name, v = next(iter(bad.items()))
