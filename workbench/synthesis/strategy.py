@@ -490,11 +490,11 @@ def controller_result(P, pl, pl_c, sol, gopt, glmi, c, pinfo, Su, Sy, stats, att
     if np.any(pl.D22 != 0):
         info["d22_loop_shift"] = True
     stats["attempts"] = list(attempts)
-    reason = (f"gamma_opt={gopt:.6g} minimized, re-solved at gamma_lmi={glmi:.6g} "
+    reason = (f"stage-1 minimum {gopt:.6g} (gamma_solver_min), re-solved at gamma_lmi={glmi:.6g} "
               f"(backoff {backoff:g}); {stats.get('formulation', 'sgc')} LMIs, realization "
               f"'{pinfo['realization']}', omega0={pinfo['omega0']:.4g}, gamma normalization {c:.4g}")
     if stats.get("stage1_status") == OPTIMAL_INACCURATE:
-        reason += "; gamma_opt comes from an inaccurate stage-1 solve (the certificate of K does not)"
+        reason += "; the stage-1 minimum comes from an inaccurate solve (the certificate of K does not)"
     if stats.get("stage1_bound_active"):
         reason += ("; the compactness bound was active in stage 1 (singular problem: the "
                    "infimum is approached only by high-gain controllers)")
