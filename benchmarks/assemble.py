@@ -13,7 +13,8 @@ SECTIONS = (("hinf_time", "H∞ synthesis time, paper design (issue #2)"), ("hin
             ("sim", "Closed-loop simulator (issue #4)"), ("tune", "Tuning batch jobs (issue #5)"),
             ("tune_relaxed", "Relaxed casadi/IPOPT tuning (issue #5)"),
             ("handover", "Hybrid hand-over and supervisor options (issue #13)"),
-            ("discrete", "Discrete γ of the implemented controller (issue #16)"))
+            ("discrete", "Discrete γ of the implemented controller (issue #16)"),
+            ("truth", "Truth plants beyond the model, μ in the time domain (issue #14)"))
 
 
 def main():
