@@ -532,9 +532,15 @@ def test_cli_end_to_end_and_rerun(tmp_path, design_path, capsys):
     # training scenarios (finalist_train defaults to 3 x train), paper and tuned x 8 held-out;
     # H-inf alone once per training (4 + 12) and held-out (8) scenario, MRAC alone on the 8 held-out
     nrej = rep["robustness"]["n_rejected"]
-    assert nrej == len(rep["robustness"]["rejected"]) and 13 - nrej == len(rep["candidates"])
+    # the refined point, when the search moved, is a candidate too
+    assert nrej == len(rep["robustness"]["rejected"])
+    assert 13 - nrej + int(rep["refine"]["improved"]) == len(rep["candidates"])
     assert rep["robustness"]["paper"]["admissible"] and rep["robustness"]["tuned"]["admissible"]
-    assert rep["tasks_total"] == (13 - nrej) * 4 + 5 * 12 + 2 * 8 + 16 + 16 == rep["tasks_computed_this_run"]
+    # ... and the compass search's neighbours on the 16-scenario selection pool (step 4b)
+    n_refine = rep["refine"]["evaluated"]
+    assert n_refine > 0 and rep["refine"]["best_cost"] <= rep["refine"]["start_cost"]
+    expected = (13 - nrej) * 4 + 5 * 12 + 2 * 8 + 16 + 16 + 16 * n_refine
+    assert rep["tasks_total"] == expected == rep["tasks_computed_this_run"]
     # the four-loop table (issue 13 item 4)
     for k in ("hinf_alone", "mrac_alone", "paper", "tuned"):
         for key in ("isolation_vs_hinf", "isolation_vs_hinf_below_8hz", "isolation_vs_hinf_above_8hz"):
@@ -549,7 +555,8 @@ def test_cli_end_to_end_and_rerun(tmp_path, design_path, capsys):
     for k in ("tuned_vs_hinf", "tuned_vs_paper"):
         lo, hi = rep[k]["all"]["ratio_ci95"]
         assert lo <= rep[k]["all"]["geometric_mean_ratio"] <= hi
-    assert [f["selection_scenarios"] for f in rep["finalists"]] == [16] * 5 and rep["finalists"][0]["e1"] == 2e-5
+    n_fin = 5 + int(rep["refine"]["improved"])     # the refined point joins the finalists
+    assert [f["selection_scenarios"] for f in rep["finalists"]] == [16] * n_fin and rep["finalists"][0]["e1"] == 2e-5
     assert rep["tuned"]["selection_mean_cost"] == min(f["selection_mean_cost"] for f in rep["finalists"])
     assert rep["paper"]["e1"] == 2.0e-5 and rep["tuned"]["e1"] < rep["tuned"]["e2"]
     assert rep["improvement"] == pytest.approx(1 - rep["tuned"]["mean_cost"] / rep["paper"]["mean_cost"])
@@ -563,7 +570,7 @@ def test_cli_end_to_end_and_rerun(tmp_path, design_path, capsys):
     assert main([str(d), "--out", str(out), "--scheduler", "inprocess", *SMALL], evaluate=synthetic_task) == 0
     rep2 = json.loads((out / "tuning_report.json").read_text())
     assert rep2["tasks_computed_this_run"] == 0 and rep2["tasks_total"] == rep["tasks_total"]
-    for k in ("paper", "tuned", "improvement", "candidates"):
+    for k in ("paper", "tuned", "improvement", "candidates", "refine"):
         assert rep2[k] == rep[k]
     # another seed into the same directory is refused
     assert main([str(d), "--out", str(out), "--seed", "5", "--scheduler", "inprocess", *SMALL],
@@ -664,7 +671,7 @@ def test_optimizer_hook_is_called_and_competes(tmp_path, design_path):
     nrej = rep["robustness"]["n_rejected"]
     assert calls == {"n": 13 - nrej, "rows": {4}}
     # the invalid (e1 > e2) and the duplicate proposals are dropped: one extra candidate
-    assert rep["tasks_total"] == (14 - nrej) * 4 + 5 * 12 + 2 * 8 + 16 + 16
+    assert rep["tasks_total"] == (14 - nrej) * 4 + 5 * 12 + 2 * 8 + 16 + 16 + 16 * rep["refine"]["evaluated"]
     assert [c["origin"] for c in rep["candidates"]].count("optimize") == 1
     assert "propose_candidates" in rep["optimizer"]
     # not called without relaxed

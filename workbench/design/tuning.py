@@ -7,7 +7,7 @@ is in the paper except the Eq. 21 rule for ``e2_ratio`` as a start and the
     [tuning]
     seed = 0                        # job seed (all scenario seeds derive from it)
     train = 32                      # training scenarios (tuning sees only these)
-    validate = 128                  # held-out scenarios (never seen by tuning)
+    validate = 512                  # held-out scenarios (never seen by tuning)
     duration_s = 12.0               # length of one scenario (>= 9 s after the last jump: the converged
                                     # MRAC's steady state counts; 12 s keeps the default job <= 15 min)
     step_s = 5.0e-4                 # integration step (= the 2 kHz controller sample period)
@@ -42,6 +42,7 @@ is in the paper except the Eq. 21 rule for ``e2_ratio`` as a start and the
     G_m_scale = [0.5, 1.25]         # Latin-hypercube range of G_m's speed (fast poles x factor)
     finalists = 4                   # best candidates re-evaluated (with the paper's) on more training data
     finalist_train = 96             # ... on this many further training scenarios (default: 3 x train)
+    refine_rounds = 4               # compass-search rounds around the selected finalist (0: off)
     # truth plants beyond the model (issue 14; off unless share > 0): a share of the scenarios runs the
     # plant G_p T(s) = G_p (1 + W_Delta Delta), one component drawn per scenario from its own seed stream
     truth = { share = 0.25, kinds = ["random", "valve", "delay", "mode"], delta_scale = [0.5, 1.0],
@@ -80,7 +81,7 @@ KEYS = (
     "e2_ratio", "t_p_s", "min_dwell_s", "candidates", "starts", "bump_weight",
     "wrong_controller_weight", "stroke_weight", "saturation_weight", "effort_weight", "band_split_hz",
     "outside_share", "outside_range", "failure_cost", "convergence_tol", "tune_G_m", "G_m_factor", "G_m_damping",
-    "G_m_scale", "finalists", "finalist_train", "truth",
+    "G_m_scale", "finalists", "finalist_train", "refine_rounds", "truth",
 )
 TRUTH_DRAW_KINDS = ("random", "valve", "delay", "mode")
 TRUTH_DRAW_KEYS = ("share", "kinds", "delta_scale", "order", "valve_bandwidth_hz", "valve_damping", "delay_s",
@@ -140,6 +141,10 @@ class TuningSpec:
         paper's mean), so a point selected on a small pool is often lucky on
         that pool and not better held out: hence a selection pool of several
         times ``train`` and a large ``validate`` (BENCHMARKS.md has the runs).
+    refine_rounds : int
+        Rounds of the compass search around the selected finalist
+        (:mod:`workbench.tune.refine`; each round simulates up to 8 neighbours
+        on the finalists' selection pool; 0: off).
     stroke_weight, saturation_weight, effort_weight, bump_weight : float
         Weights of the paired objective (:mod:`workbench.tune.objective`): each
         term is the excess over the H-infinity controller alone on the same
@@ -174,7 +179,7 @@ class TuningSpec:
 
     seed: int = 0
     train: int = 32
-    validate: int = 128
+    validate: int = 512
     duration_s: float = 12.0
     step_s: float = 5.0e-4
     a1_range: tuple = ()
@@ -208,6 +213,7 @@ class TuningSpec:
     G_m_scale: tuple = (0.5, 1.25)
     finalists: int = 4
     finalist_train: int | None = None
+    refine_rounds: int = 4
     noise_limit_hz: float = 60.0
     truth: TruthDraws | None = None
 
@@ -391,6 +397,7 @@ def parse_tuning(raw, path: str = "tuning", design_parts: Mapping | None = None)
     ncand = _int(t.get("candidates", d.candidates), p("candidates"), lo=0)
     nfin = _int(t.get("finalists", d.finalists), p("finalists"), lo=0)
     nfin_train = None if "finalist_train" not in t else _int(t["finalist_train"], p("finalist_train"), lo=0)
+    nrefine = _int(t.get("refine_rounds", d.refine_rounds), p("refine_rounds"), lo=0)
 
     starts = []
     sraw = t.get("starts", [])
@@ -485,7 +492,7 @@ def parse_tuning(raw, path: str = "tuning", design_parts: Mapping | None = None)
         bump_weight=w_bump, wrong_controller_weight=w_wrong, stroke_weight=w_stroke, saturation_weight=w_sat,
         effort_weight=w_eff, band_split_hz=split, outside_share=oshare, outside_range=orange, failure_cost=fail, convergence_tol=tol,
         tune_G_m=tune_gm, G_m_factor=gm_factor, G_m_damping=gm_damp, G_m_scale=gm_scale, noise_limit_hz=noise_hz,
-        finalists=nfin, finalist_train=nfin_train,
+        finalists=nfin, finalist_train=nfin_train, refine_rounds=nrefine,
     )
 
 

@@ -125,8 +125,10 @@ def _backend(payload) -> str:
     b = payload.get("backend", "auto")
     if b != "auto":
         return b
-    # the compiled simulator needs casadi, an optional dependency
-    return "casadi" if importlib.util.find_spec("casadi") is not None else "numpy"
+    # the simulator's own choice (workbench.sim.engine.resolve_backend): the generated-C path
+    # where casadi and a C compiler are present, casadi's VM without a compiler; casadi itself
+    # is an optional dependency, the numpy reference runs without it
+    return "auto" if importlib.util.find_spec("casadi") is not None else "numpy"
 
 
 def _indices(payload) -> list:

@@ -15,6 +15,11 @@
    best = lowest pooled mean among the finalists with no more pooled runs
    failed or at the cost cap than the paper's (ties go to the paper's
    values); the unconstrained lowest mean is reported beside it;
+4b. refinement: a compass search around the selected point
+   (:mod:`workbench.tune.refine`, ``[tuning].refine_rounds``), each neighbour
+   on the same selection pool (``refine/<params-hash>/sNNNN``); a neighbour
+   replaces the point only with a lower pooled mean and no more runs at the
+   cost cap than the paper's;
 5. the paper's values and the best candidate on the held-out scenarios
    (``val/<params-hash>/sNNNN``), which tuning never saw
    (:mod:`workbench.tune.statistics` for the summaries and the paired bootstrap).
@@ -53,6 +58,7 @@ from workbench.tune.controller import controller_dict
 from workbench.tune.evaluate import code_hash, evaluate_task
 from workbench.tune.report import LOOPS, four_loops
 from workbench.tune.plots import plot_cost_landscape, plot_time_histories, save_job_plots
+from workbench.tune.refine import RefineSteps, compass_search, neighbours
 from workbench.tune.statistics import components, paired_bootstrap, summary, worst_case_no_worse
 from workbench.tune.store import ResultStore
 from workbench.tune.tuned_design import tuned_design_text
@@ -258,6 +264,57 @@ def _select(job: _Job, cands: list, train_rows: dict, robust, log) -> _Selection
         ok_f = [i for i in finalists if cands[i].gm is None or robust.check(cands[i].gm)["admissible"]]
         s.best_i = min(ok_f, key=lambda i: (sel_ncap[i] > sel_ncap[0], sel_mean[i])) if ok_f else 0
     return s
+
+
+def _refine(job: _Job, cands: list, sel: _Selection, robust, fam, log) -> dict | None:
+    """Step 4b: the compass search from the selected point on its selection pool; the
+    point it ends at joins ``cands`` / ``sel`` as a finalist and becomes the selection.
+    Returns the search record (None when off)."""
+    rounds = job.tspec.refine_rounds
+    if not rounds:
+        return None
+    start_i = sel.best_i
+    n_pool = len(sel.pooled[start_i])
+    noise_hz = job.design.mrac.noise_limit_hz
+    rows_of = {}
+
+    def make(c, scale):
+        nbs = neighbours(c, RefineSteps().scaled(scale), job.tspec, fam, noise_hz)
+        kept, _, _ = filter_admissible(job.design, job.tspec, nbs, log, checker=robust, keep_first=False)
+        return kept
+
+    def evaluate(nbs):
+        job.reference("train", n_pool)
+        tasks = [t for n in nbs for t in job.tasks(n, f"refine/{n.key}", "train", n_pool)]
+        r = job.run(tasks, len(nbs) * n_pool, "refine")
+        cap = job.tspec.failure_cost * (1 - 1e-12)
+        out = []
+        for n in nbs:
+            rows = [r.results[f"refine/{n.key}/s{i:04d}"] for i in range(n_pool)]
+            rows_of[n.key] = rows
+            out.append((float(np.mean([x["cost"] for x in rows])), int(sum(x["cost"] >= cap for x in rows))))
+        return out
+
+    rec = compass_search(cands[start_i], (sel.sel_mean[start_i], sel.sel_ncap[start_i]), evaluate, make,
+                         rounds=rounds, cap_limit=sel.sel_ncap[0])
+    if rec.best.key != cands[start_i].key:
+        cap = job.tspec.failure_cost * (1 - 1e-12)
+        rows = rows_of[rec.best.key]
+        train = [x["cost"] for x in rows[:job.n_train]]
+        cands.append(rec.best)
+        ci = len(cands) - 1
+        sel.train_mean = np.append(sel.train_mean, np.mean(train))
+        sel.train_worst = np.append(sel.train_worst, np.max(train))
+        sel.train_ncap = np.append(sel.train_ncap, sum(x >= cap for x in train))
+        sel.pooled[ci] = rows
+        sel.sel_mean[ci] = rec.best_cost
+        sel.sel_ncap[ci] = int(sum(x["cost"] >= cap for x in rows))
+        sel.finalists.append(ci)
+        sel.best_i = ci
+        sel.final_check = robust.check(rec.best.gm) if rec.best.gm is not None else None
+    log(f"refine: {rec.evaluated} neighbours in {len(rec.rounds)} rounds; pooled mean cost "
+        f"{rec.start_cost:.4f} -> {rec.best_cost:.4f}")
+    return rec.as_dict()
 
 
 def _held_out(job: _Job, which: list, n_val: int) -> dict:
@@ -510,6 +567,8 @@ def run_job(design_path, out, *, train=None, validate=None, seed=None, scheduler
             opt = _optimize(job, propose, cands, train_rows, robust, job_seed, log)
         rejected += [dict(r, stage="optimizer proposal") for r in opt["rejected"]]
         sel = _select(job, cands, train_rows, robust, log)
+        fam = ReferenceModelFamily.from_tf(design.mrac.G_m)
+        refined = _refine(job, cands, sel, robust, fam, log)
         paper, best = cands[0], cands[sel.best_i]
         which = [paper] if sel.best_i == 0 else [paper, best]
         val = _held_out(job, which, n_val)
@@ -517,9 +576,9 @@ def run_job(design_path, out, *, train=None, validate=None, seed=None, scheduler
         store.close()
         session.close()
 
-    fam = ReferenceModelFamily.from_tf(design.mrac.G_m)
     report = JobReport(_report(job, fam, cands, sel, val, robust, rejected, opt, meta, design_path, job_seed,
                                n_val))
+    report["refine"] = refined
     tuned_path = out / "tuned_design.toml"
     atomic_write_text(tuned_path, tuned_design_text(
         src_text, best, note=f"Job seed {job_seed}, {n_train} training scenarios; see tuning_report.json.",
