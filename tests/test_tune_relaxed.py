@@ -213,6 +213,10 @@ def test_hook_return_shape_and_failure(setup):
     # a stand-in evaluator's rows (no simulator output): nothing proposed
     skip = propose_candidates(D, {next(iter(tr)): [{"cost": 1.0}]}, spec=ts, seed=0, n_train=1)
     assert skip.candidates == [] and skip.status == SKIPPED and skip.message.startswith("skipped: ")
+    # the issue-13 supervisor options flatten the relaxed cost: skipped with the reason, nothing run
+    D2 = replace(D, supervisor=replace(D.supervisor, performance_monitor=True))
+    flat = propose_candidates(D2, tr, spec=ts, seed=0, n_train=1, controller=object(), log=lambda *a: None)
+    assert flat.candidates == [] and flat.status == SKIPPED and "performance_monitor" in flat.reason
 
 
 @pytest.mark.slow

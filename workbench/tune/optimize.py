@@ -376,7 +376,9 @@ def propose_candidates(design, train_results, *, spec, seed, n_train, n_scenario
     OptimizerRun
         Status ``SKIPPED`` with no candidates when the training rows are not
         the exact simulator's (a stand-in evaluator: rows without
-        ``switch_times_s``). Never raises: on any failure it logs and returns
+        ``switch_times_s``), or when the design's ``[supervisor]`` has
+        ``immediate_fallback`` or ``performance_monitor`` on (the relaxed
+        cost's gradient is ~0 there). Never raises: on any failure it logs and returns
         status ``FAILED`` with the paper's point only.
     """
     sup = design.supervisor
@@ -387,6 +389,16 @@ def propose_candidates(design, train_results, *, spec, seed, n_train, n_scenario
         # relaxed SIMULATOR would be meaningless there
         log("relaxed optimizer: skipped (the job's evaluator is not the simulator)")
         return OptimizerRun(status=SKIPPED, reason="training rows are not the exact simulator's (stand-in evaluator)")
+    flat = [k for k in ("immediate_fallback", "performance_monitor") if getattr(sup, k, False)]
+    if flat:
+        # with these supervisor options the relaxed cost is flat in (e1, e2, t_p): on the recommended
+        # design, dJ/d(log e1, log e2, log t_p) = (1.9e-4, 1.4e-13, 0) at sharpness 1e3 (BENCHMARKS.md,
+        # the tuning section of issue 13), so IPOPT would stop where it starts after minutes of work;
+        # the job's compass search (workbench.tune.refine) refines the selection instead
+        why = (f"[supervisor] {' and '.join(flat)} on: the relaxed cost has no usable gradient in e1, e2, t_p "
+               "there; the job's compass search refines the selected point instead")
+        log(f"relaxed optimizer: skipped ({why})")
+        return OptimizerRun(status=SKIPPED, reason=why)
     run = OptimizerRun(status=FAILED, reason="not run")
     try:
         t0 = time.perf_counter()
