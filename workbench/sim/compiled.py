@@ -30,11 +30,12 @@ import warnings
 import numpy as np
 
 from workbench.sim.codegen import library
+from workbench.sim.mrac import rst_blocks, rst_solve
 from workbench.sim.ops import CasadiOps
 from workbench.sim.step import EXO_NAMES, OUT_NAMES, loop_step
 
 __all__ = ["CasadiRunner", "CompiledRunner", "symbolic_step", "pack_params", "pack_params_batch",
-           "compiled_runner"]
+           "unpack_params_batch", "param_offsets", "compiled_runner", "numpy_blas", "resolve_selfcheck"]
 
 def par_shapes(n_xp=3):
     """Shapes of the per-chunk parameters for a plant state of ``n_xp`` rows (3, or 3 plus
@@ -45,6 +46,15 @@ def par_shapes(n_xp=3):
 
 
 PAR_SHAPES = par_shapes(3)     # the model plant's
+
+
+def param_offsets(n_xp=3):
+    """``({name: offset}, length)`` of the packed parameter row (:func:`pack_params`)."""
+    off, i = {}, 0
+    for k, (r, c) in par_shapes(n_xp):
+        off[k] = i
+        i += r * c
+    return off, i
 
 
 def symbolic_step(L, ops=None):
@@ -106,6 +116,98 @@ def pack_params_batch(P, B):
     return np.ascontiguousarray(np.concatenate(parts, axis=1))
 
 
+def unpack_params_batch(rows, n_xp):
+    """The inverse of :func:`pack_params_batch`: the per-chunk parameter dict (the layout of
+    :meth:`~workbench.sim.step.Loop.params`) of packed rows ``(B, n_p)``; ``"_rows"`` is ``rows``."""
+    rows = np.asarray(rows, float)
+    B = rows.shape[0]
+    P, i = {}, 0
+    for k, (r, c) in par_shapes(n_xp):
+        a = rows[:, i:i + r * c]
+        i += r * c
+        P[k] = a.reshape(1, B).copy() if k in ("g1", "guard", "hold", "rob") else \
+            np.ascontiguousarray(a.reshape(B, c, r).transpose(0, 2, 1))
+    P["_rows"] = rows
+    return P
+
+
+def _blocks_of(P):
+    """The RST blocks ``((P1, G1, C1, D1), (P2, G2, C2, D2))`` of a parameter dict (D1 = 0: T/R is
+    strictly proper, and only D2 enters the step)."""
+    B = P["P1"].shape[0]
+    return (P["P1"], P["G1"], P["C1"], np.zeros((B, 1, 1))), (P["P2"], P["G2"], P["C2"], P["D2"])
+
+
+_BLAS = {}
+_CHECKED = {}
+
+
+def numpy_blas():
+    """Addresses of the ``cblas_dgemm`` and ``dgesv`` that numpy's matrix product and
+    ``linalg.solve`` call (numpy's own OpenBLAS, 64-bit integers), or None where they are not
+    found (then the RST re-solves stay in numpy)."""
+    if "fn" not in _BLAS:
+        _BLAS["fn"] = None
+        try:
+            with open("/proc/self/maps") as f:
+                paths = sorted({ln.split()[-1] for ln in f if "openblas" in ln.lower() and ln.rstrip().endswith(".so")
+                                or "openblas" in ln.lower() and ".so" in ln.split()[-1]})
+        except OSError:
+            paths = []
+        for path in paths:
+            try:
+                lib = ctypes.CDLL(path)
+            except OSError:
+                continue
+            for gemm, gesv in (("scipy_cblas_dgemm64_", "scipy_dgesv_64_"), ("cblas_dgemm64_", "dgesv_64_")):
+                if hasattr(lib, gemm) and hasattr(lib, gesv):
+                    _BLAS["fn"] = (ctypes.cast(getattr(lib, gemm), ctypes.c_void_p).value,
+                                   ctypes.cast(getattr(lib, gesv), ctypes.c_void_p).value)
+                    break
+            if _BLAS["fn"]:
+                break
+    return _BLAS["fn"]
+
+
+def resolve_selfcheck(L, lib):
+    """True when the library's RST re-solve gives numpy's numbers bit for bit (R, S, T and every
+    parameter it writes) on a few estimates, batched and one at a time, and the guard's verdicts."""
+    d = L.design
+    th0 = np.array(d.plant.theta, float)
+    ths = np.array([th0, 0.55 * th0, [700.0, 80000.0, 3500.0], [900.0, 60000.0, 7000.0],
+                    th0 * [1.3, 0.7, 1.1], th0 * [1, 1, 0.01]])
+    n = len(ths)
+    off, npar = param_offsets(L.sizes["xp"])
+    R, S, T, ok = rst_solve(ths, d)
+    if not ok[:-1].all() or ok[-1]:
+        return False
+    nT = T.shape[1]
+    for sel in (np.arange(n), np.array([0]), np.array([2])):
+        R, S, T, ok = rst_solve(ths[sel], d)
+        R0, S0, T0, _ = rst_solve(th0, d)
+        for a, a0 in ((R, R0), (S, S0), (T, T0)):
+            a[~ok] = a0[0]
+        blk = tuple(tuple(np.array(a, copy=True) for a in b) for b in rst_blocks(R, S, T, L.h))
+        P = L.params(np.tile(th0, (len(sel), 1)), blk, ok)
+        ref = pack_params_batch(P, len(sel))
+        got = ref.copy()
+        for k in ("g1", "P1", "G1", "C1", "P2", "G2", "C2", "D2"):
+            m = int(np.prod(dict(par_shapes(L.sizes["xp"]))[k]))
+            got[:, off[k]:off[k] + m] = np.nan
+        rst = np.full((len(sel), 8 + nT), np.nan)
+        verdict = np.zeros(len(sel), np.int64)
+        ptr = lambda a: a.ctypes.data_as(ctypes.c_void_p)          # noqa: E731
+        thc = np.ascontiguousarray(ths[sel])
+        lib.wb_resolve_rows(len(sel), ptr(thc), ptr(rst), ptr(got), ptr(verdict))
+        if not np.array_equal(verdict == 1, ok):
+            return False
+        want = np.concatenate([R, S, T], axis=1)
+        if not (np.array_equal(got[ok].view(np.uint64), ref[ok].view(np.uint64))
+                and np.array_equal(rst[ok].view(np.uint64), want[ok].view(np.uint64))):
+            return False
+    return True
+
+
 class CompiledRunner:
     """Runs whole chunks of the horizon in the compiled library of the loop.
 
@@ -124,35 +226,81 @@ class CompiledRunner:
         self.lib = lib
         self.keys = list(L.sizes)
         self.fn = lib.wb_run
+        self.npar = param_offsets(L.sizes["xp"])[1]
+        # the RST re-solves run in the library unless a per-chunk option needs the engine at every
+        # re-solve ([mrac] rst_max_step, [supervisor] robust_check) or numpy's BLAS is not reachable
+        blas = numpy_blas()
+        self.resolve = False
+        if blas is not None and not L.rst_max_step and not L.robust_check:
+            lib.wb_set_blas(*blas)
+            if id(lib) not in _CHECKED:        # the design's constants are in the library: once per library
+                _CHECKED[id(lib)] = resolve_selfcheck(L, lib)
+            self.resolve = _CHECKED[id(lib)]
 
-    def run_chunks(self, s, X, P, bounds, c, max_chunks, th_solved, jump, O):
-        """Step chunks ``c, c+1, ...`` (at most ``max_chunks``); returns ``(s_next, chunks run)``.
+    def run_chunks(self, s, X, N, P, bounds, c, max_chunks, th_solved, jump, O, cur=None, theta_rst=None, log=None):
+        """Step chunks ``c, c+1, ...`` (at most ``max_chunks``); returns ``(s_next, chunks run,
+        update)``.
 
-        ``X`` (9, B, N) and ``O`` (19, B, N) (or None: not recorded) are C-contiguous and
-        written in place; ``bounds`` int64, ``jump`` uint8 per chunk, ``th_solved`` (B, 3)."""
+        ``X`` (9, B) uintp: the address of each exogenous signal of each scenario (C-contiguous
+        float arrays of ``N`` steps, :data:`~workbench.sim.step.EXO_NAMES` order); ``O`` (19, B, N)
+        (or None: not recorded) C-contiguous, written in place; ``bounds`` int64, ``jump`` uint8 per chunk, ``th_solved`` (B, 3).
+        With ``cur`` (the engine's ``[R, S, T]``) and ``theta_rst`` (B, 3) the library re-solves
+        the RST controllers at the boundaries where the engine would (same numbers), updating
+        ``th_solved``, ``theta_rst`` and ``P["_rows"]`` in place; ``update`` is then
+        ``(cur, blocks, P)`` as the engine's own re-solves would have left them, else None.
+        ``log`` (n_chunks, B, n_p + 3) or None receives each chunk's parameter rows and ``theta_rst``."""
         L = self.L
         B = next(iter(s.values())).shape[1]
         S = np.ascontiguousarray(np.concatenate([s[k] for k in self.keys], axis=0).T)     # (B, ns)
         if P.get("_rows") is None:
             P["_rows"] = pack_params_batch(P, B)
         ths = np.ascontiguousarray(th_solved, dtype=float)
+        if ths is not th_solved:
+            raise ValueError("th_solved must be a C-contiguous float array (updated in place)")
+        resolve = self.resolve and cur is not None and theta_rst is not None
+        rst = np.ascontiguousarray(np.concatenate(cur, axis=1)) if resolve else None
+        if resolve and not (theta_rst.flags.c_contiguous and theta_rst.dtype == float):
+            raise ValueError("theta_rst must be a C-contiguous float array (updated in place)")
+        if resolve and not P["_rows"].flags.writeable:
+            P["_rows"] = P["_rows"].copy()
         ts = np.asarray(L.theta_s, float)
-        ptr = lambda a: a.ctypes.data_as(ctypes.c_void_p)          # noqa: E731
-        n = self.fn(B, X.shape[2], ptr(bounds), len(bounds) - 1, c, max_chunks, ptr(S), ptr(X), ptr(P["_rows"]),
-                    None if O is None else ptr(O), ptr(ths), ptr(ts), float(L.settings.rst_rel_change),
-                    float(L.settings.diverge_limit_m), ptr(jump))
+        nres = ctypes.c_long(0)
+        ptr = lambda a: None if a is None else a.ctypes.data_as(ctypes.c_void_p)          # noqa: E731
+        n = self.fn(B, N, ptr(bounds), len(bounds) - 1, c, max_chunks, ptr(S), ptr(X), ptr(P["_rows"]),
+                    ptr(O), ptr(ths), ptr(ts), float(L.settings.rst_rel_change),
+                    float(L.settings.diverge_limit_m), ptr(jump), int(resolve), ptr(rst),
+                    ptr(theta_rst) if resolve else None, ptr(log), ctypes.byref(nres))
         s_next, i = {}, 0
         for k in self.keys:
             m = L.sizes[k]
             s_next[k] = np.ascontiguousarray(S[:, i:i + m].T)
             i += m
-        return s_next, int(n)
+        update = None
+        if nres.value:
+            nR = cur[0].shape[1]
+            nS = cur[1].shape[1]
+            cur = [rst[:, :nR].copy(), rst[:, nR:nR + nS].copy(), rst[:, nR + nS:].copy()]
+            Pn = unpack_params_batch(P["_rows"], L.sizes["xp"])
+            update = (cur, _blocks_of(Pn), Pn)
+        return s_next, int(n), update
+
+    def schedule_from_log(self, log, n_chunks):
+        """``(params, theta_rst, guard)`` lists of the first ``n_chunks`` chunks of a run's ``log``
+        (the dicts of :func:`unpack_params_batch`, views of one unpacking of the whole log)."""
+        n, B = n_chunks, log.shape[1]
+        allp = unpack_params_batch(log[:n, :, :self.npar].reshape(n * B, self.npar), self.L.sizes["xp"])
+        params = []
+        for c in range(n):
+            sl = slice(c * B, (c + 1) * B)
+            params.append({k: (v[:, sl] if v.ndim == 2 and k != "_rows" else v[sl]) for k, v in allp.items()})
+        thr = log[:n, :, self.npar:]
+        return params, list(thr), [p["guard"][0] > 0.5 for p in params]
 
 
 def compiled_runner(L):
     """A :class:`CompiledRunner` for loop ``L``, or None after a one-line warning (no C
     compiler, or it failed): the caller then runs casadi's virtual machine."""
-    lib, where = library(symbolic_step(L), L)
+    lib, where = library(symbolic_step(L), L, param_offsets(L.sizes["xp"])[0])
     if lib is None:
         warnings.warn(f"compiled simulator unavailable ({where}); using casadi's virtual machine", RuntimeWarning,
                       stacklevel=3)

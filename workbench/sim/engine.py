@@ -92,7 +92,7 @@ def resolve_backend(backend="auto"):
 
 
 def run_batch(design, scenarios, K, *, mode="hybrid", bumpless=True, settings=SimSettings(), backend="numpy",
-              record=True, jit=False):
+              record=True, jit=False, schedule=None):
     """Simulate several scenarios side by side (same step and duration).
 
     ``backend``: ``"numpy"`` (the reference), ``"casadi"`` (the same step generated and
@@ -111,7 +111,8 @@ def run_batch(design, scenarios, K, *, mode="hybrid", bumpless=True, settings=Si
     :meth:`Loop.params` dict the chunk ran with), ``theta_rst`` (B, 3: the
     estimate each scenario's RST controller was solved at, :func:`rst_solve`;
     rows whose guard tripped keep the last good one), ``theta_plant`` (B, 3:
-    the true plant, after jumps) and ``guard`` (B,: the Diophantine guard).
+    the true plant, after jumps) and ``guard`` (B,: the Diophantine guard); None when
+    ``schedule`` is false (default: ``record``).
     """
     t0 = time.perf_counter()
     scs = list(scenarios)
@@ -124,16 +125,10 @@ def run_batch(design, scenarios, K, *, mode="hybrid", bumpless=True, settings=Si
              truth=[s.truth for s in scs])     # issue 14: truth plants beyond the model (None: the model)
     Bn = len(scs)
     ex = [exogenous(s, design.supervisor.t_p) for s in scs]
-    # one (9, B, N) array (the runners read it whole); X[name] are its (B, N) views
-    Xarr = np.empty((len(EXO_NAMES), Bn, N))
-    for j, k in enumerate(EXO_NAMES):
-        if k == "tick":
-            Xarr[j] = 0.0
-            Xarr[j, :, ::L.m_K] = 1.0
-        else:
-            for b, e in enumerate(ex):
-                Xarr[j, b] = e[k]
-    X = {k: Xarr[j] for j, k in enumerate(EXO_NAMES)}
+    tick = np.zeros(N)
+    tick[::L.m_K] = 1.0
+    for e in ex:
+        e["tick"] = tick
     theta_nom = np.array(design.plant.theta)
     theta_plant = np.tile(theta_nom, (Bn, 1))
     theta0 = np.array([s.theta0 if s.theta0 is not None else theta_nom for s in scs], float)
@@ -169,13 +164,25 @@ def run_batch(design, scenarios, K, *, mode="hybrid", bumpless=True, settings=Si
     if backend == "casadi":
         runner = CasadiRunner(L, jit=(Bn > 1 and jit))
     guard_prev = ok.copy()
-    if compiled is not None:
+    if compiled is None:
+        # one (9, B, N) array (the numpy and VM runners read it whole); X[name] are its (B, N) views
+        Xarr = np.empty((len(EXO_NAMES), Bn, N))
+        for j, k in enumerate(EXO_NAMES):
+            for b, e in enumerate(ex):
+                Xarr[j, b] = e[k]
+        X = {k: Xarr[j] for j, k in enumerate(EXO_NAMES)}
+    else:
+        # the library reads each scenario's signals where they are (no (9, B, N) copy)
+        Xrows = [[np.ascontiguousarray(e[k], dtype=float) for e in ex] for k in EXO_NAMES]
+        Xarr = np.array([[a.ctypes.data for a in row] for row in Xrows], dtype=np.uintp)
         bounds_c = np.ascontiguousarray(bounds, dtype=np.int64)
         jump_c = np.zeros(n_chunks + 1, np.uint8)
         for sch in sched:
             for cj, _ in sch:
                 jump_c[min(cj, n_chunks)] = 1
         O_all = np.zeros((len(OUT_NAMES), Bn, N)) if record else None
+        # the RST re-solves run in the library too (the same numbers); it logs each chunk's parameters
+        log = np.empty((n_chunks, Bn, compiled.npar + 3)) if (record if schedule is None else schedule) else None
         if record:
             outs = {k: O_all[j] for j, k in enumerate(OUT_NAMES)}
     c = 0
@@ -239,8 +246,10 @@ def run_batch(design, scenarios, K, *, mode="hybrid", bumpless=True, settings=Si
         if compiled is not None:
             # the library runs on through the following chunks while nothing would happen at their
             # boundaries (see CompiledRunner); a held chunk's successor rebuilds P, so it runs alone
-            s, n_run = compiled.run_chunks(s, Xarr, P, bounds_c, c, 1 if hold.any() else n_chunks, th_solved,
-                                           jump_c, O_all)
+            s, n_run, upd = compiled.run_chunks(s, Xarr, N, P, bounds_c, c, 1 if hold.any() else n_chunks, th_solved,
+                                                jump_c, O_all, cur=cur, theta_rst=theta_rst, log=log)
+            if upd is not None:
+                cur, blocks, P = upd
             k1 = int(bounds[c + n_run])
         elif runner is not None:
             s, o = runner.run_chunk(s, Xarr[:, :, k0:k1], P)
@@ -282,11 +291,16 @@ def run_batch(design, scenarios, K, *, mode="hybrid", bumpless=True, settings=Si
         if bad.any():
             for k in s:
                 s[k][:, bad] = 0.0          # frozen (already reported); keeps the batch finite
+    if compiled is not None and log is not None:
+        n_done = len(sched_out["params"])
+        sched_out["params"], sched_out["theta_rst"], sched_out["guard"] = compiled.schedule_from_log(log, n_done)
+    if not (record if schedule is None else schedule):
+        sched_out = None
     for b in range(Bn):
-        okb = (X["ok1"][b] > 0.5) & (X["ok2"][b] > 0.5)
+        okb = (ex[b]["ok1"] > 0.5) & (ex[b]["ok2"] > 0.5)
         starts = np.flatnonzero(~okb & np.r_[True, okb[:-1]])
         for k in starts:
-            which = "LVDT" if X["ok1"][b, k] < 0.5 else "accelerometer"
+            which = "LVDT" if ex[b]["ok1"][k] < 0.5 else "accelerometer"
             events[b].append({"t": k * h, "event": f"{which} sample missing or NaN: held the last valid sample, "
                               "froze the LSE, supervisor fell back to H-inf (window poisoned)"})
         events[b].sort(key=lambda ev: ev["t"])

@@ -102,7 +102,7 @@ import numpy as np
 
 from workbench.sim.linear import DiscreteLTI, expm_small, zoh
 
-__all__ = ["lambda_poly", "regressor_filters", "regressor", "regressor_advance", "lse_step", "project_box", "rst_robust",
+__all__ = ["W0", "lambda_poly", "regressor_filters", "regressor", "regressor_advance", "lse_step", "project_box", "rst_robust",
            "rst_solve", "rst_blocks", "rst_linear_map", "rst_from_map", "polymul", "closed_loop_polys", "ccf",
            "design_polynomials"]
 
@@ -501,7 +501,8 @@ def closed_loop_polys(theta, R, S, T, design):
     return num, den
 
 
-_W0 = 1000.0   # time scaling of the controller realizations (rad/s)
+W0 = 1000.0   # time scaling of the controller realizations (rad/s)
+_W0 = W0
 
 
 def ccf(num, den):
