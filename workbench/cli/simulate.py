@@ -161,7 +161,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--no-plots", action="store_true", help="write the JSON only")
     mc = ap.add_argument_group("Monte Carlo (--monte-carlo)")
     mc.add_argument("--seed", type=int, help="job seed of the scenario draws (default [tuning].seed)")
-    mc.add_argument("--chunk", type=int, default=16, help="scenarios simulated side by side per task (default 16)")
+    mc.add_argument("--chunk", type=int, default=128,
+                    help="scenarios simulated side by side per task (default 128; a task records 5 series)")
     mc.add_argument("--scheduler", default="inprocess",
                     help="'inprocess' (default), 'local' (a LocalCluster of --workers) or tcp://HOST:PORT")
     mc.add_argument("--workers", type=int, default=2, help="workers of the local cluster (default 2)")

@@ -210,12 +210,13 @@ CASADI_SYMBOL_EXPORT void wb_resolve_rows(long n, const double* th, double* rst,
 # thsol (B, 3) the estimates the RST controllers were solved at; ts (3) the nominal theta; jump
 # (n_chunks) 1 where a plant jumps; with resolve != 0 the RST re-solves happen here: rst (B, NRST)
 # the RST coefficients, thrst (B, 3) the estimates they were solved at (guarded rows keep theirs),
-# log (n_chunks, B, NP + 3) or NULL: each chunk's parameter rows and thrst as it starts.
+# log (n_chunks, B, NP + 3) or NULL: each chunk's parameter rows and thrst as it starts; orow (NO)
+# the row of O each output goes to (-1: not recorded).
 DRIVER = r"""
 static const long WB_FIN[] = {%(fin)s};
 
 static void wb_chunk_rows(long B, long N, long k0, long k1, long b0, double* S, const double* const* X,
-                          const double* P, double* O)
+                          const double* P, double* O, const long* orow)
 {
   double x[%(nx)d], sn[%(ns)d], o[%(no)d], w[%(sz_w)d];
   casadi_int iw[%(sz_iw)d];
@@ -228,13 +229,13 @@ static void wb_chunk_rows(long B, long N, long k0, long k1, long b0, double* S, 
       for (int j = 0; j < %(nx)d; j++) x[j] = X[j * B + b][k];
       loop_step(arg, res, iw, w, 0);
       memcpy(s, sn, sizeof sn);
-      if (O) for (int j = 0; j < %(no)d; j++) O[(j * B + b) * N + k] = o[j];
+      if (O) for (int j = 0; j < %(no)d; j++) if (orow[j] >= 0) O[(orow[j] * B + b) * N + k] = o[j];
     }
   }
 }
 
 static void wb_chunk_lanes(long B, long N, long k0, long k1, long g, double* S, const double* const* X,
-                           const double* P, double* O)
+                           const double* P, double* O, const long* orow)
 {
   double sl[%(ns)d * WB_W], sn[%(ns)d * WB_W], xl[%(nx)d * WB_W], pl[%(np)d * WB_W], ol[%(no)d * WB_W];
   for (int l = 0; l < WB_W; l++) {
@@ -245,7 +246,8 @@ static void wb_chunk_lanes(long B, long N, long k0, long k1, long g, double* S, 
     for (int j = 0; j < %(nx)d; j++) for (int l = 0; l < WB_W; l++) xl[j * WB_W + l] = X[j * B + g + l][k];
     wb_step_lanes(sl, xl, pl, sn, ol);
     memcpy(sl, sn, sizeof sn);
-    if (O) for (int j = 0; j < %(no)d; j++) for (int l = 0; l < WB_W; l++) O[(j * B + g + l) * N + k] = ol[j * WB_W + l];
+    if (O) for (int j = 0; j < %(no)d; j++) if (orow[j] >= 0)
+      for (int l = 0; l < WB_W; l++) O[(orow[j] * B + g + l) * N + k] = ol[j * WB_W + l];
   }
   for (int l = 0; l < WB_W; l++) for (int j = 0; j < %(ns)d; j++) S[(g + l) * %(ns)d + j] = sl[j * WB_W + l];
 }
@@ -254,7 +256,7 @@ CASADI_SYMBOL_EXPORT long wb_run(long B, long N, const long* bounds, long n_chun
                                  long max_chunks, double* S, const double* const* X, double* P,
                                  double* O, double* thsol, const double* ts, double rel,
                                  double limit, const unsigned char* jump, long resolve, double* rst,
-                                 double* thrst, double* log, long* n_resolved)
+                                 double* thrst, double* log, long* n_resolved, const long* orow)
 {
   long c = c0, done = 0, nres = 0;
   double* tmp = resolve ? (double*)malloc(sizeof(double) * B * (%(np)d + WB_NRST + 4)) : 0;
@@ -268,8 +270,8 @@ CASADI_SYMBOL_EXPORT long wb_run(long B, long N, const long* bounds, long n_chun
       memcpy(row + %(np)d, thrst + 3 * b, sizeof(double) * 3);
     }
     long g = 0;
-    if (B >= WB_W) for (; g + WB_W <= B; g += WB_W) wb_chunk_lanes(B, N, k0, k1, g, S, X, P, O);
-    wb_chunk_rows(B, N, k0, k1, g, S, X, P, O);
+    if (B >= WB_W) for (; g + WB_W <= B; g += WB_W) wb_chunk_lanes(B, N, k0, k1, g, S, X, P, O, orow);
+    wb_chunk_rows(B, N, k0, k1, g, S, X, P, O, orow);
     c++; done++;
     if (c >= n_chunks || done >= max_chunks || jump[c]) break;
     int stop = 0;
@@ -525,7 +527,7 @@ def library(F, L, offsets):
     fn = lib.wb_run
     dp, lp = ctypes.c_void_p, ctypes.c_long
     fn.argtypes = [lp, lp, dp, lp, lp, lp, dp, dp, dp, dp, dp, dp, ctypes.c_double, ctypes.c_double, dp,
-                   lp, dp, dp, dp, dp]
+                   lp, dp, dp, dp, dp, dp]
     fn.restype = lp
     lib.wb_resolve_rows.argtypes = [lp, dp, dp, dp, dp]
     lib.wb_resolve_rows.restype = None

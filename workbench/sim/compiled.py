@@ -237,7 +237,8 @@ class CompiledRunner:
                 _CHECKED[id(lib)] = resolve_selfcheck(L, lib)
             self.resolve = _CHECKED[id(lib)]
 
-    def run_chunks(self, s, X, N, P, bounds, c, max_chunks, th_solved, jump, O, cur=None, theta_rst=None, log=None):
+    def run_chunks(self, s, X, N, P, bounds, c, max_chunks, th_solved, jump, O, cur=None, theta_rst=None, log=None,
+                   o_rows=None):
         """Step chunks ``c, c+1, ...`` (at most ``max_chunks``); returns ``(s_next, chunks run,
         update)``.
 
@@ -248,7 +249,9 @@ class CompiledRunner:
         the RST controllers at the boundaries where the engine would (same numbers), updating
         ``th_solved``, ``theta_rst`` and ``P["_rows"]`` in place; ``update`` is then
         ``(cur, blocks, P)`` as the engine's own re-solves would have left them, else None.
-        ``log`` (n_chunks, B, n_p + 3) or None receives each chunk's parameter rows and ``theta_rst``."""
+        ``log`` (n_chunks, B, n_p + 3) or None receives each chunk's parameter rows and ``theta_rst``;
+        ``o_rows`` (19,) int64: the row of ``O`` each output goes to, -1 not recorded (default: all,
+        in order)."""
         L = self.L
         B = next(iter(s.values())).shape[1]
         S = np.ascontiguousarray(np.concatenate([s[k] for k in self.keys], axis=0).T)     # (B, ns)
@@ -265,11 +268,14 @@ class CompiledRunner:
             P["_rows"] = P["_rows"].copy()
         ts = np.asarray(L.theta_s, float)
         nres = ctypes.c_long(0)
+        if o_rows is None:
+            o_rows = np.arange(len(OUT_NAMES), dtype=np.int64)
         ptr = lambda a: None if a is None else a.ctypes.data_as(ctypes.c_void_p)          # noqa: E731
         n = self.fn(B, N, ptr(bounds), len(bounds) - 1, c, max_chunks, ptr(S), ptr(X), ptr(P["_rows"]),
                     ptr(O), ptr(ths), ptr(ts), float(L.settings.rst_rel_change),
                     float(L.settings.diverge_limit_m), ptr(jump), int(resolve), ptr(rst),
-                    ptr(theta_rst) if resolve else None, ptr(log), ctypes.byref(nres))
+                    ptr(theta_rst) if resolve else None, ptr(log), ctypes.byref(nres),
+                    ptr(np.ascontiguousarray(o_rows, dtype=np.int64)))
         s_next, i = {}, 0
         for k in self.keys:
             m = L.sizes[k]

@@ -112,7 +112,10 @@ def run_batch(design, scenarios, K, *, mode="hybrid", bumpless=True, settings=Si
     estimate each scenario's RST controller was solved at, :func:`rst_solve`;
     rows whose guard tripped keep the last good one), ``theta_plant`` (B, 3:
     the true plant, after jumps) and ``guard`` (B,: the Diophantine guard); None when
-    ``schedule`` is false (default: ``record``).
+    ``schedule`` is false (default: whether anything is recorded).
+
+    ``record``: True (every output of :data:`OUT_NAMES`), False (none: ``out`` is None) or a
+    sequence of output names (only those are kept, e.g. what a run's metrics need).
     """
     t0 = time.perf_counter()
     scs = list(scenarios)
@@ -150,7 +153,11 @@ def run_batch(design, scenarios, K, *, mode="hybrid", bumpless=True, settings=Si
     rob = rst_robust(R, S, theta_rst, design, design.mrac.theta_box) if L.robust_check else np.ones(Bn, bool)
     hold = np.zeros(Bn, bool)
     sched_out = {"bounds": bounds, "theta_rst": [], "theta_plant": [], "guard": [], "params": []}
-    outs = {k: np.zeros((Bn, N)) for k in OUT_NAMES} if record else None
+    rec_names = OUT_NAMES if record is True else tuple(record or ())
+    if any(k not in OUT_NAMES for k in rec_names):
+        raise ValueError(f"record: unknown outputs {[k for k in rec_names if k not in OUT_NAMES]}")
+    record = bool(rec_names)
+    outs = {k: np.zeros((Bn, N)) for k in rec_names} if record else None
     status = [OK] * Bn
     events = [[] for _ in range(Bn)]
     n_chunks = len(bounds) - 1
@@ -180,11 +187,12 @@ def run_batch(design, scenarios, K, *, mode="hybrid", bumpless=True, settings=Si
         for sch in sched:
             for cj, _ in sch:
                 jump_c[min(cj, n_chunks)] = 1
-        O_all = np.zeros((len(OUT_NAMES), Bn, N)) if record else None
+        O_all = np.zeros((len(rec_names), Bn, N)) if record else None
+        o_rows = np.array([rec_names.index(k) if k in rec_names else -1 for k in OUT_NAMES], dtype=np.int64)
         # the RST re-solves run in the library too (the same numbers); it logs each chunk's parameters
         log = np.empty((n_chunks, Bn, compiled.npar + 3)) if (record if schedule is None else schedule) else None
         if record:
-            outs = {k: O_all[j] for j, k in enumerate(OUT_NAMES)}
+            outs = {k: O_all[j] for j, k in enumerate(rec_names)}
     c = 0
     while c < n_chunks:
         k0, k1 = int(bounds[c]), int(bounds[c + 1])
@@ -247,21 +255,22 @@ def run_batch(design, scenarios, K, *, mode="hybrid", bumpless=True, settings=Si
             # the library runs on through the following chunks while nothing would happen at their
             # boundaries (see CompiledRunner); a held chunk's successor rebuilds P, so it runs alone
             s, n_run, upd = compiled.run_chunks(s, Xarr, N, P, bounds_c, c, 1 if hold.any() else n_chunks, th_solved,
-                                                jump_c, O_all, cur=cur, theta_rst=theta_rst, log=log)
+                                                jump_c, O_all, cur=cur, theta_rst=theta_rst, log=log,
+                                                o_rows=o_rows)
             if upd is not None:
                 cur, blocks, P = upd
             k1 = int(bounds[c + n_run])
         elif runner is not None:
             s, o = runner.run_chunk(s, Xarr[:, :, k0:k1], P)
             if record:
-                for k in OUT_NAMES:
+                for k in rec_names:
                     outs[k][:, k0:k1] = o[k]
         else:
             for k in range(k0, k1):
                 xk = {n: X[n][:, k][None, :] for n in X}
                 s, o = loop_step(L, s, xk, P, NUMPY)
                 if record:
-                    for n in OUT_NAMES:
+                    for n in rec_names:
                         outs[n][:, k] = o[n][0]
         for _ in range(n_run):
             for key, v in zip(("theta_rst", "theta_plant", "guard"), rec):
@@ -272,7 +281,7 @@ def run_batch(design, scenarios, K, *, mode="hybrid", bumpless=True, settings=Si
             # a diverged row keeps stepping on its zeroed (frozen) state so the batch stays finite;
             # what that produces is not a trajectory: its series stay NaN after the divergence,
             # and metrics of the run (final estimates, ...) come from what it did before
-            for n in OUT_NAMES:
+            for n in rec_names:
                 outs[n][~alive, k0:k1] = np.nan
         # divergence / garbage check at each chunk end
         bad = ~(np.all(np.isfinite(s["xp"]), axis=0) & np.all(np.isfinite(s["th"]), axis=0)
@@ -284,7 +293,7 @@ def run_batch(design, scenarios, K, *, mode="hybrid", bumpless=True, settings=Si
                          f"{settings.diverge_limit_m} m or non-finite state)")
             alive[b] = False
             if record:
-                for n in OUT_NAMES:
+                for n in rec_names:
                     outs[n][b, k1:] = np.nan
         if not alive.any():
             break

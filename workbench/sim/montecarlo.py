@@ -7,7 +7,8 @@ a later layer: the command line passes them here as ``[scenarios.NAME]`` tables)
 them into tasks and runs :func:`run_task` on each through :func:`workbench.tune.batch.run_tasks`
 (in this process or on Dask workers: the payload is plain data, a design file path and
 tables, never pickled objects). A task simulates its scenarios as one batch on the compiled
-path (``backend="auto"``, :func:`workbench.sim.engine.resolve_backend`).
+path (``backend="auto"``, :func:`workbench.sim.engine.resolve_backend`), recording only the
+series its entries need (:data:`SERIES`: 5 of the 19 outputs), so tasks can be large.
 
 Per scenario (:func:`entry`): ``status``, ``sim_seconds``, ``isolation`` (RMS of the isolated
 mass's acceleration over that of the base, over the last ``min(5 s, T/2)``: Fig. 8's
@@ -27,14 +28,17 @@ import numpy as np
 from workbench.artefacts import statespace_from_dict
 from workbench.design.model import design_hash, load
 from workbench.design.scenarios import parse_scenario
-from workbench.errors import OK_STATUSES, ScenarioError
-from workbench.sim.api import simulate_batch
+from workbench.errors import OK, OK_STATUSES, ScenarioError
+from workbench.sim.engine import run_batch
+from workbench.sim.metrics import rms_ratio, switch_times
 from workbench.sim.scenario import Scenario
 
-__all__ = ["run_specs", "run_task", "entry", "summarize", "plot_histograms", "PERCENTILES", "METRICS"]
+__all__ = ["run_specs", "run_task", "entry", "entry_of_run", "summarize", "plot_histograms", "PERCENTILES",
+           "METRICS", "SERIES"]
 
 PERCENTILES = (5, 25, 50, 75, 95, 100)
 METRICS = ("isolation", "stroke_m", "switches")
+SERIES = ("xdd", "zdd", "sigma", "x_r", "u_A")     # the outputs an entry is computed from
 
 
 def entry(res) -> dict:
@@ -49,9 +53,27 @@ def entry(res) -> dict:
             "saturation_time_s": float(m["saturation_time_s"])}
 
 
+def entry_of_run(res, b, sc) -> dict:
+    """:func:`entry` of row ``b`` (scenario ``sc``) of a :func:`~workbench.sim.engine.run_batch`
+    result that recorded :data:`SERIES`: the same numbers as :func:`entry` of that scenario's
+    :class:`~workbench.sim.api.SimResult` (the metrics of :func:`workbench.sim.api.simulate_batch`)."""
+    o = {k: res["out"][k][b] for k in SERIES}
+    t, status, h = res["t"], res["status"][b], sc.step_s
+    fin = np.isfinite(o["xdd"])
+    sw_t, _ = switch_times(o["sigma"][fin], t[fin])
+    x_r = o["x_r"]
+    xf = np.isfinite(x_r)
+    u_sat = res["loop"].u_sat
+    return {"status": status, "sim_seconds": float(sc.duration_s),
+            "isolation": rms_ratio(o["xdd"], o["zdd"], t, sc.window) if status == OK else float("nan"),
+            "stroke_m": float(np.max(np.abs(x_r[xf]))) if xf.any() else float("nan"),
+            "switches": len(sw_t), "switch_times_s": [float(v) for v in sw_t],
+            "saturation_time_s": float(h * np.sum(np.abs(o["u_A"][fin]) >= u_sat * (1 - 1e-12)))}
+
+
 def run_specs(design, specs, K, *, backend="auto", mode="hybrid"):
     """Simulate scenario specs side by side (batches of equal step and duration); one
-    :func:`entry` per spec, in order."""
+    :func:`entry` per spec, in order (only :data:`SERIES` recorded)."""
     env = design.extra.get("environment")
     scs = [Scenario.from_spec(s, env) for s in specs]
     out = [None] * len(scs)
@@ -59,9 +81,10 @@ def run_specs(design, specs, K, *, backend="auto", mode="hybrid"):
     for i, sc in enumerate(scs):
         groups.setdefault((sc.step_s, sc.n_steps), []).append(i)
     for idx in groups.values():
-        res = simulate_batch(design, [scs[i] for i in idx], K, mode=mode, bumpless=True, backend=backend)
-        for i, r in zip(idx, res):
-            out[i] = entry(r)
+        res = run_batch(design, [scs[i] for i in idx], K, mode=mode, bumpless=True, backend=backend, record=SERIES,
+                        schedule=False)
+        for b, i in enumerate(idx):
+            out[i] = entry_of_run(res, b, scs[i])
     return out
 
 
