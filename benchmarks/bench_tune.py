@@ -605,10 +605,10 @@ def four_loops_markdown(rep: dict, command: str, res: dict) -> str:
              + f" (n={x['isolation_vs_hinf_above_8hz']['n']})"),
             ("outside the box (geometric mean)", lambda x: g(x, "isolation_vs_hinf_outside")
              + f" (n={x['isolation_vs_hinf_outside']['n']})"),
-            ("outside H∞'s uncertainty set, nu > 1 (geometric mean; runs worse than H∞)",
-             lambda x: g(x, "isolation_vs_hinf_outside_uncertainty")
-             + f" (n={x['isolation_vs_hinf_outside_uncertainty']['n']}; {x['n_worse_outside_uncertainty']} worse)"
-             if "isolation_vs_hinf_outside_uncertainty" in x else "—"),
+            ("where H∞ alone degrades, its RMS ratio >= 1 (geometric mean; runs better / worse than H∞)",
+             lambda x: g(x, "isolation_vs_hinf_hinf_degraded")
+             + f" (n={x['isolation_vs_hinf_hinf_degraded']['n']}; {x['n_better_hinf_degraded']} / "
+               f"{x['n_worse_hinf_degraded']})" if "isolation_vs_hinf_hinf_degraded" in x else "—"),
             ("diverged / failed", lambda x: str(x["failed"])), ("runs at the cost cap", lambda x: str(x["n_at_cap"])),
             ("runs amplifying (RMS ratio >= 1)", lambda x: str(x["n_amplified"])),
             ("worst stroke max|x_r| (mm)", lambda x: "—" if x["worst_stroke_m"] is None

@@ -101,12 +101,14 @@ def test_per_band_split_and_four_loops():
         assert set(rep[k]) == set(LOOPS)
     assert rep["failed"] == {"hinf_alone": 0, "mrac_alone": 0, "paper": 0, "tuned": 1}
     assert rep["tuned_vs_paper"]["below_8hz"]["geometric_mean_ratio"] == pytest.approx(1.0)
-    # where H-inf alone degrades (a jump outside its uncertainty set, nu > 1): scenarios 1 and 2
-    for r, nu in zip(hinf, (0.5, 1.5, 2.0, 1.0)):
-        r["nu"] = nu
+    # where H-inf alone degrades (its own RMS ratio >= 1): scenarios 1 and 2 (ratios 0.8 and 1.5)
+    for r, nu, rms in zip(hinf, (0.5, 1.5, 2.0, 1.0), (0.5, 1.2, 1.0, 0.4)):
+        r["nu"], r["rms_ratio"] = nu, rms
+    loop = _rows([0.4 * 0.5, 0.8 * 1.2, 1.5 * 1.0, 0.6], band)
     s = loop_summary(loop, hinf, 20.0, 8.0)
-    assert s["n_outside_uncertainty"] == 2 and s["n_worse_outside_uncertainty"] == 1      # 0.8 and 1.5
-    assert s["isolation_vs_hinf_outside_uncertainty"]["geometric_mean"] == pytest.approx(math.sqrt(0.8 * 1.5))
+    assert s["n_hinf_degraded"] == 2 and s["n_worse_hinf_degraded"] == 1 and s["n_better_hinf_degraded"] == 1
+    assert s["isolation_vs_hinf_hinf_degraded"]["geometric_mean"] == pytest.approx(math.sqrt(0.8 * 1.5))
+    assert s["n_outside_uncertainty"] == 2                                                  # nu 1.5 and 2.0
 
 
 def test_paired_ratio_bootstrap():

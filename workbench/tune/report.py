@@ -10,9 +10,11 @@ paper's e1, e2, t_p (``paper``) and at the tuned values (``tuned``). For each:
   ``isolation_vs_hinf_below_8hz`` / ``_above_8hz`` the same per band of the
   dominant disturbance frequency (``[tuning].band_split_hz``), and
   ``isolation_vs_hinf_outside`` on the scenarios whose plants leave the box;
-* ``isolation_vs_hinf_outside_uncertainty`` on the scenarios where a jump's plant
-  lies outside H-inf's uncertainty set (``nu > 1``: where H-inf alone degrades),
-  with ``n_worse_outside_uncertainty``, how many of them are worse than H-inf alone;
+* ``isolation_vs_hinf_hinf_degraded`` on the scenarios where H-inf alone degrades
+  (its own acceleration RMS ratio >= 1: no isolation), with ``n_better_hinf_degraded``
+  / ``n_worse_hinf_degraded``, how many of them are better / worse than H-inf alone;
+  ``n_outside_uncertainty`` counts the scenarios with a jump outside H-inf's
+  uncertainty set (``nu > 1``);
 * ``failed`` (diverged / non-finite), ``n_at_cap`` (failed or cost at the cap),
   ``n_amplified`` (failed or an absolute RMS ratio >= 1: worse than no isolation),
   ``worst_stroke_m`` (max |x_r| of the live runs; the limit is 50 mm),
@@ -73,11 +75,15 @@ def loop_summary(rows, ref_rows, failure_cost: float, split_hz: float = 8.0) -> 
         out[f"isolation_vs_hinf_{name}"] = _iso(ratios[m])
     outside = np.array([bool(r.get("outside")) for r in ref_rows], dtype=bool)
     out["isolation_vs_hinf_outside"] = _iso(ratios[outside])
-    # where H-inf alone degrades: a jump's plant outside the multiplicative set (1 + W_Delta Delta)
-    # the H-inf controller was designed for (nu > 1, workbench.tune.scenarios.uncertainty_excess)
-    beyond = np.array([float(r.get("nu") or 0.0) > 1.0 for r in ref_rows], dtype=bool)
-    out["isolation_vs_hinf_outside_uncertainty"] = _iso(ratios[beyond])
-    out["n_worse_outside_uncertainty"] = int(np.sum(ratios[beyond] > 1.0))
+    # where H-inf alone degrades: its own RMS ratio >= 1 (no isolation at all; failed runs too).
+    # A jump outside the multiplicative set (1 + W_Delta Delta) it was designed for (nu > 1,
+    # workbench.tune.scenarios.uncertainty_excess) is not the test: W_Delta is 0.1 at low frequency,
+    # so nearly every jump of the default +-40 % box has nu > 1 while H-inf alone still isolates
+    degraded = np.array([bool(h.get("failed")) or float(h.get("rms_ratio") or 0.0) >= 1.0 for h in ref_rows],
+                        dtype=bool)
+    out["isolation_vs_hinf_hinf_degraded"] = _iso(ratios[degraded])
+    out["n_worse_hinf_degraded"] = int(np.sum(ratios[degraded] > 1.0))
+    out["n_better_hinf_degraded"] = int(np.sum(ratios[degraded] < 1.0))
     live = [r for r in rows if not r.get("failed")]
     cap = failure_cost * (1 - 1e-12)
     out["failed"] = int(len(rows) - len(live))
@@ -94,7 +100,8 @@ def loop_summary(rows, ref_rows, failure_cost: float, split_hz: float = 8.0) -> 
     out["mean_wrong_fraction"] = float(np.mean(wf)) if wf else None
     out["n"] = len(rows)
     out["n_outside"] = int(outside.sum())
-    out["n_outside_uncertainty"] = int(beyond.sum())
+    out["n_outside_uncertainty"] = int(sum(float(r.get("nu") or 0.0) > 1.0 for r in ref_rows))
+    out["n_hinf_degraded"] = int(degraded.sum())
     return out
 
 
