@@ -32,6 +32,9 @@ from pathlib import Path  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 DESIGN = ROOT / "designs" / "zhang2005.toml"
 CONTROLLER = ROOT / "tests" / "golden" / "controller.json"    # a `synthesize` output of this design
+# markers of the hand-written part of the results file (targets, where the time goes), kept on a rerun
+NOTES = "<!-- notes: hand-written, kept by bench_sim.py -->"
+END_NOTES = "<!-- end of notes -->"
 
 
 def timed(fn):
@@ -98,7 +101,7 @@ def phases(controller):
         fig, axes = plt.subplots(5, 1, sharex=True, figsize=(9, 12))
         cli.plot_run(r, axes=axes, design=d, max_points=cli.PLOT_POINTS)
         mark("plot: draw")
-        fig.savefig(Path(tmp) / "fig14.png", dpi=110)
+        fig.savefig(Path(tmp) / "fig14.png", dpi=110, pil_kwargs={"compress_level": 1})    # as the command
         mark("plot: render + write PNG")
     print(json.dumps(out))
 
@@ -183,11 +186,11 @@ def main(argv=None):
             c, w, _ = min((command(["-m", "workbench.simulate", str(DESIGN), *args, "--out", f"{tmp}/{i}",
                                     "--controller", ctl]) for i in range(2)), key=lambda x: x[0])
             cmds.append((name, sim_s, c, w))
-        mc_args = ["-m", "workbench.simulate", str(DESIGN), "--monte-carlo", str(a.mc), "--chunk", "64",
+        mc_args = ["-m", "workbench.simulate", str(DESIGN), "--monte-carlo", str(a.mc),
                    "--out", f"{tmp}/mc", "--controller", ctl, "--no-progress"]
         c, w, _ = command(mc_args)
         mc = json.loads(Path(f"{tmp}/mc/montecarlo.json").read_text())["summary"]
-        cmds.append((f"simulate --monte-carlo {a.mc} --chunk 64 (in process)", mc["sim_seconds"], c, w))
+        cmds.append((f"simulate --monte-carlo {a.mc} (default --chunk, in process)", mc["sim_seconds"], c, w))
     ph = json.loads(command([str(Path(__file__).resolve()), "--phases", "--controller", ctl])[2])
     load1 = os.getloadavg()[0]
     cmd = "OMP_NUM_THREADS=1 python benchmarks/bench_sim.py" + (
@@ -215,12 +218,16 @@ def main(argv=None):
     L.append("")
     text = "\n".join(L)
     print(text)
+    # the hand-written notes (between NOTES and END_NOTES) and the earlier sessions' sections (from
+    # "### Fig. 8") of the previous file are kept as they are: this run rewrites only its tables
     prev = Path(a.out).read_text() if Path(a.out).exists() else ""
+    notes = prev[prev.index(NOTES):prev.index(END_NOTES) + len(END_NOTES)] if NOTES in prev and END_NOTES in prev \
+        else f"{NOTES}\n{END_NOTES}"
     keep = prev[prev.index("### Fig. 8"):] if "### Fig. 8" in prev else ""
     os.makedirs(os.path.dirname(a.out), exist_ok=True)
     tmp = a.out + ".tmp"
     with open(tmp, "w") as f:
-        f.write(text + ("\n(Sections below are earlier sessions' results.)\n\n" + keep if keep else ""))
+        f.write(text + "\n" + notes + "\n" + ("\n(Sections below are earlier sessions' results.)\n\n" + keep if keep else ""))
     os.replace(tmp, a.out)
 
 

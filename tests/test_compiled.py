@@ -169,3 +169,62 @@ def test_auto_is_compiled_with_a_compiler_and_bad_names_are_refused():
     assert engine.resolve_backend("auto") == "compiled"
     with pytest.raises(ValueError, match="backend"):
         engine.resolve_backend("fortran")
+
+
+@needs_cc
+def test_compiled_step_map_equals_the_numpy_step_on_states_of_every_named_scenario():
+    """Like for like, without the loop's amplification of rounding: the library's step (its scalar
+    path and its 4-lane vector path) applied to the SAME states, exogenous samples and per-chunk
+    parameters as the numpy step gives the numpy step's next state and outputs to 1e-12 relative
+    (per signal group: max |difference| / max |numpy value|; the traced graph groups a few sums
+    and products otherwise than numpy's matrix products, so bitwise equality is not expected).
+    The states are those of each named scenario's numpy run (hybrid mode) with H-inf active
+    (0.4 s), after the switch to MRAC (1.1 s; fig8 starts converged) and after `jump`'s plant
+    jump (2.3 s: the RST re-solved for the new plant, the covariance reset)."""
+    from workbench.sim.compiled import compiled_runner, pack_params_batch
+    from workbench.sim.ops import NUMPY
+    from workbench.sim.scenario import exogenous
+    from workbench.sim.step import EXO_NAMES, OUT_NAMES, loop_step
+
+    scs = _named()
+    worst = {}
+    mrac_seen = False
+    for T_s in (0.4, 1.1, 2.3):
+        batch = [s.with_(duration_s=T_s, jumps=tuple(j for j in s.jumps if j.time_s < T_s),
+                         faults=tuple(f for f in s.faults if f.time_s < T_s)) for s in scs]
+        r = engine.run_batch(D, batch, K, mode="hybrid", bumpless=True, backend="numpy", record=False, schedule=True)
+        L, s, P = r["loop"], r["final_state"], r["schedule"]["params"][-1]
+        Bn = len(batch)
+        N = batch[0].n_steps
+        mrac_seen |= bool(np.any(s["sigma"] > 0.5))
+        # the exogenous samples of the step after the horizon (the same scenarios, one step longer)
+        ex = [exogenous(sc.with_(duration_s=T_s + 2 * sc.step_s), D.supervisor.t_p) for sc in batch]
+        jumped = any(len(sc.jumps) for sc in batch)
+        xk = {k: np.array([[e[k][N] if k != "tick" else float(N % L.m_K == 0) for e in ex]]) for k in EXO_NAMES}
+        want_s, want_o = loop_step(L, s, xk, P, NUMPY)
+        runner = compiled_runner(L)
+        for lanes in (False, True):
+            rep = 4 if lanes else 1                       # 4 copies of a row: the vector path
+            for b in range(Bn):
+                sb = {k: np.repeat(v[:, b:b + 1], rep, axis=1) for k, v in s.items()}
+                rows = np.repeat(pack_params_batch(P, Bn)[b:b + 1], rep, axis=0)
+                Xs = [[np.array([xk[k][0, b]]) for _ in range(rep)] for k in EXO_NAMES]
+                Xp = np.array([[a.ctypes.data for a in row] for row in Xs], dtype=np.uintp)
+                O = np.zeros((len(OUT_NAMES), rep, 1))
+                sn, n, _ = runner.run_chunks(sb, Xp, 1, {"_rows": rows}, np.array([0, 1], np.int64), 0, 1,
+                                             np.zeros((rep, 3)), np.zeros(2, np.uint8), O)
+                assert n == 1
+                for k in L.sizes:
+                    ref = want_s[k][:, b]
+                    for l in range(rep):
+                        err = np.max(np.abs(sn[k][:, l] - ref)) / (np.max(np.abs(ref)) or 1.0)
+                        worst[("state", k)] = max(worst.get(("state", k), 0.0), err)
+                for j, k in enumerate(OUT_NAMES):
+                    ref = float(np.asarray(want_o[k])[0, b])
+                    err = float(np.max(np.abs(O[j, :, 0] - ref))) / (abs(ref) or 1.0)
+                    worst[("out", k)] = max(worst.get(("out", k), 0.0), err)
+        if T_s > 2:
+            assert jumped
+    assert mrac_seen
+    bad = {k: v for k, v in worst.items() if not v <= 1e-12}
+    assert not bad, bad

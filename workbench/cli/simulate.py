@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import argparse
 import hashlib
+import importlib
 import io
 import json
 import sys
@@ -52,13 +53,11 @@ import control
 import numpy as np
 
 from workbench.artefacts import atomic_write_bytes, atomic_write_json, statespace_to_dict
-from workbench.cli import worst_case
 from workbench.cli.cache import controller_path, store_controller
 from workbench.cli.common import EXIT_DESIGN, EXIT_FAILURE, EXIT_OK, EXIT_USAGE, debug_parent, report_error
 from workbench.design.model import design_hash, load
 from workbench.design.tuning import tuning_spec
 from workbench.errors import OK, BatchError, DesignError, ScenarioError, SchedulerUnreachable, StoreMismatch
-from workbench.pipeline import run
 from workbench.sim import montecarlo
 from workbench.sim.api import simulate
 from workbench.sim.hinf_ctrl import builtin_controller
@@ -71,8 +70,16 @@ from workbench.tune.store import ResultStore
 
 __all__ = ["main", "build_parser", "load_controller", "PLOT_POINTS"]
 
-# samples per plotted curve: about what a screen's width shows (a 20 s run has 40 000)
-PLOT_POINTS = 4000
+# samples per plotted curve: two (a column's min and max, sim/plots.envelope) per pixel column of
+# the axes of the 9 in x 110 dpi figure (~760 columns; a 20 s run has 40 000 samples)
+PLOT_POINTS = 1600
+
+
+def _lazy(module):
+    """A module that only some runs need, imported when one does: synthesis without a controller
+    (workbench.pipeline) and --worst-case-delta (workbench.cli.worst_case) bring in the synthesis
+    and analysis stacks, ~0.2 s of imports a run with a saved controller does not pay."""
+    return importlib.import_module(module)
 
 
 def load_controller(path):
@@ -109,7 +116,7 @@ def _synthesize(design):
     """Lazy synthesis through the same pipeline as ``workbench.synthesize``:
     the verified, reduced, discretized controller, stored in the user's cache."""
     try:
-        res = run(design, riccati=False, analysis=False, validate=False)
+        res = _lazy("workbench.pipeline").run(design, riccati=False, analysis=False, validate=False)
     except Exception as exc:  # noqa: BLE001 - any synthesis failure -> fallback, reported
         return None, f"synthesis failed: {type(exc).__name__}: {exc}"
     if not res.ok:
@@ -151,7 +158,14 @@ def build_parser() -> argparse.ArgumentParser:
     what.add_argument("--scenario", help="a named scenario of the design ([scenarios.NAME])")
     what.add_argument("--monte-carlo", type=int, metavar="N",
                       help="N scenarios drawn from the design's [tuning] box, run batched")
-    worst_case.add_arguments(what, ap)      # issue 14: --worst-case-delta K_SCALE (cli/worst_case.py)
+    # issue 14: --worst-case-delta K_SCALE (workbench.cli.worst_case runs it): the options of its
+    # add_arguments, defined here so that the module's import is paid only by the runs that use it
+    what.add_argument("--worst-case-delta", type=float, metavar="K_SCALE", default=None,
+                      help="simulate the H-inf loop with the mu worst-case Delta scaled to K_SCALE x the "
+                           "robust-stability margin and report whether it stays bounded (no --scenario needed)")
+    ap.add_argument("--worst-case-continuous", action="store_true",
+                    help="with --worst-case-delta: simulate the continuous (reduced) controller at 1e-5 s "
+                         "instead of the implemented discrete one")
     ap.add_argument("--out", required=True)
     ap.add_argument("--controller")
     ap.add_argument("--mode", choices=("hybrid", "hinf", "mrac"))
@@ -249,7 +263,7 @@ def main(argv=None) -> int:
     except (DesignError, ScenarioError, ValueError, TypeError) as exc:
         return report_error(f"{exc}", debug=a.debug, code=EXIT_DESIGN)
     if a.worst_case_delta is not None:
-        return worst_case.run(design, K, a, src)
+        return _lazy("workbench.cli.worst_case").run(design, K, a, src)
     if a.monte_carlo is not None:
         try:
             doc = monte_carlo(design, K, src, a)
@@ -295,7 +309,8 @@ def main(argv=None) -> int:
                 axes[0].set_title(f"{a.scenario}: mode {r.mode}, bumpless {r.bumpless}")
         if fig is not None:
             buf = io.BytesIO()
-            fig.savefig(buf, format="png", dpi=110)
+            # zlib level 1: a 15 % larger file, a third of the encoding time
+            fig.savefig(buf, format="png", dpi=110, pil_kwargs={"compress_level": 1})
             plt.close(fig)
             atomic_write_bytes(out / f"{a.scenario}.png", buf.getvalue())
         metrics["wall_seconds"] = time.perf_counter() - t0

@@ -82,6 +82,11 @@ def plot_run(res, axes=None, design=None, max_points=None):
     a.set_ylabel("m"); a.legend(loc="upper right")
     a = axes[3]
     h += a.semilogy(t, np.maximum(np.abs(s["e_max"]), 1e-9), label="e_max (Eq. 19)")
+    # decade labels as plain text (1e-06): the default 10^k labels go through mathtext's parser
+    from matplotlib import ticker   # heavy, and only needed when plotting
+    # decade ticks only (the ~50 minor ticks of a log axis are half the cost of drawing the figure)
+    a.yaxis.set_major_formatter(ticker.LogFormatter(labelOnlyBase=True))
+    a.yaxis.set_minor_locator(ticker.NullLocator())
     if design is not None:
         for v, n in ((design.supervisor.e1, "e1"), (design.supervisor.e2, "e2")):
             h.append(a.axhline(v, ls="--", lw=0.8, color="k"))
