@@ -1,51 +1,102 @@
-"""Wall and CPU time of the paper design's synthesis, LMI vs SLICOT, side by side.
+"""Wall and CPU time of the paper design's synthesis, LMI vs SLICOT, side by side, in one run.
 
-    python benchmarks/bench_hinf_paper_time.py [--repeat 5]
+    python benchmarks/bench_hinf_paper_time.py [--repeat 5] [--write]
 
-Each method is run ``repeat`` times in this process, alternating, after one
-warm-up call each (imports, cvxpy's first canonicalization); the median is
-reported.  Run it on a quiet machine: wall time is what the target (< 2 s)
-is about.
+Methods: ``hinfsyn_lmi`` as it runs by default (the Riccati γ bisection in place of the LMI
+stage 1, then stage 2 alone), ``hinfsyn_lmi(riccati_start=False)`` (the two LMI stages),
+``hinfsyn_riccati`` (the project's preconditioned SB10AD, verified) and python-control's
+``control.hinfsyn`` (SB10AD on the plant as it is; its closed-loop norm recomputed here with
+the same verification tool). Each is run ``repeat`` times in this process, alternating, after
+one warm-up call each (imports, cvxpy's first canonicalization); medians are reported, and
+where the time of the default LMI run goes (its ``solver_stats["stage_times_s"]``). CPU time
+is the process's (all threads), the number to compare on a shared machine. ``--write``
+records the table in benchmarks/results/hinf_time.md.
 """
 import argparse
 import os
 import statistics
 import time
+from pathlib import Path
 
+import control
 import numpy as np
 
+from workbench.artefacts import atomic_write_text
 from workbench.design.model import load
-from workbench.synthesis.strategy import hinfsyn_lmi, hinfsyn_riccati
+from workbench.lti.norms import hinf_norm, is_stable, lft_lower
 from workbench.plant import generalized_plant
+from workbench.synthesis.strategy import hinfsyn_lmi, hinfsyn_riccati
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+class _Plain:
+    """control.hinfsyn's result in the shape of the table (status, gamma recomputed)."""
+
+    def __init__(self, P):
+        K, CL, gam, _ = control.hinfsyn(P, 2, 1)
+        N = lft_lower(P, K, 2, 1)
+        self.status = "stable" if is_stable(N) else "unstable"
+        self.gamma = float(hinf_norm(N)) if is_stable(N) else np.inf
+        self.gamma_solver_min = float(gam)
+        self.solver_stats = {}
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--write", action="store_true", help="write benchmarks/results/hinf_time.md")
     args = ap.parse_args(argv)
-    P = generalized_plant(load("designs/zhang2005.toml"))
-    methods = {"workbench hinfsyn_lmi": lambda: hinfsyn_lmi(P, 2, 1),
-               "workbench hinfsyn_riccati (preconditioned SB10AD, verified)": lambda: hinfsyn_riccati(P, 2, 1)}
+    P = generalized_plant(load(ROOT / "designs" / "zhang2005.toml"))
+    methods = {"workbench hinfsyn_lmi (default: Riccati bisection + LMI stage 2)": lambda: hinfsyn_lmi(P, 2, 1),
+               "workbench hinfsyn_lmi(riccati_start=False) (LMI stages 1 and 2)":
+                   lambda: hinfsyn_lmi(P, 2, 1, riccati_start=False),
+               "workbench hinfsyn_riccati (preconditioned SB10AD, verified)": lambda: hinfsyn_riccati(P, 2, 1),
+               "control.hinfsyn (SB10AD on the plant as given)": lambda: _Plain(P)}
     times = {k: [] for k in methods}
     last = {}
     for f in methods.values():
         f()
     load0 = os.getloadavg()[0]
+    stages = []
     for _ in range(args.repeat):
         for k, f in methods.items():
             t, c = time.perf_counter(), time.process_time()
             last[k] = f()
             times[k].append((time.perf_counter() - t, time.process_time() - c))
+            if k.startswith("workbench hinfsyn_lmi (default"):
+                stages.append(dict(last[k].solver_stats.get("stage_times_s", {})))
     load1 = os.getloadavg()[0]
-    print(f"load average {load0:.2f} before, {load1:.2f} after; {args.repeat} runs each, median")
-    print("| method | status | gamma (verified) | wall s (median) | CPU s (median) | wall s min..max |")
-    print("| --- | --- | --- | --- | --- | --- |")
+    L = [f"Command: `python benchmarks/bench_hinf_paper_time.py --repeat {args.repeat} --write` "
+         f"({time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, {os.cpu_count()} CPUs).\n",
+         f"Load average {load0:.2f} before, {load1:.2f} after; {args.repeat} runs each (after one warm-up call), "
+         "median. CPU s counts every thread of the process: on a shared machine it is the comparable number.\n",
+         "| method | status | gamma (verified) | solver's level | wall s (median) | CPU s (median) | wall s min..max |",
+         "| --- | --- | --- | --- | --- | --- | --- |"]
+    med = {}
     for k, ts in times.items():
         w = [a for a, _ in ts]
         c = [b for _, b in ts]
         r = last[k]
-        print(f"| {k} | {r.status} | {r.gamma:.7f} | {statistics.median(w):.2f} | {statistics.median(c):.2f} | "
-              f"{min(w):.2f}..{max(w):.2f} |")
+        med[k] = statistics.median(c)
+        L.append(f"| {k} | {r.status} | {r.gamma:.7f} | {r.gamma_solver_min:.7f} | {statistics.median(w):.2f} | "
+                 f"{statistics.median(c):.2f} | {min(w):.2f}..{max(w):.2f} |")
+    keys = list(methods)
+    L.append(f"\nDefault LMI route: {med[keys[0]] / med[keys[3]]:.1f}x the CPU of control.hinfsyn, "
+             f"{med[keys[0]] / med[keys[2]]:.1f}x the verified SB10AD route, "
+             f"{med[keys[0]] / med[keys[1]]:.2f}x the two-stage LMI route.\n")
+    if stages:
+        names = sorted({n for s in stages for n in s})
+        L.append("Where the default LMI run's wall time goes (median over the runs, `solver_stats['stage_times_s']`; "
+                 "a stage-2 entry is one Clarabel solve including cvxpy's canonicalization):\n")
+        L.append("| stage | wall s |")
+        L.append("| --- | --- |")
+        for n in names:
+            L.append(f"| {n} | {statistics.median([s.get(n, 0.0) for s in stages]):.3f} |")
+    text = "## Paper design: synthesis time, LMI vs SB10AD\n\n" + "\n".join(L) + "\n"
+    print(text)
+    if args.write:
+        atomic_write_text(ROOT / "benchmarks" / "results" / "hinf_time.md", text)
     return 0
 
 

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from workbench.lti.balance import shifted_balancing, sqrt_balancing
+from workbench.lti.balance import frequency_sections, sectioned_balancing, shifted_balancing, sqrt_balancing
 from workbench.lti.realize import gramian_factor
 
 
@@ -58,3 +58,38 @@ def test_shifted_balancing_rejects_unknown_options():
         shifted_balancing(A, B, C, method="magic")
     with pytest.raises(ValueError, match="shift"):
         shifted_balancing(A, B, C, "fast")
+
+
+def test_frequency_sections_cut_at_gaps_and_keep_pairs():
+    lam = np.array([-1e-5, -0.8, -1 + 2j, -1 - 2j, -96.0, -6e4, -9e4])
+    secs = frequency_sections(lam)
+    mags = [sorted(np.abs(lam[s])) for s in secs]
+    # 1e-5 is 5 decades below the rest; 96 joins 0.8..2.2 (within 3 decades); 6e4, 9e4 together
+    assert [len(m) for m in mags] == [1, 4, 2]
+    assert any({2, 3} <= set(s.tolist()) for s in secs)          # the complex pair stays together
+
+
+def test_sectioned_balancing_of_the_d_scaled_paper_plant():
+    """The 24-state D-scaled plant of benchmarks/cases (poles 1e-5..9e4 rad/s, ||A|| ~ 1e10 as
+    realized by the series connection): one balancing needs a transform of condition ~1e13;
+    the sectioned one gives a realization with O(1)..O(1e2) entries, the same poles and
+    transfer function (checked at three frequencies, relative 1e-6: the transform is applied
+    in double precision to a realization whose entries span 20 decades)."""
+    from pathlib import Path
+    z = np.load(Path(__file__).resolve().parents[1] / "benchmarks" / "cases" / "dk_scaled_paper_plant.npz")
+    w0 = 532.16
+    A, B, C = z["A"] / w0, z["B"] / np.sqrt(w0), z["C"] / np.sqrt(w0)
+    T, Ti, cond = sectioned_balancing(A, B, C)
+    assert cond < 1e10
+    n = A.shape[0]
+    np.testing.assert_allclose(Ti @ T, np.eye(n), atol=1e-6)
+    Ab, Bb, Cb = Ti @ A @ T, Ti @ B, C @ T
+    assert np.linalg.norm(A, 2) > 1e6 and np.linalg.norm(Ab, 2) < 1e3
+    assert max(np.linalg.norm(Bb, 2), np.linalg.norm(Cb, 2)) < 10
+    # a quadruple pole near 150 rad/s is sensitive as eps^(1/4) ~ 1e-4 in either realization
+    np.testing.assert_allclose(np.sort(np.abs(np.linalg.eigvals(Ab))), np.sort(np.abs(np.linalg.eigvals(A))),
+                               rtol=1e-3, atol=1e-10)
+    for s in (1e-4j, 0.3j, 50j):
+        G = C @ np.linalg.solve(s * np.eye(n) - A, B)
+        Gb = Cb @ np.linalg.solve(s * np.eye(n) - Ab, Bb)
+        np.testing.assert_allclose(Gb, G, rtol=1e-6, atol=1e-9 * np.abs(G).max())

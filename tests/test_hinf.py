@@ -143,9 +143,15 @@ def test_projected_failure_falls_back_to_sgc(monkeypatch):
     res = hinfsyn_lmi(P, 1, 1)
     _assert_verified(res, P, 1, 1)
     assert res.solver_stats["formulation"] == "sgc"
-    forms = [a["formulation"] for a in res.solver_stats["attempts"]]
-    assert forms[:2] == ["projected", "sgc"]      # not reducible: no "reduced" attempt
-    assert "no numerically certified explicit solution" in res.solver_stats["attempts"][0]["error"]
+    att = res.solver_stats["attempts"]
+    # the Riccati-started projected attempts (one per realization) fail first, then the
+    # stage-1 pass: projected, then sgc (not reducible: no "reduced" attempt)
+    started = [a for a in att if "riccati_start" in a]
+    assert started and all(a["formulation"] == "projected" for a in started)
+    forms = [a["formulation"] for a in att if "riccati_start" not in a]
+    assert forms[:2] == ["projected", "sgc"]
+    assert not any(a.get("verified") for a in started)
+    assert "no numerically certified explicit solution" in next(a for a in att if "riccati_start" not in a)["error"]
 
 
 def test_known_optimum_closed_form_static_plant():

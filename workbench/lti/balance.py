@@ -11,6 +11,11 @@ possibly unstable system, through the Gramians of ``A - shift I``):
   (:func:`workbench.synthesis.lmi_projected.xy_balancing`, a bound on the condition number);
 - balanced truncation of a controller (:func:`workbench.synthesis.implement.balanced_reduce`,
   the non-minimal part dropped).
+
+Plants whose poles span many decades (a D-scaled plant of D-K iteration: 1e-5 to 1e5 rad/s)
+have Gramians no double-precision balancing transform can equalize; :func:`sectioned_balancing`
+splits the state space into frequency sections (block-diagonal Schur form) and balances each
+in its own time scale.
 """
 
 from __future__ import annotations
@@ -20,7 +25,7 @@ import scipy.linalg
 
 from workbench.lti.realize import gramian_factor
 
-__all__ = ["sqrt_balancing", "shifted_balancing"]
+__all__ = ["sqrt_balancing", "shifted_balancing", "sectioned_balancing", "frequency_sections"]
 
 
 def sqrt_balancing(Lc, Lo, *, s_floor=None, max_cond=None, rank_rtol=None):
@@ -102,3 +107,115 @@ def shifted_balancing(A, B, C, shift="auto", *, method="sqrt", s_floor=1e-14):
     sv = np.maximum(sv, 1e-28 * sv.max())
     T = Lc @ U @ np.diag(sv ** -0.25)
     return T, np.linalg.solve(T, np.eye(n))
+
+
+def frequency_sections(lam, *, span_decades=3.0, gap_decades=1.0):
+    """Group eigenvalue magnitudes into frequency sections: index arrays into ``lam``.
+
+    Sorted ``log10 |λ|`` (zero magnitudes at 1e-300) is cut at every gap of at least
+    ``gap_decades``; adjacent groups are merged while the merged span stays within
+    ``span_decades``. A complex pair has one magnitude, so it is never split.
+    """
+    mag = np.log10(np.maximum(np.abs(np.asarray(lam)), 1e-300))
+    order = np.argsort(mag, kind="stable")
+    groups = [[order[0]]] if order.size else []
+    for a, b in zip(order[:-1], order[1:]):
+        if mag[b] - mag[a] >= gap_decades:
+            groups.append([b])
+        else:
+            groups[-1].append(b)
+    merged = []
+    for g in groups:
+        if merged and mag[g[-1]] - mag[merged[-1][0]] <= span_decades:
+            merged[-1] = merged[-1] + g
+        else:
+            merged.append(list(g))
+    return [np.array(g, dtype=int) for g in merged]
+
+
+def sectioned_balancing(A, B, C, *, span_decades=3.0, gap_decades=1.0, s_floor=1e-14, max_sep_cond=1e8):
+    r"""A similarity that balances each frequency section of ``(A, B, C)`` separately.
+
+    The real Schur form of A, reordered by :func:`frequency_sections` (slowest first), is
+    block-diagonalized by Sylvester equations (``T11 X - X T22 = -T12``), and each diagonal
+    block is balanced by :func:`shifted_balancing` after scaling it to unit frequency
+    (``s -> w_i s``, ``w_i`` the geometric mean of its pole magnitudes; the similarity does not
+    depend on the common input/output factor). Within a section the Hankel singular values
+    span what the section's dynamics give, not the whole plant's, so that a slow near
+    integrator and a fast weakly coupled D-scale state do not put the transform beyond double
+    precision.
+
+    Returns
+    -------
+    (T, Tinv, cond)
+        ``x = T x~``; ``cond`` is the condition number of T without the diagonal power-of-two
+        scaling applied first (which is exact in floating point). :class:`numpy.linalg.LinAlgError`
+        if the sections cannot be decoupled with a transform of condition below
+        ``max_sep_cond`` (sections too close to separate).
+    """
+    n = A.shape[0]
+    lam = np.linalg.eigvals(A)
+    secs = frequency_sections(lam, span_decades=span_decades, gap_decades=gap_decades)
+    if len(secs) <= 1:
+        T, Ti = shifted_balancing(A, B, C, "auto", s_floor=s_floor)
+        return T, Ti, float(np.linalg.cond(T))
+    # a diagonal scaling of the system matrix first (LAPACK gebal, no permutation): a
+    # realization with entries over many decades (a D-scale appended by series connection)
+    # otherwise needs a decoupling transform as badly conditioned as itself
+    q = n + max(B.shape[1], C.shape[0])
+    Ms = np.zeros((q, q))
+    Ms[:n, :n], Ms[:n, n:n + B.shape[1]], Ms[n:n + C.shape[0], :n] = A, B, C
+    _, (dsc, _perm) = scipy.linalg.matrix_balance(Ms, permute=False, separate=True)
+    dsc = dsc[:n]
+    A = A * (dsc[None, :] / dsc[:, None])
+    B, C = B / dsc[:, None], C * dsc[None, :]
+    # ordered real Schur form: split off the slowest section, recurse on the rest
+    U = np.eye(n)
+    Tm = np.array(A, float)
+    sizes, start = [], 0
+    bounds = [np.max(np.abs(lam[s])) for s in secs[:-1]]
+    for cut in bounds:
+        sub = Tm[start:, start:]
+        Ts, Us, k = scipy.linalg.schur(sub, output="real", sort=lambda re, im: np.hypot(re, im) <= cut * (1 + 1e-9))
+        Tm[start:, start:] = Ts
+        Tm[:start, start:] = Tm[:start, start:] @ Us
+        U[:, start:] = U[:, start:] @ Us
+        sizes.append(k)
+        start += k
+    sizes.append(n - start)
+    if any(k == 0 for k in sizes):
+        raise np.linalg.LinAlgError("frequency sections could not be separated in the Schur form")
+    # block-diagonalize: x_schur = W z, W unit upper block triangular
+    edges = np.cumsum([0] + sizes)
+    W = np.eye(n)
+    Tb = Tm.copy()
+    # block (j, i) is removed with S = I + E_ji X; that changes blocks (r < j, i) and (j, c > i)
+    # only, so columns left to right and, within one, rows bottom to top, never refill a zero
+    for i in range(1, len(sizes)):
+        for j in range(i - 1, -1, -1):
+            pa, pb = edges[j], edges[j + 1]
+            ca, cb = edges[i], edges[i + 1]
+            Xs = scipy.linalg.solve_sylvester(Tb[pa:pb, pa:pb], -Tb[ca:cb, ca:cb], -Tb[pa:pb, ca:cb])
+            S = np.eye(n)
+            S[pa:pb, ca:cb] = Xs
+            Si = np.eye(n)
+            Si[pa:pb, ca:cb] = -Xs
+            Tb = Si @ Tb @ S
+            W = W @ S
+    if not np.all(np.isfinite(W)) or not np.linalg.cond(W) < max_sep_cond:
+        raise np.linalg.LinAlgError("the frequency sections are too close to decouple")
+    M = U @ W
+    Minv = np.linalg.solve(W, U.T)
+    Bm, Cm = Minv @ B, C @ M
+    T = np.zeros((n, n))
+    Ti = np.zeros((n, n))
+    for i in range(len(sizes)):
+        a, b = edges[i], edges[i + 1]
+        Ai = Tb[a:b, a:b]
+        w = float(np.exp(np.mean(np.log(np.maximum(np.abs(np.linalg.eigvals(Ai)), 1e-300)))))
+        w = w if np.isfinite(w) and w > 0 else 1.0
+        Ti_, Tii_ = shifted_balancing(Ai / w, Bm[a:b] / np.sqrt(w), Cm[:, a:b] / np.sqrt(w), "auto",
+                                      s_floor=s_floor)
+        T[a:b, a:b], Ti[a:b, a:b] = Ti_, Tii_
+    core = M @ T
+    return dsc[:, None] * core, (Ti @ Minv) / dsc[None, :], float(np.linalg.cond(core))

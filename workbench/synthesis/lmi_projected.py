@@ -22,7 +22,7 @@ from workbench.lti.balance import sqrt_balancing
 from workbench.synthesis.lmi_sgc import coupling_holds, explicit_controller_variables
 from workbench.synthesis.partition import PartitionedPlant, state_transformed
 from workbench.synthesis.projection import PROJECTION_TOL, kernel_basis
-from workbench.synthesis.sdp import BETAS, map_status, record, solve, stage1_with_bounds
+from workbench.synthesis.sdp import BETAS, BOUNDS, map_status, record, solve, stage1_with_bounds
 
 __all__ = ["REBALANCE_ROUNDS", "projected_lmis", "solver_options", "stage1", "stage2", "xy_balancing", "attempt"]
 
@@ -136,14 +136,32 @@ def xy_balancing(X, Y):
     return T, Ti
 
 
-def attempt(pl_s, *, backoff, solver, verbose, options, bound, eps):
+#: Trace scale of stage 2's size penalty when stage 1 is replaced by a Riccati level: the
+#: stage-1 solution of a bound-inactive problem sits near the middle of its trace box
+#: (paper plant: mean eigenvalue 5259 at the bound 1e4), so half the bound stands for it.
+RICCATI_XY_SCALE = 0.5
+
+
+def attempt(pl_s, *, backoff, solver, verbose, options, bound, eps, gamma_start=None):
     """Stage 1 and 2 on the projected LMIs, controller variables in closed form.
 
     Same return convention as :func:`workbench.synthesis.lmi_sgc.attempt`.  About 4x cheaper per
     interior-point iteration than the SGC form (273 instead of 579 variables
     on the paper's plant); the SGC route remains the fallback.
+
+    ``gamma_start``: a level known feasible (the upper end of a Riccati γ bisection,
+    :func:`workbench.synthesis.dgkf.riccati_bracket`, in this plant's units). Stage 1 is then
+    not solved: stage 2 runs at ``backoff * gamma_start`` with the size penalty scaled by
+    :data:`RICCATI_XY_SCALE` times the bound, and ``stage1_status`` is ``"riccati"``. The
+    controller is certified by stage 2's X, Y and the explicit variables as always; the
+    caller falls back to stage 1 when this attempt gives nothing.
     """
     stats = {"formulation": "projected", "stage_times_s": {}, "iterations": {}, "cvxpy_status": {}}
+    if gamma_start is not None:
+        b = float(bound) if bound is not None else BOUNDS[0]
+        stats.update(stage1_bound=b, stage1_bound_active=False, stage1_status="riccati")
+        return _stage2_ladder(pl_s, float(gamma_start), backoff * float(gamma_start), b, RICCATI_XY_SCALE * b,
+                              np.eye(pl_s.A.shape[0]), eps, solver, verbose, options, stats)
     s1, st, err = stage1_with_bounds(stage1, pl_s, bound, eps, solver, verbose, options, stats)
     if s1 is None:
         return None, stats, map_status(st), err
@@ -169,12 +187,20 @@ def attempt(pl_s, *, backoff, solver, verbose, options, bound, eps):
         stats["stage1_status"], stats["stage1_bound_active"], stats["stage1_rebalanced"] = str_, active, r + 1
         if not active:
             break
-    gb = backoff * gopt
     n = pl_s.A.shape[0]
     xy1 = (np.trace(X1) + np.trace(Y1)) / n
+    return _stage2_ladder(pl_s, gopt, backoff * gopt, stats["stage1_bound"], xy1, T_total, eps, solver, verbose,
+                          options, stats)
+
+
+def _stage2_ladder(pl_s, gopt, gb, size_cap, xy1, T_total, eps, solver, verbose, options, stats):
+    """Stage 2 at ``gb`` for the coupling margins of BETAS in turn, the explicit controller
+    variables at its X, Y; ``(out, stats, status, err)`` of :func:`attempt` (``pl_s`` in the
+    basis ``x = T_total x~`` of the caller's plant)."""
+    n = pl_s.A.shape[0]
     err2 = None
     for beta in BETAS:
-        out2, st2, err2, t2, it2 = stage2(pl_s, gb, gopt, beta, stats["stage1_bound"], xy1, eps,
+        out2, st2, err2, t2, it2 = stage2(pl_s, gb, gopt, beta, size_cap, xy1, eps,
                                           solver, verbose, options)
         record(stats, f"stage2_beta{beta:g}", t2, it2, st2)
         if out2 is None:
@@ -196,7 +222,7 @@ def attempt(pl_s, *, backoff, solver, verbose, options, bound, eps):
                 pl_b = state_transformed(pl_s, T, Ti)
                 sig = np.diag(T.T @ X2 @ T)
                 outb, stb, _, tb, itb = stage2(
-                    pl_b, gb, gopt, beta, max(stats["stage1_bound"], 10.0 * float(np.max(sig))),
+                    pl_b, gb, gopt, beta, max(size_cap, 10.0 * float(np.max(sig))),
                     2.0 * float(np.mean(sig)), eps, solver, verbose, options)
                 record(stats, f"stage2_beta{beta:g}_rebalanced", tb, itb, stb)
                 if outb is not None:
@@ -220,6 +246,9 @@ def attempt(pl_s, *, backoff, solver, verbose, options, bound, eps):
         # on top of this by the caller.
         status = OPTIMAL
         X2, Y2 = 0.5 * (X2 + X2.T), 0.5 * (Y2 + Y2.T)
+        if stats.get("stage1_status") == "riccati":
+            # without stage 1 the bound's activity is read off stage 2's own X, Y
+            stats["stage1_bound_active"] = bool(max(np.trace(X2), np.trace(Y2)) > 0.95 * n * size_cap)
         if stats.get("stage1_rebalanced"):
             # back to the caller's state basis x = T x~:  X = T^-T X~ T^-1,
             # Y = T Y~ T^T, Ah = T^-T Ah~ T^T, Bh = T^-T Bh~, Ch = Ch~ T^T

@@ -14,7 +14,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from workbench.errors import IllPosedInterconnectionError
-from workbench.lti.balance import shifted_balancing
+from workbench.lti.balance import sectioned_balancing, shifted_balancing
 from workbench.lti.norms import ss_data
 from workbench.synthesis.partition import PartitionedPlant
 
@@ -44,10 +44,12 @@ def precondition_plant(pl: PartitionedPlant, realization: str, omega0):
     ----------
     pl : PartitionedPlant
         With ``D22 = 0`` (the scaled plant has D22 = 0 in any case).
-    realization : {"balanced", "scaled", "original"}
+    realization : {"balanced", "sectioned", "scaled", "original"}
         ``"balanced"``: square-root balancing of the shifted system
-        (:func:`workbench.lti.balance.shifted_balancing`), or ``"scaled"`` if that transform
+        (:func:`workbench.lti.balance.shifted_balancing`), or ``"sectioned"`` if that transform
         is not finite or its condition number reaches :data:`MAX_BALANCING_COND`;
+        ``"sectioned"``: each frequency section balanced on its own
+        (:func:`workbench.lti.balance.sectioned_balancing`), or ``"scaled"`` if that fails too;
         ``"scaled"``: diagonal balancing of ``[[A, B], [C, 0]]``; ``"original"``: no state
         transform, and ``w0 = 1`` unless ``omega0`` is given.
     omega0 : float, "auto" or None
@@ -76,6 +78,16 @@ def precondition_plant(pl: PartitionedPlant, realization: str, omega0):
             if not (np.all(np.isfinite(T)) and np.linalg.cond(T) < MAX_BALANCING_COND):
                 raise np.linalg.LinAlgError("ill-conditioned balancing transform")
         except (np.linalg.LinAlgError, ValueError, sla.LinAlgError):
+            used = "sectioned"
+    if used == "sectioned":
+        # poles over too many decades for one balancing (a D-scaled plant): each frequency
+        # section balanced on its own; the diagonal scaling is not counted (powers of two)
+        try:
+            T, Tinv, cond = sectioned_balancing(A, np.hstack([B1, B2]), np.vstack([C1, C2]))
+            if not (np.all(np.isfinite(T)) and np.all(np.isfinite(Tinv)) and cond < MAX_BALANCING_COND):
+                raise np.linalg.LinAlgError("ill-conditioned sectioned balancing")
+        except (np.linalg.LinAlgError, ValueError, sla.LinAlgError):
+            T = Tinv = np.eye(n)
             used = "scaled"
     if used == "scaled":
         # Diagonal scaling of the whole system matrix [[A, B], [C, 0]].

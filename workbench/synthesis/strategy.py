@@ -45,7 +45,7 @@ ESCALATED_BOUNDS = (1e5, 1e6, 1e7)
 
 FORMULATIONS = {"auto": ("reduced", "projected", "sgc"), "reduced": ("reduced",), "projected": ("projected",),
                 "sgc": ("sgc",), "regularized": ()}
-REALIZATIONS = ("balanced", "scaled", "original")
+REALIZATIONS = ("balanced", "sectioned", "scaled", "original")
 # the stage 1 + stage 2 of each formulation, all with the same signature and return convention
 ATTEMPTS = {"reduced": lmi_reduced.attempt, "projected": lmi_projected.attempt, "sgc": lmi_sgc.attempt}
 
@@ -106,6 +106,14 @@ class HinfOptions:
     bracket : bool
         Default True: give the verified result a certified lower bound on the optimum
         (:func:`with_certified_bracket`: ``gamma_lower``, ``bounds_note``).
+    riccati_start : bool
+        Default True: where the preconditioned plant meets the Riccati assumptions
+        (:func:`workbench.synthesis.dgkf.riccati_assumptions`), the LMI stage 1 (minimize γ) is
+        replaced by a Riccati γ bisection (:func:`riccati_start_level`) and only stage 2 is
+        solved, at ``backoff`` times its feasible end; stage 1 runs where the assumptions fail
+        (singular plants) or that stage 2 yields no verified controller. ``gamma_solver_min``
+        is then the bisection's feasible end. The controller is certified and verified as on
+        the stage-1 path.
 
     Raises
     ------
@@ -126,6 +134,7 @@ class HinfOptions:
     escalate: bool = True
     solver_options: dict = field(default_factory=dict)
     bracket: bool = True
+    riccati_start: bool = True
 
     def __post_init__(self):
         def bad(name, want):
@@ -159,7 +168,7 @@ class HinfOptions:
             object.__setattr__(self, "realizations", reals)
         if not isinstance(self.solver_options, dict):
             bad("solver_options", "a dict")
-        for name in ("precondition", "verbose", "regularize", "escalate", "bracket"):
+        for name in ("precondition", "verbose", "regularize", "escalate", "bracket", "riccati_start"):
             object.__setattr__(self, name, bool(getattr(self, name)))
         object.__setattr__(self, "solver_options", dict(self.solver_options))
 
@@ -282,22 +291,30 @@ def hinfsyn_lmi(P, nmeas, ncon, options: HinfOptions | None = None, **kw) -> Hin
         forms = tuple(f for f in forms if f != "reduced")
 
     # 1. Realizations in turn, each with the formulations in turn, until one verifies.
-    attempts, verified, best = [], [], None
+    attempts, verified, best, brackets = [], [], None, {}
     w_auto = auto_omega0(pl.A)
-    for real, wfac in _realizations(opts):
-        if opts.omega0 is not None and wfac not in (1.0, None):
-            continue            # a user-given omega0 is not varied
-        w_use = (1.0 if not opts.precondition else float(opts.omega0) if opts.omega0 is not None
-                 else None if wfac is None else w_auto * wfac)
-        found, failed = _try_realization(P, pl, pl0, real, w_use, forms, opts, nmeas, ncon, attempts, t0)
-        verified += found
-        best = failed if best is None else best
-        # Stop at the first realization that verifies, unless its stage 1 was
-        # limited by the compactness bound: then gamma_opt depends on the
-        # coordinates (frequency scale) and the remaining realizations may
-        # reach a lower gamma (Skogestad's p325 plant: 1.466 at the automatic
-        # omega0, 1.189 at 100 omega0, Riccati 1.180); the best verified wins.
-        if verified and not min(verified, key=lambda r: r.gamma).solver_stats.get("stage1_bound_active"):
+    # First pass (plants that meet the Riccati assumptions): stage 2 alone at the Riccati
+    # level, realization after realization; the second pass, with stage 1, only if that
+    # verified nothing, so that a realization in which the fixed-level LMI fails costs one
+    # solve, not the ladder of stage-1 bounds.
+    for mode in (("riccati", "full") if opts.riccati_start else ("full",)):
+        for real, wfac in _realizations(opts):
+            if opts.omega0 is not None and wfac not in (1.0, None):
+                continue            # a user-given omega0 is not varied
+            w_use = (1.0 if not opts.precondition else float(opts.omega0) if opts.omega0 is not None
+                     else None if wfac is None else w_auto * wfac)
+            found, failed = _try_realization(P, pl, pl0, real, w_use, forms, opts, nmeas, ncon, attempts, t0,
+                                             brackets, mode)
+            verified += found
+            best = failed if best is None else best
+            # Stop at the first realization that verifies, unless its stage 1 was
+            # limited by the compactness bound: then gamma_opt depends on the
+            # coordinates (frequency scale) and the remaining realizations may
+            # reach a lower gamma (Skogestad's p325 plant: 1.466 at the automatic
+            # omega0, 1.189 at 100 omega0, Riccati 1.180); the best verified wins.
+            if verified and not min(verified, key=lambda r: r.gamma).solver_stats.get("stage1_bound_active"):
+                break
+        if verified:
             break
 
     # 2. A looser compactness bound while the bound limits the best verified result.
@@ -313,7 +330,7 @@ def hinfsyn_lmi(P, nmeas, ncon, options: HinfOptions | None = None, **kw) -> Hin
         res = min(verified, key=lambda r: r.gamma)
         res = dataclasses.replace(res, solver_stats=dataclasses.replace(res.solver_stats, attempts=attempts))
         if opts.bracket:
-            res = with_certified_bracket(P, pl0, nmeas, ncon, res)
+            res = with_certified_bracket(P, pl0, nmeas, ncon, res, brackets=list(brackets.values()))
         return dataclasses.replace(res, solve_time_s=time.perf_counter() - t0)
     if best is not None:
         return best
@@ -330,8 +347,14 @@ def _realizations(opts: HinfOptions):
             if opts.precondition else [("original", None)])
 
 
-def _try_realization(P, pl, pl0, real, w_use, forms, opts, nmeas, ncon, attempts, t0):
+def _try_realization(P, pl, pl0, real, w_use, forms, opts, nmeas, ncon, attempts, t0, brackets, mode="full"):
     """Every formulation (and gamma normalization) on one realization.
+
+    ``mode="riccati"``: only the projected formulation, solved at the level of the Riccati
+    bisection (:func:`riccati_start_level`) without stage 1, and nothing where the plant in
+    this realization does not meet the Riccati assumptions; ``"full"``: every formulation
+    with its stage 1. ``brackets`` maps ``(realization, omega0)`` to the bisection (None if
+    none), so that each realization is bisected once.
 
     Appends to ``attempts``; returns ``(verified results, first unverified result or None)``.
     """
@@ -339,53 +362,91 @@ def _try_realization(P, pl, pl0, real, w_use, forms, opts, nmeas, ncon, attempts
     tp = time.perf_counter()
     pl_s, pinfo, Su, Sy = precondition_plant(pl0, real, w_use)
     tprep = time.perf_counter() - tp
+    br, tbr = None, 0.0
+    if mode == "riccati":
+        key = (pinfo["realization"], pinfo["omega0"])
+        if key not in brackets:
+            tb = time.perf_counter()
+            brackets[key] = riccati_start_level(pl_s)
+            tbr = time.perf_counter() - tb
+        br = brackets[key]
+        if br is None or "projected" not in forms:
+            return verified, best
+        forms = ("projected",)
     norms_to_try = [1.0]
     while norms_to_try:
         c = norms_to_try.pop(0)
         pl_c = gamma_normalized(pl_s, c)
         for form in forms:
-            out, stats, status, err = ATTEMPTS[form](pl_c, backoff=opts.backoff, solver=opts.solver,
-                                                     verbose=opts.verbose, options=dict(opts.solver_options),
-                                                     bound=opts.bound, eps=opts.eps)
-            stats["formulation"] = form
-            stats["stage_times_s"]["precondition"] = tprep
-            stats["solver"] = opts.solver
-            attempts.append({"realization": pinfo["realization"], "formulation": form,
-                             "gamma_normalization": c, "status": status, "error": err,
-                             "cvxpy_status": dict(stats["cvxpy_status"])})
-            if "gamma_opt" in stats:
-                attempts[-1]["gamma_opt"] = stats["gamma_opt"] * c
-            if out is None:
-                continue
-            sol, gopt, glmi = out[:3]
-            attempts[-1]["gamma_opt"] = gopt * c
-            pl_rec = out[3] if len(out) > 3 else pl_c   # the basis sol is in
-            gopt, glmi = gopt * c, glmi * c
-            if (c == 1.0 and opts.precondition and not (0.2 <= gopt <= 5.0) and gopt > 0
-                    and not any(abs(x - gopt) <= 0.05 * gopt for x in norms_to_try)):
-                norms_to_try.append(gopt)
-            res = controller_result(P, pl, pl_rec, sol, gopt, glmi, c, pinfo, Su, Sy, stats, attempts,
-                                    status, nmeas, ncon, opts.backoff, t0)
-            if res is None:
-                continue
-            attempts[-1]["verified"] = res.verified
-            attempts[-1]["gamma"] = res.gamma
-            if res.ok:
-                verified.append(res)
-                # The SGC form is the fallback; it is also tried when the
-                # projected stage 1 was limited by its compactness bound
-                # (its bound differs, so its gamma_opt may be lower).  A
-                # reduced-LMI controller is kept as final only if it is
-                # within half the back-off of the reduced gamma_opt (an
-                # estimate of the infimum; the projected route may do
-                # better otherwise, as on COMPleib HE1).
-                near_inf = (form != "reduced"
-                            or res.gamma <= res.gamma_solver_min * (1.0 + 0.5 * (opts.backoff - 1.0)))
-                if near_inf and not res.solver_stats.get("stage1_bound_active"):
+            starts = [br.upper / c] if br is not None else [None]
+            done = False
+            for start in starts:
+                extra = {} if start is None else {"gamma_start": start}
+                out, stats, status, err = ATTEMPTS[form](pl_c, backoff=opts.backoff, solver=opts.solver,
+                                                         verbose=opts.verbose, options=dict(opts.solver_options),
+                                                         bound=opts.bound, eps=opts.eps, **extra)
+                stats["formulation"] = form
+                stats["stage_times_s"]["precondition"] = tprep
+                if start is not None:
+                    stats["stage_times_s"]["riccati_bracket"] = tbr
+                    stats["riccati_start"] = start * c
+                stats["solver"] = opts.solver
+                attempts.append({"realization": pinfo["realization"], "formulation": form,
+                                 "gamma_normalization": c, "status": status, "error": err,
+                                 "cvxpy_status": dict(stats["cvxpy_status"])})
+                if start is not None:
+                    attempts[-1]["riccati_start"] = start * c
+                if "gamma_opt" in stats:
+                    attempts[-1]["gamma_opt"] = stats["gamma_opt"] * c
+                if out is None:
+                    continue
+                sol, gopt, glmi = out[:3]
+                attempts[-1]["gamma_opt"] = gopt * c
+                pl_rec = out[3] if len(out) > 3 else pl_c   # the basis sol is in
+                gopt, glmi = gopt * c, glmi * c
+                if (c == 1.0 and opts.precondition and not (0.2 <= gopt <= 5.0) and gopt > 0
+                        and not any(abs(x - gopt) <= 0.05 * gopt for x in norms_to_try)):
+                    norms_to_try.append(gopt)
+                res = controller_result(P, pl, pl_rec, sol, gopt, glmi, c, pinfo, Su, Sy, stats, attempts,
+                                        status, nmeas, ncon, opts.backoff, t0)
+                if res is None:
+                    continue
+                attempts[-1]["verified"] = res.verified
+                attempts[-1]["gamma"] = res.gamma
+                if res.ok:
+                    verified.append(res)
+                    # The SGC form is the fallback; it is also tried when the
+                    # projected stage 1 was limited by its compactness bound
+                    # (its bound differs, so its gamma_opt may be lower).  A
+                    # reduced-LMI controller is kept as final only if it is
+                    # within half the back-off of the reduced gamma_opt (an
+                    # estimate of the infimum; the projected route may do
+                    # better otherwise, as on COMPleib HE1).
+                    near_inf = (form != "reduced"
+                                or res.gamma <= res.gamma_solver_min * (1.0 + 0.5 * (opts.backoff - 1.0)))
+                    done = near_inf and not res.solver_stats.get("stage1_bound_active")
                     break
-            elif best is None:
-                best = res
+                elif best is None:
+                    best = res
+            if done:
+                break
     return verified, best
+
+
+def riccati_start_level(pl_s):
+    """The Riccati γ bisection on a preconditioned plant, or None where it cannot serve.
+
+    :func:`workbench.synthesis.dgkf.riccati_bracket` when the plant meets
+    :func:`workbench.synthesis.dgkf.riccati_assumptions` *in this realization* (the axis test
+    is relative to ``||A||``, which a badly scaled realization inflates) and the bisection
+    ends in a bracket (both ends finite); its upper end is a level the LMI can be solved at,
+    its lower end a certificate.
+    """
+    ok, _ = dgkf.riccati_assumptions(pl_s.A, pl_s.B1, pl_s.B2, pl_s.C1, pl_s.C2, pl_s.D12, pl_s.D21)
+    if not ok:
+        return None
+    br = dgkf.riccati_bracket(pl_s.A, pl_s.B1, pl_s.B2, pl_s.C1, pl_s.C2, pl_s.D11, pl_s.D12, pl_s.D21, 1.0)
+    return br if br.ok else None
 
 
 def _escalated(P, nmeas, ncon, opts, verified, attempts):
@@ -490,7 +551,9 @@ def controller_result(P, pl, pl_c, sol, gopt, glmi, c, pinfo, Su, Sy, stats, att
     if np.any(pl.D22 != 0):
         info["d22_loop_shift"] = True
     stats["attempts"] = list(attempts)
-    reason = (f"stage-1 minimum {gopt:.6g} (gamma_solver_min), re-solved at gamma_lmi={glmi:.6g} "
+    head = (f"Riccati bisection feasible at {gopt:.6g} (gamma_solver_min; LMI stage 1 not needed)"
+            if stats.get("stage1_status") == "riccati" else f"stage-1 minimum {gopt:.6g} (gamma_solver_min)")
+    reason = (f"{head}, re-solved at gamma_lmi={glmi:.6g} "
               f"(backoff {backoff:g}); {stats.get('formulation', 'sgc')} LMIs, realization "
               f"'{pinfo['realization']}', omega0={pinfo['omega0']:.4g}, gamma normalization {c:.4g}")
     if stats.get("stage1_status") == OPTIMAL_INACCURATE:
@@ -511,47 +574,53 @@ BRACKET_RTOL = 1e-3
 ILL_CONDITIONED_IXY = 1e8
 
 
-def certified_lower_bound(P, pl0, nmeas, ncon, upper):
+def certified_lower_bound(P, pl0, nmeas, ncon, upper, brackets=None):
     """The best certified lower bound on the optimal γ: ``(value, method, note, riccati upper)``.
 
     The Parrott bound (:func:`workbench.synthesis.result.parrott_lower_bound`, valid for any
-    plant), raised by a Riccati γ bisection (:func:`workbench.synthesis.dgkf.riccati_bracket`
-    between it and ``upper``) when the plant meets the Riccati assumptions
-    (:func:`workbench.synthesis.dgkf.riccati_assumptions`); the bisection runs in the
-    balanced and the diagonally scaled realizations (the optimum does not depend on the
-    realization, the rounding of the AREs does) and the larger certified end is kept.
+    plant), raised by a Riccati γ bisection (:func:`workbench.synthesis.dgkf.riccati_bracket`)
+    where the plant meets the Riccati assumptions (:func:`workbench.synthesis.dgkf.riccati_assumptions`,
+    checked in the realization the bisection runs in: :func:`riccati_start_level`).
+    ``brackets``: bisections already run by the synthesis (one per realization it tried);
+    without them the balanced and the diagonally scaled realizations are bisected (the
+    optimum does not depend on the realization, the rounding of the AREs does). The largest
+    certified end that is not above the verified ``upper`` is kept.
     """
     parrott, wp = parrott_lower_bound(P, nmeas, ncon)
     lower, method = parrott, "parrott"
     notes = [f"Parrott bound {parrott:.6g} (at {wp:.3g} rad/s)"]
     ric_upper = np.nan
-    ok, why = dgkf.riccati_assumptions(pl0.A, pl0.B1, pl0.B2, pl0.C1, pl0.C2, pl0.D12, pl0.D21)
-    if not ok:
-        notes.append(f"no Riccati bound: {why}")
+    brs = [b for b in (brackets or []) if b is not None]
+    if not brs:
+        for real in ("balanced", "scaled"):
+            ps, _, _, _ = precondition_plant(pl0, real, None)
+            br = riccati_start_level(ps)
+            if br is not None:
+                brs.append(br)
+    if not brs:
+        ok, why = dgkf.riccati_assumptions(pl0.A, pl0.B1, pl0.B2, pl0.C1, pl0.C2, pl0.D12, pl0.D21)
+        notes.append(f"no Riccati bound: {why or 'the bisection gave no bracket'}")
         return lower, method, "; ".join(notes), ric_upper
-    best = None
-    for real in ("balanced", "scaled"):
-        ps, _, _, _ = precondition_plant(pl0, real, None)
-        br = dgkf.riccati_bracket(ps.A, ps.B1, ps.B2, ps.C1, ps.C2, ps.D11, ps.D12, ps.D21,
-                                  upper if np.isfinite(upper) else 1.0, lower=parrott)
-        if best is None or br.lower > best.lower:
-            best = br
-    if best.lower > upper * (1 + 1e-6):
-        notes.append(f"Riccati bisection discarded: its certified end {best.lower:.6g} is above the verified "
-                     f"{upper:.6g} (the ARE tests were not reliable on this plant)")
-    elif best.lower > lower:
-        lower, method = best.lower, "riccati"
-        ric_upper = best.upper
-        notes.append(f"Riccati bisection: infeasible at {best.lower:.6g} ({best.lower_why}), "
-                     f"feasible at {best.upper:.6g}" + (f"; {best.note}" if best.note else ""))
+    good = [b for b in brs if b.lower <= upper * (1 + 1e-6)]
+    for b in brs:
+        if b not in good:
+            notes.append(f"Riccati bisection discarded: its certified end {b.lower:.6g} is above the verified "
+                         f"{upper:.6g} (the ARE tests were not reliable in that realization)")
+    if good:
+        best = max(good, key=lambda b: b.lower)
+        if best.lower > lower:
+            lower, method = best.lower, "riccati"
+            ric_upper = best.upper
+            notes.append(f"Riccati bisection: infeasible at {best.lower:.6g} ({best.lower_why}), "
+                         f"feasible at {best.upper:.6g}" + (f"; {best.note}" if best.note else ""))
     return lower, method, "; ".join(notes), ric_upper
 
 
-def with_certified_bracket(P, pl0, nmeas, ncon, res: HinfResult) -> HinfResult:
-    """``res`` with ``gamma_lower`` (:func:`certified_lower_bound`) and a ``bounds_note``
-    that says whether the solver's own minimum ``gamma_solver_min`` is consistent with the
-    bracket ``[gamma_lower, gamma]`` (the reason gains the note when it is not)."""
-    lower, method, note, _ = certified_lower_bound(P, pl0, nmeas, ncon, res.gamma)
+def with_certified_bracket(P, pl0, nmeas, ncon, res: HinfResult, brackets=None) -> HinfResult:
+    """``res`` with ``gamma_lower`` (:func:`certified_lower_bound`, reusing ``brackets``) and a
+    ``bounds_note`` that says whether the solver's own minimum ``gamma_solver_min`` is
+    consistent with the bracket ``[gamma_lower, gamma]`` (the reason gains the note when it is not)."""
+    lower, method, note, _ = certified_lower_bound(P, pl0, nmeas, ncon, res.gamma, brackets=brackets)
     g, gs = res.gamma, res.gamma_solver_min
     cond = res.solver_stats.get("cond_I_minus_XY")
     trouble = []
