@@ -201,3 +201,69 @@ def test_dk_iteration_skogestad_lmi():
     assert all(it.verified and it.mu_peak >= it.mu_peak_lower * (1 - 1e-9) for it in res.iterations)
     assert res.mu_peak <= 1.04
     assert res.mu_peak >= res.mu_peak_lower * (1 - 1e-9)
+
+
+# ---------------------------------------------------------------------------
+# LMI K steps on D-scaled plants (issue 16 item 1)
+# ---------------------------------------------------------------------------
+def _independent_closed_loop_check(P, K, nmeas, ncon):
+    """Closed-loop poles and a frequency-grid lower bound on the H∞ norm, computed here from
+    the state-space data with numpy only (not through workbench.lti.norms or the synthesis)."""
+    A, B, C, D = (np.asarray(M, float) for M in (P.A, P.B, P.C, P.D))
+    Ak, Bk, Ck, Dk = (np.asarray(M, float) for M in (K.A, K.B, K.C, K.D))
+    nw, nz = B.shape[1] - ncon, C.shape[0] - nmeas
+    B1, B2, C1, C2 = B[:, :nw], B[:, nw:], C[:nz], C[nz:]
+    D11, D12, D21, D22 = D[:nz, :nw], D[:nz, nw:], D[nz:, :nw], D[nz:, nw:]
+    assert np.all(D22 == 0)
+    Acl = np.block([[A + B2 @ Dk @ C2, B2 @ Ck], [Bk @ C2, Ak]])
+    Bcl = np.vstack([B1 + B2 @ Dk @ D21, Bk @ D21])
+    Ccl = np.hstack([C1 + D12 @ Dk @ C2, D12 @ Ck])
+    Dcl = D11 + D12 @ Dk @ D21
+    poles = np.linalg.eigvals(Acl)
+    w = np.concatenate([[0.0], np.logspace(-6, 6, 1500)])
+    peak = max(np.linalg.norm(Ccl @ np.linalg.solve(1j * wk * np.eye(Acl.shape[0]) - Acl, Bcl) + Dcl, 2) for wk in w)
+    return poles, float(peak)
+
+
+@pytest.mark.slow
+def test_dk_scaled_paper_plant_solves_by_lmi():
+    """benchmarks/cases/dk_scaled_paper_plant.npz (the paper plant scaled by the D of D-K
+    iteration 1; 24 states, poles 1e-5..9e4 rad/s) solves by the LMI route: a verified
+    controller whose closed loop, recomputed here, is stable with a norm within the LMI's
+    certificate (the verification tolerance 1e-3) and within 1.01 of what the previous
+    controller K0 attains on this plant (0.98737; SB10AD reaches 0.9841, the back-off is 1 %).
+    Before the Riccati-started stage 2 and the sectioned balancing this returned
+    verification_failed (unstable closed loop) and D-K fell back to SB10AD."""
+    from pathlib import Path
+    from workbench.synthesis.strategy import hinfsyn_lmi
+    z = np.load(Path(__file__).resolve().parents[1] / "benchmarks" / "cases" / "dk_scaled_paper_plant.npz")
+    Ps = control.ss(z["A"], z["B"], z["C"], z["D"])
+    r = hinfsyn_lmi(Ps, 2, 1, backoff=1.01)
+    assert r.ok and r.method == "lmi", r.reason
+    poles, peak = _independent_closed_loop_check(Ps, r.K, 2, 1)
+    assert np.max(poles.real) < 0
+    # the grid peak is a lower bound on the norm: below the certificate and within 1e-3 of gamma
+    assert peak <= r.gamma_lmi * (1 + 1e-3)
+    assert peak <= r.gamma * (1 + 1e-9) and peak >= r.gamma * (1 - 1e-3)
+    assert r.gamma <= 1.01 * 0.98737
+    assert r.gamma_lower <= r.gamma
+
+
+@pytest.mark.slow
+def test_dk_paper_uses_lmi_k_steps_in_every_iteration():
+    """D-K on the paper design: every K step is the LMI route (no SB10AD fallback), verified on
+    the unscaled loop, and μ does not get worse than the H∞ design's."""
+    from workbench.design.model import load
+    from workbench.plant import generalized_plant
+    d = load("designs/zhang2005.toml")
+    P = generalized_plant(d)
+    res = dk_iteration(P, 2, 1, list(d.uncertainty_structure), max_iter=3,
+                       synth_options={"backoff": d.synthesis.backoff})
+    assert res.ok, res.reason
+    assert len(res.iterations) >= 2
+    for it in res.iterations:
+        assert it.k_step.startswith("hinfsyn_lmi"), it.k_step
+        assert it.verified and it.closed_loop_stable
+        N = lft_lower(P, it.K, 2, 1)
+        assert is_stable(N)
+    assert res.mu_peak <= res.iterations[0].mu_peak * (1 + 1e-3)
