@@ -4,9 +4,8 @@
 
 Methods: ``hinfsyn_lmi`` as it runs by default (the Riccati γ bisection in place of the LMI
 stage 1, then stage 2 alone), ``hinfsyn_lmi(riccati_start=False)`` (the two LMI stages),
-``hinfsyn_riccati`` (the project's preconditioned SB10AD, verified) and python-control's
-``control.hinfsyn`` (SB10AD on the plant as it is; its closed-loop norm recomputed here with
-the same verification tool). Each is run ``repeat`` times in this process, alternating, after
+``hinfsyn_riccati`` (python-control's ``control.hinfsyn``, i.e. SB10AD, on the preconditioned
+plant, verified; SB10AD on the plant as given did not return within 2 min here). Each is run ``repeat`` times in this process, alternating, after
 one warm-up call each (imports, cvxpy's first canonicalization); medians are reported, and
 where the time of the default LMI run goes (its ``solver_stats["stage_times_s"]``). CPU time
 is the process's (all threads), the number to compare on a shared machine. ``--write``
@@ -18,28 +17,13 @@ import statistics
 import time
 from pathlib import Path
 
-import control
-import numpy as np
 
 from workbench.artefacts import atomic_write_text
 from workbench.design.model import load
-from workbench.lti.norms import hinf_norm, is_stable, lft_lower
 from workbench.plant import generalized_plant
 from workbench.synthesis.strategy import hinfsyn_lmi, hinfsyn_riccati
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-class _Plain:
-    """control.hinfsyn's result in the shape of the table (status, gamma recomputed)."""
-
-    def __init__(self, P):
-        K, CL, gam, _ = control.hinfsyn(P, 2, 1)
-        N = lft_lower(P, K, 2, 1)
-        self.status = "stable" if is_stable(N) else "unstable"
-        self.gamma = float(hinf_norm(N)) if is_stable(N) else np.inf
-        self.gamma_solver_min = float(gam)
-        self.solver_stats = {}
 
 
 def main(argv=None):
@@ -51,8 +35,8 @@ def main(argv=None):
     methods = {"workbench hinfsyn_lmi (default: Riccati bisection + LMI stage 2)": lambda: hinfsyn_lmi(P, 2, 1),
                "workbench hinfsyn_lmi(riccati_start=False) (LMI stages 1 and 2)":
                    lambda: hinfsyn_lmi(P, 2, 1, riccati_start=False),
-               "workbench hinfsyn_riccati (preconditioned SB10AD, verified)": lambda: hinfsyn_riccati(P, 2, 1),
-               "control.hinfsyn (SB10AD on the plant as given)": lambda: _Plain(P)}
+               "workbench hinfsyn_riccati (control.hinfsyn = SB10AD on the preconditioned plant, verified)":
+                   lambda: hinfsyn_riccati(P, 2, 1)}
     times = {k: [] for k in methods}
     last = {}
     for f in methods.values():
@@ -82,8 +66,7 @@ def main(argv=None):
         L.append(f"| {k} | {r.status} | {r.gamma:.7f} | {r.gamma_solver_min:.7f} | {statistics.median(w):.2f} | "
                  f"{statistics.median(c):.2f} | {min(w):.2f}..{max(w):.2f} |")
     keys = list(methods)
-    L.append(f"\nDefault LMI route: {med[keys[0]] / med[keys[3]]:.1f}x the CPU of control.hinfsyn, "
-             f"{med[keys[0]] / med[keys[2]]:.1f}x the verified SB10AD route, "
+    L.append(f"\nDefault LMI route: {med[keys[0]] / med[keys[2]]:.1f}x the CPU of the SB10AD route, "
              f"{med[keys[0]] / med[keys[1]]:.2f}x the two-stage LMI route.\n")
     if stages:
         names = sorted({n for s in stages for n in s})
