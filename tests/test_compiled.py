@@ -7,8 +7,12 @@ in `jump`), the fault at 3.0 s and the RST re-solves between; the numpy referenc
 1x real time, so the named scenarios run as one numpy batch.
 """
 
+import subprocess
+import sys
 import warnings
+from pathlib import Path
 
+import control
 import numpy as np
 import pytest
 
@@ -19,10 +23,12 @@ from workbench.sim import Scenario, simulate_batch
 from workbench.sim import codegen, engine
 from workbench.sim.hinf_ctrl import builtin_controller
 from workbench.tune import scenarios as gen
+from workbench.tune.evaluate import design_with
 
 pytest.importorskip("casadi")
 needs_cc = pytest.mark.skipif(codegen.find_compiler() is None, reason="no C compiler")
 
+ROOT = Path(__file__).resolve().parents[1]
 D = load("designs/zhang2005.toml")
 K = builtin_controller(D)
 T = 3.5
@@ -228,3 +234,145 @@ def test_compiled_step_map_equals_the_numpy_step_on_states_of_every_named_scenar
     assert mrac_seen
     bad = {k: v for k, v in worst.items() if not v <= 1e-12}
     assert not bad, bad
+
+
+# -- the tuned recommended design on held-out scenario 273 (the compiled backend crashed there) ------
+# The "tuned" entry of a tuning job of designs/zhang2005_recommended.toml: supervisor e1, e2 (m), t_p (s)
+# and the G_m family parameters (log_omega_1, log_zeta_1, log_omega_2, log_zeta_2, log_p_1, log_p_2).
+TUNED = (8.468584477298342e-05, 0.00010520370302142397, 0.759,
+         (6.176052251951065, -0.199388059978684, 6.162445970188623, -0.40892532953045124, 0.0, 4.837229908784016))
+
+# The scenario is built in a subprocess too: a crash of the library (SIGSEGV) then fails the test
+# with the child's status instead of killing pytest. It writes its series and metrics to an .npz.
+_CHILD = r"""
+import sys, numpy as np, control
+from workbench.design.model import load
+from workbench.design.tuning import tuning_spec
+from workbench.sim import Scenario, simulate_batch
+from workbench.sim.hinf_ctrl import builtin_controller
+from workbench.tune import scenarios as gen
+from workbench.tune.evaluate import design_with
+e1, e2, t_p, gm, T, which, out = eval(sys.argv[1])
+base = load("designs/zhang2005_recommended.toml")
+spec = tuning_spec(base)
+d = design_with(base, e1, e2, t_p, list(gm))
+if which == "implementable":
+    from workbench.pipeline import run
+    K = run(base, riccati=False, analysis=False, validate=False).K_implementable
+else:
+    K = builtin_controller(base)
+sc = Scenario.from_spec(gen.generate(spec, base.plant, spec.seed, "validate", 273), base.extra.get("environment"))
+sc = sc.with_(duration_s=T) if T else sc
+r = simulate_batch(d, [sc], controller=K, mode="hybrid", bumpless=True, backend="compiled")[0]
+Kd = control.ss(K)
+np.savez(out, status=r.status, rms_ratio=r.metrics["rms_ratio"], switch=np.array(r.metrics["switch_times_s"]),
+         names=np.array(list(r.series)), KA=Kd.A, KB=Kd.B, KC=Kd.C, KD=Kd.D, Kdt=float(Kd.dt or 0.0),
+         **{"s_" + k: v for k, v in r.series.items()})
+"""
+
+
+def _tuned_273(tmp_path, T, which):
+    """(compiled run of the child as an npz, design, scenario, controller) of held-out scenario 273."""
+    out = tmp_path / "compiled.npz"
+    p = subprocess.run([sys.executable, "-c", _CHILD, repr((*TUNED, T, which, str(out)))], capture_output=True,
+                       text=True, timeout=900, cwd=str(ROOT))
+    assert p.returncode == 0, f"compiled run of scenario 273 failed (status {p.returncode}):\n{p.stderr[-3000:]}"
+    z = np.load(out)
+    base = load("designs/zhang2005_recommended.toml")
+    spec = tuning_spec(base)
+    sc = Scenario.from_spec(gen.generate(spec, base.plant, spec.seed, "validate", 273), base.extra.get("environment"))
+    sc = sc.with_(duration_s=T) if T else sc
+    K = control.ss(z["KA"], z["KB"], z["KC"], z["KD"], float(z["Kdt"]) or 0)
+    return z, design_with(base, *TUNED[:3], list(TUNED[3])), sc, K
+
+
+def _against_numpy(z, d, sc, K, tol):
+    ref = simulate_batch(d, [sc], controller=K, mode="hybrid", bumpless=True, backend="numpy")[0]
+    assert str(z["status"]) == ref.status == "ok"
+    assert z["switch"].tolist() == ref.metrics["switch_times_s"] and len(ref.metrics["switch_times_s"]) >= 2
+    worst = {}
+    for k in ref.series:
+        scale = np.nanmax(np.abs(ref.series[k])) or 1.0
+        worst[k] = float(np.nanmax(np.abs(z["s_" + k] - ref.series[k])) / scale)
+    assert max(worst.values()) <= tol, worst
+    assert abs(float(z["rms_ratio"]) - ref.metrics["rms_ratio"]) <= tol * ref.metrics["rms_ratio"]
+    return ref
+
+
+@needs_cc
+def test_compiled_runs_the_tuned_recommended_design_with_rst_max_step(tmp_path):
+    """Regression (43f55fc .. af94967 crashed with SIGSEGV in wb_run): the recommended design sets
+    [mrac] rst_max_step, so the RST re-solves stay in the engine (the library is called with
+    resolve = 0 and no RST buffers), while the schedule log still records each chunk's theta_rst:
+    the driver read theta_rst through the NULL pointer it had been given, and wrote the trigger
+    verdicts to an array allocated only for its own re-solves. Held-out scenario 273 of the tuning
+    job (a jump at 2.4 s outside the box, multisine), stepped here with the stand-in controller to
+    2.5 s (just after the jump: the first switch to MRAC at 0.76 s, a held re-solve, the fall-back
+    at 2.41 s), compiled in a subprocess against numpy. 1e-9 as for the other generated scenarios
+    (measured 3e-11); past ~2.7 s this stand-in loop amplifies rounding (numpy run alone and in a
+    batch of two differ by 3e-10 at 2.7 s and 0.2 at 3.5 s), so the horizon stops before."""
+    z, d, sc, K = _tuned_273(tmp_path, 2.5, "builtin")
+    assert d.mrac.rst_max_step > 0 and not d.supervisor.robust_check
+    _against_numpy(z, d, sc, K, 1e-9)
+
+
+@needs_cc
+@pytest.mark.slow
+def test_compiled_runs_scenario_273_of_the_tuning_job_like_numpy(tmp_path):
+    """The reported run itself: the recommended design's own implementable controller (synthesized in
+    the subprocess, ~14 s), the tuned supervisor and G_m, the whole 12 s horizon (numpy ~45 s here).
+    H-inf alone saturates after the jump (RMS ratio ~200); compiled == numpy to 1e-9 (measured 4.3e-11,
+    on u_L)."""
+    z, d, sc, K = _tuned_273(tmp_path, None, "implementable")
+    ref = _against_numpy(z, d, sc, K, 1e-9)
+    assert ref.metrics["rms_ratio"] > 100
+
+
+@needs_cc
+def test_out_of_range_calls_are_refused_not_crashed():
+    """The driver checks the indices it is given (chunk, bounds, output rows, buffers it needs) and
+    returns an error status, which the runner raises as RuntimeError; the runner checks every
+    buffer's shape against the library's sizes before the call (ValueError)."""
+    from workbench.sim.compiled import compiled_runner, pack_params_batch
+    from workbench.sim.step import EXO_NAMES, OUT_NAMES
+
+    sc = _named()[2].with_(duration_s=0.05)
+    r = engine.run_batch(D, [sc], K, mode="hybrid", backend="numpy", record=False, schedule=True)
+    L, s, P = r["loop"], r["final_state"], r["schedule"]["params"][-1]
+    runner = compiled_runner(L)
+    xs = [[np.zeros(10)] for _ in EXO_NAMES]
+    Xp = np.array([[a.ctypes.data for a in row] for row in xs], dtype=np.uintp)
+    # solved at the current estimate: no re-solve trigger at the chunk boundary, both chunks run
+    th_now = np.ascontiguousarray(s["th"].T * np.array(L.theta_s))
+
+    def call(N=10, bounds=(0, 5, 10), c=0, jump=None, O=None, log=None, theta_rst=None, o_rows=None):
+        jump = np.zeros(len(bounds), np.uint8) if jump is None else jump
+        return runner.run_chunks(s, Xp, N, {"_rows": pack_params_batch(P, 1)}, np.array(bounds, np.int64), c, 2,
+                                 th_now.copy(), jump, O, theta_rst=theta_rst, log=log, o_rows=o_rows)
+
+    assert call()[1] == 2
+    with pytest.raises(RuntimeError, match="index out of range"):
+        call(c=2)                                           # chunk beyond the last
+    with pytest.raises(RuntimeError, match="index out of range"):
+        call(bounds=(0, 7, 5))                              # decreasing bounds
+    with pytest.raises(ValueError, match="bounds end"):
+        call(bounds=(0, 5, 11))                             # beyond the exogenous signals
+    with pytest.raises(ValueError, match="log needs theta_rst"):
+        call(log=np.zeros((2, 1, runner.npar + 3)))
+    with pytest.raises(ValueError, match="log must be"):
+        call(log=np.zeros((1, 1, runner.npar + 3)), theta_rst=np.zeros((1, 3)))
+    with pytest.raises(ValueError, match="jump must be"):
+        call(jump=np.zeros(2, np.uint8))
+    with pytest.raises(ValueError, match="O must be"):
+        call(O=np.zeros((len(OUT_NAMES), 1, 9)))
+    rows = np.full(len(OUT_NAMES), -1, np.int64)
+    rows[0] = 1                                             # O has one row only
+    with pytest.raises(ValueError, match="output row"):
+        call(O=np.zeros((1, 1, 10)), o_rows=rows)
+    # the library's own checks, below the runner's: an output row beyond n_out is refused there too
+    n = runner.fn(1, 10, np.array([0, 10], np.int64).ctypes.data, 1, 0, 1, None, None, None, None, None, None,
+                  1e-3, 0.05, None, 0, None, None, None, None, rows.ctypes.data, 1)
+    assert n == -2                                          # NULL buffers: refused before any index
+    log = np.zeros((2, 1, runner.npar + 3))
+    assert call(log=log, theta_rst=np.full((1, 3), 7.0))[1] == 2
+    np.testing.assert_array_equal(log[:, 0, -3:], 7.0)      # without re-solves it logs the caller's theta_rst

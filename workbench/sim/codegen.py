@@ -209,9 +209,11 @@ CASADI_SYMBOL_EXPORT void wb_resolve_rows(long n, const double* th, double* rst,
 # address of each exogenous signal (N steps) of each scenario; P (B, NP) packed per-chunk parameters; O (NO, B, N) recorded outputs or NULL;
 # thsol (B, 3) the estimates the RST controllers were solved at; ts (3) the nominal theta; jump
 # (n_chunks) 1 where a plant jumps; with resolve != 0 the RST re-solves happen here: rst (B, NRST)
-# the RST coefficients, thrst (B, 3) the estimates they were solved at (guarded rows keep theirs),
-# log (n_chunks, B, NP + 3) or NULL: each chunk's parameter rows and thrst as it starts; orow (NO)
-# the row of O each output goes to (-1: not recorded).
+# the RST coefficients, thrst (B, 3) the estimates they were solved at (guarded rows keep theirs;
+# read-only without resolve, and needed whenever log is given), log (n_chunks, B, NP + 3) or NULL:
+# each chunk's parameter rows and thrst as it starts; orow (NO) the row of O (n_out rows) each
+# output goes to (-1: not recorded). Indices are checked on entry: an out-of-range call returns a
+# negative status (CompiledRunner raises RuntimeError), it never writes outside the buffers.
 DRIVER = r"""
 static const long WB_FIN[] = {%(fin)s};
 
@@ -252,16 +254,36 @@ static void wb_chunk_lanes(long B, long N, long k0, long k1, long g, double* S, 
   for (int l = 0; l < WB_W; l++) for (int j = 0; j < %(ns)d; j++) S[(g + l) * %(ns)d + j] = sl[j * WB_W + l];
 }
 
+/* the sizes the caller's buffers must have: ns, nx, np, no, nrst */
+CASADI_SYMBOL_EXPORT void wb_sizes(long* out)
+{ out[0] = %(ns)d; out[1] = %(nx)d; out[2] = %(np)d; out[3] = %(no)d; out[4] = WB_NRST; }
+
+/* Returns the number of chunks run, or a negative error status (nothing stepped): WB_EARGS an index
+   out of range (c0, max_chunks, bounds not nondecreasing within [0, N], an orow beyond the n_out rows
+   of O), WB_ENULL a buffer the call needs is NULL (thrst is read whenever log is given, and written
+   with rst when resolve is set), WB_ENOMEM no memory for the re-solve rows. */
+#define WB_EARGS (-1)
+#define WB_ENULL (-2)
+#define WB_ENOMEM (-3)
 CASADI_SYMBOL_EXPORT long wb_run(long B, long N, const long* bounds, long n_chunks, long c0,
                                  long max_chunks, double* S, const double* const* X, double* P,
                                  double* O, double* thsol, const double* ts, double rel,
                                  double limit, const unsigned char* jump, long resolve, double* rst,
-                                 double* thrst, double* log, long* n_resolved, const long* orow)
+                                 double* thrst, double* log, long* n_resolved, const long* orow, long n_out)
 {
   long c = c0, done = 0, nres = 0;
+  if (n_resolved) *n_resolved = 0;
+  if (B < 1 || N < 1 || n_chunks < 1 || c0 < 0 || c0 >= n_chunks || max_chunks < 1) return WB_EARGS;
+  if (!bounds || !S || !X || !P || !thsol || !ts || !jump || !orow) return WB_ENULL;
+  if ((log && !thrst) || (resolve && (!rst || !thrst))) return WB_ENULL;
+  if (bounds[0] < 0 || bounds[n_chunks] > N) return WB_EARGS;
+  for (long i = 0; i < n_chunks; i++) if (bounds[i + 1] < bounds[i]) return WB_EARGS;
+  if (O) for (int j = 0; j < %(no)d; j++) if (orow[j] < -1 || orow[j] >= n_out) return WB_EARGS;
+  for (long i = 0; i < %(nx)d * B; i++) if (!X[i]) return WB_ENULL;
+  /* verdict is written at every trigger test, with or without the re-solve here */
+  long* verdict = (long*)malloc(sizeof(long) * B);
   double* tmp = resolve ? (double*)malloc(sizeof(double) * B * (%(np)d + WB_NRST + 4)) : 0;
-  long* verdict = resolve ? (long*)malloc(sizeof(long) * B) : 0;
-  if (resolve && (!tmp || !verdict)) resolve = 0;
+  if (!verdict || (resolve && !tmp)) { free(tmp); free(verdict); return WB_ENOMEM; }
   for (;;) {
     long k0 = bounds[c], k1 = bounds[c + 1];
     if (log) for (long b = 0; b < B; b++) {
@@ -527,8 +549,10 @@ def library(F, L, offsets):
     fn = lib.wb_run
     dp, lp = ctypes.c_void_p, ctypes.c_long
     fn.argtypes = [lp, lp, dp, lp, lp, lp, dp, dp, dp, dp, dp, dp, ctypes.c_double, ctypes.c_double, dp,
-                   lp, dp, dp, dp, dp, dp]
+                   lp, dp, dp, dp, dp, dp, lp]
     fn.restype = lp
+    lib.wb_sizes.argtypes = [dp]
+    lib.wb_sizes.restype = None
     lib.wb_resolve_rows.argtypes = [lp, dp, dp, dp, dp]
     lib.wb_resolve_rows.restype = None
     lib.wb_set_blas.argtypes = [dp, dp]

@@ -140,6 +140,8 @@ def _blocks_of(P):
 
 _BLAS = {}
 _CHECKED = {}
+# wb_run's error statuses (codegen.DRIVER)
+_STATUS = {-1: "an index out of range", -2: "a buffer it needs is NULL", -3: "out of memory"}
 
 
 def numpy_blas():
@@ -262,20 +264,31 @@ class CompiledRunner:
             raise ValueError("th_solved must be a C-contiguous float array (updated in place)")
         resolve = self.resolve and cur is not None and theta_rst is not None
         rst = np.ascontiguousarray(np.concatenate(cur, axis=1)) if resolve else None
-        if resolve and not (theta_rst.flags.c_contiguous and theta_rst.dtype == float):
+        # theta_rst is read by the library whenever it logs (each chunk's row), written only when it
+        # re-solves: it goes to the call in both cases
+        if theta_rst is not None and not (theta_rst.flags.c_contiguous and theta_rst.dtype == float):
             raise ValueError("theta_rst must be a C-contiguous float array (updated in place)")
+        if log is not None and theta_rst is None:
+            raise ValueError("log needs theta_rst (each logged chunk records the estimates its RST was solved at)")
         if resolve and not P["_rows"].flags.writeable:
             P["_rows"] = P["_rows"].copy()
         ts = np.asarray(L.theta_s, float)
         nres = ctypes.c_long(0)
         if o_rows is None:
             o_rows = np.arange(len(OUT_NAMES), dtype=np.int64)
+        o_rows = np.ascontiguousarray(o_rows, dtype=np.int64)
+        bounds = np.ascontiguousarray(bounds, dtype=np.int64)
+        self._check_buffers(B, N, S, X, P["_rows"], O, ths, bounds, jump, rst, theta_rst, log, o_rows)
         ptr = lambda a: None if a is None else a.ctypes.data_as(ctypes.c_void_p)          # noqa: E731
         n = self.fn(B, N, ptr(bounds), len(bounds) - 1, c, max_chunks, ptr(S), ptr(X), ptr(P["_rows"]),
                     ptr(O), ptr(ths), ptr(ts), float(L.settings.rst_rel_change),
                     float(L.settings.diverge_limit_m), ptr(jump), int(resolve), ptr(rst),
-                    ptr(theta_rst) if resolve else None, ptr(log), ctypes.byref(nres),
-                    ptr(np.ascontiguousarray(o_rows, dtype=np.int64)))
+                    ptr(theta_rst), ptr(log), ctypes.byref(nres), ptr(o_rows),
+                    0 if O is None else O.shape[0])
+        if n < 0:
+            raise RuntimeError(f"compiled simulator library refused the call (status {n}: "
+                               f"{_STATUS.get(n, 'unknown')}; chunk {c} of {len(bounds) - 1}, batch of {B}, "
+                               f"{N} steps); nothing was stepped")
         s_next, i = {}, 0
         for k in self.keys:
             m = L.sizes[k]
@@ -289,6 +302,35 @@ class CompiledRunner:
             Pn = unpack_params_batch(P["_rows"], L.sizes["xp"])
             update = (cur, _blocks_of(Pn), Pn)
         return s_next, int(n), update
+
+    def _check_buffers(self, B, N, S, X, rows, O, ths, bounds, jump, rst, theta_rst, log, o_rows):
+        """Every buffer the library indexes has the shape and layout it indexes it with (the C
+        driver checks the indices it is given, not the lengths of the arrays behind them)."""
+        sz = (ctypes.c_long * 5)()
+        self.lib.wb_sizes(sz)
+        ns, nx, npar, no, nrst = list(sz)
+        nc = len(bounds) - 1
+        want = [("S", S, (B, ns), float), ("X", X, (nx, B), np.uintp), ("P rows", rows, (B, npar), float),
+                ("th_solved", ths, (B, 3), float), ("bounds", bounds, (nc + 1,), np.int64),
+                ("o_rows", o_rows, (no,), np.int64)]
+        if O is not None:
+            want.append(("O", O, (O.shape[0], B, N), float))
+        if rst is not None:
+            want.append(("RST coefficients", rst, (B, nrst), float))
+        if theta_rst is not None:
+            want.append(("theta_rst", theta_rst, (B, 3), float))
+        if log is not None:
+            want.append(("log", log, (nc, B, npar + 3), float))
+        for name, a, shape, dt in want:
+            if a.shape != shape or a.dtype != dt or not a.flags.c_contiguous:
+                raise ValueError(f"compiled runner: {name} must be a C-contiguous {np.dtype(dt).name} array of "
+                                 f"shape {shape}, got {a.dtype.name} {a.shape}")
+        if jump.dtype != np.uint8 or jump.ndim != 1 or jump.shape[0] < nc + 1 or not jump.flags.c_contiguous:
+            raise ValueError(f"compiled runner: jump must be a C-contiguous uint8 array of at least {nc + 1} "
+                             f"entries, got {jump.dtype.name} {jump.shape}")
+        if int(bounds[-1]) > N or (O is not None and np.any(o_rows >= O.shape[0])):
+            raise ValueError(f"compiled runner: bounds end at {int(bounds[-1])} > N = {N}, or an output row "
+                             "is beyond O")
 
     def schedule_from_log(self, log, n_chunks):
         """``(params, theta_rst, guard)`` lists of the first ``n_chunks`` chunks of a run's ``log``
