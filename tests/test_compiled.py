@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from workbench.design.model import load
-from workbench.design.scenarios import JumpSpec
+from workbench.design.scenarios import JumpSpec, TruthComponent, TruthSpec
 from workbench.design.tuning import tuning_spec
 from workbench.sim import Scenario, simulate_batch
 from workbench.sim import codegen, engine
@@ -376,3 +376,26 @@ def test_out_of_range_calls_are_refused_not_crashed():
     log = np.zeros((2, 1, runner.npar + 3))
     assert call(log=log, theta_rst=np.full((1, 3), 7.0))[1] == 2
     np.testing.assert_array_equal(log[:, 0, -3:], 7.0)      # without re-solves it logs the caller's theta_rst
+
+
+@needs_cc
+def test_compiled_runs_a_batch_of_truth_plants_with_the_library_re_solving():
+    """Regression: the re-solve self-check (run once per library, on 6 estimates of its own) built its
+    parameter rows through the loop's plant discretization, which holds the batch's truth plants
+    (one per scenario): a batch of truth plants of any other size than 6 failed with a numpy
+    broadcasting error (the truth Monte Carlo of synthesize's validation, 8 draws). Two random
+    truth plants of order 2 on the paper design (no rst_max_step: the library re-solves), 1.5 s
+    (one of them switches to MRAC at 1.0 s), against numpy to 1e-11 as `jump` (measured 1.5e-12
+    at 2.5 s: the estimator converges on a plant that is not in its model set, a little more
+    sensitive to rounding than fig14 itself)."""
+    base = _named()[2].with_(duration_s=1.5, metric_window_s=None)
+    scs = [base.with_(truth=TruthSpec((TruthComponent(kind="random", delta_scale=0.5, order=2, seed=s),),
+                                      name=f"random-{s}")) for s in (3, 4)]
+    ref = simulate_batch(D, scs, K, mode="hybrid", backend="numpy")
+    comp = simulate_batch(D, scs, K, mode="hybrid", backend="compiled")
+    assert ref[1].metrics["switch_times_s"]                             # the MRAC and its re-solves ran
+    for r, c in zip(ref, comp):
+        assert r.status == c.status == "ok"
+        assert c.metrics["switch_times_s"] == r.metrics["switch_times_s"]
+        worst, per = _rel(c, r)
+        assert worst <= 1e-11, (worst, per)

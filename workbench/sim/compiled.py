@@ -190,7 +190,11 @@ def resolve_selfcheck(L, lib):
         for a, a0 in ((R, R0), (S, S0), (T, T0)):
             a[~ok] = a0[0]
         blk = tuple(tuple(np.array(a, copy=True) for a in b) for b in rst_blocks(R, S, T, L.h))
-        P = L.params(np.tile(th0, (len(sel), 1)), blk, ok)
+        # the plant rows are not the re-solve's (both sides keep them): placeholders of the loop's
+        # plant order, since L's truth plants are per scenario of the batch and these rows are not
+        nxp = L.sizes["xp"]
+        plant_d = (np.zeros((len(sel), nxp, nxp)), np.zeros((len(sel), nxp, 1)))
+        P = L.params(np.tile(th0, (len(sel), 1)), blk, ok, plant_d=plant_d)
         ref = pack_params_batch(P, len(sel))
         got = ref.copy()
         for k in ("g1", "P1", "G1", "C1", "P2", "G2", "C2", "D2"):
