@@ -270,6 +270,13 @@ def _k_step(Ps, nmeas, ncon, synthesize, synth_options, fallback, gamma_bound, w
 def _warm_k_options(syn, synthesize, synth_options):
     """``{omega0, realizations}`` of a verified ``hinfsyn_lmi`` result, for the next K step."""
     prec = getattr(syn, "preconditioning", None) or {}
+    # A Riccati-started result (stage 2 alone at the bisection's level) is not warm-started:
+    # the default realization order then costs one solve per realization that fails, while
+    # the previous realization's omega0 can be one in which the fixed-level LMI of the
+    # scaled plant fails and the warm call drops into the stage-1 pass and its escalations
+    # (S&P p325, K step 1: 193 s CPU for gamma 1.148 instead of 3.2 s for 1.042).
+    if getattr(getattr(syn, "solver_stats", None), "stage1_status", None) == "riccati":
+        return None
     if (synthesize is not hinfsyn_lmi or not getattr(syn, "ok", False) or "omega0" in synth_options
             or "realizations" in synth_options or "realization" not in prec or "omega0" not in prec):
         return None

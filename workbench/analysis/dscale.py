@@ -426,8 +426,8 @@ def d_step(N, res, bs, *, fit_order=None, fit_tol=0.01, max_fit_order=4, warm=No
     from the per-block weighted magnitude fits (:func:`fit_dscale`, weights
     :func:`_sensitivity_weights`), from the order-(n−1) result with an added pole-zero
     pair, and from the previous D step's fits, and refined jointly
-    (:func:`_joint_refine`).  With automatic order: the smallest ``n`` whose
-    fit error ``max_ω (σ̄(D_fit N D_fit^{-1}) − μ̄(ω)) / μ̄_peak ≤ fit_tol``,
+    (:func:`_joint_refine`).  With automatic order: the smallest ``n`` (not below the
+    ``warm`` fits' order) whose fit error ``max_ω (σ̄(D_fit N D_fit^{-1}) − μ̄(ω)) / μ̄_peak ≤ fit_tol``,
     else the order with the smallest error.
 
     Parameters
@@ -443,7 +443,8 @@ def d_step(N, res, bs, *, fit_order=None, fit_tol=0.01, max_fit_order=4, warm=No
     fit_tol : float
         Fit tolerance as a fraction of the μ peak.
     warm : sequence of DScaleFit, optional
-        The previous D step's fits, tried as a start when their order matches.
+        The previous D step's fits, tried as a start when their order matches; with automatic
+        order the search then starts at their (highest) order instead of 0.
     root_range : float
         Poles and zeros stay within ``[ω_min / root_range, ω_max · root_range]``.
 
@@ -464,6 +465,11 @@ def d_step(N, res, bs, *, fit_order=None, fit_tol=0.01, max_fit_order=4, warm=No
     wts = _sensitivity_weights(Ms, d, mu_up, peak, Prow, Pcol)
     lo, hi = _root_bounds(omega, root_range)
     orders = [int(fit_order)] if fit_order is not None else list(range(0, int(max_fit_order) + 1))
+    if fit_order is None and warm is not None and all(f is not None for f in warm[:m1]):
+        # From the previous D step's order up: the scales move little between D-K steps, and each
+        # lower order refitted costs as much as the one kept (S&P p325: five orders, 20-30 s CPU
+        # per D step, where the previous order 4 is the one that ends up kept).
+        orders = [n for n in orders if n >= min(int(max(f.order for f in warm[:m1])), orders[-1])]
     best = None
     prev = None
     for n in orders:

@@ -312,14 +312,14 @@ def hinfsyn_lmi(P, nmeas, ncon, options: HinfOptions | None = None, **kw) -> Hin
             # coordinates (frequency scale) and the remaining realizations may
             # reach a lower gamma (Skogestad's p325 plant: 1.466 at the automatic
             # omega0, 1.189 at 100 omega0, Riccati 1.180); the best verified wins.
-            if verified and not min(verified, key=lambda r: r.gamma).solver_stats.get("stage1_bound_active"):
+            if verified and not _limited(min(verified, key=lambda r: r.gamma), brackets, opts):
                 break
         if verified:
             break
 
     # 2. A looser compactness bound while the bound limits the best verified result.
     if verified and opts.escalate and opts.bound is None:
-        verified += _escalated(P, nmeas, ncon, opts, verified, attempts)
+        verified += _escalated(P, nmeas, ncon, opts, verified, attempts, brackets)
 
     # 3. The eps-regularized Riccati route for singular plants.
     reg = _regularized(P, pl, pl0, nmeas, ncon, opts, verified, attempts, t0)
@@ -449,7 +449,21 @@ def riccati_start_level(pl_s):
     return br if br.ok else None
 
 
-def _escalated(P, nmeas, ncon, opts, verified, attempts):
+def _limited(res, brackets, opts) -> bool:
+    """The compactness bound may have kept ``res`` above the optimum: its stage 1 (or, when
+    Riccati-started, its stage 2's X, Y) was at the bound - unless a Riccati bisection already
+    certifies that ``res.gamma`` is within the back-off of the optimum, where a looser bound or
+    another realization cannot gain more than the back-off gives away (S&P p325's D-scaled
+    plant: the near-integrator of W_p keeps tr X at the bound, and the realizations and
+    escalated bounds tried after the verified 1.0417, certified >= 1.0368, cost 188 s CPU and
+    found nothing lower)."""
+    if not res.solver_stats.get("stage1_bound_active"):
+        return False
+    lows = [b.lower for b in (brackets or {}).values() if b is not None and b.lower <= res.gamma * (1 + 1e-6)]
+    return not (lows and res.gamma <= opts.backoff * max(lows))
+
+
+def _escalated(P, nmeas, ncon, opts, verified, attempts, brackets=None):
     """Re-solves in the best verified coordinates at the looser bounds of ESCALATED_BOUNDS.
 
     Singular problems: the infimum is approached only as X, Y (and the
@@ -464,7 +478,7 @@ def _escalated(P, nmeas, ncon, opts, verified, attempts):
         cur = min(verified + found, key=lambda r: r.gamma)
         # A verified gamma below gamma_opt shows the same thing: a better
         # controller exists outside the bounded feasible set of stage 1.
-        limited = (cur.solver_stats.get("stage1_bound_active")
+        limited = (_limited(cur, brackets, opts)
                    or cur.gamma < cur.gamma_solver_min * (1.0 - 1e-3))
         if not limited:
             break
