@@ -77,7 +77,7 @@ def test_pipeline_is_deterministic(design):
 
     def rep():
         r = to_jsonable(run(design, riccati=False, analysis=True, validate=False).report())
-        for k in ("timings_s", "solve_time_s", "analysis_time_s", "solver_stats"):
+        for k in ("timings_s", "solve_time_s", "analysis_time_s", "discrete_solve_time_s", "solver_stats"):
             r.pop(k, None)
         return json.dumps(r, sort_keys=True)
 

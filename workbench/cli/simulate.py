@@ -112,11 +112,16 @@ def load_controller(path):
     return control.ss(A, B, C, D, dt) if dt else control.ss(A, B, C, D)
 
 
+def run(design, **kw):
+    """:func:`workbench.pipeline.run`, imported on the first call (see ``_lazy``)."""
+    return _lazy("workbench.pipeline").run(design, **kw)
+
+
 def _synthesize(design):
     """Lazy synthesis through the same pipeline as ``workbench.synthesize``:
     the verified, reduced, discretized controller, stored in the user's cache."""
     try:
-        res = _lazy("workbench.pipeline").run(design, riccati=False, analysis=False, validate=False)
+        res = run(design, riccati=False, analysis=False, validate=False)
     except Exception as exc:  # noqa: BLE001 - any synthesis failure -> fallback, reported
         return None, f"synthesis failed: {type(exc).__name__}: {exc}"
     if not res.ok:

@@ -324,8 +324,19 @@ def parrott_lower_bound(P, nmeas, ncon, omega=None):
     A, B, C, D = ss_data(P)
     nz, nw = C.shape[0] - nmeas, B.shape[1] - ncon
     w = default_grid(P, 200) if omega is None else np.asarray(omega, float).ravel()
-    F = frequency_response(P, w)
-    mats = [(F[k], float(w[k])) for k in range(len(w))] + [(D.astype(complex), np.inf)]
+    try:
+        F = frequency_response(P, w)
+        mats = [(F[k], float(w[k])) for k in range(len(w))]
+    except np.linalg.LinAlgError:
+        # a grid point on a pole (e.g. omega = 0 of a plant whose origin pole is a few ulps off
+        # zero): evaluate point by point and leave such points out, which can only lower the bound
+        mats = []
+        for wk in w:
+            try:
+                mats.append((frequency_response(P, [wk])[0], float(wk)))
+            except np.linalg.LinAlgError:
+                continue
+    mats = [(M, wk) for M, wk in mats if np.all(np.isfinite(M))] + [(D.astype(complex), np.inf)]
     best, where = 0.0, np.nan
     for M, wk in mats:
         P11, P12, P21 = M[:nz, :nw], M[:nz, nw:], M[nz:, :nw]
