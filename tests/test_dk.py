@@ -181,25 +181,32 @@ def test_dk_report_turns_an_error_into_a_status():
 # ---------------------------------------------------------------------------
 @pytest.mark.slow
 def test_dk_iteration_skogestad_lmi():
-    """D-K with LMI K steps on S&P p.325: μ from 1.19 (H∞ design) to ≤ 1.04.
+    """D-K with LMI K steps on S&P p.325 reaches 1.01 x the published μ = 1.02, every K step LMI.
 
-    Measured (benchmarks/results/mu.md): 1.1885, 1.0286, 1.0225, 1.0163 over the
-    first four K steps; dkpy 0.1.9 DkIterAutoOrder reaches 1.036 and S&P (2006,
-    §8.12.4) report 1.02 after three iterations.  The bound 1.04 is dkpy's
-    result plus 0.4 %: each LMI K step backs off 1 % from γ_opt for a
-    well-conditioned controller, and the realization the LMI is solved in can
-    differ between platforms, so the margin to the measured 1.016 (2.3 %)
-    absorbs that; a D-K that stalls after the first D step (1.029) still passes,
-    one that does not improve on the H∞ design (1.19), or does no better than
-    the earlier version of this iteration (1.0457 with Riccati K steps), fails.
+    S&P (2006, §8.12.4) report μ = 1.02 after three iterations; dkpy 0.1.9 DkIterAutoOrder
+    reaches 1.036 in three (benchmarks/results/dk.md). Measured here: 1.1885, 1.0401, 1.0302,
+    1.022 over four K steps (~45 s CPU). The bound 1.01 x 1.02 = 1.0302 is the issue's target;
+    the margin to the measured 1.022 (0.8 %) absorbs platform differences in the LMI solves
+    (each K step backs off 1 % from the Riccati level). A D-K that stalls after the first D
+    step (1.040), or whose K steps drop into the SB10AD fallback, fails. Each K is checked
+    here on the unscaled loop: closed-loop poles from the state-space data with numpy, and μ
+    recomputed on that closed loop.
     """
     from workbench.problems.examples import skogestad_p325
     P, _ = skogestad_p325()
-    res = dk_iteration(P, 2, 2, [(1, 1), (1, 1), (2, 2)], omega=np.logspace(-3, 3, 61), max_iter=4)
+    blocks = [(1, 1), (1, 1), (2, 2)]
+    om = np.logspace(-3, 3, 61)
+    res = dk_iteration(P, 2, 2, blocks, omega=om, max_iter=4)
     assert res.ok, res.reason
     assert res.iterations[0].mu_peak > 1.15
-    assert all(it.verified and it.mu_peak >= it.mu_peak_lower * (1 - 1e-9) for it in res.iterations)
-    assert res.mu_peak <= 1.04
+    for it in res.iterations:
+        assert it.k_step == "hinfsyn_lmi", it.k_step
+        assert it.verified and it.mu_peak >= it.mu_peak_lower * (1 - 1e-9)
+        poles, _ = _independent_closed_loop_check(P, it.K, 2, 2)
+        assert np.max(poles.real) < 0
+        r = mu_bounds(lft_lower(P, it.K, 2, 2), blocks, om, adaptive=False)
+        assert np.isclose(r.peak_upper, it.mu_peak, rtol=1e-6)
+    assert res.mu_peak <= 1.01 * 1.02
     assert res.mu_peak >= res.mu_peak_lower * (1 - 1e-9)
 
 
