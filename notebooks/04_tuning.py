@@ -43,13 +43,15 @@ SMALL = os.environ.get("WORKBENCH_NB_SIZE", "full") == "small"
 # kernel's working folder (the repository or notebooks/) in Jupyter, where __file__ is not defined
 HERE = Path(__file__).resolve().parent if "__file__" in globals() else Path.cwd()
 ROOT = HERE if (HERE / "designs").exists() else HERE.parent
-size = dict(train=4, validate=4, candidates=4, duration_s=2.0) if SMALL else dict(train=32, validate=64, candidates=24, duration_s=12.0)
+size = (dict(train=4, validate=4, candidates=4, duration_s=2.0, refine_rounds=1) if SMALL else
+        dict(train=32, validate=64, candidates=24, duration_s=12.0, refine_rounds=4))
 TUNING = f"""
 [tuning]
 seed = 1
 train = {size['train']}
 validate = {size['validate']}
 candidates = {size['candidates']}
+refine_rounds = {size['refine_rounds']}
 duration_s = {size['duration_s']}
 jump_time_s = [0.5, {size['duration_s'] - 1.0}]
 """

@@ -148,7 +148,9 @@ def test_tuning_keys_and_outside_scenarios(design):
 def _small_design(tmp_path, design_path):
     p = tmp_path / "d.toml"
     p.write_text(design_path.read_text() + "\n[tuning]\ncandidates = 2\nfinalists = 1\nfinalist_train = 1\n"
-                 "duration_s = 2.0\njump_time_s = [0.5, 1.0]\nt_p_s = [0.1, 0.5]\noutside_share = 0.5\n")
+                 "duration_s = 2.0\njump_time_s = [0.5, 1.0]\nt_p_s = [0.1, 0.5]\noutside_share = 0.5\n"
+                 # one compass round: the real simulator through the refine stage, at a quarter of its cost
+                 "refine_rounds = 1\n")
     return p
 
 

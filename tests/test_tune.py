@@ -603,7 +603,8 @@ def _count(db):
 
 
 def _kill_and_resume(tmp_path, design_path, scheduler, min_done):
-    d = _write_design(tmp_path, design_path)
+    # one compass round (the refine stage resumes like every phase; four rounds add ~450 sleeping tasks)
+    d = _write_design(tmp_path, design_path, "refine_rounds = 1\n")
     runner = _runner(tmp_path, 0.05)
     out = tmp_path / "job"
     args = [PY, str(runner), str(d), "--out", str(out), "--scheduler", scheduler, *SMALL, "--no-plots",
