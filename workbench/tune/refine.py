@@ -17,7 +17,8 @@ coordinate
 is evaluated on the selection scenarios; the best neighbour that lowers the
 mean cost (with no more runs at the cost cap than the paper's point) becomes
 the new point, else every step is halved. The search stops after
-``rounds`` rounds or when every step has been halved ``max_halvings`` times.
+``rounds`` rounds or when no neighbour at the finest step (the initial one
+halved ``max_halvings`` times) lowers the cost.
 
 Every neighbour is kept inside the tuning box and the hysteresis order
 (e1 < e2 / E2_MIN_RATIO, Fig. 10(b)), t_p on the step grid and at or above
@@ -177,7 +178,8 @@ def compass_search(start: Candidate, start_cost: tuple, evaluate, make_neighbour
     rounds : int
         Rounds at most (each evaluates up to 8 neighbours).
     max_halvings : int
-        Stop when the steps have been halved this many times without a move.
+        Stop at the halving that would make ``max_halvings + 1`` in all (the
+        finest step tried is the initial one / 2**max_halvings).
     cap_limit : int, optional
         A neighbour with more runs at the cost cap than this is never accepted
         (the job passes the paper's count, as the finalist selection does).
