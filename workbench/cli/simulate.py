@@ -163,8 +163,8 @@ def build_parser() -> argparse.ArgumentParser:
     what.add_argument("--scenario", help="a named scenario of the design ([scenarios.NAME])")
     what.add_argument("--monte-carlo", type=int, metavar="N",
                       help="N scenarios drawn from the design's [tuning] box, run batched")
-    # issue 14: --worst-case-delta K_SCALE (workbench.cli.worst_case runs it): the options of its
-    # add_arguments, defined here so that the module's import is paid only by the runs that use it
+    # issue 14: --worst-case-delta K_SCALE (workbench.cli.worst_case runs it), defined here so that
+    # that module's import is paid only by the runs that use it
     what.add_argument("--worst-case-delta", type=float, metavar="K_SCALE", default=None,
                       help="simulate the H-inf loop with the mu worst-case Delta scaled to K_SCALE x the "
                            "robust-stability margin and report whether it stays bounded (no --scenario needed)")

@@ -25,34 +25,14 @@ import io
 import json
 from pathlib import Path
 
-import control
 import numpy as np
 
-from workbench.artefacts import atomic_write_bytes
+from workbench.artefacts import atomic_write_bytes, statespace_from_dict
 from workbench.cli.cache import controller_path
 from workbench.cli.common import EXIT_DESIGN, EXIT_FAILURE, EXIT_OK, report_error
 from workbench.validation import worst_case_run
 
-__all__ = ["add_arguments", "analysis_controller", "run"]
-
-
-def add_arguments(what, ap) -> None:
-    """The options of the worst-case run: ``--worst-case-delta`` in ``simulate``'s group of
-    what to run (``what``, beside ``--scenario``), the rest on its parser ``ap``."""
-    what.add_argument("--worst-case-delta", type=float, metavar="K_SCALE", default=None,
-                    help="simulate the H-inf loop with the mu worst-case Delta scaled to K_SCALE x the "
-                         "robust-stability margin and report whether it stays bounded (no --scenario needed)")
-    ap.add_argument("--worst-case-continuous", action="store_true",
-                    help="with --worst-case-delta: simulate the continuous (reduced) controller at 1e-5 s "
-                         "instead of the implemented discrete one")
-
-
-def _ss(entry) -> control.StateSpace:
-    A, B, C, D = (np.atleast_2d(np.asarray(entry[k], float)) for k in ("A", "B", "C", "D"))
-    dt = entry.get("dt", 0) or 0
-    if A.size == 0:
-        A = np.zeros((0, 0))
-    return control.ss(A, B, C, D, dt) if dt else control.ss(A, B, C, D)
+__all__ = ["analysis_controller", "run"]
 
 
 def analysis_controller(controller_arg, design, K):
@@ -70,7 +50,7 @@ def analysis_controller(controller_arg, design, K):
         d = {}
     for key in ("reduced", "full"):
         if isinstance(d.get(key), dict) and not (d[key].get("dt") or 0):
-            return _ss(d[key])
+            return statespace_from_dict(d[key])   # written by synthesize (statespace_to_dict)
     raise ValueError(f"--worst-case-delta: the mu analysis needs the continuous controller, and {path} holds "
                      "no 'reduced' or 'full' entry (give a synthesize output folder with --controller)")
 
