@@ -83,12 +83,12 @@ from workbench.errors import (OPTIMAL, SOLUTION_PRESENT, SOLVER_ERROR, UNSTABLE,
 from workbench.lti.balance import shifted_balancing
 from workbench.lti.norms import hinf_norm, is_stable, lft_lower, ss_data
 from workbench.synthesis.implement import sampled_data_check
-from workbench.synthesis.lmi_projected import solver_options
+from workbench.synthesis.lmi_projected import stage1, stage2
 from workbench.synthesis.partition import PartitionedPlant, partition_plant
 from workbench.synthesis.precondition import controller_for_plant, precondition_plant
 from workbench.synthesis.projection import PROJECTION_TOL, central_solution, kernel_basis
 from workbench.synthesis.result import VERIFY_NORM_RTOL
-from workbench.synthesis.sdp import BETAS, BOUNDS, map_status, record, solve
+from workbench.synthesis.sdp import BETAS, BOUNDS, map_status, record
 
 __all__ = ["EXOGENOUS_METHODS", "SampledPlant", "DiscreteHinfResult", "sampled_plant", "projected_lmis",
            "sgc_lmi", "reconstruct", "delta_form", "hinfsyn_discrete", "hinfsyn_sampled"]
@@ -347,43 +347,11 @@ def reconstruct(pl: PartitionedPlant, X, Y, Ah, Bh, Ch, Dh):
 # Stages
 # ---------------------------------------------------------------------------
 
-def _stage1(pl, T, bound, eps, solver, verbose, options):
-    import cvxpy as cp  # heavy import, only when an SDP is built
-    n = pl.A.shape[0]
-    X = cp.Variable((n, n), symmetric=True, name="X")
-    Y = cp.Variable((n, n), symmetric=True, name="Y")
-    g = cp.Variable(name="gamma")
-    In = np.eye(n)
-    Pm = cp.bmat([[X, In], [In, Y]])
-    cons = projected_lmis(pl, T, g, X, Y, eps) + [0.5 * (Pm + Pm.T) >> eps * np.eye(2 * n),
-                                                 cp.trace(X) <= n * bound, cp.trace(Y) <= n * bound]
-    prob = cp.Problem(cp.Minimize(g), cons)
-    st, err, t, it = solve(prob, solver, verbose, solver_options(solver, options))
-    if map_status(st) not in SOLUTION_PRESENT or g.value is None or X.value is None:
-        return None, st, err, t, it
-    Xv, Yv = np.array(X.value), np.array(Y.value)
-    active = bool(np.trace(Xv) > 0.95 * n * bound or np.trace(Yv) > 0.95 * n * bound)
-    return (float(g.value), Xv, Yv, active), st, err, t, it
-
-
-def _stage2(pl, T, gb, gopt, beta, cap, xy1, eps, solver, verbose, options):
-    import cvxpy as cp  # heavy import, only when an SDP is built
-    n = pl.A.shape[0]
-    X = cp.Variable((n, n), symmetric=True, name="X")
-    Y = cp.Variable((n, n), symmetric=True, name="Y")
-    g2 = cp.Variable(name="gamma2")
-    In = np.eye(n)
-    Pb = cp.bmat([[X, beta * In], [beta * In, Y]])
-    cons = projected_lmis(pl, T, g2, X, Y, eps) + [g2 <= gb, 0.5 * (Pb + Pb.T) >> eps * np.eye(2 * n),
-                                                  cp.trace(X) <= n * cap, cp.trace(Y) <= n * cap]
-    # the small size penalty keeps X, Y (hence the controller) from drifting large, as in
-    # the continuous stage 2 (workbench.synthesis.lmi_projected.stage2)
-    obj = cp.Minimize(g2 / gopt + 1e-3 * (cp.trace(X) + cp.trace(Y)) / (n * max(xy1, 1e-12)))
-    prob = cp.Problem(obj, cons)
-    st, err, t, it = solve(prob, solver, verbose, solver_options(solver, options))
-    if map_status(st) not in SOLUTION_PRESENT or X.value is None or g2.value is None:
-        return None, st, err, t, it
-    return (np.array(X.value), np.array(Y.value)), st, err, t, it
+def _lmis(T):
+    """The discrete projected LMIs at sample time ``T`` in the ``lmis(pl, gamma, X, Y, eps)``
+    form the stages of :mod:`workbench.synthesis.lmi_projected` take: the two stages and their
+    size penalty are the continuous ones, only the LMIs differ."""
+    return lambda pl, gamma, X, Y, eps: projected_lmis(pl, T, gamma, X, Y, eps)
 
 
 def _controller_variables(pl, T, X, Y, gamma):
@@ -501,22 +469,22 @@ def hinfsyn_sampled(sp: SampledPlant, nmeas, ncon, *, P=None, backoff=1.01, solv
     s1 = st = err = None
     bounds = ([bound] + [x for x in BOUNDS if x < bound]) if bound is not None else list(BOUNDS)
     for b in bounds:
-        s1, st, err, t, it = _stage1(pl_s, Tt, b, eps, solver, verbose, options)
+        s1, st, err, t, it = stage1(pl_s, b, eps, solver, verbose, options, lmis=_lmis(Tt))
         record(stats, f"stage1_bound{b:g}", t, it, st)
         if s1 is not None:
             stats["stage1_bound"] = b
             break
     if s1 is None:
         return fail(map_status(st), f"stage 1 of the discrete LMIs failed ({st}){': ' + err if err else ''}")
-    gopt, X1, Y1, active = s1
+    gopt, (X1, Y1), active = s1
     stats["stage1_bound_active"] = active
     gb = backoff * gopt
     n = pl_s.A.shape[0]
     xy1 = (np.trace(X1) + np.trace(Y1)) / n
     found = None
     for beta in BETAS:
-        out2, st2, err2, t2, it2 = _stage2(pl_s, Tt, gb, gopt, beta, stats["stage1_bound"], xy1, eps, solver,
-                                           verbose, options)
+        out2, st2, err2, t2, it2 = stage2(pl_s, gb, gopt, beta, stats["stage1_bound"], xy1, eps, solver,
+                                          verbose, options, lmis=_lmis(Tt))
         record(stats, f"stage2_beta{beta:g}", t2, it2, st2)
         if out2 is None:
             continue

@@ -79,8 +79,11 @@ def solver_options(solver, options):
     return opts
 
 
-def stage1(pl_s, bound, eps, solver, verbose, options):
-    """Minimize gamma subject to the projected LMIs and tr X, tr Y <= n bound."""
+def stage1(pl_s, bound, eps, solver, verbose, options, lmis=projected_lmis):
+    """Minimize gamma subject to the projected LMIs and tr X, tr Y <= n bound.
+
+    ``lmis(pl, gamma, X, Y, eps)`` gives the projected LMIs (default the continuous
+    ones; :mod:`workbench.synthesis.discrete` passes its discrete ones)."""
     import cvxpy as cp
     n = pl_s.A.shape[0]
     X = cp.Variable((n, n), symmetric=True, name="X")
@@ -88,7 +91,7 @@ def stage1(pl_s, bound, eps, solver, verbose, options):
     g = cp.Variable(name="gamma")
     In = np.eye(n)
     Pm = cp.bmat([[X, In], [In, Y]])
-    cons = projected_lmis(pl_s, g, X, Y, eps) + [
+    cons = lmis(pl_s, g, X, Y, eps) + [
         0.5 * (Pm + Pm.T) >> eps * np.eye(2 * n), cp.trace(X) <= n * bound, cp.trace(Y) <= n * bound]
     prob = cp.Problem(cp.Minimize(g), cons)
     st, err, t, it = solve(prob, solver, verbose, solver_options(solver, options))
@@ -99,8 +102,8 @@ def stage1(pl_s, bound, eps, solver, verbose, options):
     return (float(g.value), (Xv, Yv), active), st, err, t, it
 
 
-def stage2(pl_s, gb, gopt, beta, size_cap, xy1, eps, solver, verbose, options):
-    """Back-off stage on the projected LMIs: the X, Y of the controller.
+def stage2(pl_s, gb, gopt, beta, size_cap, xy1, eps, solver, verbose, options, lmis=projected_lmis):
+    """Back-off stage on the projected LMIs (``lmis`` as in :func:`stage1`): the X, Y of the controller.
 
     minimize  g2/gopt + w_s (tr X + tr Y)/(n xy1)
     s.t.      projected LMIs(g2), g2 <= gb, [[X, beta I], [beta I, Y]] >= 0,
@@ -113,7 +116,7 @@ def stage2(pl_s, gb, gopt, beta, size_cap, xy1, eps, solver, verbose, options):
     g2 = cp.Variable(name="gamma2")
     In = np.eye(n)
     Pb = cp.bmat([[X, beta * In], [beta * In, Y]])
-    cons = projected_lmis(pl_s, g2, X, Y, eps) + [
+    cons = lmis(pl_s, g2, X, Y, eps) + [
         g2 <= gb, 0.5 * (Pb + Pb.T) >> eps * np.eye(2 * n), cp.trace(X) <= n * size_cap,
         cp.trace(Y) <= n * size_cap]
     obj = cp.Minimize(g2 / gopt + 1e-3 * (cp.trace(X) + cp.trace(Y)) / (n * max(xy1, 1e-12)))
