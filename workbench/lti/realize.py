@@ -255,7 +255,9 @@ def realize(spec: TFSpec, name: str | None = None, inputs=None, outputs=None) ->
         A, B, C, D = m
         w = np.logspace(-6, 8, 400)
         if A.shape[0]:
-            h = np.array([(C @ np.linalg.solve(1j * wi * np.eye(A.shape[0]) - A, B) + D)[0, 0] for wi in w])
+            # all 400 frequencies in one stacked solve (the same LAPACK solve per frequency)
+            M = 1j * w[:, None, None] * np.eye(A.shape[0]) - A
+            h = (C @ np.linalg.solve(M, np.broadcast_to(B, (len(w),) + B.shape)) + D)[:, 0, 0]
         else:
             h = np.full(w.shape, D[0, 0])
         g = float(np.max(np.abs(h)))

@@ -100,8 +100,9 @@ def simulate_batch(design, scenarios, controller=None, mode=None, bumpless=None,
     scs = list(scenarios)
     mode = mode or scs[0].mode
     bumpless = scs[0].bumpless if bumpless is None else bumpless
+    # the per-chunk RST schedule is for replaying models (tune.relaxed), not for a result
     r = run_batch(design, scs, controller, mode=mode, bumpless=bumpless, settings=settings, backend=backend,
-                  jit=jit)
+                  jit=jit, schedule=False)
     L = r["loop"]
     res = []
     for b, sc in enumerate(scs):
