@@ -37,10 +37,33 @@ NOTES = "<!-- notes: hand-written, kept by bench_sim.py -->"
 END_NOTES = "<!-- end of notes -->"
 
 
-def timed(fn):
-    c0, w0 = time.process_time(), time.perf_counter()
-    out = fn()
-    return out, time.process_time() - c0, time.perf_counter() - w0
+def timed(fn, repeat=1):
+    """``(result, CPU s, wall s)`` of ``fn()``: the best CPU of ``repeat`` calls (a shared machine
+    only ever adds time, so the minimum is the least disturbed measurement)."""
+    best = None
+    for _ in range(repeat):
+        c0, w0 = time.process_time(), time.perf_counter()
+        out = fn()
+        m = (out, time.process_time() - c0, time.perf_counter() - w0)
+        best = m if best is None or m[1] < best[1] else best
+    return best
+
+
+def after_control(argv):
+    """Print (JSON) the CPU seconds of ``import control`` and of the rest of ``python -m
+    workbench.simulate ARGV`` in the same fresh interpreter: the command minus the bare import,
+    without the run-to-run spread of two separate interpreters' imports."""
+    import runpy
+    c0 = time.process_time()
+    import control  # noqa: F401
+    c1 = time.process_time()
+    sys.argv = ["workbench.simulate", *argv]
+    try:
+        runpy.run_module("workbench.simulate", run_name="__main__")
+    except SystemExit as exc:
+        if exc.code not in (0, None):
+            raise
+    print(json.dumps({"import_control": c1 - c0, "rest": time.process_time() - c1}))
 
 
 def command(args):
@@ -55,8 +78,8 @@ def command(args):
     return (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime), w, p.stdout
 
 
-def phases(controller):
-    """Print (JSON) the CPU seconds of each phase of `simulate --scenario fig14`, in a fresh process."""
+def phases(controller, scenario="fig14"):
+    """Print (JSON) the CPU seconds of each phase of `simulate --scenario SCENARIO`, in a fresh process."""
     out = {}
     c = time.process_time()
 
@@ -73,7 +96,7 @@ def phases(controller):
     mark("import workbench.cli.simulate (the rest)")
     from workbench.design.model import load
     d = load(DESIGN)
-    sc = cli.Scenario.from_design(d, "fig14")
+    sc = cli.Scenario.from_design(d, scenario)
     mark("load design")
     K = cli.load_controller(controller)
     mark("load controller")
@@ -101,7 +124,7 @@ def phases(controller):
         fig, axes = plt.subplots(5, 1, sharex=True, figsize=(9, 12))
         cli.plot_run(r, axes=axes, design=d, max_points=cli.PLOT_POINTS)
         mark("plot: draw")
-        fig.savefig(Path(tmp) / "fig14.png", dpi=110, pil_kwargs={"compress_level": 1})    # as the command
+        fig.savefig(Path(tmp) / f"{scenario}.png", dpi=110, pil_kwargs={"compress_level": 1})    # as the command
         mark("plot: render + write PNG")
     print(json.dumps(out))
 
@@ -135,10 +158,15 @@ def main(argv=None):
     ap.add_argument("--batch", type=int, default=1024)
     ap.add_argument("--mc", type=int, default=1024, help="scenarios of the --monte-carlo command")
     ap.add_argument("--controller", default=str(CONTROLLER), help="controller.json (default: the golden synthesize output)")
-    ap.add_argument("--phases", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--repeat", type=int, default=3, help="best CPU of this many runs per row and command")
+    ap.add_argument("--phases", default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--after-control", nargs=argparse.REMAINDER, default=None, help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     if a.phases:
-        return phases(a.controller)
+        return phases(a.controller, a.phases)
+    if a.after_control is not None:
+        return after_control(a.after_control)
+    R = a.repeat
     from workbench.artefacts import statespace_from_dict
     from workbench.cli.simulate import load_controller
     from workbench.design.model import load
@@ -156,25 +184,28 @@ def main(argv=None):
     rows = []
     sc30 = Scenario.from_design(d, "fig14", duration_s=30.0, metric_window_s=None)
     _, c_build, w_build = timed(lambda: simulate(d, sc30.with_(duration_s=0.1), controller=K, backend="compiled"))
-    r, c, w = timed(lambda: simulate(d, sc30, controller=K, backend="compiled"))
+    r, c, w = timed(lambda: simulate(d, sc30, controller=K, backend="compiled"), repeat=R)
     rows.append(("hybrid 30 s, compiled (library cached)", 1, 30.0, c, w, r.status))
-    r, c, w = timed(lambda: simulate(d, sc30, controller=K, backend="casadi"))
+    r, c, w = timed(lambda: simulate(d, sc30, controller=K, backend="casadi"), repeat=R)
     rows.append(("hybrid 30 s, casadi virtual machine", 1, 30.0, c, w, r.status))
-    r, c, w = timed(lambda: simulate(d, sc30.with_(duration_s=3.0), controller=K, backend="numpy"))
+    r, c, w = timed(lambda: simulate(d, sc30.with_(duration_s=3.0), controller=K, backend="numpy"), repeat=R)
     rows.append(("hybrid 3 s, numpy (the reference)", 1, 3.0, c, w, r.status))
     scb = [sc30.with_(duration_s=2.0, noise_seed=i) for i in range(a.batch)]
-    rb, c, w = timed(lambda: run_batch(d, scb, K, record=False, backend="compiled"))
+    rb, c, w = timed(lambda: run_batch(d, scb, K, record=False, backend="compiled"), repeat=R)
     rows.append((f"hybrid 2 s x {a.batch}, compiled batch", a.batch, 2.0 * a.batch, c, w,
                  f"{sum(s == 'ok' for s in rb['status'])}/{a.batch} ok"))
-    _, c, w = timed(lambda: pc_loop(d, Kc, 1.0, 5e-4))
+    _, c, w = timed(lambda: pc_loop(d, Kc, 1.0, 5e-4), repeat=R)
     rows.append((f"python-control input_output_response (LSODA), plant+sat+K only ({Kc.nstates}-state continuous "
                  "K of the same file), 1 s", 1, 1.0, c, w, "-"))
     pc_rate = 1.0 / c
-    r, c, w = timed(lambda: simulate(d, sc30, controller=K, mode="hinf", backend="compiled"))
+    r, c, w = timed(lambda: simulate(d, sc30, controller=K, mode="hinf", backend="compiled"), repeat=R)
     rows.append(("workbench compiled, same plant+sat+K (mode hinf, whole loop evaluated), 30 s", 1, 30.0, c, w,
                  r.status))
-    # the commands, each in a fresh interpreter
-    c_ctl, w_ctl, _ = min((command(["-c", "import control"]) for _ in range(2)), key=lambda x: x[0])
+    # the commands, each in a fresh interpreter (best CPU of R); beside the child's whole CPU minus a
+    # separate interpreter's `import control`, the same command timed after its own `import control`
+    # (after_control): two interpreters' imports differ by up to ~0.2 s on this machine, which is most
+    # of a 0.3 s budget
+    c_ctl, w_ctl, _ = min((command(["-c", "import control"]) for _ in range(R)), key=lambda x: x[0])
     ctl = str(Path(a.controller).resolve())
     cmds = []
     with tempfile.TemporaryDirectory() as tmp:
@@ -183,38 +214,47 @@ def main(argv=None):
                 ("simulate --scenario fig14 --no-plots", ["--scenario", "fig14", "--no-plots"], 20.0),
                 ("simulate --scenario jump", ["--scenario", "jump"], 30.0),
                 ("simulate --scenario jump --no-plots", ["--scenario", "jump", "--no-plots"], 30.0)):
-            c, w, _ = min((command(["-m", "workbench.simulate", str(DESIGN), *args, "--out", f"{tmp}/{i}",
-                                    "--controller", ctl]) for i in range(2)), key=lambda x: x[0])
-            cmds.append((name, sim_s, c, w))
+            argv = [str(DESIGN), *args, "--out", f"{tmp}/{name.replace(' ', '_')}", "--controller", ctl]
+            c, w, _ = min((command(["-m", "workbench.simulate", *argv]) for _ in range(R)), key=lambda x: x[0])
+            same = min(json.loads(command([str(Path(__file__).resolve()), "--after-control", *argv])[2])["rest"]
+                       for _ in range(R))
+            cmds.append((name, sim_s, c, w, same))
         mc_args = ["-m", "workbench.simulate", str(DESIGN), "--monte-carlo", str(a.mc),
                    "--out", f"{tmp}/mc", "--controller", ctl, "--no-progress"]
         c, w, _ = command(mc_args)
         mc = json.loads(Path(f"{tmp}/mc/montecarlo.json").read_text())["summary"]
-        cmds.append((f"simulate --monte-carlo {a.mc} (default --chunk, in process)", mc["sim_seconds"], c, w))
-    ph = json.loads(command([str(Path(__file__).resolve()), "--phases", "--controller", ctl])[2])
+        cmds.append((f"simulate --monte-carlo {a.mc} (default --chunk, in process)", mc["sim_seconds"], c, w, None))
+    ph = {scn: min((json.loads(command([str(Path(__file__).resolve()), "--phases", scn, "--controller", ctl])[2])
+                    for _ in range(R)), key=lambda p: sum(p.values()))
+          for scn in ("fig14", "jump")}
     load1 = os.getloadavg()[0]
     cmd = "OMP_NUM_THREADS=1 python benchmarks/bench_sim.py" + (
         f" --controller {a.controller}" if a.controller != str(CONTROLLER) else "")
     L = ["## Simulator speed (`workbench.sim`, issue 15)", "", f"Command: `{cmd}`", "",
          f"Integration step h = 5e-4 s (2 kHz); controller `{Path(a.controller).name}` (the design's "
          f"`synthesize` output, {K.nstates} states, discrete). Machine: {os.cpu_count()} cores, load average "
-         f"{load1:.1f} during the run (shared), so CPU seconds are the one-core measure. The compiled "
-         f"library's one-off build: {w_build:.2f} s wall (trace, C generation, gcc -O3 in a child process; "
-         f"{c_build:.2f} s CPU of this process), cached on disk afterwards.", "",
+         f"{load1:.1f} during the run (shared), so CPU seconds are the one-core measure, best of {R} per row. "
+         f"The compiled library's one-off build: {w_build:.2f} s wall (trace, C generation, gcc -O3 in a child "
+         f"process; {c_build:.2f} s CPU of this process), cached on disk afterwards.", "",
          "| run | scenarios | simulated s | CPU s | wall s | x real time (CPU) | x python-control | status |",
          "| --- | ---: | ---: | ---: | ---: | ---: | ---: | --- |"]
     for name, n, sim, c, w, st in rows:
         L.append(f"| {name} | {n} | {sim:g} | {c:.3f} | {w:.3f} | {sim / c:.1f} | {sim / c / pc_rate:.1f} | {st} |")
-    L += ["", f"Commands (fresh interpreter each, best CPU of 2 except Monte Carlo; `import control` alone: "
-          f"{c_ctl:.2f} s CPU / {w_ctl:.2f} s wall, subtracted in the last two columns):", "",
-          "| command | simulated s | CPU s | wall s | CPU s minus import control | x real time (CPU minus import control) |",
-          "| --- | ---: | ---: | ---: | ---: | ---: |"]
-    for name, sim, c, w in cmds:
-        L.append(f"| `{name}` | {sim:g} | {c:.2f} | {w:.2f} | {c - c_ctl:.2f} | {sim / (c - c_ctl):.0f} |")
-    L += ["", "Where the CPU of `simulate --scenario fig14` goes (a fresh interpreter timing each phase, "
-          "`bench_sim.py --phases`):", "", "| phase | CPU ms |", "| --- | ---: |"]
-    for k, v in ph.items():
-        L.append(f"| {k} | {1e3 * v:.0f} |")
+    L += ["", f"Commands (fresh interpreter each, best CPU of {R} except Monte Carlo; `import control` alone: "
+          f"{c_ctl:.2f} s CPU / {w_ctl:.2f} s wall, subtracted in the 5th column; the 6th is the same command "
+          "timed after `import control` in its own interpreter, `bench_sim.py --after-control`):", "",
+          "| command | simulated s | CPU s | wall s | CPU s minus import control | same, one interpreter | "
+          "x real time (one interpreter) |",
+          "| --- | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    for name, sim, c, w, same in cmds:
+        rest = c - c_ctl if same is None else same
+        L.append(f"| `{name}` | {sim:g} | {c:.2f} | {w:.2f} | {c - c_ctl:.2f} | "
+                 f"{'-' if same is None else f'{same:.2f}'} | {sim / rest:.0f} |")
+    for scn, p in ph.items():
+        L += ["", f"Where the CPU of `simulate --scenario {scn}` goes (a fresh interpreter timing each phase, "
+              f"`bench_sim.py --phases {scn}`, best of {R} by total):", "", "| phase | CPU ms |", "| --- | ---: |"]
+        for k, v in p.items():
+            L.append(f"| {k} | {1e3 * v:.0f} |")
     L.append("")
     text = "\n".join(L)
     print(text)
