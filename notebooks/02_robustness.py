@@ -76,6 +76,19 @@ print(f"robust performance μ_RP peak {rr.rp_peak:.4f}")
 assert rr.stability_margin > 1 and rr.rp_peak < 1
 
 # %% [markdown]
+# The peaks above bound μ at the grid's points. Between them a constant D-scaling of an end
+# point and the Hamiltonian of the scaled loop prove σ̄(D M D⁻¹) < β on the whole interval
+# (`certify_intervals`), so these bounds hold on every frequency of [0, ∞), as MATLAB's
+# `robstab` states its margins:
+
+# %%
+cs, cp = rr.stability_certificate, rr.performance_certificate
+print(f"certified on [{cs.omega_from:g}, inf): μ_RS ≤ {cs.bound:.5f} (stability margin ≥ {cs.margin:.4f}), "
+      f"μ_RP ≤ {cp.bound:.5f}; {cp.n_intervals} intervals, {cp.n_splits} split, {cp.n_raised} raised")
+assert cs.ok and cp.ok and cs.margin > 1 and cp.bound < 1
+assert rr.rp_peak <= cp.bound <= rr.rp_peak * (1 + 1e-3) + 1e-12
+
+# %% [markdown]
 # ## Loop margins at the plant input (L = −K_y1 G_nom)
 
 # %%

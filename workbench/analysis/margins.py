@@ -27,6 +27,7 @@ from scipy.optimize import brentq, minimize_scalar
 
 from workbench.analysis.blocks import Block, BlockStructure, as_block_structure
 from workbench.analysis.mu import MuResult, mu_bounds
+from workbench.analysis.mu_interval import IntervalCertificate, certify_intervals
 from workbench.errors import OK, OK_STATUSES, UNSTABLE, SystemShapeError
 from workbench.lti.freq import default_grid, frequency_response, has_integrator
 from workbench.lti.norms import is_stable
@@ -393,8 +394,13 @@ class RobustReport:
     robust_performance : MuResult
         μ of ``[unc; perf]`` over the uncertainty blocks plus the full performance block.
     stability_margin : float
-        ``1/μ̄_RS`` peak: every structured Δ with σ̄(Δ) < this keeps the loop stable
-        (a guaranteed value because μ̄ is an upper bound).
+        ``1/μ̄_RS`` peak on the grid: every structured Δ with σ̄(Δ) < this keeps the loop
+        stable at the grid's frequencies (μ̄ is an upper bound there).
+    stability_certificate, performance_certificate : IntervalCertificate or None
+        μ_RS and μ_RP bounded on every frequency of [0, ∞), between grid points too
+        (:func:`workbench.analysis.mu_interval.certify_intervals`; None for a frequency
+        response given as an array). ``stability_certificate.margin`` is the stability
+        margin that holds on [0, ∞).
     stability_margin_upper : float
         ``1/μ_RS`` lower-bound peak: a destabilising Δ of this size exists.
     stability_margin_omega : float
@@ -413,6 +419,8 @@ class RobustReport:
     stability_margin_upper: float
     stability_margin_omega: float
     rp_peak: float
+    stability_certificate: IntervalCertificate | None = None
+    performance_certificate: IntervalCertificate | None = None
 
     @property
     def status(self) -> str:
@@ -428,7 +436,8 @@ class RobustReport:
         return bool(self.robust_stability.ok and self.robust_performance.ok)
 
 
-def robust_report(closed_loop, blocks, perf_rows, perf_cols, unc_rows, unc_cols, omega=None, **mu_options):
+def robust_report(closed_loop, blocks, perf_rows, perf_cols, unc_rows, unc_cols, omega=None, *, certify=True,
+                  **mu_options):
     r"""Nominal performance, robust stability (μ_RS), robust performance (μ_RP).
 
     Parameters
@@ -445,6 +454,9 @@ def robust_report(closed_loop, blocks, perf_rows, perf_cols, unc_rows, unc_cols,
         ``unc_rows=[0], unc_cols=[0], perf_rows=[1, 2], perf_cols=[1, 2, 3, 4]``.
     omega : array, optional
         Frequencies (for an array input: labels of its frequencies).
+    certify : bool
+        For a system: also certify both μ upper bounds on the whole of [0, ∞)
+        (:func:`workbench.analysis.mu_interval.certify_intervals`).
     **mu_options
         Passed to :func:`workbench.analysis.mu.mu_bounds`.
 
@@ -520,9 +532,14 @@ def robust_report(closed_loop, blocks, perf_rows, perf_cols, unc_rows, unc_cols,
     Fn = F if ss is None else frequency_response(ss, wn)
     npv = np.linalg.norm(Fn[:, idx["perf_rows"]][:, :, idx["perf_cols"]], 2, axis=(1, 2))
     k = int(np.argmax(npv))
+    cert_rs = cert_rp = None
+    if ss is not None and certify:
+        cert_rp = certify_intervals(ss[rows.tolist(), cols.tolist()], bs_rp, rp)
+        cert_rs = certify_intervals(ss[idx["unc_rows"].tolist(), idx["unc_cols"].tolist()], bs_rs, rs)
     return RobustReport(
         omega=wn, nominal_performance=npv, nominal_performance_peak=float(npv[k]),
         nominal_performance_omega=float(wn[k]), robust_stability=rs, robust_performance=rp,
         stability_margin=float(np.inf if rs.peak_upper == 0 else 1.0 / rs.peak_upper),
         stability_margin_upper=float(np.inf if rs.peak_lower == 0 else 1.0 / rs.peak_lower),
-        stability_margin_omega=rs.peak_omega, rp_peak=rp.peak_upper)
+        stability_margin_omega=rs.peak_omega, rp_peak=rp.peak_upper, stability_certificate=cert_rs,
+        performance_certificate=cert_rp)

@@ -90,6 +90,13 @@ def analyze(design, P, K, K_reduced=None, *, dk: bool = False, omega=None) -> di
         "robust_stability_mu_peak": rr.robust_stability.peak_upper,
         "robust_stability_margin": rr.stability_margin,
         "robust_stability_margin_omega_rad_s": rr.stability_margin_omega,
+        # issue 16: the bounds on every frequency of [0, inf), between grid points too
+        "robust_stability_mu_certified": rr.stability_certificate.bound,
+        "robust_stability_margin_certified": rr.stability_certificate.margin,
+        "robust_performance_mu_certified": rr.performance_certificate.bound,
+        "mu_certified_from_rad_s": rr.performance_certificate.omega_from,
+        "mu_certificate_status": rr.performance_certificate.status if rr.stability_certificate.ok
+        else rr.stability_certificate.status,
         "nominal_performance_peak": rr.nominal_performance_peak,
         "nominal_performance_omega_rad_s": rr.nominal_performance_omega,
         "paper_mu_peak": PAPER_MU_PEAK,

@@ -46,6 +46,7 @@ __all__ = ["main", "build_parser", "compare", "format_table", "baseline_from_rep
 BASELINE_METRICS = {
     "gamma": 0.01, "gamma_reduced": 0.02, "gamma_discrete": 0.02,
     "mu_upper_peak": 0.02, "robust_performance_mu": 0.02, "robust_stability_margin": 0.02,
+    "robust_performance_mu_certified": 0.02, "robust_stability_margin_certified": 0.02,
     "gain_margin_db": 0.05, "phase_margin_deg": 0.05, "disk_margin": 0.05,
     "controller_order": 0.0, "reduced_order": 0.25,
 }

@@ -275,6 +275,7 @@ REQUIREMENT_KEYS = (
     "gamma", "gamma_reduced", "gamma_discrete", "closed_loop_max_real_pole", "mu_upper_peak",
     "mu_lower_peak", "robust_stability_margin", "robust_performance_mu", "gain_margin_db",
     "phase_margin_deg", "disk_margin", "controller_order", "reduced_order",
+    "robust_stability_margin_certified", "robust_performance_mu_certified",
 )
 
 

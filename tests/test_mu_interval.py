@@ -1,0 +1,88 @@
+"""μ upper bounds certified over whole frequency intervals (issue 16, item 5's stretch).
+
+Each case puts a peak between the points of a coarse grid, where a grid-point bound misses it,
+and checks the certificate against the truth found independently: the H∞ norm (Bruinsma-
+Steinbuch level set) for one complex block, μ's certified lower bound on a dense grid (a
+destabilising Δ exists there) for two blocks.
+"""
+
+import control
+import numpy as np
+import pytest
+
+from workbench.analysis.mu import mu_bounds
+from workbench.analysis.mu_interval import NOT_CERTIFIED, certify_intervals
+from workbench.errors import SystemShapeError
+from workbench.lti.norms import hinf_norm
+
+RTOL = 1e-3     # certify_intervals' default first level above the grid peak
+
+
+def resonance(wn=3.3, zeta=1e-3):
+    return control.ss(control.tf([wn ** 2], [1, 2 * zeta * wn, wn ** 2]))
+
+
+def two_modes():
+    """3x3, two lightly damped modes (2 and 7 rad/s), a fixed random input/output map."""
+    A = np.zeros((4, 4))
+    for i, (w, z) in enumerate([(2.0, 2e-3), (7.0, 5e-3)]):
+        A[2 * i:2 * i + 2, 2 * i:2 * i + 2] = [[0, 1], [-w ** 2, -2 * z * w]]
+    rng = np.random.default_rng(0)
+    return control.ss(A, rng.standard_normal((4, 3)), rng.standard_normal((3, 4)), 0.1 * rng.standard_normal((3, 3)))
+
+
+def coarse(sys, blocks, n=9):
+    return mu_bounds(sys, blocks, omega=np.logspace(-2, 2, n), adaptive=False, include_resonances=False)
+
+
+def test_one_block_certificate_finds_the_peak_the_grid_misses():
+    G = resonance()
+    mu = coarse(G, [(1, 1)])
+    true = hinf_norm(G).value                   # 500 = 1/(2 ζ sqrt(1 - ζ²))
+    assert mu.peak_upper < 0.1 * true           # the grid alone is 40x optimistic here
+    c = certify_intervals(G, [(1, 1)], mu)
+    assert c.ok and c.omega_from == 0.0
+    # sound: at or above the true sup; tight: the bisection's tolerance (rtol of the level) above it
+    assert true <= c.bound <= true * (1 + 2 * RTOL)
+    assert c.n_splits > 0 and c.n_raised > 0
+    assert min(c.omega_raised) <= 3.3 <= 3.5     # the raised intervals are at the resonance
+    assert c.margin == pytest.approx(1 / c.bound, rel=1e-15)
+
+
+def test_two_blocks_certificate_bounds_the_dense_lower_bound():
+    S = two_modes()
+    blocks = [(1, 1), (2, 2)]
+    mu = coarse(S, blocks, n=13)
+    w = np.unique(np.r_[np.logspace(-1, 2, 2000), 2.0, 7.0, 2 * np.sqrt(1 - 8e-6), 7 * np.sqrt(1 - 5e-5)])
+    dense = mu_bounds(S, blocks, omega=w, adaptive=False)
+    assert mu.peak_upper < 0.1 * dense.peak_lower
+    c = certify_intervals(S, blocks, mu)
+    assert c.ok
+    # μ ≥ the dense grid's certified lower bound somewhere, so the certificate must be above it;
+    # and not far above the best grid-point upper bound anywhere (the certificate's rtol twice:
+    # the split point's level and the bisection)
+    assert dense.peak_lower <= c.bound <= dense.peak_upper * (1 + 3 * RTOL)
+
+
+def test_on_the_adaptive_grid_the_first_level_holds():
+    S = two_modes()
+    mu = mu_bounds(S, [(1, 1), (2, 2)])
+    c = certify_intervals(S, [(1, 1), (2, 2)], mu)
+    assert c.ok and c.n_raised == 0
+    assert c.bound == pytest.approx(mu.peak_upper * (1 + RTOL), rel=1e-12)
+
+
+def test_real_blocks_and_unstable_loops_are_not_certified():
+    S = two_modes()
+    mu = coarse(S, [(-1, 0), (2, 2)], n=5)
+    c = certify_intervals(S, [(-1, 0), (2, 2)], mu)
+    assert c.status == NOT_CERTIFIED and not c.ok and c.bound == np.inf and "real" in c.reason
+    U = control.ss([[0.5]], [[1.0]], [[1.0]], [[0.0]])
+    c = certify_intervals(U, [(1, 1)], mu_bounds(U, [(1, 1)], omega=[0.0, 1.0], adaptive=False))
+    assert c.status == NOT_CERTIFIED and "unstable" in c.reason and c.margin == 0.0
+
+
+def test_mu_of_another_system_is_refused():
+    mu = coarse(resonance(), [(1, 1)])
+    with pytest.raises(SystemShapeError, match="not computed for this system"):
+        certify_intervals(resonance(wn=1.0, zeta=0.3) * 10, [(1, 1)], mu)

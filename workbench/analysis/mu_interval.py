@@ -1,0 +1,287 @@
+r"""A μ upper bound certified over whole frequency intervals, not grid points.
+
+:func:`mu_bounds` bounds μ at the points of its grid; a peak narrower than the
+grid's spacing can lie between them. :func:`certify_intervals` closes that
+gap for complex block structures: on each interval between two grid points it
+keeps one constant scaling D of an end point and proves, with the Hamiltonian
+of the scaled system, that
+
+.. math:: σ̄(D_L M(jω) D_R^{-1}) < β \quad \text{for every } ω \in [ω_a, ω_b],
+
+which bounds μ(M(jω)) ≤ β on the whole interval (a constant D that commutes
+with the structure is a valid scaling at every frequency). With ω = 0 and a
+last interval [ω_N, ∞) the bound holds on [0, ∞), the set over which
+MATLAB's ``robstab`` states its margins. An interval that fails is split and
+a new grid point's bound computed; one that still fails after
+``max_splits`` splits gets its own level by bisection (the result is then
+larger than the grid's peak, and says so).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import control
+import numpy as np
+
+from workbench.analysis.blocks import as_block_structure, indicator_matrices
+from workbench.analysis.mu_upper import fast_upper_bound
+from workbench.errors import OK, SystemShapeError
+from workbench.lti.freq import frequency_response
+from workbench.lti.norms import is_stable
+
+__all__ = ["IntervalCertificate", "certify_intervals", "NOT_CERTIFIED"]
+
+#: Status of a certificate that could not be given (the reason is in ``reason``).
+NOT_CERTIFIED = "not_certified"
+
+# An eigenvalue of the Hamiltonian with |Re λ| below this fraction of its spectral radius counts
+# as imaginary (a crossing). Tangent crossings (σ̄ touching β) are double eigenvalues that a
+# general eigensolver may move off the axis by ~sqrt(eps) ~ 1e-8 relative; 1e-6 counts those as
+# crossings too. Over-counting only costs a split, never a wrong certificate.
+_IMAG_TOL = 1e-6
+
+
+@dataclass(frozen=True)
+class IntervalCertificate:
+    r"""μ(M(jω)) ≤ ``bound`` for every ω in [``omega_from``, ∞).
+
+    Attributes
+    ----------
+    bound : float
+        The certified upper bound on :math:`\sup_{ω ≥ ω_{from}} μ(M(jω))` (``inf`` when not
+        certified).
+    omega_from : float
+        0, or the grid's first frequency when M has a pole at ω = 0 (μ is unbounded there).
+    grid_peak : float
+        The grid's peak upper bound (``MuResult.peak_upper``) the certificate started from.
+    level : float
+        The level first tried on every interval, ``grid_peak × (1 + rtol)``.
+    n_intervals : int
+        Intervals certified (grid intervals, the tail to ∞ and those added by splits).
+    n_splits : int
+        Intervals split because neither end point's D proved the level.
+    n_raised : int
+        Intervals whose level had to be raised above ``level`` (a peak between grid points).
+    omega_raised : tuple of float
+        Where those intervals start.
+    status : str
+        ``OK`` or :data:`NOT_CERTIFIED`.
+    reason : str
+        Why not certified (empty when OK).
+    """
+
+    bound: float
+    omega_from: float
+    grid_peak: float
+    level: float
+    n_intervals: int
+    n_splits: int
+    n_raised: int
+    omega_raised: tuple
+    status: str
+    reason: str = ""
+
+    @property
+    def ok(self) -> bool:
+        """The bound is certified (status ``OK``)."""
+        return self.status == OK
+
+    @property
+    def margin(self) -> float:
+        """``1 / bound``: every structured Δ with σ̄(Δ) < this keeps the loop stable, at every
+        frequency of [``omega_from``, ∞) (0 when not certified)."""
+        return 0.0 if not np.isfinite(self.bound) else (np.inf if self.bound == 0 else 1.0 / self.bound)
+
+
+class _Scaled:
+    """The system with one constant scaling: ``(A, B D_R^{-1}, D_L C, D_L D D_R^{-1})``, and the
+    imaginary-axis crossings of its Hamiltonian at each level asked for (cached)."""
+
+    def __init__(self, A, B, C, D, DL, DR):
+        DRi = np.linalg.inv(DR)
+        self.A, self.B, self.C, self.D = A, B @ DRi, DL @ C, DL @ D @ DRi
+        self.DL, self.DR = DL, DR
+        self._cross = {}
+
+    def sigma(self, w) -> float:
+        """σ̄ of the scaled response at ω = ``w`` (``inf``: the direct term)."""
+        if not np.isfinite(w):
+            return float(np.linalg.norm(self.D, 2)) if self.D.size else 0.0
+        n = self.A.shape[0]
+        G = self.C @ np.linalg.solve(1j * w * np.eye(n) - self.A, self.B) + self.D
+        return float(np.linalg.norm(G, 2))
+
+    def crossings(self, beta):
+        r"""Frequencies ω ≥ 0 where some singular value of the scaled response equals ``beta``:
+        the imaginary eigenvalues jω of
+
+        .. math:: H_β = \begin{bmatrix} A - B R^{-1} D^H C & -β B R^{-1} B^H \\
+                  β C^H S^{-1} C & -A^H + C^H D R^{-1} B^H \end{bmatrix},\quad
+                  R = D^H D - β^2 I,\ S = D D^H - β^2 I
+
+        (Boyd, Balakrishnan & Kabamba 1989; A stable). None when β is a singular value of D
+        (H_β undefined: the caller treats it as a failure)."""
+        if beta in self._cross:
+            return self._cross[beta]
+        A, B, C, D = self.A, self.B, self.C, self.D
+        m, p = B.shape[1], C.shape[0]
+        R = D.conj().T @ D - beta ** 2 * np.eye(m)
+        S = D @ D.conj().T - beta ** 2 * np.eye(p)
+        sv = np.linalg.svd(D, compute_uv=False) if D.size else np.zeros(0)
+        if np.any(np.abs(sv - beta) <= 1e-9 * beta):
+            self._cross[beta] = None
+            return None
+        RiDh = np.linalg.solve(R, D.conj().T)
+        RiBh = np.linalg.solve(R, B.conj().T)
+        H = np.block([[A - B @ RiDh @ C, -beta * B @ RiBh],
+                      [beta * C.conj().T @ np.linalg.solve(S, C), -A.conj().T + C.conj().T @ D @ RiBh]])
+        ev = np.linalg.eigvals(H)
+        scale = max(1.0, float(np.max(np.abs(ev)))) if ev.size else 1.0
+        im = np.abs(ev[np.abs(ev.real) <= _IMAG_TOL * scale].imag)
+        self._cross[beta] = np.sort(im)
+        return self._cross[beta]
+
+    def proves(self, beta, a, b, at) -> bool:
+        """σ̄ < ``beta`` on [a, b]: below it at the end point ``at`` and no crossing in [a, b]
+        (edges widened by a relative 1e-9 so that a crossing on an edge is not missed)."""
+        if not self.sigma(at) < beta:
+            return False
+        if not np.isfinite(b) and not self.sigma(np.inf) < beta:
+            return False
+        cr = self.crossings(beta)
+        if cr is None:
+            return False
+        lo, hi = a * (1 - 1e-9), b * (1 + 1e-9) if np.isfinite(b) else np.inf
+        return not np.any((cr >= lo) & (cr <= hi))
+
+
+def _split_point(a, b):
+    if not np.isfinite(b):
+        return 10.0 * a if a > 0 else 1.0
+    return np.sqrt(a * b) if a > 0 else 0.5 * b
+
+
+def certify_intervals(system, blocks, mu, *, rtol: float = 1e-3, max_splits: int = 200,
+                      max_depth: int = 12) -> IntervalCertificate:
+    r"""Certify ``mu``'s upper bound on [0, ∞) (between grid points too).
+
+    Parameters
+    ----------
+    system : control.StateSpace or control.TransferFunction
+        The stable continuous-time closed loop M(s) that ``mu`` was computed for.
+    blocks : BlockStructure or mussv list
+        Its uncertainty structure; complex blocks only (real blocks need the frequency-dependent
+        D–G scalings, which a constant scaling cannot carry over an interval).
+    mu : MuResult
+        :func:`workbench.analysis.mu.mu_bounds` of ``system`` (its grid and its scalings D).
+    rtol : float
+        The level tried first is ``mu.peak_upper × (1 + rtol)``.
+    max_splits : int
+        Splits allowed in all; an interval still open after them gets its own level by
+        bisection.
+    max_depth : int
+        Splits allowed down one interval.
+
+    Returns
+    -------
+    IntervalCertificate
+
+    Notes
+    -----
+    For a constant D that commutes with every Δ of the structure,
+    μ(M(jω)) ≤ σ̄(D_L M(jω) D_R^{-1}) at every ω. On [ω_a, ω_b] with D of the end point
+    ω_e: if σ̄(D_L M(jω_e) D_R^{-1}) < β and no singular value of the scaled response equals
+    β anywhere in [ω_a, ω_b] (no imaginary eigenvalue jω of the Hamiltonian
+    :math:`H_β`, :meth:`_Scaled.crossings`, with ω in the interval), then by continuity
+    σ̄ < β on the whole interval. The tail [ω_N, ∞) is one more interval (σ̄ of the direct
+    term below β too).
+    """
+    bs = as_block_structure(blocks)
+    if bs.has_real:
+        return _not_certified(mu, "real blocks need frequency-dependent D-G scalings; intervals are "
+                              "certified for complex structures only")
+    ss = control.ss(system)
+    if not ss.isctime():
+        raise SystemShapeError("certify_intervals: a continuous-time system is expected (dt = 0)")
+    bs.check_matrix_shape((ss.noutputs, ss.ninputs))
+    if not is_stable(ss):
+        return _not_certified(mu, "the nominal closed loop is unstable: μ bounds robust stability only "
+                              "of a stable loop")
+    A, B, C, D = (np.asarray(x, float) for x in (ss.A, ss.B, ss.C, ss.D))
+    w = np.asarray(mu.omega, float)
+    if w.size == 0 or not np.all(np.isfinite(w)):
+        raise SystemShapeError("certify_intervals: mu has no frequency grid (computed from a matrix?)")
+    order = np.argsort(w)
+    w = w[order]
+    Prow, Pcol = indicator_matrices(bs)
+    x_grid = np.log(np.where(np.isfinite(mu.d_scales[order]), mu.d_scales[order], 1.0))
+    scaled = [_Scaled(A, B, C, D, mu.D_left[k], mu.D_right[k]) for k in order]
+    # was mu computed for this system? Its scalings must give its bounds at its grid points
+    # (equal on the BFGS path; at most the bound where the LMI's feasible β is the bound)
+    up = np.asarray(mu.upper, float)[order]
+    fast = np.asarray(mu.method)[order] == "fast"
+    for k, S in enumerate(scaled):
+        sk = S.sigma(w[k])
+        if sk > up[k] * (1 + 1e-6) + 1e-12 or (fast[k] and sk < up[k] * (1 - 1e-6) - 1e-12):
+            raise SystemShapeError("certify_intervals: mu was not computed for this system (its scaled "
+                                   f"response at ω = {w[k]:.4g} gives {sk:.6g}, mu says {up[k]:.6g})")
+    omega_from = 0.0
+    if w[0] > 0:
+        if np.any(np.abs(np.linalg.eigvals(A)) <= 1e-12 * max(1.0, np.abs(A).max())):
+            omega_from = float(w[0])
+    level = float(mu.peak_upper) * (1.0 + rtol)
+    level = level if level > 0 else 1e-12
+    # intervals as (a, b, scalings to try with the end point each belongs to, depth, start level)
+    todo = []
+    if omega_from == 0.0 and w[0] > 0:
+        todo.append((0.0, w[0], [(scaled[0], w[0])], 0, level))
+    for k in range(len(w) - 1):
+        if w[k + 1] > w[k]:
+            todo.append((w[k], w[k + 1], [(scaled[k], w[k]), (scaled[k + 1], w[k + 1])], 0, level))
+    todo.append((w[-1], np.inf, [(scaled[-1], w[-1])], 0, level))
+    bound, n_int, n_split, raised = 0.0, 0, 0, []
+    while todo:
+        a, b, cands, depth, lev = todo.pop()
+        if any(S.proves(lev, a, b, at) for S, at in cands):
+            bound, n_int = max(bound, lev), n_int + 1
+            if lev > level:
+                raised.append(float(a))
+            continue
+        if n_split < max_splits and depth < max_depth:
+            n_split += 1
+            m = _split_point(a, b)
+            Mm = frequency_response(ss, np.array([m]))
+            near = int(np.argmin(np.abs(np.log((w + 1e-300) / (m + 1e-300)))))
+            up, x, *_ = fast_upper_bound(Mm, bs, x0=x_grid[near:near + 1])
+            d = np.exp(x[0])
+            Sm = _Scaled(A, B, C, D, np.diag(Prow @ d).astype(complex), np.diag(Pcol @ d).astype(complex))
+            # a bound above the level at the new point: a peak the grid missed, so both halves
+            # start at that point's bound
+            lev_m = max(lev, float(up[0]) * (1.0 + rtol))
+            todo.append((a, m, [c for c in cands if c[1] == a] + [(Sm, m)], depth + 1, lev_m))
+            todo.append((m, b, [(Sm, m)] + [c for c in cands if c[1] == b], depth + 1, lev_m))
+            continue
+        # out of splits: this interval's own level, by bisection on the best end point's scaling
+        S, at = min(cands, key=lambda c: c[0].sigma(c[1]))
+        lo, hi = lev, 2.0 * lev
+        while not S.proves(hi, a, b, at):
+            lo, hi = hi, 2.0 * hi
+            if hi > 1e12 * level:
+                return _not_certified(mu, f"no level proves σ̄ < β on [{a:.4g}, {b:.4g}] rad/s")
+        for _ in range(40):
+            if hi - lo <= rtol * hi:
+                break
+            mid = 0.5 * (lo + hi)
+            lo, hi = (lo, mid) if S.proves(mid, a, b, at) else (mid, hi)
+        bound, n_int = max(bound, hi), n_int + 1
+        raised.append(float(a))
+    return IntervalCertificate(bound=float(bound), omega_from=omega_from, grid_peak=float(mu.peak_upper),
+                               level=level, n_intervals=n_int, n_splits=n_split, n_raised=len(raised),
+                               omega_raised=tuple(sorted(raised)), status=OK)
+
+
+def _not_certified(mu, reason):
+    return IntervalCertificate(bound=np.inf, omega_from=0.0, grid_peak=float(mu.peak_upper), level=np.nan,
+                               n_intervals=0, n_splits=0, n_raised=0, omega_raised=(), status=NOT_CERTIFIED,
+                               reason=reason)
