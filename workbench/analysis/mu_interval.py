@@ -28,7 +28,7 @@ from workbench.analysis.blocks import as_block_structure, indicator_matrices
 from workbench.analysis.mu_upper import fast_upper_bound
 from workbench.errors import OK, SystemShapeError
 from workbench.lti.freq import frequency_response
-from workbench.lti.norms import is_stable
+from workbench.lti.norms import hamiltonian, is_stable
 
 __all__ = ["IntervalCertificate", "certify_intervals", "NOT_CERTIFIED"]
 
@@ -113,30 +113,17 @@ class _Scaled:
         return float(np.linalg.norm(G, 2))
 
     def crossings(self, beta):
-        r"""Frequencies ω ≥ 0 where some singular value of the scaled response equals ``beta``:
-        the imaginary eigenvalues jω of
-
-        .. math:: H_β = \begin{bmatrix} A - B R^{-1} D^H C & -β B R^{-1} B^H \\
-                  β C^H S^{-1} C & -A^H + C^H D R^{-1} B^H \end{bmatrix},\quad
-                  R = D^H D - β^2 I,\ S = D D^H - β^2 I
-
-        (Boyd, Balakrishnan & Kabamba 1989; A stable). None when β is a singular value of D
-        (H_β undefined: the caller treats it as a failure)."""
+        """Frequencies ω ≥ 0 where some singular value of the scaled response equals ``beta``:
+        the imaginary eigenvalues jω of the Hamiltonian :math:`H_β`
+        (:func:`workbench.lti.norms.hamiltonian`; A stable). None when β is a singular value of
+        D (H_β undefined: the caller treats it as a failure)."""
         if beta in self._cross:
             return self._cross[beta]
-        A, B, C, D = self.A, self.B, self.C, self.D
-        m, p = B.shape[1], C.shape[0]
-        R = D.conj().T @ D - beta ** 2 * np.eye(m)
-        S = D @ D.conj().T - beta ** 2 * np.eye(p)
-        sv = np.linalg.svd(D, compute_uv=False) if D.size else np.zeros(0)
+        sv = np.linalg.svd(self.D, compute_uv=False) if self.D.size else np.zeros(0)
         if np.any(np.abs(sv - beta) <= 1e-9 * beta):
             self._cross[beta] = None
             return None
-        RiDh = np.linalg.solve(R, D.conj().T)
-        RiBh = np.linalg.solve(R, B.conj().T)
-        H = np.block([[A - B @ RiDh @ C, -beta * B @ RiBh],
-                      [beta * C.conj().T @ np.linalg.solve(S, C), -A.conj().T + C.conj().T @ D @ RiBh]])
-        ev = np.linalg.eigvals(H)
+        ev = np.linalg.eigvals(hamiltonian(self.A, self.B, self.C, self.D, beta))
         scale = max(1.0, float(np.max(np.abs(ev)))) if ev.size else 1.0
         im = np.abs(ev[np.abs(ev.real) <= _IMAG_TOL * scale].imag)
         self._cross[beta] = np.sort(im)
@@ -193,7 +180,7 @@ def certify_intervals(system, blocks, mu, *, rtol: float = 1e-3, max_splits: int
     μ(M(jω)) ≤ σ̄(D_L M(jω) D_R^{-1}) at every ω. On [ω_a, ω_b] with D of the end point
     ω_e: if σ̄(D_L M(jω_e) D_R^{-1}) < β and no singular value of the scaled response equals
     β anywhere in [ω_a, ω_b] (no imaginary eigenvalue jω of the Hamiltonian
-    :math:`H_β`, :meth:`_Scaled.crossings`, with ω in the interval), then by continuity
+    :math:`H_β`, :func:`workbench.lti.norms.hamiltonian`, with ω in the interval), then by continuity
     σ̄ < β on the whole interval. The tail [ω_N, ∞) is one more interval (σ̄ of the direct
     term below β too).
     """

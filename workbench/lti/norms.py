@@ -28,6 +28,7 @@ __all__ = [
     "NormResult",
     "IllPosedInterconnectionError",
     "hinf_norm",
+    "hamiltonian",
     "lft_lower",
     "response_accuracy",
     "max_real_pole",
@@ -248,6 +249,32 @@ def _hinf_continuous(A, B, C, D, rtol: float, maxiter: int = 200):
     return val * g0, wpk, it
 
 
+def hamiltonian(A, B, C, D, gamma, eye_m=None, eye_p=None):
+    r"""The Hamiltonian whose imaginary eigenvalues jω are the frequencies where ``gamma`` is a
+    singular value of :math:`G(jω) = C (jωI - A)^{-1} B + D`:
+
+    .. math:: H_γ = \begin{bmatrix} A - B R^{-1} D^H C & -γ B R^{-1} B^H \\
+              γ C^H S^{-1} C & -A^H + C^H D R^{-1} B^H \end{bmatrix},\quad
+              R = D^H D - γ^2 I,\ S = D D^H - γ^2 I
+
+    (Boyd, Balakrishnan & Kabamba 1989; A without imaginary eigenvalues, γ not a singular
+    value of D). Real or complex matrices.
+    """
+    m, p = B.shape[1], C.shape[0]
+    eye_m = np.eye(m) if eye_m is None else eye_m
+    eye_p = np.eye(p) if eye_p is None else eye_p
+    Dh, Bh, Ch = D.conj().T, B.conj().T, C.conj().T
+    R = Dh @ D - gamma**2 * eye_m
+    S = D @ Dh - gamma**2 * eye_p
+    Rinv_DT = np.linalg.solve(R, Dh)
+    Rinv_BT = np.linalg.solve(R, Bh)
+    H11 = A - B @ Rinv_DT @ C
+    H12 = -gamma * B @ Rinv_BT
+    H21 = gamma * Ch @ np.linalg.solve(S, C)
+    H22 = -A.conj().T + Ch @ D @ Rinv_BT
+    return np.block([[H11, H12], [H21, H22]])
+
+
 def _level_set(A, B, C, D, best, wbest, rtol, maxiter):
     """The level-set iteration of :func:`_hinf_continuous` from a lower
     bound ``best`` attained at ``wbest`` (system normalized to best ~ 1)."""
@@ -257,16 +284,7 @@ def _level_set(A, B, C, D, best, wbest, rtol, maxiter):
     while it < maxiter:
         it += 1
         gam = (1.0 + 2.0 * rtol) * best
-        R = D.T @ D - gam**2 * eye_m
-        S = D @ D.T - gam**2 * eye_p
-        Rinv_DT = np.linalg.solve(R, D.T)
-        Rinv_BT = np.linalg.solve(R, B.T)
-        H11 = A - B @ Rinv_DT @ C
-        H12 = -gam * B @ Rinv_BT
-        H21 = gam * C.T @ np.linalg.solve(S, C)
-        H22 = -A.T + C.T @ D @ Rinv_BT
-        H = np.block([[H11, H12], [H21, H22]])
-        ev = np.linalg.eigvals(H)
+        ev = np.linalg.eigvals(hamiltonian(A, B, C, D, gam, eye_m, eye_p))
         scale = max(1.0, np.max(np.abs(ev)))
         tol_im = 1e-8 * scale
         im = np.sort(np.unique(np.round(ev[(np.abs(ev.real) < tol_im) & (ev.imag >= 0)].imag, 12)))
