@@ -10,18 +10,26 @@ one warm-up call each (imports, cvxpy's first canonicalization); medians are rep
 where the time of the default LMI run goes (its ``solver_stats["stage_times_s"]``). CPU time
 is the process's (all threads), the number to compare on a shared machine. ``--write``
 records the table in benchmarks/results/hinf_time.md.
+
+BLAS runs single-threaded unless OMP_NUM_THREADS / OPENBLAS_NUM_THREADS say otherwise: SB10AD's
+many small BLAS calls under a 2-thread OpenBLAS doubled its CPU on a quiet machine (spinning
+threads) and made it ~14x slower in wall time on a loaded one, the unexplained 0.97 s vs 7.28 s
+of two earlier runs.
 """
-import argparse
 import os
-import statistics
-import time
-from pathlib import Path
 
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-from workbench.artefacts import atomic_write_text
-from workbench.design.model import load
-from workbench.plant import generalized_plant
-from workbench.synthesis.strategy import hinfsyn_lmi, hinfsyn_riccati
+import argparse  # noqa: E402
+import statistics  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+from workbench.artefacts import atomic_write_text  # noqa: E402
+from workbench.design.model import load  # noqa: E402
+from workbench.plant import generalized_plant  # noqa: E402
+from workbench.synthesis.strategy import hinfsyn_lmi, hinfsyn_riccati  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -54,7 +62,9 @@ def main(argv=None):
     L = [f"Command: `python benchmarks/bench_hinf_paper_time.py --repeat {args.repeat} --write` "
          f"({time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, {os.cpu_count()} CPUs).\n",
          f"Load average {load0:.2f} before, {load1:.2f} after; {args.repeat} runs each (after one warm-up call), "
-         "median. CPU s counts every thread of the process: on a shared machine it is the comparable number.\n",
+         f"median; BLAS threads {os.environ['OPENBLAS_NUM_THREADS']} (see the script's docstring: a 2-thread "
+         "OpenBLAS makes SB10AD's CPU double and, under load, its wall time ~14x). CPU s counts every thread of "
+         "the process: on a shared machine it is the comparable number.\n",
          "| method | status | gamma (verified) | solver's level | wall s (median) | CPU s (median) | wall s min..max |",
          "| --- | --- | --- | --- | --- | --- | --- |"]
     med = {}
