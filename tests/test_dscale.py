@@ -2,7 +2,10 @@
 
 Tolerances: a first-order scale is recovered to 1e-3 in magnitude (the fit's
 own tolerance); the realized d(s) and the fit's magnitude formula agree to
-1e-9 (the same model, two evaluations).
+1e-9 (the same model, two evaluations).  The D step's budgeted fits (10 / 5
+least-squares evaluations per parameter) are held to 1e-3 of the thorough
+fits' scaled μ bound on a fixed loop: a tenth of the 1 % back-off every K
+step applies to its Riccati level, so the K step cannot tell them apart.
 """
 
 from __future__ import annotations
@@ -10,10 +13,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from workbench.analysis.dscale import fit_dscale
+from workbench.analysis.blocks import as_block_structure
+from workbench.analysis.dscale import d_step, fit_dscale
+from workbench.analysis.mu import mu_bounds
 from workbench.errors import SystemShapeError
 from workbench.lti.freq import frequency_response
-from workbench.lti.norms import is_stable
+from workbench.lti.norms import is_stable, lft_lower
+from workbench.problems.examples import skogestad_p325
 
 
 def test_fit_dscale_recovers_first_order_scale():
@@ -39,6 +45,8 @@ def test_fit_dscale_constant_and_bad_input():
         fit_dscale([1, 2], [1.0, 2.0], weights=[1.0])
     with pytest.raises(SystemShapeError, match="tol"):
         fit_dscale([1, 2], [1.0, 2.0], tol=0.0)
+    with pytest.raises(SystemShapeError, match="max_nfev"):
+        fit_dscale([1, 2], [1.0, 2.0], max_nfev=0)
 
 
 def test_fit_dscale_roots_stay_in_the_data_range():
@@ -50,3 +58,35 @@ def test_fit_dscale_roots_stay_in_the_data_range():
     roots = np.abs(np.r_[f.zeros, f.poles])
     assert roots.min() >= 1e-2 * (1 - 1e-9) and roots.max() <= 1e3 * (1 + 1e-9)
     assert is_stable(f.tf) and is_stable(f.inverse)
+
+
+def test_fit_dscale_small_budget_still_recovers_first_order_scale():
+    """The D step's start budget (10 evaluations per parameter, one polish round) is enough
+    where the data are an exact model: the same 1e-3 as the default budget."""
+    w = np.logspace(-2, 3, 200)
+    d = 3.0 * np.abs((1j * w + 1.0) / (1j * w + 10.0))
+    f = fit_dscale(w, d, max_nfev=10, polish_rounds=1)
+    assert f.order == 1 and f.max_log_error < np.log1p(1e-3)
+
+
+def test_d_step_budgeted_fits_match_the_thorough_fits_on_skogestad_p325():
+    """S&P p325 with the book's inverse-based controller (μ_RP 5.7726 on 61 points): the D step
+    reaches its tolerance, and the scaled bound max σ̄(D_fit N D_fit⁻¹) - recomputed here from
+    the realized d(s), d(s)⁻¹ - is within 1e-3 of what the thorough fits (before the evaluation
+    budgets: 100 / 50 evaluations per parameter, three polish rounds, 8.4 s CPU against 1.8 s)
+    gave on the same data, 5.772835 (order 4, fit error 0.00336)."""
+    P, K = skogestad_p325()
+    bs = as_block_structure([(1, 1), (1, 1), (2, 2)])
+    om = np.logspace(-3, 3, 61)
+    N = lft_lower(P, K, 2, 2)
+    res = mu_bounds(N, bs, om, adaptive=False)
+    fits, peak, err = d_step(N, res, bs, fit_tol=0.01)
+    assert err <= 0.01
+    assert fits[-1] is None and all(is_stable(f.tf) and is_stable(f.inverse) for f in fits[:-1])
+    M = frequency_response(N, om)
+    dl = [np.abs(frequency_response(f.tf, om)[:, 0, 0]) for f in fits[:-1]] + [np.ones(om.size)] * 2
+    dr = [np.abs(frequency_response(f.inverse, om)[:, 0, 0]) for f in fits[:-1]] + [np.ones(om.size)] * 2
+    S = np.linalg.norm(np.stack(dl, 1)[:, :, None] * M * np.stack(dr, 1)[:, None, :], 2, axis=(1, 2))
+    assert np.isclose(S.max(), peak, rtol=1e-9)
+    assert np.all(S >= res.upper * (1 - 1e-6))          # μ̄(ω) is the per-frequency optimum over D
+    assert peak <= 5.772835 * (1 + 1e-3)

@@ -127,8 +127,9 @@ def _root_bounds(w, root_range):
     return lo, hi
 
 
-def _fit_order(w, logd, n, rng, wts, *, n_starts=4, warm=None, root_range=ROOT_RANGE):
-    """Weighted near-minimax fit of log d by an order-n real-root model."""
+def _fit_order(w, logd, n, rng, wts, *, n_starts=4, warm=None, root_range=ROOT_RANGE, nfev=100, polish=3):
+    """Weighted near-minimax fit of log d by an order-n real-root model (``nfev`` least-squares
+    evaluations per parameter for each start, ``nfev/2`` in each of ``polish`` reweighted rounds)."""
     if n == 0:
         if np.all(wts == wts[0]):
             k = 0.5 * (logd.max() + logd.min())
@@ -160,15 +161,16 @@ def _fit_order(w, logd, n, rng, wts, *, n_starts=4, warm=None, root_range=ROOT_R
         th0 = th0.copy()
         th0[1:] = np.clip(th0[1:], lo + 1e-9, hi - 1e-9)
         th0[0] += np.average(logd - _log_model(w, th0, n), weights=wts)
-        sol = least_squares(resid, th0, jac=jac, bounds=(lb, ub), method="trf", max_nfev=100 * (2 * n + 1))
+        sol = least_squares(resid, th0, jac=jac, bounds=(lb, ub), method="trf",
+                            max_nfev=max(1, int(nfev * (2 * n + 1))))
         th = sol.x
         err = np.max(np.abs(resid(th)))
         # a Chebyshev-like polish: reweight the largest residuals
-        for _ in range(3):
+        for _ in range(int(polish)):
             r = resid(th)
             rw = 1.0 + 4.0 * (np.abs(r) / max(np.abs(r).max(), 1e-300)) ** 2
             sol = least_squares(resid, th, jac=jac, args=(rw,), bounds=(lb, ub), method="trf",
-                                max_nfev=50 * (2 * n + 1))
+                                max_nfev=max(1, int(nfev * (2 * n + 1)) // 2))
             e2 = np.max(np.abs(resid(sol.x)))
             if e2 < err:
                 th, err = sol.x, e2
@@ -192,7 +194,8 @@ def _fit_from_theta(th, n, *, w, logd, wts, tol, tried):
 
 
 def fit_dscale(omega, d, order=None, *, tol: float = 0.05, max_order: int = 4, seed: int = 0,
-               weights=None, warm=None, root_range: float = ROOT_RANGE) -> DScaleFit:
+               weights=None, warm=None, root_range: float = ROOT_RANGE, max_nfev: int = 100,
+               polish_rounds: int = 3) -> DScaleFit:
     r"""Fit a positive D-scale ``d(ω)`` by a stable minimum-phase transfer function.
 
     Parameters
@@ -217,6 +220,13 @@ def fit_dscale(omega, d, order=None, *, tol: float = 0.05, max_order: int = 4, s
     root_range : float
         Poles and zeros are constrained to
         ``[ω_min / root_range, ω_max · root_range]``.
+    max_nfev : int
+        Least-squares evaluations per model parameter for each start (half of it in each
+        polish round).  :func:`d_step` uses 10: its fits are only starts of the joint
+        refinement, and at order 4 the default budget is spent in full on a nearly flat
+        valley of cancelling pole-zero pairs (2.3 s per fit on S&P p325).
+    polish_rounds : int
+        Reweighted minimax polish rounds after each start (:func:`d_step`: 1).
 
     Returns
     -------
@@ -250,6 +260,9 @@ def fit_dscale(omega, d, order=None, *, tol: float = 0.05, max_order: int = 4, s
         raise SystemShapeError(f"tol must be a positive number, got {tol!r}")
     if not (np.isfinite(root_range) and root_range >= 1):
         raise SystemShapeError(f"root_range must be a number >= 1, got {root_range!r}")
+    if int(max_nfev) < 1 or int(polish_rounds) < 0:
+        raise SystemShapeError(f"max_nfev must be >= 1 and polish_rounds >= 0, got {max_nfev!r}, "
+                               f"{polish_rounds!r}")
     ok = np.isfinite(d) & (d > 0) & np.isfinite(omega) & (omega > 0) & (weights > 0)
     if ok.sum() < 1:
         raise SystemShapeError("fit_dscale needs at least one positive, finite d at a positive frequency "
@@ -263,7 +276,8 @@ def fit_dscale(omega, d, order=None, *, tol: float = 0.05, max_order: int = 4, s
     for n in orders:
         if n < 0:
             raise SystemShapeError(f"fit order must be >= 0, got {n}")
-        th, err = _fit_order(w, logd, n, rng, wts, warm=warm, root_range=root_range)
+        th, err = _fit_order(w, logd, n, rng, wts, warm=warm, root_range=root_range, nfev=max_nfev,
+                             polish=polish_rounds)
         tried.append((n, err))
         if chosen is None or err < chosen[2] - 1e-12:
             chosen = (n, th, err)
@@ -288,6 +302,17 @@ def _scaled_peaks(Ms, thetas, orders, omega, Prow, Pcol):
 
 #: Weight of the penalty on σ̄(D_fit N D_fit^{-1}) above the current μ peak.
 HINGE_WEIGHT = 30.0
+
+#: Least-squares evaluations per parameter in each round of :func:`_joint_refine`.  The
+#: least-squares objective is only a smooth surrogate of the minimax fit error; its iterates
+#: pass the best minimax points early and then drift towards the least-squares optimum, whose
+#: fit error is no better (S&P p325, order 4: 0.0082 after 5 evaluations per parameter and
+#: round, 0.0100 after 50, 0.0107 after 150).  The best point of every evaluation is kept.
+JOINT_NFEV = 5
+
+#: Least-squares evaluations per parameter of the per-block magnitude fits that start
+#: :func:`_joint_refine` (:func:`fit_dscale`'s ``max_nfev``), with one polish round.
+START_NFEV = 10
 
 
 def _fit_error(s, mu_up, peak):
@@ -324,7 +349,10 @@ def _joint_refine(Ms, x0, n, omega, mu_up, peak, Prow, Pcol, lo, hi, m1):
     on it; the second penalises any frequency where the fitted scaling lifts
     σ̄ above the current peak.  The gradient of σ̄ is
     ``∂σ̄/∂ log d_i = σ̄ (‖u_{1,i}‖² − ‖v_{1,i}‖²)`` (u, v the top singular
-    vectors, restricted to block i's rows / columns).  Returns ``(x, fit_error)``.
+    vectors, restricted to block i's rows / columns).  Every evaluated point
+    is scored by :func:`_fit_error` and the best one is returned, so each round
+    is cut at :data:`JOINT_NFEV` evaluations per parameter.  Returns
+    ``(x, fit_error)``.
     """
     k = 2 * n + 1
     lb = np.concatenate([np.r_[-np.inf, np.full(2 * n, lo)]] * m1)
@@ -347,12 +375,16 @@ def _joint_refine(Ms, x0, n, omega, mu_up, peak, Prow, Pcol, lo, hi, m1):
         return S[:, 0], g[:, :m1]
 
     cache = {}
+    best = [x0, np.inf]
 
     def ev(x):
         key = x.tobytes()
         if key not in cache:
             cache.clear()
             cache[key] = svd1(x)
+            e = _fit_error(cache[key][0], mu_up, peak)
+            if e < best[1]:
+                best[0], best[1] = x.copy(), e
         return cache[key]
 
     def resid(x, rw):
@@ -368,20 +400,17 @@ def _joint_refine(Ms, x0, n, omega, mu_up, peak, Prow, Pcol, lo, hi, m1):
         J2 = HINGE_WEIGHT * (s > peak)[:, None] * J1 / np.maximum(s, 1e-300)[:, None]
         return np.vstack([(rw * rel / peak)[:, None] * J1, J2])
 
-    best = (x0, _fit_error(ev(x0)[0], mu_up, peak))
+    ev(x0)
     x = x0
     rw = np.ones(nw)
     for _ in range(3):
         sol = least_squares(resid, x, jac=jac, args=(rw,), bounds=(lb, ub), method="trf",
-                            max_nfev=50 * k * m1)
+                            max_nfev=JOINT_NFEV * k * m1)
         x = sol.x
         s = ev(x)[0]
-        e = _fit_error(s, mu_up, peak)
-        if e < best[1]:
-            best = (x, e)
         r = rel * (s - mu_up) / peak
         rw = 1.0 + 4.0 * (np.abs(r) / max(np.abs(r).max(), 1e-300)) ** 2
-    return best
+    return best[0], float(best[1])
 
 
 def _augment(th, n, lo, hi):
@@ -466,14 +495,15 @@ def d_step(N, res, bs, *, fit_order=None, fit_tol=0.01, max_fit_order=4, warm=No
     lo, hi = _root_bounds(omega, root_range)
     orders = [int(fit_order)] if fit_order is not None else list(range(0, int(max_fit_order) + 1))
     if fit_order is None and warm is not None and all(f is not None for f in warm[:m1]):
-        # From the previous D step's order up: the scales move little between D-K steps, and each
-        # lower order refitted costs as much as the one kept (S&P p325: five orders, 20-30 s CPU
-        # per D step, where the previous order 4 is the one that ends up kept).
+        # From the previous D step's order up: the scales move little between D-K steps, and a
+        # lower order refitted is rarely kept (S&P p325: the previous order is the one kept in
+        # every D step after the first).
         orders = [n for n in orders if n >= min(int(max(f.order for f in warm[:m1])), orders[-1])]
     best = None
     prev = None
     for n in orders:
-        mag = [fit_dscale(omega, d[:, i], order=n, weights=wts, root_range=root_range) for i in range(m1)]
+        mag = [fit_dscale(omega, d[:, i], order=n, weights=wts, root_range=root_range, max_nfev=START_NFEV,
+                          polish_rounds=1) for i in range(m1)]
         starts = [np.concatenate([f.theta for f in mag])]
         if prev is not None and prev[1] == n - 1:
             k0 = 2 * prev[1] + 1
