@@ -184,10 +184,11 @@ def test_dk_iteration_skogestad_lmi():
     """D-K with LMI K steps on S&P p.325 reaches 1.01 x the published μ = 1.02, every K step LMI.
 
     S&P (2006, §8.12.4) report μ = 1.02 after three iterations; dkpy 0.1.9 DkIterAutoOrder
-    reaches 1.036 in three (benchmarks/results/dk.md). Measured here: 1.1885, 1.0401, 1.0302,
-    1.022 over four K steps (~45 s CPU). The bound 1.01 x 1.02 = 1.0302 is the issue's target;
-    the margin to the measured 1.022 (0.8 %) absorbs platform differences in the LMI solves
-    (each K step backs off 1 % from the Riccati level). A D-K that stalls after the first D
+    reaches 1.036 in three (benchmarks/results/dk.md). Measured here: 1.1885, 1.0385, 1.0308,
+    1.0238 over four K steps (~13 s CPU; 1.0219 with the earlier, ten times costlier D-scale
+    fits: the last digit moves with the fits, the K steps back off 1 % from the Riccati level).
+    The bound 1.01 x 1.02 = 1.0302 is the issue's target; the margin to the measured 1.0238
+    (0.6 %) absorbs platform differences in the LMI solves. A D-K that stalls after the first D
     step (1.040), or whose K steps drop into the SB10AD fallback, fails. Each K is checked
     here on the unscaled loop: closed-loop poles from the state-space data with numpy, and μ
     recomputed on that closed loop.
