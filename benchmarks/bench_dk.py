@@ -40,7 +40,7 @@ import control  # noqa: E402
 from workbench.analysis.dk import dk_iteration  # noqa: E402
 from workbench.analysis.mu import mu_bounds  # noqa: E402
 from workbench.artefacts import atomic_write_text  # noqa: E402
-from workbench.lti.freq import default_grid  # noqa: E402
+from workbench.lti.freq import default_grid, frequency_response  # noqa: E402
 from workbench.lti.norms import is_stable, lft_lower  # noqa: E402
 
 OUT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "results", "dk.md")
@@ -92,6 +92,23 @@ def verify(P, K, nmeas, ncon, blocks, omega):
     return True, float(r.peak_upper), float(r.peak_lower), pmax
 
 
+def nyquist_check(P, K, nmeas, ncon):
+    """Generalized Nyquist test of the loop ``u = K y, y = P22 u``, a diagnostic next to the
+    eigenvalue test (it does not replace it in the table): with ``P22`` and ``K`` stable (their
+    eigenvalues), ``F_l(P, K)`` is stable iff ``det(I − P22 K(jω))`` does not encircle 0.
+    Returns ``(open-loop stable, encirclements over ω ∈ (−∞, ∞), min_ω |det|)`` on 0 ∪ 1e-8..1e6 rad/s
+    (20 000 points; real systems: twice the phase change over ω ≥ 0)."""
+    Ps = control.ss(P)
+    P22 = control.ss(Ps.A, Ps.B[:, -ncon:], Ps.C[-nmeas:], Ps.D[-nmeas:, -ncon:])
+    Kss = control.ss(K)
+    ol = bool(is_stable(P22) and is_stable(Kss))
+    w = np.r_[0.0, np.logspace(-8, 6, 20000)]
+    L = frequency_response(P22, w) @ frequency_response(Kss, w)
+    det = np.linalg.det(np.eye(nmeas) - L)
+    ph = np.unwrap(np.angle(det))
+    return ol, float(2 * (ph[-1] - ph[0]) / (2 * np.pi)), float(np.abs(det).min())
+
+
 def ours(P, nmeas, ncon, blocks, omega, synth, max_iter):
     c0 = time.process_time()
     res = dk_iteration(P, nmeas, ncon, blocks, omega=omega, max_iter=max_iter, synth_options=synth)
@@ -99,11 +116,13 @@ def ours(P, nmeas, ncon, blocks, omega, synth, max_iter):
     om = res.mu.omega if res.mu is not None else omega
     stable, up, lo, pmax = (verify(P, res.K, nmeas, ncon, blocks, om) if res.K is not None
                             else (False, np.nan, np.nan, np.nan))
-    steps = "; ".join(f"{it.mu_peak:.4f} ({it.k_step.split(' ')[0]}, {it.time_s:.0f}+{it.dstep_time_s:.0f} s)"
+    steps = "; ".join(f"{it.mu_peak:.4f} ({it.k_step.split(' ')[0]}, {it.cpu_s:.1f}+{it.dstep_cpu_s:.1f} s)"
                       for it in res.iterations)
+    rest = cpu - sum(it.cpu_s + it.dstep_cpu_s for it in res.iterations)
     return dict(tool="workbench dk_iteration (hinfsyn_lmi K steps)", mu=up, mu_lower=lo, order=res.controller_order,
                 cpu=cpu, iterations=len(res.iterations), stable=stable, max_real_pole=pmax,
-                note=f"{res.status}; best iteration {res.best_iteration}; per K step μ (route, K+D wall s): {steps}",
+                note=(f"{res.status}; best iteration {res.best_iteration}; per K step μ (route, K+D CPU s): {steps}; "
+                      f"other {rest:.1f} s (final adaptive μ)"),
                 all_lmi=all(it.k_step.startswith("hinfsyn_lmi") for it in res.iterations))
 
 
@@ -127,7 +146,18 @@ def dkpy_run(P, nmeas, ncon, blocks, omega, max_iter, tmp, timeout):
         return dict(row, mu=np.nan, mu_lower=np.nan, stable=False, max_real_pole=np.nan, note=out["error"])
     K = control.ss(*(np.array(out[k]) for k in "ABCD"))
     stable, up, lo, pmax = verify(Pss, K, nmeas, ncon, blocks, om)
-    return dict(row, mu=up, mu_lower=lo, stable=stable, max_real_pole=pmax, note=f"dkpy's own μ peak {out['mu']:.4f}")
+    note = f"dkpy's own μ peak {out['mu']:.4f}"
+    if not stable:
+        # Why the eigenvalue test fails (see the notes in dk.md): the Nyquist verdict on the
+        # transfer functions, and the μ the loop would have if that verdict is taken.
+        ol, wind, dmin = nyquist_check(Pss, K, nmeas, ncon)
+        note += (f"; eigenvalue test fails (max Re {pmax:.3g}, ‖A_K‖ {np.linalg.norm(K.A, 2):.2g}); "
+                 f"generalized Nyquist: open loop stable {ol}, {wind:.2f} encirclements, "
+                 f"min |det(I − P22 K)| {dmin:.3g}")
+        if ol and abs(wind) < 0.5:
+            r = mu_bounds(lft_lower(Pss, K, nmeas, ncon), blocks, om, adaptive=True)
+            note += f"; μ of that loop if taken as stable: {r.peak_upper:.4f} (lower {r.peak_lower:.4f})"
+    return dict(row, mu=up, mu_lower=lo, stable=stable, max_real_pole=pmax, note=note)
 
 
 def main(argv=None):

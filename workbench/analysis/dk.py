@@ -91,7 +91,11 @@ class DKIteration:
         Wall time of the step (K step and verification; the D fit before it
         is in the previous step's ``dstep_time_s``).
     dstep_time_s : float
-        Wall time of the D step that followed this K step (0 if none).
+        Wall time of the D step that followed this K step (the fits, the scaled
+        plant and its γ bound; 0 if none).
+    cpu_s, dstep_cpu_s : float
+        The same two as CPU time of this process (``time.process_time()``; the
+        measure benchmarks compare on a shared machine).
     K : control.StateSpace or None
         This step's controller (not shown in the repr).
     fits : tuple of DScaleFit or None
@@ -114,6 +118,8 @@ class DKIteration:
     verified: bool = False
     time_s: float = 0.0
     dstep_time_s: float = 0.0
+    cpu_s: float = 0.0
+    dstep_cpu_s: float = 0.0
     K: object = field(default=None, repr=False, compare=False)
     fits: tuple = field(default=(), repr=False, compare=False)
 
@@ -391,7 +397,7 @@ def dk_iteration(P, nmeas: int, ncon: int, blocks, *, max_iter: int = 6, fit_ord
     best = None            # (mu, K, index, MuResult, N, fits)
     status, reason = MAX_ITER, f"max_iter={max_iter} K steps done"
     for k in range(int(max_iter)):
-        ts = time.perf_counter()
+        ts, cs = time.perf_counter(), time.process_time()
         syn, label = _k_step(Ps, nmeas, ncon, synthesize, synth_options, fallback, gamma_bound,
                              warm_options=warm_k)
         K = getattr(syn, "K", None)
@@ -407,7 +413,8 @@ def dk_iteration(P, nmeas: int, ncon: int, blocks, *, max_iter: int = 6, fit_ord
             iters.append(DKIteration(k, float(getattr(syn, "gamma", np.nan)), np.inf if usable else np.nan,
                                      np.nan, int(control.ss(K).nstates) if K is not None else -1,
                                      closed_loop_stable=False, verified=False,
-                                     time_s=time.perf_counter() - ts, **common))
+                                     time_s=time.perf_counter() - ts, cpu_s=time.process_time() - cs,
+                                     **common))
             if callback is not None:
                 callback(iters[-1])
             status = SYNTHESIS_FAILED if best is None else SYNTHESIS_FAILED_LATER
@@ -419,7 +426,7 @@ def dk_iteration(P, nmeas: int, ncon: int, blocks, *, max_iter: int = 6, fit_ord
         mu_pk, mu_lo = float(res.peak_upper), float(res.peak_lower)
         iters.append(DKIteration(k, float(syn.gamma), mu_pk, mu_lo, int(control.ss(K).nstates),
                                  closed_loop_stable=True, verified=True, time_s=time.perf_counter() - ts,
-                                 **common))
+                                 cpu_s=time.process_time() - cs, **common))
         if callback is not None:
             callback(iters[-1])
         warm_k = _warm_k_options(syn, synthesize, synth_options) if warm_k_step else None
@@ -436,13 +443,13 @@ def dk_iteration(P, nmeas: int, ncon: int, blocks, *, max_iter: int = 6, fit_ord
         if k == int(max_iter) - 1:
             break
         # D step from the best loop so far (it is the current one: it improved)
-        td = time.perf_counter()
+        td, cd = time.perf_counter(), time.process_time()
         fits, fit_peak, fit_err = d_step(N, res, bs, fit_order=fit_order, fit_tol=fit_tol,
                                           max_fit_order=max_fit_order, warm=best[5] if k > 0 else None,
                                           root_range=root_range)
         Ps = _scale_plant(P, fits, bs, nmeas, ncon)
         gamma_bound = float(hinf_norm(lft_lower(Ps, K, nmeas, ncon)))
-        iters[-1] = replace(iters[-1], dstep_time_s=time.perf_counter() - td)
+        iters[-1] = replace(iters[-1], dstep_time_s=time.perf_counter() - td, dstep_cpu_s=time.process_time() - cd)
     if best is None:
         return DKResult(K=None, mu_peak=np.nan, mu=None, iterations=tuple(iters), best_iteration=-1,
                         status=status, reason=reason, wall_time_s=time.perf_counter() - t0,
