@@ -16,7 +16,7 @@ PKG = ROOT / "workbench"
 
 # in data-flow order; a module's layer is the first prefix that matches its dotted name
 LAYERS = [
-    ("errors", ["workbench.errors", "workbench.artefacts", "workbench.compat"]),
+    ("errors", ["workbench.errors", "workbench.artefacts", "workbench.compat", "workbench.threads"]),
     ("lti", ["workbench.lti"]),
     ("design", ["workbench.design"]),
     ("plant", ["workbench.plant"]),

@@ -24,6 +24,7 @@ from workbench.analysis.mu_lower import certify, power_lower, real_search
 from workbench.analysis.mu_upper import fast_upper_bound, hermitian_sqrt, mu_upper_lmi
 from workbench.errors import GAP, GRID_NOT_CONVERGED, OK, OK_STATUSES, SystemShapeError
 from workbench.lti.freq import default_grid, frequency_response, has_integrator, resonances
+from workbench.threads import single_blas_thread
 
 __all__ = ["MuResult", "mu_bounds", "END_DECADES"]
 
@@ -242,6 +243,7 @@ class _Evaluator:
                     break
 
 
+@single_blas_thread
 def mu_bounds(system_or_response, blocks, omega=None, *, rtol: float = 1e-4, adaptive: bool = True,
               method: str = "auto", n_restarts: int = 2, power_iters: int = 40, gap_tol: float = 1e-3,
               max_refine: int = 40, n_grid: int = 120, seed: int = 0, lmi_rtol: float = 1e-4,

@@ -20,6 +20,7 @@ from workbench.lti.norms import ss_data
 from workbench.synthesis.partition import partition_plant
 from workbench.synthesis.precondition import d22_shift, precondition_plant, unscale_controller
 from workbench.synthesis.result import HinfResult, build_result
+from workbench.threads import single_blas_thread
 
 __all__ = ["hinfsyn_riccati", "riccati_regularity", "pencil_jaxis_zero"]
 
@@ -66,6 +67,7 @@ def riccati_regularity(P, nmeas, ncon):
     return bad
 
 
+@single_blas_thread
 def hinfsyn_riccati(P, nmeas, ncon, **options) -> HinfResult:
     """H-infinity synthesis by ``control.hinfsyn`` (SLICOT SB10AD), verified.
 

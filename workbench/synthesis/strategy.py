@@ -34,6 +34,7 @@ from workbench.synthesis.regularized import regularized_result
 from workbench.synthesis.result import (VERIFY_NORM_RTOL, VERIFY_RESPONSE_RTOL, VERIFY_STABILITY_RTOL, HinfResult,
                                         build_result, parrott_lower_bound)
 from workbench.synthesis.riccati import hinfsyn_riccati, riccati_regularity
+from workbench.threads import single_blas_thread
 
 __all__ = ["HinfOptions", "HinfResult", "hinfsyn", "hinfsyn_lmi", "hinfsyn_riccati", "partition_plant",
            "controller_result", "with_certified_bracket", "certified_lower_bound", "ESCALATED_BOUNDS", "VERIFY_NORM_RTOL", "VERIFY_RESPONSE_RTOL",
@@ -184,6 +185,7 @@ class HinfOptions:
         return dataclasses.replace(base, **known, solver_options=solver_options)
 
 
+@single_blas_thread
 def hinfsyn_lmi(P, nmeas, ncon, options: HinfOptions | None = None, **kw) -> HinfResult:
     r"""Full-order H-infinity synthesis by LMI, preconditioned and verified.
 
