@@ -102,9 +102,9 @@ assert abs(lm.disk.alpha - lm.crosscheck["alpha"]) <= 1e-3 * lm.disk.alpha
 # ## μ-synthesis by D-K iteration
 
 # %%
-# SMALL (the test suite) runs the first K step only: each further K step on
-# the 24-state D-scaled plant takes minutes (its LMI K step falls back to
-# Riccati, see benchmarks/results/mu.md); the full notebook runs 6.
+# SMALL (the test suite) runs the first K step only; the full notebook runs up to 6 (LMI K
+# steps on the 24-state D-scaled plant throughout, ~40 s CPU for the whole iteration,
+# benchmarks/results/dk.md).
 dk = dk_iteration(P, NMEAS, NCON, list(design.uncertainty_structure), max_iter=1 if SMALL else 6)
 for it in dk.iterations:
     print(f"iteration {it.index}: μ peak {it.mu_peak:.4f} (lower {it.mu_peak_lower:.4f}), "
