@@ -34,6 +34,33 @@ from workbench.synthesis.strategy import hinfsyn_lmi, hinfsyn_riccati  # noqa: E
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def profile_parts(fn):
+    """Cumulative seconds of the parts of one call of ``fn`` (cProfile), matched by function."""
+    import cProfile
+    import pstats
+
+    pr = cProfile.Profile()
+    pr.enable()
+    fn()
+    pr.disable()
+    st = pstats.Stats(pr).stats          # {(file, line, name): (cc, nc, tt, ct, callers)}
+    total = sum(v[2] for v in st.values())       # every function's own time
+
+    def cum(pred):
+        return max((v[3] for k, v in st.items() if pred(k)), default=0.0)
+
+    parts = [
+        ("Clarabel's interior-point iterations (the solver's `solve`)",
+         cum(lambda k: k[0] == "~" and "DefaultSolver" in k[2])),
+        ("cvxpy canonicalization (`get_problem_data`)", cum(lambda k: k[2] == "get_problem_data")),
+        ("Clarabel set-up (`new_solver`)", cum(lambda k: k[2] == "new_solver")),
+        ("Riccati gamma bracket (scipy ARE bisection)", cum(lambda k: k[2] == "riccati_start_level")),
+        ("verification (closed-loop norm and poles, `build_result`)", cum(lambda k: k[2] == "build_result")),
+        ("the whole call", total),
+    ]
+    return parts
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5)
@@ -86,6 +113,17 @@ def main(argv=None):
         L.append("| --- | --- |")
         for n in names:
             L.append(f"| {n} | {statistics.median([s.get(n, 0.0) for s in stages]):.3f} |")
+    L += ["", "One default LMI run under cProfile (its own overhead included), by what the time is spent on "
+          "(issue 16 item 2: canonicalization vs solver iterations vs verification):", "",
+          "| part | s (cProfile's clock, cumulative) |", "| --- | ---: |"]
+    parts = profile_parts(lambda: hinfsyn_lmi(P, 2, 1))
+    for part, t in parts:
+        L.append(f"| {part} | {t:.3f} |")
+    canon, whole = parts[1][1], parts[-1][1]
+    L += ["", f"The default route makes one LMI solve, so cvxpy `Parameter`s (which save re-canonicalizing a "
+          f"problem re-solved with new data) could save at most its canonicalization, {canon:.2f} s of "
+          f"{whole:.2f} s ({100 * canon / whole:.0f} %); they are not used. The rest is Clarabel's "
+          "interior-point iterations on the projected LMIs, against SB10AD's two Riccati equations per γ."]
     text = "## Paper design: synthesis time, LMI vs SB10AD\n\n" + "\n".join(L) + "\n"
     print(text)
     if args.write:
