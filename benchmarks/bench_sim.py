@@ -118,14 +118,12 @@ def phases(controller, scenario="fig14"):
     with tempfile.TemporaryDirectory() as tmp:
         cli.atomic_write_bytes(Path(tmp) / "metrics.json", json.dumps(r.metrics, default=float).encode())
         mark("write metrics.json")
-        import matplotlib
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-        fig, axes = plt.subplots(5, 1, sharex=True, figsize=(9, 12))
-        cli.plot_run(r, axes=axes, design=d, max_points=cli.PLOT_POINTS)
-        mark("plot: draw")
-        fig.savefig(Path(tmp) / f"{scenario}.png", dpi=110, pil_kwargs={"compress_level": 1})    # as the command
-        mark("plot: render + write PNG")
+        t, panels, spans = cli.run_panels(r, d, cli.PLOT_POINTS)                  # as the command
+        mark("plot: panels (envelopes)")
+        png = cli.stripchart_png(t, panels, spans=spans, title=scenario)
+        mark("plot: strip chart (render + PNG)")
+        cli.atomic_write_bytes(Path(tmp) / f"{scenario}.png", png)
+        mark("plot: write PNG")
     print(json.dumps(out))
 
 

@@ -27,8 +27,19 @@ from workbench.errors import (EXIT_CHECK_FAILED, EXIT_DESIGN, EXIT_FAILURE, EXIT
                               EXIT_OK, EXIT_USAGE, UsageError)
 
 __all__ = ["EXIT_OK", "EXIT_CHECK_FAILED", "EXIT_DESIGN", "EXIT_USAGE", "EXIT_INFEASIBLE", "EXIT_FAILURE",
-           "EXIT_INTERRUPTED", "debug_parent", "report_error", "UsageParser"]
+           "EXIT_INTERRUPTED", "debug_parent", "pyplot", "report_error", "UsageParser"]
 
+
+
+def pyplot():
+    """matplotlib.pyplot with the file backend, imported only when a plot is drawn (an import of
+    a second or more that `--no-plots` runs never pay)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
 
 
 def debug_parent() -> argparse.ArgumentParser:

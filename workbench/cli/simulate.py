@@ -30,7 +30,10 @@ the user's cache (:mod:`workbench.cli.cache`; ``--no-cache`` forces a new synthe
 runs the synthesis pipeline (:func:`workbench.pipeline.run`, and caches its result), and
 falls back to ``builtin`` if synthesis does not give a verified controller
 (``metrics.json["controller_source"]`` says which). ``--no-plots`` skips the PNG; the plot
-shows at most :data:`PLOT_POINTS` samples per curve (min/max envelope).
+shows at most :data:`PLOT_POINTS` samples per curve (min/max envelope). A run's PNG is the
+strip chart of :mod:`workbench.sim.stripchart` (the panels of
+:func:`workbench.sim.plots.plot_run`, drawn on matplotlib's Agg renderer without its axes
+objects: ~0.13 s instead of ~0.33 s for a 30 s run).
 
 Exit codes: 0 ok (a Monte Carlo run: every task finished, whatever its scenarios' statuses;
 they are in ``summary``), 2 bad design / scenario / controller file / arguments, 4 the
@@ -40,7 +43,6 @@ simulation diverged or failed. ``--debug`` shows tracebacks.
 from __future__ import annotations
 
 import argparse
-import hashlib
 import importlib
 import io
 import json
@@ -54,19 +56,15 @@ import numpy as np
 
 from workbench.artefacts import atomic_write_bytes, atomic_write_json, statespace_to_dict
 from workbench.cli.cache import controller_path, store_controller
-from workbench.cli.common import EXIT_DESIGN, EXIT_FAILURE, EXIT_OK, EXIT_USAGE, debug_parent, report_error
-from workbench.design.model import design_hash, load
-from workbench.design.tuning import tuning_spec
+from workbench.cli.common import EXIT_DESIGN, EXIT_FAILURE, EXIT_OK, EXIT_USAGE, debug_parent, pyplot, report_error
+from workbench.design.model import load
 from workbench.errors import OK, BatchError, DesignError, ScenarioError, SchedulerUnreachable, StoreMismatch
-from workbench.sim import montecarlo
 from workbench.sim.api import simulate
 from workbench.sim.hinf_ctrl import builtin_controller
-from workbench.sim.plots import plot_fig8, plot_run
+from workbench.sim.plots import plot_fig8, run_panels
 from workbench.sim.scenario import Scenario
+from workbench.sim.stripchart import stripchart_png
 from workbench.sim.sweep import rms_ratio_sweep
-from workbench.tune import scenarios as scenario_generator
-from workbench.tune.batch import run_tasks
-from workbench.tune.store import ResultStore
 
 __all__ = ["main", "build_parser", "load_controller", "PLOT_POINTS"]
 
@@ -78,7 +76,8 @@ PLOT_POINTS = 1600
 def _lazy(module):
     """A module that only some runs need, imported when one does: synthesis without a controller
     (workbench.pipeline) and --worst-case-delta (workbench.cli.worst_case) bring in the synthesis
-    and analysis stacks, ~0.2 s of imports a run with a saved controller does not pay."""
+    and analysis stacks, ~0.2 s of imports a run with a saved controller does not pay;
+    --monte-carlo (workbench.cli.montecarlo) the batch runner, its store and sqlite (~15 ms)."""
     return importlib.import_module(module)
 
 
@@ -144,17 +143,6 @@ def _cached(design):
         return None, None
 
 
-def _pyplot():
-    """matplotlib.pyplot with the file backend, imported only when a plot is drawn (an import of
-    a second or more that `--no-plots` runs never pay)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m workbench.simulate", description=__doc__.split("\n")[0],
                                  parents=[debug_parent()])
@@ -205,57 +193,6 @@ def resolve_controller(design, a):
     return K, src
 
 
-def monte_carlo(design, K, src, a) -> dict:
-    """Run (or resume) the Monte Carlo job of the command line ``a`` in ``a.out``; returns the
-    ``montecarlo.json`` document (also written there, with the histogram PNG unless --no-plots)."""
-    t0, c0 = time.perf_counter(), time.process_time()
-    n, out = a.monte_carlo, Path(a.out)
-    if n < 1 or a.chunk < 1:
-        raise ValueError(f"--monte-carlo and --chunk must be positive, got {n} and {a.chunk}")
-    spec = tuning_spec(design)
-    seed = spec.seed if a.seed is None else a.seed
-    mode = a.mode or "hybrid"
-    specs = [scenario_generator.generate(spec, design.plant, seed, "validate", i) for i in range(n)]
-    kdict = statespace_to_dict(K)
-    meta = {"kind": "montecarlo", "design_hash": design_hash(design), "seed": seed, "n": n, "mode": mode,
-            "controller": hashlib.sha256(json.dumps(kdict, sort_keys=True).encode()).hexdigest()[:16]}
-    base = {"design_path": str(Path(a.design).resolve()), "design_hash": meta["design_hash"], "controller": kdict,
-            "backend": "auto", "mode": mode}
-    tasks = []
-    for i in range(0, n, a.chunk):
-        group = specs[i:i + a.chunk]
-        tasks.append((tuple(s.name for s in group),
-                      dict(base, scenarios=[[s.name, scenario_generator.to_table(s)] for s in group])))
-    with ResultStore(out, meta) as store:
-        res = run_tasks(tasks, montecarlo.run_task, store, scheduler=a.scheduler, n_workers=a.workers,
-                        progress=not a.no_progress, desc="monte carlo")
-    entries = []
-    for i, s in enumerate(specs):
-        e = dict(res.results[s.name])
-        params = scenario_generator.to_dict(s)
-        entries.append({"name": s.name, "seed": {"job_seed": seed, "split": "validate", "index": i,
-                                                 "noise_seed": s.noise_seed, "disturbance_seed": s.disturbance.seed},
-                        "outside": scenario_generator.is_outside(s),
-                        "parameters": {k: params[k] for k in ("theta0", "jumps", "disturbance", "duration_s",
-                                                                "step_s")}, **e})
-    summary = montecarlo.summarize(entries)
-    summary.update(computed_this_run=res.computed, reused=res.skipped, wall_seconds=time.perf_counter() - t0,
-                   cpu_seconds_this_process=time.process_time() - c0)
-    doc = {"design": str(a.design), "design_hash": meta["design_hash"], "controller_source": src, "mode": mode,
-           "seed": seed, "split": "validate", "summary": summary, "scenarios": entries}
-    if not a.no_plots:
-        plt = _pyplot()
-        fig, axes = plt.subplots(1, 3, figsize=(12, 3.8))
-        montecarlo.plot_histograms(entries, axes=axes)
-        fig.tight_layout()
-        buf = io.BytesIO()
-        fig.savefig(buf, format="png", dpi=100)
-        plt.close(fig)
-        atomic_write_bytes(out / "montecarlo.png", buf.getvalue())
-    atomic_write_json(out / "montecarlo.json", doc)
-    return doc
-
-
 def main(argv=None) -> int:
     a = build_parser().parse_args(argv)
     t0 = time.perf_counter()
@@ -271,7 +208,7 @@ def main(argv=None) -> int:
         return _lazy("workbench.cli.worst_case").run(design, K, a, src)
     if a.monte_carlo is not None:
         try:
-            doc = monte_carlo(design, K, src, a)
+            doc = _lazy("workbench.cli.montecarlo").run(design, K, src, a)
         except (DesignError, ScenarioError, ValueError, StoreMismatch, SchedulerUnreachable) as exc:
             return report_error(f"{exc}", debug=a.debug, code=EXIT_USAGE)
         except KeyboardInterrupt:
@@ -292,7 +229,7 @@ def main(argv=None) -> int:
                            rms_ratio=ratios, switch_times_s=[], control_jump_at_switch_v=[],
                            rms_window_s=list(sc.window))
             if not a.no_plots:
-                plt = _pyplot()
+                plt = pyplot()
                 fig, ax = plt.subplots(figsize=(7, 4.5))
                 plot_fig8(freqs, ratios, ax=ax)
                 ax.set_title("Fig. 8: acceleration RMS ratio")
@@ -308,10 +245,10 @@ def main(argv=None) -> int:
             metrics["events"] = r.events
             metrics["mode"], metrics["bumpless"] = r.mode, r.bumpless
             if not a.no_plots:
-                plt = _pyplot()
-                fig, axes = plt.subplots(5, 1, sharex=True, figsize=(9, 12))
-                plot_run(r, axes=axes, design=design, max_points=PLOT_POINTS)
-                axes[0].set_title(f"{a.scenario}: mode {r.mode}, bumpless {r.bumpless}")
+                t, panels, spans = run_panels(r, design, PLOT_POINTS)
+                png = stripchart_png(t, panels, spans=spans, title=f"{a.scenario}: mode {r.mode}, "
+                                     f"bumpless {r.bumpless}")
+                atomic_write_bytes(out / f"{a.scenario}.png", png)
         if fig is not None:
             buf = io.BytesIO()
             # zlib level 1: a 15 % larger file, a third of the encoding time

@@ -39,7 +39,8 @@ import numpy as np
 from workbench.artefacts import user_cache_dir
 from workbench.sim.mrac import W0, design_polynomials
 
-__all__ = ["FLAGS", "find_compiler", "library", "source", "cache_folder"]
+__all__ = ["FLAGS", "find_compiler", "library", "library_by_fingerprint", "remember_fingerprint", "source",
+           "cache_folder"]
 
 # -ffp-contract=off: no fused multiply-add, so every product and sum is rounded on its own as in
 # casadi's virtual machine (the library computes the VM's numbers, bit for bit, and the golden
@@ -545,6 +546,13 @@ def library(F, L, offsets):
                 os.replace(so, target)       # atomic: concurrent builders each rename a whole library
         except (OSError, subprocess.SubprocessError) as exc:
             return None, f"could not build the simulator library in {folder}: {exc}"
+    return _load(target, key)
+
+
+def _load(target, key):
+    """The library at ``target`` loaded and its entry points typed (once per process)."""
+    if key in _LOADED:
+        return _LOADED[key]
     lib = ctypes.CDLL(str(target))
     fn = lib.wb_run
     dp, lp = ctypes.c_void_p, ctypes.c_long
@@ -559,3 +567,34 @@ def library(F, L, offsets):
     lib.wb_set_blas.restype = None
     _LOADED[key] = (lib, str(target))
     return _LOADED[key]
+
+
+def library_by_fingerprint(fp):
+    """The library recorded for loop fingerprint ``fp`` (:func:`remember_fingerprint`), loaded,
+    or None when none is recorded or its file is gone: the caller then traces and builds. Without
+    a C compiler also None: the backend is the same whatever the cache holds (the VM, with its
+    notice)."""
+    if find_compiler() is None:
+        return None
+    index = cache_folder() / "index" / fp
+    try:
+        name = index.read_text().strip()
+    except OSError:
+        return None
+    target = cache_folder() / name
+    if not (name.startswith("loop_") and name.endswith(".so") and target.exists()):
+        return None
+    return _load(target, name[len("loop_"):-len(".so")])
+
+
+def remember_fingerprint(fp, path):
+    """Record that loop fingerprint ``fp`` has the library at ``path`` (atomic; best effort: a
+    read-only cache only costs the next run a trace)."""
+    folder = cache_folder() / "index"
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        tmp = folder / f".{fp}.{os.getpid()}"
+        tmp.write_text(Path(path).name)
+        os.replace(tmp, folder / fp)
+    except OSError:
+        pass

@@ -29,7 +29,8 @@ import warnings
 
 import numpy as np
 
-from workbench.sim.codegen import library
+from workbench.sim.codegen import library, library_by_fingerprint, remember_fingerprint
+from workbench.sim.fingerprint import loop_fingerprint
 from workbench.sim.mrac import rst_blocks, rst_solve
 from workbench.sim.ops import CasadiOps
 from workbench.sim.step import EXO_NAMES, OUT_NAMES, loop_step
@@ -352,7 +353,15 @@ class CompiledRunner:
 def compiled_runner(L):
     """A :class:`CompiledRunner` for loop ``L``, or None after a one-line warning (no C
     compiler, or it failed): the caller then runs casadi's virtual machine."""
+    # a loop seen before (same state, same code) finds its library without the trace and the C
+    # generation (workbench.sim.fingerprint); otherwise trace, build or find by source, remember
+    fp = loop_fingerprint(L)
+    hit = library_by_fingerprint(fp) if fp else None
+    if hit is not None:
+        return CompiledRunner(L, hit[0])
     lib, where = library(symbolic_step(L), L, param_offsets(L.sizes["xp"])[0])
+    if lib is not None and fp:
+        remember_fingerprint(fp, where)
     if lib is None:
         warnings.warn(f"compiled simulator unavailable ({where}); using casadi's virtual machine", RuntimeWarning,
                       stacklevel=3)

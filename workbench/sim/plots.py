@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 # matplotlib is imported by the plotting functions only: the simulator itself
 # (and the tuning workers that import it) never draws.
 
-__all__ = ["plot_fig8", "plot_run", "envelope"]
+__all__ = ["plot_fig8", "plot_run", "run_panels", "Panel", "Curve", "envelope"]
 
 
 def envelope(t, y, max_points):
@@ -55,51 +57,87 @@ def plot_fig8(freq, ratios: dict, ax=None):
     return hs
 
 
+@dataclass(frozen=True)
+class Curve:
+    """One plotted series: its label, values (already reduced by :func:`envelope`), style."""
+
+    label: str
+    y: np.ndarray
+    lw: float = 0.5
+    dashed: bool = False
+
+
+@dataclass(frozen=True)
+class Panel:
+    """One strip of a run's chart: y label, curves, log scale, labelled horizontal lines."""
+
+    ylabel: str
+    curves: tuple
+    log: bool = False
+    hlines: tuple = ()
+
+
+def run_panels(res, design=None, max_points=None):
+    """What a run's chart shows, for either renderer (:func:`plot_run`, the CLI's
+    :func:`workbench.sim.stripchart.stripchart_png`).
+
+    Returns
+    -------
+    (t, panels, spans)
+        The common sample times, five :class:`Panel` (accelerations; control signals; the C_L1
+        input with x_ref and x_r; e_max of Eq. 19 on a log scale with the thresholds e1, e2; the
+        estimates over their nominal values), and the intervals ``(t0, t1)`` where the
+        supervisor ran MRAC (σ = 1).
+    """
+    t = envelope(res.t, res.t, max_points)[0]
+    s = {k: envelope(res.t, v, max_points)[1] for k, v in res.series.items() if np.shape(v) == np.shape(res.t)}
+    th = np.array(design.plant.theta) if design is not None else np.ones(3)
+    hl = ((design.supervisor.e1, "e1, e2"), (design.supervisor.e2, "")) if design is not None else ()
+    panels = (
+        Panel("m/s^2", (Curve("base z''", s["zdd"]), Curve("isolated x''", s["xdd"]))),
+        Panel("V", (Curve("u (plant)", s["u"], lw=0.6), Curve("u_A active", s["u_A"], dashed=True),
+                    Curve("u_L latent", s["u_L"], dashed=True))),
+        Panel("m", (Curve("C_L1 input", s["r_in"]), Curve("x_ref", s["x_ref"]), Curve("x_r", s["x_r"]))),
+        Panel("m", (Curve("e_max (Eq. 19)", np.maximum(np.abs(s["e_max"]), 1e-9), lw=0.8),), log=True,
+              hlines=hl),
+        Panel("ratio", tuple(Curve(f"{n} / nominal", s[n] / th[k], lw=0.8)
+                             for k, n in enumerate(("a1_hat", "a2_hat", "b_hat")))),
+    )
+    # MRAC intervals from the full-rate σ (the envelope's min/max pairs would blur the edges)
+    sig = np.asarray(res.series["sigma"]) > 0.5
+    edges = np.flatnonzero(np.diff(np.r_[0, sig.astype(np.int8), 0]))
+    tt = np.asarray(res.t, float)
+    dt = float(tt[1] - tt[0]) if tt.size > 1 else 0.0
+    spans = tuple((float(tt[a]), float(tt[b - 1]) + dt) for a, b in zip(edges[::2], edges[1::2]))
+    return t, panels, spans
+
+
 def plot_run(res, axes=None, design=None, max_points=None):
-    """Time histories of one run on 5 axes: accelerations, control, C_L1 input,
-    supervisor, estimates. ``max_points`` limits each curve to about that many samples
-    (:func:`envelope`); None draws every sample."""
+    """Time histories of one run on 5 matplotlib axes (:func:`run_panels`): accelerations,
+    control, C_L1 input, supervisor (e_max and the thresholds; MRAC intervals shaded in every
+    panel), estimates. ``max_points`` limits each curve to about that many samples
+    (:func:`envelope`); None draws every sample. Returns the curves' line handles."""
     import matplotlib.pyplot as plt
+    from matplotlib import ticker   # heavy, and only needed when plotting
 
     if axes is None:
         _, axes = plt.subplots(5, 1, sharex=True, figsize=(9, 12))
-    t = envelope(res.t, res.t, max_points)[0]
-    s = {k: envelope(res.t, v, max_points)[1] for k, v in res.series.items() if np.shape(v) == np.shape(res.t)}
+    t, panels, spans = run_panels(res, design, max_points)
     h = []
-    a = axes[0]
-    h += a.plot(t, s["zdd"], lw=0.5, label="base z''")
-    h += a.plot(t, s["xdd"], lw=0.5, label="isolated x''")
-    a.set_ylabel("m/s^2"); a.legend(loc="upper right")
-    a = axes[1]
-    h += a.plot(t, s["u"], lw=0.6, label="u (plant)")
-    h += a.plot(t, s["u_A"], lw=0.5, ls="--", label="u_A active")
-    h += a.plot(t, s["u_L"], lw=0.5, ls=":", label="u_L latent")
-    a.set_ylabel("V"); a.legend(loc="upper right")
-    a = axes[2]
-    h += a.plot(t, s["r_in"], lw=0.5, label="C_L1 input")
-    h += a.plot(t, s["x_ref"], lw=0.5, label="x_ref")
-    h += a.plot(t, s["x_r"], lw=0.5, label="x_r")
-    a.set_ylabel("m"); a.legend(loc="upper right")
-    a = axes[3]
-    h += a.semilogy(t, np.maximum(np.abs(s["e_max"]), 1e-9), label="e_max (Eq. 19)")
-    # decade labels as plain text (1e-06): the default 10^k labels go through mathtext's parser
-    from matplotlib import ticker   # heavy, and only needed when plotting
-    # decade ticks only (the ~50 minor ticks of a log axis are half the cost of drawing the figure)
-    a.yaxis.set_major_formatter(ticker.LogFormatter(labelOnlyBase=True))
-    a.yaxis.set_minor_locator(ticker.NullLocator())
-    if design is not None:
-        for v, n in ((design.supervisor.e1, "e1"), (design.supervisor.e2, "e2")):
-            h.append(a.axhline(v, ls="--", lw=0.8, color="k"))
-    a2 = a.twinx()
-    h += a2.plot(t, s["sigma"], color="C3", lw=0.8, label="sigma (1 = MRAC)")
-    a2.set_ylim(-0.1, 1.1)
-    a.set_ylabel("m"); a.legend(loc="upper left"); a2.legend(loc="upper right")
-    a = axes[4]
-    if design is not None:
-        th = np.array(design.plant.theta)
-    else:
-        th = np.ones(3)
-    for k, n in enumerate(("a1_hat", "a2_hat", "b_hat")):
-        h += a.plot(t, s[n] / th[k], label=f"{n} / nominal")
-    a.set_ylabel("ratio"); a.set_xlabel("t (s)"); a.legend(loc="upper right")
+    for a, p in zip(axes, panels):
+        for c in p.curves:
+            h += a.plot(t, c.y, lw=c.lw, ls="--" if c.dashed else "-", label=c.label)
+        for v, lab in p.hlines:
+            h.append(a.axhline(v, ls="--", lw=0.8, color="k", label=lab or None))
+        for t0, t1 in spans:
+            a.axvspan(t0, t1, color="0.92", lw=0, zorder=0)
+        if p.log:
+            a.set_yscale("log")
+            # decade labels as plain text (1e-06): the default 10^k labels go through mathtext's
+            # parser; decade ticks only (the ~50 minor ticks of a log axis are half the drawing)
+            a.yaxis.set_major_formatter(ticker.LogFormatter(labelOnlyBase=True))
+            a.yaxis.set_minor_locator(ticker.NullLocator())
+        a.set_ylabel(p.ylabel)
+        a.legend(loc="upper right")
+    axes[len(panels) - 1].set_xlabel("t (s)")
     return h

@@ -1,0 +1,69 @@
+"""The run chart: its panels (sim/plots.run_panels) and the strip-chart PNG the CLI writes."""
+
+import io
+
+import matplotlib
+import numpy as np
+import pytest
+from PIL import Image
+
+from workbench.design.model import load
+from workbench.sim import Scenario, simulate
+from workbench.sim.hinf_ctrl import builtin_controller
+from workbench.sim.plots import envelope, plot_run, run_panels
+from workbench.sim.stripchart import COLORS, stripchart_png
+
+matplotlib.use("Agg")
+D = load("designs/zhang2005.toml")
+
+
+@pytest.fixture(scope="module")
+def run():
+    sc = Scenario.from_design(D, "jump", duration_s=14.0, metric_window_s=None)
+    return simulate(D, sc, controller=builtin_controller(D))
+
+
+def test_panels_carry_the_run(run):
+    t, panels, spans = run_panels(run, D, max_points=1600)
+    assert len(panels) == 5 and len(t) <= 1600 + 2
+    # the envelope keeps each bucket's extremes: the plotted peak is the run's peak
+    acc = panels[0].curves[1].y
+    assert np.nanmax(np.abs(acc)) == np.nanmax(np.abs(run.series["xdd"]))
+    # e_max on the log panel, thresholds e1 and e2 as its lines
+    assert panels[3].log and np.all(panels[3].curves[0].y > 0)
+    assert [v for v, _ in panels[3].hlines] == [D.supervisor.e1, D.supervisor.e2]
+    # estimates over their nominal values; MRAC spans where sigma is 1, exactly
+    th = np.array(D.plant.theta)
+    np.testing.assert_array_equal(panels[4].curves[0].y, envelope(run.t, run.series["a1_hat"], 1600)[1] / th[0])
+    sig = run.series["sigma"] > 0.5
+    assert spans and sum(b - a for a, b in spans) == pytest.approx(sig.sum() * (run.t[1] - run.t[0]), rel=1e-9)
+    for a, b in spans:
+        inside = (run.t >= a) & (run.t < b - 1e-12)
+        assert sig[inside].all()
+
+
+def test_strip_chart_png(run):
+    t, panels, spans = run_panels(run, D, max_points=1600)
+    png = stripchart_png(t, panels, spans=spans, title="jump")
+    im = Image.open(io.BytesIO(png))
+    assert im.format == "PNG" and im.size == (900, 1200)          # 9 x 12 in at 100 dpi
+    rgb = np.asarray(im.convert("RGB")).astype(int)
+    # every curve colour of the top panel is drawn (within the palette's rounding)
+    for c in COLORS[:2]:
+        want = np.array([int(c[i:i + 2], 16) for i in (1, 3, 5)])
+        assert (np.abs(rgb - want).sum(axis=2) < 24).sum() > 200, c
+    # another run gives another picture; an empty panel list still gives a valid image
+    other = run_panels(run, D, max_points=400)
+    assert stripchart_png(*other[:2], spans=other[2]) != png
+    assert Image.open(io.BytesIO(stripchart_png(t, []))).size == (900, 1200)
+
+
+def test_plot_run_draws_the_same_panels(run):
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(5, 1, sharex=True)
+    h = plot_run(run, axes=axes, design=D, max_points=800)
+    _, panels, _ = run_panels(run, D, max_points=800)
+    assert len(h) == sum(len(p.curves) + len(p.hlines) for p in panels)
+    assert axes[3].get_yscale() == "log" and [a.get_ylabel() for a in axes] == [p.ylabel for p in panels]
+    plt.close(fig)
