@@ -16,6 +16,7 @@ import enum
 import hashlib
 import importlib.util
 import os
+import sys
 from pathlib import Path, PurePath
 
 import numpy as np
@@ -30,8 +31,9 @@ class _Unreadable(Exception):
 
 
 def _code_identity() -> str:
-    """The simulator's and the LTI layer's source files and casadi's installation (size and
-    modification time of its package files; casadi is not imported), hashed once per process."""
+    """The simulator's and the LTI layer's source files, casadi's installation (size and
+    modification time of its package files; casadi is not imported), Python's, numpy's and
+    scipy's versions, hashed once per process."""
     if "id" not in _CODE:
         h = hashlib.sha256()
         pkg = Path(__file__).resolve().parents[1]
@@ -48,6 +50,11 @@ def _code_identity() -> str:
                 if f.suffix in (".py", ".so", ".pyd", ".dylib") or ".so." in f.name:
                     st = os.stat(f)
                     h.update(f"{f.name}:{st.st_size}:{st.st_mtime_ns}".encode())
+        # constants the trace derives with numpy/scipy (discretizations, the RST design) could
+        # differ in their last bits between versions: those versions are part of the identity
+        import scipy
+
+        h.update(f"{sys.version}|{np.__version__}|{scipy.__version__}".encode())
         _CODE["id"] = h.hexdigest()
     return _CODE["id"]
 
