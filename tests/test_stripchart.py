@@ -12,6 +12,7 @@ from workbench.sim import Scenario, simulate
 from workbench.sim.hinf_ctrl import builtin_controller
 from workbench.sim.plots import envelope, plot_run, run_panels
 from workbench.sim.stripchart import COLORS, stripchart_png
+from workbench.sim.supervisor import POISON
 
 matplotlib.use("Agg")
 D = load("designs/zhang2005.toml")
@@ -30,7 +31,12 @@ def test_panels_carry_the_run(run):
     acc = panels[0].curves[1].y
     assert np.nanmax(np.abs(acc)) == np.nanmax(np.abs(run.series["xdd"]))
     # e_max on the log panel, thresholds e1 and e2 as its lines
-    assert panels[3].log and np.all(panels[3].curves[0].y > 0)
+    e = panels[3].curves[0].y
+    e_env = envelope(run.t, run.series["e_max"], 1600)[1]
+    assert panels[3].log and np.all(e[np.isfinite(e)] > 0)
+    # "no valid window" (POISON, before the first window ends) is a gap, every valid window drawn
+    np.testing.assert_array_equal(np.isnan(e), e_env >= POISON)
+    assert np.isnan(e[0]) and np.isfinite(e).sum() > 0.9 * e.size
     assert [v for v, _ in panels[3].hlines] == [D.supervisor.e1, D.supervisor.e2]
     # estimates over their nominal values; MRAC spans where sigma is 1, exactly
     th = np.array(D.plant.theta)

@@ -6,6 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from workbench.sim.supervisor import POISON
+
 # matplotlib is imported by the plotting functions only: the simulator itself
 # (and the tuning workers that import it) never draws.
 
@@ -98,8 +100,11 @@ def run_panels(res, design=None, max_points=None):
         Panel("V", (Curve("u (plant)", s["u"], lw=0.6), Curve("u_A active", s["u_A"], dashed=True),
                     Curve("u_L latent", s["u_L"], dashed=True))),
         Panel("m", (Curve("C_L1 input", s["r_in"]), Curve("x_ref", s["x_ref"]), Curve("x_r", s["x_r"]))),
-        Panel("m", (Curve("e_max (Eq. 19)", np.maximum(np.abs(s["e_max"]), 1e-9), lw=0.8),), log=True,
-              hlines=hl),
+        # POISON marks "no valid window" (before the first window ends, or one with a sensor fault):
+        # a gap in the curve, not a value of 1 km that would squash the thresholds' scale
+        Panel("m", (Curve("e_max (Eq. 19; gaps: no valid window)",
+                          np.where(s["e_max"] >= POISON, np.nan, np.maximum(np.abs(s["e_max"]), 1e-9)), lw=0.8),),
+              log=True, hlines=hl),
         Panel("ratio", tuple(Curve(f"{n} / nominal", s[n] / th[k], lw=0.8)
                              for k, n in enumerate(("a1_hat", "a2_hat", "b_hat")))),
     )
