@@ -184,9 +184,8 @@ def certify_intervals(system, blocks, mu, *, rtol: float = 1e-3, max_splits: int
     σ̄ < β on the whole interval. The tail [ω_N, ∞) is one more interval (σ̄ of the direct
     term below β too).
 
-    The proof is as good as the computed eigenvalues of :math:`H_β` (a general eigensolver,
-    as in MATLAB's ``robstab``): an eigenvalue counts as imaginary within 1e-6 of the
-    spectrum's radius, which covers the ~√eps displacement of a double eigenvalue at a tangent
+    The proof is as good as the computed eigenvalues of :math:`H_β` (numpy's general
+    eigensolver): an eigenvalue counts as imaginary within 1e-6 of the spectrum's radius, which covers the ~√eps displacement of a double eigenvalue at a tangent
     crossing; counting too many only costs a split.
     """
     bs = as_block_structure(blocks)
