@@ -11,7 +11,7 @@ from workbench.design.model import load
 from workbench.sim import Scenario, simulate
 from workbench.sim.hinf_ctrl import builtin_controller
 from workbench.sim.plots import envelope, plot_run, run_panels
-from workbench.sim.stripchart import COLORS, stripchart_png
+from workbench.sim.stripchart import COLORS, log_ticks, stripchart_png
 from workbench.sim.supervisor import POISON
 
 matplotlib.use("Agg")
@@ -73,3 +73,12 @@ def test_plot_run_draws_the_same_panels(run):
     assert len(h) == sum(len(p.curves) + len(p.hlines) for p in panels)
     assert axes[3].get_yscale() == "log" and [a.get_ylabel() for a in axes] == [p.ylabel for p in panels]
     plt.close(fig)
+
+
+def test_log_ticks():
+    # decades, thinned to at most six
+    np.testing.assert_array_equal(log_ticks(-6.2, -3.9), [-6, -5, -4])
+    assert len(log_ticks(-12, 3)) <= 6 and log_ticks(-12, 3)[0] == -12
+    # under two decades in view: 1-2-5 steps, all inside the range (e1, e2 of the paper: 2e-5, 3.5e-5)
+    t = log_ticks(np.log10(1.5e-5), np.log10(8e-5))
+    np.testing.assert_allclose(10.0 ** t, [2e-5, 5e-5], rtol=1e-12)

@@ -15,13 +15,26 @@ import io
 
 import numpy as np
 
-__all__ = ["stripchart_png"]
+__all__ = ["stripchart_png", "log_ticks"]
 
 # matplotlib's default colour cycle (tab10), so both renderings of a run look alike
 COLORS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b")
 SHADE = (0.0, 0.0, 0.0, 0.08)          # MRAC-active intervals
 # margins in pixels at 110 dpi (scaled with dpi): left holds the tick labels and the y label
 _MARGIN = {"left": 88, "right": 18, "top": 34, "bottom": 44, "gap": 16}
+
+
+def log_ticks(lo, hi):
+    """Tick positions (log10 values) for a log axis showing [10**lo, 10**hi]: the decades, at
+    most six of them; where fewer than two decades are in view, the 1-2-5 steps as well."""
+    yt = np.arange(np.ceil(lo), np.floor(hi) + 1)
+    if yt.size > 6:
+        return yt[::int(np.ceil(yt.size / 6))]
+    if yt.size < 2:
+        dec = np.arange(np.floor(lo), np.ceil(hi) + 1)
+        c = np.log10(np.outer(10.0 ** dec, (1.0, 2.0, 5.0)).ravel())
+        yt = c[(c >= lo) & (c <= hi)]
+    return yt
 
 
 def stripchart_png(t, panels, *, spans=(), title="", xlabel="t (s)", figsize=(9.0, 12.0), dpi=100,
@@ -121,9 +134,7 @@ def stripchart_png(t, panels, *, spans=(), title="", xlabel="t (s)", figsize=(9.
         gc.set_linewidth(0.6 * k)
         gc.set_foreground((0.85, 0.85, 0.85))
         if p.log:
-            yt = np.arange(np.ceil(lo), np.floor(hi) + 1)
-            if yt.size > 6:
-                yt = yt[::int(np.ceil(yt.size / 6))]
+            yt = log_ticks(lo, hi)
         else:
             yt = np.array([v for v in MaxNLocator(5).tick_values(lo, hi) if lo <= v <= hi])
         for v in yt:                                            # grid
@@ -152,7 +163,8 @@ def stripchart_png(t, panels, *, spans=(), title="", xlabel="t (s)", figsize=(9.
         for v in yt:
             py = y0 + (v - lo) * sy
             R.draw_path(gc, Path([[x0 - 4 * k, py], [x0, py]]), ident)
-            text(f"1e{int(v)}" if p.log else f"{v:.4g}", x0 - 6 * k, py, ha="right")
+            text(f"{10.0 ** v:.0e}".replace("e-0", "e-").replace("e+0", "e") if p.log else f"{v:.4g}",
+                 x0 - 6 * k, py, ha="right")
         for v in xt:                        # time labels under the last panel only (shared axis)
             px = x0 + (v - t0) * sx
             R.draw_path(gc, Path([[px, y0 - 4 * k], [px, y0]]), ident)
