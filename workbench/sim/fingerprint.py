@@ -45,11 +45,13 @@ def _code_identity() -> str:
         if spec is None or not spec.origin:
             h.update(b"no casadi")
         else:
-            folder = Path(spec.origin).parent
-            for f in sorted(folder.iterdir()):
-                if f.suffix in (".py", ".so", ".pyd", ".dylib") or ".so." in f.name:
-                    st = os.stat(f)
-                    h.update(f"{f.name}:{st.st_size}:{st.st_mtime_ns}".encode())
+            # its entry module and its compiled core (any reinstall rewrites them; the ~250 other
+            # files of the package, plugins and headers, do not change what the trace builds)
+            for e in sorted(os.scandir(Path(spec.origin).parent), key=lambda e: e.name):
+                if e.name in ("__init__.py", "casadi.py") or (e.name.startswith(("_casadi", "libcasadi."))
+                                                             and ".so" in e.name):
+                    st = e.stat()
+                    h.update(f"{e.name}:{st.st_size}:{st.st_mtime_ns}".encode())
         # constants the trace derives with numpy/scipy (discretizations, the RST design) could
         # differ in their last bits between versions: those versions are part of the identity
         import scipy
