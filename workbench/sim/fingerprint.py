@@ -20,6 +20,7 @@ import sys
 from pathlib import Path, PurePath
 
 import numpy as np
+import scipy
 
 __all__ = ["loop_fingerprint"]
 
@@ -32,8 +33,8 @@ class _Unreadable(Exception):
 
 def _code_identity() -> str:
     """The simulator's and the LTI layer's source files, casadi's installation (size and
-    modification time of its package files; casadi is not imported), Python's, numpy's and
-    scipy's versions, hashed once per process."""
+    modification time of its entry modules and compiled core; casadi is not imported), Python's,
+    numpy's and scipy's versions, hashed once per process."""
     if "id" not in _CODE:
         h = hashlib.sha256()
         pkg = Path(__file__).resolve().parents[1]
@@ -54,8 +55,6 @@ def _code_identity() -> str:
                     h.update(f"{e.name}:{st.st_size}:{st.st_mtime_ns}".encode())
         # constants the trace derives with numpy/scipy (discretizations, the RST design) could
         # differ in their last bits between versions: those versions are part of the identity
-        import scipy
-
         h.update(f"{sys.version}|{np.__version__}|{scipy.__version__}".encode())
         _CODE["id"] = h.hexdigest()
     return _CODE["id"]
