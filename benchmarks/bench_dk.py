@@ -12,7 +12,7 @@ refinement), for dkpy's controller as for ours.
 
 Usage::
 
-    python benchmarks/bench_dk.py [--max-iter 3] [--write]
+    python benchmarks/bench_dk.py [--max-iter 8] [--write]
 """
 
 from __future__ import annotations
@@ -147,6 +147,18 @@ def dkpy_run(P, nmeas, ncon, blocks, omega, max_iter, tmp, timeout):
     K = control.ss(*(np.array(out[k]) for k in "ABCD"))
     stable, up, lo, pmax = verify(Pss, K, nmeas, ncon, blocks, om)
     note = f"dkpy's own μ peak {out['mu']:.4f}"
+    if stable:
+        # dkpy judges μ on its grid points only; where the re-verified peak (adaptive grid)
+        # is far above dkpy's own, say where it lies and what the same grid alone gives
+        N = lft_lower(Pss, K, nmeas, ncon)
+        g = mu_bounds(N, blocks, om, adaptive=False)
+        a = mu_bounds(N, blocks, om, adaptive=True)
+        if a.peak_upper > 1.01 * g.peak_upper:
+            where = ("below the grid" if a.peak_omega < om[0] else "above the grid" if a.peak_omega > om[-1]
+                     else "between grid points")
+            note += (f"; our μ on the same {len(om)} grid points alone {g.peak_upper:.4f}, the adaptive grid "
+                     f"finds the peak {a.peak_upper:.4f} (certified lower bound {a.peak_lower:.4f}) at "
+                     f"{a.peak_omega:.4g} rad/s, {where}")
     if not stable:
         # Why the eigenvalue test fails (see the notes in dk.md): the Nyquist verdict on the
         # transfer functions, and the μ the loop would have if that verdict is taken.
@@ -162,7 +174,8 @@ def dkpy_run(P, nmeas, ncon, blocks, omega, max_iter, tmp, timeout):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--max-iter", type=int, default=3, help="K steps of each tool (dkpy: max_iterations)")
+    ap.add_argument("--max-iter", type=int, default=8,
+                    help="K steps of each tool (dkpy: max_iterations); 8 for p325 to pass mu 1.01")
     ap.add_argument("--dkpy-timeout", type=float, default=600.0)
     ap.add_argument("--cases", default="p325,paper")
     ap.add_argument("--write", action="store_true", help=f"write {OUT}")
@@ -179,7 +192,7 @@ def main(argv=None):
                 rows.append(r)
                 print(json.dumps({k: v for k, v in r.items()}, default=float), flush=True)
     load1 = os.getloadavg()[0]
-    cmd = "python benchmarks/bench_dk.py" + (f" --max-iter {args.max_iter}" if args.max_iter != 3 else "") + " --write"
+    cmd = "python benchmarks/bench_dk.py" + f" --max-iter {args.max_iter}" + " --write"
     L = ["## D-K iteration vs dkpy, in one run\n",
          f"Command: `{cmd}` ({started}, {platform.machine()}, {os.cpu_count()} CPUs; load average {load0:.2f} "
          f"before, {load1:.2f} after).\n",

@@ -181,25 +181,26 @@ def test_dk_report_turns_an_error_into_a_status():
 # ---------------------------------------------------------------------------
 @pytest.mark.slow
 def test_dk_iteration_skogestad_lmi():
-    """D-K with LMI K steps on S&P p.325 reaches 1.01 x the published μ = 1.02, every K step LMI.
+    """D-K with LMI K steps on S&P p.325 reaches μ ≤ 1.01 (issue 16), every K step LMI.
 
-    S&P (2006, §8.12.4) report μ = 1.02 after three iterations; dkpy 0.1.9 DkIterAutoOrder
-    reaches 1.036 in three (benchmarks/results/dk.md). Measured here: 1.1885, 1.0385, 1.0308,
-    1.0238 over four K steps (~13 s CPU; 1.0219 with the earlier, ten times costlier D-scale
-    fits: the last digit moves with the fits, the K steps back off 1 % from the Riccati level).
-    The bound 1.01 x 1.02 = 1.0302 is the issue's target; the margin to the measured 1.0238
-    (0.6 %) absorbs platform differences in the LMI solves. A D-K that stalls after the first D
-    step (1.040), or whose K steps drop into the SB10AD fallback, fails. Each K is checked
-    here on the unscaled loop: closed-loop poles from the state-space data with numpy, and μ
-    recomputed on that closed loop.
+    S&P (2006, §8.12.4) report μ = 1.02 after three iterations. Measured here (1 BLAS
+    thread): 1.1885, 1.0385, 1.0308, 1.0238, 1.0192, 1.0151, 1.0118, 1.0093 over eight K
+    steps (~50 s CPU; dkpy 0.1.9's eight take 86 s, benchmarks/results/dk.md). The
+    trajectory falls by 0.2-0.4 % per K step and its digits move with the D fits and the LMI
+    solves on another platform, so the test allows ten K steps: the bound 1.01 is the issue's,
+    not loosened. A D-K that stalls (above 1.045 after the first D step, or not improving by
+    at least 0.1 % per step until it is below 1.01), or whose K steps drop into the SB10AD
+    fallback, fails. Each K is checked here on the unscaled loop: closed-loop poles from the
+    state-space data with numpy, and μ recomputed on that closed loop.
     """
     from workbench.problems.examples import skogestad_p325
     P, _ = skogestad_p325()
     blocks = [(1, 1), (1, 1), (2, 2)]
     om = np.logspace(-3, 3, 61)
-    res = dk_iteration(P, 2, 2, blocks, omega=om, max_iter=4)
+    res = dk_iteration(P, 2, 2, blocks, omega=om, max_iter=10)
     assert res.ok, res.reason
     assert res.iterations[0].mu_peak > 1.15
+    assert res.iterations[1].mu_peak < 1.045
     for it in res.iterations:
         assert it.k_step == "hinfsyn_lmi", it.k_step
         assert it.verified and it.mu_peak >= it.mu_peak_lower * (1 - 1e-9)
@@ -207,7 +208,7 @@ def test_dk_iteration_skogestad_lmi():
         assert np.max(poles.real) < 0
         r = mu_bounds(lft_lower(P, it.K, 2, 2), blocks, om, adaptive=False)
         assert np.isclose(r.peak_upper, it.mu_peak, rtol=1e-6)
-    assert res.mu_peak <= 1.01 * 1.02
+    assert res.mu_peak <= 1.01
     assert res.mu_peak >= res.mu_peak_lower * (1 - 1e-9)
 
 
