@@ -110,11 +110,11 @@ if __name__ == "__main__":
     from workbench.design.model import load
     from workbench.design.tuning import tuning_spec
     from workbench.tune import scenarios as tune_scenarios
-    from workbench.tune.controller import controller_or_builtin
+    from workbench.tune.controller import read_job_controller
 
     d_tuned = load(out / "tuned_design.toml")
     d_paper = load(design_file)
-    K, _ = controller_or_builtin(d_paper, log=lambda *a: None)
+    K = read_job_controller(out)        # the controller the job's tasks simulated with
     sc = sim.Scenario.from_spec(tune_scenarios.generate(tuning_spec(d_paper), d_paper.plant, 1, "validate", 0),
                                 d_paper.extra.get("environment"))
     runs = {"H∞ alone": sim.simulate(d_paper, sc, controller=K, mode="hinf"),

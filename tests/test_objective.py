@@ -154,18 +154,17 @@ def _small_design(tmp_path, design_path):
     return p
 
 
-def test_real_identical_loop_and_report(tmp_path, design_path, design):
+def test_real_identical_loop_and_report(tmp_path, design_path, design, monkeypatch):
+    """The real simulator through a small job, its report's keys, a resume that computes and
+    synthesizes nothing, and the paired objective on the job's own controller (one synthesis
+    in all: the job's, kept as job/controller.json)."""
     p = _small_design(tmp_path, design_path)
+    from workbench.artefacts import statespace_to_dict
     from workbench.design.model import load, design_hash
-    from workbench.tune.controller import controller_dict
+    from workbench.tune import job as job_module
+    from workbench.tune.controller import read_job_controller, stored_job_controller
 
     d = load(p)
-    base = {"design_path": str(p), "design_hash": design_hash(d), "job_seed": 0, "split": "validate",
-            "index": 0, "candidate": {"e1": 2e-5, "e2": 3.5e-5, "t_p": 0.5}, "controller": controller_dict(d)}
-    h = evaluate_task(dict(base, mode="hinf"))
-    same = evaluate_task(dict(base, mode="hinf", reference=[h], indices=[0]))[0]
-    assert same["cost"] == 1.0 and same["isolation"] == 1.0
-    assert h["band"] in ("below", "above") and h["stroke_m"] > 0
     rep = run_job(p, tmp_path / "job", train=1, validate=2, scheduler="inprocess", progress=False, plots=False,
                   relaxed=False, log=lambda *a: None)
     assert rep == json.loads((tmp_path / "job" / "tuning_report.json").read_text())
@@ -176,3 +175,22 @@ def test_real_identical_loop_and_report(tmp_path, design_path, design):
     assert rep["hinf_alone"]["mrac_share"] == 0.0 and rep["mrac_alone"]["mrac_share"] == 1.0
     assert set(rep["failed"]) == set(LOOPS) and "tuned_vs_hinf" in rep and "tuned_vs_paper" in rep
     assert tuning_spec(d).outside_share == 0.5
+    # the job kept the controller its tasks ran with; a resume reuses it and synthesizes nothing
+    K = stored_job_controller(tmp_path / "job", d)
+    assert K is not None and statespace_to_dict(read_job_controller(tmp_path / "job")) == K
+
+    def no_synthesis(design):
+        raise AssertionError("the resumed job synthesized its controller again")
+
+    monkeypatch.setattr(job_module, "controller_dict", no_synthesis)
+    again = run_job(p, tmp_path / "job", train=1, validate=2, scheduler="inprocess", progress=False, plots=False,
+                    relaxed=False, log=lambda *a: None)
+    assert again["tasks_computed_this_run"] == 0
+    assert again["tuned"]["mean_cost"] == rep["tuned"]["mean_cost"]
+    # the paired objective: H-inf alone against itself costs exactly 1
+    base = {"design_path": str(p), "design_hash": design_hash(d), "job_seed": 0, "split": "validate",
+            "index": 0, "candidate": {"e1": 2e-5, "e2": 3.5e-5, "t_p": 0.5}, "controller": K}
+    h = evaluate_task(dict(base, mode="hinf"))
+    same = evaluate_task(dict(base, mode="hinf", reference=[h], indices=[0]))[0]
+    assert same["cost"] == 1.0 and same["isolation"] == 1.0
+    assert h["band"] in ("below", "above") and h["stroke_m"] > 0

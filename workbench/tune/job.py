@@ -54,7 +54,7 @@ from workbench.errors import OK, OK_STATUSES, DesignError, JobFailed
 from workbench.tune import optimize
 from workbench.tune.batch import BatchResult, Session, run_tasks
 from workbench.tune.candidates import Candidate, candidate_from_dict, filter_admissible, make_candidates
-from workbench.tune.controller import controller_dict
+from workbench.tune.controller import controller_dict, store_job_controller, stored_job_controller
 from workbench.tune.evaluate import code_hash, evaluate_task
 from workbench.tune.report import LOOPS, four_loops
 from workbench.tune.plots import plot_cost_landscape, plot_time_histories, save_job_plots
@@ -542,7 +542,11 @@ def run_job(design_path, out, *, train=None, validate=None, seed=None, scheduler
         # the centre of the plant box is not simulated; the paper's point is always kept (reference)
         cands, rejected, robust = filter_admissible(design, tspec, cands, log)
         rejected = [dict(r, stage="before simulation") for r in rejected]
-        controller = controller_dict(design) if real else None
+        out = Path(out)
+        # a resumed job reuses the controller its finished tasks were computed with (written
+        # below once the store has accepted this job, so a refused folder is left untouched)
+        stored = stored_job_controller(out, design) if real else None
+        controller = stored if stored is not None else (controller_dict(design) if real else None)
         k_hash = hashlib.sha256(json.dumps(controller, sort_keys=True).encode()).hexdigest()[:16]
         c_hash = code_hash() if real else None
         meta = {"design_hash": dh, "tuning_hash": spec_hash(tspec), "seed": job_seed, "train": n_train,
@@ -550,8 +554,9 @@ def run_job(design_path, out, *, train=None, validate=None, seed=None, scheduler
                 "simulator_code_hash": c_hash,
                 "candidates": hashlib.sha256(json.dumps([c.as_dict() for c in cands]).encode()).hexdigest()[:12],
                 "payload_extra": payload_extra or {}}
-        out = Path(out)
         store = ResultStore(out, meta)
+        if real and stored is None:
+            store_job_controller(out, design, controller)
     except BaseException:
         session.close()
         raise
