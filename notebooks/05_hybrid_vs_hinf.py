@@ -78,7 +78,7 @@ results = {}
 for name, (design, mode) in LOOPS.items():
     out = []
     for i in range(0, N, 16):
-        out += simulate_batch(design, scenarios[i:i + 16], controller=K, mode=mode, bumpless=True, backend="casadi")
+        out += simulate_batch(design, scenarios[i:i + 16], controller=K, mode=mode, bumpless=True, backend="compiled")
     results[name] = out
 rms = {name: np.array([r.metrics["rms_ratio"] if r.ok else np.nan for r in out]) for name, out in results.items()}
 ratio = {name: rms[name] / rms["H∞ alone"] for name in LOOPS}

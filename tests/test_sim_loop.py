@@ -221,13 +221,17 @@ def test_a_scenario_does_not_depend_on_its_batch():
     design = load("designs/zhang2005.toml")
     spec = tuning_spec(design)
     env = design.extra.get("environment")
-    scs = [sim.Scenario.from_spec(S.generate(spec, design.plant, 0, "validate", i), env) for i in range(3)]
+    # 4 s of each 12 s scenario: the jumps (at ~2.2 s) and the switches they cause are inside it,
+    # and the numpy reference steps at ~1x real time (the whole 12 s made this a ~1 min test)
+    scs = [sim.Scenario.from_spec(S.generate(spec, design.plant, 0, "validate", i), env).with_(duration_s=4.0)
+           for i in range(3)]
     for backend, tol in (("casadi", 0.0), ("numpy", 1e-8)):
         batch = sim.simulate_batch(design, scs, controller=K, mode="hybrid", bumpless=True, backend=backend)
         alone = sim.simulate_batch(design, scs[:1], controller=K, mode="hybrid", bumpless=True, backend=backend)[0]
         assert batch[0].metrics["switch_times_s"] == alone.metrics["switch_times_s"]
         assert np.nanmax(np.abs(batch[0].series["u"] - alone.series["u"])) <= tol
         assert len(batch[0].metrics["switch_times_s"]) >= 1          # the scenario exercises the supervisor
+        assert any(t > 2.2 for r in batch for t in r.metrics["switch_times_s"])   # and after a jump
 
 
 def test_a_diverged_run_records_nan_after_divergence_not_its_frozen_state(design):
@@ -250,3 +254,18 @@ def test_a_diverged_run_records_nan_after_divergence_not_its_frozen_state(design
     assert np.all(np.isfinite(r.series["b_hat"][before]))
     # the final estimates are the last ones the run really had, not the zeroed state
     assert r.metrics["final_theta_hat"] and all(v != 0.0 for v in r.metrics["final_theta_hat"])
+
+
+def test_fig8_sweep_on_the_compiled_path_gives_the_reference_ratios():
+    """rms_ratio_sweep runs on the compiled step by default (the numpy reference steps at about
+    real time); its ratios equal the reference's to 1e-9 relative (fig8's own bound between
+    batchings of the reference is 2e-9 in the state: tests/test_compiled.py)."""
+    from workbench.sim.sweep import rms_ratio_sweep
+
+    sc = Scenario.from_design(D, "fig8").with_(duration_s=0.6, metric_window_s=(0.3, 0.6))
+    freqs = [2.0, 10.0]
+    f_ref, ref, st_ref = rms_ratio_sweep(D, K, sc, freqs, backend="numpy")
+    f_fast, fast, st_fast = rms_ratio_sweep(D, K, sc, freqs)
+    assert st_ref == st_fast == "ok" and f_ref == f_fast == freqs
+    for mode in ("mrac", "hinf"):
+        np.testing.assert_allclose(fast[mode], ref[mode], rtol=1e-9, atol=0)

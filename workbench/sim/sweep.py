@@ -11,7 +11,7 @@ from workbench.sim.metrics import theoretical_I, theoretical_II
 __all__ = ["rms_ratio_sweep"]
 
 
-def rms_ratio_sweep(design, K, scenario, frequencies_hz=None, modes=("mrac", "hinf")):
+def rms_ratio_sweep(design, K, scenario, frequencies_hz=None, modes=("mrac", "hinf"), backend="auto"):
     """Converged MRAC and H∞ against Theoretical I (Eq. 18) and II (Eq. 2).
 
     One sine run per frequency and controller, all frequencies of a
@@ -27,6 +27,10 @@ def rms_ratio_sweep(design, K, scenario, frequencies_hz=None, modes=("mrac", "hi
         converged MRAC); its disturbance is replaced by each sine.
     frequencies_hz : sequence of float, optional
         Default: the template's disturbance frequencies.
+    backend : str
+        Simulator backend (:func:`workbench.sim.engine.resolve_backend`; default ``"auto"``,
+        the compiled step where a C compiler is present: the numpy reference steps at about
+        real time, which made a Fig. 8 sweep take minutes).
 
     Returns
     -------
@@ -39,7 +43,7 @@ def rms_ratio_sweep(design, K, scenario, frequencies_hz=None, modes=("mrac", "hi
     scs = [scenario.with_(disturbance=replace(scenario.disturbance, kind="sine", frequency_hz=(f,))) for f in freqs]
     out, status = {}, OK
     for mode in modes:
-        rs = simulate_batch(design, scs, K, mode=mode, backend="numpy")
+        rs = simulate_batch(design, scs, K, mode=mode, backend=backend)
         out[mode] = [r.metrics["rms_ratio"] for r in rs]
         bad = [r.status for r in rs if not r.ok]
         if bad and status == OK:
