@@ -7,7 +7,7 @@ The outputs are those of the documented entry points (``python -m workbench.synt
 ``.simulate``, ``.tune``), run in-process through their ``main(argv)``: the paper's
 ``report.json`` numbers and ``controller.json``, the fig14 and jump ``metrics.json`` with the
 golden controller (so the simulator is compared on the same K, independently of the solver),
-and the report of a small in-process tuning run (no relaxed optimiser, no plots).
+and the report of a small in-process tuning run (``TUNING``: no relaxed optimiser, no plots).
 
 What is not compared: wall-clock times, file hashes, absolute paths, and the free-text reason
 strings that embed times.
@@ -55,11 +55,30 @@ def simulate(scenario: str, controller: Path, out: Path) -> dict:
     return json.loads((out / "metrics.json").read_text())
 
 
+# The tuning job at its smallest that still runs every stage (Latin-hypercube candidates, the
+# robustness screen, finalists, one refine round, the four loops on held-out scenarios): the
+# default [tuning] sizes with 12 s scenarios made this ~290 tasks and ~2 min of every test run.
+TUNING = """
+[tuning]
+train = 2
+validate = 2
+candidates = 6
+finalists = 2
+finalist_train = 2
+refine_rounds = 1
+duration_s = 4.0
+jump_time_s = [1.0, 2.5]
+"""
+
+
 def tune(out: Path) -> dict:
     from workbench.tune.__main__ import main
 
-    rc = main([str(DESIGN), "--out", str(out), "--scheduler", "inprocess", "--train", "2",
-               "--validate", "2", "--no-progress", "--no-plots", "--no-relaxed"])
+    out.parent.mkdir(parents=True, exist_ok=True)
+    design = out.parent / "zhang2005_golden_tuning.toml"
+    design.write_text(DESIGN.read_text() + TUNING)
+    rc = main([str(design), "--out", str(out), "--scheduler", "inprocess",
+               "--no-progress", "--no-plots", "--no-relaxed"])
     assert rc == 0, f"tune exit {rc}"
     return json.loads((out / "tuning_report.json").read_text())
 
