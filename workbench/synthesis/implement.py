@@ -438,24 +438,30 @@ def hold_equivalent_gamma(P, Kd, nmeas, ncon, *, n_grid: int = 2000) -> tuple:
     nx, nk = A.shape[0], Ak.shape[0]
 
     def sv(w):
-        Pj = C @ np.linalg.solve(1j * w * np.eye(nx) - A, B) + D
+        # every frequency of w at once (stacked solves and SVDs: the per-frequency Python loop
+        # was ~0.75 s of every call, 13 calls per paper synthesis)
+        w = np.atleast_1d(np.asarray(w, dtype=float))
+        Pj = C @ np.linalg.solve(1j * w[:, None, None] * np.eye(nx) - A, np.broadcast_to(B, (len(w),) + B.shape)) + D
         z = np.exp(1j * w * T)
-        Kj = (Ck @ np.linalg.solve(z * np.eye(nk) - Ak, Bk) + Dk) if nk else Dk.astype(complex)
-        Kj = Kj * (1 - np.exp(-1j * w * T)) / (1j * w * T)
-        P11, P12, P21, P22 = Pj[:nz, :nw], Pj[:nz, nw:], Pj[nz:, :nw], Pj[nz:, nw:]
+        if nk:
+            Kj = Ck @ np.linalg.solve(z[:, None, None] * np.eye(nk) - Ak, np.broadcast_to(Bk, (len(w),) + Bk.shape)) + Dk
+        else:
+            Kj = np.broadcast_to(Dk.astype(complex), (len(w),) + Dk.shape)
+        Kj = Kj * ((1 - np.exp(-1j * w * T)) / (1j * w * T))[:, None, None]
+        P11, P12, P21, P22 = Pj[:, :nz, :nw], Pj[:, :nz, nw:], Pj[:, nz:, :nw], Pj[:, nz:, nw:]
         F = P11 + P12 @ Kj @ np.linalg.solve(np.eye(nmeas) - P22 @ Kj, P21)
-        return float(np.linalg.svd(F, compute_uv=False)[0])
+        return np.linalg.svd(F, compute_uv=False)[:, 0]
 
     nyq = np.pi / T
     poles = np.abs(np.linalg.eigvals(A))
     lo = max(min(poles[poles > 0].min() if np.any(poles > 0) else 1.0, 1.0) * 1e-3, 1e-6)
     w = np.logspace(np.log10(lo), np.log10(nyq * (1 - 1e-9)), n_grid)
-    vals = np.array([sv(x) for x in w])
+    vals = sv(w)
     k = int(np.argmax(vals))
     best, wbest = vals[k], w[k]
     a, b = w[max(k - 1, 0)], w[min(k + 1, len(w) - 1)]
     if b > a:
-        r = minimize_scalar(lambda lw: -sv(np.exp(lw)), bounds=(np.log(a), np.log(b)), method="bounded",
+        r = minimize_scalar(lambda lw: -float(sv(np.exp(lw))[0]), bounds=(np.log(a), np.log(b)), method="bounded",
                             options={"xatol": 1e-10})
         if -r.fun > best:
             best, wbest = -r.fun, float(np.exp(r.x))
