@@ -10,8 +10,6 @@ how much.
 import sys
 from pathlib import Path
 
-import pytest
-
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
@@ -19,12 +17,12 @@ from tests.golden.capture import HERE, compute  # noqa: E402
 from tests.golden.compare import compare_all  # noqa: E402
 
 
-@pytest.fixture(scope="module")
-def recomputed(tmp_path_factory):
-    return compute(tmp_path_factory.mktemp("golden"))
-
-
-@pytest.mark.parametrize("name", ["report", "controller", "fig14", "jump", "tune"])
-def test_golden_output_unchanged(recomputed, name):
-    d = compare_all({name: recomputed[name]}, HERE)[name]
-    assert not d, f"{len(d)} values differ from tests/golden/{name}.json, first: {d[:5]}"
+def test_golden_outputs_unchanged(tmp_path):
+    """One test for the five outputs: they come from one computation (synthesize, simulate
+    fig14 and jump, a small tune), which a per-output parametrization made pytest-xdist run
+    once per worker that drew one of them."""
+    diffs = compare_all(compute(tmp_path), HERE)
+    assert set(diffs) == {"report", "controller", "fig14", "jump", "tune"}
+    bad = {name: d for name, d in diffs.items() if d}
+    assert not bad, "; ".join(f"{len(d)} values differ from tests/golden/{name}.json, first: {d[:5]}"
+                              for name, d in bad.items())
