@@ -24,7 +24,8 @@ from workbench.synthesis.strategy import hinfsyn_lmi
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "designs" / "zhang2005.toml"
 RATE = 2000.0
-# issue 16 item 3: the implemented controller within 0.5 % of the continuous gamma_opt
+# issue 16 item 3: the implemented controller within 0.5 % of the continuous gamma_opt (the field is
+# now gamma_solver_min: the LMI's own minimum, the level the issue measured against)
 TARGET = 1.005
 
 
@@ -66,8 +67,8 @@ def paper():
 def test_paper_direct_design_meets_target(paper):
     P, hc, dd = paper
     assert hc.ok and dd.ok, dd.reason
-    limit = TARGET * hc.gamma_opt
-    assert dd.gamma_sampled <= limit, (dd.gamma_sampled, hc.gamma_opt)
+    limit = TARGET * hc.gamma_solver_min
+    assert dd.gamma_sampled <= limit, (dd.gamma_sampled, hc.gamma_solver_min)
     # independent recomputation of the held loop on a grid of its own (up to Nyquist): the
     # reported value is the sup, so no grid point may exceed it beyond the grid/peak
     # refinement's accuracy (1e-6 relative), and the grid's own max must reach it within 1e-3
@@ -80,14 +81,14 @@ def test_paper_direct_design_meets_target(paper):
     assert np.max(np.abs(_zoh_loop_poles(P, dd.Kd))) < 1.0
     # the discrete design-model optimum sits just above the continuous one (the hold costs
     # something; it cannot be below by more than the solvers' accuracy)
-    assert hc.gamma_opt * (1 - 1e-3) <= dd.gamma_opt <= limit
+    assert hc.gamma_solver_min * (1 - 1e-3) <= dd.gamma_opt <= limit
     # the discretized continuous controller it replaces is beyond the target (1.015)
     assert dd.controller_order == P.nstates
 
 
 def test_paper_reduced_direct_controller(paper):
     P, hc, dd = paper
-    limit = TARGET * hc.gamma_opt
+    limit = TARGET * hc.gamma_solver_min
     red = reduce_discrete_controller(dd.Kd, P, NMEAS, NCON, gamma_max=limit)
     assert red.ok and red.gamma <= limit
     # order 9 keeps it (order 8 gives ~4: the Hankel singular values drop from 1.9 to 0.06
