@@ -29,8 +29,8 @@ def rms_ratio_sweep(design, K, scenario, frequencies_hz=None, modes=("mrac", "hi
         Default: the template's disturbance frequencies.
     backend : str
         Simulator backend (:func:`workbench.sim.engine.resolve_backend`; default ``"auto"``,
-        the compiled step where a C compiler is present: the numpy reference steps at about
-        real time, which made a Fig. 8 sweep take minutes).
+        the compiled step where a C compiler is present; ``"numpy"`` is the reference, which
+        steps at about real time).
 
     Returns
     -------

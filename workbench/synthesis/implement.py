@@ -438,8 +438,8 @@ def hold_equivalent_gamma(P, Kd, nmeas, ncon, *, n_grid: int = 2000) -> tuple:
     nx, nk = A.shape[0], Ak.shape[0]
 
     def sv(w):
-        # every frequency of w at once (stacked solves and SVDs: the per-frequency Python loop
-        # was ~0.75 s of every call, 13 calls per paper synthesis)
+        # every frequency of w at once: stacked solves and SVDs, one LAPACK loop per grid instead
+        # of thousands of Python-level calls (this runs 13 times per paper synthesis)
         w = np.atleast_1d(np.asarray(w, dtype=float))
         Pj = C @ np.linalg.solve(1j * w[:, None, None] * np.eye(nx) - A, np.broadcast_to(B, (len(w),) + B.shape)) + D
         z = np.exp(1j * w * T)
