@@ -25,7 +25,7 @@ _UMASK = os.umask(0)
 os.umask(_UMASK)
 
 __all__ = ["atomic_write_bytes", "atomic_write_text", "atomic_write_json", "atomic_savefig",
-           "statespace_to_dict", "statespace_from_dict", "to_jsonable", "sha256_file", "user_cache_dir"]
+           "statespace_to_dict", "statespace_from_dict", "to_jsonable", "sha256_file", "sources_hash", "user_cache_dir"]
 
 
 def user_cache_dir() -> Path:
@@ -108,6 +108,16 @@ def atomic_savefig(fig, path, **kw) -> Path:
 
 def sha256_file(path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def sources_hash(root, patterns) -> str:
+    """16 hex digits identifying the contents of the files under ``root`` that match any of the
+    glob ``patterns``: a hash of their sorted per-file SHA-256 digests, so moving or renaming a
+    file without changing its text gives the same value."""
+    root = Path(root)
+    files = {f for pat in patterns for f in root.glob(pat)}
+    digests = sorted(hashlib.sha256(f.read_bytes()).digest() for f in files)
+    return hashlib.sha256(b"".join(digests)).hexdigest()[:16]
 
 
 def statespace_to_dict(sys) -> dict:

@@ -441,10 +441,10 @@ def hold_equivalent_gamma(P, Kd, nmeas, ncon, *, n_grid: int = 2000) -> tuple:
         # every frequency of w at once: stacked solves and SVDs, one LAPACK loop per grid instead
         # of thousands of Python-level calls (this runs 13 times per paper synthesis)
         w = np.atleast_1d(np.asarray(w, dtype=float))
-        Pj = C @ np.linalg.solve(1j * w[:, None, None] * np.eye(nx) - A, np.broadcast_to(B, (len(w),) + B.shape)) + D
+        Pj = C @ np.linalg.solve(1j * w[:, None, None] * np.eye(nx) - A, B) + D
         z = np.exp(1j * w * T)
         if nk:
-            Kj = Ck @ np.linalg.solve(z[:, None, None] * np.eye(nk) - Ak, np.broadcast_to(Bk, (len(w),) + Bk.shape)) + Dk
+            Kj = Ck @ np.linalg.solve(z[:, None, None] * np.eye(nk) - Ak, Bk) + Dk
         else:
             Kj = np.broadcast_to(Dk.astype(complex), (len(w),) + Dk.shape)
         Kj = Kj * ((1 - np.exp(-1j * w * T)) / (1j * w * T))[:, None, None]

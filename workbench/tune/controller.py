@@ -13,12 +13,11 @@ synthesizing again.
 
 from __future__ import annotations
 
-import hashlib
 import json
 from pathlib import Path
 
 from workbench import pipeline
-from workbench.artefacts import atomic_write_json, statespace_from_dict, statespace_to_dict
+from workbench.artefacts import atomic_write_json, sources_hash, statespace_from_dict, statespace_to_dict
 from workbench.design.model import design_hash
 from workbench.errors import JobFailed
 from workbench.sim.hinf_ctrl import builtin_controller
@@ -70,10 +69,8 @@ def job_controller_key(design) -> dict:
     """What a stored job controller must match to be reused: the design's content hash and a
     hash of the whole package's source (a changed synthesis, reduction or discretization gives
     another controller, so any source change synthesizes again)."""
-    root = Path(__file__).resolve().parents[1]
-    digests = sorted(hashlib.sha256(f.read_bytes()).digest() for f in root.rglob("*.py"))
     return {"design_hash": design_hash(design),
-            "package_source_hash": hashlib.sha256(b"".join(digests)).hexdigest()[:16]}
+            "package_source_hash": sources_hash(Path(__file__).resolve().parents[1], ("**/*.py",))}
 
 
 def stored_job_controller(out, design) -> dict | None:

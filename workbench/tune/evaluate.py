@@ -37,7 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from workbench import sim
-from workbench.artefacts import statespace_from_dict
+from workbench.artefacts import sources_hash, statespace_from_dict
 from workbench.design.model import design_hash, load
 from workbench.design.reference_model import ReferenceModelFamily
 from workbench.design.tuning import tuning_spec
@@ -65,10 +65,7 @@ def code_hash() -> str:
     file contents enter, as a sorted list of per-file hashes: moving or
     renaming a module without changing its text is not a new hash.
     """
-    root = Path(__file__).resolve().parents[1]
-    files = {f for pat in CODE_FILES for f in root.glob(pat)}
-    digests = sorted(hashlib.sha256(f.read_bytes()).digest() for f in files)
-    return hashlib.sha256(b"".join(digests)).hexdigest()[:16]
+    return sources_hash(Path(__file__).resolve().parents[1], CODE_FILES)
 
 
 def _check_code(payload) -> None:
