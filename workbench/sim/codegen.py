@@ -98,38 +98,106 @@ static const long WB_FIN[] = {%(fin)s};
 static void wb_chunk_rows(long B, long N, long k0, long k1, long b0, double* S, const double* const* X,
                           const double* P, double* O, const long* orow)
 {
-  double x[%(nx)d], sn[%(ns)d], o[%(no)d], w[%(sz_w)d];
+  double x[%(nx)d], sn[%(ns)d], o[%(no)d], w[%(sz_w)d], bin[WB_NBIN], same[1], bv[WB_NBLK];
   casadi_int iw[%(sz_iw)d];
   const casadi_real* arg[3];
-  casadi_real* res[2];
+  casadi_real* res[4];
+  const casadi_real* barg[1] = {bin};
+  casadi_real* bres[1] = {bv};
+  (void)barg; (void)bres;
   for (long b = b0; b < B; b++) {
     double* s = S + b * %(ns)d;
-    arg[0] = s; arg[1] = x; arg[2] = P + b * %(np)d; res[0] = sn; res[1] = o;
+    arg[0] = s; arg[1] = x; arg[2] = P + b * %(np)d; res[0] = sn; res[1] = o; res[2] = bin; res[3] = same;
     for (long k = k0; k < k1; k++) {
       for (int j = 0; j < %(nx)d; j++) x[j] = X[j * B + b][k];
       loop_step(arg, res, iw, w, 0);
+#if WB_NBLK
+      /* the deferred block (compiled.split_step): its value x + 0 where its indicator says so */
+      if (same[0] > 0.5) { for (int q = 0; q < WB_NBLK; q++) sn[WB_SLOT[q]] = sn[WB_SLOT[q]] + 0.0; }
+      else { wb_block(barg, bres, iw, w, 0); for (int q = 0; q < WB_NBLK; q++) sn[WB_SLOT[q]] = bv[q]; }
+#endif
       memcpy(s, sn, sizeof sn);
       if (O) for (int j = 0; j < %(no)d; j++) if (orow[j] >= 0) O[(orow[j] * B + b) * N + k] = o[j];
     }
   }
 }
 
-static void wb_chunk_lanes(long B, long N, long k0, long k1, long g, double* S, const double* const* X,
-                           const double* P, double* O, const long* orow)
+/* The G groups of WB_W scenarios (rows 0 .. G WB_W - 1) through steps k0 .. k1, step by step for all
+   groups: the lanes whose deferred block is needed (its indicator 0) are packed WB_W at a time from
+   any groups and the block runs on the pack (each lane's numbers are its own whatever the packing).
+   sl (G NS WB_W), pl (G NP WB_W): the caller's work buffers. */
+static void wb_chunk_groups(long B, long N, long k0, long k1, long G, double* S, const double* const* X,
+                            const double* P, double* O, const long* orow, double* sl, double* pl)
 {
-  double sl[%(ns)d * WB_W], sn[%(ns)d * WB_W], xl[%(nx)d * WB_W], pl[%(np)d * WB_W], ol[%(no)d * WB_W];
-  for (int l = 0; l < WB_W; l++) {
-    for (int j = 0; j < %(ns)d; j++) sl[j * WB_W + l] = S[(g + l) * %(ns)d + j];
-    for (int j = 0; j < %(np)d; j++) pl[j * WB_W + l] = P[(g + l) * %(np)d + j];
+  /* WB_GG groups at a time, WB_KK steps at a time: their signals copied in and their outputs out
+     in runs of consecutive samples (one sample of every row's signals a step is too many streams
+     for the prefetcher and too many pages for the TLB) */
+  enum { NS = %(ns)d, NP = %(np)d, NX = %(nx)d, NO = %(no)d, WB_GG = 8, WB_KK = 16 };
+  static __thread double xs[WB_KK * WB_GG * NX * WB_W], os[WB_KK * WB_GG * NO * WB_W];
+  double sn[NS * WB_W], bl[WB_NBIN * WB_W], ql[WB_W];
+  double pin[WB_NBIN * WB_W], pout[WB_NBLK * WB_W + 1];
+  long who[WB_W];
+  int npk = 0;
+  (void)pin; (void)pout; (void)who; (void)npk;
+  for (long g = 0; g < G; g++) for (int l = 0; l < WB_W; l++) {
+    long b = g * WB_W + l;
+    for (int j = 0; j < NS; j++) sl[(g * NS + j) * WB_W + l] = S[b * NS + j];
+    for (int j = 0; j < NP; j++) pl[(g * NP + j) * WB_W + l] = P[b * NP + j];
   }
-  for (long k = k0; k < k1; k++) {
-    for (int j = 0; j < %(nx)d; j++) for (int l = 0; l < WB_W; l++) xl[j * WB_W + l] = X[j * B + g + l][k];
-    wb_step_lanes(sl, xl, pl, sn, ol);
-    memcpy(sl, sn, sizeof sn);
-    if (O) for (int j = 0; j < %(no)d; j++) if (orow[j] >= 0)
-      for (int l = 0; l < WB_W; l++) O[(orow[j] * B + g + l) * N + k] = ol[j * WB_W + l];
+  for (long g0 = 0; g0 < G; g0 += WB_GG) {
+    long g1 = g0 + WB_GG < G ? g0 + WB_GG : G;
+    for (long kk = k0; kk < k1; kk += WB_KK) {
+      long nk = k1 - kk < WB_KK ? k1 - kk : WB_KK;
+      for (long g = g0; g < g1; g++) for (int j = 0; j < NX; j++) for (int l = 0; l < WB_W; l++) {
+        const double* src = X[j * B + g * WB_W + l] + kk;
+        double* dst = xs + ((g - g0) * NX + j) * WB_W + l;
+        for (long t = 0; t < nk; t++) dst[t * WB_GG * NX * WB_W] = src[t];
+      }
+      for (long t = 0; t < nk; t++) {
+        for (long g = g0; g < g1; g++) {
+          double* s = sl + g * NS * WB_W;
+          wb_step_lanes(s, xs + (t * WB_GG + g - g0) * NX * WB_W, pl + g * NP * WB_W, sn,
+                        os + (t * WB_GG + g - g0) * NO * WB_W, bl, ql);
+          memcpy(s, sn, sizeof sn);
+#if WB_NBLK
+          /* the deferred block (compiled.split_step): x + 0 where its indicator says so, else packed */
+          for (int l = 0; l < WB_W; l++) {
+            if (ql[l] > 0.5) {
+              for (int q = 0; q < WB_NBLK; q++) s[WB_SLOT[q] * WB_W + l] = s[WB_SLOT[q] * WB_W + l] + 0.0;
+              continue;
+            }
+            for (int j = 0; j < WB_NBIN; j++) pin[j * WB_W + npk] = bl[j * WB_W + l];
+            who[npk++] = g * WB_W + l;
+            if (npk == WB_W) {
+              wb_block_lanes(pin, pout);
+              for (int m = 0; m < WB_W; m++) for (int q = 0; q < WB_NBLK; q++)
+                sl[((who[m] / WB_W) * NS + WB_SLOT[q]) * WB_W + who[m] %% WB_W] = pout[q * WB_W + m];
+              npk = 0;
+            }
+          }
+#endif
+        }
+#if WB_NBLK
+        if (npk) {
+          /* a partial pack: its empty lanes repeat the first one (their values are not used) */
+          for (int m = npk; m < WB_W; m++) for (int j = 0; j < WB_NBIN; j++) pin[j * WB_W + m] = pin[j * WB_W];
+          wb_block_lanes(pin, pout);
+          for (int m = 0; m < npk; m++) for (int q = 0; q < WB_NBLK; q++)
+            sl[((who[m] / WB_W) * NS + WB_SLOT[q]) * WB_W + who[m] %% WB_W] = pout[q * WB_W + m];
+          npk = 0;
+        }
+#endif
+      }
+      if (O) for (long g = g0; g < g1; g++) for (int j = 0; j < NO; j++) if (orow[j] >= 0)
+        for (int l = 0; l < WB_W; l++) {
+          double* dst = O + (orow[j] * B + g * WB_W + l) * N + kk;
+          const double* src = os + ((g - g0) * NO + j) * WB_W + l;
+          for (long t = 0; t < nk; t++) dst[t] = src[t * WB_GG * NO * WB_W];
+        }
+    }
   }
-  for (int l = 0; l < WB_W; l++) for (int j = 0; j < %(ns)d; j++) S[(g + l) * %(ns)d + j] = sl[j * WB_W + l];
+  for (long g = 0; g < G; g++) for (int l = 0; l < WB_W; l++)
+    for (int j = 0; j < NS; j++) S[(g * WB_W + l) * NS + j] = sl[(g * NS + j) * WB_W + l];
 }
 
 /* the sizes the caller's buffers must have: ns, nx, np, no, nrst, nth */
@@ -162,7 +230,11 @@ CASADI_SYMBOL_EXPORT long wb_run(long B, long N, const long* bounds, long n_chun
   /* verdict is written at every trigger test, with or without the re-solve here */
   long* verdict = (long*)malloc(sizeof(long) * B);
   double* tmp = resolve ? (double*)malloc(sizeof(double) * B * (%(np)d + WB_NRST + WB_NTH)) : 0;
-  if (!verdict || (resolve && !tmp)) { free(tmp); free(verdict); return WB_ENOMEM; }
+  /* the lane groups' state and parameter rows */
+  long G = B / WB_W;
+  double* sl = G ? (double*)malloc(sizeof(double) * (size_t)G * (%(ns)d + %(np)d) * WB_W) : 0;
+  double* pl = sl ? sl + (size_t)G * %(ns)d * WB_W : 0;
+  if (!verdict || (resolve && !tmp) || (G && !sl)) { free(sl); free(tmp); free(verdict); return WB_ENOMEM; }
   for (;;) {
     long k0 = bounds[c], k1 = bounds[c + 1];
     if (log) for (long b = 0; b < B; b++) {
@@ -170,9 +242,8 @@ CASADI_SYMBOL_EXPORT long wb_run(long B, long N, const long* bounds, long n_chun
       memcpy(row, P + b * %(np)d, sizeof(double) * %(np)d);
       memcpy(row + %(np)d, thrst + WB_NTH * b, sizeof(double) * WB_NTH);
     }
-    long g = 0;
-    if (B >= WB_W) for (; g + WB_W <= B; g += WB_W) wb_chunk_lanes(B, N, k0, k1, g, S, X, P, O, orow);
-    wb_chunk_rows(B, N, k0, k1, g, S, X, P, O, orow);
+    if (G) wb_chunk_groups(B, N, k0, k1, G, S, X, P, O, orow, sl, pl);
+    wb_chunk_rows(B, N, k0, k1, G * WB_W, S, X, P, O, orow);
     c++; done++;
     if (c >= n_chunks || done >= max_chunks || jump[c]) break;
     int stop = 0;
@@ -235,7 +306,7 @@ CASADI_SYMBOL_EXPORT long wb_run(long B, long N, const long* bounds, long n_chun
     if (resolve && max_step > 0) for (long b = 0; b < B; b++) P[b * %(np)d + %(o_hold)d] = verdict[b] == -3 ? 1.0 : 0.0;
     if (event) break;
   }
-  free(tmp); free(verdict);
+  free(sl); free(tmp); free(verdict);
   if (n_resolved) *n_resolved = nres;
   return done;
 }
@@ -248,7 +319,7 @@ CASADI_SYMBOL_EXPORT long wb_run(long B, long N, const long* bounds, long n_chun
 # result of a (+0, -0) pair aside), other functions run lane by lane. Compiled for AVX2 and the
 # baseline (target_clones: the loader picks), so one cached library serves every x86-64 machine.
 # A statement the rewrite does not know leaves the scalar step to run the lanes one by one.
-LANE_HEAD = r"""
+LANE_DEFS = r"""
 #include <string.h>
 #define WB_W 4
 typedef double wb_v __attribute__((vector_size(32)));
@@ -266,11 +337,14 @@ typedef double wb_vu __attribute__((vector_size(32), aligned(8)));
 #define WB_MIN(x, y) WB_SEL((y) != (y), x, WB_SEL((x) < (y), x, y))
 #define WB_FABS(x) ((wb_v)((wb_m)(x) & ~(wb_m){(long long)1 << 63, (long long)1 << 63, (long long)1 << 63, (long long)1 << 63}))
 #define WB_MAP(f, x) ({ wb_v _r, _x = (x); for (int _l = 0; _l < WB_W; _l++) _r[_l] = f(_x[_l]); _r; })
+"""
+
+# a lane function's head: compiled for AVX2 and the baseline (the loader picks)
+LANE_FN = r"""
 #if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__)
 __attribute__((target_clones("avx2", "default")))
 #endif
-static void wb_step_lanes(const double* restrict s_in, const double* restrict x_in, const double* restrict p_in,
-                          double* restrict s_out, double* restrict o_out)
+static void %(name)s(%(params)s)
 {
 """
 
@@ -292,14 +366,13 @@ _LANE_PLAIN = re.compile(rf"{_A}=(?:\({_A}[-+*/]{_A}\)|\(-{_A}\)|\((?:2\.|1\.)[*
 _LANE_CONST = re.compile(rf"{_A}=(-?(?:\d+\.?\d*(?:e[-+]?\d+)?|\.\d+(?:e[-+]?\d+)?|inf|nan|INFINITY|NAN));")
 
 
-def _lane_body(dump: str):
-    """The statements of casadi's ``casadi_f0`` (the step) rewritten for :data:`LANE_HEAD`, or None
-    when a statement is not one the rewrite knows."""
-    a = dump.index("static int casadi_f0(")
+def _lane_body(dump: str, cfun: str, ins: dict, outs: dict):
+    """The statements of casadi's ``cfun`` (``casadi_f0``: the step) rewritten for :data:`LANE_DEFS`
+    (``ins`` / ``outs``: the lane buffer of each argument / result index), or None when a statement
+    is not one the rewrite knows."""
+    a = dump.index(f"static int {cfun}(")
     body = dump[dump.index("{", a) + 1:dump.index("\n}\n", a)].replace("  return 0;\n", "").replace(
         "  return 0;", "")
-    ins = {"0": "s_in", "1": "x_in", "2": "p_in"}
-    outs = {"0": "s_out", "1": "o_out"}
     body = re.sub(r"^  casadi_real ", "  wb_v ", body, flags=re.M)
     body = re.sub(r"^  (a\d+)=arg\[(\d)\]\? arg\[\d\]\[(\d+)\] : 0;$",
                   lambda m: f"  {m[1]}=WB_LD({ins[m[2]]}+{m[3]}*WB_W);", body, flags=re.M)
@@ -308,33 +381,28 @@ def _lane_body(dump: str):
     body = re.sub(r"^  " + _LANE_CONST.pattern[:-1] + ";$", r"  \1=WB_SPLAT(\2);", body, flags=re.M)
     for rx, rep in _LANE_RULES:
         body = rx.sub(rep, body)
-    ok = re.compile(r"  (?:wb_v a\d+(?:, a\d+)*;|" + _LANE_PLAIN.pattern + r"|WB_ST\((?:s_out|o_out)\+\d+\*WB_W, a\d+\);)")
+    names = "|".join(outs.values())
+    ok = re.compile(r"  (?:wb_v a\d+(?:, a\d+)*;|" + _LANE_PLAIN.pattern + rf"|WB_ST\((?:{names})\+\d+\*WB_W, a\d+\);)")
     for ln in body.splitlines():
         if ln.strip() and not ok.fullmatch(ln):
             return None
     return body
 
 
-# without the rewrite: the scalar step, lane by lane (the same numbers, no vector speed)
-LANE_SCALAR = r"""
-#define WB_W 4
-static void wb_step_lanes(const double* restrict s_in, const double* restrict x_in, const double* restrict p_in,
-                          double* restrict s_out, double* restrict o_out)
-{
-  double s[%(ns)d], x[%(nx)d], p[%(np)d], sn[%(ns)d], o[%(no)d], w[%(sz_w)d];
-  casadi_int iw[%(sz_iw)d];
-  const casadi_real* arg[3] = {s, x, p};
-  casadi_real* res[2] = {sn, o};
-  for (int l = 0; l < WB_W; l++) {
-    for (int j = 0; j < %(ns)d; j++) s[j] = s_in[j * WB_W + l];
-    for (int j = 0; j < %(nx)d; j++) x[j] = x_in[j * WB_W + l];
-    for (int j = 0; j < %(np)d; j++) p[j] = p_in[j * WB_W + l];
-    loop_step(arg, res, iw, w, 0);
-    for (int j = 0; j < %(ns)d; j++) s_out[j * WB_W + l] = sn[j];
-    for (int j = 0; j < %(no)d; j++) o_out[j * WB_W + l] = o[j];
-  }
-}
-"""
+def _lane_scalar(name, fun, ins, outs, sz_w, sz_iw):
+    """A lane function that runs casadi's ``fun`` lane by lane (the same numbers, no vector speed):
+    ``ins`` / ``outs`` the (buffer, length) of each argument / result."""
+    params = ", ".join([f"const double* restrict {b}" for b, _ in ins] + [f"double* restrict {b}" for b, _ in outs])
+    dec = " ".join(f"double v_{b}[{max(n, 1)}];" for b, n in ins + outs)
+    lines = [f"static void {name}({params})", "{", f"  {dec}", f"  double w[{sz_w}];", f"  casadi_int iw[{sz_iw}];",
+             "  const casadi_real* arg[] = {" + ", ".join(f"v_{b}" for b, _ in ins) + "};",
+             "  casadi_real* res[] = {" + ", ".join(f"v_{b}" for b, _ in outs) + "};",
+             "  for (int l = 0; l < WB_W; l++) {"]
+    lines += [f"    for (int j = 0; j < {n}; j++) v_{b}[j] = {b}[j * WB_W + l];" for b, n in ins]
+    lines += [f"    {fun}(arg, res, iw, w, 0);"]
+    lines += [f"    for (int j = 0; j < {n}; j++) {b}[j * WB_W + l] = v_{b}[j];" for b, n in outs]
+    lines += ["  }", "}", ""]
+    return "\n".join(lines)
 
 
 def find_compiler():
@@ -351,18 +419,29 @@ def cache_folder() -> Path:
     return user_cache_dir() / "sim"
 
 
-def source(F, L, offsets) -> str:
-    """C source of the step function ``F`` (casadi), its lane version, the RST re-solve and the
-    chunk driver for loop ``L``; ``offsets``: each per-chunk parameter's offset in the packed row
+def _casadi_name(dump: str, name: str) -> str:
+    """The ``casadi_fN`` behind the exported function ``name`` of a dump."""
+    m = re.search(rf"CASADI_SYMBOL_EXPORT int {name}\(.*?\)\{{\s*return (casadi_f\d+)\(", dump, flags=re.S)
+    if m is None:
+        raise RuntimeError(f"casadi's generated code has no function {name}")
+    return m[1]
+
+
+def source(step, L, offsets) -> str:
+    """C source of the step (:class:`~workbench.sim.compiled.SplitStep`: casadi functions of the step
+    and of its deferred block), their lane versions, the RST re-solve and the chunk driver for loop
+    ``L``; ``offsets``: each per-chunk parameter's offset in the packed row
     (:func:`workbench.sim.compiled.param_offsets`)."""
     import casadi as ca  # heavy; only the compiled path needs it
 
+    F, Fb = step.main, step.block
     cg = ca.CodeGenerator("wb_loop", {"with_header": False, "casadi_real": "double",
                                       "casadi_int": "long long int"})
-    # the loop step first: the lane rewrite reads casadi_f0
     Fr = resolve_function(L.design, L.h)
     cg.add(F)
     cg.add(Fr)
+    if Fb is not None:
+        cg.add(Fb)
     dump = cg.dump()
     off, i = {}, 0
     for k, n in L.sizes.items():
@@ -370,8 +449,11 @@ def source(F, L, offsets) -> str:
         i += n
     fin = [off[k][0] + j for k in ("xp", "th", "xK", "xC1") for j in range(off[k][1])]
     poff = offsets
+    sz_w = max(F.sz_w(), Fb.sz_w() if Fb is not None else 0) + 1
+    sz_iw = max(F.sz_iw(), Fb.sz_iw() if Fb is not None else 0) + 1
+    nbin, nblk = (Fb.nnz_in(0), Fb.nnz_out(0)) if Fb is not None else (0, 0)
     fmt = {"fin": ", ".join(map(str, fin)) or "0", "ns": F.nnz_in(0), "nx": F.nnz_in(1),
-           "np": F.nnz_in(2), "no": F.nnz_out(1), "sz_w": F.sz_w() + 1, "sz_iw": F.sz_iw() + 1,
+           "np": F.nnz_in(2), "no": F.nnz_out(1), "sz_w": sz_w, "sz_iw": sz_iw,
            "xp": off["xp"][0], "th": off["th"][0], "sigma": off["sigma"][0],
            "gh": off["g_h"][0] if "g_h" in off else -1, **{"o_" + k: v for k, v in poff.items()}}
     st = rst_structure(L.design)
@@ -379,8 +461,23 @@ def source(F, L, offsets) -> str:
     nfld = Fr.nnz_out(0) - 1 - nrst
     rs = RESOLVE % {**fmt, "nth": st.n_theta, "nrst": nrst, "nfld": nfld, "rs_w": Fr.sz_w() + 1,
                     "rs_iw": Fr.sz_iw() + 1}
-    body = _lane_body(dump)
-    lanes = LANE_HEAD + body + "\n}\n" if body is not None else "#include <string.h>\n" + LANE_SCALAR % fmt
+    # the deferred block's sizes and the rows of the next state it writes (none: WB_NBLK 0)
+    blk = (f"#define WB_NBIN {max(nbin, 1)}\n#define WB_NBLK {nblk}\n"
+           f"static const int WB_SLOT[] = {{{', '.join(map(str, step.slots)) or '0'}}};\n")
+    ins = [("s_in", fmt["ns"]), ("x_in", fmt["nx"]), ("p_in", fmt["np"])]
+    outs = [("s_out", fmt["ns"]), ("o_out", fmt["no"]), ("b_out", nbin), ("q_out", 1)]
+    funs = [("wb_step_lanes", _casadi_name(dump, "loop_step"), ins, outs)]
+    if Fb is not None:
+        funs.append(("wb_block_lanes", _casadi_name(dump, "wb_block"), [("b_in", nbin)], [("v_out", nblk)]))
+    bodies = [_lane_body(dump, cf, {str(j): b for j, (b, _) in enumerate(i_)}, {str(j): b for j, (b, _) in enumerate(o_)})
+              for _, cf, i_, o_ in funs]
+    lanes = LANE_DEFS + blk
+    for (name, cf, i_, o_), body in zip(funs, bodies):
+        if all(bd is not None for bd in bodies):
+            params = ", ".join([f"const double* restrict {b}" for b, _ in i_] + [f"double* restrict {b}" for b, _ in o_])
+            lanes += LANE_FN % {"name": name, "params": params} + body + "\n}\n"
+        else:
+            lanes += _lane_scalar(name, cf, i_, o_, sz_w, sz_iw)
     return dump + lanes + rs + DRIVER % fmt
 
 
@@ -396,8 +493,9 @@ def _key(src: str, cc: str) -> str:
 _LOADED: dict = {}
 
 
-def library(F, L, offsets):
-    """The compiled library of loop ``L`` (step function ``F``), built on a cache miss.
+def library(step, L, offsets):
+    """The compiled library of loop ``L`` (its step traced, :class:`~workbench.sim.compiled.SplitStep`),
+    built on a cache miss.
 
     Returns
     -------
@@ -407,7 +505,7 @@ def library(F, L, offsets):
     cc = find_compiler()
     if cc is None:
         return None, "no C compiler found ($CC, cc, gcc, clang)"
-    src = source(F, L, offsets)
+    src = source(step, L, offsets)
     key = _key(src, cc)
     if key in _LOADED:
         return _LOADED[key]

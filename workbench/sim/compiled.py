@@ -40,7 +40,7 @@ from workbench.sim.fingerprint import loop_fingerprint
 from workbench.sim.ops import CasadiOps
 from workbench.sim.step import EXO_NAMES, OUT_NAMES, loop_step
 
-__all__ = ["CasadiRunner", "CompiledRunner", "LibraryState", "ChunkOptions", "symbolic_step", "pack_params", "pack_params_batch",
+__all__ = ["CasadiRunner", "CompiledRunner", "LibraryState", "ChunkOptions", "symbolic_step", "split_step", "SplitStep", "pack_params", "pack_params_batch",
            "unpack_params_batch", "param_offsets", "compiled_runner", "par_shapes", "loop_par_shapes", "unavailable"]
 
 def par_shapes(n_xp=3, n_R=3, model=False):
@@ -110,6 +110,100 @@ def symbolic_step(L, ops=None):
     Sn = ca.vertcat(*[sn[k] for k in L.sizes])
     O = ca.vertcat(*[out[k] for k in OUT_NAMES])
     return ca.Function("loop_step", [S, X, Pv], [Sn, O], ["s", "x", "p"], ["s_next", "out"])
+
+
+class _DeferringOps(CasadiOps):
+    """Exact casadi operations that leave :meth:`~workbench.sim.ops.NumpyOps.deferred` blocks out
+    of the trace: each becomes a fresh symbol, its arguments and indicator recorded."""
+
+    def __init__(self):
+        super().__init__()
+        self.blocks = []
+
+    def deferred(self, fn, x, args, unchanged):
+        ca = self.ca
+        y = ca.SX.sym(f"deferred{len(self.blocks)}", x.shape[0])
+        self.blocks.append((y, fn, x, args, unchanged(x, *args, self)))
+        return y
+
+
+@dataclass(frozen=True)
+class SplitStep:
+    """The step traced with its deferred block (:meth:`~workbench.sim.ops.NumpyOps.deferred`) apart.
+
+    Attributes
+    ----------
+    main : casadi Function
+        ``(s, x, p) -> (s_next, out, block_in, same)``: the step with the block's value replaced by
+        its argument ``x`` (rows ``slots`` of ``s_next``), the block's inputs, and its indicator
+        ``same`` (1: the block's value is ``x``).
+    block : casadi Function or None
+        ``block_in -> value`` (None: the step has no deferred block; ``main`` is then the whole
+        step, with its two outputs).
+    slots : tuple
+        The rows of ``s_next`` the block's value goes to.
+
+    Notes
+    -----
+    Where ``same`` is 1 the block's value is ``x + 0`` (the step's ``where`` is
+    ``if_else_zero(c, a) + if_else_zero(!c, b)`` in casadi's C: a -0 comes out +0), so the library
+    writes ``x + 0.0`` there and evaluates ``block`` for the other scenarios (the lanes of a group
+    together): the same numbers as the whole trace.
+    """
+
+    main: object
+    block: object
+    slots: tuple
+
+
+def split_step(L):
+    """:class:`SplitStep` of loop ``L``: :func:`symbolic_step` with its deferred block (the box
+    projection) as a function of its own; the whole step in ``main`` when the block's value feeds
+    anything but the next state's rows it is assigned to."""
+    import casadi as ca
+
+    ops = _DeferringOps()
+    ns = sum(L.sizes.values())
+    S = ca.SX.sym("s", ns)
+    X = ca.SX.sym("x", len(EXO_NAMES))
+    shapes = loop_par_shapes(L)
+    Pv = ca.SX.sym("p", sum(r * c for _, (r, c) in shapes))
+    s, i = {}, 0
+    for k, n in L.sizes.items():
+        s[k] = S[i:i + n]
+        i += n
+    x = {k: X[j] for j, k in enumerate(EXO_NAMES)}
+    P, i = {}, 0
+    for k, (r, c) in shapes:
+        P[k] = ca.reshape(Pv[i:i + r * c], r, c)
+        i += r * c
+    sn, out = loop_step(L, s, x, P, ops)
+    Sn = ca.vertcat(*[sn[k] for k in L.sizes])
+    O = ca.vertcat(*[out[k] for k in OUT_NAMES])
+    if len(ops.blocks) != 1:
+        return SplitStep(symbolic_step(L), None, ())
+    y, fn, xb, args, same = ops.blocks[0]
+    # the block's value must reach the next state only, each entry of it one row as it is
+    rows = [j for j in range(ns) if ca.depends_on(Sn[j], y)]
+    if ca.depends_on(O, y) or len(rows) != y.shape[0] or any(
+            not ca.is_equal(Sn[j], y[q]) for q, j in enumerate(rows)):
+        return SplitStep(symbolic_step(L), None, ())
+    sx_args = [a for a in args if isinstance(a, ca.SX)]
+    block_in = ca.vertcat(xb, *[ca.vec(a) for a in sx_args])
+    main = ca.Function("loop_step", [S, X, Pv], [ca.substitute(Sn, y, xb), O, block_in, same],
+                       ["s", "x", "p"], ["s_next", "out", "block_in", "same"])
+    # the block on symbols of its inputs: the same operations on the same kinds of operand
+    Bi = ca.SX.sym("block_in", block_in.shape[0])
+    j, xs = xb.shape[0], Bi[:xb.shape[0]]
+    fargs = []
+    for a in args:
+        if isinstance(a, ca.SX):
+            fargs.append(ca.reshape(Bi[j:j + a.numel()], a.shape[0], a.shape[1]))
+            j += a.numel()
+        else:
+            fargs.append(a)
+    block = ca.Function("wb_block", [Bi], [fn(xs, *fargs, CasadiOps())], ["block_in"], ["value"])
+    return SplitStep(main, block, tuple(rows))
 
 
 def pack_params(P, b=0):
@@ -391,7 +485,7 @@ def compiled_runner(L):
         hit = library_by_fingerprint(fp) if fp else None
         if hit is not None:
             return CompiledRunner(L, hit[0])
-        lib, where = library(symbolic_step(L), L,
+        lib, where = library(split_step(L), L,
                              param_offsets(L.sizes["xp"], L.sizes["xC1"], L.model_plant)[0])
         if lib is not None and fp:
             remember_fingerprint(fp, where)

@@ -104,7 +104,7 @@ from workbench.sim.linear import DiscreteLTI, expm_small, zoh
 from workbench.sim.plant import plant_class
 from workbench.sim.rst import W0, big_polynomials, polymul, rst_blocks, rst_solve, rst_structure
 
-__all__ = ["W0", "lambda_poly", "lambda_companion", "regressor_filters", "disturbance_filter",
+__all__ = ["W0", "lambda_poly", "lambda_companion", "regressor_filters", "box_inside", "BOX_EPS", "disturbance_filter",
            "disturbance_regression", "regressor", "regressor_advance", "lse_step", "project_box",
            "project_segment", "rst_robust", "rst_solve", "rst_blocks", "rst_linear_map", "rst_from_map",
            "polymul", "closed_loop_polys", "ccf", "design_polynomials"]
@@ -278,6 +278,9 @@ def _inv2(a, b, c, d):
     return [[d / det, -b / det], [-c / det, a / det]]
 
 
+BOX_EPS = 1e-12       # the box of project_box / box_inside, widened by this (normalized units)
+
+
 def project_box(th, P, lo, hi, ops):
     """P-weighted projection of the estimate onto a box (generic over ``ops``).
 
@@ -303,12 +306,12 @@ def project_box(th, P, lo, hi, ops):
         return _project_box_general(th, P, lo, hi, ops)
     t = [th[i:i + 1] for i in range(3)]
     Pm = [[P[3 * i + j:3 * i + j + 1] for j in range(3)] for i in range(3)]
-    eps = 1e-12
+    eps = BOX_EPS
 
     def in_box(v, i):
         return ops.lt(lo[i] - eps, v) * ops.lt(v, hi[i] + eps)
 
-    inside = in_box(t[0], 0) * in_box(t[1], 1) * in_box(t[2], 2)
+    inside = box_inside(th, lo, hi, ops)
     zero = 0.0 * t[0]
     best = list(t)
     bestJ = ops.where(inside, zero, zero + 1e300)
@@ -347,7 +350,20 @@ def project_box(th, P, lo, hi, ops):
             take = feas * ops.lt((J + 1e-300) / (J + bestJ + 2e-300), 0.5)
             best = [ops.where(take, cand[i], best[i]) for i in range(3)]
             bestJ = ops.where(take, J, bestJ)
-    return ops.vcat(best)
+    # inside the box the estimate itself, whatever a candidate's rounding (a cost J within
+    # [-2e-300, -1e-300) would pass the cost test against bestJ = 0): the compiled step skips the
+    # candidates of a group of scenarios all inside (sim/codegen.py), which this makes exact
+    return ops.vcat([ops.where(inside, t[i], best[i]) for i in range(3)])
+
+
+def box_inside(th, lo, hi, ops):
+    """Indicator (1 / 0 per column) of estimates ``th`` (k, B) strictly inside the box ``lo < th < hi``
+    widened by :data:`BOX_EPS`, where :func:`project_box` returns ``th`` itself."""
+    out = 1.0
+    for i in range(len(lo)):
+        v = th[i:i + 1]
+        out = out * (ops.lt(lo[i] - BOX_EPS, v) * ops.lt(v, hi[i] + BOX_EPS))
+    return out
 
 
 def project_segment(th, P, a, v, q_lo, q_hi, ops):
@@ -418,14 +434,12 @@ def _project_box_general(th, P, lo, hi, ops):
     k = len(lo)
     t = [th[i:i + 1] for i in range(k)]
     Pm = [[P[k * i + j:k * i + j + 1] for j in range(k)] for i in range(k)]
-    eps = 1e-12
+    eps = BOX_EPS
 
     def in_box(v, i):
         return ops.lt(lo[i] - eps, v) * ops.lt(v, hi[i] + eps)
 
-    inside = in_box(t[0], 0)
-    for i in range(1, k):
-        inside = inside * in_box(t[i], i)
+    inside = box_inside(th, lo, hi, ops)
     zero = 0.0 * t[0]
     best = list(t)
     bestJ = ops.where(inside, zero, zero + 1e300)
@@ -447,7 +461,7 @@ def _project_box_general(th, P, lo, hi, ops):
                 take = feas * ops.lt((J + 1e-300) / (J + bestJ + 2e-300), 0.5)
                 best = [ops.where(take, cand[i], best[i]) for i in range(k)]
                 bestJ = ops.where(take, J, bestJ)
-    return ops.vcat(best)
+    return ops.vcat([ops.where(inside, t[i], best[i]) for i in range(k)])      # (project_box)
 
 
 # ---------------------------------------------------------------------------

@@ -79,6 +79,13 @@ class NumpyOps:
     def vcat(rows):
         return np.concatenate([np.atleast_2d(r) if np.ndim(r) < 2 else r for r in rows], axis=0)
 
+    def deferred(self, fn, x, args, unchanged):
+        """``fn(x, *args, ops)``: a block of the step whose value only feeds the next state and
+        equals ``x`` wherever the indicator ``unchanged(x, *args, ops)`` is 1. Evaluated here as
+        written; the compiled step (:func:`workbench.sim.compiled.split_step`) evaluates it only
+        for the scenarios that need it."""
+        return fn(x, *args, self)
+
     # -- small matrices of a batch (the RST re-solve, workbench.sim.rst): an entry is a float
     # or a (B,) array, a matrix a (B, r, c) array (one per scenario)
     @staticmethod
@@ -193,6 +200,10 @@ class CasadiOps:
 
     def vcat(self, rows):
         return self.ca.vertcat(*rows)
+
+    def deferred(self, fn, x, args, unchanged):
+        """:meth:`NumpyOps.deferred`: traced as written (the virtual machine, the relaxed model)."""
+        return fn(x, *args, self)
 
     # -- small matrices (one scenario): see NumpyOps
     def le(self, a, b):

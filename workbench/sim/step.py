@@ -60,8 +60,8 @@ from workbench.lti.realize import TFSpec, realize
 from workbench.sim.bumpless import conditioning, latent_tracking, triplet_gains
 from workbench.sim.hinf_ctrl import builtin_controller, prepare_controller
 from workbench.sim.linear import discretize, lti_output, lti_update
-from workbench.sim.mrac import (disturbance_filter, disturbance_regression, lse_step, project_box, project_segment,
-                                regressor, regressor_advance, regressor_filters)
+from workbench.sim.mrac import (box_inside, disturbance_filter, disturbance_regression, lse_step, project_box,
+                                project_segment, regressor, regressor_advance, regressor_filters)
 from workbench.sim.ops import NUMPY
 from workbench.sim.plant import BIG, actuator_step, model_outputs, plant_class, plant_discrete, plant_step
 from workbench.sim.engage import UNSTABLE_M2, EngagePredictor
@@ -296,6 +296,11 @@ def _row(x, i):
     return x[i:i + 1]
 
 
+def _inside_box(th, P, lo, hi, ops):
+    """Where :func:`~workbench.sim.mrac.project_box` returns ``th`` itself (its ``P`` not read)."""
+    return box_inside(th, lo, hi, ops)
+
+
 def loop_step(L: Loop, s: dict, x: dict, P: dict, ops=NUMPY):
     """One integration step of the whole loop (pure; generic over ``ops``).
 
@@ -392,7 +397,9 @@ def loop_step(L: Loop, s: dict, x: dict, P: dict, ops=NUMPY):
                           "p_max": L.p_max, "freeze": freeze,
                           "kappa": L.kappa}, ops)
     if L.box is not None:
-        th = project_box(th, Pc, L.box[0], L.box[1], ops)       # [mrac] projection = "box"
+        # [mrac] projection = "box": the estimate itself inside the box (the compiled step evaluates
+        # the active sets only for a group of scenarios not all inside: ops.deferred)
+        th = ops.deferred(project_box, th, (Pc, L.box[0], L.box[1]), _inside_box)
     if L.segment is not None:
         th = project_segment(th, Pc, *L.segment, ops)           # [mrac] projection = "physical"
     # -- supervisor (Eq. 19, Fig. 10) -----------------------------------------
