@@ -361,3 +361,43 @@ def test_compiled_runs_a_batch_of_truth_plants_with_the_library_re_solving():
         assert c.metrics["switch_times_s"] == r.metrics["switch_times_s"]
         worst, per = _rel(c, r)
         assert worst <= 1e-11, (worst, per)
+
+
+def test_the_deferred_box_projection_gives_the_whole_steps_numbers():
+    """The compiled step evaluates the box projection (``[mrac] projection = "box"``) apart
+    (compiled.split_step): the step without it, then the projection only where the estimate is not
+    inside the box, ``x + 0`` where it is. Both, evaluated by casadi's virtual machine, against the
+    whole traced step on the same inputs: bit for bit (the C of the same functions is what the
+    library runs), on estimates inside the box and outside it."""
+    import casadi as ca
+
+    from workbench.sim.compiled import split_step, symbolic_step
+    from workbench.sim.step import Loop
+
+    d = load(ROOT / "designs" / "zhang2005_tuned.toml")
+    assert d.mrac.projection == "box"
+    L = Loop(d, K, 5e-4, mode="hybrid")
+    whole, split = symbolic_step(L), split_step(L)
+    assert split.block is not None and len(split.slots) == 3
+    rng = np.random.default_rng(3)
+    off = list(L.sizes).index("th")
+    i_th = sum(list(L.sizes.values())[:off])
+    seen = {True: 0, False: 0}
+    for trial in range(40):
+        S = rng.normal(size=whole.size1_in(0))
+        S[i_th:i_th + 3] = rng.uniform(0.3, 1.7, 3)        # the box is 0.6 .. 1.4 of the nominal
+        i_P = i_th + 3
+        M = rng.normal(size=(3, 3))
+        S[i_P:i_P + 9] = (M @ M.T + 0.1 * np.eye(3)).ravel()
+        X = np.abs(rng.normal(size=whole.size1_in(1)))
+        p = rng.normal(size=whole.size1_in(2))
+        Sw, Ow = (np.asarray(v).ravel() for v in whole(S, X, p))
+        Sm, Om, bin_, same = (np.asarray(v).ravel() for v in split.main(S, X, p))
+        inside = bool(same[0] > 0.5)
+        seen[inside] += 1
+        val = Sm[list(split.slots)] + 0.0 if inside else np.asarray(split.block(bin_)).ravel()
+        Sm[list(split.slots)] = val
+        assert np.array_equal(Ow, Om, equal_nan=True)
+        assert np.array_equal(Sw, Sm, equal_nan=True), (trial, inside)
+    assert seen[True] and seen[False], seen
+    assert isinstance(split.main, ca.Function)

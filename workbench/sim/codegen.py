@@ -132,7 +132,9 @@ static void wb_chunk_groups(long B, long N, long k0, long k1, long G, double* S,
   /* WB_GG groups at a time, WB_KK steps at a time: their signals copied in and their outputs out
      in runs of consecutive samples (one sample of every row's signals a step is too many streams
      for the prefetcher and too many pages for the TLB) */
-  enum { NS = %(ns)d, NP = %(np)d, NX = %(nx)d, NO = %(no)d, WB_GG = 8, WB_KK = 16 };
+  /* (several groups at once only to fill the deferred block's packs: one at a time keeps a group's
+     state in the first-level cache) */
+  enum { NS = %(ns)d, NP = %(np)d, NX = %(nx)d, NO = %(no)d, WB_GG = WB_NBLK ? 8 : 1, WB_KK = 16 };
   static __thread double xs[WB_KK * WB_GG * NX * WB_W], os[WB_KK * WB_GG * NO * WB_W];
   double sn[NS * WB_W], bl[WB_NBIN * WB_W], ql[WB_W];
   double pin[WB_NBIN * WB_W], pout[WB_NBLK * WB_W + 1];
