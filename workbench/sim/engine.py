@@ -283,8 +283,14 @@ def run_batch(design, scenarios, K, *, mode="hybrid", bumpless=True, settings=Si
         rows = decision.resolve
         if rows.size:
             _guard_events(events, _apply_resolve(runner, rst, rows, th_hat, L, h, stale), rst.ok, k0 * h)
-        if c == 0 or jumps:
+        if c == 0:
             plant_d = plant_discrete(theta_plant, h, L.truth, L.pclass)     # exact ZOH of every scenario's plant
+        elif jumps:
+            # only the jumped rows' ZOH changes: each row's depends on its own plant alone (every
+            # batched matrix exponential scales each matrix by its own norm), so scattering is exact
+            jr = np.unique([b for b, _ in jumps])
+            fresh = plant_discrete(theta_plant[jr], h, L.truth.take(jr) if L.truth is not None else None, L.pclass)
+            plant_d = tuple(_scatter_rows(o, jr, n) for o, n in zip(plant_d, fresh))
         pay_changed = False
         if L.engage is not None:
             got = L.engage.refresh(k0, s["sigma"][0], rst.theta_rst, rst.cur, y2rec, pay_last, pay, m2, qh, worst)

@@ -218,6 +218,7 @@ class Loop:
                         tuple(hi / t for (_, hi), t in zip(self.coef_box, self.theta_s)))
             if any(t < 0 for t in self.theta_s):   # a negative nominal flips the normalized bounds
                 self.box = (tuple(min(a, b) for a, b in zip(*self.box)), tuple(max(a, b) for a, b in zip(*self.box)))
+        self._rows_of = None            # params: (theta_plant bytes, (Cy, Dy)) of the model's output rows
         n_xp = self.pclass.n + (self.truth.n if self.truth is not None else 0)   # model states, then T(s)'s
         n_R = rst_structure(design).n_R                                 # order of the RST halves
         self.sizes = {"xp": n_xp, "up": 1, "xr": self.ref.n, "xf": self.Gf.n, "xK": self.K.n, "uKh": 1,
@@ -280,7 +281,11 @@ class Loop:
         g1 = np.einsum("bij,bjk->b", C1, G1)[None, :]
         extra = {}
         if self.model_plant:        # the model's disturbance column and output rows at each row's parameters
-            _, _, Cy, Dy = model_outputs(theta_plant, self.pclass, self.truth)
+            # (the rows change at plant jumps only: the last plants' rows kept)
+            key = np.asarray(theta_plant, float).tobytes()
+            if self._rows_of is None or self._rows_of[0] != key:
+                self._rows_of = (key, model_outputs(theta_plant, self.pclass, self.truth)[2:])
+            Cy, Dy = self._rows_of[1]
             extra = {"Ew": np.ascontiguousarray(Bd[:, :, 1:2]), "Cy": Cy, "Dy": Dy}
             Bd = np.ascontiguousarray(Bd[:, :, :1])
         return {**extra, "g1": g1, "Ad": Ad, "Bd": Bd, "P1": P1, "G1": G1, "C1": C1, "P2": P2, "G2": G2, "C2": C2, "D2": D2,

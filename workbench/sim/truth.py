@@ -214,6 +214,12 @@ class BatchTruth:
     def quantized(self) -> bool:
         return bool(np.any(self.q1 > 0) or np.any(self.q2 > 0))
 
+    def take(self, rows) -> "BatchTruth":
+        """The truth plants of the batch's ``rows`` (same padded order)."""
+        rows = np.asarray(rows, int)
+        return BatchTruth(self.n, self.AT[rows], self.BT[rows], self.CT[rows], self.DT[rows], self.q1[rows],
+                          self.q2[rows])
+
     def augment(self, As, Bs):
         """Continuous ``(A, B)`` of ``[x_p; x_T]`` from the model's batched ``As (B, n_p, n_p)``,
         ``Bs (B, n_p, 1)`` (``n_p`` the model plant's order)."""
