@@ -8,6 +8,15 @@ following chunks while nothing needs Python: no re-solve, no plant jump, no
 divergence, see :class:`~workbench.sim.compiled.CompiledRunner`), and the system
 C compiler builds it.
 
+The step is generated as two functions when it has a deferred block
+(:meth:`~workbench.sim.ops.NumpyOps.deferred`: the box projection of ``[mrac] projection =
+"box"``, about half of the step's operations, whose value is the estimate itself inside the box):
+the step without it and the block (:func:`~workbench.sim.compiled.split_step`). The driver steps
+the lane groups a few at a time, and runs the block only for the scenarios whose indicator says
+it is needed, packed four at a time from any of those groups; the others get ``x + 0``, the value
+of the whole trace there. The numbers are the whole trace's, bit for bit
+(``tests/sim/test_compiled.py``).
+
 The library is cached under :func:`workbench.artefacts.user_cache_dir` ``/sim``,
 named by the SHA-256 of everything that determines it: the generated C source
 (which holds the loop's sizes, options and constants), casadi's version, the

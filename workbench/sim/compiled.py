@@ -9,6 +9,10 @@ exact casadi operations into an SX function, then either
   RST chunk for one scenario, mapped over the batch and rolled with ``mapaccum``
   for several (no C compiler needed).
 
+The library's step is :func:`split_step`'s: the same trace with its deferred block (the box
+projection, :meth:`~workbench.sim.ops.NumpyOps.deferred`) as a function of its own, which the
+library evaluates only where it is needed (:mod:`workbench.sim.codegen`).
+
 Nothing here restates an equation: the only definition of the loop is
 ``loop_step``, and of the RST re-solve :mod:`workbench.sim.rst` (the library re-solves
 in casadi's C of its trace, :func:`~workbench.sim.rst.resolve_function`; the numpy and
