@@ -41,7 +41,7 @@ import numpy as np
 
 from workbench.sim.codegen import build_lock, library, library_by_fingerprint, remember_fingerprint
 from workbench.sim.fingerprint import loop_fingerprint
-from workbench.sim.ops import CasadiOps
+from workbench.sim.ops import CasadiOps, exact_trace
 from workbench.sim.step import EXO_NAMES, OUT_NAMES, loop_step
 
 __all__ = ["CasadiRunner", "CompiledRunner", "LibraryState", "ChunkOptions", "symbolic_step", "split_step", "SplitStep", "pack_params", "pack_params_batch",
@@ -92,9 +92,11 @@ def symbolic_step(L, ops=None):
     each matrix column-major). ``ops`` defaults to exact casadi operations;
     pass ``CasadiOps(sharpness=k)`` for the smooth relaxation.
     """
+    if ops is None:                  # the exact step: traced operation by operation as numpy runs it
+        with exact_trace():
+            return symbolic_step(L, CasadiOps())
     import casadi as ca
 
-    ops = ops or CasadiOps()
     ns = sum(L.sizes.values())
     S = ca.SX.sym("s", ns)
     X = ca.SX.sym("x", len(EXO_NAMES))
@@ -163,7 +165,13 @@ class SplitStep:
 def split_step(L):
     """:class:`SplitStep` of loop ``L``: :func:`symbolic_step` with its deferred block (the box
     projection) as a function of its own; the whole step in ``main`` when the block's value feeds
-    anything but the next state's rows it is assigned to."""
+    anything but the next state's rows it is assigned to. Traced without casadi's simplifications
+    (:func:`~workbench.sim.ops.exact_trace`)."""
+    with exact_trace():
+        return _split_step(L)
+
+
+def _split_step(L):
     import casadi as ca
 
     ops = _DeferringOps()

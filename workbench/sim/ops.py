@@ -21,9 +21,38 @@ that switching logic is written as arithmetic blending
 
 from __future__ import annotations
 
+import contextlib
+
 import numpy as np
 
-__all__ = ["NumpyOps", "CasadiOps", "NUMPY"]
+__all__ = ["NumpyOps", "CasadiOps", "NUMPY", "exact_trace"]
+
+
+@contextlib.contextmanager
+def exact_trace():
+    """Trace casadi SX expressions operation by operation, as numpy evaluates them.
+
+    casadi's SX simplifies while an expression is built ("simplification on the fly"): it folds
+    ``c1 * (c2 * x)`` to ``(c1 c2) * x`` and rewrites ``(x + y) - y``, ``(x - y) + y``,
+    ``(x * y) / y`` and ``(x / y) * y`` to ``x``. None of these is exact in floating point, so a
+    trace made with them rounds differently from the numpy evaluation of the same definition (by
+    one ulp at first, then amplified by the loop). Inside this context the option is off; the
+    previous value is restored on exit, also after an error.
+
+    Notes
+    -----
+    A process-wide casadi option, so the context is held only while a trace is built (the
+    compiled step, its deferred block and the RST re-solve); the smooth relaxation used for
+    tuning keeps casadi's default.
+    """
+    import casadi as ca  # heavy; only the traces need it
+
+    before = ca.GlobalOptions.getSimplificationOnTheFly()
+    ca.GlobalOptions.setSimplificationOnTheFly(False)
+    try:
+        yield
+    finally:
+        ca.GlobalOptions.setSimplificationOnTheFly(before)
 
 
 class NumpyOps:
@@ -35,10 +64,28 @@ class NumpyOps:
     @staticmethod
     def mv(A, x):
         """Matrix-vector product; ``A`` is ``(n, m)`` (shared) or ``(B, n, m)``
-        (one matrix per scenario) and ``x`` is ``(m, B)``."""
+        (one matrix per scenario) and ``x`` is ``(m, B)``.
+
+        Summed term by term, ``y = ((A_0 x_0 + A_1 x_1) + A_2 x_2) + ...`` (``A_j`` the columns): the
+        order of casadi's ``mtimes`` in the compiled step, where BLAS (fused multiply-adds, blocked
+        sums) and ``einsum`` round otherwise, so that the two evaluations of the step agree to the
+        bit wherever their operations are the same (a zero entry of a constant ``A`` is left out of
+        casadi's sum: adding its ``0 x_j`` changes no finite sum but a ``-0``)."""
+        A = np.asarray(A)
+        m = A.shape[-1]
+        x = np.asarray(x)
+        if m == 0:
+            return np.zeros(A.shape[-2:-1] + x.shape[1:]) if A.ndim == 2 else np.zeros((A.shape[1], A.shape[0]))
         if A.ndim == 3:
-            return np.einsum("bij,jb->ib", A, x)
-        return A @ x
+            cols = A.transpose(2, 1, 0)                 # (m, n, B): column j of every scenario's A
+            y = cols[0] * x[0]
+            for j in range(1, m):
+                y = y + cols[j] * x[j]
+            return y
+        y = A[:, 0:1] * x[0:1]
+        for j in range(1, m):
+            y = y + A[:, j:j + 1] * x[j:j + 1]
+        return y
 
     @staticmethod
     def sat(x, lo, hi):
@@ -105,7 +152,12 @@ class NumpyOps:
 
     @staticmethod
     def mm(A, B):
-        return np.matmul(A, B)
+        """``A B`` of stacked matrices, summed term by term as :meth:`mv` (casadi's order)."""
+        A, B = np.asarray(A, float), np.asarray(B, float)
+        out = A[..., :, 0:1] * B[..., 0:1, :]
+        for j in range(1, A.shape[-1]):
+            out = out + A[..., :, j:j + 1] * B[..., j:j + 1, :]
+        return out
 
     @staticmethod
     def mscale(M, s):

@@ -46,7 +46,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from workbench.sim.ops import NUMPY, CasadiOps
+from workbench.sim.ops import NUMPY, CasadiOps, exact_trace
 from workbench.sim.plant import plant_class
 
 __all__ = ["W0", "COND_MAX", "MAX_SQUARINGS", "RSTStructure", "rst_structure", "rst_design", "rst_zoh",
@@ -421,10 +421,12 @@ def resolve_function(design, h):
 
     st = rst_structure(design)
     ops = CasadiOps()
-    th = ca.SX.sym("theta", st.n_theta)
-    R, S, T, ok = rst_design([th[i] for i in range(st.n_theta)], st, ops, h)
-    (P1, G1, C1, _), (P2, G2, C2, D2) = rst_zoh(R, S, T, h, ops)
-    g1 = ca.mtimes(C1, G1)
-    out = ca.vertcat(ok, *R, *S, *T, g1, ca.vec(P1), ca.vec(G1), ca.vec(C1), ca.vec(P2), ca.vec(G2),
-                     ca.vec(C2), D2)
-    return ca.Function("rst_resolve", [th], [out], ["theta"], ["out"])
+    # traced operation by operation (no casadi simplification), so it rounds as rst_solve does
+    with exact_trace():
+        th = ca.SX.sym("theta", st.n_theta)
+        R, S, T, ok = rst_design([th[i] for i in range(st.n_theta)], st, ops, h)
+        (P1, G1, C1, _), (P2, G2, C2, D2) = rst_zoh(R, S, T, h, ops)
+        g1 = ca.mtimes(C1, G1)
+        out = ca.vertcat(ok, *R, *S, *T, g1, ca.vec(P1), ca.vec(G1), ca.vec(C1), ca.vec(P2),
+                         ca.vec(G2), ca.vec(C2), D2)
+        return ca.Function("rst_resolve", [th], [out], ["theta"], ["out"])

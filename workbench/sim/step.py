@@ -278,7 +278,8 @@ class Loop:
         if the caller already has it (it changes only at plant jumps)."""
         Ad, Bd = plant_discrete(theta_plant, self.h, self.truth, self.pclass) if plant_d is None else plant_d
         (P1, G1, C1, D1), (P2, G2, C2, D2) = Rst_blocks
-        g1 = np.einsum("bij,bjk->b", C1, G1)[None, :]
+        # C_L1's C G (the re-solve's mtimes(C1, G1)): summed in casadi's order (NumpyOps.mm)
+        g1 = NUMPY.mm(C1, G1)[:, 0, 0][None, :]
         extra = {}
         if self.model_plant:        # the model's disturbance column and output rows at each row's parameters
             # (the rows change at plant jumps only: the last plants' rows kept)
