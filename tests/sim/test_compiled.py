@@ -20,6 +20,7 @@ from workbench.design.scenarios import TruthComponent, TruthSpec
 from workbench.design.tuning import tuning_spec
 from workbench.sim import Scenario, simulate_batch
 from workbench.sim import engine
+from workbench.sim.hinf_ctrl import builtin_controller
 from workbench.tune import scenarios as gen
 from workbench.tune.evaluate import design_with
 from tests.sim.paper_runs import D, K, T, needs_cc
@@ -401,3 +402,37 @@ def test_the_deferred_box_projection_gives_the_whole_steps_numbers():
         assert np.array_equal(Sw, Sm, equal_nan=True), (trial, inside)
     assert seen[True] and seen[False], seen
     assert isinstance(split.main, ca.Function)
+
+
+@needs_cc
+def test_compiled_and_numpy_agree_to_1e_9_on_draws_of_the_default_monte_carlo():
+    """The stated tolerance of the one definition of the step: on draws of the default Monte Carlo
+    (the tuned design's held-out draws, here with the stand-in controller and stopped at 2 s, before
+    their plant jumps) the
+    compiled and numpy runs have the same switch times and every recorded signal and metric within
+    1e-9 relative. Why 1e-9 holds and is not loose: the trace is built without casadi's on-the-fly
+    simplifications (``c1 (c2 x) -> (c1 c2) x``, ``(x + y) - y -> x``: not IEEE-exact) and numpy
+    sums its matrix products term by term in casadi's ``mtimes`` order, so both evaluate the same
+    IEEE operations in the same order (measured: 0 difference on all four draws, and on
+    validate-0051 over its whole 15 s with the design's own controller); the margin is for libm's
+    exp/log, which numpy and C may round differently by an ulp. Draw validate-0051 is the one whose
+    runs drifted apart before: with casadi's simplifications and BLAS's sums its signals differed by
+    1.25e-9 already at 2 s (1.3e-8 at 15 s), so this horizon fails on that regression."""
+    d = load(ROOT / "designs" / "zhang2005_tuned.toml")
+    Kb = builtin_controller(d)
+    spec = tuning_spec(d)
+    env = d.extra.get("environment")
+    draws = [51, 0, 1, 2]
+    scs = [Scenario.from_spec(gen.generate(spec, d.plant, spec.seed, "validate", i), env) for i in draws]
+    scs = [s.with_(duration_s=2.0, metric_window_s=(1.0, 2.0), jumps=tuple(j for j in s.jumps if j.time_s < 2.0))
+           for s in scs]
+    ref = simulate_batch(d, scs, Kb, mode="hybrid", backend="numpy")
+    comp = simulate_batch(d, scs, Kb, mode="hybrid", backend="compiled")
+    for i, r, c in zip(draws, ref, comp):
+        assert r.status == c.status == "ok", i
+        assert c.metrics["switch_times_s"] == r.metrics["switch_times_s"], i
+        worst, per = _rel(c, r)
+        assert worst <= 1e-9, (i, worst, per)
+        for k, v in r.metrics.items():
+            if isinstance(v, float) and np.isfinite(v) and k != "wall_seconds":
+                assert abs(c.metrics[k] - v) <= 1e-9 * abs(v), (i, k, c.metrics[k], v)
