@@ -417,7 +417,8 @@ def test_compiled_and_numpy_agree_to_1e_9_on_draws_of_the_default_monte_carlo():
     validate-0051 over its whole 15 s with the design's own controller); the margin is for libm's
     exp/log, which numpy and C may round differently by an ulp. Draw validate-0051 is the one whose
     runs drifted apart before: with casadi's simplifications and BLAS's sums its signals differed by
-    1.25e-9 already at 2 s (1.3e-8 at 15 s), so this horizon fails on that regression."""
+    1.9e-9 at 2 s here (1.25e-9 at 2 s and 1.3e-8 at 15 s with the design's own controller), so this
+    horizon fails on that regression (checked on the previous library)."""
     d = load(ROOT / "designs" / "zhang2005_tuned.toml")
     Kb = builtin_controller(d)
     spec = tuning_spec(d)
