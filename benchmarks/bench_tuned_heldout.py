@@ -18,6 +18,10 @@ worst ratio, runs above 1.02 x H-inf alone, failed runs (a failed run enters the
 the tuning's failure cost; where H-inf alone failed too its ratio is taken as 1, as the
 tuning's objective does) and the largest stroke max|x_r|.
 
+Below the table, the first design paired against each of the others on the same scenarios
+(geometric mean of its ratio over theirs, paired-bootstrap 95 % interval, how many scenarios are
+better / worse by more than 0.5 %).
+
 With ``--job DIR`` the file also gets the job's own report lines (tuning_report.json: the
 held-out comparison of its tuned point with the paper's thresholds, its pick and what IPOPT
 moved). Writes benchmarks/results/tuned_heldout.md.
@@ -107,18 +111,28 @@ def main():
              "| design | overall (paired 95 %) | below 8 Hz | above 8 Hz | worst | > 1.02 x H-inf | failed (H-inf too) "
              "| max stroke mm |", "| --- | --- | --- | --- | --- | --- | --- | --- |"]
     brng = np.random.default_rng(0)
+    qs = {}
     for path in designs:
         o = run(load(path), scs, K, "hybrid")
         r = np.array([x[0] for x in o])
         fail = ~np.isfinite(r)
         q = np.where(fail, FAIL, r / h_ok)
         lq = np.log(q)
+        qs[path] = q
         g, gb, ga = boot(lq, brng), boot(lq[below], brng), boot(lq[~below], brng)
         lines.append(f"| `{path}` | {g[0]:.3f} [{g[1]:.3f}, {g[2]:.3f}] | {gb[0]:.3f} [{gb[1]:.3f}, {gb[2]:.3f}] | "
                      f"{ga[0]:.3f} [{ga[1]:.3f}, {ga[2]:.3f}] | {q.max():.3f} | {int(np.sum(q > 1.02))} | "
                      f"{int(fail.sum())} ({int(np.sum(fail & ~np.isfinite(hr)))}) | "
                      f"{1e3 * np.nanmax([x[1] for x in o]):.2f} |")
         print(lines[-1], flush=True)
+    if len(designs) > 1:
+        first = designs[0]
+        lines.append(f"\nPaired: `{first}` against each other design, same scenarios:\n")
+        for path in designs[1:]:
+            lr = np.log(qs[first] / qs[path])
+            g = boot(lr, brng)
+            lines.append(f"* / `{path}`: {g[0]:.3f} [{g[1]:.3f}, {g[2]:.3f}]; better by > 0.5 % on "
+                         f"{int(np.sum(lr < math.log(0.995)))}, worse on {int(np.sum(lr > math.log(1.005)))}")
     if job:
         lines += job_lines(job)
     up = subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
