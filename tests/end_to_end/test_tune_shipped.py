@@ -5,9 +5,15 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
 from workbench import pipeline
 from workbench.design.model import load
 from workbench.errors import OK
+from workbench.sim.mrac import rst_solve
+from workbench.sim.plant import plant_class
+from workbench.sim.reference import reference_tf
+from workbench.tune.robust import box_points
 
 ROOT = Path(__file__).resolve().parents[2]
 TUNED = ROOT / "designs" / "zhang2005_tuned.toml"
@@ -25,3 +31,37 @@ def test_tuned_design_loads_synthesizes_and_validates():
     res = pipeline.run(d, riccati=False, analysis=False, validate=True)
     assert res.exit_code == 0, res.failure
     assert res.validation and all(v["status"] == OK for v in res.report()["validation"].values())
+
+
+BEFORE_ZEROS = ROOT / "benchmarks" / "cases" / "zhang2005_tuned_before_gm_zeros.toml"
+
+
+def _value(tf, s):
+    return tf.gain * np.prod([s - z for z in tf.zeros]) / np.prod([s - p for p in tf.poles])
+
+
+def test_the_tuned_g_m_zeros_change_only_the_rst_feedforward_and_the_isolation_it_asks_for():
+    """The tuned G_m keeps the tuning run's poles and moved its zeros (-1.6, -100 -> -1.2, -130 rad/s,
+    benchmarks/bench_gm_zeros.py). The zeros enter only T = B_m / b: at every corner and the centre of
+    the plant box R and S are those of the G_m before. What they change is the MRAC's isolation with
+    exact estimates, |1 + s^2 G_m G_ref BP| (Sec. 4): lower from 3 to 8 Hz, higher at 20 Hz."""
+    d, b = load(TUNED), load(BEFORE_ZEROS)
+    assert sorted(d.mrac.G_m.poles, key=lambda p: (p.real, p.imag)) == \
+        sorted(b.mrac.G_m.poles, key=lambda p: (p.real, p.imag))
+    # the loader's unity-DC-gain rule holds to 1e-2; the shipped gains are exact to rounding
+    assert abs(d.mrac.G_m.dc_gain() - 1.0) < 1e-12 and abs(b.mrac.G_m.dc_gain() - 1.0) < 1e-12
+    theta = box_points(d.tuning)
+    coef = plant_class(d.plant).coefficients(theta)
+    Rd, Sd, Td, okd = rst_solve(coef, d)
+    Rb, Sb, Tb, okb = rst_solve(coef, b)
+    assert okd.all() and okb.all()
+    # the same linear solve with the same right-hand side (A_m A_o): equal to the solve's rounding
+    np.testing.assert_allclose(Rd, Rb, rtol=1e-9)
+    np.testing.assert_allclose(Sd, Sb, rtol=1e-9)
+    assert not np.allclose(Td, Tb, rtol=1e-3)
+    H = reference_tf(d, "eq2")
+    iso = {n: {f: abs(1 + (2j * np.pi * f) ** 2 * _value(g.mrac.G_m, 2j * np.pi * f) * _value(H, 2j * np.pi * f))
+               for f in (3.0, 5.0, 8.0, 20.0)} for n, g in (("tuned", d), ("before", b))}
+    for f in (3.0, 5.0, 8.0):
+        assert iso["tuned"][f] < 0.95 * iso["before"][f], f
+    assert iso["tuned"][20.0] > iso["before"][20.0]      # the price (docs/reference_model_zeros.md)
