@@ -33,19 +33,19 @@ def test_tuned_design_loads_synthesizes_and_validates():
     assert res.validation and all(v["status"] == OK for v in res.report()["validation"].values())
 
 
-BEFORE_ZEROS = ROOT / "benchmarks" / "cases" / "zhang2005_tuned_before_gm_zeros.toml"
+GM_ZEROS = ROOT / "benchmarks" / "cases" / "zhang2005_tuned_gm_zeros.toml"
 
 
 def _value(tf, s):
     return tf.gain * np.prod([s - z for z in tf.zeros]) / np.prod([s - p for p in tf.poles])
 
 
-def test_the_tuned_g_m_zeros_change_only_the_rst_feedforward_and_the_isolation_it_asks_for():
-    """The tuned G_m keeps the tuning run's poles and moved its zeros (-1.6, -100 -> -1.2, -130 rad/s,
-    benchmarks/bench_gm_zeros.py). The zeros enter only T = B_m / b: at every corner and the centre of
-    the plant box R and S are those of the G_m before. What they change is the MRAC's isolation with
+def test_moving_the_tuned_g_m_zeros_changes_only_the_rst_feedforward_and_the_isolation_it_asks_for():
+    """The candidate of benchmarks/bench_gm_zeros.py keeps the tuned G_m's poles and moves its zeros
+    (-1.6, -100 -> -1.2, -130 rad/s). The zeros enter only T = B_m / b: at every corner and the centre of
+    the plant box R and S are those of the tuned design. What they change is the MRAC's isolation with
     exact estimates, |1 + s^2 G_m G_ref BP| (Sec. 4): lower from 3 to 8 Hz, higher at 20 Hz."""
-    d, b = load(TUNED), load(BEFORE_ZEROS)
+    d, b = load(GM_ZEROS), load(TUNED)
     assert sorted(d.mrac.G_m.poles, key=lambda p: (p.real, p.imag)) == \
         sorted(b.mrac.G_m.poles, key=lambda p: (p.real, p.imag))
     # the loader's unity-DC-gain rule holds to 1e-2; the shipped gains are exact to rounding
@@ -61,7 +61,7 @@ def test_the_tuned_g_m_zeros_change_only_the_rst_feedforward_and_the_isolation_i
     assert not np.allclose(Td, Tb, rtol=1e-3)
     H = reference_tf(d, "eq2")
     iso = {n: {f: abs(1 + (2j * np.pi * f) ** 2 * _value(g.mrac.G_m, 2j * np.pi * f) * _value(H, 2j * np.pi * f))
-               for f in (3.0, 5.0, 8.0, 20.0)} for n, g in (("tuned", d), ("before", b))}
+               for f in (3.0, 5.0, 8.0, 20.0)} for n, g in (("zeros", d), ("tuned", b))}
     for f in (3.0, 5.0, 8.0):
-        assert iso["tuned"][f] < 0.95 * iso["before"][f], f
-    assert iso["tuned"][20.0] > iso["before"][20.0]      # the price (docs/reference_model_zeros.md)
+        assert iso["zeros"][f] < 0.95 * iso["tuned"][f], f
+    assert iso["zeros"][20.0] > iso["tuned"][20.0]      # the price (docs/reference_model_zeros.md)

@@ -24,13 +24,6 @@ E1, E2 = 2e-5, 3.5e-5
 P = dict(pm_a=0.99, h=5e-4, e1=E1, e2=E2, e_scale=1e-5, guard=True, gate=True, g_ratio2=1.0, g_settle=0.1,
          g_margin2=0.81, g_a=1.0, g_conv=0.02, pm_settle=0.25)     # g_a = 1: the slow mean squares stay as given
 
-# The scenario tests of abort_predicted, abort_since_jump and guard_data_s were built on the tuned design as it
-# was before its G_m zeros moved (docs/reference_model_zeros.md): their premises are that design's MRAC (on
-# the jumped 5 Hz plant worse than H-inf, on the jumped 8-25 Hz band better, on the 20 Hz delay plant below 1).
-# With the new zeros the first MRAC beats H-inf (0.226 vs 0.367 over 10-20 s) and the other two do not hold;
-# what the tests check is the option's mechanism, so they keep the design they were written on.
-TUNED_BEFORE_GM_ZEROS = "benchmarks/cases/zhang2005_tuned_before_gm_zeros.toml"
-
 
 def _r(v):
     return np.array([[float(v)]])
@@ -382,7 +375,7 @@ def test_abort_predicted_ends_an_mrac_that_a_small_jump_made_worse_than_hinf(K):
     jump the engagement pays, after it the loop must be back on H-inf, and from then on isolate as
     H-inf alone does (on the independent scenario this is built from, MRAC ran on and cost 1.097 x
     H-inf alone over the run)."""
-    d = load(TUNED_BEFORE_GM_ZEROS)
+    d = load("designs/zhang2005_tuned.toml")
     assert d.supervisor.abort_predicted
     nom = np.array(d.plant.theta)
     tr = TruthSpec(components=(TruthComponent(kind="valve", bandwidth_hz=139.55, damping=0.7),), name="valve")
@@ -593,7 +586,7 @@ def test_abort_since_jump_keeps_an_mrac_that_beats_hinf_on_the_jumped_plant(K):
     still the pre-jump plant's (0.36 in mean square): without abort_since_jump the paying MRAC is
     aborted 1 s later and the hand-over's transient costs more than the engagement gained; with it,
     H-inf's ratio since the jump is the record and MRAC stays. Reference: H-inf alone on the same run."""
-    d = load(TUNED_BEFORE_GM_ZEROS)
+    d = load("designs/zhang2005_tuned.toml")
     d = replace(d, supervisor=replace(d.supervisor, abort_since_jump=False))
     on = replace(d, supervisor=replace(d.supervisor, abort_since_jump=True))
     sc = Scenario(duration_s=9.5, step_s=5e-4, environment=d.extra.get("environment"), noise_seed=808199744,
@@ -631,7 +624,7 @@ def test_where_hinf_alone_saturates_guard_data_s_lets_the_guard_switch_and_the_h
     saturated, so without guard_data_s nothing engages; with it the estimate settled on the
     unsaturated half of each period is accepted, MRAC engages and, after the engagement, the hybrid
     isolates (ratio < 1 from 6 s) with the stroke inside the 50 mm limit."""
-    d = load(TUNED_BEFORE_GM_ZEROS)
+    d = load("designs/zhang2005_tuned.toml")
     d = replace(d, supervisor=replace(d.supervisor, guard_data_s=0.0))
     on = replace(d, supervisor=replace(d.supervisor, guard_data_s=0.5))
     sc = _delay_case(d, [0.6, 0.6, 1.4], 15.0)
