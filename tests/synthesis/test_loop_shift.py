@@ -4,21 +4,29 @@ References independent of the code under test: the Möbius identity the transfor
 satisfy frequency by frequency (solved here from its definition), the certified bracket of the
 general γ test (Glover–Doyle conditions, a different computation: no loop shift), the closed-loop
 H∞ norm recomputed by the Hamiltonian test, the LMI route on the same plant, and COMPleib's
-reference values for its two D11 != 0 problems that meet the Riccati assumptions (AC4, NN13).
+reference values for its two D11 != 0 problems that meet the Riccati assumptions (AC4, NN13),
+and on Skogestad & Postlethwaite's p. 325 problem the exact rational value of the closed loop
+at ω = 0 and the inequality μ ≤ ‖N‖∞.
 """
 
 import json
+from fractions import Fraction
+from pathlib import Path
 
 import control
 import numpy as np
 import pytest
 from scipy.optimize import minimize_scalar
 
+from workbench.analysis.mu import mu_bounds
+from workbench.design.model import load
 from workbench.lti.freq import frequency_response
 from workbench.lti.norms import hinf_norm, is_stable, lft_lower
+from workbench.problem import problem
 from workbench.problems.compleib import COMPLEIB_DIR, load_problem
-from workbench.synthesis import dgkf
-from workbench.synthesis.loop_shift import central_controller_d11, d11_removed, parrott_feedthrough
+from workbench.synthesis import dgkf, loop_shift
+from workbench.synthesis.central import AGREEMENT_RTOL
+from workbench.synthesis.loop_shift import central_controller_d11, d11_removed, parrott_feedthrough, state_scaling
 from workbench.synthesis.partition import partition_plant
 from workbench.synthesis.strategy import hinfsyn_lmi
 
@@ -97,11 +105,11 @@ def test_central_controller_d11_meets_its_level(seed):
 
 @pytest.mark.parametrize("seed", range(3))
 def test_default_route_on_d11_plants_matches_the_lmis(seed):
-    """hinfsyn_lmi with loop_shift=True answers D11 != 0 plants with the loop-shifted central
-    controller; its verified γ is within the LMI route's 1.01 back-off of the LMI route's γ
-    (both recomputed on P) and above the certified lower bound."""
+    """hinfsyn_lmi by default (loop_shift=True) answers D11 != 0 plants with the loop-shifted
+    central controller; its verified γ is within the LMI route's 1.01 back-off of the LMI
+    route's γ (both recomputed on P) and above the certified lower bound."""
     P = _random_plant(10 + seed)
-    r = hinfsyn_lmi(P, 1, 1, loop_shift=True)
+    r = hinfsyn_lmi(P, 1, 1)
     lmi = hinfsyn_lmi(P, 1, 1, central=False)
     assert r.ok and lmi.ok and r.method == "riccati_central"
     assert r.gamma <= 1.01 * lmi.gamma
@@ -111,11 +119,89 @@ def test_default_route_on_d11_plants_matches_the_lmis(seed):
 @pytest.mark.parametrize("name", ["AC4", "NN13"])
 def test_compleib_d11_problems_within_reference(name):
     """COMPleib's D11 != 0 problems that meet the Riccati assumptions: the default route is
-    the loop-shifted central controller (loop_shift=True), verified, within 1.01 × the reference γ (the
-    acceptance of bench_hinf.py)."""
+    the loop-shifted central controller, verified, within 1.01 × the reference γ (the
+    acceptance of bench_hinf.py); loop_shift=False gives them to the LMIs."""
     ref = {e["name"]: e for e in json.load(open(COMPLEIB_DIR / "reference.json"))}[name]
     P, ny, nu = load_problem(COMPLEIB_DIR / f"{name}.json")
-    r = hinfsyn_lmi(P, ny, nu, loop_shift=True)
+    r = hinfsyn_lmi(P, ny, nu)
     assert r.ok and r.method == "riccati_central"
-    assert hinfsyn_lmi(P, ny, nu).method == "lmi"     # off by default: the LMIs answer
+    assert hinfsyn_lmi(P, ny, nu, loop_shift=False).method == "lmi"
     assert float(hinf_norm(lft_lower(P, r.K, ny, nu))) <= 1.01 * ref["reference_gamma_upper"]
+
+
+def test_state_scaling_is_exact_and_balances_each_state():
+    """States whose input rows and output columns differ by up to 1e15: after the scaling the
+    ratio ‖C_:i‖ / ‖B_i:‖ is within [1/2, 2] for each, d is a power of two, and the similarity
+    is exact (D^{-1} A' D reproduces A bit for bit; a zero row keeps d = 1)."""
+    rng = np.random.default_rng(3)
+    A, B, C = rng.standard_normal((5, 5)), rng.standard_normal((5, 2)), rng.standard_normal((2, 5))
+    s = np.array([1e7, 1e-8, 3.0, 1.0, 1.0])
+    A, B, C = A * s[:, None] / s[None, :], B * s[:, None], C / s[None, :]
+    B[4] = 0.0
+    A2, B2, C2, d = state_scaling(A, B, C)
+    ratio = np.linalg.norm(C2, axis=0)[:4] / np.linalg.norm(B2, axis=1)[:4]
+    assert np.all((ratio >= 0.5) & (ratio <= 2.0))
+    assert np.array_equal(np.exp2(np.round(np.log2(d))), d) and d[4] == 1.0
+    assert np.array_equal(A2 / d[:, None] * d[None, :], A)
+    assert np.array_equal(B2 / d[:, None], B) and np.array_equal(C2 * d[None, :], C)
+
+
+def _p325():
+    pr = problem(load(Path(__file__).resolve().parents[2] / "designs" / "skogestad_p325.toml"))
+    return pr, pr.synthesis_plant
+
+
+def test_skogestad_p325_loop_shift_controller_evaluates_as_the_exact_loop():
+    """Skogestad & Postlethwaite's p. 325 (D11 = diag(0.5, 0.5), the weight's pole at −1e-6):
+    the default route is the loop-shifted central controller; its closed loop evaluated the
+    way μ evaluates it (Hessenberg form) at ω = 0 matches the exact rational value of the same
+    float realization to 1e-6 relative (the unscaled controller's loop read 14.2 against 1.18),
+    and the robust-performance μ peak is at most the loop's H∞ norm (μ ≤ σ̄ ≤ ‖N‖∞ exactly;
+    1e-3 for the D-scale optimizer's tolerance), where the unscaled one read 4.88."""
+    pr, P = _p325()
+    r = hinfsyn_lmi(P, pr.nmeas, pr.ncon)
+    assert r.ok and r.method == "riccati_central", r.reason
+    N = lft_lower(pr.P, r.K, pr.nmeas, pr.ncon)
+    A, B, C, D = (np.asarray(x, float) for x in (N.A, N.B, N.C, N.D))
+    exact = _exact_dc(A, B, C, D)
+    got = frequency_response(N, [0.0])[0]
+    assert np.linalg.norm(got - exact, 2) <= 1e-6 * np.linalg.norm(exact, 2)
+    mu = mu_bounds(N, list(pr.robust_performance_blocks))
+    assert mu.peak_upper <= r.gamma * (1 + 1e-3)
+
+
+def test_unscaled_p325_controller_is_refused_by_the_evaluation_gate(monkeypatch):
+    """Without the state scaling the p. 325 loop-shifted controllers verify, but their loops'
+    Hessenberg evaluation at ω = 0 differs from the refined solve by more than AGREEMENT_RTOL
+    (at 1.001 × the bisection's end by more than 1: the 14.2 against 1.18): every level of the
+    first realization is refused for that reason. Whatever answers then passed the gate, and
+    its robust-performance μ peak is at most its H∞ norm (μ ≤ σ̄ ≤ ‖N‖∞; 1e-3 for the D-scale
+    optimizer)."""
+    monkeypatch.setattr(loop_shift, "state_scaling", lambda A, B, C: (A, B, C, np.ones(A.shape[0])))
+    pr, P = _p325()
+    r = hinfsyn_lmi(P, pr.nmeas, pr.ncon)
+    assert r.ok
+    first = r.solver_stats.attempts[0]
+    assert first.formulation == "central" and first.realization == "balanced" and not first.verified
+    levels = first.central_levels
+    assert levels and levels[0]["evaluation_agreement"] > 1.0
+    assert all(t["verified"] and t["evaluation_agreement"] > AGREEMENT_RTOL and "Hessenberg" in t["why"]
+               for t in levels)
+    mu = mu_bounds(lft_lower(pr.P, r.K, pr.nmeas, pr.ncon), list(pr.robust_performance_blocks))
+    assert mu.peak_upper <= r.gamma * (1 + 1e-3)
+
+
+def _exact_dc(A, B, C, D):
+    """``C (−A)^{-1} B + D`` of the float matrices in exact rational arithmetic (Gauss–Jordan)."""
+    n = A.shape[0]
+    M = [[Fraction(float(-A[i, j])) for j in range(n)] + [Fraction(float(b)) for b in B[i]] for i in range(n)]
+    for i in range(n):
+        p = max(range(i, n), key=lambda r: abs(M[r][i]))
+        M[i], M[p] = M[p], M[i]
+        for r in range(n):
+            if r != i and M[r][i] != 0:
+                f = M[r][i] / M[i][i]
+                M[r] = [a - f * c for a, c in zip(M[r], M[i])]
+    X = [[M[i][n + k] / M[i][i] for k in range(B.shape[1])] for i in range(n)]
+    return np.array([[float(sum(Fraction(float(C[q, i])) * X[i][k] for i in range(n)) + Fraction(float(D[q, k])))
+                      for k in range(B.shape[1])] for q in range(C.shape[0])])

@@ -22,7 +22,7 @@ import numpy as np
 from scipy.optimize import minimize_scalar
 
 from workbench.errors import IllPosedInterconnectionError, SystemShapeError
-from workbench.lti.freq import transfer_matrix
+from workbench.lti.freq import frequency_response, transfer_matrix
 
 __all__ = [
     "NormResult",
@@ -31,6 +31,7 @@ __all__ = [
     "hamiltonian",
     "lft_lower",
     "response_accuracy",
+    "response_agreement",
     "max_real_pole",
     "is_stable",
     "ss_data",
@@ -197,6 +198,70 @@ def response_accuracy(sys, omegas, atol: float = 0.0) -> tuple[float, float]:
         s0 = np.linalg.norm(G0, 2) if G0.size else 0.0
         s1 = np.linalg.norm(G1, 2) if G1.size else 0.0
         err = abs(s0 - s1) / max(s1, atol, np.finfo(float).tiny)
+        if err > worst:
+            worst, wworst = float(err), float(w)
+    return worst, wworst
+
+
+def response_agreement(sys, omegas, atol: float = 0.0) -> tuple[float, float]:
+    r"""How far the response every later layer evaluates is from the refined one.
+
+    :func:`workbench.lti.freq.frequency_response` (μ bounds, D-scale fits, margins, plots)
+    reduces ``A`` to Hessenberg form by an orthogonal similarity: backward stable only
+    *normwise*, so its error is ``≈ ε κ(ω)`` with the normwise condition number
+    ``κ(ω) = ‖C R‖ ‖A‖ ‖R B‖ / ‖G(jω)‖``, ``R = (jωI − A)^{-1}``. The direct solve of
+    :func:`response_accuracy` is backward stable componentwise on a sparse, badly scaled
+    ``A`` and can be accurate where the Hessenberg evaluation is not: a realization whose
+    states are badly scaled (input rows of 1e7 against output columns of 1e-8 on modes at
+    −1e-6 rad/s) verified with a relative error of 1e-11 at ω = 0 while the Hessenberg
+    evaluation there was 14.2 against the true 1.18.
+
+    At each ω the difference ``‖G_H(jω) − G_R(jω)‖_2 / max(σ̄(G_R), atol)`` is formed, ``G_H``
+    the Hessenberg evaluation and ``G_R`` the solve refined once with the residual in
+    extended precision (as in :func:`response_accuracy`).
+
+    Parameters
+    ----------
+    sys : control.StateSpace
+        Continuous time.
+    omegas : array_like
+        rad/s (non-finite values skipped).
+    atol : float
+        The scale below which a response counts as zero (as in :func:`response_accuracy`).
+
+    Returns
+    -------
+    (float, float)
+        The largest relative difference and the ω where it occurs (``inf`` where the
+        Hessenberg evaluation is not finite or a solve is singular).
+    """
+    if _is_discrete(sys):
+        raise SystemShapeError("response_agreement is for continuous-time systems (G evaluated at s = jω)")
+    A, B, C, D = ss_data(sys)
+    n = A.shape[0]
+    w_all = np.atleast_1d(np.asarray(omegas, dtype=float))
+    w_all = w_all[np.isfinite(w_all)]
+    if n == 0 or w_all.size == 0:
+        return 0.0, 0.0
+    try:
+        H = frequency_response(control.ss(A, B, C, D), w_all)
+    except np.linalg.LinAlgError:
+        return np.inf, float(w_all[0])
+    Al, Bl, Cl = A.astype(np.longdouble), B.astype(np.clongdouble), C.astype(np.longdouble)
+    worst, wworst = 0.0, 0.0
+    for w, Gh in zip(w_all, H):
+        M = 1j * w * np.eye(n) - A
+        try:
+            X = np.linalg.solve(M, B)
+            Ml = 1j * np.longdouble(w) * np.eye(n, dtype=np.longdouble) - Al
+            X1 = X.astype(np.clongdouble) + np.linalg.solve(M, (Bl - Ml @ X.astype(np.clongdouble)).astype(complex))
+        except np.linalg.LinAlgError:
+            return np.inf, float(w)
+        Gr = (Cl @ X1 + D).astype(complex)
+        if not np.all(np.isfinite(Gh)):
+            return np.inf, float(w)
+        ref = np.linalg.norm(Gr, 2) if Gr.size else 0.0
+        err = (np.linalg.norm(Gh - Gr, 2) if Gr.size else 0.0) / max(ref, atol, np.finfo(float).tiny)
         if err > worst:
             worst, wworst = float(err), float(w)
     return worst, wworst

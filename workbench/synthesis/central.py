@@ -16,7 +16,16 @@ plant; with ``D11 = 0`` nothing is transformed. It is accepted only when
   pole (:func:`trusted_pole_bound`): near the optimum ``Z = (I − γ^{-2} Y X)^{-1}`` grows and
   with it the controller's speed (SB10AD's controller *at* the optimum of the paper's plant
   has a pole at −1.06e8 rad/s), and a loop that stiff is one whose norm double precision
-  evaluates with a few digits fewer than the verification tolerance assumes.
+  evaluates with a few digits fewer than the verification tolerance assumes, and
+* its closed-loop response as every later layer evaluates it (the Hessenberg form of
+  :func:`workbench.lti.freq.frequency_response`: μ, margins, plots) agrees with the refined
+  solve of the verification to :data:`AGREEMENT_RTOL` at ω = 0 and on a log grid over the
+  closed-loop pole magnitudes (:func:`evaluation_agreement`). The verification's own solve
+  is componentwise backward stable and can be right where an orthogonal reduction is not:
+  a loop-shifted central controller of Skogestad & Postlethwaite's p. 325 problem, in
+  coordinates where its slow states had input rows of 5e7 and output columns of 1e-7,
+  verified (relative error 1e-11), yet its loop evaluated by the Hessenberg form was 14.2
+  at ω = 0 against the true 1.18, and μ read 4.88 there, above the loop's H∞ norm.
 
 The levels ``b`` of :func:`central_levels` are tried from the closest to the optimum up; the
 first accepted controller is returned. Its γ is a little above ``γ_b`` at most, so the
@@ -34,10 +43,11 @@ from workbench.errors import OPTIMAL, SOLVER_ERROR, VERIFICATION_FAILED
 from workbench.synthesis import dgkf, loop_shift
 from workbench.synthesis.chain import SynthesisChain
 from workbench.synthesis.partition import PartitionedPlant
-from workbench.synthesis.result import build_result
+from workbench.lti.norms import response_agreement, ss_data
+from workbench.synthesis.result import VERIFY_RESPONSE_RTOL, build_result
 
-__all__ = ["TRUSTED_POLE_RATIO", "CENTRAL_LEVELS", "trusted_pole_bound", "central_levels", "central_result",
-           "rejected_status"]
+__all__ = ["TRUSTED_POLE_RATIO", "CENTRAL_LEVELS", "AGREEMENT_RTOL", "trusted_pole_bound", "central_levels",
+           "central_result", "evaluation_agreement", "rejected_status"]
 
 #: The fastest closed-loop pole a returned central controller may have, as a multiple of the
 #: plant's fastest pole: 1e4 spends four of double precision's sixteen digits on stiffness,
@@ -47,6 +57,14 @@ __all__ = ["TRUSTED_POLE_RATIO", "CENTRAL_LEVELS", "trusted_pole_bound", "centra
 TRUSTED_POLE_RATIO = 1e4
 #: Back-off levels above ``central_backoff`` tried in turn while the controller is not accepted.
 CENTRAL_LEVELS = (1.003, 1.01, 1.03)
+#: The largest relative difference between the Hessenberg evaluation of the closed loop and the
+#: refined solve that an accepted central controller may show: the verification's own
+#: accuracy demand on the response, applied to the evaluation the analysis layers use. The
+#: shipped and benchmark problems' accepted loops show 1e-13..5e-7 (the paper's: 4.5e-7 at
+#: 220 rad/s); the p. 325 loop it was made for showed 12.
+AGREEMENT_RTOL = VERIFY_RESPONSE_RTOL
+#: Points of the log grid of :func:`evaluation_agreement` (as the verification's grid).
+AGREEMENT_POINTS = 24
 
 
 def trusted_pole_bound(A) -> float:
@@ -55,6 +73,20 @@ def trusted_pole_bound(A) -> float:
     lam = np.abs(np.linalg.eigvals(A)) if A.size else np.array([])
     scale = float(np.max(lam)) if lam.size and np.max(lam) > 0 else 1.0
     return TRUSTED_POLE_RATIO * scale
+
+
+def evaluation_agreement(P, CL, poles) -> tuple:
+    """:func:`workbench.lti.norms.response_agreement` of the closed loop ``CL`` (poles ``poles``)
+    of plant ``P`` at ω = 0 and :data:`AGREEMENT_POINTS` log-spaced ω from a decade below the
+    slowest to a decade above the fastest nonzero ``|pole|``; a response below 1e-9 of P's gain
+    scale counts as zero (the verification's rule). Returns ``(difference, ω)``."""
+    mags = np.abs(poles[np.abs(poles) > 0]) if np.size(poles) else np.array([1.0])
+    lo, hi = (float(np.min(mags)), float(np.max(mags))) if mags.size else (1.0, 1.0)
+    grid = np.concatenate([[0.0], np.logspace(np.log10(lo) - 1, np.log10(hi) + 1, AGREEMENT_POINTS)])
+    Ap, Bp, Cp, Dp = ss_data(P)
+    scale = max(np.linalg.norm(Dp, 2) if Dp.size else 0.0,
+                np.linalg.norm(Cp, 2) * np.linalg.norm(Bp, 2) / max(np.linalg.norm(Ap, 2), 1e-300))
+    return response_agreement(CL, grid, atol=1e-9 * scale)
 
 
 def central_levels(first: float) -> tuple:
@@ -99,7 +131,9 @@ def central_result(P, nmeas, ncon, pl_s: PartitionedPlant, chain: SynthesisChain
     At ``γ_b`` the stabilizing ARE solutions ``X, Y ⪰ 0`` with ``ρ(XY) < γ_b²``
     (:func:`workbench.synthesis.dgkf.solve_ares`) certify ``||F_l(P, K)||_∞ < γ_b`` for the
     central controller; that certificate is not trusted here: the loop is verified on ``P``
-    as every other route's, and accepted only if ``max |p| <= trusted_pole_bound(P.A)``.
+    as every other route's, and accepted only if ``max |p| <= trusted_pole_bound(P.A)`` and the
+    loop's Hessenberg evaluation agrees with the refined one (:func:`evaluation_agreement`
+    within :data:`AGREEMENT_RTOL`).
     """
     bound = pole_bound
     pinfo = chain.preconditioning.info
@@ -146,6 +180,14 @@ def central_result(P, nmeas, ncon, pl_s: PartitionedPlant, chain: SynthesisChain
         if not fastest <= bound:
             tries.append(dict(entry, accepted=False,
                               why=f"fastest closed-loop pole {fastest:.3g} rad/s above the trusted {bound:.3g}"))
+            continue
+        agree, w_agree = evaluation_agreement(P, res.closed_loop, res.closed_loop_poles)
+        entry["evaluation_agreement"] = agree
+        if not agree <= AGREEMENT_RTOL:
+            tries.append(dict(entry, accepted=False,
+                              why=(f"the closed loop's Hessenberg evaluation differs from the refined one by "
+                                   f"{agree:.2g} (relative) at {w_agree:.3g} rad/s, above {AGREEMENT_RTOL:g}: "
+                                   "the analysis of this realization cannot be trusted")))
             continue
         tries.append(dict(entry, accepted=True, why=""))
         return res, tries

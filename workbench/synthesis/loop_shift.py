@@ -25,6 +25,15 @@ The DGKF central controller ``K_0`` of the transformed plant at level 1 then giv
 ``K = D_K + K_0 (I + \tilde D_{22} K_0)^{-1}`` with ``||F_l(P, K)||_∞ < γ`` for the plant as
 given. Nothing here is trusted: the caller (:mod:`workbench.synthesis.central`) verifies the
 controller on the original plant like every other route's.
+
+The controller is returned with its states scaled (:func:`state_scaling`, by powers of two,
+exact): the central controller of the star-product plant carries copies of slow weight modes
+whose input rows and output columns differ by 15 orders of magnitude (Skogestad &
+Postlethwaite's p. 325 problem, the weight's pole at −1e-6 rad/s: rows 5e7, columns 1e-7), and
+a closed loop in those coordinates is one that an orthogonal reduction (the Hessenberg form of
+:func:`workbench.lti.freq.frequency_response`, behind μ and the margins) evaluates at ω = 0 as
+14.2 where the true value is 1.18 (μ's grid peak 4.88 above the loop's own H∞ norm 1.181).
+Scaled, the same transfer matrix evaluates there within 1.5e-8.
 """
 
 from __future__ import annotations
@@ -36,11 +45,42 @@ import numpy as np
 from workbench.synthesis import dgkf
 from workbench.synthesis.partition import PartitionedPlant
 
-__all__ = ["parrott_feedthrough", "LoopShift", "d11_removed", "central_controller_d11"]
+__all__ = ["parrott_feedthrough", "LoopShift", "d11_removed", "central_controller_d11", "state_scaling"]
 
 #: ``σ̄(D)`` of the shifted, γ-normalized feedthrough must stay below ``1 - CONTRACTION_MARGIN``:
 #: closer to 1, ``(I - D^T D)^{-1/2}`` amplifies rounding by more than 1e6.
 CONTRACTION_MARGIN = 1e-12
+
+
+def state_scaling(Ak, Bk, Ck):
+    r"""A diagonal similarity of powers of two that balances each state's input and output gains.
+
+    Parameters
+    ----------
+    Ak, Bk, Ck : ndarray
+        A realization's state matrix, input and output matrices.
+
+    Returns
+    -------
+    (Ak, Bk, Ck, d)
+        ``d_i = 2^{e_i}``, ``e_i = round(½ log2(‖C_{:,i}‖ / ‖B_{i,:}‖))`` (1 where either norm is
+        0), and ``(D Ak D^{-1}, D Bk, Ck D^{-1})`` with ``D = diag(d)``.
+
+    Notes
+    -----
+    After the scaling ``‖C_{:,i}‖ / ‖B_{i,:}‖ ∈ [½, 2]`` for every state: a state the
+    controller reads through a large gain and writes through a small one (or the reverse) is
+    brought to the scale at which its signal is seen. Multiplying by a power of two is exact in
+    floating point (barring under/overflow), so the transfer matrix is the same one to the last
+    bit; only the rounding of later computations on the realization changes.
+    """
+    rb = np.linalg.norm(Bk, axis=1)
+    cc = np.linalg.norm(Ck, axis=0)
+    live = (rb > 0) & (cc > 0) & np.isfinite(rb) & np.isfinite(cc)
+    e = np.zeros(Ak.shape[0])
+    e[live] = np.round(0.5 * np.log2(cc[live] / rb[live]))
+    d = np.exp2(e)
+    return d[:, None] * Ak / d[None, :], d[:, None] * Bk, Ck / d[None, :], d
 
 
 def _inv_sqrt(M):
@@ -132,13 +172,15 @@ class LoopShift:
     contraction: float
 
     def controller(self, Ak, Bk, Ck, Dk):
-        """``D_K + K_0 (I + D22 K_0)^{-1}`` from ``K_0 = (Ak, Bk, Ck, Dk)`` for :attr:`plant`."""
+        """``D_K + K_0 (I + D22 K_0)^{-1}`` from ``K_0 = (Ak, Bk, Ck, Dk)`` for :attr:`plant`, its
+        states scaled by :func:`state_scaling` (the module docstring says why)."""
         F = np.linalg.inv(np.eye(Dk.shape[0]) + Dk @ self.D22)
         # K_0 (I + D22 K_0)^{-1}: u = Ck x + Dk y0 with y0 = y - D22 u
         Ak2 = Ak - Bk @ self.D22 @ F @ Ck
         Bk2 = Bk @ (np.eye(self.D22.shape[0]) - self.D22 @ F @ Dk)
         Ck2 = F @ Ck
         Dk2 = F @ Dk
+        Ak2, Bk2, Ck2, _ = state_scaling(Ak2, Bk2, Ck2)
         return Ak2, Bk2, Ck2, Dk2 + self.DK
 
 

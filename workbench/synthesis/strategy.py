@@ -122,12 +122,14 @@ class HinfOptions:
         the stage-1 path.
     central : bool
         Default True (with ``formulation="auto"``): where the preconditioned plant (first
-        realization tried) meets the Riccati assumptions and ``D11 = 0`` (any D11 with
-        ``loop_shift=True``), return the DGKF central controller at ``central_backoff`` times the Riccati bisection's feasible end
-        (:mod:`workbench.synthesis.central`), raised to 1.003, 1.01, 1.03 times it while that
-        controller does not verify or its fastest closed-loop pole is above
-        :func:`workbench.synthesis.central.trusted_pole_bound`; no LMI is solved then
-        (``result.method == "riccati_central"``). The LMI route answers where the
+        realization tried) meets the Riccati assumptions (with ``D11 != 0`` loop-shifted,
+        ``loop_shift``), return the DGKF central controller at ``central_backoff`` times the
+        Riccati bisection's feasible end (:mod:`workbench.synthesis.central`), raised to 1.003,
+        1.01, 1.03 times it while that controller does not verify, its fastest closed-loop pole
+        is above :func:`workbench.synthesis.central.trusted_pole_bound`, or its closed loop's
+        Hessenberg evaluation (the one μ and the margins use) disagrees with the verification's
+        refined solve (:func:`workbench.synthesis.central.evaluation_agreement`); no LMI is
+        solved then (``result.method == "riccati_central"``). The LMI route answers where the
         assumptions fail or no level is accepted (the refused levels are in
         ``solver_stats.attempts``). ``central=False`` always solves the LMIs. Why the
         default: the same answer as MATLAB's ``hinfsyn`` (Riccati method, its default) and
@@ -140,12 +142,13 @@ class HinfOptions:
         The first level of the central route, relative to the bisection's feasible end
         (default 1.001; >= 1).
     loop_shift : bool
-        Default False: the central route also on ``D11 != 0`` plants, as the central controller
+        Default True: the central route also on ``D11 != 0`` plants, as the central controller
         of the loop-shifted plant (:mod:`workbench.synthesis.loop_shift`; COMPleib's AC4 and
-        NN13 in 0.03–0.07 s at 1.0011 × the reference, against the LMIs' 0.15–0.9 s). Off by
-        default: on Skogestad & Postlethwaite's p. 325 its controller copies the weight's pole
-        at −1e-6 rad/s into a near-defective closed-loop pair, next to which the response at
-        ω = 0 cannot be evaluated (μ's grid peak 4.88 there, 1.19 with the LMI controller).
+        NN13 in ~0.03 s at 1.0011 × the reference, against the LMIs' 0.15–0.9 s), its states
+        scaled (:func:`workbench.synthesis.loop_shift.state_scaling`) and accepted only under
+        the central route's gates. ``False``: such plants go to the LMIs. (Unscaled, the
+        controller of Skogestad & Postlethwaite's p. 325 verified but its loop evaluated to
+        14.2 at ω = 0 in the Hessenberg form against the true 1.18, and μ read 4.88 there.)
 
     Raises
     ------
@@ -169,7 +172,7 @@ class HinfOptions:
     riccati_start: bool = True
     central: bool = True
     central_backoff: float = 1.001
-    loop_shift: bool = False
+    loop_shift: bool = True
 
     def __post_init__(self):
         def bad(name, want):
@@ -317,7 +320,7 @@ def hinfsyn_lmi(P, nmeas, ncon, options: HinfOptions | None = None, **kw) -> Hin
     setup = _Setup(P, nmeas, ncon, pl, pl0, d22, t0)
     attempts, brackets = (), {}
     # The central route needs no SDP, so it runs before cvxpy is asked for.
-    # (D11 != 0 only with loop_shift: then loop-shifted away at each level, workbench.synthesis.loop_shift)
+    # (D11 != 0 with loop_shift, the default: loop-shifted away at each level, workbench.synthesis.loop_shift)
     if opts.central and opts.formulation == "auto" and (opts.loop_shift or np.all(pl0.D11 == 0)):
         res, attempts, brackets = _central(setup, opts)
         if res is not None:
