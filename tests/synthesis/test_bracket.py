@@ -62,11 +62,11 @@ def dc_result():
 
 
 def test_default_route_is_the_loop_shifted_central_controller(dc_result):
-    """loop_shift=True on the DC motor (D11 != 0): the loop-shifted central controller,
+    """The default route on the DC motor (D11 != 0): the loop-shifted central controller,
     verified, inside the certified bracket [10.0303, ...] and not above the LMI route's γ
     (10.0640; the central controller sits at 1.001 × the bisection's feasible end)."""
     P, lmi = dc_result
-    r = hinfsyn_lmi(P, 1, 1, loop_shift=True)
+    r = hinfsyn_lmi(P, 1, 1)
     assert r.ok and r.method == "riccati_central"
     lo, hi = r.gamma_bracket
     assert r.gamma_lower_method == "riccati" and 0 < lo <= r.gamma == hi

@@ -32,11 +32,17 @@ from workbench.synthesis.strategy import hinfsyn_lmi
 
 
 def _random_plant(seed, n=5, nw=3, nz=3):
+    """A stable plant with a generic D11, drawn from ``seed`` alone (control.rss draws from
+    numpy's global state, which made the draw depend on the tests run before)."""
     rng = np.random.default_rng(seed)
-    P = control.rss(n, nz + 1, nw + 1)
+    Q, _ = np.linalg.qr(rng.standard_normal((n, n)))
+    S = rng.standard_normal((n, n))
+    # symmetric part negative definite (poles in -5..-0.2 before the skew part): stable
+    A = Q @ np.diag(-rng.uniform(0.2, 5.0, n)) @ Q.T + 0.5 * (S - S.T)
+    B, C = rng.standard_normal((n, nw + 1)), rng.standard_normal((nz + 1, n))
     D = 0.5 * rng.standard_normal((nz + 1, nw + 1))
     D[nz:, nw:] = 0.0
-    return control.ss(P.A, P.B, P.C, D)
+    return control.ss(A, B, C, D)
 
 
 def test_parrott_feedthrough_is_a_contraction_above_the_d11_bound():
