@@ -29,7 +29,13 @@ suspension example (quarter car, nominal actuator, β = 0.01 / 0.5 / 0.99; publi
 / 0.6724 / 0.8877), built here as the Robust Control Toolbox example does; and small COMPleib
 problems (≤ 10 states) that meet the Riccati assumptions (HE5, NN14, AC8, EB1), one with
 D11 ≠ 0 (AC4, the loop-shifted central route) and a singular one (AC11, the
-conditioning case: neither SB10AD nor the central route applies).
+conditioning case: neither SB10AD nor the central route applies); and Skogestad &
+Postlethwaite's p. 325 problem (``designs/skogestad_p325.toml``, 6 states, D11 ≠ 0, the
+weight's pole at −1e-6 rad/s: the loop-shifted controller whose unscaled realization the
+central route's evaluation gate refuses).
+
+Targets: ≤ SB10AD's CPU on the paper's plant; ≤ dkpy's CPU on every problem of ≤ 10 states,
+also where dkpy returned no stabilizing controller (the time a user waits for its answer).
 """
 import os
 
@@ -53,6 +59,7 @@ from workbench.artefacts import atomic_write_text  # noqa: E402
 from workbench.design.model import load  # noqa: E402
 from workbench.lti.norms import hinf_norm, is_stable, lft_lower  # noqa: E402
 from workbench.plant import generalized_plant  # noqa: E402
+from workbench.problem import problem  # noqa: E402
 from workbench.problems.compleib import COMPLEIB_DIR, load_problem  # noqa: E402
 from workbench.synthesis.central import TRUSTED_POLE_RATIO, trusted_pole_bound  # noqa: E402
 from workbench.synthesis.strategy import hinfsyn_lmi, hinfsyn_riccati  # noqa: E402
@@ -106,6 +113,8 @@ def problems():
     for n in COMPLEIB_SMALL:
         P, ny, nu = load_problem(COMPLEIB_DIR / f"{n}.json")
         out.append((f"COMPleib {n}", P, ny, nu, ""))
+    pr = problem(load(ROOT / "designs" / "skogestad_p325.toml"))
+    out.append(("S&P p325", pr.synthesis_plant, pr.nmeas, pr.ncon, "D11 != 0, weight pole -1e-6"))
     return out
 
 
@@ -369,10 +378,10 @@ def table(rows, repeat, load0, load1):
                       d["dkpy HinfSynLmi"])
         if name.startswith("paper"):
             tgt, ref = "<= SB10AD", s["cpu"]
-        elif o["nx"] <= 10 and k["stable"]:
-            tgt, ref = "<= dkpy", k["cpu"]
+        elif o["nx"] <= 10:
+            tgt, ref = "<= dkpy" + ("" if k["stable"] else " (dkpy: no stabilizing K)"), k["cpu"]
         else:
-            tgt, ref = "– (dkpy gave no stabilizing K)", np.nan
+            tgt, ref = "–", np.nan
         met = (lambda x: "–" if not np.isfinite(ref) else ("yes" if x["verified"] and x["cpu"] <= ref else "no"))
         L.append(f"| {name} | {o['cpu']:.3f} | {c['cpu']:.3f} | {s['cpu']:.3f} | {k['cpu']:.3f} | {tgt} | "
                  f"{met(o)} | {met(c)} |")
