@@ -99,6 +99,9 @@ REPORT_RULES = [
     ("solver_stats.cond_I_minus_XY", ("factor", DIAGNOSTIC_FACTOR)),
     ("riccati_controller_fastest_pole_rad_s", ("factor", DIAGNOSTIC_FACTOR)),
     ("solver_stats.explicit_lmi_max_eig", UNRECORDED),    # a certificate: < 0 (report_guarantees)
+    # a rounding-error estimate (Hessenberg vs refined evaluation of the loop, ~1e-7 on the paper's):
+    # it moves with the BLAS kernel; what it decides, the level's 'accepted', is compared exactly
+    ("solver_stats.attempts.*.central_levels.*.evaluation_agreement", UNRECORDED),
     ("*omega_rad_s", rel(PEAK_FREQUENCY_RTOL)), ("mu_peak_frequency_rad_s", rel(PEAK_FREQUENCY_RTOL)),
     ("*disk_frequency_rad_s", rel(PEAK_FREQUENCY_RTOL)),      # where the disk margin is smallest
     ("validation.worst_case_delta.omega0_rad_s", rel(PEAK_FREQUENCY_RTOL)),
