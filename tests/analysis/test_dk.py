@@ -315,3 +315,14 @@ def test_options_object_and_keywords_are_the_same_knobs(paper_plant):
             dk_iteration(paper_plant, 2, 1, blocks, **kw)
     with pytest.raises(TypeError, match="max_iters"):
         dk_iteration(paper_plant, 2, 1, blocks, max_iters=3)      # a misspelt knob names itself
+
+
+def test_k_step_options_keep_the_lmis_on_d_scaled_plants():
+    """The default K step asks hinfsyn_lmi for the LMI route on the D-scaled (D11 != 0) plants
+    (loop_shift=False) unless the caller chose; another synthesizer's options are its own."""
+    from workbench.analysis.dk import k_step_options
+    from workbench.synthesis.strategy import hinfsyn_lmi, hinfsyn_riccati
+
+    assert k_step_options(hinfsyn_lmi, None) == {"loop_shift": False}
+    assert k_step_options(hinfsyn_lmi, {"loop_shift": True, "backoff": 1.02}) == {"loop_shift": True, "backoff": 1.02}
+    assert k_step_options(hinfsyn_riccati, {"x": 1}) == {"x": 1}

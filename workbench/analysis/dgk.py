@@ -41,7 +41,8 @@ import numpy as np
 from scipy.optimize import minimize
 
 from workbench.analysis.blocks import Block, BlockStructure, as_block_structure
-from workbench.analysis.dk import DKResult, dk_iteration, k_step, riccati_fallback, scale_plant, warm_k_options
+from workbench.analysis.dk import (DKResult, dk_iteration, k_step, k_step_options, riccati_fallback, scale_plant,
+                                  warm_k_options)
 from workbench.analysis.dscale import d_step
 from workbench.analysis.mu import MuResult, mu_bounds
 from workbench.analysis.mu_interval import certify_intervals
@@ -534,7 +535,7 @@ def dgk_iteration(P, nmeas: int, ncon: int, blocks, options: DGKOptions | None =
     synthesize = hinfsyn_lmi if synthesize is None else synthesize
     if fallback == "auto":
         fallback = riccati_fallback()
-    synth_options = dict(synth_options or {})
+    synth_options = k_step_options(synthesize, synth_options)
     if start is None:
         start = dk_iteration(P, nmeas, ncon, bs, max_iter=dk_max_iter, omega=omega, final_adaptive=False,
                              synthesize=synthesize, synth_options=synth_options, fallback=fallback,

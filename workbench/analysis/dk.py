@@ -42,8 +42,8 @@ from workbench.lti.freq import default_grid
 from workbench.lti.norms import hinf_norm, is_stable, lft_lower
 from workbench.synthesis import hinfsyn_lmi, hinfsyn_riccati
 
-__all__ = ["DKIteration", "DKOptions", "DKResult", "dk_iteration", "k_step", "scale_plant", "riccati_fallback",
-           "warm_k_options"]
+__all__ = ["DKIteration", "DKOptions", "DKResult", "dk_iteration", "k_step", "k_step_options", "scale_plant",
+           "riccati_fallback", "warm_k_options"]
 
 
 # ---------------------------------------------------------------------------
@@ -279,6 +279,23 @@ def k_step(Ps, nmeas, ncon, synthesize, synth_options, fallback, gamma_bound, wa
     return syn, label
 
 
+def k_step_options(synthesize, synth_options) -> dict:
+    """The options of every K step: ``synth_options``, with ``loop_shift=False`` for the default
+    :func:`workbench.synthesis.hinfsyn_lmi` unless given.
+
+    A D-scaled plant has ``D11 != 0``, where ``hinfsyn_lmi``'s default is the loop-shifted
+    central controller at 1.001 × the Riccati bisection's end (:mod:`workbench.synthesis.loop_shift`).
+    Its K steps are ~10x cheaper, but the iteration progresses more slowly: on Skogestad &
+    Postlethwaite's p. 325 eight such K steps end at μ 1.0236 (6.7 s CPU), where the LMI K steps
+    (stage 2 minimizing γ below its level) reach the book's 1.02. The K steps keep the LMIs;
+    ``synth_options={"loop_shift": True}`` asks for the central ones.
+    """
+    out = dict(synth_options or {})
+    if synthesize is hinfsyn_lmi:
+        out.setdefault("loop_shift", False)
+    return out
+
+
 def warm_k_options(syn, synthesize, synth_options):
     """``{omega0, realizations}`` of a verified ``hinfsyn_lmi`` result, for the next K step."""
     prec = getattr(syn, "preconditioning", None) or {}
@@ -443,7 +460,7 @@ def dk_iteration(P, nmeas: int, ncon: int, blocks, options: DKOptions | None = N
         fallback = riccati_fallback()
     elif fallback is not None and not callable(fallback):
         raise SystemShapeError(f"fallback must be 'auto', None or a callable, got {fallback!r}")
-    synth_options = dict(synth_options or {})
+    synth_options = k_step_options(synthesize, synth_options)
     # the D fits work in log ω over the dynamics: no DC point, no tail (the reported μ of the
     # result is re-analysed on it too; report.analyze gives the H∞ loop its own DC-up grid)
     omega = default_grid(P, 80, dc=False, tail_decades=0) if omega is None else np.asarray(omega, float)
