@@ -60,8 +60,8 @@ from workbench.lti.realize import TFSpec, realize
 from workbench.sim.bumpless import conditioning, latent_tracking, triplet_gains
 from workbench.sim.hinf_ctrl import builtin_controller, prepare_controller
 from workbench.sim.linear import discretize, lti_output, lti_update
-from workbench.sim.mrac import (disturbance_filter, disturbance_regression, lse_step, project_box, project_segment,
-                                regressor, regressor_advance, regressor_filters)
+from workbench.sim.mrac import (box_inside, disturbance_filter, disturbance_regression, lse_step, project_box,
+                                project_segment, regressor, regressor_advance, regressor_filters)
 from workbench.sim.ops import NUMPY
 from workbench.sim.plant import BIG, actuator_step, model_outputs, plant_class, plant_discrete, plant_step
 from workbench.sim.engage import UNSTABLE_M2, EngagePredictor
@@ -218,6 +218,7 @@ class Loop:
                         tuple(hi / t for (_, hi), t in zip(self.coef_box, self.theta_s)))
             if any(t < 0 for t in self.theta_s):   # a negative nominal flips the normalized bounds
                 self.box = (tuple(min(a, b) for a, b in zip(*self.box)), tuple(max(a, b) for a, b in zip(*self.box)))
+        self._rows_of = None            # params: (theta_plant bytes, (Cy, Dy)) of the model's output rows
         n_xp = self.pclass.n + (self.truth.n if self.truth is not None else 0)   # model states, then T(s)'s
         n_R = rst_structure(design).n_R                                 # order of the RST halves
         self.sizes = {"xp": n_xp, "up": 1, "xr": self.ref.n, "xf": self.Gf.n, "xK": self.K.n, "uKh": 1,
@@ -280,7 +281,11 @@ class Loop:
         g1 = np.einsum("bij,bjk->b", C1, G1)[None, :]
         extra = {}
         if self.model_plant:        # the model's disturbance column and output rows at each row's parameters
-            _, _, Cy, Dy = model_outputs(theta_plant, self.pclass, self.truth)
+            # (the rows change at plant jumps only: the last plants' rows kept)
+            key = np.asarray(theta_plant, float).tobytes()
+            if self._rows_of is None or self._rows_of[0] != key:
+                self._rows_of = (key, model_outputs(theta_plant, self.pclass, self.truth)[2:])
+            Cy, Dy = self._rows_of[1]
             extra = {"Ew": np.ascontiguousarray(Bd[:, :, 1:2]), "Cy": Cy, "Dy": Dy}
             Bd = np.ascontiguousarray(Bd[:, :, :1])
         return {**extra, "g1": g1, "Ad": Ad, "Bd": Bd, "P1": P1, "G1": G1, "C1": C1, "P2": P2, "G2": G2, "C2": C2, "D2": D2,
@@ -294,6 +299,11 @@ class Loop:
 
 def _row(x, i):
     return x[i:i + 1]
+
+
+def _inside_box(th, P, lo, hi, ops):
+    """Where :func:`~workbench.sim.mrac.project_box` returns ``th`` itself (its ``P`` not read)."""
+    return box_inside(th, lo, hi, ops)
 
 
 def loop_step(L: Loop, s: dict, x: dict, P: dict, ops=NUMPY):
@@ -392,7 +402,9 @@ def loop_step(L: Loop, s: dict, x: dict, P: dict, ops=NUMPY):
                           "p_max": L.p_max, "freeze": freeze,
                           "kappa": L.kappa}, ops)
     if L.box is not None:
-        th = project_box(th, Pc, L.box[0], L.box[1], ops)       # [mrac] projection = "box"
+        # [mrac] projection = "box": the estimate itself inside the box (the compiled step evaluates
+        # the active sets only for a group of scenarios not all inside: ops.deferred)
+        th = ops.deferred(project_box, th, (Pc, L.box[0], L.box[1]), _inside_box)
     if L.segment is not None:
         th = project_segment(th, Pc, *L.segment, ops)           # [mrac] projection = "physical"
     # -- supervisor (Eq. 19, Fig. 10) -----------------------------------------
