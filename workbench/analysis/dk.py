@@ -286,8 +286,8 @@ def k_step_options(synthesize, synth_options) -> dict:
     A D-scaled plant has ``D11 != 0``, where ``hinfsyn_lmi``'s default is the loop-shifted
     central controller at 1.001 × the Riccati bisection's end (:mod:`workbench.synthesis.loop_shift`).
     Its K steps are ~10x cheaper, but the iteration progresses more slowly: on Skogestad &
-    Postlethwaite's p. 325 eight such K steps end at μ 1.0236 (6.7 s CPU), where the LMI K steps
-    (stage 2 minimizing γ below its level) reach the book's 1.02. The K steps keep the LMIs;
+    Postlethwaite's p. 325 eight such K steps end at μ 1.0236 (6.7 s CPU), where eight LMI K steps
+    (stage 2 minimizing γ below its level) reach 1.0096 (56 s CPU; the book: 1.02). The K steps keep the LMIs;
     ``synth_options={"loop_shift": True}`` asks for the central ones.
     """
     out = dict(synth_options or {})
