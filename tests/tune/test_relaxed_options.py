@@ -142,9 +142,9 @@ def test_relaxed_gradient_is_its_own_central_difference_in_every_variable_but_t_
     the same relaxed cost at step 1e-4 (z units), in every decision variable of the design with
     abort_predicted, guard_reset and relock_move on: within 1e-3 relative + 1e-7 (the difference's
     truncation error, step^2 / 6 times the third derivative, and its rounding, 1e-16 / 1e-4, are
-    far below; measured 2e-8 relative on G_m's, 2e-4 on e2). t_p is left out: its reverse-mode
-    derivative (-145 here) is not the central difference of the relaxed cost, which is exactly 0 at
-    this step (a defect of the window-end pulse's derivative, not yet understood; the polish holds t_p)."""
+    far below; measured 2e-8 relative on G_m's, 2e-4 on e2). t_p is left out: each 1e-4 of log t_p
+    moves window j's Gaussian end pulse by 0.2 j steps, so the relaxed cost is rugged on that scale
+    and its derivative (-145 here) is checked at step 1e-7 instead (test_relaxed_t_p.py)."""
     m, x = abort_case["m"], abort_case["x"]
     k = m.sharpness(3.0e3)
     _, g = m.value_and_grad(x, 3.0e3)

@@ -63,11 +63,15 @@ THRESHOLD_BOUNDS = {"perf_margin": (1.0, 1.6), "perf_settle_s": (0.05, 1.0), "en
 # scenarios is within ~3 % of the exact one (benchmarks/results/tune_ipopt.md); past ~1e4 the
 # supervisor's comparisons are steps
 POLISH_SCHEDULE = (3.0e3,)
-# held at the start (not moved by IPOPT): the gradient check against the exact simulator
-# (tune/gradcheck.py, benchmarks/results/tune_ipopt.md) found the relaxed t_p gradient of the
-# Gaussian window-end pulse unusable (-77 per unit log t_p where the exact central differences
-# are -0.002 and +0.04); every other variable's relaxed gradient either agrees with the exact one
-# (G_m's poles: within 5 %) or is ~0 where the exact cost is flat or a staircase
+# held at the start (not moved by IPOPT; the compass search moves it on the exact simulator): one
+# grid step h of t_p moves window j's end by j steps, so the exact cost has no derivative in t_p at
+# the grid's resolution (one 4-s scenario: 1.044 ... 0.994 over +-4 steps, not monotone,
+# tests/tune/test_relaxed_t_p.py); the relaxed derivative is the relaxed cost's own (checked at
+# step 1e-7) but that cost is rugged on the scale 1e-4 / j of log t_p, so its derivative (-145
+# there) says nothing about the trend over grid steps. (Its earlier disagreement with its own
+# central differences, 0 at step 1e-4, was the "no window yet" e_max leaking through the pulse
+# off the grid: relaxed.E_HELD_RATIO.) Every other variable's relaxed gradient either agrees with
+# the exact one (G_m's poles: within 5 %) or is ~0 where the exact cost is flat or a staircase
 HELD = ("t_p",)
 # a trust region: each decision variable moves at most this much in z (log units: a factor
 # e^0.25 = 1.28) from the start. The exact cost is a staircase in e1, e2, t_p and the

@@ -38,7 +38,15 @@ Relaxations (sharpness ``k``, annealed by :mod:`workbench.tune.optimize`)
   pulse smeared over +-1 step, which is what gives ``t_p`` a useful
   gradient: with a sharp pulse the relaxed cost is a staircase in ``t_p``
   whose steps are one step ``h`` of window-end position wide). For ``t_p`` an integer multiple of ``h``
-  the exact indicator equals the simulator's ``win_end`` row;
+  the exact indicator equals the simulator's ``win_end`` row. Off the grid the pulse's peak
+  is below 1, and ``where(win_end, run, e_max)`` keeps the part ``1 - peak`` of the old
+  ``e_max``: of the "no window yet" value 1e3 m (and of a fault's ``POISON``) that part alone
+  is >> e2 (1e-4 relative off the grid: ~0.1 m for several windows, MRAC never engaged and the
+  relaxed cost jumped to H-inf alone's off the grid). The traced step therefore holds the
+  running maximum and ``e_max`` at most ``E_HELD_RATIO e2``: every use of them is a comparison
+  with ``e1`` or ``e2`` (the fault test ``run < POISON / 2`` reads the step's own, unclipped
+  value), so the 0/1 functions are unchanged and the exact-operation trace is still the
+  simulator;
 * objective pieces: the switch indicator is ``|sigma_i - sigma_{i-1}|``
   (exact for 0/1 sigma), the bump of one switch is a log-sum-exp maximum
   (sharpness ``k`` per volt) of ``|d2u|`` over the +-2 steps of
@@ -110,6 +118,7 @@ Y_NAMES = ("u", "sigma", "xdd", "zdd", "a1_hat", "a2_hat", "b_hat", "x_r")
 WINDOW_SHARPNESS_RATIO = 0.04     # k_w = k / 25 (module docstring)
 DEFAULT_WE_K = 5.0e-4             # supervisor width w_e = 5e-4 / k metres (k = 100: 5e-6 m = e1 / 4)
 TERM_SHARPNESS = 1.0e4            # the smooth max(0, .) of the paired cost's excess terms (cost units)
+E_HELD_RATIO = 2.0                # the supervisor's running max and e_max held at most 2 e2 (traced step)
 GAUSS_WIDTH_STEPS = 0.35          # window="gauss": the window-end pulse's standard deviation, in steps h
 
 # The supervisor options' thresholds the model can take as decision variables: name ->
@@ -443,6 +452,13 @@ class RelaxedModel:
             # the guard's dict copies the monitor's entries (Loop): keep the two the same
             Ls.guard_p = dict(Ls.guard_p, **{key: fn(Tsym[j])}) if key in L.guard_p else Ls.guard_p
         sn, out = loop_step(Ls, s, x, P, ops)
+        # Eq. 19's rows held at most E_HELD_RATIO x e2 (see the module docstring: the "no window yet"
+        # and fault values 1e3 m, blended by a window-end pulse whose peak is below 1 off the step
+        # grid, left e_max >> e2 for windows): every use of them is a comparison with e1, e2 (or
+        # with POISON / 2 on the step a fault poisons, before this clip), so for the 0/1 functions
+        # the clip changes nothing
+        for kname in ("run", "e_max"):
+            sn[kname] = ca.fmin(sn[kname], E_HELD_RATIO * Q[1])
         Sn = ca.vertcat(*[sn[kname] for kname in L.sizes])
         Y = ca.vertcat(*[out[kname] for kname in Y_NAMES], out["u_A"])
         self.step = ca.Function("relaxed_step", [Ssym, Xsym, Psym, Q, ca.vertcat(ksym, wsym, kwsym), Tsym], [Sn, Y])
