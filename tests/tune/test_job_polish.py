@@ -9,7 +9,7 @@ import pytest
 
 from workbench.design.model import load
 from workbench.tune.candidates import Candidate
-from workbench.tune.job_polish import POLISH_ID, informative_indices, polish_report, polish_step, polish_wanted
+from workbench.tune.job_polish import POLISH_ID, POLISH_VERSION, informative_indices, polish_report, polish_step, polish_wanted
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -50,7 +50,7 @@ def test_a_stored_record_without_proposal_is_reported_not_rerun():
     and a record without a proposal says why nothing was evaluated."""
     start = Candidate(2e-5, 3.5e-5, 0.5, "paper")
     rec = {"start_key": start.key, "proposal": None, "status": "ok", "reason": "IPOPT ended at its start",
-           "ipopt_status": "Solve_Succeeded"}
+           "ipopt_status": "Solve_Succeeded", "polish_version": POLISH_VERSION}
     out = polish_step(_Job(rec), [start], _Sel(), robust=None, log=lambda *a: None)
     assert out["accepted"] is False and out["candidate_index"] is None
     assert out["decision"].startswith("nothing to evaluate") and "ended at its start" in out["decision"]
@@ -65,11 +65,13 @@ def test_report_entry_without_a_proposal():
 
 
 
-def test_the_polish_trains_on_the_scenarios_where_the_supervisor_decides():
-    """Alternately the largest gain and the largest loss against H-inf alone; runs that never left
-    H-inf (cost exactly 1: no gradient) and runs at the cost cap are skipped while others remain,
-    and the pool's first scenarios fill up a pool without enough of them."""
+def test_the_polish_trains_on_the_pools_quantiles_where_the_supervisor_decides():
+    """Among the runs that left H-inf (cost not exactly 1: otherwise no gradient) and are not at
+    the cost cap, the ones at the ranks (j + 1/2) m / n of the cost order: the pool's quantiles,
+    not its extremes; the pool's first scenarios fill up a pool without enough of them."""
     costs = [1.0, 0.8, 1.0, 20.0, 1.05, 0.6, 1.01, 1.0]
-    assert informative_indices(costs, 4, 20.0) == sorted([5, 4, 1, 6])
-    assert informative_indices(costs, 2, 20.0) == [4, 5]
+    assert informative_indices(costs, 4, 20.0) == [1, 4, 5, 6]
+    assert informative_indices(costs, 2, 20.0) == [1, 4]          # ranks 1 and 3 of 0.6, 0.8, 1.01, 1.05
     assert informative_indices([1.0, 1.0, 0.9, 20.0], 3, 20.0) == [0, 1, 2]
+    ten = [0.5 + 0.1 * i for i in range(10)]                        # index i has rank i (1.0 at i = 5 left out)
+    assert informative_indices(ten, 3, 20.0) == [1, 4, 8]          # ranks 1, 4, 7 of the nine live ones

@@ -17,7 +17,7 @@ from workbench.tune import scenarios as tune_scenarios
 from workbench.tune.candidates import Candidate, candidate_from_dict
 from workbench.tune.objective import CostWeights
 from workbench.tune.optimize import propose_candidates
-from workbench.tune.polish import THRESHOLD_BOUNDS, TRUST_LOG, polish
+from workbench.tune.polish import THRESHOLD_BOUNDS, TRUST_LOG, polish, step_candidates
 from workbench.tune.relaxed import exact_costs, thresholds_of
 from workbench.tune.tuned_design import tuned_design_text
 
@@ -116,3 +116,20 @@ def test_polish_failure_is_a_status_and_the_batch_optimiser_defers(case):
     skip = propose_candidates(case["D"], tr, spec=case["ts"], seed=0, n_train=1, controller=object(),
                               log=lambda *a: None)
     assert skip.candidates == [] and "workbench.tune.polish" in skip.reason
+
+
+def test_step_candidates_lie_on_ipopts_move_in_z(case):
+    """The fractions of IPOPT's move the job simulates on the pool: at 1 the result, at 1/2 the
+    midpoint in z (geometric in e1, e2 and the thresholds, arithmetic in G_m's log parameters), t_p
+    as the result's; nothing without a result."""
+    run = case["run"]
+    one, half = step_candidates(run.start, run.result, (1.0, 0.5))
+    assert one.e1 == pytest.approx(run.result["e1"], rel=1e-12) and one.origin == "relaxed-ipopt*1"
+    assert half.e1 == pytest.approx(math.sqrt(run.start["e1"] * run.result["e1"]), rel=1e-12)
+    assert half.e2 == pytest.approx(math.sqrt(run.start["e2"] * run.result["e2"]), rel=1e-12)
+    gm_names = [n for n in run.start if n.startswith("G_m")]
+    assert half.gm == pytest.approx([(run.start[n] + run.result[n]) / 2 for n in gm_names], rel=1e-12)
+    for n, v in half.sup:
+        assert v == pytest.approx(math.sqrt(run.start[n] * run.result[n]), rel=1e-12)
+    assert half.t_p == run.result["t_p"] and half.origin == "relaxed-ipopt*0.5"
+    assert step_candidates({}, {}) == []

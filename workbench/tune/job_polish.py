@@ -17,35 +17,38 @@ from workbench import sim
 from workbench.tune import scenarios as tune_scenarios
 from workbench.tune.candidates import candidate_from_dict, filter_admissible
 from workbench.tune.evaluate import controller_from_payload
-from workbench.tune.polish import polish
+from workbench.tune.polish import STEP_FRACTIONS, polish, step_candidates
 from workbench.tune.report import isolation_ratios
 from workbench.tune.statistics import paired_bootstrap, paired_ratio_bootstrap
 
-__all__ = ["polish_wanted", "polish_step", "polish_report", "informative_indices", "POLISH_ID", "POLISH_SCENARIOS"]
+__all__ = ["polish_wanted", "polish_step", "polish_report", "informative_indices", "POLISH_ID", "POLISH_SCENARIOS",
+           "POLISH_ITERATIONS", "POLISH_VERSION"]
 
 POLISH_ID = "optimizer/polish"         # the IPOPT polish's record and proposal (resume)
-# training scenarios of the polish's relaxed model (its build and each IPOPT iteration cost in
-# proportion: 4 x 15 s is ~3 min of the default run's 15)
-POLISH_SCENARIOS = 4
+# the polish's definition: a stored record of another one is run again on resume
+POLISH_VERSION = 2
+# training scenarios of the polish's relaxed model and IPOPT's iterations (the build and each
+# iteration cost in proportion to the scenarios: 6 x 15 s at 5 iterations is about the CPU of the
+# 4 at 8 of the first version, ~4 min of the default run's ~11 on an idle 2-core machine). Four
+# scenarios picked at the pool's extremes overfitted: on the default job's, the exact cost of the
+# four fell 15 % while the pool's rose 0.7 % and the held-out set's 0.9 %
+POLISH_SCENARIOS = 6
+POLISH_ITERATIONS = 5
 
 
 def informative_indices(costs, n: int, cap: float) -> list:
-    """The ``n`` scenarios of the start's selection pool that carry its supervisor's decisions:
-    alternately the one where the hybrid gains most on H-inf alone (lowest paired cost) and the
-    one where it loses most (highest), among the live runs whose cost is not 1 (the hybrid never
-    left H-inf there: no gradient) and below the cost cap (a diverged run has none either); the
-    pool's first scenarios make up the rest. The first four training scenarios the polish used
-    before were in the job's runs mostly ones where MRAC never engaged, and IPOPT's steps there
-    followed one or two scenarios' switching."""
+    """``n`` scenarios of the start's selection pool that carry its supervisor's decisions and
+    stand for the pool: among the live runs whose cost is not 1 (the hybrid never left H-inf
+    there: no gradient) and below the cost cap (a diverged run has none either), ranked by cost,
+    the ones at the ranks ``(j + 1/2) m / n`` (``m`` of them; the pool's quantiles, extremes
+    excluded); the pool's first scenarios make up the rest. The largest gains and losses the
+    polish trained on before are the pool's least typical runs: IPOPT's step fitted them and
+    lost on the rest (module constants)."""
     live = sorted((c, i) for i, c in enumerate(costs) if math.isfinite(c) and c < cap * (1 - 1e-12)
                   and abs(c - 1.0) > 1e-9)
-    picks, lo, hi = [], 0, len(live) - 1
-    while len(picks) < n and lo <= hi:
-        picks.append(live[lo][1])
-        lo += 1
-        if len(picks) < n and lo <= hi:
-            picks.append(live[hi][1])
-            hi -= 1
+    m = len(live)
+    picks = [live[int((j + 0.5) * m / n)][1] for j in range(n)] if m >= n else [i for _, i in live]
+    picks = list(dict.fromkeys(picks))
     picks += [i for i in range(len(costs)) if i not in picks][:n - len(picks)]
     return sorted(picks)
 
@@ -68,7 +71,7 @@ def polish_step(job, cands: list, sel, robust, log) -> dict:
     start_i = sel.best_i
     start = cands[start_i]
     rec = job.store.get(POLISH_ID)
-    if rec is None or rec.get("start_key") != start.key:
+    if rec is None or rec.get("start_key") != start.key or rec.get("polish_version") != POLISH_VERSION:
         n_pool = len(sel.pooled[start_i])
         n = max(1, min(POLISH_SCENARIOS, n_pool))
         idx = informative_indices([x["cost"] for x in sel.pooled[start_i]], n, tspec.failure_cost)
@@ -77,25 +80,33 @@ def polish_step(job, cands: list, sel, robust, log) -> dict:
                                       env) for i in idx]
         refs = job.reference("train", n_pool)
         run, cand = polish(design, tspec, controller_from_payload(job.base["controller"]), scs,
-                           [refs[i] for i in idx], start, log=log)
+                           [refs[i] for i in idx], start, log=log, max_iter=POLISH_ITERATIONS)
         rec = dict(run.as_dict(), start_key=start.key, start_origin=start.origin, scenario_indices=idx,
+                   polish_version=POLISH_VERSION,
                    proposal=dict(cand.as_dict(), origin=cand.origin) if cand is not None else None)
         job.store.put(POLISH_ID, rec)
     rec = dict(rec, accepted=False, candidate_index=None)
     if rec["proposal"] is None:
         rec["decision"] = f"nothing to evaluate ({rec['status']}: {rec['reason'] or rec['ipopt_status']})"
         return rec
-    cand = candidate_from_dict(rec["proposal"])
-    kept, _, _ = filter_admissible(design, tspec, [cand], log, checker=robust, keep_first=False)
+    first = candidate_from_dict(rec["proposal"])
+    steps = [first] + step_candidates(rec.get("start") or {}, rec.get("result") or {}, STEP_FRACTIONS[1:])
+    kept, _, _ = filter_admissible(design, tspec, steps, log, checker=robust, keep_first=False)
     if not kept:
         rec["decision"] = "the proposal fails the robustness check of its G_m"
         return rec
     n_pool = len(sel.pooled[start_i])
     job.reference("train", n_pool)
-    r = job.run(job.tasks(cand, f"polish/{cand.key}", "train", n_pool), n_pool, "ipopt polish")
-    rows = [r.results[f"polish/{cand.key}/s{i:04d}"] for i in range(n_pool)]
     cap = tspec.failure_cost * (1 - 1e-12)
-    mean, ncap = float(np.mean([x["cost"] for x in rows])), int(sum(x["cost"] >= cap for x in rows))
+    start_costs = [x["cost"] for x in sel.pooled[start_i]]
+    tried = []
+    for cand in kept:
+        r = job.run(job.tasks(cand, f"polish/{cand.key}", "train", n_pool), n_pool, f"ipopt polish ({cand.origin})")
+        rows = [r.results[f"polish/{cand.key}/s{i:04d}"] for i in range(n_pool)]
+        tried.append((float(np.mean([x["cost"] for x in rows])), cand, rows))
+    # the fraction of IPOPT's move the pool prefers (STEP_FRACTIONS), then the acceptance rule on it
+    mean, cand, rows = min(tried, key=lambda t: t[0])
+    ncap = int(sum(x["cost"] >= cap for x in rows))
     cands.append(cand)
     ci = len(cands) - 1
     train = [x["cost"] for x in rows[:job.n_train]]
@@ -107,8 +118,7 @@ def polish_step(job, cands: list, sel, robust, log) -> dict:
     # kept only when the pool says so beyond its noise: a lower pooled mean, no more runs at the cap
     # than the paper's, and the paired bootstrap's 95 % interval of the improvement above 0 (IPOPT's
     # moves are small, and a lower mean alone was as likely the pool's noise as a gain)
-    pool_paired = paired_bootstrap([x["cost"] for x in sel.pooled[start_i]], [x["cost"] for x in rows],
-                                   int(job.base["job_seed"]))
+    pool_paired = paired_bootstrap(start_costs, [x["cost"] for x in rows], int(job.base["job_seed"]))
     accepted = bool(ncap <= sel.sel_ncap[0] and mean < sel.sel_mean[start_i]
                     and pool_paired["improvement_ci95"][0] > 0.0)
     if accepted:
@@ -117,12 +127,22 @@ def polish_step(job, cands: list, sel, robust, log) -> dict:
     rec.update(accepted=bool(accepted), candidate_index=ci, pool_scenarios=n_pool,
                pool_mean_start=float(sel.sel_mean[start_i]), pool_mean_ipopt=mean,
                pool_n_at_cap_start=int(sel.sel_ncap[start_i]), pool_n_at_cap_ipopt=ncap, pool_paired=pool_paired,
+               step_fraction=_fraction(cand.origin),
+               steps=[{"fraction": _fraction(c.origin), "key": c.key, "pool_mean": m,
+                       "pool_n_at_cap": int(sum(x["cost"] >= cap for x in rw)),
+                       "pool_paired": paired_bootstrap(start_costs, [x["cost"] for x in rw], int(job.base["job_seed"]))}
+                      for m, c, rw in tried],
                decision=("kept: lower pooled mean, paired 95 % interval of the improvement above 0" if accepted else
                          "not kept: its pooled mean is not lower beyond the paired 95 % interval (or more runs at "
                          "the cost cap than the paper's)"))
     log(f"ipopt polish: pooled mean cost {rec['pool_mean_start']:.4f} (derivative-free) -> {mean:.4f} (IPOPT); "
         f"{'kept' if accepted else 'not kept'}")
     return rec
+
+
+def _fraction(origin: str) -> float:
+    """The step fraction of a polish candidate's origin (``relaxed-ipopt`` is the whole move)."""
+    return float(origin.split("*", 1)[1]) if "*" in origin else 1.0
 
 
 def polish_report(job, cands, rec, dfo_i, best_i, val, n_val, seed) -> dict | None:

@@ -48,7 +48,8 @@ from workbench.tune.optimize import E2_MIN_RATIO, snap_q, solve_relaxed
 from workbench.tune.relaxed import RelaxedModel, exact_costs, thresholds_of
 from workbench.tune.robust import RobustnessCheck
 
-__all__ = ["polish", "PolishRun", "THRESHOLD_BOUNDS", "POLISH_SCHEDULE", "HELD", "search_box", "point_names"]
+__all__ = ["polish", "PolishRun", "THRESHOLD_BOUNDS", "POLISH_SCHEDULE", "HELD", "search_box", "point_names",
+           "STEP_FRACTIONS", "step_candidates"]
 
 # The thresholds' boxes (not in the paper). perf_margin >= 1: a monitor that ends MRAC when it is
 # merely as good as H-inf would end every engagement; engage_margin <= 1: an engagement predicted
@@ -90,6 +91,11 @@ PROXIMAL = 0.05
 # region (0.1 / 0.25 per unit z) was 8 x the cost's gradient, and the polish ended at its start
 IPOPT_OPTIONS = {"mu_init": 1.0e-4}
 OBJ_SCALE_MAX = 1.0e3
+# the fractions of IPOPT's move (in z: log e1, log e2, G_m's log parameters, log thresholds) the job
+# simulates on the whole selection pool (workbench.tune.job_polish): IPOPT's step is fitted to its
+# few training scenarios (on the job's, the exact cost there fell 15 % while the pool's rose 0.7 %),
+# and the pool chooses how far of it to go
+STEP_FRACTIONS = (1.0, 0.5, 0.25)
 
 
 @dataclass
@@ -263,6 +269,29 @@ def polish(design, spec, K, scenarios, reference, start: Candidate, *, schedule=
         log(f"ipopt polish failed ({type(exc).__name__}: {exc}); the derivative-free point stays")
         run.status, run.reason = FAILED, f"{type(exc).__name__}: {exc}"[:300]
         return _done(run, t0, c0), None
+
+
+def step_candidates(start: dict, result: dict, fractions=STEP_FRACTIONS) -> list:
+    """The points ``z0 + a (z1 - z0)`` for ``a`` in ``fractions`` between a polish's start ``z0`` and
+    its result ``z1`` (:attr:`PolishRun.start` / :attr:`PolishRun.result`, by :func:`point_names`;
+    in ``z``: e1, e2 and the thresholds in log, G_m's parameters as they are, t_p as at the
+    result), as Candidates of origin ``relaxed-ipopt*a``. Empty without a result."""
+    if not start or not result:
+        return []
+    names = list(start)
+    thr = [n for n in names if n not in ("e1", "e2", "t_p") and not n.startswith("G_m")]
+    gm_names = [n for n in names if n.startswith("G_m")]
+    out = []
+    for a in fractions:
+        def mix(n):
+            x0, x1 = float(start[n]), float(result[n])
+            if n.startswith("G_m"):
+                return x0 + a * (x1 - x0)
+            return float(math.exp(math.log(x0) + a * (math.log(x1) - math.log(x0))))
+        gm = tuple(mix(n) for n in gm_names) if gm_names else None
+        sup = tuple((n, mix(n)) for n in thr) if thr else None
+        out.append(Candidate(mix("e1"), mix("e2"), float(result["t_p"]), f"relaxed-ipopt*{a:g}", gm, sup))
+    return out
 
 
 def _done(run, t0, c0):
