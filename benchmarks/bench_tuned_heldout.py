@@ -2,7 +2,11 @@
 scenario, and (optionally) the summary of a finished tuning job.
 
 usage (from the repository root):
-    python benchmarks/bench_tuned_heldout.py N [--job DIR] DESIGN [DESIGN ...]
+    python benchmarks/bench_tuned_heldout.py N [--job DIR | --job REPORT.json] DESIGN [DESIGN ...]
+
+e.g. from a clean checkout (the committed report of the full-budget tuning job):
+    python benchmarks/bench_tuned_heldout.py 512 --job benchmarks/results/tune_full_budget.json \
+        designs/zhang2005_tuned.toml designs/zhang2005_recommended.toml
 
 The scenarios are those a default tuning job of designs/zhang2005_recommended.toml holds out:
 ``workbench.tune.scenarios.generate`` on its ``[tuning]`` section, job seed 0, split
@@ -18,9 +22,10 @@ worst ratio, runs above 1.02 x H-inf alone, failed runs (a failed run enters the
 the tuning's failure cost; where H-inf alone failed too its ratio is taken as 1, as the
 tuning's objective does) and the largest stroke max|x_r|.
 
-With ``--job DIR`` the file also gets the job's own report lines (tuning_report.json: the
-held-out comparison of its tuned point with the paper's thresholds, its pick and what IPOPT
-moved). Writes benchmarks/results/tuned_heldout.md.
+With ``--job`` the file also gets the job's own report lines (a job directory's
+tuning_report.json, or a report file itself, such as the committed
+benchmarks/results/tune_full_budget.json: the held-out comparison of its tuned point with the
+paper's thresholds, its pick and what IPOPT moved). Writes benchmarks/results/tuned_heldout.md.
 """
 import json
 import math
@@ -62,9 +67,12 @@ def boot(logr, rng, n=2000):
 
 
 def job_lines(job):
-    r = json.load(open(os.path.join(job, "tuning_report.json")))
+    """The report lines of a tuning job: ``job`` its directory or its tuning_report.json."""
+    path = job if job.endswith(".json") else os.path.join(job, "tuning_report.json")
+    with open(path) as f:
+        r = json.load(f)
     t, p = r["tuned"], r["paper"]
-    lines = [f"\nThe tuning job in `{job}` (its tuning_report.json):\n",
+    lines = [f"\nThe tuning job of `{path}`:\n",
              f"* verdict: {r['verdict']}",
              f"* optimizer: {r['optimizer']}",
              f"* pick: e1 = {t['e1']:.4g}, e2 = {t['e2']:.4g}, t_p = {t['t_p']:.4g} s, origin {t['origin']}, "

@@ -19,6 +19,7 @@ from workbench.sim.supervisor import (ABORT_AFTER_S, GUARD_TIME_S, SEVERE, degra
                                       guard_step, handover_reach, performance_step, since_jump_record, supervisor_step)
 from workbench.tune import scenarios as tune_scenarios
 from workbench.tune.controller import controller_dict
+from workbench.tune.relaxed import RelaxedOps
 
 E1, E2 = 2e-5, 3.5e-5
 P = dict(pm_a=0.99, h=5e-4, e1=E1, e2=E2, e_scale=1e-5, guard=True, gate=True, g_ratio2=1.0, g_settle=0.1,
@@ -685,3 +686,58 @@ def test_guard_data_s_engagement_out_of_a_saturated_oscillation_does_not_run_pas
     assert any(8.0 < t < 11.0 for t in g.metrics["switch_times_s"])       # the guard still engages
     assert g.metrics["stroke_m"] < 0.03
     assert g.metrics["rms_ratio"] <= h.metrics["rms_ratio"]
+
+
+# abort_since_jump and guard_data_s (with its hand-over test) in the smooth set, on the exact rules'
+# cases above: every comparison has a margin of at least 0.02 in its units (H-inf's fast ratio 0.98
+# against guard_ratio^2 = 1; seconds: t_j 0.5 / 2.5 against GUARD_TIME_S, g_nd 0.3 / 0.6 against 0.5;
+# the reach / g_hand 0.3 and 3.7 against 1), so at k = 1e4 the smooth result is the exact one up to
+# the smooth min (log 2 / k where the two are close; here 0.03 apart): 1e-6 on the records and 0/1
+# results. The operation set is the relaxed model's (RelaxedOps: |x| exact): the simulator's smooth
+# |x|, sqrt(x^2 + 1/k^2), puts 1e-4 m into r_M's rate term, which the hand-over bound multiplies by
+# 1/(e lambda h) = 74, and a calm hand-over (reach 3 mm) read 10.4 mm, past g_hand.
+AJ = dict(rho_h=0.98, rho_slow=0.36, params=dict(P, abort_jump=True))
+GD = dict(g_sw=1.0, params=dict(P, g_data=0.5, g_hand=0.01, g_lamh=10.0 * P["h"], g_dpole=True))
+
+
+@pytest.mark.parametrize("case", [
+    dict(AJ, extra={"g_jx": 0.9, "g_jz": 1.0, "g_jt": 0.5}),                  # the record since the jump
+    dict(AJ, extra={"g_jx": 0.9, "g_jz": 1.0, "g_jt": GUARD_TIME_S + 0.5}),   # ... the slow one after it
+    dict(AJ, jump=1.0, extra={"g_jx": 0.9, "g_jz": 1.0, "g_jt": 3.0}),        # a jump restarts the sums
+    dict(AJ, sigma=1.0, sigma_next=1.0, g_q=0.5, extra={"g_jx": 0.9, "g_jz": 1.0, "g_jt": 0.5}),   # held
+    dict(GD, extra={"g_nd": 0.6, "rM": 3e-3, "rM_now": 3e-3}),                # enough data, calm: engages
+    dict(GD, extra={"g_nd": 0.3, "rM": 3e-3, "rM_now": 3e-3}),                # too little data
+    dict(GD, g_cv=0.0, extra={"g_nd": 0.6, "rM": 3e-3, "rM_now": 3e-3}),      # unsettled estimate
+    dict(GD, extra={"g_nd": 0.6, "rM": 2.5e-3, "rM_now": 3e-3}),              # a restless hand-over
+])
+def test_smooth_guard_step_tends_to_the_exact_rules_of_abort_since_jump_and_guard_data_s(case):
+    pytest.importorskip("casadi")
+    rows, lock, sig = _step(**case)
+    rows_s, lock_s, sig_s = _step(**case, ops=RelaxedOps(SHARP))
+    assert sig_s == pytest.approx(sig, abs=1e-6) and lock_s == pytest.approx(lock, abs=1e-6)
+    # (g_q, H-inf's record, on abort_since_jump's cases only: in guard_data_s's the fast and slow
+    # ratios tie at 4, where the smooth min is log 2 / k below them)
+    aj = case["params"].get("abort_jump", False)
+    for k in (("g_q",) if aj else ()) + ("g_on", "g_lock", "g_h") + tuple(
+            k for k in ("g_jx", "g_jz", "g_jt", "g_nd") if k in rows):
+        assert rows_s[k] == pytest.approx(rows[k], rel=1e-6, abs=1e-9), k
+
+
+def test_smooth_degraded_stretch_counts_on_under_a_blended_sigma():
+    """The time H-inf has been degraded (g_h) and guard_data_s's estimator data (g_nd) go on while
+    H-inf is active AND degraded: in the smooth set at the polish's k = 3e3 a blended sigma of 0.02
+    (a near-tie engagement the relaxed loop keeps 2 % of; measured 0.017 on a 4-s run of the
+    recommended design) is H-inf active, and both grow by h per step as at sigma = 0 (exactly:
+    lt(0.5, 0.98) = sigmoid(1440) = 1). The where form kept 0.98 of them per step: g_h and g_nd
+    settled at 0.98 h / 0.02 = 25 ms and the guard's 0.5 s never came."""
+    pytest.importorskip("casadi")
+    ops = RelaxedOps(3.0e3)
+    gd = dict(P, g_data=0.5, g_hand=0.01, g_lamh=10.0 * P["h"], g_dpole=True)
+    rows, _, _ = _step(sigma=0.02, g_h=0.2, params=gd, ops=ops, extra={"g_nd": 0.3, "rM": 0.0, "rM_now": 0.0})
+    assert rows["g_h"] == pytest.approx(0.2 + P["h"], rel=1e-12)
+    assert rows["g_nd"] == pytest.approx(0.3 + P["h"], rel=1e-12)
+    assert float(estimator_data(ops.ca.DM(0.3), ops.ca.DM(0.98), ops.ca.DM(0.0), P["h"], ops)) == \
+        pytest.approx(0.3 + P["h"], rel=1e-12)
+    # and a stretch that ends (bad_h 0) still resets both, in the smooth set too
+    rows, _, _ = _step(sigma=0.0, rho_h=0.5, g_h=0.2, params=gd, ops=ops, extra={"g_nd": 0.3, "rM": 0.0, "rM_now": 0.0})
+    assert rows["g_h"] == pytest.approx(0.0, abs=1e-12) and rows["g_nd"] == pytest.approx(0.0, abs=1e-12)

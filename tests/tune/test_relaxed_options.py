@@ -1,8 +1,8 @@
 """The relaxed model on the recommended design as it ships: every supervisor option it switches on
 (immediate fallback, performance monitor, engagement gate, engage_check, the guard with its
-converged-estimate test, abort_margin, abort_predicted, guard_reset, relock_move) traced with smooth
-operations (workbench.tune.relaxed); the step-level smooth counterparts of the last three are in
-tests/sim/test_supervisor.py."""
+converged-estimate test, abort_margin, abort_predicted, guard_reset, relock_move, abort_since_jump,
+guard_data_s with its hand-over test) traced with smooth operations (workbench.tune.relaxed); the
+step-level smooth counterparts of the last five are in tests/sim/test_supervisor.py."""
 
 from dataclasses import replace
 from pathlib import Path
@@ -33,17 +33,18 @@ def case():
 
 def test_every_option_of_the_recommended_design_is_a_decision_variable(case):
     """The design runs the monitor, the gate, engage_check, the guard, abort_margin with
-    abort_predicted, guard_reset and relock_move; their thresholds are the model's variables
-    (abort_predicted applies abort_margin, guard_reset the guard's degradation test: no threshold
-    of their own), and the engagement test is the exact run's."""
+    abort_predicted and abort_since_jump, guard_reset, relock_move and guard_data_s; their
+    thresholds are the model's variables (abort_predicted and abort_since_jump act on abort_margin's
+    test, guard_reset on the guard's degradation test: no threshold of their own), and the
+    engagement test is the exact run's."""
     sup = case["D"].supervisor
     assert sup.immediate_fallback and sup.performance_monitor and sup.engage_gate and sup.engage_check
     assert sup.hinf_guard and sup.abort_margin > 0 and sup.abort_predicted and sup.guard_reset
-    assert sup.relock_move > 0
+    assert sup.relock_move > 0 and sup.abort_since_jump and sup.guard_data_s > 0
     assert case["thr"] == ("perf_margin", "engage_margin", "guard_ratio", "guard_converged", "abort_margin",
-                           "relock_move")
+                           "relock_move", "guard_data_s")
     assert case["m"].L.engage is not None
-    assert case["m"].nz == 3 + 6 + 6
+    assert case["m"].nz == 3 + 6 + 7
 
 
 def test_the_exact_run_records_the_engagement_test_behind_each_chunk(case):

@@ -439,8 +439,8 @@ def loop_step(L: Loop, s: dict, x: dict, P: dict, ops=NUMPY):
                                                            "g_wx", "g_wz", "g_wq") + (("g_qp", "g_lx", "g_lz") if live else ())
                                       + (("pm_lock", "g_lt") if "g_lt" in L.sizes else ())
                                       + (("g_jx", "g_jz", "g_jt") if L.guard_p["abort_jump"] else ())
-                                      + (("g_nd", "rM") if L.guard_p["g_data"] > 0 else ())}
-                                     | ({"rM_now": rM} if L.guard_p["g_data"] > 0 else {}),
+                                      + (("g_nd", "rM") if "g_nd" in L.sizes else ())}
+                                     | ({"rM_now": rM} if "g_nd" in L.sizes else {}),
                                         pm, sup["sigma"], sup["e_max"], sup["run"],
                                         reset, P["rob"], xdd, x["zdd"], xdd_pred, sat_now, x["win_end"], s["th"],
                                         P["pay"], P["m2"], L.guard_p, ops, qh=P["qh"] if live else None)

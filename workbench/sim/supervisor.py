@@ -332,8 +332,14 @@ def guard_step(s, pm, sigma_next, e_max_next, run_next, jump, rob, xdd, zdd, xdd
     severe = ops.lt(SEVERE * SEVERE * p["g_ratio2"], rho_h)
     slow_bad = ops.lt(p["g_ratio2"], rho_slow) * ops.lt(GUARD_TIME_S, g_t)
     bad_h = (1.0 - on) * ops.lt(p["g_ratio2"], rho_h)
-    g_h = ops.where(bad_h, s["g_h"] + p["h"], 0.0 * s["g_h"])
-    if p.get("g_data", 0.0) > 0.0:
+    # the stretch goes on while lt(0.5, bad_h): for a 0/1 bad_h the same function as bad_h, but its
+    # smooth counterpart (tune/relaxed.py) reads H-inf active with a blended sigma of 0.02 (a near-tie
+    # engagement) as active, where where(bad_h, ...) kept 0.98 of the time per step and g_h settled at
+    # 0.98 h / 0.02 = 25 ms, so the guard could never settle (estimator_data: the same)
+    g_h = ops.where(ops.lt(0.5, bad_h), s["g_h"] + p["h"], 0.0 * s["g_h"])
+    # g_data_on: the option is on (the relaxed tuning model sets it: its g_data is a symbol)
+    data_on = p["g_data_on"] if "g_data_on" in p else p.get("g_data", 0.0) > 0.0
+    if data_on:
         live = dict(live, g_nd=estimator_data(s["g_nd"], bad_h, sat, p["h"], ops))
     g_lock = ops.where(jump, 0.0 * s["g_lock"], s["g_lock"])
     g_on = s["g_on"]
@@ -385,7 +391,7 @@ def guard_step(s, pm, sigma_next, e_max_next, run_next, jump, rob, xdd, zdd, xdd
         # while the amplifier saturates: a still estimate there is the pre-jump one, and MRAC on it
         # ran into the stroke limit); e need not fall below e1 on a plant beyond the model class
         ident = ops.lt(g_dv, p["g_conv"]) * s["g_cv"] * (1.0 - s["g_sw"]) * (1.0 - g_sr)
-        if p.get("g_data", 0.0) > 0.0:
+        if data_on:
             # guard_data_s: saturation does not refuse the estimate by itself where the estimator has
             # run (unsaturated steps) for guard_data_s within this degraded stretch (estimator_data)
             unsat = (1.0 - s["g_sw"]) * (1.0 - g_sr)
@@ -516,7 +522,7 @@ def estimator_data(g_nd, bad_h, sat, h, ops):
 
         g_nd[k+1] = (g_nd[k] + h (1 - sat[k])) if H-inf active and degraded else 0.
     """
-    return ops.where(bad_h, g_nd + h * (1.0 - sat), 0.0 * g_nd)
+    return ops.where(ops.lt(0.5, bad_h), g_nd + h * (1.0 - sat), 0.0 * g_nd)     # lt(0.5, .): see g_h
 
 
 def handover_reach(r_now, r_prev, lam_h, double_pole, ops):

@@ -105,7 +105,7 @@ def controller_from_payload(d):
 
 
 SUPERVISOR_THRESHOLDS = ("perf_margin", "perf_settle_s", "engage_margin", "guard_ratio", "guard_settle_s",
-                         "guard_converged", "abort_margin", "relock_move")
+                         "guard_converged", "abort_margin", "relock_move", "guard_data_s")
 
 
 def design_with(design, e1: float, e2: float, t_p: float, G_m=None, supervisor=None):

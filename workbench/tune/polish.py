@@ -11,7 +11,8 @@ in every parameter the design's supervisor uses::
 thresholds those of the options the design switches on (:func:`~workbench.tune.relaxed.thresholds_of`:
 the performance monitor's ``perf_margin``, the engagement gate's and ``engage_check``'s
 ``engage_margin``, the guard's ``guard_ratio`` and ``guard_converged``, ``abort_margin`` (also
-``abort_predicted``'s), ``relock_move``; ``guard_reset`` acts on the guard's test),
+``abort_predicted``'s), ``relock_move``, ``guard_data_s``; ``guard_reset`` acts on the guard's test,
+``abort_since_jump`` on the abort's record),
 inside :data:`THRESHOLD_BOUNDS`; the variables of :data:`HELD` (t_p) stay at the start. The
 relaxed cost is the job's paired cost (isolation against H-inf alone on the same scenario, the
 stroke, saturation and effort excesses and the bumps; :class:`~workbench.tune.relaxed.RelaxedModel`
@@ -56,10 +57,12 @@ __all__ = ["polish", "PolishRun", "THRESHOLD_BOUNDS", "POLISH_SCHEDULE", "HELD",
 # to lose is never wanted; guard_ratio >= 1: H-inf isolating is not degraded; abort_margin >= 1:
 # an MRAC as good as H-inf runs on; guard_converged: an estimate that moved 0.5-10 % over a
 # window counts as converged (the recommended design: 2 %); relock_move: a lockout lifted after a
-# move of 1-20 % (below guard_converged's scale a retry bets on noise; the recommended design: 5 %).
+# move of 1-20 % (below guard_converged's scale a retry bets on noise; the recommended design: 5 %);
+# guard_data_s: 0.1-2 s of unsaturated data in a degraded stretch (below 0.1 s, 200 steps, the
+# estimate is the forgetting's transient; above 2 s the guard's slow ratio has long settled; 0.5 s).
 THRESHOLD_BOUNDS = {"perf_margin": (1.0, 1.6), "perf_settle_s": (0.05, 1.0), "engage_margin": (0.5, 1.0),
                     "guard_ratio": (1.0, 2.0), "guard_settle_s": (0.1, 2.0), "guard_converged": (0.005, 0.1),
-                    "abort_margin": (1.0, 1.2), "relock_move": (0.01, 0.2)}
+                    "abort_margin": (1.0, 1.2), "relock_move": (0.01, 0.2), "guard_data_s": (0.1, 2.0)}
 # sharpness per round: at k = 1e3 the relaxed paired cost of the job's first four training
 # scenarios is within ~3 % of the exact one (benchmarks/results/tune_ipopt.md); past ~1e4 the
 # supervisor's comparisons are steps

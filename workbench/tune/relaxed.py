@@ -133,10 +133,11 @@ THRESHOLDS = {
     "guard_converged": ("guard_p", "g_conv", lambda v: v),
     "abort_margin": ("guard_p", "abort2", lambda v: v * v),
     "relock_move": ("guard_p", "relock", lambda v: v),
+    "guard_data_s": ("guard_p", "g_data", lambda v: v),
 }
 # the options whose on/off test reads the threshold's value: with a symbolic threshold the model
 # sets the flag instead (the simulator's guard_step reads it before the value)
-_ON_FLAGS = {"abort2": "abort_on", "relock": "relock_on"}
+_ON_FLAGS = {"abort2": "abort_on", "relock": "relock_on", "g_data": "g_data_on"}
 
 
 def thresholds_of(design) -> tuple:
@@ -146,8 +147,12 @@ def thresholds_of(design) -> tuple:
     estimate's segment), the guard ratio and the converged-estimate tolerance with
     ``hinf_guard``, the abort margin when ``abort_margin`` is on (also the margin of
     ``abort_predicted``), the move that lifts a lockout when ``relock_move`` is on (the gate and
-    the guard run only beside the monitor, :class:`~workbench.sim.step.Loop`). ``guard_reset``
-    has no threshold of its own: it acts on the guard's degradation test (``guard_ratio``)."""
+    the guard run only beside the monitor, :class:`~workbench.sim.step.Loop`), the data that lets
+    the guard accept an estimate out of saturated windows with ``guard_data_s``. ``guard_reset``
+    has no threshold of its own: it acts on the guard's degradation test (``guard_ratio``);
+    ``abort_since_jump`` neither (its time is ``GUARD_TIME_S``): it acts on the abort's record
+    (``abort_margin``), and the hand-over test of ``guard_data_s`` on its share
+    ``HANDOVER_SHARE`` of the stroke."""
     sup = design.supervisor
     out = []
     if sup.performance_monitor:
@@ -160,6 +165,8 @@ def thresholds_of(design) -> tuple:
             out.append("abort_margin")
         if (sup.engage_gate or sup.hinf_guard) and sup.relock_move > 0:
             out.append("relock_move")
+        if sup.hinf_guard and sup.guard_data_s > 0:
+            out.append("guard_data_s")
     return tuple(out)
 
 
