@@ -174,11 +174,14 @@ def builds_benchmark(n: int = 32, chunk: int = 8) -> list:
 
 def polish_study(job: Path, report: dict, n_held_out: int, proximal: float) -> dict:
     """The polish as it is now, run on a finished job's selection: from the job's derivative-free
-    pick, on the pool's most informative scenarios (the job's own store gives the pick's pooled
-    rows and H-inf alone's references), its proposal simulated exactly on the whole selection
-    pool (the job's acceptance rule) and on the first ``n_held_out`` held-out scenarios, paired
-    with the pick's stored rows. The exact simulator's decisions are those of the job's code (its
-    changes since are smooth counterparts only: the same 0/1 functions)."""
+    pick, on the pool's scenarios :func:`~workbench.tune.job_polish.informative_indices` picks
+    (POLISH_SCENARIOS, POLISH_ITERATIONS), then the job's step rule (the fractions STEP_FRACTIONS of
+    IPOPT's move simulated on the whole selection pool, the lowest pooled mean taken, kept under the
+    job's acceptance rule) and the chosen point against the pick on the first ``n_held_out``
+    held-out scenarios, paired. Every exact row (the pick's included) is simulated here with the
+    current code: the job's stored rows are the simulator of the job's commit, whose design may have
+    had other options (pairing them with new rows would compare two simulators); only H-inf alone's
+    rows (no supervisor) are read from the job's store."""
     import sqlite3
 
     from workbench import sim
@@ -187,9 +190,9 @@ def polish_study(job: Path, report: dict, n_held_out: int, proximal: float) -> d
     from workbench.tune import scenarios as tune_scenarios
     from workbench.tune.candidates import Candidate
     from workbench.tune.controller import read_job_controller
-    from workbench.tune.job_polish import POLISH_SCENARIOS, informative_indices
+    from workbench.tune.job_polish import POLISH_ITERATIONS, POLISH_SCENARIOS, informative_indices
     from workbench.tune.objective import CostWeights
-    from workbench.tune.polish import polish
+    from workbench.tune.polish import STEP_FRACTIONS, polish, step_candidates
     from workbench.tune.relaxed import exact_costs
     from workbench.tune.report import isolation_ratios
     from workbench.tune.statistics import paired_bootstrap, paired_ratio_bootstrap
@@ -210,37 +213,50 @@ def polish_study(job: Path, report: dict, n_held_out: int, proximal: float) -> d
 
     ip = report["ipopt"]
     before = {m["name"]: m["before"] for m in ip["moved"]}
+    # the options the design has now beyond the job's (their thresholds at the design's values)
     thr = [n for n in before if not n.startswith("G_m") and n not in ("e1", "e2", "t_p")]
     start = Candidate(before["e1"], before["e2"], before["t_p"], ip.get("start_origin", "refine"),
                       tuple(before[n] for n in before if n.startswith("G_m ")), tuple((n, before[n]) for n in thr))
     seed, cap = int(report["seed"]), float(ts.failure_cost)
     n_pool = int(ip["pool_scenarios"])
-    pool_start = rows(f"refine/{ip['start_key']}", n_pool)
     ref_train = rows("ref/train/hinf", n_pool)
-    idx = informative_indices([r["cost"] for r in pool_start], POLISH_SCENARIOS, cap)
 
     def scen(split, i):
         return sim.Scenario.from_spec(tune_scenarios.generate(ts, D.plant, seed, split, i), env)
 
-    run, cand = polish(D, ts, K, [scen("train", i) for i in idx], [ref_train[i] for i in idx], start, proximal=proximal)
-    out = {"proximal": float(proximal), "indices": idx, "run": run.as_dict(), "proposal": None if cand is None else cand.as_dict()}
-    if cand is not None:
-
+    def exact(cand, split, n, ref):
         point = (cand.e1, cand.e2, cand.t_p) + tuple(cand.gm or ())
-        sup = dict(cand.sup or ())
-        pool_new = exact_costs(D, [scen("train", i) for i in range(n_pool)], K, point, w, thresholds=sup,
-                               reference=ref_train, backend="auto")
-        pp = paired_bootstrap([r["cost"] for r in pool_start], [r["cost"] for r in pool_new], seed)
-        mean0, mean1 = float(np.mean([r["cost"] for r in pool_start])), float(np.mean([r["cost"] for r in pool_new]))
+        return exact_costs(D, [scen(split, i) for i in range(n)], K, point, w, thresholds=dict(cand.sup or ()),
+                           reference=ref, backend="auto")
+
+    pool_start = exact(start, "train", n_pool, ref_train)
+    idx = informative_indices([r["cost"] for r in pool_start], POLISH_SCENARIOS, cap)
+    run, cand = polish(D, ts, K, [scen("train", i) for i in idx], [ref_train[i] for i in idx], start,
+                       proximal=proximal, max_iter=POLISH_ITERATIONS)
+    out = {"proximal": float(proximal), "indices": idx, "n_scenarios": len(idx), "iterations_max": POLISH_ITERATIONS,
+           "run": run.as_dict(), "proposal": None if cand is None else cand.as_dict()}
+    if cand is not None:
+        steps = [cand] + step_candidates(run.start, run.result, STEP_FRACTIONS[1:])
+        c_s = [r["cost"] for r in pool_start]
+        tried = []
+        for c in steps:
+            rw = exact(c, "train", n_pool, ref_train)
+            tried.append({"fraction": 1.0 if c is cand else float(c.origin.split("*")[1]), "cand": c.as_dict(),
+                          "pool_mean": float(np.mean([r["cost"] for r in rw])),
+                          "pool_paired": paired_bootstrap(c_s, [r["cost"] for r in rw], seed)})
+        best = min(range(len(tried)), key=lambda i: tried[i]["pool_mean"])
+        chosen, pp = steps[best], tried[best]["pool_paired"]
+        mean0, mean1 = float(np.mean(c_s)), tried[best]["pool_mean"]
+        out["steps"] = [{k: v for k, v in t.items() if k != "cand"} for t in tried]
         out["pool"] = {"n": n_pool, "mean_start": mean0, "mean_ipopt": mean1, "paired": pp,
+                       "fraction": tried[best]["fraction"],
                        "accepted": bool(mean1 < mean0 and pp["improvement_ci95"][0] > 0)}
         n = int(n_held_out)
-        ho_start = rows(f"val/{ip['start_key']}", n)
         ho_ref = rows("ref/validate/hinf", n)
-        ho_new = exact_costs(D, [scen("validate", i) for i in range(n)], K, point, w, thresholds=sup,
-                             reference=ho_ref, backend="auto")
+        ho_start = exact(start, "validate", n, ho_ref)
+        ho_new = exact(chosen, "validate", n, ho_ref)
         out["held_out"] = {
-            "n": n, "mean_cost_start": float(np.mean([r["cost"] for r in ho_start])),
+            "n": n, "fraction": tried[best]["fraction"], "mean_cost_start": float(np.mean([r["cost"] for r in ho_start])),
             "mean_cost_ipopt": float(np.mean([r["cost"] for r in ho_new])),
             "cost_paired": paired_bootstrap([r["cost"] for r in ho_start], [r["cost"] for r in ho_new], seed),
             "isolation_ipopt_over_start": paired_ratio_bootstrap(isolation_ratios(ho_new, ho_ref, cap),
