@@ -265,21 +265,78 @@ def polish_study(job: Path, report: dict, n_held_out: int, proximal: float) -> d
     return out
 
 
+def study_held_out(job: Path, report: dict, st: dict, n_held_out: int) -> dict:
+    """A finished study's chosen point (its fraction of IPOPT's move, rebuilt from the study's
+    start and result) against the derivative-free pick on the first ``n_held_out`` held-out
+    scenarios, both simulated with the current code (``held_out`` of :func:`polish_study`)."""
+    import sqlite3
+
+    from workbench import sim
+    from workbench.design.model import load
+    from workbench.design.tuning import tuning_spec
+    from workbench.tune import scenarios as tune_scenarios
+    from workbench.tune.candidates import Candidate, candidate_from_dict
+    from workbench.tune.controller import read_job_controller
+    from workbench.tune.objective import CostWeights
+    from workbench.tune.polish import step_candidates
+    from workbench.tune.relaxed import exact_costs
+    from workbench.tune.report import isolation_ratios
+    from workbench.tune.statistics import paired_bootstrap, paired_ratio_bootstrap
+
+    D, ts = load(DESIGN), tuning_spec(load(DESIGN))
+    K, w, env = read_job_controller(job), CostWeights.from_spec(ts, D), D.extra.get("environment")
+    con = sqlite3.connect(f"file:{job / 'results.sqlite'}?mode=ro", uri=True)
+    seed, cap, n = int(report["seed"]), float(ts.failure_cost), int(n_held_out)
+    ref = [json.loads(con.execute("SELECT payload FROM results WHERE task_id = ?",
+                                  (f"ref/validate/hinf/s{i:04d}",)).fetchone()[0]) for i in range(n)]
+    r = st["run"]
+    frac = st["pool"]["fraction"]
+    x0 = r["start"]
+    names = list(x0)
+    start = Candidate(x0["e1"], x0["e2"], x0["t_p"], "start", tuple(x0[k] for k in names if k.startswith("G_m")),
+                      tuple((k, x0[k]) for k in names if k not in ("e1", "e2", "t_p") and not k.startswith("G_m")))
+    chosen = candidate_from_dict(st["proposal"]) if frac == 1.0 else step_candidates(r["start"], r["result"], (frac,))[0]
+    scs = [sim.Scenario.from_spec(tune_scenarios.generate(ts, D.plant, seed, "validate", i), env) for i in range(n)]
+
+    def exact(c):
+        return exact_costs(D, scs, K, (c.e1, c.e2, c.t_p) + tuple(c.gm or ()), w, thresholds=dict(c.sup or ()),
+                           reference=ref, backend="auto")
+
+    a, b = exact(start), exact(chosen)
+    return {"n": n, "fraction": frac, "mean_cost_start": float(np.mean([x["cost"] for x in a])),
+            "mean_cost_ipopt": float(np.mean([x["cost"] for x in b])),
+            "cost_paired": paired_bootstrap([x["cost"] for x in a], [x["cost"] for x in b], seed),
+            "isolation_ipopt_over_start": paired_ratio_bootstrap(isolation_ratios(b, ref, cap),
+                                                                 isolation_ratios(a, ref, cap), seed)}
+
+
 def _study_lines(st: dict) -> list:
     r = st["run"]
+    n_sc = st.get("n_scenarios", len(st["indices"]))
+    picks = ("at the pool's cost quantiles (workbench.tune.job_polish.informative_indices)" if "n_scenarios" in st
+             else "the largest gains and losses against H∞ alone")
     L = ["", f"## The polish as it is now, on this job's selection (study, regularization {st.get('proximal', 0.05):g})", "",
          f"`--polish-study`: from the same derivative-free pick, on the selection pool's scenarios {st['indices']} "
-         f"(the largest gains and losses against H∞ alone), with the regularization toward the start ({st.get('proximal', 0.05):g} ‖z − z₀‖²/2), "
-         f"the objective scaled to a unit start gradient and IPOPT's mu_init 1e-4. Status {r['status']}, IPOPT "
-         f"`{r['ipopt_status']}`, {r['iterations']} iterations; relaxed cost {_f(r['relaxed_start'])} -> "
-         f"{_f(r['relaxed_end'])}; exact on its 4 training scenarios {_f(r['exact_start'])} -> {_f(r['exact_end'])}; "
-         f"{r['reason'] or ''} Polish wall / CPU {r['wall_s']:.0f} / {r['cpu_s']:.0f} s; the study's "
-         f"{st['wall_s']:.0f} / {st['cpu_s']:.0f} s.", "",
+         f"({picks}), at most {st.get('iterations_max', 8)} IPOPT iterations, with the regularization toward the start "
+         f"({st.get('proximal', 0.05):g} ‖z − z₀‖²/2), the objective scaled to a unit start gradient and IPOPT's "
+         f"mu_init 1e-4. Status {r['status']}, IPOPT `{r['ipopt_status']}`, {r['iterations']} iterations; relaxed cost "
+         f"{_f(r['relaxed_start'])} -> {_f(r['relaxed_end'])}; exact on its {n_sc} training scenarios "
+         f"{_f(r['exact_start'])} -> {_f(r['exact_end'])}; {r['reason'] or ''} Polish wall / CPU {r['wall_s']:.0f} / "
+         f"{r['cpu_s']:.0f} s; the study's {st['wall_s']:.0f} / {st['cpu_s']:.0f} s"
+         + (" (every exact row simulated by the study with this branch's simulator)." if "steps" in st else "."), "",
          "| parameter | before | after | change |", "|---|---|---|---|"]
     L += _moved_rows(r["moved"])
+    if st.get("steps"):
+        L += ["", "The fractions of IPOPT's move on the whole selection pool (exact, paired with the pick):", "",
+              "| fraction | pooled mean cost | improvement, 95 % interval | better / worse |", "|---|---|---|---|"]
+        for t in st["steps"]:
+            pp = t["pool_paired"]
+            L.append(f"| {t['fraction']:g} | {t['pool_mean']:.4f} | [{100 * pp['improvement_ci95'][0]:.2f}, "
+                     f"{100 * pp['improvement_ci95'][1]:.2f}] % | {pp['tuned_better']} / {pp['tuned_worse']} |")
     if st.get("pool"):
         p, pp = st["pool"], st["pool"]["paired"]
-        L += ["", f"* selection pool ({p['n']} scenarios, exact): mean cost {p['mean_start']:.4f} -> {p['mean_ipopt']:.4f}; "
+        frac = f" (fraction {p['fraction']:g})" if "fraction" in p else ""
+        L += ["", f"* selection pool ({p['n']} scenarios, exact): mean cost {p['mean_start']:.4f} -> {p['mean_ipopt']:.4f}{frac}; "
                   f"improvement 95 % interval [{100 * pp['improvement_ci95'][0]:.2f}, {100 * pp['improvement_ci95'][1]:.2f}] % "
                   f"(IPOPT better on {pp['tuned_better']}, worse on {pp['tuned_worse']}); the job's rule "
                   f"{'keeps' if p['accepted'] else 'does not keep'} it"]
@@ -287,7 +344,8 @@ def _study_lines(st: dict) -> list:
         h, iso, cp = st["held_out"], st["held_out"]["isolation_ipopt_over_start"], st["held_out"]["cost_paired"]
         L += [f"* held-out (the first {h['n']} of the job's scenarios, exact): mean cost {h['mean_cost_start']:.4f} -> "
               f"{h['mean_cost_ipopt']:.4f}, improvement 95 % interval [{100 * cp['improvement_ci95'][0]:.2f}, "
-              f"{100 * cp['improvement_ci95'][1]:.2f}] %; isolation IPOPT / derivative-free (geometric mean of the "
+              f"{100 * cp['improvement_ci95'][1]:.2f}] % (IPOPT better on {cp['tuned_better']}, worse on "
+              f"{cp['tuned_worse']}); isolation IPOPT / derivative-free (geometric mean of the "
               f"paired ratios) {iso['geometric_mean_ratio']:.4f} [{iso['ratio_ci95'][0]:.4f}, {iso['ratio_ci95'][1]:.4f}]"]
     return L
 
@@ -447,6 +505,8 @@ def main(argv=None) -> int:
     ap.add_argument("--proximal", type=float, default=0.05, help="the study's regularization weight")
     ap.add_argument("--job-note", help="a sentence on the job's code, printed under the machine line")
     ap.add_argument("--study-from", type=Path, nargs="+", help="reuse polish_study*.json files this script wrote")
+    ap.add_argument("--study-held-out", type=int, metavar="N", help="with --study-from: the studies' chosen points "
+                    "against the pick on the first N held-out scenarios again (written back into the files)")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "tune_ipopt.md")
     a = ap.parse_args(argv)
     timing = timed_run(a.job) if a.run else json.loads((a.job / "timing.json").read_text())
@@ -462,6 +522,10 @@ def main(argv=None) -> int:
                                  _timing=json.loads((a.before / "timing.json").read_text()))
     if a.study_from is not None:
         report["_study"] = [json.loads(f.read_text()) for f in a.study_from]
+        if a.study_held_out is not None:
+            for f, st in zip(a.study_from, report["_study"]):
+                st["held_out"] = study_held_out(a.job, report, st, a.study_held_out)
+                f.write_text(json.dumps(st, indent=1, default=float))
     elif a.polish_study is not None:
         st = polish_study(a.job, report, a.polish_study, a.proximal)
         report["_study"] = [st]
