@@ -26,11 +26,13 @@ IPOPT minimizes the relaxed cost plus :data:`PROXIMAL` ``||z - z0||^2 / 2`` (a p
 derivative-free pick, which the exact simulator chose on the whole selection pool), with the
 objective scaled to a unit start gradient and a small initial barrier (:data:`IPOPT_OPTIONS`).
 
-What it returns is a proposal, not a result: the job simulates it on the same selection pool
-as the compass search's neighbours and keeps it only when its pooled mean is lower with the
-paired bootstrap's 95 % interval of the improvement above 0 (and no more runs at the cost cap
-than the paper's point), then reports both points on the held-out scenarios, paired
-(:func:`workbench.tune.statistics.paired_bootstrap`).
+What it returns is a proposal, not a result: the job simulates it, and the points at the
+fractions :data:`STEP_FRACTIONS` of its move (:func:`step_candidates`), on the same selection
+pool as the compass search's neighbours, takes the lowest pooled mean and keeps it only when it
+is lower than the start's with the paired bootstrap's 95 % interval of the improvement above 0
+(and no more runs at the cost cap than the paper's point), then reports both points on the
+held-out scenarios, paired (:func:`workbench.tune.statistics.paired_bootstrap`). IPOPT's step
+is fitted to its few training scenarios; the pool, 10 x as many, sets how far of it to go.
 """
 
 from __future__ import annotations
