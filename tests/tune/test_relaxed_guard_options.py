@@ -74,3 +74,44 @@ def test_guard_data_s_in_the_relaxed_loop(data_case):
     t_relaxed = float(np.argmax(sig > 0.5)) * m.h
     assert sig.max() > 0.5 and abs(t_relaxed - t_on) < 0.01
     assert m.value(c["x"], K_POLISH) == pytest.approx(on["cost"], rel=0.02)
+
+
+@pytest.mark.slow      # 28 exact 9.5-s runs and the relaxed gradient (~2 min; ~25 min on a loaded machine)
+def test_relaxed_gradient_agrees_with_the_exact_simulator_where_abort_since_jump_decides(jump_case):
+    """Central differences of the EXACT simulator at steps 0.02 and 0.005 (log units) in G_m's six
+    pole parameters and abort_margin, on the run abort_since_jump keeps on MRAC: the exact runs at
+    all four points switch as at the centre in every direction; the exact cost is smooth in all six
+    G_m parameters (the two differences within 2 %) and the relaxed gradient at k = 3e3 agrees with
+    them within a factor 2, same sign (measured within 0.3 % on five, 0.69 x on log_p_1, the
+    smallest at 0.0095), and it is flat in abort_margin in both (the record the option corrects is
+    not near the margin's comparison at +-2 %). Measured with every variable
+    (tune_ipopt.md): e1 and the other thresholds flat in both, e2 a staircase of 3e-4."""
+    c = jump_case
+    m = c["m"]
+    names = point_names(m)
+    var = list(range(3, 9)) + [names.index("abort_margin")]
+    r = exact_gradient_check(m, c["x"], k=K_POLISH, steps=(0.02, 0.005), smooth_rtol=0.02, agree_factor=2.0,
+                             variables=var, names=[names[j] for j in var])
+    rows = {row["name"]: row for row in r["rows"]}
+    assert all(row["same_switching"] for row in r["rows"]), r["rows"]
+    assert r["n_smooth"] == 6 and r["n_flat"] == 1 and r["n_agree"] == 7, r["rows"]
+    assert rows["abort_margin"]["class"] == "flat"
+
+
+@pytest.mark.slow      # 4 exact 4-s runs with a truth plant (~1 min loaded)
+def test_the_exact_cost_is_a_staircase_in_guard_data_s_on_its_case(data_case):
+    """On the saturated oscillation guard_data_s decides, the exact cost has no derivative in the
+    option's threshold: at steps 0.02 and 0.005 in log guard_data_s the engagement moves to other
+    steps (the runs at the four points do not switch as at the centre) and the two differences
+    disagree (measured -0.89 and -16.5; the relaxed gradient +6.6): the gradient check classes it a
+    staircase, and the polish's trust region and the pool's acceptance rule, not the relaxed
+    gradient, bound what IPOPT does with it (measured with every variable: G_m is a staircase
+    there too, every threshold the run does not reach flat in both)."""
+    c = data_case
+    m = c["m"]
+    names = point_names(m)
+    j = names.index("guard_data_s")
+    r = exact_gradient_check(m, c["x"], k=K_POLISH, steps=(0.02, 0.005), smooth_rtol=0.02, agree_factor=2.0,
+                             variables=[j], names=["guard_data_s"])
+    row = r["rows"][0]
+    assert row["class"] == "staircase" and not row["same_switching"], row
