@@ -340,6 +340,17 @@ def _study_lines(st: dict) -> list:
                   f"improvement 95 % interval [{100 * pp['improvement_ci95'][0]:.2f}, {100 * pp['improvement_ci95'][1]:.2f}] % "
                   f"(IPOPT better on {pp['tuned_better']}, worse on {pp['tuned_worse']}); the job's rule "
                   f"{'keeps' if p['accepted'] else 'does not keep'} it"]
+    if st.get("steps") and st.get("held_out"):
+        jr = st.get("_job_ipopt") or {}
+        L += ["", "Why the first version did not transfer and this one does in part: the relaxed cost was the exact "
+              "one on its training scenarios (the job's IPOPT lowered both), so neither the relaxation's bias nor "
+              "the iteration limit lost the gain; its four training scenarios (the job's first four; in the earlier "
+              "studies the pool's extremes, its largest gain and loss against H∞ alone) were too few and, as "
+              "extremes, atypical: IPOPT fitted them (their exact cost fell 5-15 %) and the pool and the held-out "
+              "set got worse. Six scenarios at the pool's cost quantiles and the pool's choice of the step fraction "
+              "turn the direction into a small gain on both (below); t_p stays held (the exact cost has no "
+              "derivative in it at the step grid: tests/tune/test_relaxed_t_p.py), and the thresholds the relaxed "
+              "gradient sees flat (relock_move, guard_converged, guard_data_s) do not move."]
     if st.get("held_out"):
         h, iso, cp = st["held_out"], st["held_out"]["isolation_ipopt_over_start"], st["held_out"]["cost_paired"]
         L += [f"* held-out (the first {h['n']} of the job's scenarios, exact): mean cost {h['mean_cost_start']:.4f} -> "
@@ -396,6 +407,19 @@ def write(out: Path, timing: dict, report: dict, gc: dict | None, argv=None) -> 
               f"({(par + work / 2) / 60:.1f} min; target <= 15 min). It assumes the serial part does not "
               f"overlap the workers (an upper bound on it) and the two workers stay busy (the task lists "
               f"are interleaved across candidates so that they start on different ones)."]
+        st = next((x for x in report.get("_study") or () if x.get("steps")), None)
+        if st is not None and ip.get("cpu_s"):
+            # the polish as it is now in this job: the job's serial CPU with its polish replaced by
+            # the study's, and the workers' with the extra pool runs of the step fractions (at the
+            # job's mean CPU per task)
+            extra = (len(st["steps"]) - 1) * st["pool"]["n"] * work / report["tasks_total"]
+            par2, work2 = par - ip["cpu_s"] + st["run"]["cpu_s"], work + extra
+            L += [f"* with the polish as it is now (the study below: its CPU {st['run']['cpu_s']:.0f} s in place of "
+                  f"the job's {ip['cpu_s']:.0f} s, and {len(st['steps']) - 1} more points on the {st['pool']['n']}-scenario "
+                  f"pool, {extra:.0f} s of worker CPU at the job's mean per task): {par2:.0f} + {work2:.0f} / 2 = "
+                  f"{par2 + work2 / 2:.0f} s ({(par2 + work2 / 2) / 60:.1f} min; target <= 15 min). The polish's relaxed "
+                  f"model evaluates its scenarios on threads (casadi map), so on an idle machine it shares the two "
+                  f"cores and this serial estimate is an upper bound."]
         if report.get("_builds"):
             L += [""] + report["_builds"]
         L.append("")
