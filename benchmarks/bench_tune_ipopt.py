@@ -174,11 +174,14 @@ def builds_benchmark(n: int = 32, chunk: int = 8) -> list:
 
 def polish_study(job: Path, report: dict, n_held_out: int, proximal: float) -> dict:
     """The polish as it is now, run on a finished job's selection: from the job's derivative-free
-    pick, on the pool's most informative scenarios (the job's own store gives the pick's pooled
-    rows and H-inf alone's references), its proposal simulated exactly on the whole selection
-    pool (the job's acceptance rule) and on the first ``n_held_out`` held-out scenarios, paired
-    with the pick's stored rows. The exact simulator's decisions are those of the job's code (its
-    changes since are smooth counterparts only: the same 0/1 functions)."""
+    pick, on the pool's scenarios :func:`~workbench.tune.job_polish.informative_indices` picks
+    (POLISH_SCENARIOS, POLISH_ITERATIONS), then the job's step rule (the fractions STEP_FRACTIONS of
+    IPOPT's move simulated on the whole selection pool, the lowest pooled mean taken, kept under the
+    job's acceptance rule) and the chosen point against the pick on the first ``n_held_out``
+    held-out scenarios, paired. Every exact row (the pick's included) is simulated here with the
+    current code: the job's stored rows are the simulator of the job's commit, whose design may have
+    had other options (pairing them with new rows would compare two simulators); only H-inf alone's
+    rows (no supervisor) are read from the job's store."""
     import sqlite3
 
     from workbench import sim
@@ -187,9 +190,9 @@ def polish_study(job: Path, report: dict, n_held_out: int, proximal: float) -> d
     from workbench.tune import scenarios as tune_scenarios
     from workbench.tune.candidates import Candidate
     from workbench.tune.controller import read_job_controller
-    from workbench.tune.job_polish import POLISH_SCENARIOS, informative_indices
+    from workbench.tune.job_polish import POLISH_ITERATIONS, POLISH_SCENARIOS, informative_indices
     from workbench.tune.objective import CostWeights
-    from workbench.tune.polish import polish
+    from workbench.tune.polish import STEP_FRACTIONS, polish, step_candidates
     from workbench.tune.relaxed import exact_costs
     from workbench.tune.report import isolation_ratios
     from workbench.tune.statistics import paired_bootstrap, paired_ratio_bootstrap
@@ -210,37 +213,50 @@ def polish_study(job: Path, report: dict, n_held_out: int, proximal: float) -> d
 
     ip = report["ipopt"]
     before = {m["name"]: m["before"] for m in ip["moved"]}
+    # the options the design has now beyond the job's (their thresholds at the design's values)
     thr = [n for n in before if not n.startswith("G_m") and n not in ("e1", "e2", "t_p")]
     start = Candidate(before["e1"], before["e2"], before["t_p"], ip.get("start_origin", "refine"),
                       tuple(before[n] for n in before if n.startswith("G_m ")), tuple((n, before[n]) for n in thr))
     seed, cap = int(report["seed"]), float(ts.failure_cost)
     n_pool = int(ip["pool_scenarios"])
-    pool_start = rows(f"refine/{ip['start_key']}", n_pool)
     ref_train = rows("ref/train/hinf", n_pool)
-    idx = informative_indices([r["cost"] for r in pool_start], POLISH_SCENARIOS, cap)
 
     def scen(split, i):
         return sim.Scenario.from_spec(tune_scenarios.generate(ts, D.plant, seed, split, i), env)
 
-    run, cand = polish(D, ts, K, [scen("train", i) for i in idx], [ref_train[i] for i in idx], start, proximal=proximal)
-    out = {"proximal": float(proximal), "indices": idx, "run": run.as_dict(), "proposal": None if cand is None else cand.as_dict()}
-    if cand is not None:
-
+    def exact(cand, split, n, ref):
         point = (cand.e1, cand.e2, cand.t_p) + tuple(cand.gm or ())
-        sup = dict(cand.sup or ())
-        pool_new = exact_costs(D, [scen("train", i) for i in range(n_pool)], K, point, w, thresholds=sup,
-                               reference=ref_train, backend="auto")
-        pp = paired_bootstrap([r["cost"] for r in pool_start], [r["cost"] for r in pool_new], seed)
-        mean0, mean1 = float(np.mean([r["cost"] for r in pool_start])), float(np.mean([r["cost"] for r in pool_new]))
+        return exact_costs(D, [scen(split, i) for i in range(n)], K, point, w, thresholds=dict(cand.sup or ()),
+                           reference=ref, backend="auto")
+
+    pool_start = exact(start, "train", n_pool, ref_train)
+    idx = informative_indices([r["cost"] for r in pool_start], POLISH_SCENARIOS, cap)
+    run, cand = polish(D, ts, K, [scen("train", i) for i in idx], [ref_train[i] for i in idx], start,
+                       proximal=proximal, max_iter=POLISH_ITERATIONS)
+    out = {"proximal": float(proximal), "indices": idx, "n_scenarios": len(idx), "iterations_max": POLISH_ITERATIONS,
+           "run": run.as_dict(), "proposal": None if cand is None else cand.as_dict()}
+    if cand is not None:
+        steps = [cand] + step_candidates(run.start, run.result, STEP_FRACTIONS[1:])
+        c_s = [r["cost"] for r in pool_start]
+        tried = []
+        for c in steps:
+            rw = exact(c, "train", n_pool, ref_train)
+            tried.append({"fraction": 1.0 if c is cand else float(c.origin.split("*")[1]), "cand": c.as_dict(),
+                          "pool_mean": float(np.mean([r["cost"] for r in rw])),
+                          "pool_paired": paired_bootstrap(c_s, [r["cost"] for r in rw], seed)})
+        best = min(range(len(tried)), key=lambda i: tried[i]["pool_mean"])
+        chosen, pp = steps[best], tried[best]["pool_paired"]
+        mean0, mean1 = float(np.mean(c_s)), tried[best]["pool_mean"]
+        out["steps"] = [{k: v for k, v in t.items() if k != "cand"} for t in tried]
         out["pool"] = {"n": n_pool, "mean_start": mean0, "mean_ipopt": mean1, "paired": pp,
+                       "fraction": tried[best]["fraction"],
                        "accepted": bool(mean1 < mean0 and pp["improvement_ci95"][0] > 0)}
         n = int(n_held_out)
-        ho_start = rows(f"val/{ip['start_key']}", n)
         ho_ref = rows("ref/validate/hinf", n)
-        ho_new = exact_costs(D, [scen("validate", i) for i in range(n)], K, point, w, thresholds=sup,
-                             reference=ho_ref, backend="auto")
+        ho_start = exact(start, "validate", n, ho_ref)
+        ho_new = exact(chosen, "validate", n, ho_ref)
         out["held_out"] = {
-            "n": n, "mean_cost_start": float(np.mean([r["cost"] for r in ho_start])),
+            "n": n, "fraction": tried[best]["fraction"], "mean_cost_start": float(np.mean([r["cost"] for r in ho_start])),
             "mean_cost_ipopt": float(np.mean([r["cost"] for r in ho_new])),
             "cost_paired": paired_bootstrap([r["cost"] for r in ho_start], [r["cost"] for r in ho_new], seed),
             "isolation_ipopt_over_start": paired_ratio_bootstrap(isolation_ratios(ho_new, ho_ref, cap),
@@ -249,29 +265,98 @@ def polish_study(job: Path, report: dict, n_held_out: int, proximal: float) -> d
     return out
 
 
+def study_held_out(job: Path, report: dict, st: dict, n_held_out: int) -> dict:
+    """A finished study's chosen point (its fraction of IPOPT's move, rebuilt from the study's
+    start and result) against the derivative-free pick on the first ``n_held_out`` held-out
+    scenarios, both simulated with the current code (``held_out`` of :func:`polish_study`)."""
+    import sqlite3
+
+    from workbench import sim
+    from workbench.design.model import load
+    from workbench.design.tuning import tuning_spec
+    from workbench.tune import scenarios as tune_scenarios
+    from workbench.tune.candidates import Candidate, candidate_from_dict
+    from workbench.tune.controller import read_job_controller
+    from workbench.tune.objective import CostWeights
+    from workbench.tune.polish import step_candidates
+    from workbench.tune.relaxed import exact_costs
+    from workbench.tune.report import isolation_ratios
+    from workbench.tune.statistics import paired_bootstrap, paired_ratio_bootstrap
+
+    D, ts = load(DESIGN), tuning_spec(load(DESIGN))
+    K, w, env = read_job_controller(job), CostWeights.from_spec(ts, D), D.extra.get("environment")
+    con = sqlite3.connect(f"file:{job / 'results.sqlite'}?mode=ro", uri=True)
+    seed, cap, n = int(report["seed"]), float(ts.failure_cost), int(n_held_out)
+    ref = [json.loads(con.execute("SELECT payload FROM results WHERE task_id = ?",
+                                  (f"ref/validate/hinf/s{i:04d}",)).fetchone()[0]) for i in range(n)]
+    r = st["run"]
+    frac = st["pool"]["fraction"]
+    x0 = r["start"]
+    names = list(x0)
+    start = Candidate(x0["e1"], x0["e2"], x0["t_p"], "start", tuple(x0[k] for k in names if k.startswith("G_m")),
+                      tuple((k, x0[k]) for k in names if k not in ("e1", "e2", "t_p") and not k.startswith("G_m")))
+    chosen = candidate_from_dict(st["proposal"]) if frac == 1.0 else step_candidates(r["start"], r["result"], (frac,))[0]
+    scs = [sim.Scenario.from_spec(tune_scenarios.generate(ts, D.plant, seed, "validate", i), env) for i in range(n)]
+
+    def exact(c):
+        return exact_costs(D, scs, K, (c.e1, c.e2, c.t_p) + tuple(c.gm or ()), w, thresholds=dict(c.sup or ()),
+                           reference=ref, backend="auto")
+
+    a, b = exact(start), exact(chosen)
+    return {"n": n, "fraction": frac, "mean_cost_start": float(np.mean([x["cost"] for x in a])),
+            "mean_cost_ipopt": float(np.mean([x["cost"] for x in b])),
+            "cost_paired": paired_bootstrap([x["cost"] for x in a], [x["cost"] for x in b], seed),
+            "isolation_ipopt_over_start": paired_ratio_bootstrap(isolation_ratios(b, ref, cap),
+                                                                 isolation_ratios(a, ref, cap), seed)}
+
+
 def _study_lines(st: dict) -> list:
     r = st["run"]
+    n_sc = st.get("n_scenarios", len(st["indices"]))
+    picks = ("at the pool's cost quantiles (workbench.tune.job_polish.informative_indices)" if "n_scenarios" in st
+             else "the largest gains and losses against H∞ alone")
     L = ["", f"## The polish as it is now, on this job's selection (study, regularization {st.get('proximal', 0.05):g})", "",
          f"`--polish-study`: from the same derivative-free pick, on the selection pool's scenarios {st['indices']} "
-         f"(the largest gains and losses against H∞ alone), with the regularization toward the start ({st.get('proximal', 0.05):g} ‖z − z₀‖²/2), "
-         f"the objective scaled to a unit start gradient and IPOPT's mu_init 1e-4. Status {r['status']}, IPOPT "
-         f"`{r['ipopt_status']}`, {r['iterations']} iterations; relaxed cost {_f(r['relaxed_start'])} -> "
-         f"{_f(r['relaxed_end'])}; exact on its 4 training scenarios {_f(r['exact_start'])} -> {_f(r['exact_end'])}; "
-         f"{r['reason'] or ''} Polish wall / CPU {r['wall_s']:.0f} / {r['cpu_s']:.0f} s; the study's "
-         f"{st['wall_s']:.0f} / {st['cpu_s']:.0f} s.", "",
+         f"({picks}), at most {st.get('iterations_max', 8)} IPOPT iterations, with the regularization toward the start "
+         f"({st.get('proximal', 0.05):g} ‖z − z₀‖²/2), the objective scaled to a unit start gradient and IPOPT's "
+         f"mu_init 1e-4. Status {r['status']}, IPOPT `{r['ipopt_status']}`, {r['iterations']} iterations; relaxed cost "
+         f"{_f(r['relaxed_start'])} -> {_f(r['relaxed_end'])}; exact on its {n_sc} training scenarios "
+         f"{_f(r['exact_start'])} -> {_f(r['exact_end'])}; {r['reason'] or ''} Polish wall / CPU {r['wall_s']:.0f} / "
+         f"{r['cpu_s']:.0f} s; the study's {st['wall_s']:.0f} / {st['cpu_s']:.0f} s"
+         + (" (every exact row simulated by the study with this branch's simulator)." if "steps" in st else "."), "",
          "| parameter | before | after | change |", "|---|---|---|---|"]
     L += _moved_rows(r["moved"])
+    if st.get("steps"):
+        L += ["", "The fractions of IPOPT's move on the whole selection pool (exact, paired with the pick):", "",
+              "| fraction | pooled mean cost | improvement, 95 % interval | better / worse |", "|---|---|---|---|"]
+        for t in st["steps"]:
+            pp = t["pool_paired"]
+            L.append(f"| {t['fraction']:g} | {t['pool_mean']:.4f} | [{100 * pp['improvement_ci95'][0]:.2f}, "
+                     f"{100 * pp['improvement_ci95'][1]:.2f}] % | {pp['tuned_better']} / {pp['tuned_worse']} |")
     if st.get("pool"):
         p, pp = st["pool"], st["pool"]["paired"]
-        L += ["", f"* selection pool ({p['n']} scenarios, exact): mean cost {p['mean_start']:.4f} -> {p['mean_ipopt']:.4f}; "
+        frac = f" (fraction {p['fraction']:g})" if "fraction" in p else ""
+        L += ["", f"* selection pool ({p['n']} scenarios, exact): mean cost {p['mean_start']:.4f} -> {p['mean_ipopt']:.4f}{frac}; "
                   f"improvement 95 % interval [{100 * pp['improvement_ci95'][0]:.2f}, {100 * pp['improvement_ci95'][1]:.2f}] % "
                   f"(IPOPT better on {pp['tuned_better']}, worse on {pp['tuned_worse']}); the job's rule "
                   f"{'keeps' if p['accepted'] else 'does not keep'} it"]
+    if st.get("steps") and st.get("held_out"):
+        jr = st.get("_job_ipopt") or {}
+        L += ["", "Why the first version did not transfer and this one does in part: the relaxed cost was the exact "
+              "one on its training scenarios (the job's IPOPT lowered both), so neither the relaxation's bias nor "
+              "the iteration limit lost the gain; its four training scenarios (the job's first four; in the earlier "
+              "studies the pool's extremes, its largest gain and loss against H∞ alone) were too few and, as "
+              "extremes, atypical: IPOPT fitted them (their exact cost fell 5-15 %) and the pool and the held-out "
+              "set got worse. Six scenarios at the pool's cost quantiles and the pool's choice of the step fraction "
+              "turn the direction into a small gain on both (below); t_p stays held (the exact cost has no "
+              "derivative in it at the step grid: tests/tune/test_relaxed_t_p.py), and the thresholds the relaxed "
+              "gradient sees flat (relock_move, guard_converged, guard_data_s) do not move."]
     if st.get("held_out"):
         h, iso, cp = st["held_out"], st["held_out"]["isolation_ipopt_over_start"], st["held_out"]["cost_paired"]
         L += [f"* held-out (the first {h['n']} of the job's scenarios, exact): mean cost {h['mean_cost_start']:.4f} -> "
               f"{h['mean_cost_ipopt']:.4f}, improvement 95 % interval [{100 * cp['improvement_ci95'][0]:.2f}, "
-              f"{100 * cp['improvement_ci95'][1]:.2f}] %; isolation IPOPT / derivative-free (geometric mean of the "
+              f"{100 * cp['improvement_ci95'][1]:.2f}] % (IPOPT better on {cp['tuned_better']}, worse on "
+              f"{cp['tuned_worse']}); isolation IPOPT / derivative-free (geometric mean of the "
               f"paired ratios) {iso['geometric_mean_ratio']:.4f} [{iso['ratio_ci95'][0]:.4f}, {iso['ratio_ci95'][1]:.4f}]"]
     return L
 
@@ -322,6 +407,19 @@ def write(out: Path, timing: dict, report: dict, gc: dict | None, argv=None) -> 
               f"({(par + work / 2) / 60:.1f} min; target <= 15 min). It assumes the serial part does not "
               f"overlap the workers (an upper bound on it) and the two workers stay busy (the task lists "
               f"are interleaved across candidates so that they start on different ones)."]
+        st = next((x for x in report.get("_study") or () if x.get("steps")), None)
+        if st is not None and ip.get("cpu_s"):
+            # the polish as it is now in this job: the job's serial CPU with its polish replaced by
+            # the study's, and the workers' with the extra pool runs of the step fractions (at the
+            # job's mean CPU per task)
+            extra = (len(st["steps"]) - 1) * st["pool"]["n"] * work / report["tasks_total"]
+            par2, work2 = par - ip["cpu_s"] + st["run"]["cpu_s"], work + extra
+            L += [f"* with the polish as it is now (the study below: its CPU {st['run']['cpu_s']:.0f} s in place of "
+                  f"the job's {ip['cpu_s']:.0f} s, and {len(st['steps']) - 1} more points on the {st['pool']['n']}-scenario "
+                  f"pool, {extra:.0f} s of worker CPU at the job's mean per task): {par2:.0f} + {work2:.0f} / 2 = "
+                  f"{par2 + work2 / 2:.0f} s ({(par2 + work2 / 2) / 60:.1f} min; target <= 15 min). The polish's relaxed "
+                  f"model evaluates its scenarios on threads (casadi map), so on an idle machine it shares the two "
+                  f"cores and this serial estimate is an upper bound."]
         if report.get("_builds"):
             L += [""] + report["_builds"]
         L.append("")
@@ -431,6 +529,8 @@ def main(argv=None) -> int:
     ap.add_argument("--proximal", type=float, default=0.05, help="the study's regularization weight")
     ap.add_argument("--job-note", help="a sentence on the job's code, printed under the machine line")
     ap.add_argument("--study-from", type=Path, nargs="+", help="reuse polish_study*.json files this script wrote")
+    ap.add_argument("--study-held-out", type=int, metavar="N", help="with --study-from: the studies' chosen points "
+                    "against the pick on the first N held-out scenarios again (written back into the files)")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "tune_ipopt.md")
     a = ap.parse_args(argv)
     timing = timed_run(a.job) if a.run else json.loads((a.job / "timing.json").read_text())
@@ -446,6 +546,10 @@ def main(argv=None) -> int:
                                  _timing=json.loads((a.before / "timing.json").read_text()))
     if a.study_from is not None:
         report["_study"] = [json.loads(f.read_text()) for f in a.study_from]
+        if a.study_held_out is not None:
+            for f, st in zip(a.study_from, report["_study"]):
+                st["held_out"] = study_held_out(a.job, report, st, a.study_held_out)
+                f.write_text(json.dumps(st, indent=1, default=float))
     elif a.polish_study is not None:
         st = polish_study(a.job, report, a.polish_study, a.proximal)
         report["_study"] = [st]

@@ -1,8 +1,8 @@
 """The relaxed model on the recommended design as it ships: every supervisor option it switches on
 (immediate fallback, performance monitor, engagement gate, engage_check, the guard with its
-converged-estimate test, abort_margin, abort_predicted, guard_reset, relock_move) traced with smooth
-operations (workbench.tune.relaxed); the step-level smooth counterparts of the last three are in
-tests/sim/test_supervisor.py."""
+converged-estimate test, abort_margin, abort_predicted, guard_reset, relock_move, abort_since_jump,
+guard_data_s with its hand-over test) traced with smooth operations (workbench.tune.relaxed); the
+step-level smooth counterparts of the last five are in tests/sim/test_supervisor.py."""
 
 from dataclasses import replace
 from pathlib import Path
@@ -33,17 +33,18 @@ def case():
 
 def test_every_option_of_the_recommended_design_is_a_decision_variable(case):
     """The design runs the monitor, the gate, engage_check, the guard, abort_margin with
-    abort_predicted, guard_reset and relock_move; their thresholds are the model's variables
-    (abort_predicted applies abort_margin, guard_reset the guard's degradation test: no threshold
-    of their own), and the engagement test is the exact run's."""
+    abort_predicted and abort_since_jump, guard_reset, relock_move and guard_data_s; their
+    thresholds are the model's variables (abort_predicted and abort_since_jump act on abort_margin's
+    test, guard_reset on the guard's degradation test: no threshold of their own), and the
+    engagement test is the exact run's."""
     sup = case["D"].supervisor
     assert sup.immediate_fallback and sup.performance_monitor and sup.engage_gate and sup.engage_check
     assert sup.hinf_guard and sup.abort_margin > 0 and sup.abort_predicted and sup.guard_reset
-    assert sup.relock_move > 0
+    assert sup.relock_move > 0 and sup.abort_since_jump and sup.guard_data_s > 0
     assert case["thr"] == ("perf_margin", "engage_margin", "guard_ratio", "guard_converged", "abort_margin",
-                           "relock_move")
+                           "relock_move", "guard_data_s")
     assert case["m"].L.engage is not None
-    assert case["m"].nz == 3 + 6 + 6
+    assert case["m"].nz == 3 + 6 + 7
 
 
 def test_the_exact_run_records_the_engagement_test_behind_each_chunk(case):
@@ -142,9 +143,9 @@ def test_relaxed_gradient_is_its_own_central_difference_in_every_variable_but_t_
     the same relaxed cost at step 1e-4 (z units), in every decision variable of the design with
     abort_predicted, guard_reset and relock_move on: within 1e-3 relative + 1e-7 (the difference's
     truncation error, step^2 / 6 times the third derivative, and its rounding, 1e-16 / 1e-4, are
-    far below; measured 2e-8 relative on G_m's, 2e-4 on e2). t_p is left out: its reverse-mode
-    derivative (-145 here) is not the central difference of the relaxed cost, which is exactly 0 at
-    this step (a defect of the window-end pulse's derivative, not yet understood; the polish holds t_p)."""
+    far below; measured 2e-8 relative on G_m's, 2e-4 on e2). t_p is left out: each 1e-4 of log t_p
+    moves window j's Gaussian end pulse by 0.2 j steps, so the relaxed cost is rugged on that scale
+    and its derivative (-145 here) is checked at step 1e-7 instead (test_relaxed_t_p.py)."""
     m, x = abort_case["m"], abort_case["x"]
     k = m.sharpness(3.0e3)
     _, g = m.value_and_grad(x, 3.0e3)
