@@ -70,6 +70,7 @@ def test_shifted_plant_realizes_the_factor():
     scattering form, solved here from the chain relations (a, b) = Θ (z/β, w) directly
     (1e-9 relative: realizations of different orders of one transfer matrix)."""
     rng = np.random.default_rng(1)
+    np.random.seed(1)      # control.rss draws from numpy's global generator (else the plant depends on test order)
     P = control.rss(4, 3, 3)
     P = control.ss(P.A - 0.5 * np.eye(4), P.B, P.C, P.D)    # stable, so every response is finite
     poles = np.array([0.3, 1.0, 3.0])

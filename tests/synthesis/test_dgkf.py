@@ -9,8 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 import control
+import scipy.linalg as sla
 
 from workbench.synthesis import dgkf
+from workbench.synthesis.partition import partition_plant
 from workbench.synthesis.strategy import hinfsyn_lmi
 from workbench.lti.norms import hinf_norm, is_stable, lft_lower
 
@@ -69,6 +71,54 @@ def test_gamma_min_matches_slicot(seed):
     g = dgkf.gamma_min(A, B1, B2, C1, C2, D12, D21, 1.0, rtol=1e-10)
     _K, _cl, gam, _rc = control.hinfsyn(P, 1, 1)
     assert g == pytest.approx(float(gam), rel=1e-7)
+
+
+def _d11_plant(seed):
+    """A random 5-state plant with D11 != 0 (3 exogenous channels each way, one control and one
+    measurement), as tests/synthesis/test_loop_shift.py draws them."""
+    np.random.seed(seed)    # control.rss draws from numpy's global generator
+    P = control.rss(5, 4, 4)
+    D = 0.5 * np.random.default_rng(seed).standard_normal((4, 4))
+    D[3:, 3:] = 0.0
+    return control.ss(P.A, P.B, P.C, D)
+
+
+def test_gamma_test_verdicts_are_monotone_where_scipy_returns_a_non_solution():
+    """A controller that reaches γ reaches every γ' > γ, so the verdicts of the γ test are
+    monotone in γ. On this plant (seed 8) scipy's ``solve_continuous_are`` returns, at γ in a
+    band 3 % below the optimum where the Y-Hamiltonian has eigenvalues on the axis, a positive
+    definite, stabilizing matrix that does not solve the equation (relative residual ~0.3): read
+    as a solution it made the verdicts alternate and the bracket's feasible end fall 2.8 % below
+    the optimum. Now: no infeasible verdict above a feasible one over 61 levels through the
+    band, and the bracket contains the γ of an independently verified LMI controller (its
+    closed-loop norm recomputed: an upper bound on the optimum) within its 1e-4 width."""
+    P = _d11_plant(8)
+    pl = partition_plant(P, 1, 1)
+    args = (pl.A, pl.B1, pl.B2, pl.C1, pl.C2, pl.D11, pl.D12, pl.D21)
+    verdicts = [dgkf.gamma_test(*args, g)[0] for g in np.linspace(0.9, 1.2, 61) * 84.0]
+    first = verdicts.index(dgkf.FEASIBLE)
+    assert dgkf.INFEASIBLE not in verdicts[first:]
+    br = dgkf.riccati_bracket(*args, 1.0)
+    lmi = hinfsyn_lmi(P, 1, 1, central=False)
+    g_lmi = float(hinf_norm(lft_lower(P, lmi.K, 1, 1)))
+    assert lmi.ok and br.ok
+    # the lower end is certified (no controller below it); the upper end is a feasible verdict,
+    # within the bisection's 1e-4 of the optimum, which the LMI controller reaches to its 1.01
+    assert br.lower <= g_lmi and g_lmi <= 1.01 * br.upper and br.upper <= g_lmi * (1 + 1e-3)
+
+
+def test_are_residual_separates_a_solution_from_a_non_solution():
+    """The residual is rounding for scipy's solution of a well-posed ARE (a stable A, so the
+    Hamiltonian has no axis eigenvalue) and of order 1 for a perturbed matrix."""
+    rng = np.random.default_rng(0)
+    a = rng.standard_normal((4, 4)) - 4 * np.eye(4)
+    b = rng.standard_normal((4, 2))
+    q = np.eye(4)
+    r = np.eye(2)
+    X = sla.solve_continuous_are(a, b, q, r)
+    assert dgkf.are_residual(a, b, q, r, X) < 1e-12
+    assert dgkf.are_residual(a, b, q, r, 1.5 * X) > 1e-3
+    assert dgkf.are_residual(a, b, q, r, np.full((4, 4), np.nan)) == np.inf
 
 
 def test_regularize_structure():

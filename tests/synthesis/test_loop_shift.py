@@ -25,7 +25,8 @@ from workbench.synthesis.strategy import hinfsyn_lmi
 
 def _random_plant(seed, n=5, nw=3, nz=3):
     rng = np.random.default_rng(seed)
-    P = control.rss(n, nz + 1, nw + 1)
+    np.random.seed(seed)    # control.rss draws from numpy's global generator: without this the
+    P = control.rss(n, nz + 1, nw + 1)    # plant depended on the tests run before it in the process
     D = 0.5 * rng.standard_normal((nz + 1, nw + 1))
     D[nz:, nw:] = 0.0
     return control.ss(P.A, P.B, P.C, D)
@@ -77,11 +78,13 @@ def test_transformed_plant_is_the_moebius_map_of_the_loop():
         assert np.abs(got - ref).max() <= 1e-9 * max(1.0, np.abs(ref).max())
 
 
-@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("seed", [0, 1, 2, 3, 4, 5, 8, 22])
 def test_central_controller_d11_meets_its_level(seed):
     """On random plants with D11 != 0: the central controller at 1.001 × the general γ test's
     feasible end stabilizes the plant as given, its recomputed closed-loop norm is below the
-    level and not below the bracket's certified lower end (1e-7: the Hamiltonian norm's rtol)."""
+    level and not below the bracket's certified lower end (1e-7: the Hamiltonian norm's rtol).
+    Seeds 8 and 22 are plants where scipy's ARE solver returns a non-solution in a band below
+    the optimum (the γ test took it for one, and the feasible end fell below the optimum)."""
     P = _random_plant(seed)
     pl = partition_plant(P, 1, 1)
     assert np.any(pl.D11 != 0)

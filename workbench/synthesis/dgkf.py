@@ -42,7 +42,7 @@ precision (COMPleib NN3, see :mod:`workbench.synthesis.lmi_reduced`).
 
 The ARE solutions come from :func:`scipy.linalg.solve_continuous_are` with
 the indefinite weight ``diag(-gamma^2 I, I)``; each is checked here
-(finite, stabilizing, positive semidefinite) rather than trusted.  Plain
+(finite, a solution by its residual, stabilizing, positive semidefinite) rather than trusted.  Plain
 matrices in and out; nothing here knows about HinfResult or verification,
 which the caller (:mod:`workbench.synthesis.regularized`) does on the original plant.
 """
@@ -57,11 +57,41 @@ import scipy.linalg as sla
 from workbench.errors import OK
 
 __all__ = ["RegularSolution", "central_controller", "gamma_min", "regularize", "solve_ares", "gamma_test",
+           "are_residual", "ARE_RESIDUAL_RTOL",
            "riccati_bracket", "riccati_assumptions", "GammaBracket", "FEASIBLE", "INFEASIBLE", "UNKNOWN"]
 
 #: Relative tolerance on the eigenvalues of X, Y (>= -tol * max eig) and on
 #: the closed-loop Hamiltonian being stable (Re < 0).
 _PSD_RTOL = 1e-9
+#: Largest relative residual (:func:`are_residual`) of an ARE solution that is taken as one.
+#: scipy's ``solve_continuous_are`` does not always refuse a Hamiltonian with eigenvalues on the
+#: imaginary axis: it can return a matrix whose closed loop is stable and which is positive
+#: definite but solves nothing (relative residual 0.3 on a random 5-state plant with D11 != 0,
+#: Hamiltonian eigenvalues at |Re λ| / |λ| ~ 1e-15, at every other γ of a 7 % band below the
+#: optimum), so that a γ below the optimum read "feasible". Genuine solutions of the problems
+#: this workbench solves are at or below 1e-9 (COMPleib, the paper's plant, D-scaled plants);
+#: 1e-6 leaves three decades for ill-conditioned ones.
+ARE_RESIDUAL_RTOL = 1e-6
+
+
+def are_residual(a, b, q, r, X, s=None) -> float:
+    r"""The relative residual of ``X`` in ``a^T X + X a − (X b + s) r^{-1} (b^T X + s^T) + q = 0``.
+
+    Returns
+    -------
+    float
+        ``‖res‖_1 / (2 ‖a^T X‖_1 + ‖(X b + s) r^{-1} (b^T X + s^T)‖_1 + ‖q‖_1)``: rounding
+        (~1e-15) for a solution, of order 1 for a matrix that solves nothing; ``inf`` when ``X``
+        is not finite.
+    """
+    if not np.all(np.isfinite(X)):
+        return np.inf
+    s = np.zeros((a.shape[0], b.shape[1])) if s is None else s
+    G = (X @ b + s) @ np.linalg.solve(r, b.T @ X + s.T)
+    aX = a.T @ X
+    res = aX + aX.T - G + q
+    scale = 2.0 * np.linalg.norm(aX, 1) + np.linalg.norm(G, 1) + np.linalg.norm(q, 1)
+    return float(np.linalg.norm(res, 1) / max(scale, 1e-300))
 
 
 def _inv_sqrt(M):
@@ -114,11 +144,14 @@ class RegularSolution:
                     and np.max(np.abs(np.linalg.eigvals(self.X @ self.Y))) < self.gamma ** 2)
 
 
-def _stabilizing_psd(a, b, r, X):
-    """X finite, positive semidefinite and stabilizing for ``a - b r^-1 b^T X``."""
+def _stabilizing_psd(a, b, q, r, X):
+    """X finite, a solution (:data:`ARE_RESIDUAL_RTOL`), positive semidefinite and stabilizing
+    for ``a - b r^-1 b^T X``."""
     if not np.all(np.isfinite(X)):
         return False
     X = 0.5 * (X + X.T)
+    if not are_residual(a, b, q, r, X) <= ARE_RESIDUAL_RTOL:
+        return False
     ev = np.linalg.eigvalsh(X)
     if ev[0] < -_PSD_RTOL * max(1.0, abs(ev[-1])):
         return False
@@ -155,10 +188,10 @@ def solve_ares(A, B1, B2, C1, C2, D12, D21, gamma):
     try:
         with np.errstate(all="ignore"):
             X = sla.solve_continuous_are(a, b, 0.5 * (q + q.T), r)
-            if not _stabilizing_psd(a, b, r, X):
+            if not _stabilizing_psd(a, b, 0.5 * (q + q.T), r, X):
                 return None
             Y = sla.solve_continuous_are(aj, bj, 0.5 * (qj + qj.T), rj)
-            if not _stabilizing_psd(aj, bj, rj, Y):
+            if not _stabilizing_psd(aj, bj, 0.5 * (qj + qj.T), rj, Y):
                 return None
     except (np.linalg.LinAlgError, ValueError):
         return None
@@ -252,11 +285,15 @@ def _orth_complement(M, side):
 def _ric_general(a, b, q, r, s):
     """Stabilizing solution of ``a^T X + X a − (X b + s) r^{-1} (b^T X + s^T) + q = 0`` or
     ``(None, verdict, why)``: INFEASIBLE when the Hamiltonian has an eigenvalue on the
-    imaginary axis (no stabilizing solution exists), UNKNOWN when the solver failed otherwise."""
+    imaginary axis (no stabilizing solution exists), UNKNOWN when the solver failed otherwise.
+    A returned matrix counts only when it solves the equation (:func:`are_residual` at most
+    :data:`ARE_RESIDUAL_RTOL`) and stabilizes."""
     try:
         with np.errstate(all="ignore"):
             X = sla.solve_continuous_are(a, b, 0.5 * (q + q.T), 0.5 * (r + r.T), s=s)
-        if np.all(np.isfinite(X)):
+        # a returned X that does not solve the equation is no solution (scipy can return one
+        # when the Hamiltonian has eigenvalues on the axis): then the Hamiltonian decides below
+        if are_residual(a, b, 0.5 * (q + q.T), 0.5 * (r + r.T), 0.5 * (X + X.T), s) <= ARE_RESIDUAL_RTOL:
             X = 0.5 * (X + X.T)
             lam = np.linalg.eigvals(a - b @ np.linalg.solve(r, b.T @ X + s.T))
             if np.all(lam.real < -_PSD_RTOL * np.maximum(np.abs(lam), 1e-12)):
