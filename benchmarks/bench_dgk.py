@@ -19,7 +19,11 @@ pulled-out channel); the exact real robust-stability margin of the stiffness cha
 block (``worst_case_gain``: attained by explicit perturbations). dkpy 0.1.9 is asked for the
 same real-block D-K (``RealDiagonalBlock``) in a subprocess and its answer recorded.
 
-    OMP_NUM_THREADS=1 python benchmarks/bench_dgk.py [--out benchmarks/results/dgk.md]
+    OMP_NUM_THREADS=1 python benchmarks/bench_dgk.py [--out benchmarks/results/dgk.md] [--case two-mass]
+
+``--case`` (repeatable; a case's design-file stem or a word of its label, e.g. ``two-mass``,
+``barros``) runs only those cases; the rows and notes of the cases not run are kept from the
+existing output file, so one file holds every case, each case's notes naming the commit that made it.
 """
 
 from __future__ import annotations
@@ -30,6 +34,7 @@ for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ[_v] = "1"
 
 import argparse  # noqa: E402
+import datetime  # noqa: E402
 import json  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402
@@ -114,29 +119,86 @@ def judge(design, prob, K, blocks, pname):
     return dict(mu=mu, cert=cert, max_re=worst, margin=rm, wc=wc, order=int(K.nstates))
 
 
+def _selected(cases, wanted):
+    """The cases named by ``--case`` (design-file stem, or a word of the label; all when none)."""
+    if not wanted:
+        return list(cases)
+    out = []
+    for w in wanted:
+        key = w.lower().replace("_", "-")
+        hit = [c for c in cases if key in c[1].lower().replace("_", "-") or key in c[0].lower()]
+        if not hit:
+            raise SystemExit(f"--case {w!r}: no case matches (cases: {', '.join(c[1] for c in cases)})")
+        out += [c for c in hit if c not in out]
+    return out
+
+
+def _kept(path: Path, label: str):
+    """The table rows and notes of ``label`` in an earlier output file (kept when it is not rerun)."""
+    if not path.exists():
+        return [], []
+    text = path.read_text().splitlines()
+    return ([ln for ln in text if ln.startswith(f"| {label} |")],
+            [ln for ln in text if ln.startswith(f"- {label}:")])
+
+
+def _commit() -> str:
+    """The checkout's commit, marked when the package has uncommitted changes (a row's provenance)."""
+    try:
+        head = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True,
+                              text=True, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(ROOT), "status", "--porcelain", "workbench"],
+                               capture_output=True, text=True, check=True).stdout.strip()
+        return f"commit {head}" + (" with uncommitted changes under workbench/" if dirty else "")
+    except (OSError, subprocess.CalledProcessError):
+        return "an unknown commit"
+
+
+HEADER = ("| case | controller | mixed μ upper / lower | certified on [0, ∞) | complex-cover μ | order | "
+          "max Re λ over range | real margin | worst-case gain (ω, δ of the stiffness) | CPU s (D,G-K: its "
+          "steps after the start) |")
+INTRO = ["# μ-synthesis with a real parameter: complex-cover D-K vs D,G-K (and dkpy)", "",
+         "Made by `OMP_NUM_THREADS=1 python benchmarks/bench_dgk.py` (every case; `--case NAME` reruns one and "
+         "keeps the other cases' rows). Each case's command, commit and load average at its start are the "
+         "first note of that case below the table; CPU seconds, `time.process_time()`.", "",
+         "Mixed μ: upper / certified lower peak on the adaptive grid, and the upper bound proved on every "
+         "frequency of [0, ∞) (`certify_intervals`). Stiffness sweep: max Re λ of the closed loop at 201 "
+         "values over the whole range, each plant rebuilt from the design file. Real margin: exact, of the "
+         "stiffness channel alone (> 1: stable over the range). Worst-case gain: the largest peak gain "
+         "attained by an explicit stiffness value and unmodelled Δ (a lower bound, exact to the grids; "
+         "≤ μ when μ ≤ 1).", ""]
+
+
+def _document(per_case) -> str:
+    """The whole file: every case's rows in CASES order, then every case's notes."""
+    rows = [r for label, *_ in CASES for r in per_case.get(label, ([], []))[0]]
+    notes = [n for label, *_ in CASES for n in per_case.get(label, ([], []))[1]]
+    return "\n".join(INTRO + [HEADER, "| --- " * 10 + "|"] + rows + [
+        "", "Published (Barros, Fekri & Athans 2005; MATLAB's example): complex-μ design "
+        f"{PUBLISHED['complex']}; mixed-μ design {PUBLISHED['mixed']}.", ""] + notes + [""])
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "dgk.md"))
     ap.add_argument("--max-iter", type=int, default=None,
                     help="D,G-K steps after the complex-cover start (default: each case's own)")
+    ap.add_argument("--case", action="append", default=[],
+                    help="run only this case (repeatable: a design-file stem or a word of the label); "
+                         "the other cases' rows and notes are kept from --out")
     args = ap.parse_args(argv)
     warnings.filterwarnings("ignore")
-    lines = ["# μ-synthesis with a real parameter: complex-cover D-K vs D,G-K (and dkpy)", "",
-             f"Made by `OMP_NUM_THREADS=1 python benchmarks/bench_dgk.py` (load average at start "
-             f"{' '.join(f'{x:.2f}' for x in os.getloadavg())}; CPU seconds, `time.process_time()`).", "",
-             "Mixed μ: upper / certified lower peak on the adaptive grid, and the upper bound proved on every "
-             "frequency of [0, ∞) (`certify_intervals`). Stiffness sweep: max Re λ of the closed loop at 201 "
-             "values over the whole range, each plant rebuilt from the design file. Real margin: exact, of the "
-             "stiffness channel alone (> 1: stable over the range). Worst-case gain: the largest peak gain "
-             "attained by an explicit stiffness value and unmodelled Δ (a lower bound, exact to the grids; "
-             "≤ μ when μ ≤ 1).", ""]
-    header = ("| case | controller | mixed μ upper / lower | certified on [0, ∞) | complex-cover μ | order | "
-              "max Re λ over range | real margin | worst-case gain (ω, δ of the stiffness) | CPU s (D,G-K: its "
-              "steps after the start) |")
-    rows = [header, "| --- " * 10 + "|"]
-    notes = []
+    out = Path(args.out)
+    run = _selected(CASES, args.case)
+    per_case = {label: _kept(out, label) for label, *_ in CASES if all(label != r[0] for r in run)}
+    cmd = ("OMP_NUM_THREADS=1 python benchmarks/bench_dgk.py" + "".join(f" --case {c}" for c in args.case)
+           + (f" --max-iter {args.max_iter}" if args.max_iter else ""))
     with tempfile.TemporaryDirectory() as tmp:
-        for label, fname, pname, steps in CASES:
+        for label, fname, pname, steps in run:
+            stamp = f"{datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC"
+            load_avg = " ".join(f"{x:.2f}" for x in os.getloadavg())
+            rows = []
+            notes = [f"- {label}: made by `{cmd}` at {_commit()}, {stamp} (load average at start {load_avg})."]
             design = load(ROOT / "designs" / fname)
             prob = problem(design)
             blocks = [tuple(b) for b in prob.robust_performance_blocks]
@@ -148,14 +210,11 @@ def main(argv=None):
             # D,G-K from the complex-cover D-K controller (its CPU time is the D,G steps only)
             dg = dgk_iteration(prob.P, prob.nmeas, prob.ncon, blocks, max_iter=args.max_iter or steps, start=dkc)
             t_g = time.process_time() - c0
-            for name, K, cov_mu, t in (("complex-cover D-K", dkc.K, np.nan, t_c),
-                                       ("D,G-K", dg.K, np.nan, t_g)):
+            real_idx = [i for i, b in enumerate(as_block_structure(blocks).blocks) if b.kind == "real"][0]
+            for name, K, t in (("complex-cover D-K", dkc.K, t_c), ("D,G-K", dg.K, t_g)):
                 j = judge(design, prob, K, blocks, pname)
-                if not np.isfinite(cov_mu):
-                    Nk = lft_lower(prob.P, K, prob.nmeas, prob.ncon)
-                    cov_mu = mu_bounds(Nk, cover).peak_upper
+                cov_mu = mu_bounds(lft_lower(prob.P, K, prob.nmeas, prob.ncon), cover).peak_upper
                 wc = j["wc"]
-                real_idx = [i for i, b in enumerate(as_block_structure(blocks).blocks) if b.kind == "real"][0]
                 dval = float(wc.delta[real_idx].real)
                 cert = f"{j['cert'].bound:.4f}" if j["cert"].ok else f"not certified ({j['cert'].status})"
                 rows.append(f"| {label} | {name} | {j['mu'].peak_upper:.4f} / {j['mu'].peak_lower:.4f} | {cert} | "
@@ -170,12 +229,10 @@ def main(argv=None):
             notes.append(f"- {label}: dkpy 0.1.9 `DkIterAutoOrder` with `RealDiagonalBlock(1)` for the stiffness: "
                          f"{dkpy_res}")
             print(notes[-2], "\n", notes[-1], flush=True)
-            # the table so far, after each case (a long run that is stopped keeps what it measured)
-            atomic_write_text(Path(args.out), "\n".join(lines + rows + [""] + notes + [""]))
-    lines += rows + ["", "Published (Barros, Fekri & Athans 2005; MATLAB's example): complex-μ design "
-                     f"{PUBLISHED['complex']}; mixed-μ design {PUBLISHED['mixed']}.", ""] + notes + [""]
-    atomic_write_text(Path(args.out), "\n".join(lines))
-    print("\n".join(lines))
+            per_case[label] = (rows, notes)
+            # the file after each case (a long run that is stopped keeps what it measured)
+            atomic_write_text(out, _document(per_case))
+    print(_document(per_case))
 
 
 if __name__ == "__main__":
