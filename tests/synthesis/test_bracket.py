@@ -13,18 +13,24 @@ from __future__ import annotations
 
 import math
 import warnings
+from pathlib import Path
 
 import control
 import numpy as np
 import pytest
 from scipy.optimize import brentq
 
+from workbench.analysis.dk import dk_iteration
+from workbench.design.model import load
 from workbench.lti.freq import frequency_response
+from workbench.problem import problem
 from workbench.synthesis import hinfsyn_lmi
 from workbench.synthesis.bracket import certified_lower_bound
 from workbench.synthesis import dgkf
 from workbench.synthesis.dgkf import gamma_test, riccati_assumptions
 from workbench.synthesis.partition import partition_plant
+
+DESIGNS = Path(__file__).resolve().parents[2] / "designs"
 
 
 def dc_motor_plant(eps=1e-8):
@@ -167,9 +173,14 @@ def test_certified_lower_bound_is_below_the_closed_form_one_state_optimum():
     # of the state-feedback part)
     assert lower <= g_star * (1 + 1e-9) and "Parrott bound 0.707107" in note
     assert lower >= 1 / math.sqrt(2) * (1 - 1e-9)
-    # an upper bound below what a bisection certified discards that bisection
-    lower2, method2, note2, _ = certified_lower_bound(ONE_STATE, pl0, 1, 1, 0.5 * g_star)
-    assert method2 == "parrott" and lower2 <= g_star
+    # an upper bound below what a bisection certified discards that bisection (0.985 g* = 0.7211:
+    # above the Parrott bound 0.7071, below the bisection's certified end ~g*)
+    lower2, method2, note2, _ = certified_lower_bound(ONE_STATE, pl0, 1, 1, 0.985 * g_star)
+    assert method2 == "parrott" and lower2 <= g_star and "bisection discarded" in note2
+    # and one below the Parrott bound (no controller reaches it, so a verified γ there means the
+    # bound's evaluation is wrong) discards the Parrott value too: nothing is claimed
+    lower3, method3, note3, _ = certified_lower_bound(ONE_STATE, pl0, 1, 1, 0.5 * g_star)
+    assert method3 == "none" and lower3 == 0.0 and "discarded" in note3
 
 
 def test_riccati_bracket_encloses_the_one_state_optimum():
@@ -182,3 +193,24 @@ def test_riccati_bracket_encloses_the_one_state_optimum():
     assert br.lower <= g_star <= br.upper
     assert br.upper - br.lower <= 1e-4 * br.upper
     assert "0.707107" in br.note
+
+
+def test_lower_bound_never_above_the_verified_gamma_next_to_a_rigid_body_mode():
+    """The two-mass spring's D-scaled plants (the complex-cover D-K's K steps) keep the
+    rigid-body double pole at s = 0 that u and y see; at ω = 1e-9 rad/s ||P(jω)|| is 2.5e14 and
+    the Parrott value U⊥^H P11 there is rounding (it read 111 against a verified γ of 0.946, so
+    the "certified" bracket was inverted). Every K step's result: gamma_lower <= gamma (1e-9:
+    the two are the same norm's rounding apart at most), the lower end a Riccati certificate."""
+    results = []
+
+    def synthesize(P, nmeas, ncon, **kw):
+        results.append(hinfsyn_lmi(P, nmeas, ncon, **kw))
+        return results[-1]
+
+    prob = problem(load(DESIGNS / "two_mass_spring.toml"))
+    dk_iteration(prob.P, prob.nmeas, prob.ncon, [(1, 1), (2, 2)], max_iter=2, final_adaptive=False,
+                 synthesize=synthesize, fallback=None)
+    assert len(results) == 2 and all(r.ok for r in results)
+    for r in results:
+        assert 0 <= r.gamma_lower <= r.gamma * (1 + 1e-9), r.bounds_note
+    assert results[1].gamma_lower_method == "riccati"

@@ -58,6 +58,14 @@ def certified_lower_bound(P, pl0, nmeas, ncon, upper, brackets=None):
     parrott, wp = parrott_lower_bound(P, nmeas, ncon)
     lower, method = parrott, "parrott"
     notes = [f"Parrott bound {parrott:.6g} (at {wp:.3g} rad/s)"]
+    if parrott > upper * (1 + 1e-6):
+        # no controller beats a true bound, so one above the verified γ is rounding: next to a
+        # j-axis pole of P that u and y see (the two-mass spring's rigid-body mode at s = 0,
+        # D-scaled: 111 at ω = 1e-9 rad/s where ||P(jω)|| is 2.5e14, against a verified 0.946)
+        # P11 is huge and U⊥^H P11 is noise
+        lower, method = 0.0, "none"
+        notes[-1] += (f" discarded: above the verified {upper:.6g} (the response at {wp:.3g} rad/s is "
+                      "not accurate enough for it, next to a pole on the imaginary axis)")
     ric_upper = np.nan
     brs = [b for b in (brackets or []) if b is not None]
     if not brs:

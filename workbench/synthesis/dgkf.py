@@ -42,7 +42,8 @@ precision (COMPleib NN3, see :mod:`workbench.synthesis.lmi_reduced`).
 
 The ARE solutions come from :func:`scipy.linalg.solve_continuous_are` with
 the indefinite weight ``diag(-gamma^2 I, I)``; each is checked here
-(finite, a solution by its residual, stabilizing, positive semidefinite) rather than trusted.  Plain
+(finite, stabilizing, positive semidefinite; for the γ test's verdicts also a solution by its
+residual) rather than trusted.  Plain
 matrices in and out; nothing here knows about HinfResult or verification,
 which the caller (:mod:`workbench.synthesis.regularized`) does on the original plant.
 """
@@ -63,14 +64,15 @@ __all__ = ["RegularSolution", "central_controller", "gamma_min", "regularize", "
 #: Relative tolerance on the eigenvalues of X, Y (>= -tol * max eig) and on
 #: the closed-loop Hamiltonian being stable (Re < 0).
 _PSD_RTOL = 1e-9
-#: Largest relative residual (:func:`are_residual`) of an ARE solution that is taken as one.
+#: Largest relative residual (:func:`are_residual`) of an ARE solution that :func:`gamma_test`
+#: takes as one (its verdicts are certificates; a controller built from a solution is verified).
 #: scipy's ``solve_continuous_are`` does not always refuse a Hamiltonian with eigenvalues on the
 #: imaginary axis: it can return a matrix whose closed loop is stable and which is positive
 #: definite but solves nothing (relative residual 0.3 on a random 5-state plant with D11 != 0,
-#: Hamiltonian eigenvalues at |Re λ| / |λ| ~ 1e-15, at every other γ of a 7 % band below the
-#: optimum), so that a γ below the optimum read "feasible". Genuine solutions of the problems
-#: this workbench solves are at or below 1e-9 (COMPleib, the paper's plant, D-scaled plants);
-#: 1e-6 leaves three decades for ill-conditioned ones.
+#: Hamiltonian eigenvalues at |Re λ| / |λ| ~ 1e-15, at every other γ of a 3 % band below the
+#: optimum), so that a γ below the optimum read "feasible". The solutions of a synthesis are at
+#: rounding (median 4e-14 on the DC motor's mixed-sensitivity problem, whose non-solutions are
+#: at 0.5-1); 1e-6 is far from both.
 ARE_RESIDUAL_RTOL = 1e-6
 
 
@@ -144,14 +146,16 @@ class RegularSolution:
                     and np.max(np.abs(np.linalg.eigvals(self.X @ self.Y))) < self.gamma ** 2)
 
 
-def _stabilizing_psd(a, b, q, r, X):
-    """X finite, a solution (:data:`ARE_RESIDUAL_RTOL`), positive semidefinite and stabilizing
-    for ``a - b r^-1 b^T X``."""
+def _stabilizing_psd(a, b, r, X):
+    """X finite, positive semidefinite and stabilizing for ``a - b r^-1 b^T X``.
+
+    No residual test here (unlike :func:`gamma_test`'s verdicts): what is built from these
+    solutions is a controller, verified on the plant by the caller; on the DC motor's
+    near-integrator weight (1/(s + 1e-8)) a Y of relative residual ~1 still gives the
+    loop-shifted central controller that verifies at 1.001 × the certified bracket's end."""
     if not np.all(np.isfinite(X)):
         return False
     X = 0.5 * (X + X.T)
-    if not are_residual(a, b, q, r, X) <= ARE_RESIDUAL_RTOL:
-        return False
     ev = np.linalg.eigvalsh(X)
     if ev[0] < -_PSD_RTOL * max(1.0, abs(ev[-1])):
         return False
@@ -188,10 +192,10 @@ def solve_ares(A, B1, B2, C1, C2, D12, D21, gamma):
     try:
         with np.errstate(all="ignore"):
             X = sla.solve_continuous_are(a, b, 0.5 * (q + q.T), r)
-            if not _stabilizing_psd(a, b, 0.5 * (q + q.T), r, X):
+            if not _stabilizing_psd(a, b, r, X):
                 return None
             Y = sla.solve_continuous_are(aj, bj, 0.5 * (qj + qj.T), rj)
-            if not _stabilizing_psd(aj, bj, 0.5 * (qj + qj.T), rj, Y):
+            if not _stabilizing_psd(aj, bj, rj, Y):
                 return None
     except (np.linalg.LinAlgError, ValueError):
         return None

@@ -206,7 +206,9 @@ class HinfResult:
     gamma_lower_method : str
         ``"riccati"`` (the largest γ the checked Riccati test of
         :func:`workbench.synthesis.dgkf.gamma_test` rejected, on a plant that meets its
-        assumptions), ``"parrott"`` (:func:`parrott_lower_bound`) or ``""``.
+        assumptions), ``"parrott"`` (:func:`parrott_lower_bound`), ``"none"`` (``gamma_lower``
+        0: the Parrott value came out above the verified γ, which no true bound does, so it was
+        rounding next to a j-axis pole and is not claimed; ``bounds_note`` says so) or ``""``.
     bounds_note : str
         What the bracket ``[gamma_lower, gamma]`` rests on, and whether ``gamma_solver_min``
         is consistent with it (e.g. "the stage-1 value is not trustworthy").
