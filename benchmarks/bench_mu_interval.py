@@ -43,7 +43,7 @@ def cpu(fn):
 
 def cases():
     d = load(ROOT / "designs" / "zhang2005.toml")
-    K = statespace_from_dict(json.loads((ROOT / "tests" / "golden" / "controller.json").read_text())["full"])
+    K = statespace_from_dict(json.loads((ROOT / "tests" / "end_to_end" / "golden" / "controller.json").read_text())["full"])
     N = lft_lower(generalized_plant(d), K, NMEAS, NCON)
     rows = list(UNCERTAINTY_ROWS) + list(PERFORMANCE_ROWS)
     cols = list(UNCERTAINTY_COLS) + list(PERFORMANCE_COLS)
@@ -95,7 +95,12 @@ def main(argv=None):
           "grid peak) by splitting intervals where the Hamiltonian shows a crossing, and ends within "
           "1e-3 of the dense lower bound, at 1-40 % of the dense grid's CPU (which proves nothing between "
           "its points). No Python peer "
-          "certifies μ between frequency points (MATLAB's `robstab` does; not available here).", ""]
+          "certifies μ between frequency points (MATLAB's `robstab` does; not available here).", "",
+          "The paper loops' rows moved (RP 0.986688 → 0.986536, RS 0.299871 → 0.299444, against the "
+          "run of 19 Dec) because their controller did: `tests/end_to_end/golden/controller.json` is "
+          "now the verified DGKF central controller, no longer the LMI stage-2 one. The other rows "
+          "are unchanged to the digits shown; every certified bound is above the dense grid's "
+          "certified lower bound and above the grid peak.", ""]
     tmp = a.out + ".tmp"
     Path(tmp).write_text("\n".join(L))
     os.replace(tmp, a.out)

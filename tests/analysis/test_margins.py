@@ -115,6 +115,26 @@ def test_robust_report_on_paper_shaped_loop():
         robust_report(sys, [(1, 1)], perf_rows=[1, 3], perf_cols=[1, 2, 3, 4], unc_rows=[0], unc_cols=[0])
 
 
+def test_robust_report_says_over_what_set_each_number_holds():
+    """Grid numbers are stated as holding at the grid's points (its size and span from the
+    report's own grid), certificates on [omega_from, inf) only when they are ok, and an array
+    response (no system) is not certified."""
+    np.random.seed(3)      # control.rss draws from numpy's global generator
+    sys = control.rss(6, 3, 3, strictly_proper=False)
+    sys = control.ss(sys.A - (max(0, np.linalg.eigvals(sys.A).real.max()) + 0.5) * np.eye(6), sys.B, sys.C, sys.D)
+    kw = dict(perf_rows=[1, 2], perf_cols=[1, 2], unc_rows=[0], unc_cols=[0])
+    r = robust_report(sys, [(1, 1)], **kw)
+    h = r.holds_over()
+    n = len(r.robust_stability.omega)
+    assert f"the {n} grid frequencies" in h["stability_margin"] and "not between" in h["stability_margin"]
+    assert f"the {len(r.robust_performance.omega)} grid frequencies" in h["rp_peak"]
+    for key, c in (("stability_certificate.margin", r.stability_certificate),
+                   ("performance_certificate.bound", r.performance_certificate)):
+        assert (h[key].startswith("every frequency of [") if c.ok else h[key].startswith("not certified"))
+    ra = robust_report(frequency_response(sys, r.omega), [(1, 1)], omega=r.omega, **kw)
+    assert ra.holds_over()["performance_certificate.bound"].startswith("not certified")
+
+
 def test_classical_margins_on_the_paper_loop_match_a_dense_frd():
     """control.stability_margins on the paper's high-order state-space loop
     returns inf for both margins (polynomial conversion); ours must agree

@@ -396,18 +396,23 @@ class RobustReport:
         μ of ``[unc; perf]`` over the uncertainty blocks plus the full performance block.
     stability_margin : float
         ``1/μ̄_RS`` peak on the grid: every structured Δ with σ̄(Δ) < this keeps the loop
-        stable at the grid's frequencies (μ̄ is an upper bound there).
+        stable at the grid's frequencies (μ̄ is an upper bound there), not between them.
     stability_certificate, performance_certificate : IntervalCertificate or None
-        μ_RS and μ_RP bounded on every frequency of [0, ∞), between grid points too
+        μ_RS and μ_RP bounded on every frequency of [``omega_from``, ∞) (``omega_from`` is 0
+        unless the channel has a pole at ω = 0), between grid points too, when ``ok``
         (:func:`workbench.analysis.mu_interval.certify_intervals`; None for a frequency
         response given as an array). ``stability_certificate.margin`` is the stability
-        margin that holds on [0, ∞).
+        margin that holds there.
     stability_margin_upper : float
-        ``1/μ_RS`` lower-bound peak: a destabilising Δ of this size exists.
+        ``1/μ_RS`` lower-bound peak: a destabilising Δ of this size exists (attained at
+        one frequency; no set needed).
     stability_margin_omega : float
         Where μ_RS peaks.
     rp_peak : float
-        Robust performance upper-bound peak (≤ 1: robust performance holds).
+        Robust performance upper-bound peak on the grid (≤ 1: robust performance at the
+        grid's frequencies; on every frequency only by ``performance_certificate``).
+
+    :meth:`holds_over` says, for each number, the set it holds over in this report.
     """
 
     omega: np.ndarray
@@ -435,6 +440,37 @@ class RobustReport:
     def ok(self) -> bool:
         """Both μ analyses are usable (:attr:`MuResult.ok`)."""
         return bool(self.robust_stability.ok and self.robust_performance.ok)
+
+    def holds_over(self) -> dict:
+        """Over what set each number of the report holds: ``{name: description}``.
+
+        Grid numbers (``nominal_performance_peak``, ``stability_margin``, ``rp_peak``) hold at
+        the grid's frequencies only; the certificates' numbers on a half-line of frequencies
+        when the certificate is ``ok``, else they are not claimed; ``stability_margin_upper``
+        is attained (a destabilising Δ of that size exists)."""
+        def grid(res):
+            w = np.asarray(res.omega, float)
+            w = w[np.isfinite(w)]
+            if w.size == 0:
+                return "the response's points only (no frequencies given)"
+            return (f"the {w.size} grid frequencies in [{w.min():.3g}, {w.max():.3g}] rad/s only "
+                    "(not between them)")
+
+        def cert(c):
+            if c is None:
+                return "not certified (no state-space system, or certify=False)"
+            if not c.ok:
+                return f"not certified ({c.status})"
+            return f"every frequency of [{c.omega_from:.3g}, inf) rad/s"
+
+        return {
+            "nominal_performance_peak": grid(self.robust_performance),
+            "stability_margin": grid(self.robust_stability),
+            "stability_margin_upper": "attained: a destabilising structured perturbation of this size exists",
+            "rp_peak": grid(self.robust_performance),
+            "stability_certificate.margin": cert(self.stability_certificate),
+            "performance_certificate.bound": cert(self.performance_certificate),
+        }
 
 
 def robust_report(closed_loop, blocks, perf_rows, perf_cols, unc_rows, unc_cols, omega=None, *, certify=True,

@@ -448,7 +448,12 @@ def mu_bounds(system_or_response, blocks, omega=None, options: MuOptions | None 
     only (ω = 0 included with the default grid, the adaptive refinements
     around every resolved local maximum); it is not a certified bound
     between grid points (a peak narrower than the refined spacing could be
-    missed).
+    missed). A bound on every frequency is
+    :func:`workbench.analysis.mu_interval.certify_intervals` of this result: with status
+    ``ok`` its ``bound`` holds on every ω of [``omega_from``, ∞) (``omega_from`` = 0 unless the
+    system has a pole at ω = 0), complex and mixed structures alike, for the system as
+    evaluated here (axis modes removed as above); ``level=`` proves a given level instead.
+    With real blocks every number is about the ε-ball above.
     """
     o = MuOptions.from_kwargs(options, **kw)
     rtol, adaptive, method, n_restarts, power_iters, gap_tol = (o.rtol, o.adaptive, o.method, o.n_restarts,
