@@ -99,7 +99,15 @@ def main(argv=None):
              "| quantity | value | note | CPU s |", "| --- | --- | --- | --- |"]
     lines += [f"| {a} | {b} | {c} | {d} |" for a, b, c, d in rows]
     lines += ["", "Before this change the same `mu_bounds(N11, [(-1, 0)])` returned status ok with peak 0.2 "
-              "(margin 5.0, its DC value): the grid never hit the frequency where N11 is real.", ""]
+              "(margin 5.0, its DC value): the grid never hit the frequency where N11 is real.", "",
+              "Against the run of 24 Dec 01:40 the two-mass rows moved (RS margin 0.888677 → 0.891784, RP "
+              "1.554119 → 1.547730, D-K mixed μ 1.2689 → 1.2930) because the controllers did: `hinfsyn_lmi`'s "
+              "default answer on this plant is now the verified DGKF central controller (γ 1.5802; the LMI "
+              "route's is 1.5915), and the D-K's K steps take the same route. The γ test's ARE residual check "
+              "changes none of these numbers (the same run with it disabled gives them to every digit). Every "
+              "row is still a bound against its reference: the pencil margin equals the brute-force sweep's "
+              "first unstable δ, the certified margin is below it, lower ≤ upper at every grid point, the "
+              "certified RP bound is above the grid peak.", ""]
     atomic_write_text(Path(args.out), "\n".join(lines))
     print("\n".join(lines))
 
