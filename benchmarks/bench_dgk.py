@@ -169,13 +169,30 @@ INTRO = ["# μ-synthesis with a real parameter: complex-cover D-K vs D,G-K (and 
          "≤ μ when μ ≤ 1).", ""]
 
 
+#: What changed between runs (by hand: a run cannot know why its numbers differ from an older one).
+HISTORY = [
+    "- two-mass spring, 24 Dec: the complex-cover D-K takes 1 s CPU (18 s at commit 3b8d057; at f0f9e50 "
+    "more than 500 s, stuck in the SB10AD fallback of its second K step): its first D-scaled plant keeps "
+    "the rigid-body double pole at s = 0, where scipy's ARE solver returned a non-solution that the γ "
+    "test took for a solution (the central controller came out at γ 28.6 against 0.946) and the Parrott "
+    "value next to the pole read 111 (a 'certified' lower bound above the verified γ); both are fixed "
+    "(the γ test's residual check, the Parrott value checked against the verified γ). The D,G-K's mixed μ is 0.8702 where it was 0.8331: its K steps are now the DGKF "
+    "central controllers (the default route), whose loops have a higher mixed μ than the LMI "
+    "controllers' at the same scaled-plant γ: with `synth_options={'central': False}` the first two "
+    "steps give 0.8920, 0.8714 (central: 0.9081, 0.8882; 3b8d057: 0.9020, 0.8729). Both controllers "
+    "keep a closed-loop pole within 1e-6 of the axis over the whole range (max Re λ −7.6e-9 central, "
+    "−3.0e-7 LMI; the complex-cover controller's −5.9e-5): stable, but barely.",
+]
+
+
 def _document(per_case) -> str:
     """The whole file: every case's rows in CASES order, then every case's notes."""
     rows = [r for label, *_ in CASES for r in per_case.get(label, ([], []))[0]]
     notes = [n for label, *_ in CASES for n in per_case.get(label, ([], []))[1]]
     return "\n".join(INTRO + [HEADER, "| --- " * 10 + "|"] + rows + [
         "", "Published (Barros, Fekri & Athans 2005; MATLAB's example): complex-μ design "
-        f"{PUBLISHED['complex']}; mixed-μ design {PUBLISHED['mixed']}.", ""] + notes + [""])
+        f"{PUBLISHED['complex']}; mixed-μ design {PUBLISHED['mixed']}.", ""] + notes + ["", "History:", ""]
+        + HISTORY + [""])
 
 
 def main(argv=None):
