@@ -11,7 +11,8 @@ in every parameter the design's supervisor uses::
 thresholds those of the options the design switches on (:func:`~workbench.tune.relaxed.thresholds_of`:
 the performance monitor's ``perf_margin``, the engagement gate's and ``engage_check``'s
 ``engage_margin``, the guard's ``guard_ratio`` and ``guard_converged``, ``abort_margin`` (also
-``abort_predicted``'s), ``relock_move``; ``guard_reset`` acts on the guard's test),
+``abort_predicted``'s), ``relock_move``, ``guard_data_s``; ``guard_reset`` acts on the guard's test,
+``abort_since_jump`` on the abort's record),
 inside :data:`THRESHOLD_BOUNDS`; the variables of :data:`HELD` (t_p) stay at the start. The
 relaxed cost is the job's paired cost (isolation against H-inf alone on the same scenario, the
 stroke, saturation and effort excesses and the bumps; :class:`~workbench.tune.relaxed.RelaxedModel`
@@ -25,11 +26,13 @@ IPOPT minimizes the relaxed cost plus :data:`PROXIMAL` ``||z - z0||^2 / 2`` (a p
 derivative-free pick, which the exact simulator chose on the whole selection pool), with the
 objective scaled to a unit start gradient and a small initial barrier (:data:`IPOPT_OPTIONS`).
 
-What it returns is a proposal, not a result: the job simulates it on the same selection pool
-as the compass search's neighbours and keeps it only when its pooled mean is lower with the
-paired bootstrap's 95 % interval of the improvement above 0 (and no more runs at the cost cap
-than the paper's point), then reports both points on the held-out scenarios, paired
-(:func:`workbench.tune.statistics.paired_bootstrap`).
+What it returns is a proposal, not a result: the job simulates it, and the points at the
+fractions :data:`STEP_FRACTIONS` of its move (:func:`step_candidates`), on the same selection
+pool as the compass search's neighbours, takes the lowest pooled mean and keeps it only when it
+is lower than the start's with the paired bootstrap's 95 % interval of the improvement above 0
+(and no more runs at the cost cap than the paper's point), then reports both points on the
+held-out scenarios, paired (:func:`workbench.tune.statistics.paired_bootstrap`). IPOPT's step
+is fitted to its few training scenarios; the pool, 10 x as many, sets how far of it to go.
 """
 
 from __future__ import annotations
@@ -48,26 +51,33 @@ from workbench.tune.optimize import E2_MIN_RATIO, snap_q, solve_relaxed
 from workbench.tune.relaxed import RelaxedModel, exact_costs, thresholds_of
 from workbench.tune.robust import RobustnessCheck
 
-__all__ = ["polish", "PolishRun", "THRESHOLD_BOUNDS", "POLISH_SCHEDULE", "HELD", "search_box", "point_names"]
+__all__ = ["polish", "PolishRun", "THRESHOLD_BOUNDS", "POLISH_SCHEDULE", "HELD", "search_box", "point_names",
+           "STEP_FRACTIONS", "step_candidates"]
 
 # The thresholds' boxes (not in the paper). perf_margin >= 1: a monitor that ends MRAC when it is
 # merely as good as H-inf would end every engagement; engage_margin <= 1: an engagement predicted
 # to lose is never wanted; guard_ratio >= 1: H-inf isolating is not degraded; abort_margin >= 1:
 # an MRAC as good as H-inf runs on; guard_converged: an estimate that moved 0.5-10 % over a
 # window counts as converged (the recommended design: 2 %); relock_move: a lockout lifted after a
-# move of 1-20 % (below guard_converged's scale a retry bets on noise; the recommended design: 5 %).
+# move of 1-20 % (below guard_converged's scale a retry bets on noise; the recommended design: 5 %);
+# guard_data_s: 0.1-2 s of unsaturated data in a degraded stretch (below 0.1 s, 200 steps, the
+# estimate is the forgetting's transient; above 2 s the guard's slow ratio has long settled; 0.5 s).
 THRESHOLD_BOUNDS = {"perf_margin": (1.0, 1.6), "perf_settle_s": (0.05, 1.0), "engage_margin": (0.5, 1.0),
                     "guard_ratio": (1.0, 2.0), "guard_settle_s": (0.1, 2.0), "guard_converged": (0.005, 0.1),
-                    "abort_margin": (1.0, 1.2), "relock_move": (0.01, 0.2)}
+                    "abort_margin": (1.0, 1.2), "relock_move": (0.01, 0.2), "guard_data_s": (0.1, 2.0)}
 # sharpness per round: at k = 1e3 the relaxed paired cost of the job's first four training
 # scenarios is within ~3 % of the exact one (benchmarks/results/tune_ipopt.md); past ~1e4 the
 # supervisor's comparisons are steps
 POLISH_SCHEDULE = (3.0e3,)
-# held at the start (not moved by IPOPT): the gradient check against the exact simulator
-# (tune/gradcheck.py, benchmarks/results/tune_ipopt.md) found the relaxed t_p gradient of the
-# Gaussian window-end pulse unusable (-77 per unit log t_p where the exact central differences
-# are -0.002 and +0.04); every other variable's relaxed gradient either agrees with the exact one
-# (G_m's poles: within 5 %) or is ~0 where the exact cost is flat or a staircase
+# held at the start (not moved by IPOPT; the compass search moves it on the exact simulator): one
+# grid step h of t_p moves window j's end by j steps, so the exact cost has no derivative in t_p at
+# the grid's resolution (one 4-s scenario: 1.044 ... 0.994 over +-4 steps, not monotone,
+# tests/tune/test_relaxed_t_p.py); the relaxed derivative is the relaxed cost's own (checked at
+# step 1e-7) but that cost is rugged on the scale 1e-4 / j of log t_p, so its derivative (-145
+# there) says nothing about the trend over grid steps. (Its earlier disagreement with its own
+# central differences, 0 at step 1e-4, was the "no window yet" e_max leaking through the pulse
+# off the grid: relaxed.E_HELD_RATIO.) Every other variable's relaxed gradient either agrees with
+# the exact one (G_m's poles: within 5 %) or is ~0 where the exact cost is flat or a staircase
 HELD = ("t_p",)
 # a trust region: each decision variable moves at most this much in z (log units: a factor
 # e^0.25 = 1.28) from the start. The exact cost is a staircase in e1, e2, t_p and the
@@ -86,6 +96,11 @@ PROXIMAL = 0.05
 # region (0.1 / 0.25 per unit z) was 8 x the cost's gradient, and the polish ended at its start
 IPOPT_OPTIONS = {"mu_init": 1.0e-4}
 OBJ_SCALE_MAX = 1.0e3
+# the fractions of IPOPT's move (in z: log e1, log e2, G_m's log parameters, log thresholds) the job
+# simulates on the whole selection pool (workbench.tune.job_polish): IPOPT's step is fitted to its
+# few training scenarios (on the job's, the exact cost there fell 15 % while the pool's rose 0.7 %),
+# and the pool chooses how far of it to go
+STEP_FRACTIONS = (1.0, 0.5, 0.25)
 
 
 @dataclass
@@ -259,6 +274,29 @@ def polish(design, spec, K, scenarios, reference, start: Candidate, *, schedule=
         log(f"ipopt polish failed ({type(exc).__name__}: {exc}); the derivative-free point stays")
         run.status, run.reason = FAILED, f"{type(exc).__name__}: {exc}"[:300]
         return _done(run, t0, c0), None
+
+
+def step_candidates(start: dict, result: dict, fractions=STEP_FRACTIONS) -> list:
+    """The points ``z0 + a (z1 - z0)`` for ``a`` in ``fractions`` between a polish's start ``z0`` and
+    its result ``z1`` (:attr:`PolishRun.start` / :attr:`PolishRun.result`, by :func:`point_names`;
+    in ``z``: e1, e2 and the thresholds in log, G_m's parameters as they are, t_p as at the
+    result), as Candidates of origin ``relaxed-ipopt*a``. Empty without a result."""
+    if not start or not result:
+        return []
+    names = list(start)
+    thr = [n for n in names if n not in ("e1", "e2", "t_p") and not n.startswith("G_m")]
+    gm_names = [n for n in names if n.startswith("G_m")]
+    out = []
+    for a in fractions:
+        def mix(n):
+            x0, x1 = float(start[n]), float(result[n])
+            if n.startswith("G_m"):
+                return x0 + a * (x1 - x0)
+            return float(math.exp(math.log(x0) + a * (math.log(x1) - math.log(x0))))
+        gm = tuple(mix(n) for n in gm_names) if gm_names else None
+        sup = tuple((n, mix(n)) for n in thr) if thr else None
+        out.append(Candidate(mix("e1"), mix("e2"), float(result["t_p"]), f"relaxed-ipopt*{a:g}", gm, sup))
+    return out
 
 
 def _done(run, t0, c0):
