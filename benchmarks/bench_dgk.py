@@ -180,8 +180,9 @@ HISTORY = [
     "central controllers (the default route), whose loops have a higher mixed μ than the LMI "
     "controllers' at the same scaled-plant γ: with `synth_options={'central': False}` the first two "
     "steps give 0.8920, 0.8714 (central: 0.9081, 0.8882; 3b8d057: 0.9020, 0.8729). Both controllers "
-    "keep a closed-loop pole within 1e-6 of the axis over the whole range (max Re λ −7.6e-9 central, "
-    "−3.0e-7 LMI; the complex-cover controller's −5.9e-5): stable, but barely.",
+    "kept a closed-loop pole within 1e-6 of the axis over the whole range (max Re λ −7.6e-9 central, "
+    "−3.0e-7 LMI, before the merge; −9.3e-6 after it; the complex-cover controller's −5.9e-5): stable, "
+    "but barely.",
 ]
 
 
