@@ -42,7 +42,8 @@ precision (COMPleib NN3, see :mod:`workbench.synthesis.lmi_reduced`).
 
 The ARE solutions come from :func:`scipy.linalg.solve_continuous_are` with
 the indefinite weight ``diag(-gamma^2 I, I)``; each is checked here
-(finite, stabilizing, positive semidefinite) rather than trusted.  Plain
+(finite, stabilizing, positive semidefinite; for the γ test's verdicts also a solution by its
+residual) rather than trusted.  Plain
 matrices in and out; nothing here knows about HinfResult or verification,
 which the caller (:mod:`workbench.synthesis.regularized`) does on the original plant.
 """
@@ -57,11 +58,42 @@ import scipy.linalg as sla
 from workbench.errors import OK
 
 __all__ = ["RegularSolution", "central_controller", "gamma_min", "regularize", "solve_ares", "gamma_test",
+           "are_residual", "ARE_RESIDUAL_RTOL",
            "riccati_bracket", "riccati_assumptions", "GammaBracket", "FEASIBLE", "INFEASIBLE", "UNKNOWN"]
 
 #: Relative tolerance on the eigenvalues of X, Y (>= -tol * max eig) and on
 #: the closed-loop Hamiltonian being stable (Re < 0).
 _PSD_RTOL = 1e-9
+#: Largest relative residual (:func:`are_residual`) of an ARE solution that :func:`gamma_test`
+#: takes as one (its verdicts are certificates; a controller built from a solution is verified).
+#: scipy's ``solve_continuous_are`` does not always refuse a Hamiltonian with eigenvalues on the
+#: imaginary axis: it can return a matrix whose closed loop is stable and which is positive
+#: definite but solves nothing (relative residual 0.3 on a random 5-state plant with D11 != 0,
+#: Hamiltonian eigenvalues at |Re λ| / |λ| ~ 1e-15, at every other γ of a 3 % band below the
+#: optimum), so that a γ below the optimum read "feasible". The solutions of a synthesis are at
+#: rounding (median 4e-14 on the DC motor's mixed-sensitivity problem, whose non-solutions are
+#: at 0.5-1); 1e-6 is far from both.
+ARE_RESIDUAL_RTOL = 1e-6
+
+
+def are_residual(a, b, q, r, X, s=None) -> float:
+    r"""The relative residual of ``X`` in ``a^T X + X a − (X b + s) r^{-1} (b^T X + s^T) + q = 0``.
+
+    Returns
+    -------
+    float
+        ``‖res‖_1 / (2 ‖a^T X‖_1 + ‖(X b + s) r^{-1} (b^T X + s^T)‖_1 + ‖q‖_1)``: rounding
+        (~1e-15) for a solution, of order 1 for a matrix that solves nothing; ``inf`` when ``X``
+        is not finite.
+    """
+    if not np.all(np.isfinite(X)):
+        return np.inf
+    s = np.zeros((a.shape[0], b.shape[1])) if s is None else s
+    G = (X @ b + s) @ np.linalg.solve(r, b.T @ X + s.T)
+    aX = a.T @ X
+    res = aX + aX.T - G + q
+    scale = 2.0 * np.linalg.norm(aX, 1) + np.linalg.norm(G, 1) + np.linalg.norm(q, 1)
+    return float(np.linalg.norm(res, 1) / max(scale, 1e-300))
 
 
 def _inv_sqrt(M):
@@ -115,7 +147,12 @@ class RegularSolution:
 
 
 def _stabilizing_psd(a, b, r, X):
-    """X finite, positive semidefinite and stabilizing for ``a - b r^-1 b^T X``."""
+    """X finite, positive semidefinite and stabilizing for ``a - b r^-1 b^T X``.
+
+    No residual test here (unlike :func:`gamma_test`'s verdicts): what is built from these
+    solutions is a controller, verified on the plant by the caller; on the DC motor's
+    near-integrator weight (1/(s + 1e-8)) a Y of relative residual ~1 still gives the
+    loop-shifted central controller that verifies at 1.001 × the certified bracket's end."""
     if not np.all(np.isfinite(X)):
         return False
     X = 0.5 * (X + X.T)
@@ -252,11 +289,15 @@ def _orth_complement(M, side):
 def _ric_general(a, b, q, r, s):
     """Stabilizing solution of ``a^T X + X a − (X b + s) r^{-1} (b^T X + s^T) + q = 0`` or
     ``(None, verdict, why)``: INFEASIBLE when the Hamiltonian has an eigenvalue on the
-    imaginary axis (no stabilizing solution exists), UNKNOWN when the solver failed otherwise."""
+    imaginary axis (no stabilizing solution exists), UNKNOWN when the solver failed otherwise.
+    A returned matrix counts only when it solves the equation (:func:`are_residual` at most
+    :data:`ARE_RESIDUAL_RTOL`) and stabilizes."""
     try:
         with np.errstate(all="ignore"):
             X = sla.solve_continuous_are(a, b, 0.5 * (q + q.T), 0.5 * (r + r.T), s=s)
-        if np.all(np.isfinite(X)):
+        # a returned X that does not solve the equation is no solution (scipy can return one
+        # when the Hamiltonian has eigenvalues on the axis): then the Hamiltonian decides below
+        if are_residual(a, b, 0.5 * (q + q.T), 0.5 * (r + r.T), 0.5 * (X + X.T), s) <= ARE_RESIDUAL_RTOL:
             X = 0.5 * (X + X.T)
             lam = np.linalg.eigvals(a - b @ np.linalg.solve(r, b.T @ X + s.T))
             if np.all(lam.real < -_PSD_RTOL * np.maximum(np.abs(lam), 1e-12)):
