@@ -25,7 +25,10 @@ SECTIONS = (("hinf_time", "H∞ synthesis time, paper design"), ("hinf", "H∞ s
             ("hybrid_plants", "The hybrid on other plants: four loops on held-out jumps"),
             ("dgk", "μ-synthesis with real parameters: D,G-K against the complex cover"),
             ("tune_ipopt", "IPOPT on the recommended design's supervisor options"),
-            ("sdp_round_off", "The paper's SDP solved other ways: what moves the default controller"))
+            ("sdp_round_off", "The paper's SDP solved other ways: what moves the default controller"),
+            ("tuned_heldout", "Tuned designs on the tuning job's held-out scenarios"),
+            ("gm_zeros", "The reference model's zeros: a candidate beyond the tuned design"),
+            ("parity", "Compiled and numpy paths of one loop definition"))
 
 
 def main():
