@@ -61,14 +61,16 @@ def test_frozen_schedule_gradient_is_the_exact_simulators(case):
 
 def test_relaxed_gradient_sign_agrees_with_the_exact_simulator_in_G_m(case):
     """The relaxed gradient (k = 1e3, the polish's first round) has the sign of the exact central
-    differences on at least 5 of the 6 G_m parameters (measured 6 of 6). Its magnitude is 3-15 x
-    smaller (measured ratios 0.09-0.25: the relaxed switching blends MRAC out for part of the
-    time), so the factor-3 agreement of gradcheck holds on none: IPOPT's quasi-Newton steps are
-    scaled by its line search, and the job keeps the result only if the EXACT pooled cost is lower."""
+    differences on at least 5 of the 6 G_m parameters (measured 6 of 6). Its magnitude used to be
+    3-15 x smaller (ratios 0.09-0.25): the relaxed loop's 'no window yet' e_max leaked into later
+    windows and blended MRAC out. With e_max held at 2 e2 in the traced step the measured ratios are
+    0.85-1.00, so where the signs agree the magnitudes now agree within gradcheck's factor 1.5 too
+    (the factor of the exact-operation test above)."""
     rows = case["res"]["rows"][GM]
     signs = sum(r["relaxed"] * r["exact_half"] > 0 for r in rows)
     assert signs >= 5, rows
     ratios = np.array([r["relaxed"] / r["exact_half"] for r in rows])
-    assert np.all(ratios[ratios > 0] < 1.0)        # the stated direction of the magnitude error
+    agree = ratios[ratios > 0]
+    assert np.all((agree > 1 / 1.5) & (agree < 1.5)), ratios
     s = summarize(case["res"]["rows"])
     assert s["n"] == 11 and s["n_smooth"] + s["n_flat"] + s["n_staircase"] == 11

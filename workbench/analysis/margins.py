@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import control
 import numpy as np
+from scipy.linalg import hessenberg
 from scipy.optimize import brentq, minimize_scalar
 
 from workbench.analysis.blocks import Block, BlockStructure, as_block_structure
@@ -473,6 +474,27 @@ class RobustReport:
         }
 
 
+def _certify_channel(channel, blocks, mu) -> IntervalCertificate:
+    """:func:`certify_intervals` of one channel's structural minimal realization; where its first
+    level is not proved everywhere, the same realization in orthogonal Hessenberg coordinates
+    (Q' A Q, Q' B, C Q: the same transfer function, backward stable) is certified too and the
+    lower of the two proved bounds kept. Each is a proof for the channel's transfer function; the
+    Hamiltonian tests' conditioning depends on the coordinates: a loop-shifted controller's
+    power-of-two state scaling left a mass-spring-damper's robust-stability channel certified
+    1.2 % above its exact peak in the first, 0.1 % in the second."""
+    sm = structural_minimal(channel)
+    cert = certify_intervals(sm, blocks, mu)
+    if cert.status in OK_STATUSES and cert.bound <= cert.level:
+        return cert
+    A = np.asarray(sm.A, float)
+    _, Q = hessenberg(A, calc_q=True)
+    hs = control.ss(Q.T @ A @ Q, Q.T @ np.asarray(sm.B, float), np.asarray(sm.C, float) @ Q, sm.D)
+    alt = certify_intervals(hs, blocks, mu)
+    if alt.status in OK_STATUSES and (cert.status not in OK_STATUSES or alt.bound < cert.bound):
+        return alt
+    return cert
+
+
 def robust_report(closed_loop, blocks, perf_rows, perf_cols, unc_rows, unc_cols, omega=None, *, certify=True,
                   **mu_options):
     r"""Nominal performance, robust stability (μ_RS), robust performance (μ_RP).
@@ -574,9 +596,8 @@ def robust_report(closed_loop, blocks, perf_rows, perf_cols, unc_rows, unc_cols,
         # each channel without the closed-loop states it neither excites nor sees (an exact
         # reduction): such a mode near the axis (a weight's slow pole on another channel) is a
         # Hamiltonian eigenvalue at every level, which no interval around it could ever prove
-        cert_rp = certify_intervals(structural_minimal(ss[rows.tolist(), cols.tolist()]), bs_rp, rp)
-        cert_rs = certify_intervals(structural_minimal(ss[idx["unc_rows"].tolist(), idx["unc_cols"].tolist()]),
-                                    bs_rs, rs)
+        cert_rp = _certify_channel(ss[rows.tolist(), cols.tolist()], bs_rp, rp)
+        cert_rs = _certify_channel(ss[idx["unc_rows"].tolist(), idx["unc_cols"].tolist()], bs_rs, rs)
     return RobustReport(
         omega=wn, nominal_performance=npv, nominal_performance_peak=float(npv[k]),
         nominal_performance_omega=float(wn[k]), robust_stability=rs, robust_performance=rp,

@@ -94,7 +94,12 @@ def symbolic_step(L, ops=None):
     """
     if ops is None:                  # the exact step: traced operation by operation as numpy runs it
         with exact_trace():
-            return symbolic_step(L, CasadiOps())
+            return _traced_step(L, CasadiOps())
+    return _traced_step(L, ops)
+
+
+def _traced_step(L, ops):
+    """:func:`symbolic_step`'s trace with operations ``ops`` (one trace per call of it)."""
     import casadi as ca
 
     ns = sum(L.sizes.values())
