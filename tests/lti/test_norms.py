@@ -6,7 +6,6 @@ comparison uses 1e-6 relative (5x the certified band, covering AB13DD's own
 round-off on lightly damped random systems).
 """
 
-from fractions import Fraction
 
 import numpy as np
 import pytest
@@ -16,6 +15,7 @@ from workbench.errors import SystemShapeError
 from workbench.lti.freq import frequency_response
 from workbench.lti.norms import (IllPosedInterconnectionError, hinf_norm, is_stable, lft_lower, max_real_pole,
                                 response_accuracy, response_agreement)
+from tests.exact import exact_dc
 
 RTOL = 1e-6
 
@@ -151,22 +151,6 @@ def test_verification_rejects_an_unreliable_response(monkeypatch):
     assert "cannot be evaluated reliably in double precision" in res.reason
 
 
-def _exact_dc(A, B, C, D):
-    """``C (−A)^{-1} B + D`` of the float matrices in exact rational arithmetic (Gauss–Jordan)."""
-    n = A.shape[0]
-    M = [[Fraction(float(-A[i, j])) for j in range(n)] + [Fraction(float(b)) for b in B[i]] for i in range(n)]
-    for i in range(n):
-        p = max(range(i, n), key=lambda r: abs(M[r][i]))
-        M[i], M[p] = M[p], M[i]
-        for r in range(n):
-            if r != i and M[r][i] != 0:
-                f = M[r][i] / M[i][i]
-                M[r] = [a - f * c for a, c in zip(M[r], M[i])]
-    X = [[M[i][n + k] / M[i][i] for k in range(B.shape[1])] for i in range(n)]
-    return np.array([[float(sum(Fraction(float(C[q, i])) * X[i][k] for i in range(n)) + Fraction(float(D[q, k])))
-                      for k in range(B.shape[1])] for q in range(C.shape[0])])
-
-
 def test_response_agreement_sees_what_the_verification_solve_does_not():
     """Two slow modes (−1e-6, −1.5e-6) with residues 1e-6 of the generic, in a dense basis, then
     the states scaled by 1e7 / 1e-7: the verification's refined direct solve (response_accuracy)
@@ -188,7 +172,7 @@ def test_response_agreement_sees_what_the_verification_solve_does_not():
     T = np.diag([1e7, 1e7, 1e-7, 1.0])
     bad = control.ss(T @ A @ np.linalg.inv(T), T @ B, C @ np.linalg.inv(T), [[0.0]])
     Ab, Bb, Cb, Db = (np.asarray(x, float) for x in (bad.A, bad.B, bad.C, bad.D))
-    exact = _exact_dc(Ab, Bb, Cb, Db)
+    exact = exact_dc(Ab, Bb, Cb, Db)
     hess_err = abs(frequency_response(bad, [0.0])[0, 0, 0] - exact[0, 0]) / abs(exact[0, 0])
     agree, w = response_agreement(bad, [0.0, 1e-6, 1.0])
     assert response_accuracy(bad, [0.0, 1e-6, 1.0])[0] <= 1e-8

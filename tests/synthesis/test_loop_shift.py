@@ -10,7 +10,6 @@ at ω = 0 and the inequality μ ≤ ‖N‖∞.
 """
 
 import json
-from fractions import Fraction
 from pathlib import Path
 
 import control
@@ -29,6 +28,7 @@ from workbench.synthesis.central import AGREEMENT_RTOL
 from workbench.synthesis.loop_shift import central_controller_d11, d11_removed, parrott_feedthrough, state_scaling
 from workbench.synthesis.partition import partition_plant
 from workbench.synthesis.strategy import hinfsyn_lmi
+from tests.exact import exact_dc
 
 
 def _random_plant(seed, n=5, nw=3, nz=3):
@@ -169,7 +169,7 @@ def test_skogestad_p325_loop_shift_controller_evaluates_as_the_exact_loop():
     assert r.ok and r.method == "riccati_central", r.reason
     N = lft_lower(pr.P, r.K, pr.nmeas, pr.ncon)
     A, B, C, D = (np.asarray(x, float) for x in (N.A, N.B, N.C, N.D))
-    exact = _exact_dc(A, B, C, D)
+    exact = exact_dc(A, B, C, D)
     got = frequency_response(N, [0.0])[0]
     assert np.linalg.norm(got - exact, 2) <= 1e-6 * np.linalg.norm(exact, 2)
     mu = mu_bounds(N, list(pr.robust_performance_blocks))
@@ -195,19 +195,3 @@ def test_unscaled_p325_controller_is_refused_by_the_evaluation_gate(monkeypatch)
                for t in levels)
     mu = mu_bounds(lft_lower(pr.P, r.K, pr.nmeas, pr.ncon), list(pr.robust_performance_blocks))
     assert mu.peak_upper <= r.gamma * (1 + 1e-3)
-
-
-def _exact_dc(A, B, C, D):
-    """``C (−A)^{-1} B + D`` of the float matrices in exact rational arithmetic (Gauss–Jordan)."""
-    n = A.shape[0]
-    M = [[Fraction(float(-A[i, j])) for j in range(n)] + [Fraction(float(b)) for b in B[i]] for i in range(n)]
-    for i in range(n):
-        p = max(range(i, n), key=lambda r: abs(M[r][i]))
-        M[i], M[p] = M[p], M[i]
-        for r in range(n):
-            if r != i and M[r][i] != 0:
-                f = M[r][i] / M[i][i]
-                M[r] = [a - f * c for a, c in zip(M[r], M[i])]
-    X = [[M[i][n + k] / M[i][i] for k in range(B.shape[1])] for i in range(n)]
-    return np.array([[float(sum(Fraction(float(C[q, i])) * X[i][k] for i in range(n)) + Fraction(float(D[q, k])))
-                      for k in range(B.shape[1])] for q in range(C.shape[0])])

@@ -102,12 +102,20 @@ def _traced_step(L, ops):
     """:func:`symbolic_step`'s trace with operations ``ops`` (one trace per call of it)."""
     import casadi as ca
 
+    S, X, Pv, Sn, O = _trace_symbols(L, ops)
+    return ca.Function("loop_step", [S, X, Pv], [Sn, O], ["s", "x", "p"], ["s_next", "out"])
+
+
+def _trace_symbols(L, ops):
+    """``loop_step`` of loop ``L`` on casadi symbols with operations ``ops``: the stacked state,
+    exogenous and parameter symbols and the stacked next state and outputs."""
+    import casadi as ca
+
     ns = sum(L.sizes.values())
     S = ca.SX.sym("s", ns)
     X = ca.SX.sym("x", len(EXO_NAMES))
     shapes = loop_par_shapes(L)
-    npar = sum(r * c for _, (r, c) in shapes)
-    Pv = ca.SX.sym("p", npar)
+    Pv = ca.SX.sym("p", sum(r * c for _, (r, c) in shapes))
     s, i = {}, 0
     for k, n in L.sizes.items():
         s[k] = S[i:i + n]
@@ -120,7 +128,7 @@ def _traced_step(L, ops):
     sn, out = loop_step(L, s, x, P, ops)
     Sn = ca.vertcat(*[sn[k] for k in L.sizes])
     O = ca.vertcat(*[out[k] for k in OUT_NAMES])
-    return ca.Function("loop_step", [S, X, Pv], [Sn, O], ["s", "x", "p"], ["s_next", "out"])
+    return S, X, Pv, Sn, O
 
 
 class _DeferringOps(CasadiOps):
@@ -181,22 +189,7 @@ def _split_step(L):
 
     ops = _DeferringOps()
     ns = sum(L.sizes.values())
-    S = ca.SX.sym("s", ns)
-    X = ca.SX.sym("x", len(EXO_NAMES))
-    shapes = loop_par_shapes(L)
-    Pv = ca.SX.sym("p", sum(r * c for _, (r, c) in shapes))
-    s, i = {}, 0
-    for k, n in L.sizes.items():
-        s[k] = S[i:i + n]
-        i += n
-    x = {k: X[j] for j, k in enumerate(EXO_NAMES)}
-    P, i = {}, 0
-    for k, (r, c) in shapes:
-        P[k] = ca.reshape(Pv[i:i + r * c], r, c)
-        i += r * c
-    sn, out = loop_step(L, s, x, P, ops)
-    Sn = ca.vertcat(*[sn[k] for k in L.sizes])
-    O = ca.vertcat(*[out[k] for k in OUT_NAMES])
+    S, X, Pv, Sn, O = _trace_symbols(L, ops)
     if len(ops.blocks) != 1:
         return SplitStep(symbolic_step(L), None, ())
     y, fn, xb, args, same = ops.blocks[0]
