@@ -43,6 +43,9 @@ from workbench.tune import scenarios as tune_scenarios
 from workbench.tune.controller import controller_dict
 from workbench.tune.objective import dominant_frequency_hz
 
+# the held-out benchmark's batch runner (this script runs from benchmarks/, on sys.path[0])
+from bench_tuned_heldout import run
+
 N = int(sys.argv[1]) if len(sys.argv) > 1 else 160
 FAIL = 20.0
 Z1 = (1.1, 1.2, 1.3, 1.6)
@@ -67,18 +70,6 @@ def ideal_ratio(design, f_hz):
     """``|1 + s^2 G_m H|`` at ``f_hz``: the MRAC's isolation with exact estimates (module docstring)."""
     s = 2j * math.pi * f_hz
     return abs(1.0 + s * s * value(design.mrac.G_m, s) * value(reference_tf(design, "eq2"), s))
-
-
-def run(design, scs, K, mode):
-    out, groups = [None] * len(scs), {}
-    for i, sc in enumerate(scs):
-        groups.setdefault((sc.duration_s, sc.truth is not None), []).append(i)
-    for idx in groups.values():
-        for i, r in zip(idx, sim.simulate_batch(design, [scs[i] for i in idx], controller=K, mode=mode,
-                                                backend="auto")):
-            ok = r.status == "ok" and math.isfinite(r.metrics["rms_ratio"])
-            out[i] = (r.metrics["rms_ratio"] if ok else math.nan, r.metrics["stroke_m"])
-    return out
 
 
 def main():
