@@ -41,13 +41,13 @@ import numpy as np
 
 from workbench.errors import OPTIMAL, SOLVER_ERROR, VERIFICATION_FAILED
 from workbench.synthesis import dgkf, loop_shift
-from workbench.synthesis.chain import SynthesisChain
+from workbench.synthesis.chain import Attempt, SynthesisChain
 from workbench.synthesis.partition import PartitionedPlant
 from workbench.lti.norms import response_agreement, ss_data
 from workbench.synthesis.result import VERIFY_RESPONSE_RTOL, build_result
 
 __all__ = ["TRUSTED_POLE_RATIO", "CENTRAL_LEVELS", "AGREEMENT_RTOL", "trusted_pole_bound", "central_levels",
-           "central_result", "evaluation_agreement", "rejected_status"]
+           "central_result", "central_attempt", "evaluation_agreement", "rejected_status"]
 
 #: The fastest closed-loop pole a returned central controller may have, as a multiple of the
 #: plant's fastest pole: 1e4 spends four of double precision's sixteen digits on stiffness,
@@ -95,7 +95,7 @@ def central_levels(first: float) -> tuple:
 
 
 def central_result(P, nmeas, ncon, pl_s: PartitionedPlant, chain: SynthesisChain, bracket, *, pole_bound,
-                   first_backoff, t0, times=None):
+                   first_backoff, t0, times=None, bisection="the Riccati bisection's"):
     r"""The first accepted central controller, ``(HinfResult or None, tries)``.
 
     Parameters
@@ -119,6 +119,9 @@ def central_result(P, nmeas, ncon, pl_s: PartitionedPlant, chain: SynthesisChain
         ``time.perf_counter()`` at the start of the synthesis.
     times : dict, optional
         Wall times of earlier steps (preconditioning, bisection) for ``stage_times_s``.
+    bisection : str
+        Whose bisection ``bracket`` is, as the reason names it (the regularized plant's:
+        :mod:`workbench.synthesis.central_regularized`).
 
     Returns
     -------
@@ -165,7 +168,7 @@ def central_result(P, nmeas, ncon, pl_s: PartitionedPlant, chain: SynthesisChain
                  "stage_times_s": {**(times or {}), "central_controller": ts}, "iterations": {}, "cvxpy_status": "n/a",
                  "stage1_status": "riccati", "riccati_start": float(bracket.upper), "rho_XY_over_gamma2": rho,
                  "trusted_pole_bound": bound}
-        reason = (f"DGKF central controller at gamma_b = {g:.6g} ({b:g} x the Riccati bisection's feasible end "
+        reason = (f"DGKF central controller at gamma_b = {g:.6g} ({b:g} x {bisection} feasible end "
                   f"{bracket.upper:.6g}, certified infeasible at {bracket.lower:.6g}; rho(XY)/gamma_b^2 = {rho:.3g}); "
                   f"realization '{pinfo['realization']}', omega0={pinfo['omega0']:.4g}")
         res = build_result(P, K, nmeas, ncon, gamma_lmi=g, gamma_solver_min=float(bracket.upper), backoff=b,
@@ -198,3 +201,15 @@ def rejected_status(tries) -> str:
     """The attempt status of a central route that returned nothing: ``verification_failed`` if
     a controller was built and refused, ``solver_error`` if none was."""
     return VERIFICATION_FAILED if any("verified" in t for t in tries) else SOLVER_ERROR
+
+
+def central_attempt(P, nmeas, ncon, pl_s: PartitionedPlant, chain: SynthesisChain, bracket, realization, **kw):
+    """:func:`central_result` and its record: ``(HinfResult or None, Attempt)`` (formulation
+    ``"central"``; ``kw`` as for that function)."""
+    res, tries = central_result(P, nmeas, ncon, pl_s, chain, bracket, **kw)
+    return res, Attempt(realization=realization, formulation="central", gamma_normalization=1.0,
+                        status=OPTIMAL if res is not None else rejected_status(tries), verified=res is not None,
+                        error=None if res is not None else "no level accepted: " + "; ".join(
+                            f"{t['backoff']:g}: {t['why']}" for t in tries),
+                        riccati_start=float(bracket.upper), central_levels=tries,
+                        gamma=None if res is None else res.gamma)

@@ -189,7 +189,8 @@ class Attempt:
         The state basis used (:class:`Preconditioning`), or ``"balanced"`` for the
         regularized route.
     formulation : str
-        ``"reduced"``, ``"projected"``, ``"sgc"``, ``"regularized"`` or ``"central"``.
+        ``"reduced"``, ``"projected"``, ``"sgc"``, ``"regularized"``, ``"central"`` or
+        ``"central_regularized"`` (:mod:`workbench.synthesis.central_regularized`).
     status : str
         A status of :mod:`workbench.errors`.
     error : str or None

@@ -51,7 +51,8 @@ class SolverStats:
     solver : str
         cvxpy solver name, ``"SB10AD"`` or ``"scipy.linalg.solve_continuous_are"``.
     formulation : str
-        ``"sgc"``, ``"projected"``, ``"reduced"``, ``"regularized"`` or ``"central"``.
+        ``"sgc"``, ``"projected"``, ``"reduced"``, ``"regularized"``, ``"central"`` or
+        ``"central_regularized"``.
     stage_times_s, iterations : dict
         Per solve (keyed ``stage1_bound1e+04``, ``stage2_beta1.02``, ...): wall time and
         interior-point iterations.
@@ -73,7 +74,7 @@ class SolverStats:
     gamma_opt, reduction, lift_tau, lifted_projected_lmi_max_eig, lifted_basis_cond
         Of the reduced LMIs.
     regularization_eps, regularized_scan
-        Of the ε-regularized Riccati route.
+        Of the ε-regularized Riccati routes (the ε scan, the regularized central route).
     rho_XY_over_gamma2, trusted_pole_bound
         Of the DGKF central controller: ρ(XY)/γ², and the closed-loop pole bound it was held to.
     rcond, refused

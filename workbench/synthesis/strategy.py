@@ -1,7 +1,10 @@
 r"""H-infinity synthesis: the strategy of the LMI route, and the dispatch between the routes.
 
-:func:`hinfsyn_lmi` tries realizations of the preconditioned plant
-(:mod:`~workbench.synthesis.precondition`) and, on each, the LMI formulations in turn - the
+:func:`hinfsyn_lmi` first tries the verified DGKF central controller (of the plant, or of its
+ε-regularized plant if singular: :mod:`~workbench.synthesis.central`,
+:mod:`~workbench.synthesis.central_regularized`); where none is accepted, realizations of the
+preconditioned plant (:mod:`~workbench.synthesis.precondition`) and, on each, the LMI
+formulations in turn - the
 reduced LMIs of singular problems (:mod:`~workbench.synthesis.lmi_reduced`), the projected LMIs
 (:mod:`~workbench.synthesis.lmi_projected`), the SGC LMIs (:mod:`~workbench.synthesis.lmi_sgc`)
 - until a controller verifies (:mod:`~workbench.synthesis.result`); it then loosens the
@@ -30,7 +33,8 @@ from workbench.errors import (INFEASIBLE, OPTIMAL, OPTIMAL_INACCURATE, SOLUTION_
                               VERIFICATION_FAILED, SystemShapeError)
 from workbench.synthesis import lmi_projected, lmi_reduced, lmi_sgc
 from workbench.synthesis.bracket import certified_lower_bound, riccati_start_level, with_certified_bracket
-from workbench.synthesis.central import central_result, rejected_status, trusted_pole_bound
+from workbench.synthesis.central import central_attempt, trusted_pole_bound
+from workbench.synthesis.central_regularized import regularized_central_attempt, singular
 from workbench.synthesis.chain import Attempt, D22Shift, Preconditioning, SynthesisChain
 from workbench.synthesis.partition import PartitionedPlant, partition_plant
 from workbench.synthesis.precondition import auto_omega0
@@ -98,11 +102,10 @@ class HinfOptions:
         stage 1 hit the compactness bound; "reduced"; "projected"; "sgc";
         "regularized": only the eps-regularized Riccati route, which needs D11 = 0.
     regularize : bool
-        Default True: for a singular plant with D11 = 0 whose best verified
-        LMI controller is more than the back-off above the lowest gamma_opt
-        found, or when none verifies, also try eps-regularized Riccati (DGKF)
-        controllers (:mod:`workbench.synthesis.regularized`) and keep the best
-        verified result.
+        Default True: a singular plant (D12 or D21 rank deficient) first gets the central route
+        on its ε-regularized plant (``central``); and with D11 = 0, when its best verified LMI
+        controller is more than the back-off above the lowest gamma_opt found or none verifies,
+        the ε scan of :mod:`workbench.synthesis.regularized` too, the best verified result kept.
     escalate : bool
         Default True: while the best verified controller's stage 1 was
         limited by the compactness bound, re-solve in its coordinates with the
@@ -129,15 +132,16 @@ class HinfOptions:
         is above :func:`workbench.synthesis.central.trusted_pole_bound`, or its closed loop's
         Hessenberg evaluation (the one μ and the margins use) disagrees with the verification's
         refined solve (:func:`workbench.synthesis.central.evaluation_agreement`); no LMI is
-        solved then (``result.method == "riccati_central"``). The LMI route answers where the
-        assumptions fail or no level is accepted (the refused levels are in
-        ``solver_stats.attempts``). ``central=False`` always solves the LMIs. Why the
-        default: the same answer as MATLAB's ``hinfsyn`` (Riccati method, its default) and
-        the paper's mu-tools synthesis, at the cost of two AREs instead of an interior-point
-        solve (the paper's plant: ~0.05 s instead of ~0.7 s CPU); γ is close to the level
-        itself (paper: 0.98654 at 1.001 x the feasible end), where the LMI stage 2 minimizes
-        γ below its 1.01 level (0.98689), and the verification and the pole bound are the
-        same for both routes.
+        solved then (``result.method == "riccati_central"``). A singular plant (with
+        ``regularize``) gets, on the first realization, the central controller of its
+        ε-regularized plant once γ(ε) settles, under the same gates
+        (:mod:`workbench.synthesis.central_regularized`, formulation ``"central_regularized"``;
+        COMPleib AC11 in ~0.07 s CPU instead of ~0.3 s). The LMIs answer where neither applies
+        or no level is accepted (the refused levels are in ``solver_stats.attempts``);
+        ``central=False`` always solves them. Why the default: MATLAB ``hinfsyn``'s answer (its
+        Riccati method) at the cost of two AREs instead of an interior-point solve (the paper's
+        plant: ~0.05 s instead of ~0.7 s CPU), γ close to the level (paper: 0.98654 at 1.001 x
+        the feasible end; the LMI stage 2: 0.98689), the same verification and pole bound.
     central_backoff : float
         The first level of the central route, relative to the bisection's feasible end
         (default 1.001; >= 1).
@@ -535,27 +539,25 @@ def _central(setup: _Setup, opts: HinfOptions) -> tuple:
         br = riccati_start_level(pl_s)
         brackets[pre.key] = br
         times["riccati_bracket"] = time.perf_counter() - tb
-        entry = dict(realization=pre.info["realization"], formulation="central", gamma_normalization=1.0)
-        if br is None:
-            attempts += (Attempt(**entry, status=SOLVER_ERROR, verified=False, error="the Riccati assumptions fail "
-                                 "in this realization, or the bisection gave no bracket"),)
-            continue
-        res, tries = central_result(setup.P, setup.nmeas, setup.ncon, pl_s, SynthesisChain(setup.d22, pre), br,
-                                    pole_bound=trusted_pole_bound(setup.pl.A), first_backoff=opts.central_backoff,
-                                    t0=setup.t0, times=times)
-        attempts += (Attempt(**entry, status=OPTIMAL if res is not None else rejected_status(tries),
-                             verified=res is not None,
-                             error=None if res is not None else "no level accepted: " + "; ".join(
-                                 f"{t['backoff']:g}: {t['why']}" for t in tries),
-                             riccati_start=float(br.upper), central_levels=tries,
-                             gamma=None if res is None else res.gamma),)
-        if res is None:
-            continue
-        res = _with_attempts(res, attempts)
-        if opts.bracket:
-            res = with_certified_bracket(setup.P, setup.pl0, setup.nmeas, setup.ncon, res,
-                                         brackets=[b for b in brackets.values()])
-        return dataclasses.replace(res, solve_time_s=time.perf_counter() - setup.t0), attempts, brackets
+        chain, where = SynthesisChain(setup.d22, pre), pre.info["realization"]
+        kw = dict(pole_bound=trusted_pole_bound(setup.pl.A), first_backoff=opts.central_backoff, t0=setup.t0,
+                  times=times)
+        if br is not None:
+            res, rec = central_attempt(setup.P, setup.nmeas, setup.ncon, pl_s, chain, br, where, **kw)
+        elif real == first[0] and opts.regularize and singular(pl_s):
+            # a singular plant: the central controller of its eps-regularized plant
+            res, rec = regularized_central_attempt(setup.P, setup.nmeas, setup.ncon, pl_s, chain, where, **kw)
+        else:
+            res, rec = None, Attempt(realization=where, formulation="central", gamma_normalization=1.0,
+                                     status=SOLVER_ERROR, verified=False, error="the Riccati assumptions fail "
+                                     "in this realization, or the bisection gave no bracket")
+        attempts += (rec,)
+        if res is not None:
+            res = _with_attempts(res, attempts)
+            if opts.bracket:        # from the unregularized bisections only
+                res = with_certified_bracket(setup.P, setup.pl0, setup.nmeas, setup.ncon, res,
+                                             brackets=list(brackets.values()))
+            return dataclasses.replace(res, solve_time_s=time.perf_counter() - setup.t0), attempts, brackets
     return None, attempts, brackets
 
 
