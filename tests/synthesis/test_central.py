@@ -83,11 +83,13 @@ def test_stiff_central_controller_is_refused_and_the_lmi_route_takes_over(monkey
 
 @pytest.mark.parametrize("name, why", [("REA1", "Riccati assumptions")])
 def test_central_route_does_not_apply_and_changes_nothing(name, why):
-    # REA1: D21 rank deficient (singular). (D11 != 0 plants such as AC4 are now answered by the
-    # loop-shifted central controller: tests/synthesis/test_loop_shift.py)
+    # REA1: D21 rank deficient (singular); without ``regularize`` the central route has no
+    # bisection to start from (with it, the regularized plant's central controller answers:
+    # tests/synthesis/test_central_regularized.py). (D11 != 0 plants such as AC4 are answered by
+    # the loop-shifted central controller: tests/synthesis/test_loop_shift.py)
     P, ny, nu = _compleib(name)
-    res = hinfsyn_lmi(P, ny, nu, central=True)
-    base = hinfsyn_lmi(P, ny, nu)
+    res = hinfsyn_lmi(P, ny, nu, central=True, regularize=False)
+    base = hinfsyn_lmi(P, ny, nu, central=False, regularize=False)
     assert res.ok and res.method == base.method == "lmi"
     assert res.gamma == base.gamma
     forms = [a.formulation for a in res.solver_stats.attempts]
