@@ -204,3 +204,33 @@ def test_mixed_certificate_proves_a_true_level_and_refuses_a_false_one():
     assert bad.status == NOT_CERTIFIED and bad.margin == 0.0 and bad.level == 0.89
     with pytest.raises(ValueError, match="level"):
         certify_intervals(M, blocks, mu, level=-1.0)
+
+
+def test_hessenberg_coordinates_prove_the_first_level_the_given_ones_do_not(tmp_path):
+    """The robust-stability channel N[z, w] of a mass-spring-damper loop (the analysis-only design
+    of tests/end_to_end/test_general_design.py) under its loop-shifted central controller, whose
+    states are scaled by powers of two: in the structural minimal realization's own coordinates
+    the first level is not proved on every interval (it was certified 1.2 % above the exact
+    peak), in orthogonal Hessenberg coordinates it is, and certify_intervals returns that proof.
+    One complex 1 × 1 block: μ = |N(jω)|, so the exact sup is the channel's H∞ norm (Bruinsma-
+    Steinbuch level set, as in the first test of this file; the grid's σ̄ values are lower bounds
+    of it, checked). Tolerance:
+    the first level is grid_peak × (1 + 1e-3) with grid_peak ≤ the true peak, so a proof at it
+    is within 1e-3 above the exact peak."""
+    from tests.end_to_end.test_general_design import MSD
+    from workbench.lti.realize import structural_minimal
+
+    path = tmp_path / "ao.toml"
+    path.write_text(MSD.replace("[requirements]", '[synthesis]\nuncertainty = "analysis_only"\n\n[requirements]'))
+    pr = problem(load(path))
+    res = hinfsyn_lmi(pr.synthesis_plant, pr.nmeas, pr.ncon)
+    assert res.ok, res.reason
+    channel = structural_minimal(lft_lower(pr.P, res.K, pr.nmeas, pr.ncon)[[0], [0]])
+    mu = mu_bounds(channel, [(1, 1)])
+    c = certify_intervals(channel, [(1, 1)], mu)
+    assert c.ok and c.omega_from == 0.0
+    assert c.coordinates == "hessenberg"      # the given coordinates did not prove the first level
+    assert c.bound <= c.level
+    exact = hinf_norm(channel).value
+    assert mu.peak_upper <= exact * (1 + 1e-9)
+    assert exact <= c.bound <= exact * (1 + RTOL)

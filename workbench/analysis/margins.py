@@ -23,7 +23,6 @@ from dataclasses import dataclass
 
 import control
 import numpy as np
-from scipy.linalg import hessenberg
 from scipy.optimize import brentq, minimize_scalar
 
 from workbench.analysis.blocks import Block, BlockStructure, as_block_structure
@@ -475,24 +474,9 @@ class RobustReport:
 
 
 def _certify_channel(channel, blocks, mu) -> IntervalCertificate:
-    """:func:`certify_intervals` of one channel's structural minimal realization; where its first
-    level is not proved everywhere, the same realization in orthogonal Hessenberg coordinates
-    (Q' A Q, Q' B, C Q: the same transfer function, backward stable) is certified too and the
-    lower of the two proved bounds kept. Each is a proof for the channel's transfer function; the
-    Hamiltonian tests' conditioning depends on the coordinates: a loop-shifted controller's
-    power-of-two state scaling left a mass-spring-damper's robust-stability channel certified
-    1.2 % above its exact peak in the first, 0.1 % in the second."""
-    sm = structural_minimal(channel)
-    cert = certify_intervals(sm, blocks, mu)
-    if cert.status in OK_STATUSES and cert.bound <= cert.level:
-        return cert
-    A = np.asarray(sm.A, float)
-    _, Q = hessenberg(A, calc_q=True)
-    hs = control.ss(Q.T @ A @ Q, Q.T @ np.asarray(sm.B, float), np.asarray(sm.C, float) @ Q, sm.D)
-    alt = certify_intervals(hs, blocks, mu)
-    if alt.status in OK_STATUSES and (cert.status not in OK_STATUSES or alt.bound < cert.bound):
-        return alt
-    return cert
+    """:func:`certify_intervals` of one channel's structural minimal realization (which itself
+    tries the Hessenberg coordinates where its first level is not proved)."""
+    return certify_intervals(structural_minimal(channel), blocks, mu)
 
 
 def robust_report(closed_loop, blocks, perf_rows, perf_cols, unc_rows, unc_cols, omega=None, *, certify=True,

@@ -19,6 +19,7 @@ larger than the grid's peak, and says so).
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import control
@@ -82,6 +83,10 @@ class IntervalCertificate:
         ``OK`` or :data:`NOT_CERTIFIED`.
     reason : str
         Why not certified (empty when OK).
+    coordinates : str
+        The state coordinates the proof was made in: ``"given"`` (those of the system, cancelled
+        axis modes removed) or ``"hessenberg"`` (the same realization after an orthogonal
+        Hessenberg reduction, tried where the first level was not proved in the given ones).
     """
 
     bound: float
@@ -94,6 +99,7 @@ class IntervalCertificate:
     omega_raised: tuple
     status: str
     reason: str = ""
+    coordinates: str = "given"
 
     @property
     def ok(self) -> bool:
@@ -404,7 +410,34 @@ def certify_intervals(system, blocks, mu, *, rtol: float = 1e-3, max_splits: int
     beside ω = 0), the interval is also proved when the bound at its centre plus the resolvent
     bound on the response's change across it (:func:`resolvent_deviation`, in the normalized
     form and balanced state coordinates, :func:`state_balanced`) is below the level.
+
+    Where the first level is not proved on every interval (a level was raised, or a fixed
+    ``level`` failed), the same realization in orthogonal Hessenberg coordinates
+    (:math:`Q^T A Q, Q^T B, C Q`: the same transfer function, reached by a backward stable
+    reduction) is certified too and the lower of the two proved bounds returned
+    (``coordinates`` says which). Each is a proof for the system's transfer function; the
+    Hamiltonian tests' conditioning depends on the coordinates: a loop-shifted controller's
+    power-of-two state scaling left a mass-spring-damper's robust-stability channel certified
+    1.2 % above its exact peak in the given coordinates, 0.1 % in the Hessenberg ones.
     """
+    first = _certify(system, blocks, mu, rtol=rtol, max_splits=max_splits, max_depth=max_depth, level=level)
+    if first.status == OK and first.bound <= first.level:
+        return first
+    # the first level not proved everywhere: the same system in Hessenberg coordinates
+    ss = control.ss(system)
+    A = np.asarray(ss.A, float)
+    if A.shape[0] < 3:
+        return first        # already Hessenberg: the same matrices
+    _, Q = sla.hessenberg(A, calc_q=True)
+    hs = control.ss(Q.T @ A @ Q, Q.T @ np.asarray(ss.B, float), np.asarray(ss.C, float) @ Q, ss.D)
+    alt = _certify(hs, blocks, mu, rtol=rtol, max_splits=max_splits, max_depth=max_depth, level=level)
+    if alt.status == OK and (first.status != OK or alt.bound < first.bound):
+        return dataclasses.replace(alt, coordinates="hessenberg")
+    return first
+
+
+def _certify(system, blocks, mu, *, rtol, max_splits, max_depth, level) -> IntervalCertificate:
+    """:func:`certify_intervals` in the coordinates of ``system``."""
     bs = as_block_structure(blocks)
     ss = control.ss(system)
     if not ss.isctime():

@@ -139,8 +139,9 @@ def regularized_central_result(P, nmeas, ncon, pl_s: PartitionedPlant, chain: Sy
     -------
     (HinfResult or None, list of dict)
         The accepted result (``method="riccati_central"``, ``solver_stats.formulation``
-        ``"central_regularized"``, ``gamma_solver_min`` = the settled ``γ(ε)`` of the smaller
-        ε) and, for each ε, the bisection and the central levels tried.
+        ``"central_regularized"``, ``gamma_solver_min`` the feasible end of its own ε's
+        bisection, ``gamma_lmi`` the level, as on the central route; the smaller ε's is in
+        the reason) and, for each ε, the bisection and the central levels tried.
 
     Notes
     -----
@@ -175,8 +176,7 @@ def regularized_central_result(P, nmeas, ncon, pl_s: PartitionedPlant, chain: Sy
                     reason = (f"{res.reason}; regularized by eps = {e:g} ({how}); gamma(eps) settled: "
                               f"{prev[2].upper:.6g} at eps = {prev[0]:g}, {br.upper:.6g} at eps = {eps:g} "
                               "(those bisections bound the regularized optimum, which is above the original one)")
-                    return dataclasses.replace(res, solver_stats=stats, reason=reason,
-                                               gamma_solver_min=float(br.upper)), scan
+                    return dataclasses.replace(res, solver_stats=stats, reason=reason), scan
             return None, scan
         prev = cur
     return None, scan
