@@ -6,7 +6,8 @@ Side by side on each problem, in this process, alternating, after one warm-up ca
 
 * ``hinfsyn_lmi`` as it runs by default: the DGKF central controller at 1.001 × the Riccati
   bisection's feasible end where the Riccati assumptions hold (for D11 != 0 that of the
-  loop-shifted plant, workbench.synthesis.loop_shift), verified and
+  loop-shifted plant, workbench.synthesis.loop_shift; for a singular plant that of its
+  ε-regularized plant once γ(ε) settles), verified and
   accepted within the trusted pole bound; the LMI route elsewhere (on the paper's plant the
   call ``workbench synthesize`` makes: ``hinfsyn(P, 2, 1, method="lmi", backoff=1.01)``);
 * ``hinfsyn_lmi(central=False)``: the LMI route always (Riccati γ bisection, then the LMI stage 2);
@@ -28,8 +29,9 @@ Problems: the paper's design (``designs/zhang2005.toml``, 16 states); MATLAB's a
 suspension example (quarter car, nominal actuator, β = 0.01 / 0.5 / 0.99; published γ 0.9410
 / 0.6724 / 0.8877), built here as the Robust Control Toolbox example does; and small COMPleib
 problems (≤ 10 states) that meet the Riccati assumptions (HE5, NN14, AC8, EB1), one with
-D11 ≠ 0 (AC4, the loop-shifted central route) and a singular one (AC11, the
-conditioning case: neither SB10AD nor the central route applies); and Skogestad &
+D11 ≠ 0 (AC4, the loop-shifted central route) and a singular one (AC11, D21 = 0: SB10AD does
+not apply; the central controller of its ε-regularized plant,
+workbench.synthesis.central_regularized, answers it); and Skogestad &
 Postlethwaite's p. 325 problem (``designs/skogestad_p325.toml``, 6 states, D11 ≠ 0, the
 weight's pole at −1e-6 rad/s: the loop-shifted controller whose unscaled realization the
 central route's evaluation gate refuses).
@@ -185,47 +187,66 @@ def run(repeat):
 
 
 def compleib_central():
-    """``hinfsyn_lmi`` (the default: central) once on every COMPleib problem whose preconditioned plant
-    meets the Riccati assumptions (where the route applies; D11 != 0 loop-shifted); rows of the table."""
+    """``hinfsyn_lmi`` (the default: central) once on every COMPleib problem the central route applies to:
+    its preconditioned plant meets the Riccati assumptions (D11 != 0 loop-shifted), or it is singular
+    and the regularized plant's γ(ε) settles (``central_regularized``; tried here first, alone, so that
+    the singular problems it refuses do not run their LMI route in this table). Returns
+    ``(rows, names of the singular problems where γ(ε) did not settle)``."""
     import json
 
     from workbench.synthesis import dgkf
+    from workbench.synthesis.central_regularized import regularized_central_result, singular
+    from workbench.synthesis.chain import D22Shift, Preconditioning, SynthesisChain
     from workbench.synthesis.partition import partition_plant
-    from workbench.synthesis.precondition import precondition_plant
+    from workbench.threads import single_blas_thread
 
     refs = json.loads((COMPLEIB_DIR / "reference.json").read_text())
-    out = []
+    out, unsettled = [], []
     for e in refs:
         P, ny, nu = load_problem(COMPLEIB_DIR / f"{e['name']}.json")
-        pl0 = partition_plant(P, ny, nu).without_d22()
-        ps, _, _, _ = precondition_plant(pl0, "balanced", None)
+        pl0, d22 = D22Shift.apply(partition_plant(P, ny, nu))
+        ps, pre = Preconditioning.apply(pl0, "balanced", None)
         if not dgkf.riccati_assumptions(ps.A, ps.B1, ps.B2, ps.C1, ps.C2, ps.D12, ps.D21)[0]:
-            continue
+            if not singular(ps):
+                continue
+            reg, _ = single_blas_thread(regularized_central_result)(
+                P, ny, nu, ps, SynthesisChain(d22, pre), pole_bound=trusted_pole_bound(P.A), first_backoff=1.001,
+                t0=time.perf_counter())
+            if reg is None:
+                unsettled.append(e["name"])
+                continue
         c = time.process_time()
         r = hinfsyn_lmi(P, ny, nu)
         cpu = time.process_time() - c
         out.append(dict(name=e["name"], nx=P.nstates, ref=e["reference_gamma_upper"], ok=r.ok, method=r.method,
-                        gamma=r.gamma, fastest=r.closed_loop_fastest_pole, bound=trusted_pole_bound(P.A), cpu=cpu))
-        print(e["name"], r.method, f"{r.gamma:.6g}", flush=True)
-    return out
+                        form=r.solver_stats.formulation, gamma=r.gamma, fastest=r.closed_loop_fastest_pole,
+                        bound=trusted_pole_bound(P.A), cpu=cpu))
+        print(e["name"], r.method, r.solver_stats.formulation, f"{r.gamma:.6g}", flush=True)
+    return out, unsettled
 
 
-def compleib_table(rows):
+def compleib_table(result):
+    rows, unsettled = result
     L = ["", "### The default (central) route on COMPleib", "",
          "Every COMPleib problem whose balanced, preconditioned plant meets the Riccati assumptions (D11 != 0: "
-         "loop-shifted; AC4, NN13) "
-         "(the others never reach the route), one default `hinfsyn_lmi` call each; target γ <= 1.01 × "
-         "`reference_gamma_upper`. A row whose route is `lmi` is one where every level was refused and the "
-         "LMI route answered.", "",
-         "| problem | nx | reference | γ (verified) | ratio | route | fastest CL pole (rad/s) | trusted bound | CPU s |",
-         "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+         "loop-shifted; AC4, NN13), and every singular one (D12 / D21 rank deficient) whose ε-regularized "
+         "plant's γ(ε) settles (`central_regularized`, workbench.synthesis.central_regularized), one default "
+         "`hinfsyn_lmi` call each; target γ <= 1.01 × `reference_gamma_upper`. A row whose route is `lmi` is "
+         "one where every level was refused and the LMI route answered. Singular problems where γ(ε) did not "
+         f"settle (the LMIs / the ε scan answer them, benchmarks/results/hinf.md): {', '.join(unsettled) or 'none'}.",
+         "",
+         "| problem | nx | reference | γ (verified) | ratio | route | formulation | fastest CL pole (rad/s) | "
+         "trusted bound | CPU s |",
+         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for r in rows:
         L.append(f"| {r['name']} | {r['nx']} | {_g(r['ref'])} | {_g(r['gamma']) if r['ok'] else 'not verified'} | "
-                 f"{_g(r['gamma'] / r['ref'], 5)} | {r['method']} | {_g(r['fastest'], 3)} | {_g(r['bound'], 3)} | "
-                 f"{r['cpu']:.3f} |")
+                 f"{_g(r['gamma'] / r['ref'], 5)} | {r['method']} | {r['form']} | {_g(r['fastest'], 3)} | "
+                 f"{_g(r['bound'], 3)} | {r['cpu']:.3f} |")
     n_ok = sum(r["ok"] and r["gamma"] <= 1.01 * r["ref"] for r in rows)
+    n_reg = sum(r["method"] == "riccati_central" and r["form"] == "central_regularized" for r in rows)
     L.append(f"\n{n_ok}/{len(rows)} verified within 1.01 × reference; "
-             f"{sum(r['method'] == 'riccati_central' for r in rows)} answered by the central route.")
+             f"{sum(r['method'] == 'riccati_central' for r in rows)} answered by the central route "
+             f"({n_reg} of them through the regularized plant).")
     return "\n".join(L) + "\n"
 
 
