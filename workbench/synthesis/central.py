@@ -95,7 +95,7 @@ def central_levels(first: float) -> tuple:
 
 
 def central_result(P, nmeas, ncon, pl_s: PartitionedPlant, chain: SynthesisChain, bracket, *, pole_bound,
-                   first_backoff, t0, times=None, bisection="the Riccati bisection's"):
+                   first_backoff, t0, times=None):
     r"""The first accepted central controller, ``(HinfResult or None, tries)``.
 
     Parameters
@@ -119,9 +119,6 @@ def central_result(P, nmeas, ncon, pl_s: PartitionedPlant, chain: SynthesisChain
         ``time.perf_counter()`` at the start of the synthesis.
     times : dict, optional
         Wall times of earlier steps (preconditioning, bisection) for ``stage_times_s``.
-    bisection : str
-        Whose bisection ``bracket`` is, as the reason names it (the regularized plant's:
-        :mod:`workbench.synthesis.central_regularized`).
 
     Returns
     -------
@@ -168,7 +165,7 @@ def central_result(P, nmeas, ncon, pl_s: PartitionedPlant, chain: SynthesisChain
                  "stage_times_s": {**(times or {}), "central_controller": ts}, "iterations": {}, "cvxpy_status": "n/a",
                  "stage1_status": "riccati", "riccati_start": float(bracket.upper), "rho_XY_over_gamma2": rho,
                  "trusted_pole_bound": bound}
-        reason = (f"DGKF central controller at gamma_b = {g:.6g} ({b:g} x {bisection} feasible end "
+        reason = (f"DGKF central controller at gamma_b = {g:.6g} ({b:g} x the Riccati bisection's feasible end "
                   f"{bracket.upper:.6g}, certified infeasible at {bracket.lower:.6g}; rho(XY)/gamma_b^2 = {rho:.3g}); "
                   f"realization '{pinfo['realization']}', omega0={pinfo['omega0']:.4g}")
         res = build_result(P, K, nmeas, ncon, gamma_lmi=g, gamma_solver_min=float(bracket.upper), backoff=b,

@@ -165,15 +165,17 @@ def regularized_central_result(P, nmeas, ncon, pl_s: PartitionedPlant, chain: Sy
         if prev is not None and br.upper >= prev[2].upper * (1.0 - CONVERGED_RTOL):
             for e, p_e, b_e, r_e in (prev, cur):
                 res, tries = central_result(P, nmeas, ncon, p_e, chain, b_e, pole_bound=pole_bound,
-                                            first_backoff=first_backoff, t0=t0, times=times,
-                                            bisection=f"the eps = {e:g} regularized plant's bisection")
+                                            first_backoff=first_backoff, t0=t0, times=times)
                 r_e["central_levels"] = tries
                 if res is not None:
                     stats = dataclasses.replace(res.solver_stats, formulation="central_regularized",
                                                 regularization_eps=float(e), regularized_scan=tuple(scan))
                     how = ("the missing rank of D12 / D21" if r_e["regularization"] == "rank"
                            else "dgkf.regularize: the missing rank alone left an imaginary-axis zero")
-                    reason = (f"{res.reason}; regularized by eps = {e:g} ({how}); gamma(eps) settled: "
+                    # the bisection central_result names is the regularized plant's
+                    head = res.reason.replace("the Riccati bisection's", f"the eps = {e:g} regularized plant's "
+                                              "Riccati bisection's", 1)
+                    reason = (f"{head}; regularized by eps = {e:g} ({how}); gamma(eps) settled: "
                               f"{prev[2].upper:.6g} at eps = {prev[0]:g}, {br.upper:.6g} at eps = {eps:g} "
                               "(those bisections bound the regularized optimum, which is above the original one)")
                     return dataclasses.replace(res, solver_stats=stats, reason=reason), scan
