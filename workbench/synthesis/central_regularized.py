@@ -47,9 +47,9 @@ import dataclasses
 
 import numpy as np
 
+from workbench.errors import OPTIMAL
 from workbench.synthesis import dgkf
 from workbench.synthesis.bracket import riccati_start_level
-from workbench.errors import OPTIMAL
 from workbench.synthesis.central import central_result, rejected_status
 from workbench.synthesis.chain import Attempt, SynthesisChain
 from workbench.synthesis.partition import PartitionedPlant
@@ -58,7 +58,7 @@ __all__ = ["REGULARIZED_EPS", "CONVERGED_RTOL", "RANK_RTOL", "rank_deficient", "
            "regularized_central_result", "regularized_central_attempt"]
 
 #: ε tried in turn, a decade apart (the preconditioned plant's u and y have unit scale, so ε is
-#: a noise / control weight relative to them). Four decades: each costs one bisection (~5 ms
+#: a noise / control weight relative to them). Four decades: each costs one bisection (~10 ms
 #: CPU on a 5-state plant); below 1e-4 the controller's fastest pole is ~1e4 times that at 1
 #: and mostly beyond the trusted bound.
 REGULARIZED_EPS = (1e-1, 1e-2, 1e-3, 1e-4)
