@@ -136,7 +136,7 @@ class HinfOptions:
         ``regularize``) gets, on the first realization, the central controller of its
         ε-regularized plant once γ(ε) settles, under the same gates
         (:mod:`workbench.synthesis.central_regularized`, formulation ``"central_regularized"``;
-        COMPleib AC11 in ~0.07 s CPU instead of ~0.3 s). The LMIs answer where neither applies
+        COMPleib AC11 in ~0.05 s CPU instead of the LMIs' ~0.2-0.3 s). The LMIs answer where neither applies
         or no level is accepted (the refused levels are in ``solver_stats.attempts``);
         ``central=False`` always solves them. Why the default: MATLAB ``hinfsyn``'s answer (its
         Riccati method) at the cost of two AREs instead of an interior-point solve (the paper's
@@ -525,7 +525,9 @@ def _central(setup: _Setup, opts: HinfOptions) -> tuple:
     refusal costs an interior-point solve (a D,G-scaled 34-state plant: the sectioned
     realization's controller recomputed 1.8 % above its level, the scaled one's verified).
     Its bisections are returned in ``brackets`` (the LMI route that follows a refusal reuses
-    them); an accepted result gets the certified bracket.
+    them); an accepted result gets the certified bracket. A singular first realization gets the
+    regularized plant's central controller instead (whose bisections are no certificate for P,
+    so they are kept out of ``brackets``).
     """
     first = _realizations(opts)[0]
     order = [first] + ([] if opts.realizations is not None else
