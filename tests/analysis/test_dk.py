@@ -319,10 +319,12 @@ def test_options_object_and_keywords_are_the_same_knobs(paper_plant):
 
 def test_k_step_options_keep_the_lmis_on_d_scaled_plants():
     """The default K step asks hinfsyn_lmi for the LMI route on the D-scaled (D11 != 0) plants
-    (loop_shift=False) unless the caller chose; another synthesizer's options are its own."""
+    (loop_shift=False) and leaves the evaluation gate to the unscaled loop (evaluation_gate=False)
+    unless the caller chose; another synthesizer's options are its own."""
     from workbench.analysis.dk import k_step_options
     from workbench.synthesis.strategy import hinfsyn_lmi, hinfsyn_riccati
 
-    assert k_step_options(hinfsyn_lmi, None) == {"loop_shift": False}
-    assert k_step_options(hinfsyn_lmi, {"loop_shift": True, "backoff": 1.02}) == {"loop_shift": True, "backoff": 1.02}
+    assert k_step_options(hinfsyn_lmi, None) == {"loop_shift": False, "evaluation_gate": False}
+    assert k_step_options(hinfsyn_lmi, {"loop_shift": True, "backoff": 1.02, "evaluation_gate": True}) == {
+        "loop_shift": True, "backoff": 1.02, "evaluation_gate": True}
     assert k_step_options(hinfsyn_riccati, {"x": 1}) == {"x": 1}

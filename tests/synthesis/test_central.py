@@ -16,12 +16,14 @@ Tolerances used below, and why:
 import json
 from types import SimpleNamespace
 
+import control
 import numpy as np
 import pytest
 
 from workbench.lti.norms import hinf_norm, is_stable, lft_lower
 from workbench.problems.compleib import COMPLEIB_DIR, load_problem
 from workbench.synthesis import central
+from workbench.synthesis.chain import SynthesisChain
 from workbench.synthesis.central import TRUSTED_POLE_RATIO, central_levels, trusted_pole_bound
 from workbench.synthesis.strategy import CONDITIONING_GAMMA_RTOL, HinfOptions, hinfsyn_lmi, select_verified
 
@@ -129,3 +131,57 @@ def test_ac11_controller_kept_where_the_verification_can_be_trusted():
     g, fastest = _independent(P, res.K, ny, nu)
     assert fastest <= trusted_pole_bound(P.A)
     assert g <= 1.01 * REFERENCE["AC11"]["reference_gamma_upper"]
+
+
+def _distorted(K, spread):
+    """K in coordinates scaled by 10^(-spread..spread) (not powers of two): the same transfer
+    matrix up to rounding, a realization whose loop the Hessenberg evaluation reads badly."""
+    K = control.ss(K)
+    t = 10.0 ** np.linspace(-spread, spread, K.nstates) * (1 + 0.1 * np.arange(K.nstates))
+    return control.ss(K.A * t[None, :] / t[:, None], K.B / t[:, None], K.C * t[None, :], K.D)
+
+
+def _response(K, w):
+    A, B, C, D = (np.asarray(M, dtype=complex) for M in (K.A, K.B, K.C, K.D))
+    return C @ np.linalg.solve(1j * w * np.eye(A.shape[0]) - A, B) + D
+
+
+def test_loop_balanced_controller_keeps_the_transfer_matrix_and_repairs_the_evaluation():
+    P, ny, nu = _compleib("HE5")
+    K = hinfsyn_lmi(P, ny, nu, central=True).K
+    Kd = _distorted(K, 8)
+    CLd = lft_lower(P, Kd, ny, nu)
+    before = central.evaluation_agreement(P, CLd, np.linalg.eigvals(CLd.A))[0]
+    assert before > central.AGREEMENT_RTOL          # the premise: this realization fails the gate
+    Kb = central.loop_balanced_controller(P, Kd, ny, nu)
+    CLb = lft_lower(P, Kb, ny, nu)
+    after = central.evaluation_agreement(P, CLb, np.linalg.eigvals(CLb.A))[0]
+    # a well-scaled 16-state loop evaluates to ~1e-11 in double precision; 1e-8 leaves room
+    assert after <= 1e-8
+    # the controller's response is the undistorted one's to the rounding of the distortion itself
+    rows = np.argmax(np.abs(Kd.C), axis=0)
+    d = Kb.C[rows, np.arange(Kd.nstates)] / Kd.C[rows, np.arange(Kd.nstates)]
+    assert np.array_equal(d, np.exp2(np.round(np.log2(d))))         # exact powers of two
+    assert np.array_equal(Kb.A, Kd.A * d[None, :] / d[:, None]) and np.array_equal(Kb.D, Kd.D)
+    for w in (0.0, 0.1, 1.0, 10.0, 100.0):
+        G0, Gb = _response(K, w), _response(Kb, w)
+        assert np.linalg.norm(Gb - G0) <= 1e-6 * max(np.linalg.norm(G0), 1e-300)
+
+
+def test_gate_refusal_is_answered_by_the_loop_balanced_realization(monkeypatch):
+    # Every central controller comes out of the chain in distorted coordinates: the gate refuses
+    # each as built, and the route accepts the same controller at the first level once its
+    # states are loop-balanced; the result is verified here independently of the route.
+    P, ny, nu = _compleib("HE5")
+    plain = SynthesisChain.controller
+    monkeypatch.setattr(SynthesisChain, "controller",
+                        lambda self, *parts: _distorted(plain(self, *parts), 8))
+    res = hinfsyn_lmi(P, ny, nu, central=True)
+    assert res.ok and res.method == "riccati_central", res.reason
+    first = res.solver_stats.attempts[0].central_levels[0]
+    assert first["accepted"] and first["loop_balanced"]
+    assert first["evaluation_agreement"] > central.AGREEMENT_RTOL
+    assert first["evaluation_agreement_loop_balanced"] <= central.AGREEMENT_RTOL
+    g, fastest = _independent(P, res.K, ny, nu)
+    assert g <= res.gamma_lmi * (1 + 1e-3)
+    assert fastest <= trusted_pole_bound(P.A)

@@ -23,7 +23,7 @@ from workbench.lti.freq import frequency_response
 from workbench.lti.norms import hinf_norm, is_stable, lft_lower
 from workbench.problem import problem
 from workbench.problems.compleib import COMPLEIB_DIR, load_problem
-from workbench.synthesis import dgkf, loop_shift
+from workbench.synthesis import central, dgkf, loop_shift
 from workbench.synthesis.central import AGREEMENT_RTOL
 from workbench.synthesis.loop_shift import central_controller_d11, d11_removed, parrott_feedthrough, state_scaling
 from workbench.synthesis.partition import partition_plant
@@ -176,22 +176,24 @@ def test_skogestad_p325_loop_shift_controller_evaluates_as_the_exact_loop():
     assert mu.peak_upper <= r.gamma * (1 + 1e-3)
 
 
-def test_unscaled_p325_controller_is_refused_by_the_evaluation_gate(monkeypatch):
-    """Without the state scaling the p. 325 loop-shifted controllers verify, but their loops'
-    Hessenberg evaluation at ω = 0 differs from the refined solve by more than AGREEMENT_RTOL
-    (at 1.001 × the bisection's end by more than 1: the 14.2 against 1.18): every level of the
-    first realization is refused for that reason. Whatever answers then passed the gate, and
-    its robust-performance μ peak is at most its H∞ norm (μ ≤ σ̄ ≤ ‖N‖∞; 1e-3 for the D-scale
-    optimizer)."""
+def test_unscaled_p325_controller_is_refused_by_the_evaluation_gate_until_loop_balanced(monkeypatch):
+    """Without the state scaling the p. 325 loop-shifted controller verifies, but its loop's
+    Hessenberg evaluation at ω = 0 differs from the refined solve by more than 1 (the 14.2
+    against 1.18): the gate refuses it as built. The same controller loop-balanced (a diagonal
+    similarity of powers of two) agrees within AGREEMENT_RTOL and is accepted at the first level,
+    and its robust-performance μ peak is at most its H∞ norm (μ ≤ σ̄ ≤ ‖N‖∞; 1e-3 for the
+    D-scale optimizer)."""
     monkeypatch.setattr(loop_shift, "state_scaling", lambda A, B, C: (A, B, C, np.ones(A.shape[0])))
     pr, P = _p325()
     r = hinfsyn_lmi(P, pr.nmeas, pr.ncon)
-    assert r.ok
+    assert r.ok and r.method == "riccati_central", r.reason
     first = r.solver_stats.attempts[0]
-    assert first.formulation == "central" and first.realization == "balanced" and not first.verified
-    levels = first.central_levels
-    assert levels and levels[0]["evaluation_agreement"] > 1.0
-    assert all(t["verified"] and t["evaluation_agreement"] > AGREEMENT_RTOL and "Hessenberg" in t["why"]
-               for t in levels)
+    assert first.formulation == "central" and first.realization == "balanced" and first.verified
+    level = first.central_levels[0]
+    assert level["evaluation_agreement"] > 1.0
+    assert level["accepted"] and level["loop_balanced"]
+    assert level["evaluation_agreement_loop_balanced"] <= AGREEMENT_RTOL
+    CL = lft_lower(P, r.K, pr.nmeas, pr.ncon)
+    assert central.evaluation_agreement(P, CL, np.linalg.eigvals(CL.A))[0] <= AGREEMENT_RTOL
     mu = mu_bounds(lft_lower(pr.P, r.K, pr.nmeas, pr.ncon), list(pr.robust_performance_blocks))
     assert mu.peak_upper <= r.gamma * (1 + 1e-3)

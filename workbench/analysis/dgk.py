@@ -41,7 +41,7 @@ import numpy as np
 from scipy.optimize import minimize
 
 from workbench.analysis.blocks import Block, BlockStructure, as_block_structure
-from workbench.analysis.dk import (DKResult, dk_iteration, k_step, k_step_options, riccati_fallback, scale_plant,
+from workbench.analysis.dk import (DKResult, analysed_controller, dk_iteration, k_step, k_step_options, riccati_fallback, scale_plant,
                                   warm_k_options)
 from workbench.analysis.dscale import d_step
 from workbench.analysis.mu import MuResult, mu_bounds
@@ -324,6 +324,8 @@ class DGKIteration:
     closed_loop_stable : bool
     shifts : tuple of RealShift
     time_s, cpu_s : float
+    evaluation_agreement : float
+        Of the unscaled loop (:func:`workbench.analysis.dk.analysed_controller`; ``nan`` if no K).
     K : control.StateSpace or None
     """
 
@@ -343,6 +345,7 @@ class DGKIteration:
     shifts: tuple = field(default=(), repr=False)
     time_s: float = 0.0
     cpu_s: float = 0.0
+    evaluation_agreement: float = np.nan
     K: object = field(default=None, repr=False, compare=False)
 
 
@@ -592,7 +595,9 @@ def dgk_iteration(P, nmeas: int, ncon: int, blocks, options: DGKOptions | None =
             syn, label = k_step(Ps, nmeas, ncon, synthesize, synth_options, fallback, gamma_bound,
                                 warm_options=warm_k)
             K = getattr(syn, "K", None)
-            N = lft_lower(P, K, nmeas, ncon) if K is not None else None
+            N, agree = None, np.nan
+            if K is not None:
+                K, N, agree = analysed_controller(P, K, nmeas, ncon)
             stable = bool(N is not None and is_stable(N))
             if stable:
                 res = mu_bounds(N, bs, omega, adaptive=False)
@@ -601,12 +606,12 @@ def dgk_iteration(P, nmeas: int, ncon: int, blocks, options: DGKOptions | None =
             else:
                 res, mu_pk, mu_lo, mu_cov = None, np.inf, np.nan, np.nan
             label = label + (" (warm D step)" if wf is not None else " (cold D step)")
-            attempt = (mu_pk, fits, Ps, gamma_bound, syn, label, K, N, stable, res, mu_lo, mu_cov)
+            attempt = (mu_pk, fits, Ps, gamma_bound, syn, label, K, N, stable, res, mu_lo, mu_cov, agree)
             if tried is None or mu_pk < tried[0]:
                 tried = attempt
             if stable and mu_pk < best[0] * (1 - improve_rtol):
                 break
-        mu_pk, fits, Ps, gamma_bound, syn, label, K, N, stable, res, mu_lo, mu_cov = tried
+        mu_pk, fits, Ps, gamma_bound, syn, label, K, N, stable, res, mu_lo, mu_cov, agree = tried
         accepted = stable and mu_pk < best[0] * (1 - improve_rtol)
         iters.append(DGKIteration(
             index=k, mu_peak=mu_pk, mu_peak_lower=mu_lo, mu_peak_cover=mu_cov,
@@ -615,7 +620,7 @@ def dgk_iteration(P, nmeas: int, ncon: int, blocks, options: DGKOptions | None =
             controller_order=int(control.ss(K).nstates) if K is not None else -1,
             scaled_plant_order=int(Ps.nstates), k_step=label, synthesis_status=str(getattr(syn, "status", FAILED)),
             closed_loop_stable=stable, shifts=tuple(shifts), time_s=time.perf_counter() - ts,
-            cpu_s=time.process_time() - cs, K=K))
+            cpu_s=time.process_time() - cs, evaluation_agreement=agree, K=K))
         if callback is not None:
             callback(iters[-1])
         if not accepted:

@@ -41,6 +41,7 @@ from workbench.errors import (CONVERGED, FAILED, MAX_ITER, SYNTHESIS_FAILED, SYN
 from workbench.lti.freq import default_grid
 from workbench.lti.norms import hinf_norm, is_stable, lft_lower
 from workbench.synthesis import hinfsyn_lmi, hinfsyn_riccati
+from workbench.synthesis.central import AGREEMENT_RTOL, evaluation_agreement, loop_balanced_controller
 
 __all__ = ["DKIteration", "DKOptions", "DKResult", "dk_iteration", "k_step", "k_step_options", "scale_plant",
            "riccati_fallback", "warm_k_options"]
@@ -105,6 +106,10 @@ class DKIteration:
     mu_peak_cover : float
         Peak μ upper bound of the same loop over the complex cover of the structure (each
         real scalar taken as complex; equal to ``mu_peak`` without real blocks).
+    evaluation_agreement : float
+        :func:`workbench.synthesis.central.evaluation_agreement` of the unscaled loop in the
+        controller's coordinates (:func:`analysed_controller`; ``nan`` if no stable K): how far
+        the Hessenberg evaluation the μ bounds use is from the refined solve, relative.
     """
 
     index: int
@@ -126,6 +131,7 @@ class DKIteration:
     cpu_s: float = 0.0
     dstep_cpu_s: float = 0.0
     mu_peak_cover: float = np.nan
+    evaluation_agreement: float = np.nan
     K: object = field(default=None, repr=False, compare=False)
     fits: tuple = field(default=(), repr=False, compare=False)
 
@@ -279,6 +285,43 @@ def k_step(Ps, nmeas, ncon, synthesize, synth_options, fallback, gamma_bound, wa
     return syn, label
 
 
+def analysed_controller(P, K, nmeas: int, ncon: int):
+    """A K step's controller in coordinates in which its unscaled loop can be analysed.
+
+    Parameters
+    ----------
+    P : control.StateSpace
+        The unscaled generalized plant (the one μ is computed on).
+    K : control.StateSpace
+    nmeas, ncon : int
+
+    Returns
+    -------
+    (control.StateSpace, control.StateSpace, float)
+        The controller, ``F_l(P, K)`` and the loop's evaluation agreement
+        (:func:`workbench.synthesis.central.evaluation_agreement`). ``K`` as given where the
+        agreement is within :data:`workbench.synthesis.central.AGREEMENT_RTOL`, else its
+        loop-balanced realization (:func:`workbench.synthesis.central.loop_balanced_controller`)
+        where that agrees better.
+
+    Notes
+    -----
+    The synthesis' own gate judges the loop with the plant it was given; a K step's plant is
+    D-scaled and never evaluated again, so its gate is off (:func:`k_step_options`) and the
+    loop the D step and the μ bounds do evaluate is judged here. The agreement is recorded
+    (``DKIteration.evaluation_agreement``), not enforced: the iteration's μ are grid values,
+    and the result's bound is certified by :func:`workbench.analysis.mu_interval.certify_intervals`.
+    """
+    N = lft_lower(P, K, nmeas, ncon)
+    agree = evaluation_agreement(P, N, np.linalg.eigvals(N.A))[0]
+    if agree <= AGREEMENT_RTOL:
+        return K, N, float(agree)
+    Kb = loop_balanced_controller(P, K, nmeas, ncon)
+    Nb = lft_lower(P, Kb, nmeas, ncon)
+    agree_b = evaluation_agreement(P, Nb, np.linalg.eigvals(Nb.A))[0]
+    return (Kb, Nb, float(agree_b)) if agree_b < agree else (K, N, float(agree))
+
+
 def k_step_options(synthesize, synth_options) -> dict:
     """The options of every K step: ``synth_options``, with ``loop_shift=False`` for the default
     :func:`workbench.synthesis.hinfsyn_lmi` unless given.
@@ -288,11 +331,18 @@ def k_step_options(synthesize, synth_options) -> dict:
     Its K steps are ~10x cheaper, but the iteration progresses more slowly: on Skogestad &
     Postlethwaite's p. 325 eight such K steps end at μ 1.0236 (6.7 s CPU), where eight LMI K steps
     (stage 2 minimizing γ below its level) reach 1.0096 (56 s CPU; the book: 1.02). The K steps keep the LMIs;
-    ``synth_options={"loop_shift": True}`` asks for the central ones.
+    ``synth_options={"loop_shift": True}`` asks for the central ones. ``evaluation_gate=False``
+    unless given: the central route's evaluation gate judges the D-scaled plant's loop, which
+    no later step evaluates (Barros et al.'s spring-mass example: central controllers whose
+    scaled loop disagreed by 6e-3 were refused, the LMIs then failed, and D-K spent 4 CPU
+    minutes in the fallback to stop at 1.1123 instead of 1.102); :func:`analysed_controller`
+    judges the unscaled loop instead.
     """
     out = dict(synth_options or {})
     if synthesize is hinfsyn_lmi:
         out.setdefault("loop_shift", False)
+        # the scaled plant's loop is not the one analysed: analysed_controller judges that one
+        out.setdefault("evaluation_gate", False)
     return out
 
 
@@ -482,7 +532,10 @@ def dk_iteration(P, nmeas: int, ncon: int, blocks, options: DKOptions | None = N
                       scaled_plant_order=int(Ps.nstates), k_step=label, K=K, fits=tuple(fits),
                       synthesis_status=str(getattr(syn, "status", FAILED)))
         usable = K is not None and (getattr(syn, "ok", False) or accept_unverified)
-        N = lft_lower(P, K, nmeas, ncon) if usable else None
+        N, agree = None, np.nan
+        if usable:
+            K, N, agree = analysed_controller(P, K, nmeas, ncon)
+            common["K"] = K
         stable = bool(N is not None and is_stable(N))
         if not stable:
             iters.append(DKIteration(k, float(getattr(syn, "gamma", np.nan)), np.inf if usable else np.nan,
@@ -502,7 +555,8 @@ def dk_iteration(P, nmeas: int, ncon: int, blocks, options: DKOptions | None = N
         mu_pk, mu_lo = float(judged.peak_upper), float(judged.peak_lower)
         iters.append(DKIteration(k, float(syn.gamma), mu_pk, mu_lo, int(control.ss(K).nstates),
                                  closed_loop_stable=True, verified=True, time_s=time.perf_counter() - ts,
-                                 cpu_s=time.process_time() - cs, mu_peak_cover=float(res.peak_upper), **common))
+                                 cpu_s=time.process_time() - cs, mu_peak_cover=float(res.peak_upper),
+                                 evaluation_agreement=agree, **common))
         if callback is not None:
             callback(iters[-1])
         warm_k = warm_k_options(syn, synthesize, synth_options) if warm_k_step else None

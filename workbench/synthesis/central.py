@@ -37,17 +37,19 @@ from __future__ import annotations
 
 import time
 
+import control
 import numpy as np
+import scipy.linalg
 
 from workbench.errors import OPTIMAL, SOLVER_ERROR, VERIFICATION_FAILED
 from workbench.synthesis import dgkf, loop_shift
 from workbench.synthesis.chain import SynthesisChain
 from workbench.synthesis.partition import PartitionedPlant
-from workbench.lti.norms import response_agreement, ss_data
+from workbench.lti.norms import lft_lower, response_agreement, ss_data
 from workbench.synthesis.result import VERIFY_RESPONSE_RTOL, build_result
 
 __all__ = ["TRUSTED_POLE_RATIO", "CENTRAL_LEVELS", "AGREEMENT_RTOL", "trusted_pole_bound", "central_levels",
-           "central_result", "evaluation_agreement", "rejected_status"]
+           "central_result", "evaluation_agreement", "loop_balanced_controller", "rejected_status"]
 
 #: The fastest closed-loop pole a returned central controller may have, as a multiple of the
 #: plant's fastest pole: 1e4 spends four of double precision's sixteen digits on stiffness,
@@ -89,13 +91,55 @@ def evaluation_agreement(P, CL, poles) -> tuple:
     return response_agreement(CL, grid, atol=1e-9 * scale)
 
 
+def loop_balanced_controller(P, K, nmeas: int, ncon: int):
+    r"""``K`` in the coordinates that balance its closed loop with ``P``: the same transfer
+    matrix, a realization the Hessenberg evaluation of the loop can be trusted on.
+
+    Parameters
+    ----------
+    P : control.StateSpace
+        The plant the controller was synthesized for.
+    K : control.StateSpace
+    nmeas, ncon : int
+
+    Returns
+    -------
+    control.StateSpace
+        ``(d^{-1} A_k d, d^{-1} B_k, C_k d, D_k)``, ``d`` the controller states' part of the
+        diagonal similarity of powers of two (LAPACK ``gebal``, no permutation) that balances
+        ``[A B; C 0]`` of ``F_l(P, K)`` (states ``[x_P; x_K]``; padded square with zeros).
+
+    Notes
+    -----
+    A similarity by powers of two is exact in floating point, so only the rounding of later
+    evaluations changes. Balancing the plant's states too would evaluate better still, but the
+    analysis layers close the loop on ``P`` as given, so only the controller's coordinates are
+    the synthesis' to choose. A D-scaled plant of complex-cover D-K (Barros et al.'s spring-mass
+    example, third K step) had central controllers whose loop's Hessenberg evaluation differed
+    from the refined solve by 6e-3 at 1e-4 rad/s; in these coordinates by 3e-5.
+    """
+    K = control.ss(K)
+    if K.nstates == 0:
+        return K
+    CL = lft_lower(P, K, nmeas, ncon)
+    A, B, C, _ = ss_data(CL)
+    n, nk = A.shape[0], K.nstates
+    q = max(B.shape[1], C.shape[0])     # gebal needs a square matrix: [A B; C 0] padded with zeros
+    M = np.zeros((n + q, n + q))
+    M[:n, :n], M[:n, n:n + B.shape[1]], M[n:n + C.shape[0], :n] = A, B, C
+    _, (scale, _) = scipy.linalg.matrix_balance(M, permute=False, separate=True)
+    d = np.asarray(scale[n - nk:n], float)
+    Ak, Bk, Ck, Dk = ss_data(K)
+    return control.ss(Ak * d[None, :] / d[:, None], Bk / d[:, None], Ck * d[None, :], Dk)
+
+
 def central_levels(first: float) -> tuple:
     """The back-off factors tried: ``first``, then those of :data:`CENTRAL_LEVELS` above it."""
     return (float(first),) + tuple(b for b in CENTRAL_LEVELS if b > first)
 
 
 def central_result(P, nmeas, ncon, pl_s: PartitionedPlant, chain: SynthesisChain, bracket, *, pole_bound,
-                   first_backoff, t0, times=None):
+                   first_backoff, t0, times=None, gate: bool = True):
     r"""The first accepted central controller, ``(HinfResult or None, tries)``.
 
     Parameters
@@ -119,6 +163,9 @@ def central_result(P, nmeas, ncon, pl_s: PartitionedPlant, chain: SynthesisChain
         ``time.perf_counter()`` at the start of the synthesis.
     times : dict, optional
         Wall times of earlier steps (preconditioning, bisection) for ``stage_times_s``.
+    gate : bool
+        Apply the evaluation gate (default); ``False`` leaves it to a caller that judges the
+        controller on another loop (``HinfOptions.evaluation_gate``).
 
     Returns
     -------
@@ -181,9 +228,24 @@ def central_result(P, nmeas, ncon, pl_s: PartitionedPlant, chain: SynthesisChain
             tries.append(dict(entry, accepted=False,
                               why=f"fastest closed-loop pole {fastest:.3g} rad/s above the trusted {bound:.3g}"))
             continue
+        if not gate:
+            tries.append(dict(entry, accepted=True, why="", evaluation_gate=False))
+            return res, tries
         agree, w_agree = evaluation_agreement(P, res.closed_loop, res.closed_loop_poles)
         entry["evaluation_agreement"] = agree
         if not agree <= AGREEMENT_RTOL:
+            # the gate judges the realization: the same controller in loop-balanced coordinates
+            # is tried before the level is given up
+            res_b = build_result(P, loop_balanced_controller(P, K, nmeas, ncon), nmeas, ncon, gamma_lmi=g,
+                                 gamma_solver_min=float(bracket.upper), backoff=b, status=OPTIMAL,
+                                 reason=reason + "; controller states loop-balanced", method="riccati_central",
+                                 t0=t0, solver_stats=stats, preconditioning=dict(pinfo))
+            if res_b.ok and res_b.closed_loop_fastest_pole <= bound:
+                agree_b, w_b = evaluation_agreement(P, res_b.closed_loop, res_b.closed_loop_poles)
+                entry["evaluation_agreement_loop_balanced"] = agree_b
+                if agree_b <= AGREEMENT_RTOL:
+                    tries.append(dict(entry, accepted=True, why="", loop_balanced=True))
+                    return res_b, tries
             tries.append(dict(entry, accepted=False,
                               why=(f"the closed loop's Hessenberg evaluation differs from the refined one by "
                                    f"{agree:.2g} (relative) at {w_agree:.3g} rad/s, above {AGREEMENT_RTOL:g}: "

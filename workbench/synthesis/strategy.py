@@ -149,6 +149,14 @@ class HinfOptions:
         the central route's gates. ``False``: such plants go to the LMIs. (Unscaled, the
         controller of Skogestad & Postlethwaite's p. 325 verified but its loop evaluated to
         14.2 at ω = 0 in the Hessenberg form against the true 1.18, and μ read 4.88 there.)
+    evaluation_gate : bool
+        Default True: a central controller is accepted only where its closed loop with the
+        plant given evaluates in the Hessenberg form as the refined solve does
+        (:func:`workbench.synthesis.central.evaluation_agreement`), tried in its own
+        coordinates, then loop-balanced (:func:`workbench.synthesis.central.loop_balanced_controller`).
+        ``False`` is for a caller that analyses the controller on another plant and judges that
+        loop itself: the K steps of D-K iteration, whose D-scaled plant no later layer evaluates
+        (:func:`workbench.analysis.dk.analysed_controller` judges the unscaled loop).
 
     Raises
     ------
@@ -173,6 +181,7 @@ class HinfOptions:
     central: bool = True
     central_backoff: float = 1.001
     loop_shift: bool = True
+    evaluation_gate: bool = True
 
     def __post_init__(self):
         def bad(name, want):
@@ -210,7 +219,8 @@ class HinfOptions:
             object.__setattr__(self, "realizations", reals)
         if not isinstance(self.solver_options, dict):
             bad("solver_options", "a dict")
-        for name in ("precondition", "verbose", "regularize", "escalate", "bracket", "riccati_start", "central"):
+        for name in ("precondition", "verbose", "regularize", "escalate", "bracket", "riccati_start", "central",
+                     "evaluation_gate"):
             object.__setattr__(self, name, bool(getattr(self, name)))
         object.__setattr__(self, "solver_options", dict(self.solver_options))
 
@@ -542,7 +552,7 @@ def _central(setup: _Setup, opts: HinfOptions) -> tuple:
             continue
         res, tries = central_result(setup.P, setup.nmeas, setup.ncon, pl_s, SynthesisChain(setup.d22, pre), br,
                                     pole_bound=trusted_pole_bound(setup.pl.A), first_backoff=opts.central_backoff,
-                                    t0=setup.t0, times=times)
+                                    t0=setup.t0, times=times, gate=opts.evaluation_gate)
         attempts += (Attempt(**entry, status=OPTIMAL if res is not None else rejected_status(tries),
                              verified=res is not None,
                              error=None if res is not None else "no level accepted: " + "; ".join(
