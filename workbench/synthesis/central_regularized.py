@@ -118,7 +118,7 @@ def _bisection(pl_s, eps):
 
 
 def regularized_central_result(P, nmeas, ncon, pl_s: PartitionedPlant, chain: SynthesisChain, *, pole_bound,
-                               first_backoff, t0, times=None):
+                               first_backoff, t0, times=None, gate=True):
     r"""The central controller of the ε-regularized plant, ``(HinfResult or None, scan)``.
 
     Parameters
@@ -132,7 +132,7 @@ def regularized_central_result(P, nmeas, ncon, pl_s: PartitionedPlant, chain: Sy
     chain : workbench.synthesis.chain.SynthesisChain
         The steps that made ``pl_s`` from P (the regularization adds only exogenous channels,
         so the same steps give the controller for P).
-    pole_bound, first_backoff, t0, times
+    pole_bound, first_backoff, t0, times, gate
         As for :func:`workbench.synthesis.central.central_result`.
 
     Returns
@@ -165,7 +165,7 @@ def regularized_central_result(P, nmeas, ncon, pl_s: PartitionedPlant, chain: Sy
         if prev is not None and br.upper >= prev[2].upper * (1.0 - CONVERGED_RTOL):
             for e, p_e, b_e, r_e in (prev, cur):
                 res, tries = central_result(P, nmeas, ncon, p_e, chain, b_e, pole_bound=pole_bound,
-                                            first_backoff=first_backoff, t0=t0, times=times)
+                                            first_backoff=first_backoff, t0=t0, times=times, gate=gate)
                 r_e["central_levels"] = tries
                 if res is not None:
                     stats = dataclasses.replace(res.solver_stats, formulation="central_regularized",

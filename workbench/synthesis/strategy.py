@@ -3,8 +3,7 @@ r"""H-infinity synthesis: the strategy of the LMI route, and the dispatch betwee
 :func:`hinfsyn_lmi` first tries the verified DGKF central controller (of the plant, or of its
 ε-regularized plant if singular: :mod:`~workbench.synthesis.central`,
 :mod:`~workbench.synthesis.central_regularized`); where none is accepted, realizations of the
-preconditioned plant (:mod:`~workbench.synthesis.precondition`) and, on each, the LMI
-formulations in turn - the
+preconditioned plant (:mod:`~workbench.synthesis.precondition`) and, on each, the LMI formulations in turn - the
 reduced LMIs of singular problems (:mod:`~workbench.synthesis.lmi_reduced`), the projected LMIs
 (:mod:`~workbench.synthesis.lmi_projected`), the SGC LMIs (:mod:`~workbench.synthesis.lmi_sgc`)
 - until a controller verifies (:mod:`~workbench.synthesis.result`); it then loosens the
@@ -102,10 +101,9 @@ class HinfOptions:
         stage 1 hit the compactness bound; "reduced"; "projected"; "sgc";
         "regularized": only the eps-regularized Riccati route, which needs D11 = 0.
     regularize : bool
-        Default True: a singular plant (D12 or D21 rank deficient) first gets the central route
-        on its ε-regularized plant (``central``); and with D11 = 0, when its best verified LMI
-        controller is more than the back-off above the lowest gamma_opt found or none verifies,
-        the ε scan of :mod:`workbench.synthesis.regularized` too, the best verified result kept.
+        Default True: a singular plant (D12 / D21 rank deficient) first gets the central route on its
+        ε-regularized plant (``central``); with D11 = 0 and its best verified LMI controller more than the
+        back-off above the lowest gamma_opt (or none), the ε scan of :mod:`~workbench.synthesis.regularized` too.
     escalate : bool
         Default True: while the best verified controller's stage 1 was
         limited by the compactness bound, re-solve in its coordinates with the
@@ -153,6 +151,14 @@ class HinfOptions:
         the central route's gates. ``False``: such plants go to the LMIs. (Unscaled, the
         controller of Skogestad & Postlethwaite's p. 325 verified but its loop evaluated to
         14.2 at ω = 0 in the Hessenberg form against the true 1.18, and μ read 4.88 there.)
+    evaluation_gate : bool
+        Default True: a central controller is accepted only where its closed loop with the
+        plant given evaluates in the Hessenberg form as the refined solve does
+        (:func:`workbench.synthesis.central.evaluation_agreement`), tried in its own
+        coordinates, then loop-balanced (:func:`workbench.synthesis.central.loop_balanced_controller`).
+        ``False`` is for a caller that analyses the controller on another plant and judges that
+        loop itself: the K steps of D-K iteration, whose D-scaled plant no later layer evaluates
+        (:func:`workbench.analysis.dk.analysed_controller` judges the unscaled loop).
 
     Raises
     ------
@@ -177,6 +183,7 @@ class HinfOptions:
     central: bool = True
     central_backoff: float = 1.001
     loop_shift: bool = True
+    evaluation_gate: bool = True
 
     def __post_init__(self):
         def bad(name, want):
@@ -214,7 +221,8 @@ class HinfOptions:
             object.__setattr__(self, "realizations", reals)
         if not isinstance(self.solver_options, dict):
             bad("solver_options", "a dict")
-        for name in ("precondition", "verbose", "regularize", "escalate", "bracket", "riccati_start", "central"):
+        for name in ("precondition", "verbose", "regularize", "escalate", "bracket", "riccati_start", "central",
+                     "evaluation_gate"):
             object.__setattr__(self, name, bool(getattr(self, name)))
         object.__setattr__(self, "solver_options", dict(self.solver_options))
 
@@ -526,8 +534,7 @@ def _central(setup: _Setup, opts: HinfOptions) -> tuple:
     realization's controller recomputed 1.8 % above its level, the scaled one's verified).
     Its bisections are returned in ``brackets`` (the LMI route that follows a refusal reuses
     them); an accepted result gets the certified bracket. A singular first realization gets the
-    regularized plant's central controller instead (whose bisections are no certificate for P,
-    so they are kept out of ``brackets``).
+    regularized plant's central controller (its bisections, no certificate for P, kept out).
     """
     first = _realizations(opts)[0]
     order = [first] + ([] if opts.realizations is not None else
@@ -543,16 +550,16 @@ def _central(setup: _Setup, opts: HinfOptions) -> tuple:
         times["riccati_bracket"] = time.perf_counter() - tb
         chain, where = SynthesisChain(setup.d22, pre), pre.info["realization"]
         kw = dict(pole_bound=trusted_pole_bound(setup.pl.A), first_backoff=opts.central_backoff, t0=setup.t0,
-                  times=times)
+                  times=times, gate=opts.evaluation_gate)
         if br is not None:
             res, rec = central_attempt(setup.P, setup.nmeas, setup.ncon, pl_s, chain, br, where, **kw)
         elif real == first[0] and opts.regularize and singular(pl_s):
             # a singular plant: the central controller of its eps-regularized plant
             res, rec = regularized_central_attempt(setup.P, setup.nmeas, setup.ncon, pl_s, chain, where, **kw)
         else:
-            res, rec = None, Attempt(realization=where, formulation="central", gamma_normalization=1.0,
-                                     status=SOLVER_ERROR, verified=False, error="the Riccati assumptions fail "
-                                     "in this realization, or the bisection gave no bracket")
+            res, rec = None, Attempt(realization=where, formulation="central", status=SOLVER_ERROR, verified=False,
+                                     gamma_normalization=1.0, error="the Riccati assumptions fail in this "
+                                     "realization, or the bisection gave no bracket")
         attempts += (rec,)
         if res is not None:
             res = _with_attempts(res, attempts)
