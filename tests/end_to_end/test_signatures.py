@@ -27,6 +27,8 @@ ALLOWED = {
     "synthesis/lmi_sgc.py:stage2": "one fixed-level SDP: plant, levels, stage-1 solution, solver",
     "synthesis/lmi_projected.py:stage2": "one fixed-level SDP: plant, levels, stage-1 solution, solver",
     "synthesis/discrete.py:hinfsyn_discrete": "the direct discrete route's plant, rate and options",
+    "synthesis/central.py:central_result": "the plant, its preconditioned form, chain and bisection, then keyword-only "
+                                           "gates and timing (called by central_attempt and the regularized route)",
     "analysis/dscale.py:fit_dscale": "the fit's data, weights, order and its search limits",
     "sim/supervisor.py:guard_step": "one step of the supervisor's guard: its state and inputs",
     "linsim/montecarlo.py:entries": "the worker task's draws and the loop it runs them on",
