@@ -59,10 +59,11 @@ from workbench.lti.norms import lft_lower  # noqa: E402
 from workbench.problem import problem  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-#: (label, design, stiffness parameter, D,G-K steps). Barros: eight steps (each ~30 s CPU: the K steps
-#: are the loop-shifted/DGKF central controllers of the D,G-scaled plant, ~0.5 s, since the D fits are
-#: kept within their data's range; before that the third step's LMI ran for more than ten CPU minutes).
-CASES = [("Barros (MATLAB mixed-μ example)", "barros_mixed_mu.toml", "k1", 8),
+#: (label, design, stiffness parameter, D,G-K steps). Barros: up to twenty steps (~27 s CPU each: the K
+#: steps are the central controllers of the D,G-scaled 34-state plant). From the complex-cover
+#: controller at 1.1026 the steps gain 0.3-1.4 % each and cross 1 at the thirteenth; the fourth
+#: session's start (1.1041, another K-step route) gave steps of 0.6-1.6 % and 0.969 after eight.
+CASES = [("Barros (MATLAB mixed-μ example)", "barros_mixed_mu.toml", "k1", 20),
          ("two-mass spring", "two_mass_spring.toml", "k", 4)]
 #: MATLAB's published verdicts for the Barros problem (the example's text)
 PUBLISHED = {"complex": "μ > 1 (fails), worst-case gain 2.2", "mixed": "μ < 1 (passes), worst-case gain 0.88"}

@@ -145,9 +145,9 @@ def _design_case(fname, dgk_steps=4):
 
 @pytest.fixture(scope="module")
 def barros():
-    # eight D,G-K steps, as benchmarks/bench_dgk.py (each ~30 s CPU; the K steps are the central
-    # controllers of the D,G-scaled 34-state plant)
-    return _design_case("barros_mixed_mu.toml", dgk_steps=8)
+    # up to twenty D,G-K steps, as benchmarks/bench_dgk.py (each ~27 s CPU; the K steps are the
+    # central controllers of the D,G-scaled 34-state plant; mixed μ crosses 1 at the thirteenth)
+    return _design_case("barros_mixed_mu.toml", dgk_steps=20)
 
 
 @pytest.fixture(scope="module")
