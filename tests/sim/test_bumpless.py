@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from workbench.sim.bumpless import conditioning, latent_tracking
+from workbench.sim.bumpless import conditioning, handback_feedback, latent_tracking
 from workbench.sim.linear import zoh
 from workbench.sim.ops import NUMPY
 
@@ -54,3 +54,21 @@ def test_latent_tracking_two_input_plant():
 
 def test_conditioning_decay():
     assert conditioning(2.0, 10.0, 0.01) == pytest.approx(2.0 * math.exp(-0.1))
+
+
+def test_handback_feedback_moves_only_the_integrator():
+    """The hand-back feedback ``F`` on the paper's plant (Eq. 3, ZOH at 0.5 ms): ``Ad + Bd F`` has
+    ``Ad``'s eigenvalues with the free integrator's (exactly 1) replaced by ``e^{-lambda h}``. The
+    reference is the specification itself, checked on the eigenvalues of the closed matrix
+    (tolerance 1e-9: place_poles' pole accuracy on a 3x3 problem of condition ~1e3)."""
+    h, lam = 5e-4, 10.0
+    a1, a2, b = 464.0, 119360.0, 4775.0
+    A = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, -a2, -a1]])
+    Bc = np.array([[0.0], [0.0], [b]])
+    Ad, Bd = zoh(A, Bc, h)
+    F = handback_feedback(Ad, Bd, lam, h)
+    assert F.shape == (1, 3)
+    ev_open = np.linalg.eigvals(Ad)
+    want = sorted([math.exp(-lam * h)] + [complex(v) for v in ev_open if abs(v - 1.0) > 1e-6], key=lambda z: (z.real, z.imag))
+    got = sorted(np.linalg.eigvals(Ad + Bd @ F), key=lambda z: (z.real, z.imag))
+    assert np.allclose(got, want, atol=1e-9)

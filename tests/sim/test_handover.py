@@ -7,6 +7,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from workbench.cli.simulate import load_controller
 from workbench.design.model import load, loads, read_text
 from workbench.design.scenarios import DisturbanceSpec, EnvironmentSpec, JumpSpec
 from workbench.errors import DesignError
@@ -265,3 +266,61 @@ def test_rst_max_step_holds_a_fast_estimate_move():
     sn = supervisor_step(s, np.array([[0.1 * e1]]), 0.0, 0.0, p, NUMPY, hold=np.array([[1.0]]))
     assert sn["sigma"][0, 0] == 0.0 and sn["run"][0, 0] > e2
     assert jump_detected(s, sn, 0.0, p, NUMPY)[0, 0] == 1.0          # -> covariance reset
+
+
+def _steps(L, design, n, f_hz=5.0, amp=1.0, t_p=0.05):
+    """``n`` steps of ``L`` on the nominal plant with its exact estimates, a sine of the base
+    acceleration, no noise, window ends every ``t_p``: per step (sigma, u, xK, x_r)."""
+    th = np.array([design.plant.theta])
+    s = L.initial_state(th)
+    R, S, T, ok = rst_solve(th, design)
+    P = L.params(th, rst_blocks(R, S, T, H), ok)
+    x = {k: np.zeros((1, 1)) for k in ("n1", "n2", "bear", "bear_acc")}
+    x["ok1"] = x["ok2"] = x["tick"] = np.ones((1, 1))
+    m = int(round(t_p / H))
+    out = []
+    for k in range(n):
+        x["zdd"] = np.array([[amp * np.sin(2 * np.pi * f_hz * k * H)]])
+        x["win_end"] = np.array([[1.0 if (k + 1) % m == 0 else 0.0]])
+        sig = float(s["sigma"][0, 0])
+        s, o = loop_step(L, s, x, P, NUMPY)
+        out.append((sig, float(o["u"][0, 0]), s["xK"][:, 0].copy(), float(o["x_r"][0, 0])))
+    return out
+
+
+def test_observer_handback_holds_the_state_hinf_would_have_had():
+    # the paper's H-inf controller (the golden one): the stand-in's states see only the accelerometer
+    Kp = load_controller("tests/end_to_end/golden/controller.json")
+    """[bumpless] handback = "observer": on the nominal plant (the model of the difference is then
+    exact) the latent H-inf controller's state equals, at every step and whatever the switches,
+    that of H-inf alone on the same scenario: the loop is linear without saturation, so the plant's
+    state is H-inf alone's plus the response to the control's difference, which the model removes
+    from the LVDT signal the controller sees. The MRAC must be on for a part of the run and its
+    control differ from H-inf's (otherwise the identity is empty). Tolerance 1e-8 of the state's
+    largest entry: round-off of ~4000 steps of two recursions in different operation orders."""
+    Do = replace(D, bumpless=replace(D.bumpless, handback="observer"))
+    n = 4000
+    hyb = _steps(Loop(Do, Kp, H, mode="hybrid"), Do, n)
+    ref = _steps(Loop(Do, Kp, H, mode="hinf"), Do, n)
+    on = np.array([h[0] for h in hyb]) > 0.5
+    assert 0.1 * n < on.sum() < n     # switched to MRAC, on for a part of the run
+    du = np.abs(np.array([h[1] for h in hyb]) - np.array([r[1] for r in ref]))
+    assert du[on].max() > 1e-2        # MRAC's control is not H-inf's (V)
+    xk_h, xk_r = np.array([h[2] for h in hyb]), np.array([r[2] for r in ref])
+    assert np.max(np.abs(xk_h - xk_r)) <= 1e-8 * np.max(np.abs(xk_r))
+    # with the paper's latent loop the controller's state is not H-inf alone's (the test can fail)
+    lat = _steps(Loop(D, Kp, H, mode="hybrid"), D, n)
+    assert np.max(np.abs(np.array([h[2] for h in lat]) - xk_r)) > 1e-3 * np.max(np.abs(xk_r))
+
+
+def test_handback_key_default_and_errors():
+    """The paper's designs keep the latent loop (no difference model in the loop's state); a wrong
+    value names its key; a [plant.model] design is refused with a reason."""
+    assert D.bumpless.handback == "latent"
+    assert "xd" not in Loop(D, K, H, mode="hybrid").sizes
+    Do = replace(D, bumpless=replace(D.bumpless, handback="observer"))
+    assert "xd" in Loop(Do, K, H, mode="hybrid").sizes
+    assert "xd" not in Loop(Do, K, H, mode="hinf").sizes     # H-inf alone is never changed
+    text = read_text("designs/zhang2005.toml").replace("lambda = 10.0", "lambda = 10.0\nhandback = \"exact\"", 1)
+    with pytest.raises(DesignError, match="bumpless.handback"):
+        loads(text)

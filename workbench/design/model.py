@@ -226,6 +226,11 @@ class BumplessSpec:
     # +-0.3 m after MRAC -> H-inf hand-overs at |x_r| ~ 1 mm)
     conditioning_to_hinf: str = "exponential"
     conditioning_to_mrac: str = "double_pole"
+    # the MRAC -> H-inf hand-back (not in the paper): "latent" is Sec. 7's latent loop on the
+    # LVDT input with the conditioning above; "observer" runs the latent H-inf controller on the
+    # LVDT signal less a nominal-plant model of the applied control's difference from its own
+    # (workbench/sim/bumpless.py handback_feedback), the difference removed at lambda afterwards
+    handback: str = "latent"
 
 
 @dataclass(frozen=True)
@@ -526,9 +531,10 @@ def _uncertainty(raw, path):
 
 def _bumpless(raw, path):
     t = table(raw, path, required=("F_L", "T_L", "Q_L", "lambda"),
-              optional=("conditioning_to_hinf", "conditioning_to_mrac"))
+              optional=("conditioning_to_hinf", "conditioning_to_mrac", "handback"))
     forms = ("exponential", "double_pole")
     return BumplessSpec(
+        handback=string(t.get("handback", "latent"), join(path, "handback"), ("latent", "observer")),
         conditioning_to_hinf=string(t.get("conditioning_to_hinf", "exponential"),
                                     join(path, "conditioning_to_hinf"), forms),
         conditioning_to_mrac=string(t.get("conditioning_to_mrac", "double_pole"),

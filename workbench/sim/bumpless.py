@@ -43,6 +43,20 @@ conditioning_to_hinf`` / ``conditioning_to_mrac``, "exponential" or
 "double_pole"): MRAC -> H-infinity defaults to the paper's exponential (then
 ``|r1| <= |r1(t0)|``), H-infinity -> MRAC to the double pole (the C_L1 kick above).
 Both directions are handled (two sets of loops, Sec. 7.2 "doubled").
+
+Observer hand-back (``[bumpless] handback = "observer"``, not in the paper). The latent loop
+above keeps ``u_K`` on the applied control by a fictitious LVDT signal ``r_K``; at the hand-back
+that signal is still in the controller's input and its conditioned decay is what the H-infinity
+controller answers. The observer form instead keeps, while MRAC is active, a model ``delta`` (the
+nominal plant, ZOH) of the part of the plant's state that is due to the control having been
+MRAC's and not the H-infinity controller's:
+``delta[k+1] = A delta + B (u_p - u_K)``, and feeds the controller the LVDT signal less that part,
+``y1 - C delta``. The latent controller then runs on the measurements it would have seen had it been
+in the loop (exactly so on the nominal plant): its state at the hand-back is the state it would
+have had. This is the nominal loop "plant model + K" driven by the applied control, stable for
+any MRAC stretch because K stabilizes the nominal plant. After the hand-back the remaining
+difference is steered away, ``u_K = K(y1 - C delta, y2) + F delta``, ``delta[k+1] = (A + B F) delta``
+(:func:`handback_feedback`), with nothing else conditioned.
 """
 
 from __future__ import annotations
@@ -50,8 +64,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy.signal import place_poles
 
-__all__ = ["latent_tracking", "conditioning", "triplet_gains"]
+__all__ = ["latent_tracking", "conditioning", "triplet_gains", "handback_feedback"]
 
 
 def triplet_gains(bumpless_spec):
@@ -93,3 +108,34 @@ def latent_tracking(u_target, u_free, G, p, ops):
 def conditioning(r_prev, lam, h):
     """Reference conditioning ``r1(t0) e^{-lambda (t - t0)}``, advanced one step."""
     return r_prev * math.exp(-lam * h)
+
+
+
+def handback_feedback(Ad, Bd, lam, h):
+    """The feedback ``F`` on the difference model ``delta`` of the observer hand-back.
+
+    Parameters
+    ----------
+    Ad, Bd : the nominal plant's ZOH matrices (``n x n``, ``n x 1``; :func:`~workbench.sim.plant.plant_discrete`).
+    lam : rad/s, the rate at which the difference decays after the hand-back (``[bumpless] lambda``).
+    h : s, the step.
+
+    Returns
+    -------
+    F : ``(1, n)`` array.
+
+    Notes
+    -----
+    ``Ad + Bd F`` has the eigenvalues of ``Ad`` with the one nearest 1 (the free integrator of
+    Eq. 3) moved to ``e^{-lambda h}``: the MRAC's position offset is removed at the paper's
+    conditioning rate, and the plant's own modes are left as they are (no control effort spent on
+    them).
+    """
+    Ad, Bd = np.asarray(Ad, float), np.asarray(Bd, float)
+    ev = np.linalg.eigvals(Ad)
+    k = int(np.argmin(np.abs(ev - 1.0)))
+    want = ev.copy()
+    want[k] = math.exp(-lam * h)
+    if np.min(np.abs(np.delete(ev, k) - want[k])) < 1e-9:     # place_poles needs distinct poles
+        want[k] *= 1.0 - 1e-6
+    return -place_poles(Ad, Bd, want).gain_matrix

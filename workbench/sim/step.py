@@ -57,7 +57,7 @@ import numpy as np
 
 from workbench.errors import ScenarioError
 from workbench.lti.realize import TFSpec, realize
-from workbench.sim.bumpless import conditioning, latent_tracking, triplet_gains
+from workbench.sim.bumpless import conditioning, handback_feedback, latent_tracking, triplet_gains
 from workbench.sim.hinf_ctrl import builtin_controller, prepare_controller
 from workbench.sim.linear import discretize, lti_output, lti_update
 from workbench.sim.mrac import (box_inside, disturbance_filter, disturbance_regression, lse_step, project_box,
@@ -227,6 +227,16 @@ class Loop:
                       "e_max": 1, "sigma": 1, "rK": 1, "rM": 1, "rKp": 1, "rMp": 1, "y1h": 1, "y2h": 1}
         if self.Fw is not None:
             self.sizes["xlw"] = self.pclass.n
+        # [bumpless] handback = "observer" (sim/bumpless.py): the nominal plant's ZOH and the feedback
+        # on the difference model delta; None: the paper's latent loop on the LVDT input
+        self.hb = None
+        if design.bumpless.handback == "observer" and mode == "hybrid" and self.bumpless:
+            if self.model_plant:
+                raise ScenarioError("bumpless.handback = \"observer\" needs a [plant] of the template form "
+                                    "(its position is state 0 of the difference model); a [plant.model] has none")
+            Ag, Bg = (np.ascontiguousarray(x[0]) for x in plant_discrete(pl.theta, h, None, self.pclass))
+            self.hb = (Ag, Bg, handback_feedback(Ag, Bg, self.lam, h))
+            self.sizes["xd"] = self.pclass.n
         if self.perf:
             self.sizes.update({"pm_x": 1, "pm_z": 1, "pm_q": 1, "pm_t": 1, "pm_lock": 1})
         if self.guard:
@@ -353,6 +363,10 @@ def loop_step(L: Loop, s: dict, x: dict, P: dict, ops=NUMPY):
     # -- H-infinity controller: inputs (y1 + r_K, y2) ------------------------
     K = L.K
     ys = [y1, y2][:K.D.shape[1]]                         # the measured signals the controller takes
+    if L.hb is not None:
+        # observer hand-back: the LVDT signal less the nominal model's part of the position that is
+        # due to the applied control differing from the controller's own (sim/bumpless.py)
+        ys = [y1 - _row(s["xd"], 0)] + ys[1:]
     yK0 = ops.vcat(ys)
     Kfree = ops.mv(K.C @ K.A, s["xK"]) + ops.mv(K.C @ K.B + K.D, yK0)
     gK = float((K.C @ K.B[:, :1] + K.D[:, :1])[0, 0])
@@ -367,10 +381,16 @@ def loop_step(L: Loop, s: dict, x: dict, P: dict, ops=NUMPY):
     # continuation extrapolates r_K's rate and ran away to +-0.3 m at |x_r| ~ 1 mm hand-overs
     condK = (2.0 * decay * s["rK"] - decay * decay * s["rKp"]) if L.cond_to_hinf == "double_pole" else decay * s["rK"]
     condM = (2.0 * decay * s["rM"] - decay * decay * s["rMp"]) if L.cond_to_mrac == "double_pole" else decay * s["rM"]
-    rK = ops.where(sigma, bl * rK_track, bl * condK)
-    yK = ops.vcat([y1 + rK] + ys[1:])
     tick = x["tick"]
-    u_K = ops.where(tick, ops.mv(K.C, s["xK"]) + ops.mv(K.D, yK), s["uKh"])
+    if L.hb is None:
+        rK = ops.where(sigma, bl * rK_track, bl * condK)
+        yK = ops.vcat([y1 + rK] + ys[1:])
+        u_K = ops.where(tick, ops.mv(K.C, s["xK"]) + ops.mv(K.D, yK), s["uKh"])
+    else:
+        # observer hand-back: no fictitious signal (r_K = 0); the difference steered by F delta
+        rK = 0.0 * sigma
+        yK = yK0
+        u_K = ops.where(tick, ops.mv(K.C, s["xK"]) + ops.mv(K.D, yK) + ops.mv(L.hb[2], s["xd"]), s["uKh"])
     # -- switch (sigma: 0 H-inf active, 1 MRAC active) -----------------------
     u_A = ops.where(sigma, u_M, u_K)
     u_L = ops.where(sigma, u_K, u_M)
@@ -463,6 +483,13 @@ def loop_step(L: Loop, s: dict, x: dict, P: dict, ops=NUMPY):
         pm = dict(pm, pm_lock=lock)
         sup = dict(sup, sigma=sig_g)
     # -- state update ----------------------------------------------------------
+    hb = {}
+    if L.hb is not None:
+        # delta[k+1] = (A + B F) delta + B (u_p - u_K) while MRAC is active: u_K already holds F delta,
+        # so under MRAC this is A delta + B (u_p - K(...)), the nominal plant driven by the difference
+        Ag, Bg, Fg = L.hb
+        d = s["xd"]
+        hb["xd"] = ops.mv(Ag + Bg @ Fg, d) + ops.where(sigma, ops.mv(Bg, u_p - u_K), 0.0 * d)
     sn = {
         "xp": (plant_step(xp, u_p, P["Ad"], P["Bd"], ops) + ops.mv(P["Ew"], x["zdd"])) if L.model_plant
               else plant_step(xp, u_p, P["Ad"], P["Bd"], ops), "up": u_p,
@@ -473,7 +500,7 @@ def loop_step(L: Loop, s: dict, x: dict, P: dict, ops=NUMPY):
         "th": th, "P": Pc,
         "xC1": ops.mv(P["P1"], s["xC1"]) + ops.mv(P["G1"], r_in),
         "xC2": ops.mv(P["P2"], s["xC2"]) + ops.mv(P["G2"], y_f),
-        "rK": rK, "rM": rM, "rKp": s["rK"], "rMp": s["rM"], "y1h": y1, "y2h": y2, **sup, **pm, **gs,
+        "rK": rK, "rM": rM, "rKp": s["rK"], "rMp": s["rM"], "y1h": y1, "y2h": y2, **sup, **pm, **gs, **hb,
     }
     ths = L.theta_s
     a1_hat, a2_hat, b_hat = L.pclass.physical([_row(s["th"], i) * ths[i] for i in range(len(ths))])
