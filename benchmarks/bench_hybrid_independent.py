@@ -36,6 +36,10 @@ Loops (designs/zhang2005.toml's controller K in every one):
                 benchmarks/cases/zhang2005_tuned_gm_zeros.toml: the tuned design with its G_m zeros at
                 -1.2, -130 rad/s (chosen by benchmarks/bench_gm_zeros.py; the tuned design's are -1.6, -100),
                 the same poles; a candidate, paired against "tuned"
+  tuned observer / tuned G_m zeros observer
+                benchmarks/cases/zhang2005_tuned_observer.toml, benchmarks/cases/zhang2005_tuned_gm_zeros_observer.toml:
+                the two with [bumpless] handback = "observer" (the MRAC -> H-inf hand-back of
+                workbench/sim/bumpless.py); candidates, paired against "tuned"
 
 Columns: geometric mean of rms_ratio / rms_ratio(H-inf alone) with a paired-bootstrap 95 %
 interval (2000 resamples of the scenarios), below / above 8 Hz (dominant frequency: the
@@ -203,7 +207,9 @@ def main():
              "paper options before": (load("benchmarks/cases/zhang2005_recommended_before_guard_both.toml"), "hybrid"),
              "tuned options before": (load("benchmarks/cases/zhang2005_tuned_before_guard_both.toml"), "hybrid"),
              "tuned G_m zeros": (load("benchmarks/cases/zhang2005_tuned_gm_zeros.toml"), "hybrid"),
-             "paper": (rec, "hybrid"), "tuned": (tuned, "hybrid")}
+             "paper": (rec, "hybrid"), "tuned": (tuned, "hybrid"),
+             "tuned observer": (load("benchmarks/cases/zhang2005_tuned_observer.toml"), "hybrid"),
+             "tuned G_m zeros observer": (load("benchmarks/cases/zhang2005_tuned_gm_zeros_observer.toml"), "hybrid")}
     res = {}
     for name, (d, mode) in loops.items():
         t0 = time.process_time()
@@ -250,7 +256,8 @@ def main():
                  f"{sum(len(s.jumps) > 0 for s in scs)} with jumps.\n")
     lines.append("Paired: after against before, same scenarios:\n")
     for a, b in (("tuned", "tuned before"), ("paper", "paper before"), ("tuned", "tuned options before"),
-                 ("paper", "paper options before"), ("tuned G_m zeros", "tuned")):
+                 ("paper", "paper options before"), ("tuned G_m zeros", "tuned"), ("tuned observer", "tuned"),
+                 ("tuned G_m zeros observer", "tuned"), ("tuned G_m zeros observer", "tuned G_m zeros")):
         g, lo, hi = boot(np.log(ratios[a] / ratios[b]), brng)
         lines.append(f"* {a} / {b}: geometric mean {g:.3f} [{lo:.3f}, {hi:.3f}]")
     lines.append(f"\nWhere H-inf alone amplifies (absolute RMS ratio > 1.2; {int(amp_h.sum())} scenarios): "
@@ -279,12 +286,18 @@ def main():
         lines.append(f"| {name} | {cells[0]} | {cells[1]} |")
     worst = np.argsort(-ratios["tuned"])[:8]
     lines.append("\nThe worst scenarios of tuned against H-inf alone:\n")
-    lines.append("| scenario | f Hz | jumps | truth | tuned before | tuned options before | tuned | tuned G_m zeros |")
-    lines.append("| --- | --- | --- | --- | --- | --- | --- | --- |")
+    lines.append("| scenario | f Hz | jumps | truth | tuned before | tuned options before | tuned | tuned G_m zeros | "
+                 "tuned observer | tuned G_m zeros observer |")
+    lines.append("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     for i in worst:
         lines.append(f"| {scs[i].name} | {fdom[i]:.3g} | {len(scs[i].jumps)} | "
                      f"{scs[i].truth.components[0].kind if scs[i].truth else '-'} | {ratios['tuned before'][i]:.3f} | "
-                     f"{ratios['tuned options before'][i]:.3f} | {ratios['tuned'][i]:.3f} | {ratios['tuned G_m zeros'][i]:.3f} |")
+                     f"{ratios['tuned options before'][i]:.3f} | {ratios['tuned'][i]:.3f} | {ratios['tuned G_m zeros'][i]:.3f} | "
+                     f"{ratios['tuned observer'][i]:.3f} | {ratios['tuned G_m zeros observer'][i]:.3f} |")
+    for name in ("tuned G_m zeros", "tuned G_m zeros observer", "tuned observer"):
+        w = np.argsort(-ratios[name])[:3]
+        lines.append(f"* worst of {name}: " + ", ".join(f"{scs[i].name} {ratios[name][i]:.3f} (tuned {ratios['tuned'][i]:.3f})"
+                                                          for i in w))
     lines += delay_reproducer(K, loops, env, nominal)
     up = subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
     lines.append(f"\nCPU {time.process_time() - t_cpu:.0f} s, wall {time.perf_counter() - t_wall:.0f} s; load average "

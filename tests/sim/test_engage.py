@@ -7,9 +7,10 @@ import numpy as np
 import pytest
 
 from workbench.artefacts import statespace_from_dict
-from workbench.design.model import load
+from workbench.design.model import load, loads, read_text
 from workbench.design.scenarios import DisturbanceSpec, parse_scenario
 from workbench.design.tuning import tuning_spec
+from workbench.errors import DesignError
 from workbench.sim import Scenario, simulate_batch
 from workbench.sim.engage import UNSTABLE_M2, EngagePredictor
 from workbench.sim.montecarlo import run_specs
@@ -234,3 +235,52 @@ def test_a_draw_alone_runs_as_in_its_batch(setup):
     alone = run_specs(d, [specs[5]], K, backend="compiled")[0]
     assert alone["switch_times_s"] == batch[5]["switch_times_s"]
     assert alone["isolation"] == batch[5]["isolation"]      # a run does not depend on its batch: exact
+
+
+def _x_rst(d, theta, R, S, T, ref, w):
+    """The RST loop's x_r / z'' at ``w`` rad/s built here with python-control from the paper's
+    blocks (Fig. 6: x_r = G_p u, u = (T r - S G_f x_r) / R, r = G_ref z''), not from the workbench."""
+    a1, a2, b = theta
+    s = 1j * w
+    Gp = b / (s * (s * s + a1 * s + a2))
+    Gf = complex(control.tf(float(d.G_f.gain), np.poly([complex(p) for p in d.G_f.poles]).real)(s))
+    Gr = complex(control.zpk(list(ref.zeros), list(ref.poles), float(ref.gain))(s))
+    Rv, Sv, Tv = (np.polyval(np.asarray(p, float), s) for p in (R, S, T))
+    return Gp * Tv / Rv * Gr / (1.0 + Gp * Sv / Rv * Gf)
+
+
+def test_engage_stroke_predicts_the_rst_s_x_r_of_a_sine(setup):
+    """engage_stroke: the predicted mean square of x_r, var(z'') sum |X_RST|^2 S, for a sine of
+    amplitude A on a bin (5 Hz, 0.25 Hz bins) is (A^2 / 2) |X_RST(j w)|^2 to within the Hann
+    window's spread over the neighbouring bins (2 %: |X_RST| changes < 1 % per 0.25 Hz there); a
+    threshold below the prediction refuses the engagement like an unstable RST (inf, UNSTABLE_M2),
+    one above it passes as without the test."""
+    d, K, _ = setup
+    th = np.array([[464.0, 119360.0, 4775.0]])
+    R, S, T, _ = rst_solve(th, d)
+    t = np.arange(0.0, 4.0, H)
+    A, f = 2.0, 5.0
+    y2 = [A * np.sin(2 * np.pi * f * t)]
+    ref = reference_tf(d, "eq2")
+    want_rms = A / np.sqrt(2) * abs(_x_rst(d, th[0], R[0], S[0], T[0], ref, 2 * np.pi * f))
+    E0 = EngagePredictor(d, K, H, ref, 0.0, 0.9)           # the estimate alone (no segment)
+    ok0, worst0, m20 = E0.passes(th, R, S, T, y2)
+    assert np.isfinite(worst0[0])
+    lo = EngagePredictor(d, K, H, ref, 0.0, 0.9, stroke=0.98 * want_rms)
+    hi = EngagePredictor(d, K, H, ref, 0.0, 0.9, stroke=1.02 * want_rms)
+    ok, worst, m2 = lo.passes(th, R, S, T, y2)
+    assert not ok[0] and np.isinf(worst[0]) and m2[0] == UNSTABLE_M2
+    ok, worst, m2 = hi.passes(th, R, S, T, y2)
+    assert ok[0] == ok0[0] and worst[0] == worst0[0] and m2[0] == m20[0]
+    # the engine's batched refresh refuses and passes the same rows
+    for E, refused in ((lo, True), (hi, False)):
+        w = np.full(1, np.inf)
+        pay, m2f, _ = E.refresh(t.size, np.zeros(1), th, (R, S, T), np.array(y2), np.full(1, -10 ** 9),
+                                np.zeros(1), np.full(1, UNSTABLE_M2), worst=w)
+        assert bool(np.isinf(w[0])) == refused and (m2f[0] == UNSTABLE_M2) == refused
+
+
+def test_engage_stroke_needs_engage_check():
+    text = read_text("designs/zhang2005.toml").replace("[supervisor]\n", "[supervisor]\nengage_stroke = 0.4\n", 1)
+    with pytest.raises(DesignError, match="supervisor.engage_stroke"):
+        loads(text)

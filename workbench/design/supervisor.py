@@ -71,6 +71,10 @@ class SupervisorSpec:
     # not in the paper, needs hinf_guard: a saturating H-inf does not refuse the guard's estimate by itself;
     # it must be settled and made on this much unsaturated data since H-inf began degrading (0: off)
     guard_data_s: float = 0.0
+    # not in the paper, needs engage_check: an engagement (gate or guard) is refused where the RST's
+    # predicted RMS of x_r on the estimate's segment, for the measured spectrum and level of z'', exceeds
+    # this fraction of the stroke limit (sim/engage.py; 0: off)
+    engage_stroke: float = 0.0
 
 
 def parse_supervisor(raw, path):
@@ -80,7 +84,7 @@ def parse_supervisor(raw, path):
                         "perf_time_s", "perf_settle_s", "robust_check", "hinf_guard", "guard_ratio",
                         "guard_settle_s", "engage_gate", "engage_margin", "engage_check", "engage_spread",
                         "guard_converged", "abort_margin", "abort_predicted", "guard_reset",
-                        "engage_converged", "relock_move", "abort_since_jump", "guard_data_s"))
+                        "engage_converged", "relock_move", "abort_since_jump", "guard_data_s", "engage_stroke"))
     e1 = number(t["e1"], join(path, "e1"), positive=True)
     e2 = number(t["e2"], join(path, "e2"), positive=True)
     if not e1 < e2:
@@ -123,6 +127,10 @@ def _guard_options(t, path):
     if data and not g["hinf_guard"]:
         raise DesignError(join(path, "guard_data_s"), "needs hinf_guard = true (it is a test of the guard's engagements)")
     g["guard_data_s"] = data
+    stroke = number(t.get("engage_stroke", 0.0), join(path, "engage_stroke"), nonneg=True, hi=1.0)
+    if stroke and not g["engage_check"]:
+        raise DesignError(join(path, "engage_stroke"), "needs engage_check = true (it is a test of its predictor)")
+    g["engage_stroke"] = stroke
     if g["abort_predicted"] and not (g["engage_check"] and abort):
         raise DesignError(join(path, "abort_predicted"),
                           "needs engage_check = true (its predictor) and abort_margin > 0 (the margin it applies)")

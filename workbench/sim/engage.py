@@ -23,6 +23,13 @@ in ``Re s < -margin``, the robust check's rule) and ``rho_RST(c) < engage_margin
 the comparison is between two predictions on the same plant, so an estimate's bias along the
 segment enters both.
 
+``[supervisor] engage_stroke``: the RST's predicted stroke. Under the RST ``x_r = X_RST z''``, so its
+predicted mean square is ``var(z'') sum |X_RST(jw)|^2 S(w)`` (``var`` of the same record); the test
+fails where that exceeds ``(engage_stroke x_max)^2`` on any plant of the segment (``x_max`` the
+stroke limit). A failed stroke test is reported like an RST unstable on the segment (worst ratio
+inf, :data:`UNSTABLE_M2`), so both the gate and the guard refuse the engagement: a reference model
+with more gain below 1 Hz tracks a low-frequency base motion with a larger x_r than H-infinity does.
+
 ``[supervisor] abort_predicted``: the same H-infinity prediction, on the plant the RST in use was
 solved at (c = 1), is refreshed for every row, under MRAC too (:meth:`EngagePredictor.hinf_ms`):
 under MRAC it is the only knowledge of what H-infinity would do now, after the plant or the
@@ -95,10 +102,12 @@ class EngagePredictor:
     simulator's :func:`~workbench.sim.hinf_ctrl.prepare_controller` form). h : simulation step (s).
     ref_tf : the skyhook reference as simulated (a TFSpec, :func:`~workbench.sim.reference.reference_tf`).
     spread, margin : ``engage_spread`` and ``engage_margin``.
+    stroke : m, ``engage_stroke`` times the stroke limit (0: no stroke test).
     """
 
-    def __init__(self, design, K, h, ref_tf, spread, margin):
+    def __init__(self, design, K, h, ref_tf, spread, margin, stroke=0.0):
         self.design, self.h, self.spread, self.margin = design, h, float(spread), float(margin)
+        self.stroke = float(stroke)         # m, the largest predicted RMS of x_r under the RST (0: no test)
         self.n = max(8, int(round(SPECTRUM_S / h)))
         self.n_min = max(8, int(round(MIN_RECORD_S / h)))
         f = np.fft.rfftfreq(self.n, h)
@@ -147,6 +156,15 @@ class EngagePredictor:
         P = P[self.keep]
         tot = P.sum()
         return P / tot if tot > 0 else None
+
+    def level(self, y2):
+        """The variance of the record :meth:`weights` reads (its last :data:`SPECTRUM_S` seconds;
+        ``0`` while it is shorter than :data:`MIN_RECORD_S`)."""
+        y2 = np.asarray(y2, float)
+        if y2.size < self.n_min:
+            return 0.0
+        seg = y2[-self.n:]
+        return float(np.mean((seg - seg.mean()) ** 2))
 
     def ratios(self, theta_plant, R, S, T, on=slice(None)):
         """The responses ``x''/z''`` of the RST loop and of the H-infinity loop on the plant
@@ -218,12 +236,15 @@ class EngagePredictor:
             stable, resp = self._segment(th[b], R[b], S[b], T[b])
             if not stable:
                 continue
-            q, qm = 0.0, 0.0
+            q, qm, qx = 0.0, 0.0, 0.0
             on = Wt > 1e-6 * Wt.max()           # the bins that carry the spectrum (a sine: a few)
-            for m_all, h_all in resp:
+            for m_all, h_all, x_all in resp:
                 rm = float(np.sum(m_all[on] * Wt[on]))
                 rh = float(np.sum(h_all[on] * Wt[on]))
                 q, qm = max(q, float(np.sqrt(rm / rh))), max(qm, rm)
+                qx = max(qx, float(np.sum(x_all[on] * Wt[on])))
+            if self.stroke > 0 and self.level(y2[b]) * qx > self.stroke ** 2:
+                continue                        # engage_stroke: refused like an unstable RST
             worst[b], m2[b] = q, qm
         return worst < self.margin, worst, m2
 
@@ -246,7 +267,8 @@ class EngagePredictor:
         if stable:
             for c in self.cs:
                 m, hh = self.ratios(c * th, R, S, T)
-                resp.append((np.abs(m) ** 2, np.abs(hh) ** 2))
+                # |X_RST|^2 = |x_r / z''|^2 from 1 + s^2 X (engage_stroke)
+                resp.append((np.abs(m) ** 2, np.abs(hh) ** 2, np.abs(m - 1.0) ** 2 / np.abs(self.s) ** 4))
         if len(self._cache) >= CACHE_ROWS:
             self._cache.clear()
         self._cache[key] = (stable, resp)
@@ -261,6 +283,7 @@ class EngagePredictor:
         k, nk = rows.size, int(np.count_nonzero(self.keep))
         L = min(int(k0), self.n)
         if k == 0 or k0 < self.n_min:
+            self._level = np.zeros(k)
             return np.zeros((k, nk)), np.zeros(k, bool)
         if isinstance(y2, np.ndarray) and y2.ndim == 2:
             Y = y2[:, k0 - L:k0] if np.array_equal(rows, np.arange(y2.shape[0])) else y2[rows, k0 - L:k0]
@@ -283,6 +306,7 @@ class EngagePredictor:
             self._buf = np.empty((k, self.n))
         Z = self._buf[:k, :L]
         np.subtract(Y, mean, out=Z)
+        self._level = np.mean(Z ** 2, axis=1)           # level()'s variance of each record (engage_stroke)
         np.multiply(Z, win, out=Z)
         P = np.abs(np.fft.rfft(Z, n=self.n, axis=1)[:, self.band]) ** 2
         tot = P.sum(axis=1)
@@ -331,6 +355,7 @@ class EngagePredictor:
         st, k = self.st, th.shape[0]
         nc = self.cs.size
         rh, rm = np.zeros((nc, k)), np.zeros((nc, k))
+        self._rx = np.zeros((nc, k))        # the RST's sum |X_RST|^2 S (engage_stroke)
         if not use.any():
             return rh, rm
         mx = W.max(axis=1, keepdims=True)
@@ -360,6 +385,7 @@ class EngagePredictor:
                 X = Gr * (Bp * Tv * gd) / (Ap * gd * Rv + Bp * gn * Sv)
                 M = 1.0 + s2j * X
                 rm[j] = np.bincount(rj, weights=(M.real ** 2 + M.imag ** 2) * wj, minlength=k)
+                self._rx[j] = np.bincount(rj, weights=(X.real ** 2 + X.imag ** 2) * wj, minlength=k)
         return rh, rm
 
     def refresh(self, k0, sigma, theta_rst, rst, y2, last, pay, m2, qh=None, worst=None):
@@ -395,6 +421,9 @@ class EngagePredictor:
             with np.errstate(divide="ignore", invalid="ignore"):
                 q = np.fmax.reduce(np.vstack([np.zeros((1, th.shape[0])), np.sqrt(rm / rh)]), axis=0)
             qm = np.fmax.reduce(np.vstack([np.zeros((1, th.shape[0])), rm]), axis=0)
+            if self.stroke > 0:             # engage_stroke: refused like an RST unstable on the segment
+                qx = np.fmax.reduce(np.vstack([np.zeros((1, th.shape[0])), self._rx]), axis=0)
+                test = test & ~(self._level * qx > self.stroke ** 2)
             wr = np.where(test, q, np.inf)[tested]
             mm = np.where(test, qm, UNSTABLE_M2)[tested]
             ok = wr < self.margin

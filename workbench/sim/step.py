@@ -190,7 +190,8 @@ class Loop:
         # [supervisor] engage_check: the RST and H-inf predicted on the estimate's segment (sim/engage.py),
         # evaluated by the engine at the RST re-solves and passed as the per-chunk pay / m2
         self.engage = (EngagePredictor(design, K, h, reference_tf(design, settings.reference_form),
-                                       sup.engage_spread, sup.engage_margin)
+                                       sup.engage_spread, sup.engage_margin,
+                                       stroke=sup.engage_stroke * settings.diverge_limit_m)
                        if self.guard and sup.engage_check else None)
         self.n_rst = max(1, int(round(settings.rst_period_s / h)))
         mr = design.mrac
