@@ -388,10 +388,12 @@ def loop_step(L: Loop, s: dict, x: dict, P: dict, ops=NUMPY):
         yK = ops.vcat([y1 + rK] + ys[1:])
         u_K = ops.where(tick, ops.mv(K.C, s["xK"]) + ops.mv(K.D, yK), s["uKh"])
     else:
-        # observer hand-back: no fictitious signal (r_K = 0); the difference steered by F delta
-        rK = 0.0 * sigma
+        # observer hand-back: no fictitious signal in K's input; the difference steered by F delta, and
+        # after the hand-back the applied control's jump (held in r_K under MRAC) conditioned at the
+        # output only, r_K(t0) e^{-lambda (t - t0)}, where it enters no controller state
+        r_out = ops.where(sigma, 0.0 * sigma, decay * s["rK"])
         yK = yK0
-        u_K = ops.where(tick, ops.mv(K.C, s["xK"]) + ops.mv(K.D, yK) + ops.mv(L.hb[2], s["xd"]), s["uKh"])
+        u_K = ops.where(tick, ops.mv(K.C, s["xK"]) + ops.mv(K.D, yK) + ops.mv(L.hb[2], s["xd"]) + r_out, s["uKh"])
     # -- switch (sigma: 0 H-inf active, 1 MRAC active) -----------------------
     u_A = ops.where(sigma, u_M, u_K)
     u_L = ops.where(sigma, u_K, u_M)
@@ -486,11 +488,12 @@ def loop_step(L: Loop, s: dict, x: dict, P: dict, ops=NUMPY):
     # -- state update ----------------------------------------------------------
     hb = {}
     if L.hb is not None:
+        rK = ops.where(sigma, u_p - u_K, r_out)     # under MRAC: the jump a hand-back now would make
         # delta[k+1] = (A + B F) delta + B (u_p - u_K) while MRAC is active: u_K already holds F delta,
         # so under MRAC this is A delta + B (u_p - K(...)), the nominal plant driven by the difference
         Ag, Bg, Fg = L.hb
         d = s["xd"]
-        hb["xd"] = ops.mv(Ag + Bg @ Fg, d) + ops.where(sigma, ops.mv(Bg, u_p - u_K), 0.0 * d)
+        hb["xd"] = ops.mv(Ag + Bg @ Fg, d) + ops.mv(Bg, ops.where(sigma, u_p - u_K, r_out))
     sn = {
         "xp": (plant_step(xp, u_p, P["Ad"], P["Bd"], ops) + ops.mv(P["Ew"], x["zdd"])) if L.model_plant
               else plant_step(xp, u_p, P["Ad"], P["Bd"], ops), "up": u_p,
