@@ -55,8 +55,12 @@ MRAC's and not the H-infinity controller's:
 in the loop (exactly so on the nominal plant): its state at the hand-back is the state it would
 have had. This is the nominal loop "plant model + K" driven by the applied control, stable for
 any MRAC stretch because K stabilizes the nominal plant. After the hand-back the remaining
-difference is steered away, ``u_K = K(y1 - C delta, y2) + F delta``, ``delta[k+1] = (A + B F) delta``
-(:func:`handback_feedback`), with nothing else conditioned.
+difference is steered away, ``u_K = K(y1 - C delta, y2) + F delta + r_K``, ``delta[k+1] = (A + B F) delta
++ B r_K`` (:func:`handback_feedback`), where ``r_K`` is the applied control's jump at the hand-back
+(``u_p - u_K`` of the last MRAC step) conditioned at the controller's OUTPUT,
+``r_K(t0) e^{-lambda (t - t0)}``: it enters no controller state, and the difference model counts it
+as applied control, so the identity with H-infinity alone's state holds throughout. Without that
+output term the controller resumed with a step of up to 1.5 V (the rate limit's 1 V per step).
 """
 
 from __future__ import annotations
