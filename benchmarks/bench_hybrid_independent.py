@@ -28,7 +28,10 @@ Loops (designs/zhang2005.toml's controller K in every one):
                 (e1, e2, t_p, G_m of a tuning in which transients did not count)
   paper         designs/zhang2005_recommended.toml as it is (the paper's thresholds with today's options:
                 the above and abort_predicted, guard_reset, relock_move)
-  tuned         designs/zhang2005_tuned.toml as it is (re-tuned with transients counted, today's options)
+  tuned         designs/zhang2005_tuned.toml as it is (re-tuned with transients counted, today's options; since
+                the observer hand-back, the G_m zeros -1.2 / -130 rad/s and engage_stroke = 0.4)
+  tuned before observer
+                benchmarks/cases/zhang2005_tuned_before_observer.toml: the tuned design as shipped before those three
   paper options before / tuned options before
                 benchmarks/cases/zhang2005_{recommended,tuned}_before_guard_both.toml: the two designs as
                 shipped before abort_since_jump and guard_data_s (paired against "paper" / "tuned")
@@ -213,7 +216,9 @@ def main():
              "paper options before": (load("benchmarks/cases/zhang2005_recommended_before_guard_both.toml"), "hybrid"),
              "tuned options before": (load("benchmarks/cases/zhang2005_tuned_before_guard_both.toml"), "hybrid"),
              "tuned G_m zeros": (load("benchmarks/cases/zhang2005_tuned_gm_zeros.toml"), "hybrid"),
-             "paper": (rec, "hybrid"), "tuned": (tuned, "hybrid"),
+             "paper": (rec, "hybrid"),
+             "tuned before observer": (load("benchmarks/cases/zhang2005_tuned_before_observer.toml"), "hybrid"),
+             "tuned": (tuned, "hybrid"),
              "tuned observer": (load("benchmarks/cases/zhang2005_tuned_observer.toml"), "hybrid"),
              "tuned G_m zeros observer": (load("benchmarks/cases/zhang2005_tuned_gm_zeros_observer.toml"), "hybrid"),
              "tuned G_m zeros stroke": (load("benchmarks/cases/zhang2005_tuned_gm_zeros_stroke.toml"), "hybrid"),
@@ -268,7 +273,7 @@ def main():
                  ("paper", "paper options before"), ("tuned G_m zeros", "tuned"), ("tuned observer", "tuned"),
                  ("tuned G_m zeros observer", "tuned"), ("tuned G_m zeros observer", "tuned G_m zeros"),
                  ("tuned G_m zeros stroke", "tuned"), ("tuned G_m zeros stroke", "tuned G_m zeros"),
-                 ("tuned G_m zeros stroke observer", "tuned")):
+                 ("tuned G_m zeros stroke observer", "tuned"), ("tuned", "tuned before observer")):
         g, lo, hi = boot(np.log(ratios[a] / ratios[b]), brng)
         lines.append(f"* {a} / {b}: geometric mean {g:.3f} [{lo:.3f}, {hi:.3f}]")
     lines.append(f"\nWhere H-inf alone amplifies (absolute RMS ratio > 1.2; {int(amp_h.sum())} scenarios): "
@@ -297,13 +302,14 @@ def main():
         lines.append(f"| {name} | {cells[0]} | {cells[1]} |")
     worst = np.argsort(-ratios["tuned"])[:8]
     lines.append("\nThe worst scenarios of tuned against H-inf alone:\n")
-    lines.append("| scenario | f Hz | jumps | truth | tuned before | tuned options before | tuned | tuned G_m zeros | "
-                 "tuned observer | tuned G_m zeros observer |")
-    lines.append("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+    lines.append("| scenario | f Hz | jumps | truth | tuned before | tuned options before | tuned before observer | tuned | "
+                 "tuned G_m zeros | tuned observer | tuned G_m zeros observer |")
+    lines.append("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     for i in worst:
         lines.append(f"| {scs[i].name} | {fdom[i]:.3g} | {len(scs[i].jumps)} | "
                      f"{scs[i].truth.components[0].kind if scs[i].truth else '-'} | {ratios['tuned before'][i]:.3f} | "
-                     f"{ratios['tuned options before'][i]:.3f} | {ratios['tuned'][i]:.3f} | {ratios['tuned G_m zeros'][i]:.3f} | "
+                     f"{ratios['tuned options before'][i]:.3f} | {ratios['tuned before observer'][i]:.3f} | "
+                     f"{ratios['tuned'][i]:.3f} | {ratios['tuned G_m zeros'][i]:.3f} | "
                      f"{ratios['tuned observer'][i]:.3f} | {ratios['tuned G_m zeros observer'][i]:.3f} |")
     for name in ("tuned G_m zeros", "tuned G_m zeros observer", "tuned observer", "tuned G_m zeros stroke",
                  "tuned G_m zeros stroke observer"):

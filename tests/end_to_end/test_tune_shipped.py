@@ -3,6 +3,7 @@ designs/zhang2005_recommended.toml loads, synthesizes and validates."""
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -22,8 +23,11 @@ RECOMMENDED = ROOT / "designs" / "zhang2005_recommended.toml"
 
 def test_tuned_design_loads_synthesizes_and_validates():
     d, rec = load(TUNED), load(RECOMMENDED)
-    # only the tuned values differ from the recommended design: the supervisor / estimator options stay on
-    assert d.plant == rec.plant and d.weights == rec.weights and d.bumpless == rec.bumpless
+    # only the tuned values differ from the recommended design: the supervisor / estimator options stay on,
+    # and the hand-back is the observer's (sim/bumpless.py), the stroke test on (sim/engage.py)
+    assert d.plant == rec.plant and d.weights == rec.weights
+    assert d.bumpless == replace(rec.bumpless, handback="observer") and rec.bumpless.handback == "latent"
+    assert d.supervisor.engage_stroke == 0.4 and rec.supervisor.engage_stroke == 0.0
     assert d.mrac.projection == rec.mrac.projection and d.mrac.rst_max_step == rec.mrac.rst_max_step
     assert (d.supervisor.immediate_fallback, d.supervisor.performance_monitor) == \
         (rec.supervisor.immediate_fallback, rec.supervisor.performance_monitor)
@@ -34,6 +38,8 @@ def test_tuned_design_loads_synthesizes_and_validates():
 
 
 GM_ZEROS = ROOT / "benchmarks" / "cases" / "zhang2005_tuned_gm_zeros.toml"
+# the tuned design before its G_m zeros moved (the paper's -1.6, -100 rad/s)
+BEFORE = ROOT / "benchmarks" / "cases" / "zhang2005_tuned_before_observer.toml"
 
 
 def _value(tf, s):
@@ -43,9 +49,11 @@ def _value(tf, s):
 def test_moving_the_tuned_g_m_zeros_changes_only_the_rst_feedforward_and_the_isolation_it_asks_for():
     """The candidate of benchmarks/bench_gm_zeros.py keeps the tuned G_m's poles and moves its zeros
     (-1.6, -100 -> -1.2, -130 rad/s). The zeros enter only T = B_m / b: at every corner and the centre of
-    the plant box R and S are those of the tuned design. What they change is the MRAC's isolation with
-    exact estimates, |1 + s^2 G_m G_ref BP| (Sec. 4): lower from 3 to 8 Hz, higher at 20 Hz."""
-    d, b = load(GM_ZEROS), load(TUNED)
+    the plant box R and S are those of the tuned design before. What they change is the MRAC's isolation
+    with exact estimates, |1 + s^2 G_m G_ref BP| (Sec. 4): lower from 3 to 8 Hz, higher at 20 Hz. The
+    shipped tuned design has the candidate's G_m."""
+    d, b = load(GM_ZEROS), load(BEFORE)
+    assert load(TUNED).mrac.G_m == d.mrac.G_m
     assert sorted(d.mrac.G_m.poles, key=lambda p: (p.real, p.imag)) == \
         sorted(b.mrac.G_m.poles, key=lambda p: (p.real, p.imag))
     # the loader's unity-DC-gain rule holds to 1e-2; the shipped gains are exact to rounding

@@ -26,6 +26,12 @@ P = dict(pm_a=0.99, h=5e-4, e1=E1, e2=E2, e_scale=1e-5, guard=True, gate=True, g
          g_margin2=0.81, g_a=1.0, g_conv=0.02, pm_settle=0.25)     # g_a = 1: the slow mean squares stay as given
 
 
+
+# the tuned design these reproducers were found on (before its G_m zeros moved to -1.2 / -130 rad/s and the
+# observer hand-back and engage_stroke were switched on): the shipped design's G_m isolates the 20 Hz delay
+# case from 6 s at 1.040, not below 1 (docs/reference_model_zeros.md), and takes other switching paths
+TUNED_BEFORE = "benchmarks/cases/zhang2005_tuned_before_observer.toml"
+
 def _r(v):
     return np.array([[float(v)]])
 
@@ -376,7 +382,7 @@ def test_abort_predicted_ends_an_mrac_that_a_small_jump_made_worse_than_hinf(K):
     jump the engagement pays, after it the loop must be back on H-inf, and from then on isolate as
     H-inf alone does (on the independent scenario this is built from, MRAC ran on and cost 1.097 x
     H-inf alone over the run)."""
-    d = load("designs/zhang2005_tuned.toml")
+    d = load(TUNED_BEFORE)
     assert d.supervisor.abort_predicted
     nom = np.array(d.plant.theta)
     tr = TruthSpec(components=(TruthComponent(kind="valve", bandwidth_hz=139.55, damping=0.7),), name="valve")
@@ -587,7 +593,7 @@ def test_abort_since_jump_keeps_an_mrac_that_beats_hinf_on_the_jumped_plant(K):
     still the pre-jump plant's (0.36 in mean square): without abort_since_jump the paying MRAC is
     aborted 1 s later and the hand-over's transient costs more than the engagement gained; with it,
     H-inf's ratio since the jump is the record and MRAC stays. Reference: H-inf alone on the same run."""
-    d = load("designs/zhang2005_tuned.toml")
+    d = load(TUNED_BEFORE)
     d = replace(d, supervisor=replace(d.supervisor, abort_since_jump=False))
     on = replace(d, supervisor=replace(d.supervisor, abort_since_jump=True))
     sc = Scenario(duration_s=9.5, step_s=5e-4, environment=d.extra.get("environment"), noise_seed=808199744,
@@ -625,7 +631,7 @@ def test_where_hinf_alone_saturates_guard_data_s_lets_the_guard_switch_and_the_h
     saturated, so without guard_data_s nothing engages; with it the estimate settled on the
     unsaturated half of each period is accepted, MRAC engages and, after the engagement, the hybrid
     isolates (ratio < 1 from 6 s) with the stroke inside the 50 mm limit."""
-    d = load("designs/zhang2005_tuned.toml")
+    d = load(TUNED_BEFORE)
     d = replace(d, supervisor=replace(d.supervisor, guard_data_s=0.0))
     on = replace(d, supervisor=replace(d.supervisor, guard_data_s=0.5))
     sc = _delay_case(d, [0.6, 0.6, 1.4], 15.0)

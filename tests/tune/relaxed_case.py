@@ -45,7 +45,8 @@ def relaxed_case(path, draw, **spec):
 def option_case(which):
     """The closed-loop cases of ``[supervisor] abort_since_jump`` (``"abort_since_jump"``) and
     ``guard_data_s`` (``"guard_data_s"``) of tests/sim/test_supervisor.py on
-    designs/zhang2005_tuned.toml, with the design's H-inf controller: the scenario, the design
+    the tuned design before the observer hand-back (benchmarks/cases/zhang2005_tuned_before_observer.toml), with
+    the design's H-inf controller: the scenario, the design
     without the option, H-inf alone's rows and the relaxed model as the polish builds it at the
     design's point ``x``.
 
@@ -53,7 +54,9 @@ def option_case(which):
     * guard_data_s: the 0.78 ms delay truth plant (Pade 3), a 20 Hz sine and a jump at 3 s to
       (0.6 a1, 0.6 a2, 1.4 b): H-inf alone grows into a saturated oscillation; 4 s.
     """
-    D = load(Path(__file__).resolve().parents[2] / "designs" / "zhang2005_tuned.toml")
+    # the tuned design these cases were found on (before its G_m zeros moved and the observer hand-back and
+    # engage_stroke were switched on; the shipped design takes other switching paths on them)
+    D = load(Path(__file__).resolve().parents[2] / "benchmarks" / "cases" / "zhang2005_tuned_before_observer.toml")
     env = D.extra.get("environment")
     if which == "abort_since_jump":
         sc = sim.Scenario(duration_s=9.5, step_s=5e-4, environment=env, noise_seed=808199744,
