@@ -53,6 +53,7 @@ EVERY_S = 0.1               # the engine refreshes a row's test at most this oft
 UNSTABLE_M2 = 1.0e6         # the predicted mean-square ratio reported for an RST unstable on the segment
 BAND_HZ = (0.2, 200.0)      # bins counted (the accelerometer's useful band; above, x'' ~ z'' for both loops)
 N_SEGMENT = 5               # plants c theta_hat on the confidence segment (c = 1 always among them)
+SPECTRUM_BLOCK = 8         # records windowed and transformed together (8 x 4 s at 2 kHz: 512 kB, cache-sized)
 CACHE_ROWS = 64             # segments kept (EngagePredictor._segment: one per estimate and RST seen, per row)
 
 
@@ -254,7 +255,7 @@ class EngagePredictor:
 
     # -- the batched evaluation (the engine's refresh) -----------------------------------------
     def spectra(self, y2, rows, k0):
-        """:meth:`weights` of the records ``y2[b][:k0]`` of ``rows`` in one batched FFT (the rows'
+        """:meth:`weights` of the records ``y2[b][:k0]`` of ``rows`` in batched FFTs (the rows'
         records end at the same step ``k0``, so they have one length). Returns ``(W, valid)``:
         W (k, n_kept) each row's spectrum (zero where :meth:`weights` gives None), valid (k,) bool
         where it does not."""
@@ -262,29 +263,39 @@ class EngagePredictor:
         L = min(int(k0), self.n)
         if k == 0 or k0 < self.n_min:
             return np.zeros((k, nk)), np.zeros(k, bool)
-        if isinstance(y2, np.ndarray) and y2.ndim == 2:
-            Y = y2[:, k0 - L:k0] if np.array_equal(rows, np.arange(y2.shape[0])) else y2[rows, k0 - L:k0]
-        else:
-            Y = np.stack([np.asarray(y2[b], float)[k0 - L:k0] for b in rows])
-        mean = Y.mean(axis=1, keepdims=True)
-        # a record with a non-finite sample has a non-finite mean; a finite mean means all finite
-        # samples (the one exception, a sum overflowing, is rechecked sample by sample)
-        fin = np.isfinite(mean[:, 0])
-        if not fin.all():
-            fin[~fin] = [bool(np.all(np.isfinite(Y[i]))) for i in np.flatnonzero(~fin)]
-            Y = np.where(fin[:, None], Y, 0.0)
-            mean = np.where(fin[:, None], mean, 0.0)
         win = self.window if L == self.n else self._short.get(L)
         if win is None:
             win = self._short[L] = np.hanning(L)
-        # (Y - mean) * win in a buffer kept between refreshes: a fresh (k, n) temporary each time
-        # costs more in page faults than the FFT of it
-        if self._buf is None or self._buf.shape[0] < k:
-            self._buf = np.empty((k, self.n))
-        Z = self._buf[:k, :L]
-        np.subtract(Y, mean, out=Z)
-        np.multiply(Z, win, out=Z)
-        P = np.abs(np.fft.rfft(Z, n=self.n, axis=1)[:, self.band]) ** 2
+        whole = isinstance(y2, np.ndarray) and y2.ndim == 2 and np.array_equal(rows, np.arange(y2.shape[0]))
+        # the records SPECTRUM_BLOCK rows at a time, each block's mean, window and FFT while its rows
+        # are in the cache (the same operations on each row as on the whole stack, bit for bit:
+        # each row's mean, window and transform are its own); (Y - mean) * win in a buffer kept
+        # between refreshes: a fresh temporary each time costs more in page faults than the FFT
+        if self._buf is None:
+            self._buf = np.empty((SPECTRUM_BLOCK, self.n))
+        P = np.empty((k, self.band.stop - self.band.start))
+        fin = np.empty(k, bool)
+        for i0 in range(0, k, SPECTRUM_BLOCK):
+            i1 = min(i0 + SPECTRUM_BLOCK, k)
+            if whole:
+                Y = y2[i0:i1, k0 - L:k0]
+            elif isinstance(y2, np.ndarray) and y2.ndim == 2:
+                Y = y2[rows[i0:i1], k0 - L:k0]
+            else:
+                Y = np.stack([np.asarray(y2[b], float)[k0 - L:k0] for b in rows[i0:i1]])
+            mean = Y.mean(axis=1, keepdims=True)
+            # a record with a non-finite sample has a non-finite mean; a finite mean means all finite
+            # samples (the one exception, a sum overflowing, is rechecked sample by sample)
+            f = np.isfinite(mean[:, 0])
+            if not f.all():
+                f[~f] = [bool(np.all(np.isfinite(Y[i]))) for i in np.flatnonzero(~f)]
+                Y = np.where(f[:, None], Y, 0.0)
+                mean = np.where(f[:, None], mean, 0.0)
+            fin[i0:i1] = f
+            Z = self._buf[:i1 - i0, :L]
+            np.subtract(Y, mean, out=Z)
+            np.multiply(Z, win, out=Z)
+            P[i0:i1] = np.abs(np.fft.rfft(Z, n=self.n, axis=1)[:, self.band]) ** 2
         tot = P.sum(axis=1)
         valid = fin & (tot > 0)
         W = P / np.where(valid, tot, 1.0)[:, None]
