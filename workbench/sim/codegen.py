@@ -48,7 +48,7 @@ from pathlib import Path
 from workbench.artefacts import user_cache_dir
 from workbench.sim.rst import resolve_function, rst_structure
 
-__all__ = ["FLAGS", "find_compiler", "library", "library_by_fingerprint", "remember_fingerprint", "source",
+__all__ = ["FLAGS", "ROB_CALLBACK", "find_compiler", "library", "library_by_fingerprint", "remember_fingerprint", "source",
            "cache_folder"]
 
 # -ffp-contract=off: no fused multiply-add, so every product and sum is rounded on its own as in
@@ -227,7 +227,9 @@ CASADI_SYMBOL_EXPORT long wb_run(long B, long N, const long* bounds, long n_chun
                                  double* O, double* thsol, const double* ts, double rel,
                                  double limit, const unsigned char* jump, long resolve, double* rst,
                                  double* thrst, double* log, long* n_resolved, const long* orow, long n_out,
-                                 double max_step, double gh_thr, double h_step)
+                                 double max_step, double gh_thr, double h_step,
+                                 double (*rob_cb)(long, const double*, const double*), double* robv,
+                                 double* stale)
 {
   long c = c0, done = 0, nres = 0;
   if (n_resolved) *n_resolved = 0;
@@ -285,8 +287,9 @@ CASADI_SYMBOL_EXPORT long wb_run(long B, long N, const long* bounds, long n_chun
       }
       /* gh_thr > 0: the engine evaluates the guard's robust check of a re-solved row (sim/engine.py
          _fresh_rob); a row whose guard could engage before this run ends (time degraded g_h, up by
-         h_step a step, beyond gh_thr) would read it: the engine re-solves it */
-      if (gh_thr > 0 && %(gh)d >= 0) {
+         h_step a step, beyond gh_thr) would read it: the engine re-solves it (with rob_cb the
+         library asks for the check itself, below) */
+      if (gh_thr > 0 && %(gh)d >= 0 && !rob_cb) {
         long kend = bounds[c0 + max_chunks < n_chunks ? c0 + max_chunks : n_chunks];
         if (s[%(gh)d] + (double)(kend - bounds[c] + 1) * h_step > gh_thr) { stop = 1; break; }
       }
@@ -315,6 +318,22 @@ CASADI_SYMBOL_EXPORT long wb_run(long B, long N, const long* bounds, long n_chun
     /* each boundary decides the hold of the chunk after it: set for the rows held above, cleared for
        every other row (after the re-solved rows' copies, which carry the finished chunk's flag) */
     if (resolve && max_step > 0) for (long b = 0; b < B; b++) P[b * %(np)d + %(o_hold)d] = verdict[b] == -3 ? 1.0 : 0.0;
+    /* rob_cb: the robust check of each row whose RST has none yet (stale: re-solved here or before),
+       asked for (the engine's function of the row's estimate and RST, _fresh_rob's) at the boundary
+       before the first chunk in which its guard could read it (g_h + (chunk's steps + 1) h_step
+       beyond gh_thr), written into its parameters; robv: each row's verdict asked for in this run,
+       NaN again once the row is re-solved after it */
+    if (resolve && rob_cb && gh_thr > 0 && %(gh)d >= 0 && stale) for (long b = 0; b < B; b++) {
+      if (verdict[b] == 1) stale[b] = 1.0;
+      if ((verdict[b] == 1 || verdict[b] == 0) && robv) robv[b] = NAN;
+      if (!(stale[b] > 0.5)) continue;
+      if (S[b * %(ns)d + %(gh)d] + (double)(bounds[c + 1] - bounds[c] + 1) * h_step > gh_thr) {
+        double r = rob_cb(b, thrst + WB_NTH * b, rst + WB_NRST * b);
+        P[b * %(np)d + %(o_rob)d] = r;
+        stale[b] = 0.0;
+        if (robv) robv[b] = r;
+      }
+    }
     if (event) break;
   }
   free(sl); free(tmp); free(verdict);
@@ -503,6 +522,10 @@ def _key(src: str, cc: str) -> str:
 
 _LOADED: dict = {}
 
+# wb_run's rob_cb: (row, estimate (n_theta), RST coefficients R|S|T) -> the robust check's verdict 1/0
+ROB_CALLBACK = ctypes.CFUNCTYPE(ctypes.c_double, ctypes.c_long, ctypes.POINTER(ctypes.c_double),
+                                ctypes.POINTER(ctypes.c_double))
+
 
 def library(step, L, offsets):
     """The compiled library of loop ``L`` (its step traced, :class:`~workbench.sim.compiled.SplitStep`),
@@ -547,7 +570,7 @@ def _load(target, key):
     fn = lib.wb_run
     dp, lp = ctypes.c_void_p, ctypes.c_long
     fn.argtypes = [lp, lp, dp, lp, lp, lp, dp, dp, dp, dp, dp, dp, ctypes.c_double, ctypes.c_double, dp,
-                   lp, dp, dp, dp, dp, dp, lp, ctypes.c_double, ctypes.c_double, ctypes.c_double]
+                   lp, dp, dp, dp, dp, dp, lp, ctypes.c_double, ctypes.c_double, ctypes.c_double, ROB_CALLBACK, dp, dp]
     fn.restype = lp
     lib.wb_sizes.argtypes = [dp]
     lib.wb_sizes.restype = None

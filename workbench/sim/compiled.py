@@ -39,7 +39,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from workbench.sim.codegen import build_lock, library, library_by_fingerprint, remember_fingerprint
+from workbench.sim.codegen import ROB_CALLBACK, build_lock, library, library_by_fingerprint, remember_fingerprint
 from workbench.sim.fingerprint import loop_fingerprint
 from workbench.sim.ops import CasadiOps, exact_trace
 from workbench.sim.step import EXO_NAMES, OUT_NAMES, loop_step
@@ -390,7 +390,7 @@ class CompiledRunner:
         rst[~ok] = np.nan
         return rst[:, :nR], rst[:, nR:nR + nS], rst[:, nR + nS:], ok, rows
 
-    def run_chunks(self, s, c, max_chunks, state, opts, guard_thr=0.0):
+    def run_chunks(self, s, c, max_chunks, state, opts, guard_thr=0.0, rob=None):
         """Step chunks ``c, c+1, ...`` (at most ``max_chunks``) of the batch in state ``s``; returns
         ``(s_next, chunks run, cur)``.
 
@@ -402,7 +402,14 @@ class CompiledRunner:
         ``cur`` is then the new ``[R, S, T]`` when it re-solved any row, else None. ``guard_thr`` > 0
         (with re-solves): the library stops instead at a re-solve of a row whose guard could engage
         before the run ends (time degraded ``g_h + (steps left + 1) h > guard_thr``): the engine
-        evaluates the robust check that guard reads (:func:`workbench.sim.engine._fresh_rob`)."""
+        evaluates the robust check that guard reads (:func:`workbench.sim.engine._fresh_rob`).
+        ``rob`` = ``(check, out, stale)`` with ``guard_thr``: instead of stopping there the library
+        calls ``check(theta, R, S, T)`` (a row's estimate and RST; True where robustly stable) at
+        the boundary before the first chunk whose steps its guard could read it in, for each row
+        whose RST has no check yet (``stale`` (B,) float, 1.0 there: re-solved, by the engine or
+        the library; updated in place), writes the verdict into the row's parameters and runs on;
+        ``out`` (B,) float: the verdicts asked for in the run (NaN where none was, or the row was
+        re-solved after it)."""
         L = self.L
         B = next(iter(s.values())).shape[1]
         S = np.ascontiguousarray(np.concatenate([s[k] for k in self.keys], axis=0).T)     # (B, ns)
@@ -415,12 +422,35 @@ class CompiledRunner:
         self._check_buffers(B, N, S, opts.X, state.rows, O, state.th_solved, opts.bounds, opts.jump,
                             state.rst if resolve else None, state.theta_rst, opts.log, opts.o_rows)
         ptr = lambda a: None if a is None else a.ctypes.data_as(ctypes.c_void_p)          # noqa: E731
+        errors = []
+        callback, rob_out, stale = ROB_CALLBACK(), None, None      # a NULL pointer: the library stops instead
+        if rob is not None and resolve and guard_thr > 0:
+            check, rob_out, stale = rob
+            for name, a in (("out", rob_out), ("stale", stale)):
+                if a.shape != (B,) or a.dtype != float or not a.flags.c_contiguous:
+                    raise ValueError(f"compiled runner: the robust check's {name} must be a C-contiguous float "
+                                     f"array of shape ({B},), got {a.dtype.name} {a.shape}")
+            nR, nS, _ = state.rst_orders
+            nth, nrst = state.th_solved.shape[1], state.rst.shape[1]
+
+            def verdict(b, th_p, rst_p):
+                try:
+                    th = np.ctypeslib.as_array(th_p, (nth,)).copy()
+                    r = np.ctypeslib.as_array(rst_p, (nrst,)).copy()
+                    return 1.0 if check(th, r[:nR], r[nR:nR + nS], r[nR + nS:]) else 0.0
+                except BaseException as exc:        # raised below: a C caller cannot propagate it
+                    errors.append(exc)
+                    return 0.0
+
+            callback = ROB_CALLBACK(verdict)
         n = self.fn(B, N, ptr(opts.bounds), len(opts.bounds) - 1, c, max_chunks, ptr(S), ptr(opts.X),
                     ptr(state.rows), ptr(O), ptr(state.th_solved), ptr(ts), float(L.settings.rst_rel_change),
                     float(L.settings.diverge_limit_m), ptr(opts.jump), int(resolve), ptr(state.rst if resolve else None),
                     ptr(state.theta_rst), ptr(opts.log), ctypes.byref(nres), ptr(opts.o_rows),
                     0 if O is None else O.shape[0], self.max_step if resolve else 0.0,
-                    float(guard_thr) if resolve else 0.0, float(L.h))
+                    float(guard_thr) if resolve else 0.0, float(L.h), callback, ptr(rob_out), ptr(stale))
+        if errors:
+            raise errors[0]
         if n < 0:
             raise RuntimeError(f"compiled simulator library refused the call (status {n}: "
                                f"{_STATUS.get(n, 'unknown')}; chunk {c} of {len(opts.bounds) - 1}, batch of {B}, "

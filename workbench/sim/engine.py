@@ -270,6 +270,14 @@ def run_batch(design, scenarios, K, *, mode="hybrid", bumpless=True, settings=Si
     # robust check is read (and evaluated, _fresh_rob) only where the guard could engage
     own_ok = (isinstance(runner, LibraryRunner) and runner.lib.may_resolve
               and (not L.rob_needed or stale is not None))
+    # ... and asks for the robust check of a re-solved row (_fresh_rob's function of the same estimate
+    # and RST) at the boundary before the first chunk whose steps its guard could read it in, and runs
+    # on: _fresh_rob then covers the first chunk of each run only
+    rob_out = np.full(Bn, np.nan) if own_ok and L.rob_needed else None
+
+    def rob_check(th, R, S, T):
+        return bool(rst_robust(R[None, :], S[None, :], th[None, :], L.design, L.coef_box)[0])
+
     c = 0
     while c < n_chunks:
         k0 = int(sched.bounds[c])
@@ -305,7 +313,7 @@ def run_batch(design, scenarios, K, *, mode="hybrid", bumpless=True, settings=Si
             if L.engage is not None else n_chunks
         max_chunks = 1 if hold.any() and not (own_ok or runner.resolves_itself) else n_due
         rob_changed = stale is not None and _fresh_rob(
-            rst, stale, s, L, int(sched.bounds[min(c + max_chunks, n_chunks)]) - k0)
+            rst, stale, s, L, int(sched.bounds[min(c + (1 if rob_out is not None else max_chunks), n_chunks)]) - k0)
         if c == 0 or rows.size or jumps or hold.any() or hold_prev.any() or pay_changed or rob_changed:
             P = L.params(theta_plant, rst.blocks, rst.ok, plant_d=plant_d, hold=hold, rob=rst.rob, pay=pay, m2=m2,
                          qh=qh)
@@ -318,7 +326,11 @@ def run_batch(design, scenarios, K, *, mode="hybrid", bumpless=True, settings=Si
         # (the library stops at the re-solve of a row whose guard could engage before the run ends)
         if own_ok:
             g_thr = 0.2 * L.guard_p["g_settle"] if L.rob_needed else 0.0
-            run = runner.run(s, c, max_chunks, rst, own=True, guard_thr=g_thr)
+            if rob_out is not None:
+                rob_out.fill(np.nan)
+                stale_f = stale.astype(float)
+            run = runner.run(s, c, max_chunks, rst, own=True, guard_thr=g_thr,
+                             rob=(rob_check, rob_out, stale_f) if rob_out is not None else None)
         else:
             run = runner.run(s, c, max_chunks, rst)
         s, n_run = run.state, run.n_chunks
@@ -335,6 +347,13 @@ def run_batch(design, scenarios, K, *, mode="hybrid", bumpless=True, settings=Si
                 rst.rob = rst.rob.copy()
                 rst.rob[again] = False
                 stale[again & rst.ok] = True
+            if rob_out is not None:
+                # the checks the library asked for (rob_check) and the rows still without one
+                stale[:] = stale_f > 0.5
+                known = np.isfinite(rob_out)
+                if known.any():
+                    rst.rob = rst.rob.copy()
+                    rst.rob[known] = rob_out[known] > 0.5
         if run.hold is not None:
             hold = run.hold
         if keep_schedule:

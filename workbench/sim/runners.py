@@ -213,13 +213,13 @@ class LibraryRunner:
             self.fields = self.rows.copy()
         self.rows[:, self.cols] = self.fields[:, self.cols]
 
-    def run(self, s, c, max_chunks, rst, own=None, guard_thr=0.0):
+    def run(self, s, c, max_chunks, rst, own=None, guard_thr=0.0, rob=None):
         """``own``: the library re-solves (and holds) at the boundaries it runs through (default:
-        where nothing needs the engine at a re-solve, ``compiled.resolve``); ``guard_thr``:
+        where nothing needs the engine at a re-solve, ``compiled.resolve``); ``guard_thr``, ``rob``:
         :meth:`~workbench.sim.compiled.CompiledRunner.run_chunks`'."""
         own = self.lib.resolve if own is None else bool(own) and self.lib.may_resolve
         state = LibraryState.of(self.rows, rst.th_solved, rst.theta_rst, rst.cur if own else None)
-        s, n, cur = self.lib.run_chunks(s, c, max_chunks, state, self.opts, guard_thr)
+        s, n, cur = self.lib.run_chunks(s, c, max_chunks, state, self.opts, guard_thr, rob)
         guard = hold = None
         if cur is not None:
             # the library re-solved: its coefficients, fields and guard verdicts are the run's now
