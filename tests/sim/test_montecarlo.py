@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 
+from workbench.artefacts import statespace_to_dict
 from workbench.cli import simulate as cli
 from workbench.design.model import load
 from workbench.design.tuning import tuning_spec
@@ -166,3 +167,28 @@ def test_paired_summary_counts_amplifying_and_worse_runs():
     assert (p["n_amplify"], p["n_amplify_hinf"], p["n_amplify_where_hinf_isolates"]) == (3, 1, 2)
     assert p["n_worse_than_hinf"] == 2 and p["worst"]["name"] == "d" and p["verdict"] != "ok"
     assert p["geometric_mean"] == pytest.approx(float(np.exp(np.mean(np.log([0.5 / 0.6, 1.5 / 0.9, 0.05, 20.0])))))
+
+
+def test_a_draws_entry_does_not_depend_on_the_draws_beside_it():
+    """The default Monte Carlo's design (engage_check, abort_predicted, the guard and its robust
+    check: the compiled library re-solves, asks for robust checks and stops for the engine's
+    refreshes where its batch needs them): a draw's entry, hybrid and paired with H-inf alone, is
+    the same bit for bit alone, with companions whose plant jumps and engagements fall elsewhere,
+    and at another position in the batch (each lane, pack and reduction is the draw's own)."""
+    d = load("designs/zhang2005_tuned.toml")
+    spec = tuning_spec(d)
+    K = builtin_controller(d)
+    base = {"design_path": "designs/zhang2005_tuned.toml", "controller": statespace_to_dict(K),
+            "backend": "auto", "mode": "hybrid", "paired": True}
+
+    def entries(idx):
+        sc = [gen.generate(spec, d.plant, spec.seed, "validate", i) for i in idx]
+        return montecarlo.run_task(dict(base, scenarios=[[s.name, gen.to_table(s)] for s in sc]))
+
+    target = [51, 155]
+    alone = [entries([i])[0] for i in target]
+    mixed = entries([0, 51, 1, 2, 272, 3, 155])
+    again = entries([155, 4, 5, 6, 7, 51])
+    assert any(e["switches"] > 0 for e in alone)     # the supervisor acts on these draws
+    for a, m, g in zip(alone, (mixed[1], mixed[6]), (again[5], again[0])):
+        assert a == m and a == g
