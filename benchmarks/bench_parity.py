@@ -90,7 +90,7 @@ def report(files, controller):
     ref = {}
     for f in files:
         ref.update(json.loads(Path(f).read_text()))
-    idx = sorted(int(n.split("-")[-1]) for n in ref)
+    idx = sorted(int(n.split("-")[1]) for n in ref)       # validate-0004 / validate-0004-out (outside the box)
     rows, cpu = [], {}
     runs = {}
     for label, chunk in (("tasks of 128 (the command's default on 2 cores)", 128), ("one task of 1024", 1024),
@@ -104,7 +104,7 @@ def report(files, controller):
          "Command: `OMP_NUM_THREADS=1 python benchmarks/bench_parity.py --numpy LO HI FILE` (numpy entries, "
          "several side by side), then `python benchmarks/bench_parity.py --report FILE ...` (this section)", "",
          f"`uptime` at the end: {os.popen('uptime').read().strip()}", "",
-         f"Draws: validate-{idx[0]:04d} .. validate-{idx[-1]:04d} ({len(idx)}) of `{DESIGN.name}` (15 s each, paired "
+         f"Draws: {idx[0]} .. {idx[-1]} of the validate split ({len(idx)}) of `{DESIGN.name}` (15 s each, paired "
          f"with H-inf alone), the design's synthesized controller; numpy in tasks of 64 draws, compiled "
          f"({first}: {cpu[first]:.1f} CPU s).", "",
          f"Switch times or statuses that differ: **{n_sw}** of {len(idx)}; metric values bit-identical: "
