@@ -20,6 +20,7 @@ from workbench.design.scenarios import TruthComponent, TruthSpec
 from workbench.design.tuning import tuning_spec
 from workbench.sim import Scenario, simulate_batch
 from workbench.sim import engine
+from workbench.sim.codegen import ROB_CALLBACK
 from workbench.sim.hinf_ctrl import builtin_controller
 from workbench.tune import scenarios as gen
 from workbench.tune.evaluate import design_with
@@ -334,7 +335,8 @@ def test_out_of_range_calls_are_refused_not_crashed():
         call(O=np.zeros((1, 1, 10)), o_rows=rows)
     # the library's own checks, below the runner's: an output row beyond n_out is refused there too
     n = runner.fn(1, 10, np.array([0, 10], np.int64).ctypes.data, 1, 0, 1, None, None, None, None, None, None,
-                  1e-3, 0.05, None, 0, None, None, None, None, rows.ctypes.data, 1, 0.0, 0.0, 5e-4)
+                  1e-3, 0.05, None, 0, None, None, None, None, rows.ctypes.data, 1, 0.0, 0.0, 5e-4,
+                  ROB_CALLBACK(), None, None)
     assert n == -2                                          # NULL buffers: refused before any index
     log = np.zeros((2, 1, runner.npar + 3))
     assert call(log=log, theta_rst=np.full((1, 3), 7.0))[1] == 2

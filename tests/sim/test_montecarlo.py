@@ -192,3 +192,11 @@ def test_a_draws_entry_does_not_depend_on_the_draws_beside_it():
     assert any(e["switches"] > 0 for e in alone)     # the supervisor acts on these draws
     for a, m, g in zip(alone, (mixed[1], mixed[6]), (again[5], again[0])):
         assert a == m and a == g
+    # the task's run (the library asking for the guard's robust checks as its guard could read them)
+    # against the recorded run of the same draw (every check evaluated at its re-solve): the same
+    for i, a in zip(target, alone):
+        sc = Scenario.from_spec(gen.generate(spec, d.plant, spec.seed, "validate", i), d.extra.get("environment"))
+        r = simulate(d, sc, controller=K, mode="hybrid", bumpless=sc.bumpless)
+        assert a["status"] == r.status and a["switch_times_s"] == r.metrics["switch_times_s"]
+        assert a["stroke_m"] == float(np.nanmax(np.abs(r.series["x_r"])))
+        assert a["isolation"] == r.metrics["rms_ratio"]
