@@ -43,13 +43,14 @@ import scipy.linalg
 
 from workbench.errors import OPTIMAL, SOLVER_ERROR, VERIFICATION_FAILED
 from workbench.synthesis import dgkf, loop_shift
-from workbench.synthesis.chain import SynthesisChain
+from workbench.synthesis.chain import Attempt, SynthesisChain
 from workbench.synthesis.partition import PartitionedPlant
 from workbench.lti.norms import lft_lower, response_agreement, ss_data
 from workbench.synthesis.result import VERIFY_RESPONSE_RTOL, build_result
 
 __all__ = ["TRUSTED_POLE_RATIO", "CENTRAL_LEVELS", "AGREEMENT_RTOL", "trusted_pole_bound", "central_levels",
-           "central_result", "evaluation_agreement", "loop_balanced_controller", "rejected_status"]
+           "central_result", "central_attempt", "evaluation_agreement", "loop_balanced_controller",
+           "rejected_status"]
 
 #: The fastest closed-loop pole a returned central controller may have, as a multiple of the
 #: plant's fastest pole: 1e4 spends four of double precision's sixteen digits on stiffness,
@@ -260,3 +261,15 @@ def rejected_status(tries) -> str:
     """The attempt status of a central route that returned nothing: ``verification_failed`` if
     a controller was built and refused, ``solver_error`` if none was."""
     return VERIFICATION_FAILED if any("verified" in t for t in tries) else SOLVER_ERROR
+
+
+def central_attempt(P, nmeas, ncon, pl_s: PartitionedPlant, chain: SynthesisChain, bracket, realization, **kw):
+    """:func:`central_result` and its record: ``(HinfResult or None, Attempt)`` (formulation
+    ``"central"``; ``kw`` as for that function)."""
+    res, tries = central_result(P, nmeas, ncon, pl_s, chain, bracket, **kw)
+    return res, Attempt(realization=realization, formulation="central", gamma_normalization=1.0,
+                        status=OPTIMAL if res is not None else rejected_status(tries), verified=res is not None,
+                        error=None if res is not None else "no level accepted: " + "; ".join(
+                            f"{t['backoff']:g}: {t['why']}" for t in tries),
+                        riccati_start=float(bracket.upper), central_levels=tries,
+                        gamma=None if res is None else res.gamma)
