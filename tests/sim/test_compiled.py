@@ -70,14 +70,17 @@ def test_compiled_equals_numpy_on_every_named_scenario(named_runs):
 
 @needs_cc
 @pytest.mark.slow
-def test_numpy_reproduces_fig8_only_to_1e_10_itself(named_runs):
-    """Why fig8's bound is looser: numpy alone vs numpy in a batch (matrix products rounded in
-    another order) already differ by more than 1e-12 there, and by as much as compiled vs numpy."""
+def test_numpy_alone_and_in_a_batch_agree_bit_for_bit_on_fig8(named_runs):
+    """A row's numbers do not depend on its batch: numpy's matrix products are summed term by term
+    per row (the compiled step's order), so fig8 simulated alone and in the named batch agree to
+    the bit (they differed by more than 1e-12 while the products were BLAS calls over the batch),
+    and the compiled row is within the stated 1e-9 of both."""
     scs, ref, comp = named_runs
     alone = simulate_batch(D, scs[:1], K, mode="hybrid", bumpless=True, backend="numpy")[0]
-    spread, _ = _rel(alone, ref[0])
+    spread, per = _rel(alone, ref[0])
     worst, _ = _rel(comp[0], ref[0])
-    assert spread > 1e-11 and worst < 10 * spread, (spread, worst)
+    assert spread == 0.0, per
+    assert worst <= 1e-9, worst
 
 
 @needs_cc
