@@ -27,6 +27,7 @@ from workbench.synthesis.chain import D22Shift, Preconditioning, SynthesisChain
 from workbench.synthesis.partition import partition_plant
 from workbench.synthesis.strategy import hinfsyn_lmi
 from workbench.threads import single_blas_thread
+from tests.independent import check_against_reference
 
 # the functions below run on one BLAS thread, as hinfsyn_lmi runs them (a second thread only
 # spins on matrices this small: 0.5 s instead of 0.05 s CPU on a loaded machine)
@@ -53,12 +54,7 @@ def test_ac11_answered_by_the_regularized_central_controller():
     assert res.solver_stats.formulation == "central_regularized"
     # no SDP: the only attempt is the regularized central one
     assert [a.formulation for a in res.solver_stats.attempts] == ["central_regularized"]
-    CL = lft_lower(P, res.K, ny, nu)
-    assert is_stable(CL)
-    g = hinf_norm(CL).value
-    assert g == pytest.approx(res.gamma, rel=1e-9)
-    assert g <= res.gamma_lmi * (1 + 1e-3)
-    assert g <= 1.01 * ref
+    g, CL = check_against_reference(P, res, ny, nu, ref, rel=1e-9)
     fastest = float(np.max(np.abs(np.linalg.eigvals(CL.A))))
     assert fastest <= trusted_pole_bound(P.A)
     # the regularized bisections bound the regularized optimum only: not a certified lower bound here

@@ -17,6 +17,7 @@ from workbench.synthesis.strategy import hinfsyn_lmi
 from workbench.lti.norms import hinf_norm, is_stable, lft_lower
 
 from workbench.problems.compleib import COMPLEIB_DIR  # noqa: E402  (the copy in the package)
+from tests.independent import check_against_reference  # noqa: E402
 
 COMPLEIB = COMPLEIB_DIR
 
@@ -149,12 +150,7 @@ def test_regularized_route_reaches_nn3_reference():
     res = hinfsyn_lmi(P, ny, nu, formulation="regularized")
     assert res.ok, res.reason
     assert res.method == "riccati_regularized"
-    CL = lft_lower(P, res.K, ny, nu)
-    assert is_stable(CL)
-    g = hinf_norm(CL).value
-    assert g == pytest.approx(res.gamma, rel=1e-6)
-    assert g <= res.gamma_lmi * (1 + 1e-3)
-    assert g <= 1.01 * ref
+    g, _ = check_against_reference(P, res, ny, nu, ref, rel=1e-6)
     # The reduced LMIs put NN3's infimum near 7.90 (test_lmi_reduced):
     # nothing verified can be below it.
     assert g >= 7.85

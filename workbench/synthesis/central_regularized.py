@@ -123,9 +123,8 @@ def regularized_central_result(P, nmeas, ncon, pl_s: PartitionedPlant, chain: Sy
 
     Parameters
     ----------
-    P : control.StateSpace
-        The plant as given (verification runs on it).
-    nmeas, ncon : int
+    P, nmeas, ncon
+        As for :func:`workbench.synthesis.central.central_result` (verification runs on P).
     pl_s : PartitionedPlant
         The preconditioned plant (``D22 = 0``) that fails the Riccati assumptions by a missing
         rank of D12 or D21.
