@@ -493,7 +493,8 @@ def dgk_iteration(P, nmeas: int, ncon: int, blocks, options: DGKOptions | None =
         fits of Barros' D,G-K steps ran four decades below their data and the scaled plant's
         K step failed in every route for minutes).
     final_adaptive : bool
-        Re-analyse the best loop's mixed μ on an adaptive grid.
+        Re-analyse the best loop's mixed μ on an adaptive grid (:func:`workbench.analysis.mu.mu_bounds`'
+        default, from ω = 0), on which the certificate is then built.
     certify : bool
         Prove the best loop's mixed μ bound on every frequency
         (:func:`workbench.analysis.mu_interval.certify_intervals`).
@@ -636,7 +637,10 @@ def dgk_iteration(P, nmeas: int, ncon: int, blocks, options: DGKOptions | None =
     mu_final, Kf, kf, res_final, Nf = best
     cover_grid = (cover_peak, float(res0.peak_lower))
     if final_adaptive:
-        res_final = mu_bounds(Nf, bs, omega, adaptive=True)
+        # on mu_bounds' own grid, which starts at DC: the iteration's grid has no DC point and no
+        # tail, and the certificate's constant scaling on [0, omega_1] then proved only 1.36 on
+        # Barros' D,G-K loop, whose worst-case gain peaks at 0.011 rad/s (0.9470 from this grid)
+        res_final = mu_bounds(Nf, bs, adaptive=True)
         rc = mu_bounds(N0, bs, res_final.omega, adaptive=False) if kf >= 0 else res_final
         cover_grid = (float(rc.peak_upper), float(rc.peak_lower))
     cert, bound = None, np.nan
