@@ -41,8 +41,8 @@ import numpy as np
 from scipy.optimize import minimize
 
 from workbench.analysis.blocks import Block, BlockStructure, as_block_structure
-from workbench.analysis.dk import (DKResult, analysed_controller, dk_iteration, k_step, k_step_options, riccati_fallback, scale_plant,
-                                  warm_k_options)
+from workbench.analysis.dk import (DKResult, analysed_controller, dk_iteration, k_step, k_step_options,
+                                  riccati_fallback, scale_plant, warm_k_options)
 from workbench.analysis.dscale import d_step
 from workbench.analysis.mu import MuResult, mu_bounds
 from workbench.analysis.mu_interval import certify_intervals

@@ -44,7 +44,7 @@ from workbench.synthesis import hinfsyn_lmi, hinfsyn_riccati
 from workbench.synthesis.central import AGREEMENT_RTOL, evaluation_agreement, loop_balanced_controller
 
 __all__ = ["DKIteration", "DKOptions", "DKResult", "dk_iteration", "k_step", "k_step_options", "scale_plant",
-           "riccati_fallback", "warm_k_options"]
+           "riccati_fallback", "warm_k_options", "analysed_controller"]
 
 
 # ---------------------------------------------------------------------------

@@ -117,7 +117,7 @@ def loop_balanced_controller(P, K, nmeas: int, ncon: int):
     analysis layers close the loop on ``P`` as given, so only the controller's coordinates are
     the synthesis' to choose. A D-scaled plant of complex-cover D-K (Barros et al.'s spring-mass
     example, third K step) had central controllers whose loop's Hessenberg evaluation differed
-    from the refined solve by 6e-3 at 1e-4 rad/s; in these coordinates by 3e-5.
+    from the refined solve by 6e-3 at 1e-4 rad/s; in these coordinates by 2e-5.
     """
     K = control.ss(K)
     if K.nstates == 0:
@@ -242,7 +242,7 @@ def central_result(P, nmeas, ncon, pl_s: PartitionedPlant, chain: SynthesisChain
                                  reason=reason + "; controller states loop-balanced", method="riccati_central",
                                  t0=t0, solver_stats=stats, preconditioning=dict(pinfo))
             if res_b.ok and res_b.closed_loop_fastest_pole <= bound:
-                agree_b, w_b = evaluation_agreement(P, res_b.closed_loop, res_b.closed_loop_poles)
+                agree_b, _ = evaluation_agreement(P, res_b.closed_loop, res_b.closed_loop_poles)
                 entry["evaluation_agreement_loop_balanced"] = agree_b
                 if agree_b <= AGREEMENT_RTOL:
                     tries.append(dict(entry, accepted=True, why="", loop_balanced=True))
