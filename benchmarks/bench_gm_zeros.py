@@ -26,7 +26,6 @@ few frequencies (exact estimates, no noise). Writes benchmarks/results/gm_zeros.
 """
 import math
 import os
-import subprocess
 import sys
 import time
 from dataclasses import replace
@@ -34,7 +33,7 @@ from dataclasses import replace
 import numpy as np
 
 from workbench import sim
-from workbench.artefacts import atomic_write_text, statespace_from_dict
+from workbench.artefacts import statespace_from_dict
 from workbench.design.model import load
 from workbench.design.reference_model import ReferenceModelFamily
 from workbench.lti.realize import TFSpec
@@ -44,7 +43,7 @@ from workbench.tune.controller import controller_dict
 from workbench.tune.objective import dominant_frequency_hz
 
 # the held-out benchmark's batch runner (this script runs from benchmarks/, on sys.path[0])
-from bench_tuned_heldout import run
+from bench_tuned_heldout import run, write_report
 
 N = int(sys.argv[1]) if len(sys.argv) > 1 else 160
 FAIL = 20.0
@@ -119,12 +118,7 @@ def main():
                      + ", ".join(f"{v:.2f}" for v in x["ideal"]) + " |")
     lines.append(f"\nPick: zeros -{pick['z'][0]:g}, -{pick['z'][1]:g} rad/s (rule: the lowest overall among the candidates "
                  f"with at most {ref['n102']} runs above 1.02, the zeros before's count, and a stroke within H-inf alone's).")
-    up = subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
-    lines.append(f"\nCPU {time.process_time() - t_cpu:.0f} s, wall {time.perf_counter() - t_wall:.0f} s; load average "
-                 f"before {load_before[0]:.1f}, after: `{up}` (2-core machine shared by other jobs).\n")
-    text = "\n".join(lines) + "\n"
-    print(text)
-    atomic_write_text(OUT, text)
+    write_report(lines, OUT, t_cpu, t_wall, load_before)
 
 
 if __name__ == "__main__":

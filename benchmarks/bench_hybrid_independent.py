@@ -62,7 +62,6 @@ scenario, per direction (H-inf -> MRAC, MRAC -> H-inf): geometric mean and large
 """
 import math
 import os
-import subprocess
 import sys
 import time
 from dataclasses import replace
@@ -74,7 +73,11 @@ from workbench.design.model import load
 from workbench.design.scenarios import DisturbanceSpec, JumpSpec, TruthComponent, TruthSpec
 from workbench.tune.controller import controller_dict
 from workbench.tune.objective import post_jump_ratio
-from workbench.artefacts import atomic_write_text, statespace_from_dict
+from workbench.artefacts import statespace_from_dict
+
+# the report's closing lines as the held-out benchmark writes them (this script runs from benchmarks/,
+# on sys.path[0])
+from bench_tuned_heldout import write_report  # noqa: E402
 
 N = int(sys.argv[1]) if len(sys.argv) > 1 else 102
 SEED = int(sys.argv[2]) if len(sys.argv) > 2 else 2026
@@ -317,12 +320,7 @@ def main():
         lines.append(f"* worst of {name}: " + ", ".join(f"{scs[i].name} {ratios[name][i]:.3f} (tuned {ratios['tuned'][i]:.3f})"
                                                           for i in w))
     lines += delay_reproducer(K, loops, env, nominal)
-    up = subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
-    lines.append(f"\nCPU {time.process_time() - t_cpu:.0f} s, wall {time.perf_counter() - t_wall:.0f} s; load average "
-                 f"before {load_before[0]:.1f}, after: `{up}` (2-core machine shared by other jobs).\n")
-    text = "\n".join(lines) + "\n"
-    print(text)
-    atomic_write_text("benchmarks/results/hybrid_independent.md", text)
+    write_report(lines, "benchmarks/results/hybrid_independent.md", t_cpu, t_wall, load_before)
 
 
 if __name__ == "__main__":

@@ -92,6 +92,18 @@ def job_lines(job):
     return lines
 
 
+def write_report(lines, out, t_cpu, t_wall, load_before):
+    """The report's lines, closed by the run's CPU and wall time and the load before and after
+    (the 2-core machine is shared), printed and written atomically to ``out``."""
+    up = subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
+    lines = list(lines) + [f"\nCPU {time.process_time() - t_cpu:.0f} s, wall {time.perf_counter() - t_wall:.0f} s; "
+                           f"load average before {load_before[0]:.1f}, after: `{up}` (2-core machine shared by "
+                           "other jobs).\n"]
+    text = "\n".join(lines) + "\n"
+    print(text)
+    atomic_write_text(out, text)
+
+
 def main():
     args = sys.argv[1:]
     job = None
@@ -143,12 +155,7 @@ def main():
                          f"{int(np.sum(lr < math.log(0.995)))}, worse on {int(np.sum(lr > math.log(1.005)))}")
     if job:
         lines += job_lines(job)
-    up = subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
-    lines.append(f"\nCPU {time.process_time() - t_cpu:.0f} s, wall {time.perf_counter() - t_wall:.0f} s; load average "
-                 f"before {load_before[0]:.1f}, after: `{up}` (2-core machine shared by other jobs).\n")
-    text = "\n".join(lines) + "\n"
-    print(text)
-    atomic_write_text(OUT, text)
+    write_report(lines, OUT, t_cpu, t_wall, load_before)
 
 
 if __name__ == "__main__":
