@@ -216,9 +216,13 @@ def central_result(P, nmeas, ncon, pl_s: PartitionedPlant, chain: SynthesisChain
         reason = (f"DGKF central controller at gamma_b = {g:.6g} ({b:g} x the Riccati bisection's feasible end "
                   f"{bracket.upper:.6g}, certified infeasible at {bracket.lower:.6g}; rho(XY)/gamma_b^2 = {rho:.3g}); "
                   f"realization '{pinfo['realization']}', omega0={pinfo['omega0']:.4g}")
-        res = build_result(P, K, nmeas, ncon, gamma_lmi=g, gamma_solver_min=float(bracket.upper), backoff=b,
-                           status=OPTIMAL, reason=reason, method="riccati_central", t0=t0, solver_stats=stats,
-                           preconditioning=dict(pinfo))
+
+        def verified(Kc, why, g=g, b=b, stats=stats):
+            return build_result(P, Kc, nmeas, ncon, gamma_lmi=g, gamma_solver_min=float(bracket.upper), backoff=b,
+                                status=OPTIMAL, reason=why, method="riccati_central", t0=t0, solver_stats=stats,
+                                preconditioning=dict(pinfo))
+
+        res = verified(K, reason)
         fastest = res.closed_loop_fastest_pole
         entry = {"backoff": b, "level": float(g), "gamma": res.gamma, "verified": res.verified,
                  "closed_loop_fastest_pole": fastest, "rho_XY_over_gamma2": float(rho)}
@@ -237,10 +241,7 @@ def central_result(P, nmeas, ncon, pl_s: PartitionedPlant, chain: SynthesisChain
         if not agree <= AGREEMENT_RTOL:
             # the gate judges the realization: the same controller in loop-balanced coordinates
             # is tried before the level is given up
-            res_b = build_result(P, loop_balanced_controller(P, K, nmeas, ncon), nmeas, ncon, gamma_lmi=g,
-                                 gamma_solver_min=float(bracket.upper), backoff=b, status=OPTIMAL,
-                                 reason=reason + "; controller states loop-balanced", method="riccati_central",
-                                 t0=t0, solver_stats=stats, preconditioning=dict(pinfo))
+            res_b = verified(loop_balanced_controller(P, K, nmeas, ncon), reason + "; controller states loop-balanced")
             if res_b.ok and res_b.closed_loop_fastest_pole <= bound:
                 agree_b, _ = evaluation_agreement(P, res_b.closed_loop, res_b.closed_loop_poles)
                 entry["evaluation_agreement_loop_balanced"] = agree_b
