@@ -32,6 +32,10 @@ Loops (designs/zhang2005.toml's controller K in every one):
                 the observer hand-back, the G_m zeros -1.2 / -130 rad/s and engage_stroke = 0.4)
   tuned before observer
                 benchmarks/cases/zhang2005_tuned_before_observer.toml: the tuned design as shipped before those three
+  tuned before held-out
+                benchmarks/cases/zhang2005_tuned_before_heldout.toml: the tuned design as shipped before the analysis
+                of the held-out set's worst runs (docs/heldout_worst.md: perf_margin 1.1, relock_move 0.05,
+                rst_max_step 0.02; since then 1.15, 0.02, 0.015)
   paper options before / tuned options before
                 benchmarks/cases/zhang2005_{recommended,tuned}_before_guard_both.toml: the two designs as
                 shipped before abort_since_jump and guard_data_s (paired against "paper" / "tuned")
@@ -49,6 +53,10 @@ Loops (designs/zhang2005.toml's controller K in every one):
   tuned G_m zeros stroke observer
                 benchmarks/cases/zhang2005_tuned_gm_zeros_stroke_observer.toml: the same with the observer
                 hand-back too; paired against "tuned"
+
+The four-loop table (the report's first): H-inf alone, MRAC alone, the paper's thresholds (the
+recommended design) and the tuned design, before (as shipped before the observer hand-back, and before
+the held-out analysis) and after (designs/zhang2005_tuned.toml as it is), in the columns below.
 
 Columns: geometric mean of rms_ratio / rms_ratio(H-inf alone) with a paired-bootstrap 95 %
 interval (2000 resamples of the scenarios), below / above 8 Hz (dominant frequency: the
@@ -123,6 +131,15 @@ def with_options(design, **opts):
     return replace(design, supervisor=replace(design.supervisor, **opts))
 
 
+# the four-loop table: (row label, loop name, design file)
+FOUR_LOOPS = (("H-inf alone", "hinf", "`designs/zhang2005_tuned.toml`, mode hinf"),
+              ("MRAC alone", "mrac", "`designs/zhang2005_tuned.toml`, mode mrac"),
+              ("paper's thresholds", "paper", "`designs/zhang2005_recommended.toml`"),
+              ("tuned, before the observer hand-back", "tuned before observer",
+               "`benchmarks/cases/zhang2005_tuned_before_observer.toml`"),
+              ("tuned, before the held-out analysis", "tuned before held-out",
+               "`benchmarks/cases/zhang2005_tuned_before_heldout.toml`"),
+              ("tuned (shipped)", "tuned", "`designs/zhang2005_tuned.toml`"))
 TRANSIENT_S = 0.5     # the window after a switch whose x'' energy is set against H-inf alone's
 
 
@@ -221,6 +238,7 @@ def main():
              "tuned G_m zeros": (load("benchmarks/cases/zhang2005_tuned_gm_zeros.toml"), "hybrid"),
              "paper": (rec, "hybrid"),
              "tuned before observer": (load("benchmarks/cases/zhang2005_tuned_before_observer.toml"), "hybrid"),
+             "tuned before held-out": (load("benchmarks/cases/zhang2005_tuned_before_heldout.toml"), "hybrid"),
              "tuned": (tuned, "hybrid"),
              "tuned observer": (load("benchmarks/cases/zhang2005_tuned_observer.toml"), "hybrid"),
              "tuned G_m zeros observer": (load("benchmarks/cases/zhang2005_tuned_gm_zeros_observer.toml"), "hybrid"),
@@ -248,7 +266,7 @@ def main():
            "amplifying (H-inf too) | diverged | max stroke mm | switches/run | post-jump 2 s (worst) |")
     lines += [hdr, "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     hp = np.array([r["pj"] for r in res["hinf"]])
-    ratios = {}
+    ratios, rows = {}, {}
     for name in loops:
         r = np.array([x["rms"] for x in res[name]])
         fail = ~np.isfinite(r)
@@ -264,10 +282,17 @@ def main():
         pj = np.array([x["pj"] for x in res[name]]) / hp
         pj = pj[np.isfinite(pj)]
         pjs = f"{math.exp(np.mean(np.log(pj))):.3f} ({pj.max():.3f})" if pj.size else "-"
-        lines.append(f"| {name} | {g:.3f} [{lo:.3f}, {hi:.3f}] | {gb[0]:.3f} [{gb[1]:.3f}, {gb[2]:.3f}] | "
-                     f"{ga[0]:.3f} [{ga[1]:.3f}, {ga[2]:.3f}] | {q.max():.3f} | {int(np.sum(q > 1.02))} | "
-                     f"{int(ampl.sum())} ({int(np.sum(ampl & (h > 1.0)))}) | {int(fail.sum())} | {1e3 * st:.2f} | "
-                     f"{sw:.2f} | {pjs} |")
+        rows[name] = (f"{g:.3f} [{lo:.3f}, {hi:.3f}] | {gb[0]:.3f} [{gb[1]:.3f}, {gb[2]:.3f}] | "
+                      f"{ga[0]:.3f} [{ga[1]:.3f}, {ga[2]:.3f}] | {q.max():.3f} | {int(np.sum(q > 1.02))} | "
+                      f"{int(ampl.sum())} ({int(np.sum(ampl & (h > 1.0)))}) | {int(fail.sum())} | {1e3 * st:.2f} | "
+                      f"{sw:.2f} | {pjs} |")
+        lines.append(f"| {name} | {rows[name]}")
+    head = len(lines) - len(loops) - 2
+    four = ["The four loops, before and after (rows of the full table below):\n",
+            hdr.replace("| loop |", "| loop | design |"), "| --- " + lines[head + 1]]
+    for label, name, path in FOUR_LOOPS:
+        four.append(f"| {label} | {path} | {rows[name]}")
+    lines[head:head] = four + ["\nAll loops:\n"]
     lines.append(f"\n{int(below.sum())} scenarios below 8 Hz, {int(above.sum())} above; "
                  f"{sum(s.truth is not None for s in scs)} with a truth plant; "
                  f"{sum(len(s.jumps) > 0 for s in scs)} with jumps.\n")
@@ -276,7 +301,8 @@ def main():
                  ("paper", "paper options before"), ("tuned G_m zeros", "tuned"), ("tuned observer", "tuned"),
                  ("tuned G_m zeros observer", "tuned"), ("tuned G_m zeros observer", "tuned G_m zeros"),
                  ("tuned G_m zeros stroke", "tuned"), ("tuned G_m zeros stroke", "tuned G_m zeros"),
-                 ("tuned G_m zeros stroke observer", "tuned"), ("tuned", "tuned before observer")):
+                 ("tuned G_m zeros stroke observer", "tuned"), ("tuned", "tuned before observer"),
+                 ("tuned", "tuned before held-out")):
         g, lo, hi = boot(np.log(ratios[a] / ratios[b]), brng)
         lines.append(f"* {a} / {b}: geometric mean {g:.3f} [{lo:.3f}, {hi:.3f}]")
     lines.append(f"\nWhere H-inf alone amplifies (absolute RMS ratio > 1.2; {int(amp_h.sum())} scenarios): "

@@ -16,6 +16,12 @@ disturbances include sines and wide bands (the generator's docstring). Every des
 designs/zhang2005.toml's H-inf controller (the one the tuning job computes), in mode "hybrid";
 H-inf alone is the recommended design in mode "hinf".
 
+The first two rows are H-inf alone itself and MRAC alone (mode "mrac", the first design's G_m):
+with the paper's thresholds (designs/zhang2005_recommended.toml) and the tuned design among the
+designs given, the table holds the four loops of the tuning report. H-inf alone's own row is above 1
+where it fails: its failed run enters at 20 like any loop's, so that row is the floor every loop
+shares (validate-0205: the stroke passes 50 mm at 0.51 s, before any switch).
+
 Columns: geometric mean of rms_ratio / rms_ratio(H-inf alone) with a paired-bootstrap 95 %
 interval (2000 resamples), below / above 8 Hz (the tuning report's dominant frequency), the
 worst ratio, runs above 1.02 x H-inf alone, failed runs (a failed run enters the means at 20,
@@ -132,19 +138,26 @@ def main():
              "| max stroke mm |", "| --- | --- | --- | --- | --- | --- | --- | --- |"]
     brng = np.random.default_rng(0)
     qs = {}
-    for path in designs:
-        o = run(load(path), scs, K, "hybrid")
+
+    def row(label, o):
         r = np.array([x[0] for x in o])
         fail = ~np.isfinite(r)
         q = np.where(fail, FAIL, r / h_ok)
         lq = np.log(q)
-        qs[path] = q
         g, gb, ga = boot(lq, brng), boot(lq[below], brng), boot(lq[~below], brng)
-        lines.append(f"| `{path}` | {g[0]:.3f} [{g[1]:.3f}, {g[2]:.3f}] | {gb[0]:.3f} [{gb[1]:.3f}, {gb[2]:.3f}] | "
+        lines.append(f"| {label} | {g[0]:.3f} [{g[1]:.3f}, {g[2]:.3f}] | {gb[0]:.3f} [{gb[1]:.3f}, {gb[2]:.3f}] | "
                      f"{ga[0]:.3f} [{ga[1]:.3f}, {ga[2]:.3f}] | {q.max():.3f} | {int(np.sum(q > 1.02))} | "
                      f"{int(fail.sum())} ({int(np.sum(fail & ~np.isfinite(hr)))}) | "
                      f"{1e3 * np.nanmax([x[1] for x in o]):.2f} |")
         print(lines[-1], flush=True)
+        return q
+
+    # the four-loop table's first two rows: H-inf alone (1 by definition; its failures and stroke) and
+    # MRAC alone with the first design's G_m
+    row("H-inf alone", h)
+    row(f"MRAC alone (`{designs[0]}`, mode mrac)", run(load(designs[0]), scs, K, "mrac"))
+    for path in designs:
+        qs[path] = row(f"`{path}`", run(load(path), scs, K, "hybrid"))
     if len(designs) > 1:
         first = designs[0]
         lines.append(f"\nPaired: `{first}` against each other design, same scenarios:\n")

@@ -7,13 +7,19 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from workbench import pipeline
+from workbench.artefacts import statespace_from_dict
 from workbench.design.model import load
 from workbench.errors import OK
+from workbench.sim.api import simulate_batch
 from workbench.sim.mrac import rst_solve
 from workbench.sim.plant import plant_class
 from workbench.sim.reference import reference_tf
+from workbench.sim.scenario import Scenario
+from workbench.tune import scenarios as tune_scenarios
+from workbench.tune.controller import controller_dict
 from workbench.tune.robust import box_points
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -28,7 +34,12 @@ def test_tuned_design_loads_synthesizes_and_validates():
     assert d.plant == rec.plant and d.weights == rec.weights
     assert d.bumpless == replace(rec.bumpless, handback="observer") and rec.bumpless.handback == "latent"
     assert d.supervisor.engage_stroke == 0.4 and rec.supervisor.engage_stroke == 0.0
-    assert d.mrac.projection == rec.mrac.projection and d.mrac.rst_max_step == rec.mrac.rst_max_step
+    assert d.mrac.projection == rec.mrac.projection
+    # the held-out analysis (docs/heldout_worst.md): a tighter re-solve step, a fast monitor that reads a
+    # random band's 0.25 s swing as no failure, and an earlier retry after a lockout
+    assert (d.mrac.rst_max_step, rec.mrac.rst_max_step) == (0.015, 0.02)
+    assert (d.supervisor.perf_margin, rec.supervisor.perf_margin) == (1.15, 1.1)
+    assert (d.supervisor.relock_move, rec.supervisor.relock_move) == (0.02, 0.05)
     assert (d.supervisor.immediate_fallback, d.supervisor.performance_monitor) == \
         (rec.supervisor.immediate_fallback, rec.supervisor.performance_monitor)
     assert 0 < d.supervisor.e1 < d.supervisor.e2 and d.supervisor.t_p > 0
@@ -73,3 +84,31 @@ def test_moving_the_tuned_g_m_zeros_changes_only_the_rst_feedforward_and_the_iso
     for f in (3.0, 5.0, 8.0):
         assert iso["zeros"][f] < 0.95 * iso["tuned"][f], f
     assert iso["zeros"][20.0] > iso["tuned"][20.0]      # the price (docs/reference_model_zeros.md)
+
+
+BEFORE_HELDOUT = ROOT / "benchmarks" / "cases" / "zhang2005_tuned_before_heldout.toml"
+
+
+@pytest.mark.slow   # six compiled 15 s runs (H-inf alone, the design before, the shipped one; ~30 s on a warm cache)
+def test_the_held_out_worst_engagements_no_longer_cost_more_than_hinf_alone():
+    """docs/heldout_worst.md, on two of the tuning job's held-out scenarios (default job, seed 0, split
+    validate). validate-0078 (a 133 Hz valve truth plant): the engagement at 2.5 s ran the RST on an
+    estimate chattering 1-2 % between re-solves on the plant box's bound, each re-solve a kick in u;
+    rst_max_step 2 % let it run for the 0.25 s of the monitor's settle time, 1.5 % ends it on the first
+    such move. validate-0052 (a 1-2.7 Hz band): the fast monitor at perf_margin 1.1 locked out, at 1.295 s,
+    an engagement that pays. The ratios (RMS of x'' over z'' from 2 s, each over H-inf alone's on the
+    same scenario) must go from above 1.02 / at 1 (within 0.5 %: no engagement that counts) to below 1,
+    by 2 % at least (the measured 0.979 and 0.782 leave room for a changed rounding of the compiled path)."""
+    rec = load(RECOMMENDED)
+    env = rec.extra.get("environment")
+    scs = [Scenario.from_spec(tune_scenarios.generate(rec.tuning, rec.plant, 0, "validate", i), env) for i in (78, 52)]
+    assert [s.name for s in scs] == ["validate-0078", "validate-0052"] and scs[0].truth is not None
+    K = statespace_from_dict(controller_dict(load(ROOT / "designs" / "zhang2005.toml")))
+    ratio = {}
+    for name, path, mode in (("hinf", RECOMMENDED, "hinf"), ("before", BEFORE_HELDOUT, "hybrid"), ("after", TUNED, "hybrid")):
+        runs = [simulate_batch(load(path), [sc], controller=K, mode=mode, backend="auto")[0] for sc in scs]
+        assert all(r.ok for r in runs), name
+        ratio[name] = np.array([r.metrics["rms_ratio"] for r in runs])
+    before, after = ratio["before"] / ratio["hinf"], ratio["after"] / ratio["hinf"]
+    assert before[0] > 1.02 and abs(before[1] - 1.0) < 5e-3, before
+    assert np.all(after < 0.98), after
