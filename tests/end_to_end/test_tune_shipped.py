@@ -37,7 +37,7 @@ def test_tuned_design_loads_synthesizes_and_validates():
     assert d.mrac.projection == rec.mrac.projection
     # the held-out analysis (docs/heldout_worst.md): a tighter re-solve step, a fast monitor that reads a
     # random band's 0.25 s swing as no failure, and an earlier retry after a lockout
-    assert (d.mrac.rst_max_step, rec.mrac.rst_max_step) == (0.015, 0.02)
+    assert (d.mrac.rst_max_step, rec.mrac.rst_max_step) == (0.0175, 0.02)
     assert (d.supervisor.perf_margin, rec.supervisor.perf_margin) == (1.15, 1.1)
     assert (d.supervisor.relock_move, rec.supervisor.relock_move) == (0.02, 0.05)
     assert (d.supervisor.immediate_fallback, d.supervisor.performance_monitor) == \
@@ -94,8 +94,8 @@ def test_the_held_out_worst_engagements_no_longer_cost_more_than_hinf_alone():
     """docs/heldout_worst.md, on two of the tuning job's held-out scenarios (default job, seed 0, split
     validate). validate-0078 (a 133 Hz valve truth plant): the engagement at 2.5 s ran the RST on an
     estimate chattering 1-2 % between re-solves on the plant box's bound, each re-solve a kick in u;
-    rst_max_step 2 % let it run for the 0.25 s of the monitor's settle time, 1.5 % ends it on the first
-    such move. validate-0052 (a 1-2.7 Hz band): the fast monitor at perf_margin 1.1 locked out, at 1.295 s,
+    rst_max_step 2 % let it run for the 0.25 s of the monitor's settle time, 1.75 % ends it on the
+    first such move. validate-0052 (a 1-2.7 Hz band): the fast monitor at perf_margin 1.1 locked out, at 1.295 s,
     an engagement that pays. The ratios (RMS of x'' over z'' from 2 s, each over H-inf alone's on the
     same scenario) must go from above 1.02 / at 1 (within 0.5 %: no engagement that counts) to below 1,
     by 2 % at least (the measured 0.979 and 0.782 leave room for a changed rounding of the compiled path)."""
