@@ -49,6 +49,8 @@ Loops (designs/zhang2005.toml's controller K in every one):
   tuned G_m zeros stroke observer
                 benchmarks/cases/zhang2005_tuned_gm_zeros_stroke_observer.toml: the same with the observer
                 hand-back too; paired against "tuned"
+  tuned guard   benchmarks/cases/zhang2005_tuned_guard.toml: the tuned design with [supervisor] guard_graded
+                (the guard's settle time graded by H-inf's measured degradation); a candidate, paired against "tuned"
 
 Columns: geometric mean of rms_ratio / rms_ratio(H-inf alone) with a paired-bootstrap 95 %
 interval (2000 resamples of the scenarios), below / above 8 Hz (dominant frequency: the
@@ -226,7 +228,8 @@ def main():
              "tuned G_m zeros observer": (load("benchmarks/cases/zhang2005_tuned_gm_zeros_observer.toml"), "hybrid"),
              "tuned G_m zeros stroke": (load("benchmarks/cases/zhang2005_tuned_gm_zeros_stroke.toml"), "hybrid"),
              "tuned G_m zeros stroke observer": (load("benchmarks/cases/zhang2005_tuned_gm_zeros_stroke_observer.toml"),
-                                                 "hybrid")}
+                                                 "hybrid"),
+             "tuned guard": (load("benchmarks/cases/zhang2005_tuned_guard.toml"), "hybrid")}
     res = {}
     for name, (d, mode) in loops.items():
         t0 = time.process_time()
@@ -276,7 +279,8 @@ def main():
                  ("paper", "paper options before"), ("tuned G_m zeros", "tuned"), ("tuned observer", "tuned"),
                  ("tuned G_m zeros observer", "tuned"), ("tuned G_m zeros observer", "tuned G_m zeros"),
                  ("tuned G_m zeros stroke", "tuned"), ("tuned G_m zeros stroke", "tuned G_m zeros"),
-                 ("tuned G_m zeros stroke observer", "tuned"), ("tuned", "tuned before observer")):
+                 ("tuned G_m zeros stroke observer", "tuned"), ("tuned", "tuned before observer"),
+                 ("tuned guard", "tuned")):
         g, lo, hi = boot(np.log(ratios[a] / ratios[b]), brng)
         lines.append(f"* {a} / {b}: geometric mean {g:.3f} [{lo:.3f}, {hi:.3f}]")
     lines.append(f"\nWhere H-inf alone amplifies (absolute RMS ratio > 1.2; {int(amp_h.sum())} scenarios): "
@@ -315,7 +319,7 @@ def main():
                      f"{ratios['tuned'][i]:.3f} | {ratios['tuned G_m zeros'][i]:.3f} | "
                      f"{ratios['tuned observer'][i]:.3f} | {ratios['tuned G_m zeros observer'][i]:.3f} |")
     for name in ("tuned G_m zeros", "tuned G_m zeros observer", "tuned observer", "tuned G_m zeros stroke",
-                 "tuned G_m zeros stroke observer"):
+                 "tuned G_m zeros stroke observer", "tuned guard"):
         w = np.argsort(-ratios[name])[:3]
         lines.append(f"* worst of {name}: " + ", ".join(f"{scs[i].name} {ratios[name][i]:.3f} (tuned {ratios['tuned'][i]:.3f})"
                                                           for i in w))

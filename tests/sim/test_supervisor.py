@@ -747,3 +747,58 @@ def test_smooth_degraded_stretch_counts_on_under_a_blended_sigma():
     # and a stretch that ends (bad_h 0) still resets both, in the smooth set too
     rows, _, _ = _step(sigma=0.0, rho_h=0.5, g_h=0.2, params=gd, ops=ops, extra={"g_nd": 0.3, "rM": 0.0, "rM_now": 0.0})
     assert rows["g_h"] == pytest.approx(0.0, abs=1e-12) and rows["g_nd"] == pytest.approx(0.0, abs=1e-12)
+
+
+# guard_graded: the settle time graded by H-inf's measured degradation. With P's guard_settle_s = 0.1 and
+# guard_ratio^2 = 1 the graded settle time is 0.1 / rho_H, at least 0.02 (a fifth); the plain rule needs
+# 0.1 s below SEVERE^2 = 16. Every case has a margin of at least 0.005 s in g_h (and 0.02 in g_h rho_H
+# against 0.1), so at k = 1e4 the smooth step is the exact one up to sigmoid(-50): 1e-6 on 0/1 results.
+GRADED = [(dict(rho_h=4.0, g_h=0.035), 1.0),    # 0.14 > 0.1 (needs 0.025 s): fires
+          (dict(rho_h=2.0, g_h=0.04), 0.0),     # 0.08 < 0.1 (needs 0.05 s): not yet
+          (dict(rho_h=2.0, g_h=0.06), 1.0),     # 0.12 > 0.1: fires
+          (dict(rho_h=15.0, g_h=0.015), 0.0),   # 0.225 > 0.1 but below the fifth (0.02 s): not yet
+          (dict(rho_h=15.0, g_h=0.03), 1.0)]    # past the fifth: fires
+
+
+@pytest.mark.parametrize("case,want", GRADED)
+def test_guard_graded_settles_in_inverse_proportion_to_the_measured_degradation(case, want):
+    graded = dict(P, g_graded=True)
+    assert _step(**case, params=graded)[2] == want
+    assert _step(**case)[2] == 0.0                      # the plain rule: guard_settle_s, or SEVERE's fifth
+    # it grades the time only: the other tests of the guard still refuse
+    for refuse in (dict(rho_slow=1.0), dict(sat=1.0), dict(moved=0.05), dict(rob=0.0), dict(pred=5.0)):
+        assert _step(**dict(case, **refuse), params=graded)[2] == 0.0, refuse
+
+
+@pytest.mark.parametrize("case,want", GRADED)
+def test_smooth_guard_graded_tends_to_the_exact_rule(case, want):
+    pytest.importorskip("casadi")
+    graded = dict(P, g_graded=True)
+    assert _step(**case, params=graded, ops=RelaxedOps(SHARP))[2] == pytest.approx(want, abs=1e-6)
+
+
+def test_guard_graded_onset_of_guard_reset_on_the_graded_settle_time():
+    """guard_reset with guard_graded: the covariance reset comes on the graded settle time (the monitor's
+    fast ratio pm_x / pm_z; guard_settle_s 0.1, guard_ratio^2 1), the slow ratio's test unchanged."""
+    graded = dict(P, g_graded=True)
+
+    def onset(p, g_h, fast, slow=4.0):
+        s = {"sigma": _r(0.0), "g_h": _r(g_h), "g_x2": _r(slow), "g_z2": _r(1.0), "g_t": _r(10.0), "g_rs": _r(0.0),
+             "pm_x": _r(fast), "pm_z": _r(1.0)}
+        return float(degradation_onset(s, p, NUMPY)[0][0, 0])
+
+    assert onset(graded, 0.035, 4.0) == 1.0 and onset(P, 0.035, 4.0) == 0.0
+    assert onset(graded, 0.04, 2.0) == 0.0 and onset(graded, 0.06, 2.0) == 1.0
+    assert onset(graded, 0.015, 15.0) == 0.0                # the fifth is the floor
+    assert onset(graded, 0.035, 4.0, slow=0.9) == 0.0       # the slow ratio isolates
+
+
+def test_guard_graded_needs_the_guard():
+    raw = load("designs/zhang2005_recommended.toml").raw
+    bad = dict(raw, supervisor=dict(raw["supervisor"], hinf_guard=False, guard_reset=False, guard_data_s=0.0,
+                                    guard_graded=True))
+    with pytest.raises(DesignError, match="supervisor.guard_graded.*hinf_guard"):
+        from_dict(bad)
+    with pytest.raises(DesignError, match="supervisor.guard_graded"):
+        from_dict(dict(raw, supervisor=dict(raw["supervisor"], guard_graded=1.5)))
+    assert not load("designs/zhang2005_tuned.toml").supervisor.guard_graded

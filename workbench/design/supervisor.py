@@ -75,6 +75,9 @@ class SupervisorSpec:
     # predicted RMS of x_r on the estimate's segment, for the measured spectrum and level of z'', exceeds
     # this fraction of the stroke limit (sim/engage.py; 0: off)
     engage_stroke: float = 0.0
+    # not in the paper, needs hinf_guard: the guard's settle time graded by the measured degradation,
+    # guard_settle_s x guard_ratio^2 / rho_H and at least a fifth of it (sim/supervisor.py guard_step)
+    guard_graded: bool = False
 
 
 def parse_supervisor(raw, path):
@@ -84,7 +87,8 @@ def parse_supervisor(raw, path):
                         "perf_time_s", "perf_settle_s", "robust_check", "hinf_guard", "guard_ratio",
                         "guard_settle_s", "engage_gate", "engage_margin", "engage_check", "engage_spread",
                         "guard_converged", "abort_margin", "abort_predicted", "guard_reset",
-                        "engage_converged", "relock_move", "abort_since_jump", "guard_data_s", "engage_stroke"))
+                        "engage_converged", "relock_move", "abort_since_jump", "guard_data_s", "engage_stroke",
+                        "guard_graded"))
     e1 = number(t["e1"], join(path, "e1"), positive=True)
     e2 = number(t["e2"], join(path, "e2"), positive=True)
     if not e1 < e2:
@@ -103,7 +107,8 @@ def parse_supervisor(raw, path):
 
 def _guard_options(t, path):
     g = {k: flag(t.get(k, False), join(path, k)) for k in ("hinf_guard", "engage_gate", "engage_check", "abort_predicted",
-                                                           "guard_reset", "engage_converged", "abort_since_jump")}
+                                                           "guard_reset", "engage_converged", "abort_since_jump",
+                                                           "guard_graded")}
     for k in [k for k in ("hinf_guard", "engage_gate") if g[k] and not t.get("performance_monitor", False)]:
         raise DesignError(join(path, k), "needs performance_monitor = true (it reads its mean squares)")
     if g["engage_check"] and not (g["hinf_guard"] or g["engage_gate"]):
@@ -131,6 +136,8 @@ def _guard_options(t, path):
     if stroke and not g["engage_check"]:
         raise DesignError(join(path, "engage_stroke"), "needs engage_check = true (it is a test of its predictor)")
     g["engage_stroke"] = stroke
+    if g["guard_graded"] and not g["hinf_guard"]:
+        raise DesignError(join(path, "guard_graded"), "needs hinf_guard = true (it grades the guard's settle time)")
     if g["abort_predicted"] and not (g["engage_check"] and abort):
         raise DesignError(join(path, "abort_predicted"),
                           "needs engage_check = true (its predictor) and abort_margin > 0 (the margin it applies)")

@@ -182,6 +182,7 @@ class Loop:
                                 relock=float(sup.relock_move),
                                 abort_jump=bool(sup.abort_since_jump and sup.abort_margin > 0),
                                 g_data=float(sup.guard_data_s) if sup.hinf_guard else 0.0,
+                                g_graded=bool(sup.guard_graded and sup.hinf_guard),
                                 # guard_data_s: the hand-over's reach (supervisor.handover_reach) is held
                                 # to HANDOVER_SHARE of the stroke on an engagement out of saturated windows
                                 g_hand=HANDOVER_SHARE * settings.diverge_limit_m,

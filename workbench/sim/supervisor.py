@@ -406,6 +406,12 @@ def guard_step(s, pm, sigma_next, e_max_next, run_next, jump, rob, xdd, zdd, xdd
             ident = ops.lt(g_dv, p["g_conv"]) * s["g_cv"] * (unsat + fed - unsat * fed)
         # a severe degradation (growth into saturation) is acted on after a fifth of the settle time
         settled = ops.lt(p["g_settle"], g_h) + severe * ops.lt(0.2 * p["g_settle"], g_h)
+        if p.get("g_graded", False):
+            # guard_graded: the settle time graded by the measured degradation, from guard_settle_s at
+            # the threshold to a fifth of it at 5 x the threshold in mean square and beyond (g_h rho_H
+            # above guard_settle_s guard_ratio^2; the fifth is the floor the engine's robust check
+            # relies on): an H-inf that measures twice as bad needs half the time as evidence
+            settled = settled + ops.lt(0.2 * p["g_settle"], g_h) * ops.lt(p["g_settle"] * p["g_ratio2"], g_h * rho_h)
         settled = ops.lt(0.5, settled)
         fire = ((1.0 - sig) * bad_h * settled * (slow_bad + severe - slow_bad * severe) * ident * rob
                 * (1.0 - g_lock) * ops.lt(rho_m, rho_h))
@@ -470,7 +476,13 @@ def degradation_onset(s, p, ops):
     stretch). Returns ``(onset, g_rs)``, the latch carried until the stretch ends (``g_h`` back to 0).
     """
     slow = s["g_x2"] / (s["g_z2"] + 1e-12)
-    bad = ((1.0 - s["sigma"]) * ops.lt(p["g_settle"], s["g_h"]) * ops.lt(p["g_ratio2"], slow)
+    settled = ops.lt(p["g_settle"], s["g_h"])
+    if p.get("g_graded", False):
+        # guard_graded: the onset on the guard's graded settle time (guard_step), on the monitor's fast ratio
+        rho_h = s["pm_x"] / (s["pm_z"] + 1e-12)
+        settled = ops.lt(0.5, settled + ops.lt(0.2 * p["g_settle"], s["g_h"])
+                         * ops.lt(p["g_settle"] * p["g_ratio2"], s["g_h"] * rho_h))
+    bad = ((1.0 - s["sigma"]) * settled * ops.lt(p["g_ratio2"], slow)
            * ops.lt(GUARD_TIME_S, s["g_t"]))
     onset = bad * (1.0 - s["g_rs"])
     # the latch is g_rs OR bad (the same 0/1 function as g_rs OR onset, since onset = bad AND NOT
