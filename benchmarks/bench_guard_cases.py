@@ -12,11 +12,14 @@ jumps at 1.82 s and 8.38 s; 20 s). The RMS ratio from 2 s to the end (transients
 Loops (designs/zhang2005.toml's controller K in every one):
   hinf          H-inf alone
   tuned         designs/zhang2005_tuned.toml (G_m zeros -1.2, -130 rad/s)
-  tuned guard   benchmarks/cases/zhang2005_tuned_guard.toml: tuned with [supervisor] guard_graded
-  paper zeros   benchmarks/cases/zhang2005_tuned_observer.toml: tuned with the paper's G_m zeros -1.6, -100
-                (its 20 Hz ideal MRAC ratio 0.83 against 0.95), the rest as shipped
-  paper zeros guard
+  tuned graded  tuned with [supervisor] guard_graded (the guard's settle time graded by H-inf's measured
+                degradation)
+  tuned guard   benchmarks/cases/zhang2005_tuned_guard.toml: tuned with [supervisor] guard_zeros = [-1.6, -100]
+                (an engagement out of a degraded H-inf tracks G_m with the paper's zeros) and guard_relock
+  tuned guard graded
                 the same with guard_graded
+  paper zeros   benchmarks/cases/zhang2005_tuned_observer.toml: tuned with the paper's G_m zeros -1.6, -100
+                for every engagement (its 20 Hz ideal MRAC ratio 0.83 against 0.95), the rest as shipped
 
 The oracle. For each delay case and each of the two G_m: MRAC alone (mode "mrac") on the post-jump plant
 from t = 0 with the estimate started at the truth (the RST solved on the true post-jump plant), its
@@ -111,11 +114,14 @@ def main():
     K = statespace_from_dict(controller_dict(load("designs/zhang2005.toml")))
     tuned = load("designs/zhang2005_tuned.toml")
     paper_zeros = load("benchmarks/cases/zhang2005_tuned_observer.toml")
-    graded = {"guard_graded": True}
-    loops = {"hinf": (tuned, "hinf"), "tuned": (tuned, "hybrid"),
-             "tuned guard": (load("benchmarks/cases/zhang2005_tuned_guard.toml"), "hybrid"),
-             "paper zeros": (paper_zeros, "hybrid"),
-             "paper zeros guard": (replace(paper_zeros, supervisor=replace(paper_zeros.supervisor, **graded)), "hybrid")}
+    cand = load("benchmarks/cases/zhang2005_tuned_guard.toml")
+
+    def graded(d):
+        return replace(d, supervisor=replace(d.supervisor, guard_graded=True))
+
+    loops = {"hinf": (tuned, "hinf"), "tuned": (tuned, "hybrid"), "tuned graded": (graded(tuned), "hybrid"),
+             "tuned guard": (cand, "hybrid"), "tuned guard graded": (graded(cand), "hybrid"),
+             "paper zeros": (paper_zeros, "hybrid")}
     scs = delay_cases(tuned)
     ind = independent_case(tuned)
     res = {}

@@ -49,8 +49,11 @@ Loops (designs/zhang2005.toml's controller K in every one):
   tuned G_m zeros stroke observer
                 benchmarks/cases/zhang2005_tuned_gm_zeros_stroke_observer.toml: the same with the observer
                 hand-back too; paired against "tuned"
-  tuned guard   benchmarks/cases/zhang2005_tuned_guard.toml: the tuned design with [supervisor] guard_graded
-                (the guard's settle time graded by H-inf's measured degradation); a candidate, paired against "tuned"
+  tuned guard   benchmarks/cases/zhang2005_tuned_guard.toml: the tuned design with [supervisor] guard_zeros =
+                [-1.6, -100] (an engagement out of a degraded H-inf tracks G_m with the paper's zeros) and
+                guard_relock; a candidate, paired against "tuned"
+  tuned guard graded
+                the same with guard_graded (the guard's settle time graded by H-inf's measured degradation)
 
 Columns: geometric mean of rms_ratio / rms_ratio(H-inf alone) with a paired-bootstrap 95 %
 interval (2000 resamples of the scenarios), below / above 8 Hz (dominant frequency: the
@@ -229,7 +232,9 @@ def main():
              "tuned G_m zeros stroke": (load("benchmarks/cases/zhang2005_tuned_gm_zeros_stroke.toml"), "hybrid"),
              "tuned G_m zeros stroke observer": (load("benchmarks/cases/zhang2005_tuned_gm_zeros_stroke_observer.toml"),
                                                  "hybrid"),
-             "tuned guard": (load("benchmarks/cases/zhang2005_tuned_guard.toml"), "hybrid")}
+             "tuned guard": (load("benchmarks/cases/zhang2005_tuned_guard.toml"), "hybrid"),
+             "tuned guard graded": (with_options(load("benchmarks/cases/zhang2005_tuned_guard.toml"), guard_graded=True),
+                                    "hybrid")}
     res = {}
     for name, (d, mode) in loops.items():
         t0 = time.process_time()
@@ -280,7 +285,7 @@ def main():
                  ("tuned G_m zeros observer", "tuned"), ("tuned G_m zeros observer", "tuned G_m zeros"),
                  ("tuned G_m zeros stroke", "tuned"), ("tuned G_m zeros stroke", "tuned G_m zeros"),
                  ("tuned G_m zeros stroke observer", "tuned"), ("tuned", "tuned before observer"),
-                 ("tuned guard", "tuned")):
+                 ("tuned guard", "tuned"), ("tuned guard graded", "tuned"), ("tuned guard graded", "tuned guard")):
         g, lo, hi = boot(np.log(ratios[a] / ratios[b]), brng)
         lines.append(f"* {a} / {b}: geometric mean {g:.3f} [{lo:.3f}, {hi:.3f}]")
     lines.append(f"\nWhere H-inf alone amplifies (absolute RMS ratio > 1.2; {int(amp_h.sum())} scenarios): "
@@ -319,7 +324,7 @@ def main():
                      f"{ratios['tuned'][i]:.3f} | {ratios['tuned G_m zeros'][i]:.3f} | "
                      f"{ratios['tuned observer'][i]:.3f} | {ratios['tuned G_m zeros observer'][i]:.3f} |")
     for name in ("tuned G_m zeros", "tuned G_m zeros observer", "tuned observer", "tuned G_m zeros stroke",
-                 "tuned G_m zeros stroke observer", "tuned guard"):
+                 "tuned G_m zeros stroke observer", "tuned guard", "tuned guard graded"):
         w = np.argsort(-ratios[name])[:3]
         lines.append(f"* worst of {name}: " + ", ".join(f"{scs[i].name} {ratios[name][i]:.3f} (tuned {ratios['tuned'][i]:.3f})"
                                                           for i in w))

@@ -802,3 +802,133 @@ def test_guard_graded_needs_the_guard():
     with pytest.raises(DesignError, match="supervisor.guard_graded"):
         from_dict(dict(raw, supervisor=dict(raw["supervisor"], guard_graded=1.5)))
     assert not load("designs/zhang2005_tuned.toml").supervisor.guard_graded
+
+
+# guard_relock: the guard's lock (a guard engagement ended) lifted like relock_move lifts the monitor's
+# lockout. H-inf active and degraded (the guard's other tests pass), the guard locked, the estimate
+# held at the lock g_gt; P's guard_converged is 0.02, relock_move 0.05 here. Margins of 0.01 in the
+# relative move (0.06 / 0.04 against 0.05) and 0.03 in the settle test (0.05 against 0.02): at k = 1e4
+# the smooth step is the exact one up to sigmoid(-100) and the smooth |x| (1/k): 1e-6 on 0/1 results.
+# (relock_move's own rows: the monitor's lockout in force since before, its estimate the current one)
+GRL = dict(g_lock=1.0, params=dict(P, g_relock=True, relock=0.05))
+_RL = {"pm_lock": 1.0, "g_lt": [1.0, 1.0, 1.0]}
+RELOCK_GUARD = [(dict(GRL, extra=dict(_RL, g_gt=[1.0, 1.0, 0.94])), 1.0),            # moved 6 %, settled: fires
+                (dict(GRL, extra=dict(_RL, g_gt=[1.0, 1.0, 0.96])), 0.0),            # moved 4 % only
+                (dict(GRL, g_cv=0.0, extra=dict(_RL, g_gt=[1.0, 1.0, 0.94])), 0.0),  # not settled in the last window
+                (dict(GRL, moved=0.05, extra=dict(_RL, g_gt=[1.0, 1.0, 0.94])), 0.0)]  # ... nor in this one
+
+
+@pytest.mark.parametrize("case,want", RELOCK_GUARD)
+def test_guard_relock_lifts_the_guard_s_lock_on_a_moved_settled_estimate(case, want):
+    rows, _, sig = _step(**case)
+    assert sig == want and rows["g_lock"] == 1.0 - want
+    assert _step(**dict(case, params=dict(P, relock=0.05), extra=_RL))[2] == 0.0   # without it: locked
+
+
+@pytest.mark.parametrize("case,want", RELOCK_GUARD)
+def test_smooth_guard_relock_tends_to_the_exact_rule(case, want):
+    pytest.importorskip("casadi")
+    rows, _, sig = _step(**case, ops=RelaxedOps(SHARP))
+    assert sig == pytest.approx(want, abs=1e-6) and rows["g_lock"] == pytest.approx(1.0 - want, abs=1e-6)
+
+
+def test_guard_relock_holds_the_estimate_where_the_guard_s_lock_is_set():
+    """A guard engagement that ends sets the lock; its estimate (th = 1, 1, 1 in _step) is the one held."""
+    rows, _, sig = _step(sigma=1.0, sigma_next=0.0, g_on=1.0, lock=0.0, params=GRL["params"],
+                         extra=dict(_RL, g_gt=[0.0, 0.0, 0.0]))
+    assert sig == 0.0 and rows["g_lock"] == 1.0 and np.array_equal(rows["g_gt"], np.ones(3))
+
+
+def test_guard_zeros_and_guard_relock_need_the_guard():
+    raw = load("designs/zhang2005_recommended.toml").raw
+    sup = raw["supervisor"]
+    with pytest.raises(DesignError, match="supervisor.guard_zeros.*hinf_guard"):
+        from_dict(dict(raw, supervisor=dict(sup, hinf_guard=False, guard_reset=False, guard_data_s=0.0,
+                                            guard_zeros=[-1.6, -100.0])))
+    with pytest.raises(DesignError, match=r"supervisor.guard_zeros\[1\].*negative"):
+        from_dict(dict(raw, supervisor=dict(sup, guard_zeros=[-1.6, 100.0])))
+    with pytest.raises(DesignError, match="supervisor.guard_zeros.*list"):
+        from_dict(dict(raw, supervisor=dict(sup, guard_zeros=-1.6)))
+    with pytest.raises(DesignError, match="supervisor.guard_relock.*relock_move"):
+        from_dict(dict(raw, supervisor=dict(sup, relock_move=0.0, guard_relock=True)))
+    tuned = load("designs/zhang2005_tuned.toml").supervisor
+    assert tuned.guard_zeros == () and not tuned.guard_relock
+
+
+@pytest.mark.slow   # two compiled 8 s runs with a truth plant and two 15 s runs (~30 s on a fresh cache)
+def test_guard_zeros_acts_on_engagements_out_of_a_degraded_hinf_only(K):
+    """The delay truth plant with a jump at 3 s to (1.0, 0.6, 1.0) x nominal: H-inf alone amplifies (1.6)
+    and MRAC engages at 3.55 s out of it. With guard_zeros = (-1.6, -100) that MRAC tracks G_m with the
+    paper's zeros, whose ideal 20 Hz ratio is 0.83 (the design's own zeros: 0.95), and from 5 s the
+    hybrid isolates clearly better (measured 0.861 against 0.983; asserted 0.05 apart); the fade-in is
+    complete (g_phi within 1e-6 of 1 after 4.4 s of e^{-lambda t}) and the reference the MRAC tracks has
+    no step at the switch (its largest sample-to-sample change within 0.2 s of the switch no larger than
+    elsewhere under H-inf). Where H-inf is not degraded (held-out scenario validate-0000: a multisine,
+    two jumps, four switches) the option changes nothing: the runs are the same to the bit."""
+    d = load("benchmarks/cases/zhang2005_tuned_guard.toml")
+    assert d.supervisor.guard_zeros == (-1.6, -100.0)
+    off = replace(d, supervisor=replace(d.supervisor, guard_zeros=()))
+    sc = _delay_case(d, [1.0, 0.6, 1.0], 8.0)
+    a = engine.run_batch(d, [sc], K, backend="auto")
+    b = engine.run_batch(off, [sc], K, backend="auto")
+    t = a.t
+    sw = a.switch_times_s[0]
+    assert sw == b.switch_times_s[0] and 3.0 < sw[0] < 4.0
+
+    def late(res):
+        m = t >= 5.0
+        return float(np.sqrt(np.mean(res.outputs["xdd"][0, m] ** 2) / np.mean(res.outputs["zdd"][0, m] ** 2)))
+
+    assert late(a) < late(b) - 0.05
+    assert a.final_state["g_dz"][0, 0] == 1.0 and a.final_state["g_phi"][0, 0] == pytest.approx(1.0, abs=1e-6)
+    k = int(round(sw[0] / (t[1] - t[0])))
+    dr = np.abs(np.diff(a.outputs["r_in"][0]))
+    assert dr[k - 400:k + 400].max() <= dr[k - 4000:k - 400].max()
+    rec = load("designs/zhang2005_recommended.toml")
+    sc0 = Scenario.from_spec(tune_scenarios.generate(rec.tuning, rec.plant, 0, "validate", 0), rec.extra.get("environment"))
+    p = simulate_batch(d, [sc0], controller=K, mode="hybrid", backend="auto")[0]
+    q = simulate_batch(off, [sc0], controller=K, mode="hybrid", backend="auto")[0]
+    assert len(p.metrics["switch_times_s"]) >= 2 and np.array_equal(p.xdd, q.xdd)
+
+
+@pytest.mark.slow   # two compiled 15 s runs and H-inf alone (~20 s on a fresh cache)
+def test_guard_relock_lets_the_guard_return_after_a_jump_ended_its_engagement(K):
+    """Held-out scenario validate-0126-out (a 28 Hz sine, jumps at 2.20 s and 7.64 s, out of the plant
+    box): a guard engagement at 5.24 s ends at 7.80 s, after the second jump (seen before the lock is
+    set, so it does not clear it); H-inf alone then amplifies ~23 x to the end. Without guard_relock
+    the guard stays locked and the hybrid equals H-inf alone there (measured 0.98 x H-inf alone over
+    the run); with it the lock is lifted on the moved, settled estimate, MRAC engages again and the
+    hybrid is at 0.29 x H-inf alone (asserted below 0.5, and a third switch after 8 s)."""
+    d = load("benchmarks/cases/zhang2005_tuned_guard.toml")
+    assert d.supervisor.guard_relock
+    off = replace(d, supervisor=replace(d.supervisor, guard_relock=False))
+    rec = load("designs/zhang2005_recommended.toml")
+    sc = Scenario.from_spec(tune_scenarios.generate(rec.tuning, rec.plant, 0, "validate", 126), rec.extra.get("environment"))
+    assert sc.name == "validate-0126-out"
+    h = simulate_batch(d, [sc], controller=K, mode="hinf", backend="auto")[0]
+    a = simulate_batch(d, [sc], controller=K, mode="hybrid", backend="auto")[0]
+    b = simulate_batch(off, [sc], controller=K, mode="hybrid", backend="auto")[0]
+    assert b.metrics["rms_ratio"] > 0.9 * h.metrics["rms_ratio"]
+    assert a.metrics["rms_ratio"] < 0.5 * h.metrics["rms_ratio"]
+    assert any(t > 8.0 for t in a.metrics["switch_times_s"]) and not any(t > 8.0 for t in b.metrics["switch_times_s"])
+
+
+@pytest.mark.slow   # a 4 s numpy run with a truth plant (~20 s loaded) and its compiled twin
+def test_compiled_runs_guard_zeros_like_numpy(K):
+    """The prefilter's state, its fade-in and the degraded-engagement flag come out of the compiled
+    library as out of numpy (the delay case of guard_zeros, 4 s, its engagement at 3.55 s): same
+    switch times, the new rows and every recorded signal within 1e-9 relative (the bound of the
+    other options' parity test above)."""
+    d = load("benchmarks/cases/zhang2005_tuned_guard.toml")
+    sc = _delay_case(d, [1.0, 0.6, 1.0], 4.0)
+    a = engine.run_batch(d, [sc], K, backend="numpy")
+    b = engine.run_batch(d, [sc], K, backend="compiled")
+    assert a.switch_times_s == b.switch_times_s and a.switch_times_s[0] and 3.0 < a.switch_times_s[0][0] < 4.0
+    assert a.final_state["g_dz"][0, 0] == 1.0
+    for k in ("g_f", "g_phi", "g_dz", "g_gt"):
+        ref = a.final_state[k]
+        assert np.max(np.abs(b.final_state[k] - ref)) <= 1e-9 * (np.max(np.abs(ref)) or 1.0), k
+    for k in a.outputs:
+        ref = a.outputs[k]
+        scale = np.nanmax(np.abs(ref)) or 1.0
+        assert np.nanmax(np.abs(b.outputs[k] - ref)) <= 1e-9 * scale, k

@@ -78,6 +78,14 @@ class SupervisorSpec:
     # not in the paper, needs hinf_guard: the guard's settle time graded by the measured degradation,
     # guard_settle_s x guard_ratio^2 / rho_H and at least a fifth of it (sim/supervisor.py guard_step)
     guard_graded: bool = False
+    # not in the paper, needs hinf_guard: during a guard engagement the MRAC tracks G_m with these zeros
+    # (rad/s, real, negative, as many as G_m has; its poles and DC gain kept) instead of its own: the
+    # reference x_ref passes through B_m'(s) B_m(0) / (B_m(s) B_m'(0)), faded in at the conditioning's
+    # lambda (sim/step.py; (): off)
+    guard_zeros: tuple = ()
+    # not in the paper, needs hinf_guard and relock_move: the guard's lock after a guard engagement ended is
+    # lifted like the monitor's lockout, once the estimate moved relock_move from the one it was set with
+    guard_relock: bool = False
 
 
 def parse_supervisor(raw, path):
@@ -88,7 +96,7 @@ def parse_supervisor(raw, path):
                         "guard_settle_s", "engage_gate", "engage_margin", "engage_check", "engage_spread",
                         "guard_converged", "abort_margin", "abort_predicted", "guard_reset",
                         "engage_converged", "relock_move", "abort_since_jump", "guard_data_s", "engage_stroke",
-                        "guard_graded"))
+                        "guard_graded", "guard_zeros", "guard_relock"))
     e1 = number(t["e1"], join(path, "e1"), positive=True)
     e2 = number(t["e2"], join(path, "e2"), positive=True)
     if not e1 < e2:
@@ -105,10 +113,21 @@ def parse_supervisor(raw, path):
                           **_guard_options(t, path))
 
 
+def _guard_zeros(raw, path) -> tuple:
+    """``guard_zeros``: a list of real, negative zeros (rad/s), as a tuple of floats."""
+    if not isinstance(raw, (list, tuple)):
+        raise DesignError(path, f"expected a list of negative real zeros (rad/s), got {type(raw).__name__} {raw!r}")
+    out = tuple(number(z, f"{path}[{i}]") for i, z in enumerate(raw))
+    for i, z in enumerate(out):
+        if not z < 0:
+            raise DesignError(f"{path}[{i}]", f"expected a negative real zero (rad/s; a stable prefilter pole), got {z}")
+    return out
+
+
 def _guard_options(t, path):
     g = {k: flag(t.get(k, False), join(path, k)) for k in ("hinf_guard", "engage_gate", "engage_check", "abort_predicted",
                                                            "guard_reset", "engage_converged", "abort_since_jump",
-                                                           "guard_graded")}
+                                                           "guard_graded", "guard_relock")}
     for k in [k for k in ("hinf_guard", "engage_gate") if g[k] and not t.get("performance_monitor", False)]:
         raise DesignError(join(path, k), "needs performance_monitor = true (it reads its mean squares)")
     if g["engage_check"] and not (g["hinf_guard"] or g["engage_gate"]):
@@ -138,6 +157,11 @@ def _guard_options(t, path):
     g["engage_stroke"] = stroke
     if g["guard_graded"] and not g["hinf_guard"]:
         raise DesignError(join(path, "guard_graded"), "needs hinf_guard = true (it grades the guard's settle time)")
+    if g["guard_relock"] and not (g["hinf_guard"] and relock):
+        raise DesignError(join(path, "guard_relock"), "needs hinf_guard = true and relock_move > 0 (the move that lifts it)")
+    g["guard_zeros"] = _guard_zeros(t.get("guard_zeros", []), join(path, "guard_zeros"))
+    if g["guard_zeros"] and not g["hinf_guard"]:
+        raise DesignError(join(path, "guard_zeros"), "needs hinf_guard = true (it acts during the guard's engagements)")
     if g["abort_predicted"] and not (g["engage_check"] and abort):
         raise DesignError(join(path, "abort_predicted"),
                           "needs engage_check = true (its predictor) and abort_margin > 0 (the margin it applies)")

@@ -6,16 +6,22 @@ on the measured base acceleration ``y2`` and ``G_ref`` Eq. 2 (default) or
 Eq. 18. With Eq. 2 the band-pass zero at ``s = 0`` cancels the free
 integrator analytically, so the realized block is stable:
 ``-w_h (s + 2 zeta w_n) / ((s + w_l)(s + w_h)(s^2 + 2 zeta w_n s + w_n^2))``.
+
+:func:`guard_prefilter` (``[supervisor] guard_zeros``, not in the paper): the filter on ``x_ref`` that
+makes an MRAC built for ``G_m = B_m / A_m`` (Eq. 9) track ``G_m' = B_m' / A_m`` instead.
 """
 
 from __future__ import annotations
 
 import math
 
+import numpy as np
+
+from workbench.errors import DesignError
 from workbench.lti.realize import TFSpec, realize
 from workbench.sim.linear import discretize
 
-__all__ = ["reference_tf", "reference_block"]
+__all__ = ["reference_tf", "reference_block", "guard_prefilter"]
 
 
 def reference_tf(design, form="eq2") -> TFSpec:
@@ -36,3 +42,31 @@ def reference_tf(design, form="eq2") -> TFSpec:
 def reference_block(design, h, form="eq2"):
     """Exact ZOH discretization of :func:`reference_tf` at step ``h``."""
     return discretize(realize(reference_tf(design, form)), h)
+
+
+def guard_prefilter(G_m, zeros, h):
+    """ZOH of the prefilter ``F = B_m' B_m(0) / (B_m B_m'(0))`` that moves G_m's zeros to ``zeros``.
+
+    Under MRAC on the identified plant ``x_r = G_m r_in`` (Sec. 4), and the zeros of ``G_m`` enter
+    only the feed-forward ``T = B_m / b`` of the RST (``A R + B S = A_m A_o`` holds the poles only), so
+    ``F x_ref`` in place of ``x_ref`` gives ``x_r = G_m' x_ref`` with
+
+        G_m' = G_m F = B_m' A_m^{-1} B_m(0) / B_m'(0),
+
+    the same poles, loop and DC gain, other zeros. ``F``'s poles are G_m's zeros, so they must be
+    real and negative (stable), and ``zeros`` as many (``F`` biproper). ``zeros``: rad/s, negative.
+
+    Raises
+    ------
+    DesignError
+        at ``supervisor.guard_zeros`` when G_m's zeros do not allow the prefilter.
+    """
+    old = [complex(z) for z in G_m.zeros]
+    new = [float(z) for z in zeros]
+    path = "supervisor.guard_zeros"
+    if len(new) != len(old):
+        raise DesignError(path, f"expected as many zeros as [mrac] G_m has ({len(old)}), got {len(new)}")
+    if any(abs(z.imag) > 0 or not z.real < 0 for z in old):
+        raise DesignError(path, f"needs [mrac] G_m's zeros real and negative (the prefilter's poles), got {G_m.zeros}")
+    gain = float(np.prod([-z.real for z in old]) / np.prod([-z for z in new]))      # F(0) = 1
+    return discretize(realize(TFSpec(tuple(complex(z) for z in new), tuple(old), gain)), h)

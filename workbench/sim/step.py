@@ -65,7 +65,7 @@ from workbench.sim.mrac import (box_inside, disturbance_filter, disturbance_regr
 from workbench.sim.ops import NUMPY
 from workbench.sim.plant import BIG, actuator_step, model_outputs, plant_class, plant_discrete, plant_step
 from workbench.sim.engage import UNSTABLE_M2, EngagePredictor
-from workbench.sim.reference import reference_block, reference_tf
+from workbench.sim.reference import guard_prefilter, reference_block, reference_tf
 from workbench.sim.rst import rst_structure
 from workbench.sim.supervisor import (GUARD_TIME_S, HANDOVER_SHARE, degradation_onset, guard_hold, guard_step, jump_detected,
                                       performance_step, supervisor_step)
@@ -183,11 +183,16 @@ class Loop:
                                 abort_jump=bool(sup.abort_since_jump and sup.abort_margin > 0),
                                 g_data=float(sup.guard_data_s) if sup.hinf_guard else 0.0,
                                 g_graded=bool(sup.guard_graded and sup.hinf_guard),
+                                g_relock=bool(sup.guard_relock and sup.hinf_guard and sup.relock_move > 0),
                                 # guard_data_s: the hand-over's reach (supervisor.handover_reach) is held
                                 # to HANDOVER_SHARE of the stroke on an engagement out of saturated windows
                                 g_hand=HANDOVER_SHARE * settings.diverge_limit_m,
                                 g_lamh=design.bumpless.lam * h,
                                 g_dpole=design.bumpless.conditioning_to_mrac == "double_pole")
+        # [supervisor] guard_zeros: under a guard engagement the MRAC tracks G_m' = G_m B_m' / B_m (its
+        # zeros replaced, DC gain kept): x_ref through F = B_m' B_m(0) / (B_m B_m'(0)), faded in (guard_prefilter)
+        self.Fguard = (guard_prefilter(design.mrac.G_m, sup.guard_zeros, h)
+                       if self.guard and sup.hinf_guard and sup.guard_zeros else None)
         # [supervisor] engage_check: the RST and H-inf predicted on the estimate's segment (sim/engage.py),
         # evaluated by the engine at the RST re-solves and passed as the per-chunk pay / m2
         self.engage = (EngagePredictor(design, K, h, reference_tf(design, settings.reference_form),
@@ -255,6 +260,10 @@ class Loop:
                 self.sizes["g_nd"] = 1
             if self.guard_p["relock"] > 0:   # relock_move: the estimate held when the lockout was set
                 self.sizes["g_lt"] = nt
+            if self.guard_p["g_relock"]:     # guard_relock: the estimate held when the guard's lock was set
+                self.sizes["g_gt"] = nt
+            if self.Fguard is not None:      # guard_zeros: the prefilter's state and its fade-in
+                self.sizes.update({"g_f": self.Fguard.n, "g_phi": 1, "g_dz": 1})
 
     @staticmethod
     def check_step(design, h):
@@ -351,6 +360,9 @@ def loop_step(L: Loop, s: dict, x: dict, P: dict, ops=NUMPY):
     trip = {"F_L": L.F_L, "T_L": L.T_L, "Q_L": L.Q_L}
     # -- skyhook reference (Eq. 2 / 18) and G_f (Eq. 8) ---------------------
     x_ref = lti_output(s["xr"], y2, L.ref, ops)
+    x_ref_m = x_ref       # the reference the MRAC tracks (guard_zeros: prefiltered during a guard engagement)
+    if L.Fguard is not None:
+        x_ref_m = x_ref + s["g_phi"] * (lti_output(s["g_f"], x_ref, L.Fguard, ops) - x_ref)
     y_f = lti_output(s["xf"], y1, L.Gf, ops)
     # -- MRAC: C_L2 = -S/R on y_f, C_L1 = T/R on r_in ------------------------
     u_L2 = ops.mv(P["C2"], s["xC2"]) + ops.mv(P["D2"], y_f)
@@ -400,7 +412,7 @@ def loop_step(L: Loop, s: dict, x: dict, P: dict, ops=NUMPY):
     u_L = ops.where(sigma, u_K, u_M)
     u_p = actuator_step(u_A, s["up"], act, ops)
     # -- latent loop of Sec. 7.2 on C_L1: u_L1 -> u_A - u_L2 (Eq. 25) -------
-    M1free = ops.mv(P["C1"], ops.mv(P["P1"], s["xC1"]) + ops.mv(P["G1"], x_ref))
+    M1free = ops.mv(P["C1"], ops.mv(P["P1"], s["xC1"]) + ops.mv(P["G1"], x_ref_m))
     g1 = P["g1"]
     # C_L2's feedthrough -s3 multiplies y_f[k+1], known now (G_f strictly proper: y_f[k+1] =
     # C_f xf[k+1]); with y_f[k] instead, the error -s3 (y_f[k+1] - y_f[k]) is ~1 V per step
@@ -410,7 +422,7 @@ def loop_step(L: Loop, s: dict, x: dict, P: dict, ops=NUMPY):
     u_L2_next = ops.mv(P["C2"], ops.mv(P["P2"], s["xC2"]) + ops.mv(P["G2"], y_f)) + ops.mv(P["D2"], y_f_next)
     rM_track = latent_tracking(2.0 * u_p - s["up"] - u_L2_next, M1free, g1, trip, ops)   # Eq. 25 at k+1
     rM = ops.where(sigma, bl * condM, bl * rM_track)
-    r_in = x_ref + rM
+    r_in = x_ref_m + rM
     # LSE frozen while the amplifier saturates: saturated, violently oscillating
     # data (an unstable MRAC after a plant jump) bias the sampled-data regression
     sat_now = ops.lt(L.u_sat, ops.abs(u_A))
@@ -476,7 +488,8 @@ def loop_step(L: Loop, s: dict, x: dict, P: dict, ops=NUMPY):
                                                            "g_wx", "g_wz", "g_wq") + (("g_qp", "g_lx", "g_lz") if live else ())
                                       + (("pm_lock", "g_lt") if "g_lt" in L.sizes else ())
                                       + (("g_jx", "g_jz", "g_jt") if L.guard_p["abort_jump"] else ())
-                                      + (("g_nd", "rM") if "g_nd" in L.sizes else ())}
+                                      + (("g_nd", "rM") if "g_nd" in L.sizes else ())
+                                      + (("g_gt",) if "g_gt" in L.sizes else ())}
                                      | ({"rM_now": rM} if "g_nd" in L.sizes else {}),
                                         pm, sup["sigma"], sup["e_max"], sup["run"],
                                         reset, P["rob"], xdd, x["zdd"], xdd_pred, sat_now, x["win_end"], s["th"],
@@ -484,6 +497,18 @@ def loop_step(L: Loop, s: dict, x: dict, P: dict, ops=NUMPY):
         gs["g_x"] = lti_update(s["g_x"], x_ref, L.Gpred, ops)
         if g_rs is not None:
             gs["g_rs"] = g_rs
+        if L.Fguard is not None:
+            # guard_zeros: the prefilter runs on x_ref throughout (no state to start at the switch); its
+            # weight follows the guard's engagement flag at the conditioning's rate e^{-lambda h}, so the
+            # reference the MRAC tracks moves from x_ref to F x_ref (and back) without a step
+            # the flag g_dz: the engagement in force was made while H-inf was degraded (its fast ratio
+            # above guard_ratio^2 on the step of the rise of sigma: the guard's engagements and the
+            # error supervisor's out of a degraded H-inf alike), held while MRAC stays on
+            rise = sig_g - sigma
+            deg = ops.lt(L.guard_p["g_ratio2"], pm["pm_x"] / (pm["pm_z"] + 1e-12))
+            gs["g_dz"] = ops.where(rise * ops.lt(0.0, rise), deg, s["g_dz"]) * sig_g
+            gs["g_f"] = lti_update(s["g_f"], x_ref, L.Fguard, ops)
+            gs["g_phi"] = decay * s["g_phi"] + (1.0 - decay) * s["g_dz"]
         pm = dict(pm, pm_lock=lock)
         sup = dict(sup, sigma=sig_g)
     # -- state update ----------------------------------------------------------

@@ -385,6 +385,20 @@ def guard_step(s, pm, sigma_next, e_max_next, run_next, jump, rob, xdd, zdd, xdd
         # a guard engagement that ends (monitor, error supervisor or a fault) locks the guard out
         ended = g_on * (on - sig) * ops.lt(0.0, on - sig)     # on (1 - sig) as the fall (performance_step)
         g_lock = g_lock + ended - g_lock * ended
+        if p.get("g_relock", False):
+            # guard_relock: the guard's lock (a guard engagement ended) is lifted like the monitor's
+            # lockout under relock_move: once the estimate moved more than relock_move from the one held
+            # when the lock was set and settled, H-inf active. The lock otherwise waits for a detected
+            # jump, and a jump under MRAC that ended the engagement is seen before the lock is set
+            # (held-out validate-0126-out: H-inf alone at 23 x for the 7 s after it, the guard locked)
+            g_rise = ops.lt(0.5, g_lock) - ops.lt(0.5, s["g_lock"])
+            g_gt = ops.where(g_rise * ops.lt(0.0, g_rise), th, s["g_gt"])
+            g_gm = ops.abs(th[0:1] - g_gt[0:1])
+            for i in range(1, th.shape[0]):
+                g_gm = ops.max(g_gm, ops.abs(th[i:i + 1] - g_gt[i:i + 1]))
+            still = ops.lt(g_dv, p["g_conv"]) * s["g_cv"] * (1.0 - s["g_sw"]) * (1.0 - g_sr)
+            g_lock = ops.where((1.0 - on) * ops.lt(0.5, g_lock) * ops.lt(p["relock"], g_gm) * still, 0.0 * g_lock, g_lock)
+            live = dict(live, g_gt=g_gt)
         # identified: the last finished window below e1 and the running one still below e2
         # converged: the estimate moved less than guard_converged (relative) over the last finished
         # window and so far in the running one, and the estimator ran through both (the LSE freezes
