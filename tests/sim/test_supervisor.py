@@ -932,3 +932,36 @@ def test_compiled_runs_guard_zeros_like_numpy(K):
         ref = a.outputs[k]
         scale = np.nanmax(np.abs(ref)) or 1.0
         assert np.nanmax(np.abs(b.outputs[k] - ref)) <= 1e-9 * scale, k
+
+
+def _ind027(d):
+    """Scenario ind-027 of benchmarks/bench_hybrid_independent.py (N = 102, seed 2026), written out: a
+    143 Hz valve truth plant, a 0.5-30 Hz band of 0.74 m/s^2 RMS, estimates 11-18 % off and jumps at 1.82 s
+    and 8.38 s; 20 s, the metric from 2 s."""
+    tr = TruthSpec(components=(TruthComponent(kind="valve", bandwidth_hz=143.05636697929398, damping=0.7),),
+                   name="ind-27")
+    return Scenario(duration_s=20.0, step_s=5e-4, environment=d.extra.get("environment"), truth=tr,
+                    metric_window_s=(2.0, 20.0), noise_seed=665206873,
+                    disturbance=DisturbanceSpec(kind="random", band_hz=(0.5, 30.0), rms_m_s2=0.7362906836924623,
+                                                seed=1817133546),
+                    theta0=(412.5563167260282, 97916.35543006596, 5319.256793211185),
+                    jumps=(JumpSpec(1.8245872538960186, 391.5860006028809, 95358.91924183434, 6418.722120847958),
+                           JumpSpec(8.381097964753405, 500.4877888604742, 86336.1916409979, 5757.242808780534)))
+
+
+@pytest.mark.slow   # two compiled 20 s runs with a truth plant and H-inf alone (~20 s on a fresh cache)
+def test_guard_graded_engages_sooner_where_hinf_amplifies_and_the_hybrid_isolates(K):
+    """ind-027: H-inf alone amplifies (2.43 from 2 s) after the jump at 1.82 s, at a fast ratio of 1.7-1.9,
+    so the graded settle time is 0.5 x 1.44 / 3.3 ~ 0.22 s instead of 0.5 s. Its covariance reset and
+    the guard's engagement come sooner: with the shipped design and guard_graded MRAC engages at 2.72 s
+    (without it at 2.93 s) and the hybrid isolates, 0.974 from 2 s (without it 1.003). Asserted: the
+    first engagement at least 0.1 s sooner, the ratio at least 0.02 lower and below 1."""
+    d = load("designs/zhang2005_tuned.toml")
+    on = replace(d, supervisor=replace(d.supervisor, guard_graded=True))
+    sc = _ind027(d)
+    h = simulate_batch(d, [sc], controller=K, mode="hinf", backend="auto")[0]
+    a = simulate_batch(on, [sc], controller=K, mode="hybrid", backend="auto")[0]
+    b = simulate_batch(d, [sc], controller=K, mode="hybrid", backend="auto")[0]
+    assert h.metrics["rms_ratio"] > 1.2
+    assert a.metrics["switch_times_s"][0] < b.metrics["switch_times_s"][0] - 0.1
+    assert a.metrics["rms_ratio"] < min(1.0, b.metrics["rms_ratio"] - 0.02)

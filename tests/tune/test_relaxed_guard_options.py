@@ -4,13 +4,23 @@ option_case): the exact-operation trace is the simulator, the relaxed loop at th
 switches where the exact one does, and its gradient is checked against central differences of the
 exact simulator. The step-level smooth counterparts are in tests/sim/test_supervisor.py."""
 
+from dataclasses import replace
+from pathlib import Path
+
 import numpy as np
 import pytest
 
+from workbench import sim
+from workbench.artefacts import statespace_from_dict
+from workbench.design.model import load
+from workbench.design.scenarios import DisturbanceSpec, JumpSpec, TruthComponent, TruthSpec
+from workbench.design.tuning import tuning_spec
 from workbench.sim.engine import run_batch
+from workbench.tune.controller import controller_dict
 from workbench.tune.gradcheck import exact_gradient_check
+from workbench.tune.objective import CostWeights
 from workbench.tune.polish import point_names
-from workbench.tune.relaxed import RelaxedModel, exact_costs
+from workbench.tune.relaxed import RelaxedModel, exact_costs, thresholds_of
 
 from tests.tune.relaxed_case import option_case
 
@@ -115,3 +125,39 @@ def test_the_exact_cost_is_a_staircase_in_guard_data_s_on_its_case(data_case):
                              variables=[j], names=["guard_data_s"])
     row = r["rows"][0]
     assert row["class"] == "staircase" and not row["same_switching"], row
+
+
+def test_the_relaxed_loop_runs_guard_zeros_and_guard_relock_as_the_simulator_does():
+    """guard_zeros and guard_relock (and guard_graded) have no decision variable of their own: the tuning
+    does not tune them; its relaxed loop runs them (their smooth forms: tests/sim/test_supervisor.py). On
+    the candidate design with both on (benchmarks/cases/zhang2005_tuned_guard.toml) and the delay truth
+    plant with a jump at 3 s to (1.0, 0.6, 1.0) x nominal (4 s; MRAC engages at 3.55 s out of a degraded
+    H-inf, so the prefilter acts): the exact-operation trace is the simulator (cost within 1e-9 relative),
+    with the option and without it, and at the polish's k = 3e3 the relaxed cost moves the way the exact
+    one does (measured exact 0.837 with, 0.855 without; relaxed 0.934, 0.941: the smooth supervisor's
+    blends on this case, with the option or without)."""
+    root = Path(__file__).resolve().parents[2]
+    D = load(root / "benchmarks" / "cases" / "zhang2005_tuned_guard.toml")
+    assert D.supervisor.guard_zeros and D.supervisor.guard_relock
+    nom = np.array(D.plant.theta)
+    tr = TruthSpec(components=(TruthComponent(kind="delay", delay_s=0.78e-3, pade_order=3),), name="delay")
+    sc = [sim.Scenario(duration_s=4.0, step_s=5e-4, environment=D.extra.get("environment"), truth=tr,
+                       metric_window_s=(2.0, 4.0),
+                       disturbance=DisturbanceSpec(kind="sine", frequency_hz=(20.0,), amplitude_m_s2=(1.0,)),
+                       jumps=(JumpSpec(3.0, *(nom * np.array([1.0, 0.6, 1.0]))),))]
+    K = statespace_from_dict(controller_dict(load(root / "designs" / "zhang2005.toml")))
+    w = CostWeights.from_spec(tuning_spec(D), D)
+    q = (D.supervisor.e1, D.supervisor.e2, D.supervisor.t_p)
+    ref = exact_costs(D, sc, K, q, w, mode="hinf")
+    thr = thresholds_of(D)
+    kw = dict(q_ref=q, tune_G_m=True, thresholds=thr, reference=ref)
+    off = replace(D, supervisor=replace(D.supervisor, guard_zeros=()))
+    got = {}
+    for name, d in (("on", D), ("off", off)):
+        ex = exact_costs(d, sc, K, q, w, reference=ref)[0]
+        assert ex["n_switches"] == 1 and 3.0 < ex["switch_times_s"][0] < 4.0
+        me = RelaxedModel(d, sc, K, w, exact=True, window="gauss", **kw)
+        x = list(q) + list(me.family.paper) + [getattr(d.supervisor, t) for t in thr]
+        assert me.value(x) == pytest.approx(ex["cost"], rel=1e-9)
+        got[name] = (ex["cost"], RelaxedModel(d, sc, K, w, window="gauss", **kw).value(x, K_POLISH))
+    assert got["on"][0] < got["off"][0] and got["on"][1] < got["off"][1]
