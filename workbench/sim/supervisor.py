@@ -72,6 +72,13 @@ Options that refine those two (off unless set; docs/supervisor_guard.md):
   the estimator ran that long unsaturated in the degraded stretch; such an engagement fires only on a
   step where the hand-over's reference conditioning stays within :data:`HANDOVER_SHARE` of the
   stroke (:func:`handover_reach`).
+* ``guard_graded``: the guard's settle time graded by H-infinity's measured degradation,
+  ``guard_settle_s guard_ratio^2 / rho_H`` and at least a fifth of it (``guard_reset``'s onset too);
+* ``guard_relock``: the guard's lock (a guard engagement ended) lifted like ``relock_move`` lifts the
+  monitor's lockout, on an estimate that moved and settled;
+* ``guard_zeros`` (in :func:`~workbench.sim.step.loop_step`, the prefilter
+  :func:`~workbench.sim.reference.guard_prefilter`): an engagement out of a degraded H-infinity tracks
+  G_m with other zeros.
 
 Predicted MRAC ratio: under MRAC on the identified plant ``x_r = G_m x_ref``
 (Sec. 4), so the payload acceleration would be ``x'' = z'' + s^2 G_m x_ref``;
@@ -239,7 +246,9 @@ def guard_step(s, pm, sigma_next, e_max_next, run_next, jump, rob, xdd, zdd, xdd
         ``g_ratio2`` (guard_ratio^2), ``g_settle``, ``g_margin2`` (engage_margin^2). With ``guard_data_s``
         (``g_data > 0``) also ``g_hand`` (metres), ``g_lamh`` (lambda h) and ``g_dpole`` (bool) for the
         hand-over test (:func:`handover_reach`), and rows ``g_nd`` (:func:`estimator_data`), ``rM`` (the
-        last step's latent r_M) and ``rM_now`` (this step's) in ``s``.
+        last step's latent r_M) and ``rM_now`` (this step's) in ``s``. ``g_graded`` (bool): guard_graded.
+        ``g_relock`` (bool, with ``relock``): guard_relock, row ``g_gt`` (the estimate held at the
+        guard's lock) in ``s``.
     qh : ``[supervisor] abort_predicted``: H-infinity's predicted mean-square ratio on the current
         estimate and spectrum (:meth:`~workbench.sim.engage.EngagePredictor.hinf_ms`; rows ``g_qp``,
         ``g_lx``, ``g_lz`` in ``s`` then), or None.
