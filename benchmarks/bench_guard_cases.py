@@ -34,7 +34,6 @@ transient and an estimate that has to converge first). Writes benchmarks/results
 """
 import math
 import os
-import sys
 import time
 from dataclasses import replace
 
@@ -46,7 +45,9 @@ from workbench.design.model import load
 from workbench.design.scenarios import DisturbanceSpec, JumpSpec, TruthComponent, TruthSpec
 from workbench.tune.controller import controller_dict
 
-# the report's closing lines and the independent set's draw (this script runs from benchmarks/, on sys.path[0])
+# the report's closing lines and the independent set's draw (this script runs from benchmarks/, on sys.path[0];
+# bench_hybrid_independent reads N and SEED from the command line at import, and this script takes none)
+from bench_hybrid_independent import draw  # noqa: E402
 from bench_tuned_heldout import write_report  # noqa: E402
 
 DELAY_JUMPS = ((0.6, 0.6, 1.4), (1.0, 0.6, 1.4), (1.4, 0.6, 1.4), (1.0, 0.6, 1.0), (1.4, 0.6, 1.0))
@@ -56,14 +57,9 @@ OUT = "benchmarks/results/guard_cases.md"
 
 def independent_case(design, index=27, n_seed=2026):
     """Scenario ``ind-{index}`` of benchmarks/bench_hybrid_independent.py (its draw, the same stream)."""
-    argv, sys.argv = sys.argv, sys.argv[:1]      # that script reads N and SEED from the command line
-    try:
-        import bench_hybrid_independent as bi    # noqa: E402 (a benchmark script, not a workbench module)
-    finally:
-        sys.argv = argv
     rng = np.random.default_rng(n_seed)
     env, nominal = design.extra.get("environment"), np.array(design.plant.theta)
-    return [bi.draw(rng, nominal, env, i) for i in range(index + 1)][index][0]
+    return [draw(rng, nominal, env, i) for i in range(index + 1)][index][0]
 
 
 def delay_cases(design):
