@@ -849,6 +849,9 @@ def test_guard_zeros_and_guard_relock_need_the_guard():
         from_dict(dict(raw, supervisor=dict(sup, guard_zeros=[-1.6, 100.0])))
     with pytest.raises(DesignError, match="supervisor.guard_zeros.*list"):
         from_dict(dict(raw, supervisor=dict(sup, guard_zeros=-1.6)))
+    with pytest.raises(DesignError, match="supervisor.guard_zeros.*as many zeros as .mrac. G_m has .2."):
+        from_dict(dict(raw, supervisor=dict(sup, guard_zeros=[-1.6])))          # checked at load, against G_m
+    assert from_dict(dict(raw, supervisor=dict(sup, guard_zeros=[-1.6, -100.0]))).supervisor.guard_zeros == (-1.6, -100.0)
     with pytest.raises(DesignError, match="supervisor.guard_relock.*relock_move"):
         from_dict(dict(raw, supervisor=dict(sup, relock_move=0.0, guard_relock=True)))
     tuned = load("designs/zhang2005_tuned.toml").supervisor

@@ -26,7 +26,7 @@ import numpy as np
 from workbench.design import scenarios as scenario_spec
 from workbench.design.linear_scenarios import parse_linear_scenarios
 from workbench.design.plant_model import PlantModel, parse_plant_model
-from workbench.design.reference_model import check_reference_model
+from workbench.design.reference_model import check_guard_zeros, check_reference_model
 from workbench.design.schema import join, number, plant_zeros, string, table, tf_spec
 from workbench.design.signal_graph import check_general
 from workbench.design.supervisor import SupervisorSpec, parse_supervisor
@@ -673,6 +673,8 @@ def _template_design(raw, source_path):
         ft = table(raw["filters"], "filters", required=("G_f",))
         G_f = tf_spec(ft["G_f"], "filters.G_f", stable=True)
         check_reference_model(parts["mrac"].G_m, parts["plant"].order, G_f)
+        if parts.get("supervisor") and parts["supervisor"].guard_zeros:
+            check_guard_zeros(parts["mrac"].G_m, parts["supervisor"].guard_zeros)
     reqs = _requirements(raw.get("requirements", {}), "requirements")
     try:
         gen = expand_template(parts["plant"], parts["weights"], parts["reference"],

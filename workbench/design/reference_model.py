@@ -41,7 +41,8 @@ import numpy as np
 from workbench.errors import DesignError
 from workbench.lti.realize import TFSpec
 
-__all__ = ["ReferenceModelFamily", "PHASE_CHECK_FACTORS", "BANDWIDTH_PHASE", "check_reference_model"]
+__all__ = ["ReferenceModelFamily", "PHASE_CHECK_FACTORS", "BANDWIDTH_PHASE", "check_reference_model",
+           "check_guard_zeros"]
 
 BANDWIDTH_PHASE = -math.pi / 4          # the paper's -45 deg bandwidth (Eq. 9)
 PHASE_CHECK_FACTORS = (1.0, 1.5, 2.0, 3.0)
@@ -316,3 +317,20 @@ def check_reference_model(G_m, n, G_f, path="mrac.G_m"):
     if deg_bm >= deg_am - n:
         raise DesignError(path, f"the reference model's numerator must have degree < {deg_am - n} (T/R strictly "
                                 f"proper); got {deg_bm}")
+
+
+def check_guard_zeros(G_m, zeros, path="supervisor.guard_zeros"):
+    """``[supervisor] guard_zeros`` against G_m: the prefilter ``B_m' / B_m`` that moves G_m's zeros to
+    ``zeros`` (:func:`workbench.sim.reference.guard_prefilter`) has G_m's zeros as its poles, so they
+    must be real and negative (a stable prefilter), and as many as ``zeros`` (a biproper one).
+
+    Raises
+    ------
+    DesignError
+        at ``path``, naming what G_m has.
+    """
+    old = [complex(z) for z in G_m.zeros]
+    if len(zeros) != len(old):
+        raise DesignError(path, f"expected as many zeros as [mrac] G_m has ({len(old)}), got {len(zeros)}")
+    if any(abs(z.imag) > 0 or not z.real < 0 for z in old):
+        raise DesignError(path, f"needs [mrac] G_m's zeros real and negative (the prefilter's poles), got {G_m.zeros}")

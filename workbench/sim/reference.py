@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-from workbench.errors import DesignError
+from workbench.design.reference_model import check_guard_zeros
 from workbench.lti.realize import TFSpec, realize
 from workbench.sim.linear import discretize
 
@@ -61,12 +61,7 @@ def guard_prefilter(G_m, zeros, h):
     DesignError
         at ``supervisor.guard_zeros`` when G_m's zeros do not allow the prefilter.
     """
-    old = [complex(z) for z in G_m.zeros]
-    new = [float(z) for z in zeros]
-    path = "supervisor.guard_zeros"
-    if len(new) != len(old):
-        raise DesignError(path, f"expected as many zeros as [mrac] G_m has ({len(old)}), got {len(new)}")
-    if any(abs(z.imag) > 0 or not z.real < 0 for z in old):
-        raise DesignError(path, f"needs [mrac] G_m's zeros real and negative (the prefilter's poles), got {G_m.zeros}")
+    check_guard_zeros(G_m, zeros)
+    old, new = [complex(z) for z in G_m.zeros], [float(z) for z in zeros]
     gain = float(np.prod([-z.real for z in old]) / np.prod([-z for z in new]))      # F(0) = 1
     return discretize(realize(TFSpec(tuple(complex(z) for z in new), tuple(old), gain)), h)
