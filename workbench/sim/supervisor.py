@@ -72,6 +72,13 @@ Options that refine those two (off unless set; docs/supervisor_guard.md):
   the estimator ran that long unsaturated in the degraded stretch; such an engagement fires only on a
   step where the hand-over's reference conditioning stays within :data:`HANDOVER_SHARE` of the
   stroke (:func:`handover_reach`).
+* ``guard_graded``: the guard's settle time graded by H-infinity's measured degradation,
+  ``guard_settle_s guard_ratio^2 / rho_H`` and at least a fifth of it (``guard_reset``'s onset too);
+* ``guard_relock``: the guard's lock (a guard engagement ended) lifted like ``relock_move`` lifts the
+  monitor's lockout, on an estimate that moved and settled;
+* ``guard_zeros`` (in :func:`~workbench.sim.step.loop_step`, the prefilter
+  :func:`~workbench.sim.reference.guard_prefilter`): an engagement out of a degraded H-infinity tracks
+  G_m with other zeros.
 
 Predicted MRAC ratio: under MRAC on the identified plant ``x_r = G_m x_ref``
 (Sec. 4), so the payload acceleration would be ``x'' = z'' + s^2 G_m x_ref``;
@@ -239,7 +246,9 @@ def guard_step(s, pm, sigma_next, e_max_next, run_next, jump, rob, xdd, zdd, xdd
         ``g_ratio2`` (guard_ratio^2), ``g_settle``, ``g_margin2`` (engage_margin^2). With ``guard_data_s``
         (``g_data > 0``) also ``g_hand`` (metres), ``g_lamh`` (lambda h) and ``g_dpole`` (bool) for the
         hand-over test (:func:`handover_reach`), and rows ``g_nd`` (:func:`estimator_data`), ``rM`` (the
-        last step's latent r_M) and ``rM_now`` (this step's) in ``s``.
+        last step's latent r_M) and ``rM_now`` (this step's) in ``s``. ``g_graded`` (bool): guard_graded.
+        ``g_relock`` (bool, with ``relock``): guard_relock, row ``g_gt`` (the estimate held at the
+        guard's lock) in ``s``.
     qh : ``[supervisor] abort_predicted``: H-infinity's predicted mean-square ratio on the current
         estimate and spectrum (:meth:`~workbench.sim.engage.EngagePredictor.hinf_ms`; rows ``g_qp``,
         ``g_lx``, ``g_lz`` in ``s`` then), or None.
@@ -385,6 +394,20 @@ def guard_step(s, pm, sigma_next, e_max_next, run_next, jump, rob, xdd, zdd, xdd
         # a guard engagement that ends (monitor, error supervisor or a fault) locks the guard out
         ended = g_on * (on - sig) * ops.lt(0.0, on - sig)     # on (1 - sig) as the fall (performance_step)
         g_lock = g_lock + ended - g_lock * ended
+        if p.get("g_relock", False):
+            # guard_relock: the guard's lock (a guard engagement ended) is lifted like the monitor's
+            # lockout under relock_move: once the estimate moved more than relock_move from the one held
+            # when the lock was set and settled, H-inf active. The lock otherwise waits for a detected
+            # jump, and a jump under MRAC that ended the engagement is seen before the lock is set
+            # (held-out validate-0126-out: H-inf alone at 23 x for the 7 s after it, the guard locked)
+            g_rise = ops.lt(0.5, g_lock) - ops.lt(0.5, s["g_lock"])
+            g_gt = ops.where(g_rise * ops.lt(0.0, g_rise), th, s["g_gt"])
+            g_gm = ops.abs(th[0:1] - g_gt[0:1])
+            for i in range(1, th.shape[0]):
+                g_gm = ops.max(g_gm, ops.abs(th[i:i + 1] - g_gt[i:i + 1]))
+            still = ops.lt(g_dv, p["g_conv"]) * s["g_cv"] * (1.0 - s["g_sw"]) * (1.0 - g_sr)
+            g_lock = ops.where((1.0 - on) * ops.lt(0.5, g_lock) * ops.lt(p["relock"], g_gm) * still, 0.0 * g_lock, g_lock)
+            live = dict(live, g_gt=g_gt)
         # identified: the last finished window below e1 and the running one still below e2
         # converged: the estimate moved less than guard_converged (relative) over the last finished
         # window and so far in the running one, and the estimator ran through both (the LSE freezes
@@ -406,6 +429,12 @@ def guard_step(s, pm, sigma_next, e_max_next, run_next, jump, rob, xdd, zdd, xdd
             ident = ops.lt(g_dv, p["g_conv"]) * s["g_cv"] * (unsat + fed - unsat * fed)
         # a severe degradation (growth into saturation) is acted on after a fifth of the settle time
         settled = ops.lt(p["g_settle"], g_h) + severe * ops.lt(0.2 * p["g_settle"], g_h)
+        if p.get("g_graded", False):
+            # guard_graded: the settle time graded by the measured degradation, from guard_settle_s at
+            # the threshold to a fifth of it at 5 x the threshold in mean square and beyond (g_h rho_H
+            # above guard_settle_s guard_ratio^2; the fifth is the floor the engine's robust check
+            # relies on): an H-inf that measures twice as bad needs half the time as evidence
+            settled = settled + ops.lt(0.2 * p["g_settle"], g_h) * ops.lt(p["g_settle"] * p["g_ratio2"], g_h * rho_h)
         settled = ops.lt(0.5, settled)
         fire = ((1.0 - sig) * bad_h * settled * (slow_bad + severe - slow_bad * severe) * ident * rob
                 * (1.0 - g_lock) * ops.lt(rho_m, rho_h))
@@ -470,7 +499,13 @@ def degradation_onset(s, p, ops):
     stretch). Returns ``(onset, g_rs)``, the latch carried until the stretch ends (``g_h`` back to 0).
     """
     slow = s["g_x2"] / (s["g_z2"] + 1e-12)
-    bad = ((1.0 - s["sigma"]) * ops.lt(p["g_settle"], s["g_h"]) * ops.lt(p["g_ratio2"], slow)
+    settled = ops.lt(p["g_settle"], s["g_h"])
+    if p.get("g_graded", False):
+        # guard_graded: the onset on the guard's graded settle time (guard_step), on the monitor's fast ratio
+        rho_h = s["pm_x"] / (s["pm_z"] + 1e-12)
+        settled = ops.lt(0.5, settled + ops.lt(0.2 * p["g_settle"], s["g_h"])
+                         * ops.lt(p["g_settle"] * p["g_ratio2"], s["g_h"] * rho_h))
+    bad = ((1.0 - s["sigma"]) * settled * ops.lt(p["g_ratio2"], slow)
            * ops.lt(GUARD_TIME_S, s["g_t"]))
     onset = bad * (1.0 - s["g_rs"])
     # the latch is g_rs OR bad (the same 0/1 function as g_rs OR onset, since onset = bad AND NOT
