@@ -11,13 +11,13 @@ jumps at 1.82 s and 8.38 s; 20 s). The RMS ratio from 2 s to the end (transients
 
 Loops (designs/zhang2005.toml's controller K in every one):
   hinf          H-inf alone
-  tuned         designs/zhang2005_tuned.toml (G_m zeros -1.2, -130 rad/s)
-  tuned graded  tuned with [supervisor] guard_graded (the guard's settle time graded by H-inf's measured
+  before guard  benchmarks/cases/zhang2005_tuned_before_guard_zeros.toml: the tuned design (G_m zeros -1.2,
+                -130 rad/s) as shipped before guard_zeros and guard_relock
+  before graded the same with [supervisor] guard_graded (the guard's settle time graded by H-inf's measured
                 degradation)
-  tuned guard   benchmarks/cases/zhang2005_tuned_guard.toml: tuned with [supervisor] guard_zeros = [-1.6, -100]
-                (an engagement out of a degraded H-inf tracks G_m with the paper's zeros) and guard_relock
-  tuned guard graded
-                the same with guard_graded
+  tuned         designs/zhang2005_tuned.toml: with [supervisor] guard_zeros = [-1.6, -100] (an engagement out of
+                a degraded H-inf tracks G_m with the paper's zeros) and guard_relock
+  tuned graded  the same with guard_graded (not shipped)
   paper zeros   benchmarks/cases/zhang2005_tuned_observer.toml: tuned with the paper's G_m zeros -1.6, -100
                 for every engagement (its 20 Hz ideal MRAC ratio 0.83 against 0.95), the rest as shipped
 
@@ -110,13 +110,13 @@ def main():
     K = statespace_from_dict(controller_dict(load("designs/zhang2005.toml")))
     tuned = load("designs/zhang2005_tuned.toml")
     paper_zeros = load("benchmarks/cases/zhang2005_tuned_observer.toml")
-    cand = load("benchmarks/cases/zhang2005_tuned_guard.toml")
+    before = load("benchmarks/cases/zhang2005_tuned_before_guard_zeros.toml")
 
     def graded(d):
         return replace(d, supervisor=replace(d.supervisor, guard_graded=True))
 
-    loops = {"hinf": (tuned, "hinf"), "tuned": (tuned, "hybrid"), "tuned graded": (graded(tuned), "hybrid"),
-             "tuned guard": (cand, "hybrid"), "tuned guard graded": (graded(cand), "hybrid"),
+    loops = {"hinf": (tuned, "hinf"), "before guard": (before, "hybrid"), "before graded": (graded(before), "hybrid"),
+             "tuned": (tuned, "hybrid"), "tuned graded": (graded(tuned), "hybrid"),
              "paper zeros": (paper_zeros, "hybrid")}
     scs = delay_cases(tuned)
     ind = independent_case(tuned)
@@ -143,7 +143,7 @@ def main():
               "| jump to (a1, a2, b) x nominal | G_m | MRAC steady | " + " | ".join(f"d = {d:g} s" for d in DELAYS) + " |",
               "| --- | --- | --- |" + " --- |" * len(DELAYS)]
     h_runs = res["hinf"][:len(scs)]
-    for label, d in (("tuned (-1.2, -130)", tuned), ("paper zeros (-1.6, -100)", paper_zeros)):
+    for label, d in (("tuned (-1.2, -130)", before), ("paper zeros (-1.6, -100)", paper_zeros)):
         for f, (steady, vals) in zip(DELAY_JUMPS, oracle(d, K, scs, h_runs)):
             lines.append(f"| {f} | {label} | {steady:.3f} | " + " | ".join(f"{v:.3f}" for v in vals) + " |")
     write_report(lines, OUT, t_cpu, t_wall, load_before)

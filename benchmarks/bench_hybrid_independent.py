@@ -29,13 +29,14 @@ Loops (designs/zhang2005.toml's controller K in every one):
   paper         designs/zhang2005_recommended.toml as it is (the paper's thresholds with today's options:
                 the above and abort_predicted, guard_reset, relock_move)
   tuned         designs/zhang2005_tuned.toml as it is (re-tuned with transients counted, today's options; since
-                the observer hand-back, the G_m zeros -1.2 / -130 rad/s and engage_stroke = 0.4)
+                the observer hand-back, the G_m zeros -1.2 / -130 rad/s and engage_stroke = 0.4; since the held-out
+                analysis perf_margin 1.15, relock_move 0.02, rst_max_step 0.0175; since then guard_zeros, guard_relock)
   tuned before observer
                 benchmarks/cases/zhang2005_tuned_before_observer.toml: the tuned design as shipped before those three
   tuned before held-out
                 benchmarks/cases/zhang2005_tuned_before_heldout.toml: the tuned design as shipped before the analysis
                 of the held-out set's worst runs (docs/heldout_worst.md: perf_margin 1.1, relock_move 0.05,
-                rst_max_step 0.02; since then 1.15, 0.02, 0.015)
+                rst_max_step 0.02; since then 1.15, 0.02, 0.0175)
   paper options before / tuned options before
                 benchmarks/cases/zhang2005_{recommended,tuned}_before_guard_both.toml: the two designs as
                 shipped before abort_since_jump and guard_data_s (paired against "paper" / "tuned")
@@ -53,11 +54,12 @@ Loops (designs/zhang2005.toml's controller K in every one):
   tuned G_m zeros stroke observer
                 benchmarks/cases/zhang2005_tuned_gm_zeros_stroke_observer.toml: the same with the observer
                 hand-back too; paired against "tuned"
-  tuned guard   benchmarks/cases/zhang2005_tuned_guard.toml: the tuned design with [supervisor] guard_zeros =
-                [-1.6, -100] (an engagement out of a degraded H-inf tracks G_m with the paper's zeros) and
-                guard_relock; a candidate, paired against "tuned"
-  tuned guard graded
-                the same with guard_graded (the guard's settle time graded by H-inf's measured degradation)
+  tuned before guard zeros
+                benchmarks/cases/zhang2005_tuned_before_guard_zeros.toml: the tuned design as shipped before
+                [supervisor] guard_zeros = [-1.6, -100] (an engagement out of a degraded H-inf tracks G_m with
+                the paper's zeros) and guard_relock; "tuned" paired against it
+  tuned graded  the tuned design with guard_graded too (the guard's settle time graded by H-inf's measured
+                degradation; not shipped), paired against "tuned"
 
 The four-loop table (the report's first): H-inf alone, MRAC alone, the paper's thresholds (the
 recommended design) and the tuned design, before (as shipped before the observer hand-back, and before
@@ -144,6 +146,8 @@ FOUR_LOOPS = (("H-inf alone", "hinf", "`designs/zhang2005_tuned.toml`, mode hinf
                "`benchmarks/cases/zhang2005_tuned_before_observer.toml`"),
               ("tuned, before the held-out analysis", "tuned before held-out",
                "`benchmarks/cases/zhang2005_tuned_before_heldout.toml`"),
+              ("tuned, before the guard options", "tuned before guard zeros",
+               "`benchmarks/cases/zhang2005_tuned_before_guard_zeros.toml`"),
               ("tuned (shipped)", "tuned", "`designs/zhang2005_tuned.toml`"))
 TRANSIENT_S = 0.5     # the window after a switch whose x'' energy is set against H-inf alone's
 
@@ -250,9 +254,8 @@ def main():
              "tuned G_m zeros stroke": (load("benchmarks/cases/zhang2005_tuned_gm_zeros_stroke.toml"), "hybrid"),
              "tuned G_m zeros stroke observer": (load("benchmarks/cases/zhang2005_tuned_gm_zeros_stroke_observer.toml"),
                                                  "hybrid"),
-             "tuned guard": (load("benchmarks/cases/zhang2005_tuned_guard.toml"), "hybrid"),
-             "tuned guard graded": (with_options(load("benchmarks/cases/zhang2005_tuned_guard.toml"), guard_graded=True),
-                                    "hybrid")}
+             "tuned before guard zeros": (load("benchmarks/cases/zhang2005_tuned_before_guard_zeros.toml"), "hybrid"),
+             "tuned graded": (with_options(tuned, guard_graded=True), "hybrid")}
     res = {}
     for name, (d, mode) in loops.items():
         t0 = time.process_time()
@@ -311,7 +314,7 @@ def main():
                  ("tuned G_m zeros stroke", "tuned"), ("tuned G_m zeros stroke", "tuned G_m zeros"),
                  ("tuned G_m zeros stroke observer", "tuned"), ("tuned", "tuned before observer"),
                  ("tuned", "tuned before held-out"),
-                 ("tuned guard", "tuned"), ("tuned guard graded", "tuned"), ("tuned guard graded", "tuned guard")):
+                 ("tuned", "tuned before guard zeros"), ("tuned graded", "tuned")):
         g, lo, hi = boot(np.log(ratios[a] / ratios[b]), brng)
         lines.append(f"* {a} / {b}: geometric mean {g:.3f} [{lo:.3f}, {hi:.3f}]")
     lines.append(f"\nWhere H-inf alone amplifies (absolute RMS ratio > 1.2; {int(amp_h.sum())} scenarios): "
@@ -350,7 +353,7 @@ def main():
                      f"{ratios['tuned'][i]:.3f} | {ratios['tuned G_m zeros'][i]:.3f} | "
                      f"{ratios['tuned observer'][i]:.3f} | {ratios['tuned G_m zeros observer'][i]:.3f} |")
     for name in ("tuned G_m zeros", "tuned G_m zeros observer", "tuned observer", "tuned G_m zeros stroke",
-                 "tuned G_m zeros stroke observer", "tuned guard", "tuned guard graded"):
+                 "tuned G_m zeros stroke observer", "tuned before guard zeros", "tuned graded"):
         w = np.argsort(-ratios[name])[:3]
         lines.append(f"* worst of {name}: " + ", ".join(f"{scs[i].name} {ratios[name][i]:.3f} (tuned {ratios['tuned'][i]:.3f})"
                                                           for i in w))

@@ -868,7 +868,7 @@ def test_guard_zeros_acts_on_engagements_out_of_a_degraded_hinf_only(K):
     no step at the switch (its largest sample-to-sample change within 0.2 s of the switch no larger than
     elsewhere under H-inf). Where H-inf is not degraded (held-out scenario validate-0000: a multisine,
     two jumps, four switches) the option changes nothing: the runs are the same to the bit."""
-    d = load("benchmarks/cases/zhang2005_tuned_guard.toml")
+    d = load("designs/zhang2005_tuned.toml")
     assert d.supervisor.guard_zeros == (-1.6, -100.0)
     off = replace(d, supervisor=replace(d.supervisor, guard_zeros=()))
     sc = _delay_case(d, [1.0, 0.6, 1.0], 8.0)
@@ -902,7 +902,7 @@ def test_guard_relock_lets_the_guard_return_after_a_jump_ended_its_engagement(K)
     the guard stays locked and the hybrid equals H-inf alone there (measured 0.98 x H-inf alone over
     the run); with it the lock is lifted on the moved, settled estimate, MRAC engages again and the
     hybrid is at 0.29 x H-inf alone (asserted below 0.5, and a third switch after 8 s)."""
-    d = load("benchmarks/cases/zhang2005_tuned_guard.toml")
+    d = load("designs/zhang2005_tuned.toml")
     assert d.supervisor.guard_relock
     off = replace(d, supervisor=replace(d.supervisor, guard_relock=False))
     rec = load("designs/zhang2005_recommended.toml")
@@ -922,7 +922,7 @@ def test_compiled_runs_guard_zeros_like_numpy(K):
     library as out of numpy (the delay case of guard_zeros, 4 s, its engagement at 3.55 s): same
     switch times, the new rows and every recorded signal within 1e-9 relative (the bound of the
     other options' parity test above)."""
-    d = load("benchmarks/cases/zhang2005_tuned_guard.toml")
+    d = load("designs/zhang2005_tuned.toml")
     sc = _delay_case(d, [1.0, 0.6, 1.0], 4.0)
     a = engine.run_batch(d, [sc], K, backend="numpy")
     b = engine.run_batch(d, [sc], K, backend="compiled")

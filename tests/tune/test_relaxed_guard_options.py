@@ -130,14 +130,14 @@ def test_the_exact_cost_is_a_staircase_in_guard_data_s_on_its_case(data_case):
 def test_the_relaxed_loop_runs_guard_zeros_and_guard_relock_as_the_simulator_does():
     """guard_zeros and guard_relock (and guard_graded) have no decision variable of their own: the tuning
     does not tune them; its relaxed loop runs them (their smooth forms: tests/sim/test_supervisor.py). On
-    the candidate design with both on (benchmarks/cases/zhang2005_tuned_guard.toml) and the delay truth
+    the shipped tuned design, both on (designs/zhang2005_tuned.toml) and the delay truth
     plant with a jump at 3 s to (1.0, 0.6, 1.0) x nominal (4 s; MRAC engages at 3.55 s out of a degraded
     H-inf, so the prefilter acts): the exact-operation trace is the simulator (cost within 1e-9 relative),
     with the option and without it, and at the polish's k = 3e3 the relaxed cost moves the way the exact
     one does (measured exact 0.837 with, 0.855 without; relaxed 0.934, 0.941: the smooth supervisor's
     blends on this case, with the option or without)."""
     root = Path(__file__).resolve().parents[2]
-    D = load(root / "benchmarks" / "cases" / "zhang2005_tuned_guard.toml")
+    D = load(root / "designs" / "zhang2005_tuned.toml")
     assert D.supervisor.guard_zeros and D.supervisor.guard_relock
     nom = np.array(D.plant.theta)
     tr = TruthSpec(components=(TruthComponent(kind="delay", delay_s=0.78e-3, pade_order=3),), name="delay")
