@@ -144,6 +144,12 @@ class EngagePredictor:
         self._short = {}                # Hann windows of records shorter than SPECTRUM_S, by length
         self._buf = None                # the windowed records' buffer (spectra)
 
+    def trace_identity(self):
+        """The loop fingerprint's view of the predictor (:mod:`workbench.sim.fingerprint`): the
+        traced step never reads it (the engine evaluates it and passes pay, m2 and qh as per-chunk
+        parameters), so its constants stand for it, not its arrays and caches."""
+        return ("EngagePredictor", self.h, self.spread, self.margin, self.stroke)
+
     def weights(self, y2):
         """The measured spectrum ``S(w)`` on the kept bins from the last samples ``y2`` (or None
         while fewer than :data:`SPECTRUM_S` seconds have been measured)."""

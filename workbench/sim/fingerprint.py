@@ -7,6 +7,12 @@ the library exists. The source is a pure function of the :class:`~workbench.sim.
 state, of the simulator's code and of casadi's version, so a hash of those finds the library
 without making the source. A value the hash cannot read (a function, an unknown object) gives no
 fingerprint, and the caller traces as before.
+
+An object of the package that the trace reads only in part says which part with a method
+``trace_identity()`` (hashed in place of its attributes): the batch's truth plants (the trace
+reads their padded order; each row's matrices are per-chunk parameters) and engage_check's
+predictor (the engine's, never traced). Without it a Monte Carlo task's loop, whose truth plants
+and predictor are its own, was traced again in every task (~0.07 s each).
 """
 
 from __future__ import annotations
@@ -77,6 +83,16 @@ def _feed(h, obj, path):
         return
     if isinstance(obj, (enum.Enum, PurePath, complex)):
         h.update(f"{type(obj).__name__}:{obj!r};".encode())
+        return
+    if isinstance(obj, slice):
+        h.update(b"slice;")
+        for v in (obj.start, obj.stop, obj.step):
+            _feed(h, v, path)
+        return
+    if type(obj).__module__.startswith("workbench.") and callable(getattr(type(obj), "trace_identity", None)):
+        # what the trace reads of it (module docstring)
+        h.update(f"ti:{type(obj).__module__}.{type(obj).__qualname__};".encode())
+        _feed(h, obj.trace_identity(), path)
         return
     if id(obj) in path:
         raise _Unreadable("a cycle")

@@ -214,6 +214,13 @@ class BatchTruth:
     def quantized(self) -> bool:
         return bool(np.any(self.q1 > 0) or np.any(self.q2 > 0))
 
+    def trace_identity(self):
+        """What the traced loop step reads of the batch's truth plants (the loop fingerprint's
+        :mod:`workbench.sim.fingerprint`): the padded order and whether any row quantizes (the
+        quantization steps are the loop's own constants); each row's matrices enter the step
+        as per-chunk parameters only (``plant_discrete``, ``model_outputs``)."""
+        return ("BatchTruth", int(self.n), self.quantized)
+
     def take(self, rows) -> "BatchTruth":
         """The truth plants of the batch's ``rows`` (same padded order)."""
         rows = np.asarray(rows, int)
