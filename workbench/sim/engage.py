@@ -143,6 +143,7 @@ class EngagePredictor:
         self._stable = {}               # the segment's stability per (estimate, R, S) seen (refresh)
         self._short = {}                # Hann windows of records shorter than SPECTRUM_S, by length
         self._buf = None                # the windowed records' buffer (spectra)
+        self.deferred = {}              # row -> (k0, estimate, R, S, T) of a refresh deferred (refresh)
 
     def trace_identity(self):
         """The loop fingerprint's view of the predictor (:mod:`workbench.sim.fingerprint`): the
@@ -406,7 +407,37 @@ class EngagePredictor:
                 self._rx[j] = np.bincount(rj, weights=(X.real ** 2 + X.imag ** 2) * wj, minlength=k)
         return rh, rm
 
-    def refresh(self, k0, sigma, theta_rst, rst, y2, last, pay, m2, qh=None, worst=None):
+    def due(self, k0, sigma, last, every_row):
+        """The rows :meth:`refresh` evaluates at boundary ``k0``: ``(rows, every)``, the rows under
+        H-infinity (``sigma < 0.5``) whose last test (``last``, steps) is :data:`EVERY_S` old, and with
+        ``every_row`` (``abort_predicted``) every row whose last refresh is that old (else ``rows``)."""
+        old = k0 - last >= EVERY_S / self.h
+        rows = np.flatnonzero(old & (sigma < 0.5))
+        return rows, (np.flatnonzero(old) if every_row else rows)
+
+    def _values(self, k0, every, tested, th, Re, Se, Te, y2):
+        """The refresh's numbers for the rows ``every`` (their estimates ``th`` and RST ``Re, Se, Te``,
+        (k, .)) at boundary ``k0``: ``(wr, mm, q)``, the test's worst ratio and predicted mean square
+        where ``tested`` (k,) bool (inf and :data:`UNSTABLE_M2` elsewhere) and H-infinity's predicted
+        ratio on every row. Each row's numbers are its own (its FFT, stability check and sums), so any
+        subset of rows gets the same values bit for bit."""
+        # each due row's spectrum once, all in one FFT: the test and H-infinity's prediction read it
+        W, valid = self.spectra(y2, every, k0)
+        # passes(): the rows under H-infinity with a spectrum and a finite RST, stable on the segment
+        test = tested & valid & np.all(np.isfinite(Re), axis=1)
+        if test.any():
+            test[test] = self._stable_rows(th[test], Re[test], Se[test])
+        use = valid & np.all(np.isfinite(th), axis=1)
+        rh, rm = self._responses(th, W, use | test, (Re, Se, Te), test)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            q = np.fmax.reduce(np.vstack([np.zeros((1, th.shape[0])), np.sqrt(rm / rh)]), axis=0)
+        qm = np.fmax.reduce(np.vstack([np.zeros((1, th.shape[0])), rm]), axis=0)
+        if self.stroke > 0:             # engage_stroke: refused like an RST unstable on the segment
+            qx = np.fmax.reduce(np.vstack([np.zeros((1, th.shape[0])), self._rx]), axis=0)
+            test = test & ~(self._level * qx > self.stroke ** 2)
+        return np.where(test, q, np.inf), np.where(test, qm, UNSTABLE_M2), np.where(use, rh[self.c_one], UNSTABLE_M2)
+
+    def refresh(self, k0, sigma, theta_rst, rst, y2, last, pay, m2, qh=None, worst=None, defer=None):
         """The engine's refresh at the chunk boundary ``k0`` (steps), ``rst`` the rows' ``(R, S, T)``
         solved at ``theta_rst``: the rows under H-infinity
         (``sigma`` (B,) < 0.5: only an engagement from H-infinity is tested) whose last test
@@ -415,35 +446,33 @@ class EngagePredictor:
         that is due, under MRAC too, gets H-infinity's predicted ratio :meth:`hinf_ms` at
         ``theta_rst``. ``worst`` (B,), when given, is updated in place with the tested rows'
         largest ratio (``pay = worst < margin``: the relaxed tuning model's smooth test in the
-        margin). Returns ``(pay, m2, changed)``, or ``(pay, m2, qh, changed)`` with ``qh``
-        (new arrays)."""
+        margin). ``defer`` (B,) bool: due rows under H-infinity whose numbers no step can read
+        before their next refresh (:mod:`workbench.sim.deferral`): their refresh is recorded
+        (``last``) and its inputs kept, their numbers left as they are until
+        :meth:`evaluate_deferred` computes them (the same numbers). Returns ``(pay, m2,
+        changed)``, or ``(pay, m2, qh, changed)`` with ``qh`` (new arrays)."""
         R, S, T = rst
-        old = k0 - last >= EVERY_S / self.h
-        rows = np.flatnonzero(old & (sigma < 0.5))
-        every = np.flatnonzero(old) if qh is not None else rows
+        rows, every = self.due(k0, sigma, last, qh is not None)
         changed = False
+        if defer is not None and every.size:
+            lazy = defer[every] & (sigma[every] < 0.5)
+            for b in every[lazy]:
+                # the inputs of the refresh this row skips: its numbers are a function of them alone
+                self.deferred[int(b)] = (int(k0), np.array(theta_rst[b], float), np.array(R[b], float),
+                                         np.array(S[b], float), np.array(T[b], float))
+            for b in every[~lazy]:
+                self.deferred.pop(int(b), None)
+            last[every[lazy]] = k0
+            every = every[~lazy]
+            rows = rows[~defer[rows]]
         if not every.size:
             return (pay, m2, changed) if qh is None else (pay, m2, qh, changed)
-        # each due row's spectrum once, all in one FFT: the test and H-infinity's prediction read it
-        W, valid = self.spectra(y2, every, k0)
         th = np.ascontiguousarray(theta_rst[every], dtype=float)
         Re, Se, Te = (np.ascontiguousarray(a[every], dtype=float) for a in (R, S, T))
         tested = np.isin(every, rows)
-        # passes(): the rows under H-infinity with a spectrum and a finite RST, stable on the segment
-        test = tested & valid & np.all(np.isfinite(Re), axis=1)
-        if test.any():
-            test[test] = self._stable_rows(th[test], Re[test], Se[test])
-        use = valid & np.all(np.isfinite(th), axis=1)
-        rh, rm = self._responses(th, W, use | test, (Re, Se, Te), test)
+        wr, mm, q = self._values(k0, every, tested, th, Re, Se, Te, y2)
         if rows.size:
-            with np.errstate(divide="ignore", invalid="ignore"):
-                q = np.fmax.reduce(np.vstack([np.zeros((1, th.shape[0])), np.sqrt(rm / rh)]), axis=0)
-            qm = np.fmax.reduce(np.vstack([np.zeros((1, th.shape[0])), rm]), axis=0)
-            if self.stroke > 0:             # engage_stroke: refused like an RST unstable on the segment
-                qx = np.fmax.reduce(np.vstack([np.zeros((1, th.shape[0])), self._rx]), axis=0)
-                test = test & ~(self._level * qx > self.stroke ** 2)
-            wr = np.where(test, q, np.inf)[tested]
-            mm = np.where(test, qm, UNSTABLE_M2)[tested]
+            wr, mm = wr[tested], mm[tested]
             ok = wr < self.margin
             if worst is not None:
                 worst[rows] = wr
@@ -453,9 +482,31 @@ class EngagePredictor:
         if qh is None:
             last[rows] = k0
             return pay, m2, changed
-        q = np.where(use, rh[self.c_one], UNSTABLE_M2)
         qh = qh.copy()
         changed = changed or bool(np.any(qh[every] != q))
         qh[every] = q
         last[every] = k0
         return pay, m2, qh, changed
+
+    def evaluate_deferred(self, rows, y2, pay, m2, qh=None, worst=None):
+        """The numbers of the deferred refreshes of ``rows`` (:meth:`refresh`'s ``defer``), computed
+        now from the inputs kept then (the boundary, the estimate and RST of the row at that
+        boundary; the record ``y2[b][:k0]`` does not change): the same numbers bit for bit as that
+        refresh would have given. Returns new ``(pay, m2, qh)`` (``qh`` None without it)."""
+        pay, m2 = pay.copy(), m2.copy()
+        qh = None if qh is None else qh.copy()
+        groups = {}
+        for b in rows:
+            k0 = self.deferred[int(b)][0]
+            groups.setdefault(k0, []).append(int(b))
+        for k0, bs in groups.items():
+            got = [self.deferred.pop(b) for b in bs]
+            idx = np.array(bs)
+            th, Re, Se, Te = (np.ascontiguousarray(np.stack([g[i] for g in got]), dtype=float) for i in (1, 2, 3, 4))
+            wr, mm, q = self._values(k0, idx, np.ones(idx.size, bool), th, Re, Se, Te, y2)
+            if worst is not None:
+                worst[idx] = wr
+            pay[idx], m2[idx] = (wr < self.margin).astype(float), mm
+            if qh is not None:
+                qh[idx] = q
+        return pay, m2, qh

@@ -39,6 +39,7 @@ from workbench.errors import DIVERGED, OK, ScenarioError
 from workbench.sim.batch_result import BatchResult, RunSchedule
 from workbench.sim.codegen import find_compiler
 from workbench.sim.compiled import compiled_runner, unavailable
+from workbench.sim.deferral import Deferral
 from workbench.sim.engage import EVERY_S, UNSTABLE_M2
 from workbench.sim.mrac import rst_blocks, rst_robust, rst_solve
 from workbench.sim.plant import plant_discrete
@@ -189,7 +190,7 @@ def _fresh_rob(rst, stale, s, L, steps):
 
 
 def run_batch(design, scenarios, K, *, mode="hybrid", bumpless=True, settings=SimSettings(), backend="numpy",
-              record=True, jit=False, schedule=None, signals=None) -> BatchResult:
+              record=True, jit=False, schedule=None, signals=None, defer_engage=True) -> BatchResult:
     """Simulate several scenarios side by side (same step and duration).
 
     ``backend``: ``"numpy"`` (the reference), ``"casadi"`` (the same step generated and
@@ -205,6 +206,10 @@ def run_batch(design, scenarios, K, *, mode="hybrid", bumpless=True, settings=Si
     recorded. ``signals``: the scenarios' exogenous signals
     (:func:`~workbench.sim.scenario.exogenous` of each, at the design's ``t_p``) when the caller
     has them already, e.g. from the same draws run in another mode; read, never written.
+    ``defer_engage``: engage_check's refreshes that no step can read before the row's next
+    refresh are evaluated only if a later stop finds they could be (:mod:`workbench.sim.deferral`;
+    the same run bit for bit); False evaluates every due row at each refresh (the reference the
+    deferral is tested against). Off where the per-chunk parameters are kept (``schedule``).
 
     Returns
     -------
@@ -275,6 +280,17 @@ def run_batch(design, scenarios, K, *, mode="hybrid", bumpless=True, settings=Si
     # on: _fresh_rob then covers the first chunk of each run only
     rob_out = np.full(Bn, np.nan) if own_ok and L.rob_needed else None
 
+    # engage_check's refreshes deferred where no step can read them before the row's next one
+    # (the compiled library's runs: the run a deferral missed is run again from a snapshot)
+    deferral = Deferral(L, ex[0]["win_end"], sched.bounds) if (
+        L.engage is not None and defer_engage and not keep_schedule and isinstance(runner, LibraryRunner)) else None
+    stale_f = None
+
+    def run_end(n_due):
+        """The last boundary the coming run can reach (the runner may stop before it)."""
+        mc = 1 if hold.any() and not (own_ok or runner.resolves_itself) else n_due
+        return int(sched.bounds[min(c + mc, n_chunks)])
+
     def rob_check(th, R, S, T):
         return bool(rst_robust(R[None, :], S[None, :], th[None, :], L.design, L.coef_box)[0])
 
@@ -300,8 +316,17 @@ def run_batch(design, scenarios, K, *, mode="hybrid", bumpless=True, settings=Si
             fresh = plant_discrete(theta_plant[jr], h, L.truth.take(jr) if L.truth is not None else None, L.pclass)
             plant_d = tuple(_scatter_rows(o, jr, n) for o, n in zip(plant_d, fresh))
         pay_changed = False
+        defer, ahead = None, None
+        if deferral is not None:
+            # the refresh's due rows and the run that follows it (the same as after the refresh)
+            _, every = L.engage.due(k0, s["sigma"][0], pay_last, qh is not None)
+            due = np.zeros(Bn, bool)
+            due[every] = True
+            ahead = _chunks_to_refresh(c, sched.bounds, np.where(due, k0, pay_last), s["sigma"][0], qh is not None, h)
+            defer = deferral.defer(k0, run_end(ahead), s["sigma"][0], due, s)
         if L.engage is not None:
-            got = L.engage.refresh(k0, s["sigma"][0], rst.theta_rst, rst.cur, y2rec, pay_last, pay, m2, qh, worst)
+            got = L.engage.refresh(k0, s["sigma"][0], rst.theta_rst, rst.cur, y2rec, pay_last, pay, m2, qh, worst,
+                                   defer=defer)
             if qh is None:
                 pay, m2, pay_changed = got
             else:
@@ -311,6 +336,17 @@ def run_batch(design, scenarios, K, *, mode="hybrid", bumpless=True, settings=Si
         # where a runner stops, nor on the scenarios beside it)
         n_due = _chunks_to_refresh(c, sched.bounds, pay_last, s["sigma"][0], qh is not None, h) \
             if L.engage is not None else n_chunks
+        if deferral is not None:
+            # the deferred refreshes the coming run could read (every one deferred now, should the
+            # run differ from the one the deferral assumed)
+            need = deferral.needed(k0, run_end(n_due), s)
+            if ahead != n_due:
+                need = np.union1d(need, np.flatnonzero(defer))
+                deferral.pending[need] = False
+            if need.size:
+                pay, m2, qh_new = L.engage.evaluate_deferred(need, y2rec, pay, m2, qh, worst)
+                qh = qh if qh is None else qh_new
+                pay_changed = True
         max_chunks = 1 if hold.any() and not (own_ok or runner.resolves_itself) else n_due
         rob_changed = stale is not None and _fresh_rob(
             rst, stale, s, L, int(sched.bounds[min(c + (1 if rob_out is not None else max_chunks), n_chunks)]) - k0)
@@ -324,15 +360,31 @@ def run_batch(design, scenarios, K, *, mode="hybrid", bumpless=True, settings=Si
         # engage_check refreshes its test every EVERY_S: a runner stops there at the latest
         th_before = rst.th_solved.copy() if own_ok and stale is not None else None
         # (the library stops at the re-solve of a row whose guard could engage before the run ends)
-        if own_ok:
-            g_thr = 0.2 * L.guard_p["g_settle"] if L.rob_needed else 0.0
-            if rob_out is not None:
-                rob_out.fill(np.nan)
-                stale_f = stale.astype(float)
-            run = runner.run(s, c, max_chunks, rst, own=True, guard_thr=g_thr,
-                             rob=(rob_check, rob_out, stale_f) if rob_out is not None else None)
-        else:
-            run = runner.run(s, c, max_chunks, rst)
+        def run_chunks():
+            nonlocal stale_f
+            if own_ok:
+                g_thr = 0.2 * L.guard_p["g_settle"] if L.rob_needed else 0.0
+                if rob_out is not None:
+                    rob_out.fill(np.nan)
+                    stale_f = stale.astype(float)
+                return runner.run(s, c, max_chunks, rst, own=True, guard_thr=g_thr,
+                                  rob=(rob_check, rob_out, stale_f) if rob_out is not None else None)
+            return runner.run(s, c, max_chunks, rst)
+
+        # a deferred refresh whose guard could have settled on the run's last step (deferral.missed):
+        # the run again from the same start with its numbers
+        snap = runner.snapshot(rst) if deferral is not None and deferral.pending.any() else None
+        run = run_chunks()
+        while snap is not None:
+            missed = deferral.missed(run.state)
+            if not missed.size:
+                break
+            pay, m2, qh_new = L.engage.evaluate_deferred(missed, y2rec, pay, m2, qh, worst)
+            qh = qh if qh is None else qh_new
+            runner.restore(snap, rst)
+            runner.set_scalars(missed, pay=pay, m2=m2, **({} if qh is None else {"qh": qh}))
+            snap = runner.snapshot(rst) if deferral.pending.any() else None
+            run = run_chunks()
         s, n_run = run.state, run.n_chunks
         k1 = int(sched.bounds[c + n_run])
         if run.guard is not None:

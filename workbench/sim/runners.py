@@ -24,7 +24,8 @@ from typing import Protocol
 
 import numpy as np
 
-from workbench.sim.compiled import CasadiRunner, ChunkOptions, LibraryState, pack_params, pack_params_batch
+from workbench.sim.compiled import (CasadiRunner, ChunkOptions, LibraryState, pack_params, pack_params_batch,
+                                    param_offsets)
 from workbench.sim.mrac import rst_solve
 from workbench.sim.ops import NUMPY
 from workbench.sim.step import EXO_NAMES, OUT_NAMES, loop_step
@@ -230,6 +231,28 @@ class LibraryRunner:
             # the hold flags it set at the last boundary it ran through
             hold = self.rows[:, self.lib.hold_column] > 0.5
         return ChunkRun(s, n, guard, hold)
+
+    def snapshot(self, rst):
+        """What a run changes in place or replaces (the packed rows, the re-solves' fields and the
+        RST bookkeeping of ``rst``), to run it again from the same start (:meth:`restore`)."""
+        return (self.rows.copy(), self.fields.copy(), list(rst.cur), rst.th_solved.copy(), rst.theta_rst.copy())
+
+    def restore(self, snap, rst):
+        """The state of :meth:`snapshot` back (the arrays the library writes in place, in place)."""
+        rows, fields, cur, th_solved, theta_rst = snap
+        self.rows[:] = rows
+        self.fields = fields.copy()
+        rst.cur = list(cur)
+        rst.th_solved[:] = th_solved
+        rst.theta_rst[:] = theta_rst
+
+    def set_scalars(self, rows, **values):
+        """Per-scenario parameters (:data:`~workbench.sim.compiled.SCALAR_PARAMS`, e.g. ``pay``) of
+        ``rows`` set from the (B,) arrays ``values``, in the packed rows the next run reads."""
+        L = self.lib.L
+        off = param_offsets(L.sizes["xp"], L.sizes["xC1"], L.model_plant)[0]
+        for name, v in values.items():
+            self.rows[rows, off[name]] = np.asarray(v, float)[rows]
 
     def schedule(self, n_chunks):
         if self.opts.log is None:
