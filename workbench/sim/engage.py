@@ -143,7 +143,8 @@ class EngagePredictor:
         self._stable = {}               # the segment's stability per (estimate, R, S) seen (refresh)
         self._short = {}                # Hann windows of records shorter than SPECTRUM_S, by length
         self._buf = None                # the windowed records' buffer (spectra)
-        self.deferred = {}              # row -> (k0, estimate, R, S, T) of a refresh deferred (refresh)
+        self.deferred = {}              # row -> (k0, index) of a refresh deferred (refresh)
+        self._kept = {}                 # k0 -> (estimates, R, S, T) of the rows deferred there
 
     def trace_identity(self):
         """The loop fingerprint's view of the predictor (:mod:`workbench.sim.fingerprint`): the
@@ -456,12 +457,18 @@ class EngagePredictor:
         changed = False
         if defer is not None and every.size:
             lazy = defer[every] & (sigma[every] < 0.5)
-            for b in every[lazy]:
-                # the inputs of the refresh this row skips: its numbers are a function of them alone
-                self.deferred[int(b)] = (int(k0), np.array(theta_rst[b], float), np.array(R[b], float),
-                                         np.array(S[b], float), np.array(T[b], float))
-            for b in every[~lazy]:
-                self.deferred.pop(int(b), None)
+            # the inputs of the refreshes these rows skip (their numbers are a function of them alone),
+            # kept once per refresh: row -> (k0, its index in the kept arrays)
+            skip = every[lazy]
+            if skip.size:
+                self._kept[int(k0)] = tuple(np.array(a[skip], float) for a in (theta_rst, R, S, T))
+                for j, b in enumerate(skip.tolist()):
+                    self.deferred[b] = (int(k0), j)
+            for b in every[~lazy].tolist():
+                self.deferred.pop(b, None)
+            live = {k for k, _ in self.deferred.values()}
+            for k in [k for k in self._kept if k not in live]:
+                del self._kept[k]
             last[every[lazy]] = k0
             every = every[~lazy]
             rows = rows[~defer[rows]]
@@ -496,13 +503,13 @@ class EngagePredictor:
         pay, m2 = pay.copy(), m2.copy()
         qh = None if qh is None else qh.copy()
         groups = {}
-        for b in rows:
-            k0 = self.deferred[int(b)][0]
-            groups.setdefault(k0, []).append(int(b))
-        for k0, bs in groups.items():
-            got = [self.deferred.pop(b) for b in bs]
-            idx = np.array(bs)
-            th, Re, Se, Te = (np.ascontiguousarray(np.stack([g[i] for g in got]), dtype=float) for i in (1, 2, 3, 4))
+        for b in np.asarray(rows).tolist():
+            k0, j = self.deferred.pop(b)
+            groups.setdefault(k0, []).append((b, j))
+        for k0, bj in groups.items():
+            idx = np.array([b for b, _ in bj])
+            at = np.array([j for _, j in bj])
+            th, Re, Se, Te = (np.ascontiguousarray(a[at], dtype=float) for a in self._kept[k0])
             wr, mm, q = self._values(k0, idx, np.ones(idx.size, bool), th, Re, Se, Te, y2)
             if worst is not None:
                 worst[idx] = wr
