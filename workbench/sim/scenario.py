@@ -142,15 +142,44 @@ def base_acceleration(dist: DisturbanceSpec, t, h):
     raise ScenarioError(f"unknown disturbance kind {dist.kind!r}")
 
 
+_SHARED: dict = {}     # (kind, N, m) -> a read-only signal many scenarios share (exogenous)
+
+
+def _shared(kind, N, m=0):
+    """A read-only array of ``N`` steps that every scenario of that length shares: ``"ones"``,
+    ``"zeros"`` or ``"win_end"`` (1 on the last step of each window of ``m`` steps). A batch's
+    scenarios then read one copy (the compiled library streams every signal of every row at
+    each step: fewer distinct arrays stay in the cache), and no scenario allocates and fills
+    them. Read-only: a scenario that needs its own (a fault) copies it."""
+    key = (kind, int(N), int(m))
+    a = _SHARED.get(key)
+    if a is None:
+        if len(_SHARED) > 64:
+            _SHARED.clear()
+        a = np.ones(N) if kind == "ones" else np.zeros(N)
+        if kind == "win_end":
+            a[m - 1::m] = 1.0
+        a.flags.writeable = False
+        _SHARED[key] = a
+    return a
+
+
 def exogenous(sc: Scenario, t_p: float) -> dict:
     """Per-step exogenous signals of one scenario (arrays of length N).
 
     Keys: ``zdd`` base acceleration, ``n1``/``n2`` LVDT/accelerometer noise
     (0 where faulted), ``ok1``/``ok2`` sample-valid indicators, ``bear``/
     ``bear_acc`` bearing disturbance position and its acceleration,
-    ``win_end`` supervisor window ends (Eq. 19).
+    ``win_end`` supervisor window ends (Eq. 19). The constant ones (all-valid indicators,
+    no bearing disturbance, the window ends) are read-only arrays shared by the scenarios of
+    one length (:func:`_shared`).
     """
     N, h = sc.n_steps, sc.step_s
+    m = t_p / h
+    if abs(m - round(m)) > 1e-6 or round(m) < 2:
+        raise ScenarioError(f"the supervisor window t_p = {t_p} s must be an integer multiple (>= 2) of "
+                            f"the step {h} s")
+    m = int(round(m))
     t = np.arange(N) * h
     env = sc.environment
     ss = np.random.SeedSequence(sc.noise_seed)
@@ -159,12 +188,18 @@ def exogenous(sc: Scenario, t_p: float) -> dict:
         "zdd": base_acceleration(sc.disturbance, t, h),
         "n1": env.lvdt_noise_std_m * r1.standard_normal(N),
         "n2": env.accel_noise_std_m_s2 * r2.standard_normal(N),
-        "ok1": np.ones(N), "ok2": np.ones(N),
+        "ok1": _shared("ones", N), "ok2": _shared("ones", N),
     }
     if env.bearing_disturbance_std_m > 0:
         ex["bear"], ex["bear_acc"] = _band_noise(r3, N, h, (0.5, 20.0), env.bearing_disturbance_std_m)
     else:
-        ex["bear"], ex["bear_acc"] = np.zeros(N), np.zeros(N)
+        ex["bear"], ex["bear_acc"] = _shared("zeros", N), _shared("zeros", N)
+
+    def own(key):                   # the scenario's own copy of a shared indicator, to write into
+        if not ex[key].flags.writeable:
+            ex[key] = ex[key].copy()
+        return ex[key]
+
     for f in sc.faults:
         k0 = int(math.ceil(f.time_s / h - 1e-9))
         k1 = max(k0 + 1, int(math.ceil((f.time_s + f.duration_s) / h - 1e-9)))
@@ -172,17 +207,11 @@ def exogenous(sc: Scenario, t_p: float) -> dict:
         if f.kind == "nan":
             # a NaN in the stream: detected (not a number) and treated as a lost sample
             ex["n1" if f.sensor == "lvdt" else "n2"][k0:k1] = np.nan
-        ex[key][k0:k1] = 0.0
+        own(key)[k0:k1] = 0.0
     for k in ("n1", "n2"):
         bad = ~np.isfinite(ex[k])
-        ex["ok1" if k == "n1" else "ok2"][bad] = 0.0
-        ex[k][bad] = 0.0
-    m = t_p / h
-    if abs(m - round(m)) > 1e-6 or round(m) < 2:
-        raise ScenarioError(f"the supervisor window t_p = {t_p} s must be an integer multiple (>= 2) of "
-                            f"the step {h} s")
-    m = int(round(m))
-    we = np.zeros(N)
-    we[m - 1::m] = 1.0
-    ex["win_end"] = we
+        if bad.any():
+            own("ok1" if k == "n1" else "ok2")[bad] = 0.0
+            ex[k][bad] = 0.0
+    ex["win_end"] = _shared("win_end", N, m)
     return ex
