@@ -49,18 +49,22 @@ def run(design, K, src, a) -> dict:
         raise ValueError(f"--workers must be positive, got {workers}")
     # at most --chunk scenarios a task, and enough tasks for every worker
     chunk = min(a.chunk, max(1, math.ceil(n / workers)))
+    # each draw's plain dict once: its task's table and its entry's parameters are made from it
+    # (dataclasses.asdict of 1024 scenarios twice cost ~0.2 s of the command)
+    as_dicts = [scenario_generator.to_dict(s) for s in specs]
     tasks = []
     for i in range(0, n, chunk):
         group = specs[i:i + chunk]
         tasks.append((tuple(s.name for s in group),
-                      dict(base, scenarios=[[s.name, scenario_generator.to_table(s)] for s in group])))
+                      dict(base, scenarios=[[s.name, scenario_generator.to_table(s, d)]
+                                            for s, d in zip(group, as_dicts[i:i + chunk])])))
     with ResultStore(out, meta) as store:
         res = run_tasks(tasks, montecarlo.run_task, store, scheduler=a.scheduler, n_workers=workers,
                         progress=not a.no_progress, desc="monte carlo")
     entries = []
     for i, s in enumerate(specs):
         e = dict(res.results[s.name])
-        params = scenario_generator.to_dict(s)
+        params = as_dicts[i]
         entries.append({"name": s.name, "seed": {"job_seed": seed, "split": "validate", "index": i,
                                                  "noise_seed": s.noise_seed, "disturbance_seed": s.disturbance.seed},
                         "outside": scenario_generator.is_outside(s),

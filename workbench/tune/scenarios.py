@@ -307,10 +307,11 @@ def _component(c: dict) -> TruthComponent:
     return TruthComponent(**kw)
 
 
-def to_table(sc: ScenarioSpec) -> dict:
+def to_table(sc: ScenarioSpec, as_dict: dict | None = None) -> dict:
     """The ``[scenarios.NAME]`` table of a scenario (TOML-safe: no ``None``),
-    accepted by :func:`workbench.design.scenarios.parse_scenario`."""
-    d = to_dict(sc)
+    accepted by :func:`workbench.design.scenarios.parse_scenario`. ``as_dict``: the scenario's
+    :func:`to_dict` when the caller has it already (read, not changed)."""
+    d = dict(to_dict(sc) if as_dict is None else as_dict)
     d.pop("name")
     # a [plant.model]'s jump: its parameters as "values" (the parser takes them for such a plant)
     d["jumps"] = [{k: v for k, v in j.items() if not (j.get("values") and k in ("a1", "a2", "b"))} for j in d["jumps"]]
