@@ -1,6 +1,7 @@
 """sim/deferral.py: engage_check's refreshes that no step can read before the row's next one are
 deferred; the run is the eager one bit for bit."""
 
+import dataclasses
 from types import SimpleNamespace
 
 import numpy as np
@@ -27,10 +28,11 @@ def draws():
     return d, builtin_controller(d), scs, [exogenous(s, d.supervisor.t_p) for s in scs]
 
 
-def _run(draws, monkeypatch, defer):
+def _run(draws, monkeypatch, defer, design=None):
     """The batch on the compiled path as a Monte Carlo task runs it, and the rows its refreshes
     evaluated (spectra)."""
     d, K, scs, sig = draws
+    d = design or d
     rows = []
     spectra = engage.EngagePredictor.spectra
 
@@ -61,6 +63,18 @@ def test_deferred_refreshes_give_the_eager_run_bit_for_bit(draws, monkeypatch):
     lazy, n_lazy = _run(draws, monkeypatch, True)
     assert sum(len(t) for t in eager.switch_times_s) > 0      # the decisions the numbers feed are taken
     assert n_lazy < 0.8 * n_eager                               # (0.56 x on these draws)
+    _assert_same_run(eager, lazy)
+
+
+@needs_cc
+def test_deferred_tests_without_abort_predicted_give_the_eager_run(draws, monkeypatch):
+    """Without abort_predicted only the rows under H-infinity are refreshed (no qh): the deferral
+    skips their tests alone, and the run is the eager one bit for bit."""
+    d = draws[0]
+    d2 = dataclasses.replace(d, supervisor=dataclasses.replace(d.supervisor, abort_predicted=False))
+    eager, n_eager = _run(draws, monkeypatch, False, d2)
+    lazy, n_lazy = _run(draws, monkeypatch, True, d2)
+    assert 0 < n_lazy < n_eager
     _assert_same_run(eager, lazy)
 
 
