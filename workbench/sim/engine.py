@@ -22,7 +22,9 @@ and ``[supervisor] robust_check`` (``rob``, :func:`~workbench.sim.mrac.rst_robus
 ``[supervisor] engage_check`` is refreshed at the first boundary where a row's test is
 :data:`~workbench.sim.engage.EVERY_S` old, whatever runner steps the chunks (a run ends there),
 so that the refresh instants never depend on where a runner stops nor on the scenarios beside
-it. Without ``robust_check`` the guard's robust check of a re-solved row (``hinf_guard``) is
+it; a row's refresh that no step can read before its next one (it cannot engage meanwhile) is
+deferred and evaluated only if a later stop finds it could be read (:mod:`workbench.sim.deferral`;
+the run is the same bit for bit). Without ``robust_check`` the guard's robust check of a re-solved row (``hinf_guard``) is
 evaluated only once that row's guard could read it (:func:`_fresh_rob`), and the compiled library
 re-solves itself through the boundaries in between (it stops at the re-solve of a row whose guard
 could engage before the run ends).
