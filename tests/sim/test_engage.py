@@ -148,13 +148,13 @@ def test_refresh_gives_every_row_hinf_s_prediction_and_tests_only_rows_under_hin
     k0 = t.size
     pay, m2, qh = np.zeros(2), np.full(2, UNSTABLE_M2), np.full(2, UNSTABLE_M2)
     last = np.full(2, -10 ** 9)
-    pay2, m22, qh2, changed = E.refresh(k0, np.array([0.0, 1.0]), th, (R, S, T), y2, last, pay, m2, qh)
+    pay2, m22, qh2, changed = E.refresh(k0, np.array([0.0, 1.0]), (th, (R, S, T)), y2, last, pay, m2, qh)
     assert changed and np.all(last == k0)
     assert qh2 == pytest.approx(E.hinf_ms(th, y2))           # both rows, MRAC's too
     assert m22[0] < UNSTABLE_M2 and m22[1] == UNSTABLE_M2    # the engagement test: the row under H-inf only
     # without qh (abort_predicted off) the rows under MRAC are not touched and their clock stays
     last = np.full(2, -10 ** 9)
-    out = E.refresh(k0, np.array([0.0, 1.0]), th, (R, S, T), y2, last, pay, m2)
+    out = E.refresh(k0, np.array([0.0, 1.0]), (th, (R, S, T)), y2, last, pay, m2)
     assert len(out) == 3 and last[1] == -10 ** 9
 
 
@@ -201,7 +201,7 @@ def test_the_batched_refresh_gives_the_per_row_definitions_values(setup):
         assert np.isfinite(worst).sum() >= 5 and np.isinf(worst).sum() >= 2    # both kinds of rows
         last = np.full(B, -10 ** 9)
         w_fast = np.full(B, np.inf)
-        pay, m2f, qhf, _ = E.refresh(k0, sigma, th, (R, S, T), np.array(y2), last, np.zeros(B),
+        pay, m2f, qhf, _ = E.refresh(k0, sigma, (th, (R, S, T)), np.array(y2), last, np.zeros(B),
                                      np.full(B, UNSTABLE_M2), np.full(B, UNSTABLE_M2), w_fast)
         assert np.all(last == k0)
         # the stability verdicts and the "no test" rows are the same decisions: exact
@@ -275,7 +275,7 @@ def test_engage_stroke_predicts_the_rst_s_x_r_of_a_sine(setup):
     # the engine's batched refresh refuses and passes the same rows
     for E, refused in ((lo, True), (hi, False)):
         w = np.full(1, np.inf)
-        pay, m2f, _ = E.refresh(t.size, np.zeros(1), th, (R, S, T), np.array(y2), np.full(1, -10 ** 9),
+        pay, m2f, _ = E.refresh(t.size, np.zeros(1), (th, (R, S, T)), np.array(y2), np.full(1, -10 ** 9),
                                 np.zeros(1), np.full(1, UNSTABLE_M2), worst=w)
         assert bool(np.isinf(w[0])) == refused and (m2f[0] == UNSTABLE_M2) == refused
 

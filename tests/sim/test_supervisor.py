@@ -854,8 +854,11 @@ def test_guard_zeros_and_guard_relock_need_the_guard():
     assert from_dict(dict(raw, supervisor=dict(sup, guard_zeros=[-1.6, -100.0]))).supervisor.guard_zeros == (-1.6, -100.0)
     with pytest.raises(DesignError, match="supervisor.guard_relock.*relock_move"):
         from_dict(dict(raw, supervisor=dict(sup, relock_move=0.0, guard_relock=True)))
+    # the paper's exact scheme has neither; the shipped tuned design carries both (docs/supervisor_guard.md)
+    paper = load("designs/zhang2005.toml").supervisor
+    assert paper.guard_zeros == () and not paper.guard_relock
     tuned = load("designs/zhang2005_tuned.toml").supervisor
-    assert tuned.guard_zeros == () and not tuned.guard_relock
+    assert tuned.guard_zeros == (-1.6, -100.0) and tuned.guard_relock
 
 
 @pytest.mark.slow   # two compiled 8 s runs with a truth plant and two 15 s runs (~30 s on a fresh cache)

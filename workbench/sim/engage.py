@@ -438,9 +438,10 @@ class EngagePredictor:
             test = test & ~(self._level * qx > self.stroke ** 2)
         return np.where(test, q, np.inf), np.where(test, qm, UNSTABLE_M2), np.where(use, rh[self.c_one], UNSTABLE_M2)
 
-    def refresh(self, k0, sigma, theta_rst, rst, y2, last, pay, m2, qh=None, worst=None, defer=None):
-        """The engine's refresh at the chunk boundary ``k0`` (steps), ``rst`` the rows' ``(R, S, T)``
-        solved at ``theta_rst``: the rows under H-infinity
+    def refresh(self, k0, sigma, solved, y2, last, pay, m2, qh=None, worst=None, defer=None):
+        """The engine's refresh at the chunk boundary ``k0`` (steps), ``solved = (theta_rst, rst)``
+        the rows' estimates and their ``rst = (R, S, T)`` solved at them (one argument: an RST
+        is read only with the estimate it was solved at): the rows under H-infinity
         (``sigma`` (B,) < 0.5: only an engagement from H-infinity is tested) whose last test
         (``last`` (B,) steps, updated in place) is :data:`EVERY_S` old are tested again on the
         accelerometer record ``y2[b][:k0]``. With ``qh`` (B,) (``abort_predicted``) every row
@@ -452,7 +453,7 @@ class EngagePredictor:
         (``last``) and its inputs kept, their numbers left as they are until
         :meth:`evaluate_deferred` computes them (the same numbers). Returns ``(pay, m2,
         changed)``, or ``(pay, m2, qh, changed)`` with ``qh`` (new arrays)."""
-        R, S, T = rst
+        theta_rst, (R, S, T) = solved
         rows, every = self.due(k0, sigma, last, qh is not None)
         changed = False
         if defer is not None and every.size:

@@ -327,7 +327,7 @@ def run_batch(design, scenarios, K, *, mode="hybrid", bumpless=True, settings=Si
             ahead = _chunks_to_refresh(c, sched.bounds, np.where(due, k0, pay_last), s["sigma"][0], qh is not None, h)
             defer = deferral.defer(k0, run_end(ahead), s["sigma"][0], due, s)
         if L.engage is not None:
-            got = L.engage.refresh(k0, s["sigma"][0], rst.theta_rst, rst.cur, y2rec, pay_last, pay, m2, qh, worst,
+            got = L.engage.refresh(k0, s["sigma"][0], (rst.theta_rst, rst.cur), y2rec, pay_last, pay, m2, qh, worst,
                                    defer=defer)
             if qh is None:
                 pay, m2, pay_changed = got
