@@ -656,11 +656,18 @@ def test_compiled_runs_abort_since_jump_and_guard_data_s_like_numpy(K):
     rounding through ~0.7 s of saturated oscillation; measured 2.6e-13)."""
     d = load("designs/zhang2005_tuned.toml")
     assert d.supervisor.abort_since_jump and d.supervisor.guard_data_s > 0
-    sc = _delay_case(d, [0.6, 0.6, 1.4], 4.0)
+    _assert_compiled_matches_numpy(d, K, [0.6, 0.6, 1.4], ("g_jx", "g_jz", "g_jt", "g_nd"))
+
+
+def _assert_compiled_matches_numpy(d, K, jump, rows):
+    """The delay case with a jump at 3 s to ``jump`` x nominal, 4 s, numpy and compiled: the same switch
+    times (one engagement in (3, 4) s), the state ``rows`` and every recorded signal within 1e-9 relative.
+    Returns the numpy run."""
+    sc = _delay_case(d, jump, 4.0)
     a = engine.run_batch(d, [sc], K, backend="numpy")
     b = engine.run_batch(d, [sc], K, backend="compiled")
     assert a.switch_times_s == b.switch_times_s and a.switch_times_s[0] and 3.0 < a.switch_times_s[0][0] < 4.0
-    for k in ("g_jx", "g_jz", "g_jt", "g_nd"):
+    for k in rows:
         assert k in a.final_state
         ref = a.final_state[k]
         assert np.max(np.abs(b.final_state[k] - ref)) <= 1e-9 * (np.max(np.abs(ref)) or 1.0), k
@@ -668,6 +675,7 @@ def test_compiled_runs_abort_since_jump_and_guard_data_s_like_numpy(K):
         ref = a.outputs[k]
         scale = np.nanmax(np.abs(ref)) or 1.0
         assert np.nanmax(np.abs(b.outputs[k] - ref)) <= 1e-9 * scale, k
+    return a
 
 
 @pytest.mark.slow   # a compiled 15 s run with a delay truth plant and its H-inf twin (~20 s)
@@ -926,18 +934,8 @@ def test_compiled_runs_guard_zeros_like_numpy(K):
     switch times, the new rows and every recorded signal within 1e-9 relative (the bound of the
     other options' parity test above)."""
     d = load("designs/zhang2005_tuned.toml")
-    sc = _delay_case(d, [1.0, 0.6, 1.0], 4.0)
-    a = engine.run_batch(d, [sc], K, backend="numpy")
-    b = engine.run_batch(d, [sc], K, backend="compiled")
-    assert a.switch_times_s == b.switch_times_s and a.switch_times_s[0] and 3.0 < a.switch_times_s[0][0] < 4.0
+    a = _assert_compiled_matches_numpy(d, K, [1.0, 0.6, 1.0], ("g_f", "g_phi", "g_dz", "g_gt"))
     assert a.final_state["g_dz"][0, 0] == 1.0
-    for k in ("g_f", "g_phi", "g_dz", "g_gt"):
-        ref = a.final_state[k]
-        assert np.max(np.abs(b.final_state[k] - ref)) <= 1e-9 * (np.max(np.abs(ref)) or 1.0), k
-    for k in a.outputs:
-        ref = a.outputs[k]
-        scale = np.nanmax(np.abs(ref)) or 1.0
-        assert np.nanmax(np.abs(b.outputs[k] - ref)) <= 1e-9 * scale, k
 
 
 def _ind027(d):
