@@ -15,7 +15,9 @@ DESIGNS = sorted((ROOT / "designs").glob("*.toml"))
 # analysis have no cached controller to start from), so slow.
 # Skogestad & Postlethwaite's p. 325: its [requirements] read the D-K keys, so check runs the D-K
 # iteration (~7 min CPU on this machine, most of the default run's budget): slow.
-LONG = {"skogestad_p325", "zhang2005_valve", "zhang2005_valve_recommended"}
+# Barros' mixed-mu design: its check runs the D-G LMI upper bound of mixed mu over the whole grid and
+# certifies it (327 s of one CI worker, the default run's longest test by 4x): slow.
+LONG = {"skogestad_p325", "zhang2005_valve", "zhang2005_valve_recommended", "barros_mixed_mu"}
 CASES = [pytest.param(p, marks=[pytest.mark.slow] if p.stem in LONG else [], id=p.stem) for p in DESIGNS]
 
 
