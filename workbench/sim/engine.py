@@ -288,10 +288,14 @@ def run_batch(design, scenarios, K, *, mode="hybrid", bumpless=True, settings=Si
         L.engage is not None and defer_engage and not keep_schedule and isinstance(runner, LibraryRunner)) else None
     stale_f = None
 
+    def chunks_allowed(n_due):
+        """The chunks the coming run may step: one while a row holds its RST and the runner cannot
+        re-solve itself, else up to the next due refresh."""
+        return 1 if hold.any() and not (own_ok or runner.resolves_itself) else n_due
+
     def run_end(n_due):
         """The last boundary the coming run can reach (the runner may stop before it)."""
-        mc = 1 if hold.any() and not (own_ok or runner.resolves_itself) else n_due
-        return int(sched.bounds[min(c + mc, n_chunks)])
+        return int(sched.bounds[min(c + chunks_allowed(n_due), n_chunks)])
 
     def rob_check(th, R, S, T):
         return bool(rst_robust(R[None, :], S[None, :], th[None, :], L.design, L.coef_box)[0])
@@ -349,7 +353,7 @@ def run_batch(design, scenarios, K, *, mode="hybrid", bumpless=True, settings=Si
                 pay, m2, qh_new = L.engage.evaluate_deferred(need, y2rec, pay, m2, qh, worst)
                 qh = qh if qh is None else qh_new
                 pay_changed = True
-        max_chunks = 1 if hold.any() and not (own_ok or runner.resolves_itself) else n_due
+        max_chunks = chunks_allowed(n_due)
         rob_changed = stale is not None and _fresh_rob(
             rst, stale, s, L, int(sched.bounds[min(c + (1 if rob_out is not None else max_chunks), n_chunks)]) - k0)
         if c == 0 or rows.size or jumps or hold.any() or hold_prev.any() or pay_changed or rob_changed:
